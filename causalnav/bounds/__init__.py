@@ -1,0 +1,38 @@
+"""Causal bounds on rewards, transitions and optimal values from context-free observational data.
+
+Pure numpy / scipy; the LP (cvxpy + HiGHS) is imported only when used.
+"""
+
+from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.bounds.naive import naive_model
+from causalnav.bounds.paper import PaperValueBounds, appendix_b_q_bounds, paper_value_bounds, theorem1_bounds
+from causalnav.bounds.pipeline import ModelIntervals, model_intervals
+from causalnav.bounds.value import SuccessorIntervals, ValueBounds, interval_value_iteration
+
+
+def __getattr__(name):
+    # The LP pulls in cvxpy; load it on first use only.
+    if name in ("lp_reward_bounds", "lp_transition_bounds", "InfeasiblePriorError"):
+        from causalnav.bounds import lp
+
+        return getattr(lp, name)
+    raise AttributeError(name)
+
+
+__all__ = [
+    "reward_bounds",
+    "transition_bounds",
+    "interval_value_iteration",
+    "ValueBounds",
+    "SuccessorIntervals",
+    "ModelIntervals",
+    "model_intervals",
+    "naive_model",
+    "theorem1_bounds",
+    "appendix_b_q_bounds",
+    "paper_value_bounds",
+    "PaperValueBounds",
+    "lp_reward_bounds",
+    "lp_transition_bounds",
+    "InfeasiblePriorError",
+]

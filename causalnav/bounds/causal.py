@@ -1,0 +1,200 @@
+"""Closed-form causal bounds on ``E[r | s, do(a)]`` and ``P(s' | s, do(a))`` from one state's observational joint.
+
+The causal graph at a state is ``U -> A``, ``U -> Y`` and ``A -> Y`` with ``U`` hidden
+and nothing else known. The paper's response-function LP (:mod:`causalnav.bounds.lp`)
+then has a closed-form optimum. Write ``p_a = P(A = a)``. Row ``U_a = a`` of the LP is
+pinned to the observed ``P(A = a, Y = .)``; every other row ``i`` has its own action's
+outcome pinned but the outcome it would give under ``do(a)`` is free, and those rows
+carry mass ``1 - p_a``. So the optimum puts all of that mass on the best (worst)
+outcome allowed under ``a``::
+
+    E[r | do(a)]      in [ sum_j v_j P(a, v_j) + (1 - p_a) min S_a ,
+                           sum_j v_j P(a, v_j) + (1 - p_a) max S_a ]
+    P(Y = k | do(a))  in [ P(a, k) + (1 - p_a) [S_a == {k}] ,
+                           P(a, k) + (1 - p_a) [k in S_a] ]
+
+where ``S_a`` is the set of outcomes allowed under ``do(a)`` (the support). These are
+Manski's natural bounds. Constraints pinning ``P(Y | do(m))`` for other actions
+``m != a`` cannot tighten them: a row's outcome under ``m`` and under ``a`` may be
+coupled arbitrarily, so any feasible prior leaves the optimum unchanged (tested
+against the LP in ``tests/test_bounds_lp.py``).
+
+Supports:
+
+- ``None`` (global): every value of the alphabet (the global reward range; every next state);
+- ``"observed"``: the outcomes seen at ``(s, a)``. Valid when the demonstrator gives every
+  action positive probability under every context (an epsilon-greedy demonstrator does),
+  since then every outcome possible under ``do(a)`` has positive observational mass;
+- a boolean mask, shape (Y,) or (A, Y): a user-given support.
+
+Finite-sample validity (``n`` and ``delta`` given): each endpoint is the mean of a
+bounded variable over the ``n`` records at the state, e.g. the lower reward endpoint is
+``E[(r - min S_a) 1{A = a}] + min S_a``. Rewards use Hoeffding's inequality, transitions
+the exact Clopper-Pearson interval of a Bernoulli mean, each endpoint at level
+``delta / (number of endpoints)``, so all bounds at the state hold together with
+probability at least ``1 - delta`` (union bound), for records that are independent given
+the state (per-step contexts or independent (state, context) samples).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from scipy import stats
+
+Support = None | Literal["observed"] | np.ndarray
+
+_TOL = 1e-12
+
+
+def resolve_support(joint: np.ndarray, support: Support) -> np.ndarray:
+    """Boolean mask of allowed outcomes per action, shape (A, Y).
+
+    Actions with no observed outcome under ``"observed"`` fall back to every outcome.
+    """
+    A, Y = joint.shape
+    if support is None:
+        return np.ones((A, Y), dtype=bool)
+    if isinstance(support, str):
+        if support != "observed":
+            raise ValueError(f"support must be None, 'observed' or a boolean mask, got {support!r}")
+        mask = joint > _TOL
+        mask[~mask.any(axis=1)] = True
+        return mask
+    mask = np.asarray(support, dtype=bool)
+    if mask.shape == (Y,):
+        mask = np.broadcast_to(mask, (A, Y)).copy()
+    if mask.shape != (A, Y):
+        raise ValueError(f"support mask must have shape ({Y},) or ({A}, {Y}), got {mask.shape}")
+    if not mask.any(axis=1).all():
+        raise ValueError(f"support mask allows no outcome for action(s) {np.flatnonzero(~mask.any(axis=1)).tolist()}")
+    return mask
+
+
+def _check_joint(joint: np.ndarray, name: str) -> np.ndarray:
+    joint = np.asarray(joint, dtype=float)
+    if joint.ndim != 2:
+        raise ValueError(f"{name} must have shape (A, Y), got {joint.shape}")
+    if not np.isfinite(joint).all() or (joint < -_TOL).any():
+        raise ValueError(f"{name} must be finite and non-negative")
+    total = joint.sum()
+    if abs(total - 1.0) > 1e-6:
+        raise ValueError(f"{name} must sum to one over actions and outcomes (it sums to {total:.6g})")
+    return np.clip(joint, 0.0, None)
+
+
+def _check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> None:
+    outside = (joint > 1e-9) & ~mask
+    if outside.any():
+        a, y = np.argwhere(outside)[0]
+        raise ValueError(f"{name}: outcome {y} has observed mass {joint[a, y]:.3g} under action index {a} but the support excludes it")
+
+
+def _hoeffding(n: int, width: np.ndarray, level: float) -> np.ndarray:
+    return width * np.sqrt(np.log(1.0 / level) / (2.0 * n))
+
+
+def reward_bounds(
+    joint: np.ndarray,
+    values: np.ndarray,
+    *,
+    support: Support = None,
+    n: int | None = None,
+    delta: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on ``E[r | s, do(a)]`` for every action at one state.
+
+    Args:
+        joint: shape (A, R), ``joint[a, j] = P(A = a, r = values[j] | s)``.
+        values: shape (R,), the reward alphabet.
+        support: allowed rewards (see the module docstring).
+        n: number of records at the state behind ``joint`` (plug-in estimate).
+        delta: with ``n``, the bounds hold together with probability at least ``1 - delta``.
+            ``None`` gives the plug-in (exact when ``joint`` is exact) bounds.
+
+    Returns:
+        ``(lo, hi)``, each shape (A,), with ``lo <= hi``.
+    """
+    joint = _check_joint(joint, "reward joint")
+    values = np.asarray(values, dtype=float)
+    if values.shape != (joint.shape[1],):
+        raise ValueError(f"values must have shape ({joint.shape[1]},), got {values.shape}")
+    mask = resolve_support(joint, support)
+    _check_outside_support(joint, mask, "reward joint")
+    v_min = np.where(mask, values, np.inf).min(axis=1)
+    v_max = np.where(mask, values, -np.inf).max(axis=1)
+    p_a = joint.sum(axis=1)
+    lo = joint @ values + (1.0 - p_a) * v_min
+    hi = joint @ values + (1.0 - p_a) * v_max
+    if delta is not None:
+        if n is None:
+            raise ValueError("finite-sample bounds need the sample count n together with delta")
+        if not 0.0 < delta < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        if n <= 0:
+            lo, hi = v_min.copy(), v_max.copy()
+        else:
+            radius = _hoeffding(n, v_max - v_min, delta / (2 * joint.shape[0]))
+            lo, hi = lo - radius, hi + radius
+    lo = np.clip(lo, v_min, v_max)
+    hi = np.clip(hi, v_min, v_max)
+    return lo, np.maximum(hi, lo)
+
+
+def _clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided Clopper-Pearson bounds of a Bernoulli mean, each at confidence ``1 - level``."""
+    k = np.asarray(k, dtype=float)
+    lower = np.where(k > 0, stats.beta.ppf(level, k, n - k + 1), 0.0)
+    upper = np.where(k < n, stats.beta.ppf(1.0 - level, k + 1, n - k), 1.0)
+    return np.nan_to_num(lower, nan=0.0), np.nan_to_num(upper, nan=1.0)
+
+
+def transition_bounds(
+    joint: np.ndarray,
+    *,
+    support: Support = None,
+    n: int | None = None,
+    delta: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on ``P(S' = k | s, do(a))`` for every action and next state at one state.
+
+    Args:
+        joint: shape (A, K), ``joint[a, k] = P(A = a, S' = k | s)``.
+        support: allowed next states (see the module docstring).
+        n, delta: as in :func:`reward_bounds`.
+
+    Returns:
+        ``(lo, hi)``, each shape (A, K); outside the support both are 0.
+    """
+    joint = _check_joint(joint, "transition joint")
+    A, K = joint.shape
+    mask = resolve_support(joint, support)
+    _check_outside_support(joint, mask, "transition joint")
+    single = mask.sum(axis=1) == 1
+    p_a = joint.sum(axis=1, keepdims=True)
+    if delta is None:
+        lo = joint + (1.0 - p_a) * (single[:, None] & mask)
+        hi = joint + (1.0 - p_a) * mask
+    else:
+        if n is None:
+            raise ValueError("finite-sample bounds need the sample count n together with delta")
+        if not 0.0 < delta < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        if n <= 0:
+            lo = (single[:, None] & mask).astype(float)
+            hi = mask.astype(float)
+        else:
+            n_endpoints = 2 * int(mask.sum())
+            level = delta / max(n_endpoints, 1)
+            count_ak = np.rint(joint * n)
+            count_other = np.rint((p_a - joint) * n)  # records with A = a and S' != k
+            # lo endpoint is the mean of 1{A=a, S'=k}; hi endpoint is 1 - mean of 1{A=a, S'!=k}.
+            lo_mass, _ = _clopper_pearson(count_ak, n, level)
+            other_lo, _ = _clopper_pearson(count_other, n, level)
+            # A single allowed outcome takes all of do(a)'s mass.
+            lo = np.where(single[:, None] & mask, 1.0, lo_mass)
+            hi = np.where(mask, 1.0 - other_lo, 0.0)
+    lo = np.where(mask, np.clip(lo, 0.0, 1.0), 0.0)
+    hi = np.where(mask, np.clip(hi, 0.0, 1.0), 0.0)
+    return lo, np.maximum(hi, lo)

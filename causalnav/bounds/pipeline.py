@@ -1,0 +1,79 @@
+"""Causal intervals for every ``(s, a)`` of a tabular problem, from its observational data."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.tabular.observational import ObservationalData
+
+Method = Literal["closed_form", "lp"]
+SupportName = Literal["observed", "global"]
+
+
+@dataclass(frozen=True)
+class ModelIntervals:
+    """Interval model: every MDP with ``r`` and ``P`` inside these is consistent with the data.
+
+    Attributes:
+        r_lo, r_hi: shape (S, A). p_lo, p_hi: shape (S, A, S).
+    """
+
+    r_lo: np.ndarray
+    r_hi: np.ndarray
+    p_lo: np.ndarray
+    p_hi: np.ndarray
+
+
+def model_intervals(
+    data: ObservationalData,
+    *,
+    method: Method = "closed_form",
+    support: SupportName = "observed",
+    delta: float | None = None,
+) -> ModelIntervals:
+    """Reward and transition bounds at every state.
+
+    Args:
+        data: exact or estimated joints.
+        method: ``"closed_form"`` or the paper's response-function ``"lp"``.
+        support: ``"observed"`` (outcomes seen at (s, a)) or ``"global"`` (every reward
+            value, every state).
+        delta: with estimated joints, all bounds at all states hold together with
+            probability at least ``1 - delta``: each state with data gets
+            ``delta / (2 * states with data)`` for its reward and its transition bounds.
+            Ignored for exact joints.
+    """
+    S, A, _ = data.reward_joint.shape
+    sup = None if support == "global" else "observed"
+    finite = delta is not None and data.counts is not None
+    visited = data.counts > 0 if data.counts is not None else np.ones(S, dtype=bool)
+    per_state_delta = delta / (2 * max(int(visited.sum()), 1)) if finite else None
+    r_lo = np.empty((S, A))
+    r_hi = np.empty((S, A))
+    p_lo = np.empty((S, A, S))
+    p_hi = np.empty((S, A, S))
+    values = data.reward_values
+    for s in range(S):
+        if not visited[s]:
+            r_lo[s], r_hi[s] = values.min(), values.max()
+            p_lo[s], p_hi[s] = 0.0, 1.0
+            continue
+        n = int(data.counts[s]) if data.counts is not None else None
+        rj, tj = data.reward_joint[s], data.transition_joint[s]
+        if method == "lp":
+            from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds
+
+            if finite:
+                raise ValueError("the paper's LP gives plug-in bounds only; use method = 'closed_form' with delta")
+            r_lo[s], r_hi[s] = lp_reward_bounds(rj, values, support=sup, state=s)
+            p_lo[s], p_hi[s] = lp_transition_bounds(tj, support=sup, state=s)
+        elif method == "closed_form":
+            r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=per_state_delta)
+            p_lo[s], p_hi[s] = transition_bounds(tj, support=sup, n=n, delta=per_state_delta)
+        else:
+            raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
+    return ModelIntervals(r_lo, r_hi, p_lo, p_hi)

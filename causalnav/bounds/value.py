@@ -1,0 +1,188 @@
+"""Exact bounds on ``V*`` and ``Q*`` over every MDP that reward and transition intervals allow.
+
+The paper's upper and lower value problems (QCQPs over ``r`` in ``[r_lo, r_hi]`` and
+``P(. | s, a)`` in the interval simplex) are solved exactly by interval value iteration
+(Givan, Leach & Dean 2000): because the set is (s, a)-rectangular, one model maximises
+(minimises) ``V*`` at every state at once, and
+
+    V_hi(s) = max_a [ r_hi(s, a) + gamma * max_{p in P(s, a)} p . V_hi ]
+    V_lo(s) = max_a [ r_lo(s, a) + gamma * min_{p in P(s, a)} p . V_lo ]
+
+are ``max_M V*_M`` and ``min_M V*_M``. The inner ``max / min p . V`` over
+``{lo <= p <= hi, sum p = 1}`` is solved by the sorted greedy step: start at ``lo`` and
+give the remaining mass to successors in order of decreasing (increasing) value, each
+up to its ``hi``.
+
+Kernels may be dense arrays (S, A, S), ``scipy.sparse`` matrices of shape (S * A, S)
+(row ``s * A + a``), or :class:`SuccessorIntervals`; a 100x100 arena's dense kernel would
+take 3.2 GB, its successor lists a few MB.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+
+@dataclass(frozen=True)
+class SuccessorIntervals:
+    """Transition intervals on padded successor lists.
+
+    Attributes:
+        succ: shape (S, A, K) int, successor state indices; padding entries point at
+            any valid state and carry ``lo = hi = 0``.
+        lo, hi: shape (S, A, K), interval endpoints of ``P(succ | s, a)``.
+    """
+
+    succ: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.succ.shape[0], self.succ.shape[1]
+
+
+@dataclass(frozen=True)
+class ValueBounds:
+    """Bounds on optimal values.
+
+    Attributes:
+        V_lo, V_hi: shape (S,). Q_lo, Q_hi: shape (S, A). iterations: sweeps until convergence.
+    """
+
+    V_lo: np.ndarray
+    V_hi: np.ndarray
+    Q_lo: np.ndarray
+    Q_hi: np.ndarray
+    iterations: int = 0
+
+
+def as_successor_intervals(p_lo, p_hi, n_actions: int | None = None) -> SuccessorIntervals:
+    """Convert dense (S, A, S), sparse (S * A, S) or :class:`SuccessorIntervals` kernels to successor lists.
+
+    The successor set of ``(s, a)`` is where ``p_hi > 0``.
+    """
+    if isinstance(p_lo, SuccessorIntervals):
+        return p_lo
+    if sp.issparse(p_hi):
+        if n_actions is None:
+            raise ValueError("sparse kernels need n_actions to split rows s * A + a")
+        hi = sp.csr_matrix(p_hi)
+        lo = sp.csr_matrix(p_lo)
+        SA, S = hi.shape
+        nnz = np.diff(hi.indptr)
+        K = max(int(nnz.max()), 1)
+        succ = np.zeros((SA, K), dtype=np.int64)
+        lo_pad = np.zeros((SA, K))
+        hi_pad = np.zeros((SA, K))
+        rows = np.repeat(np.arange(SA), nnz)
+        cols_in_row = np.arange(hi.nnz) - np.repeat(hi.indptr[:-1], nnz)
+        succ[rows, cols_in_row] = hi.indices
+        hi_pad[rows, cols_in_row] = hi.data
+        lo_pad[rows, cols_in_row] = np.asarray(lo[rows, hi.indices]).ravel()
+        A = n_actions
+        return SuccessorIntervals(succ.reshape(SA // A, A, K), lo_pad.reshape(SA // A, A, K), hi_pad.reshape(SA // A, A, K))
+    p_lo = np.asarray(p_lo, dtype=float)
+    p_hi = np.asarray(p_hi, dtype=float)
+    if p_lo.shape != p_hi.shape or p_hi.ndim != 3:
+        raise ValueError(f"dense kernels must both have shape (S, A, S), got {p_lo.shape} and {p_hi.shape}")
+    S, A, _ = p_hi.shape
+    support = p_hi > 0
+    K = max(int(support.sum(-1).max()), 1)
+    # Stable sort puts successors first, in index order; the tail is padding.
+    order = np.argsort(~support, axis=-1, kind="stable")[..., :K]
+    valid = np.take_along_axis(support, order, -1)
+    lo = np.where(valid, np.take_along_axis(p_lo, order, -1), 0.0)
+    hi = np.where(valid, np.take_along_axis(p_hi, order, -1), 0.0)
+    return SuccessorIntervals(order, lo, hi)
+
+
+def check_feasible(kernel: SuccessorIntervals, tol: float = 1e-9) -> None:
+    """Raise ``ValueError`` naming the first ``(s, a)`` whose interval simplex is empty."""
+    lo_sum = kernel.lo.sum(-1)
+    hi_sum = kernel.hi.sum(-1)
+    bad = (lo_sum > 1 + tol) | (hi_sum < 1 - tol) | (kernel.lo > kernel.hi + tol).any(-1)
+    if bad.any():
+        s, a = np.argwhere(bad)[0]
+        raise ValueError(
+            f"transition intervals at state {s}, action index {a} admit no distribution "
+            f"(sum lo = {lo_sum[s, a]:.6g}, sum hi = {hi_sum[s, a]:.6g}); bounds must satisfy sum lo <= 1 <= sum hi"
+        )
+
+
+def extreme_expectation(values: np.ndarray, kernel: SuccessorIntervals, *, maximize: bool) -> np.ndarray:
+    """``max`` (or ``min``) of ``p . values`` over ``{lo <= p <= hi, sum p = 1}`` for every ``(s, a)``.
+
+    Args:
+        values: shape (S,).
+        kernel: successor intervals, feasible.
+
+    Returns:
+        shape (S, A).
+    """
+    v = values[kernel.succ]  # (S, A, K)
+    room = kernel.hi - kernel.lo
+    # Padding has no room, so its place in the order does not matter.
+    order = np.argsort(-v if maximize else v, axis=-1, kind="stable")
+    v_sorted = np.take_along_axis(v, order, -1)
+    room_sorted = np.take_along_axis(room, order, -1)
+    slack = 1.0 - kernel.lo.sum(-1, keepdims=True)
+    before = np.cumsum(room_sorted, axis=-1) - room_sorted
+    extra = np.clip(slack - before, 0.0, room_sorted)
+    return (kernel.lo * v).sum(-1) + (extra * v_sorted).sum(-1)
+
+
+def interval_value_iteration(
+    r_lo: np.ndarray,
+    r_hi: np.ndarray,
+    p_lo,
+    p_hi,
+    gamma: float,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 100_000,
+) -> ValueBounds:
+    """Bounds ``[V_lo, V_hi]`` on ``V*`` and ``[Q_lo, Q_hi]`` on ``Q*`` over the interval MDP.
+
+    Args:
+        r_lo, r_hi: shape (S, A), reward intervals.
+        p_lo, p_hi: transition intervals: dense (S, A, S), scipy.sparse (S * A, S), or
+            both the same :class:`SuccessorIntervals` (pass it twice).
+        gamma: discount in (0, 1).
+        tol: sup-norm accuracy of the returned values.
+
+    Raises:
+        ValueError: shapes disagree, ``r_lo > r_hi``, or an empty interval simplex.
+    """
+    r_lo = np.asarray(r_lo, dtype=float)
+    r_hi = np.asarray(r_hi, dtype=float)
+    if r_lo.shape != r_hi.shape or r_lo.ndim != 2:
+        raise ValueError(f"r_lo and r_hi must both have shape (S, A), got {r_lo.shape} and {r_hi.shape}")
+    if (r_lo > r_hi + 1e-12).any():
+        s, a = np.argwhere(r_lo > r_hi + 1e-12)[0]
+        raise ValueError(f"reward interval at state {s}, action index {a} is empty: {r_lo[s, a]} > {r_hi[s, a]}")
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"gamma must lie in (0, 1), got {gamma}")
+    kernel = as_successor_intervals(p_lo, p_hi, n_actions=r_lo.shape[1])
+    if kernel.shape != r_lo.shape:
+        raise ValueError(f"kernel covers {kernel.shape} state-action pairs but rewards have shape {r_lo.shape}")
+    check_feasible(kernel)
+    S = r_lo.shape[0]
+    V_lo = np.zeros(S)
+    V_hi = np.zeros(S)
+    threshold = tol * (1.0 - gamma) / max(gamma, 1e-12)
+    it = 0
+    for it in range(1, max_iter + 1):
+        Q_hi = r_hi + gamma * extreme_expectation(V_hi, kernel, maximize=True)
+        Q_lo = r_lo + gamma * extreme_expectation(V_lo, kernel, maximize=False)
+        new_hi, new_lo = Q_hi.max(1), Q_lo.max(1)
+        change = max(np.abs(new_hi - V_hi).max(), np.abs(new_lo - V_lo).max())
+        V_hi, V_lo = new_hi, new_lo
+        if change < threshold:
+            break
+    Q_hi = r_hi + gamma * extreme_expectation(V_hi, kernel, maximize=True)
+    Q_lo = r_lo + gamma * extreme_expectation(V_lo, kernel, maximize=False)
+    return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=it)

@@ -1,0 +1,89 @@
+"""Observational joints ``P(a, r | s)`` and ``P(a, s' | s)``: exact from the model, or estimated from records."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from causalnav.tabular.model import ContextualMDP
+
+
+@dataclass(frozen=True)
+class ObservationalData:
+    """Per-state observational joints, what the learner may use.
+
+    Attributes:
+        reward_joint: shape (S, A, R), ``P(A=a, r=values[j] | s)``; rows of unseen states are 0.
+        transition_joint: shape (S, A, S), ``P(A=a, S'=k | s)``.
+        reward_values: shape (R,), the reward alphabet.
+        counts: shape (S,), samples per state (``None`` for exact joints).
+    """
+
+    reward_joint: np.ndarray
+    transition_joint: np.ndarray
+    reward_values: np.ndarray
+    counts: np.ndarray | None = None
+
+    @property
+    def n_states(self) -> int:
+        return self.reward_joint.shape[0]
+
+    def action_probs(self) -> np.ndarray:
+        """``P(A=a | s)``, shape (S, A)."""
+        return self.transition_joint.sum(-1)
+
+
+def exact_joints(model: ContextualMDP, policy: np.ndarray) -> ObservationalData:
+    """The paper's observational distribution ``P(r, a | s) = sum_u P(r | s, a, u) pi(a | s, u) rho(u)``.
+
+    Exact for data whose context at a sample is independent of the state it was drawn
+    at (per-step contexts, or independent (state, context) samples). With one context
+    per episode and trajectories, the data's ``P(u | s)`` replaces ``rho(u)``.
+
+    Args:
+        policy: demonstrator ``pi(a | s, u)``, shape (U, S, A).
+    """
+    w = model.rho[:, None, None] * policy  # (U, S, A) = P(u) pi(a|s,u)
+    reward_joint = np.einsum("usa,usaj->saj", w, model.reward_distribution())
+    transition_joint = np.einsum("usa,usat->sat", w, model.P)
+    return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
+
+
+def empirical_joints(
+    state: np.ndarray,
+    action: np.ndarray,
+    next_state: np.ndarray,
+    reward: np.ndarray,
+    *,
+    n_states: int,
+    n_actions: int,
+    reward_values: np.ndarray | None = None,
+) -> ObservationalData:
+    """Plug-in joints from context-free records, with the sample count per state.
+
+    Args:
+        state, action, next_state: 0-based indices, shape (N,).
+        reward: shape (N,).
+        reward_values: the alphabet; defaults to the distinct rewards seen.
+
+    Raises:
+        ValueError: a reward not in ``reward_values``, or an index out of range.
+    """
+    values = np.unique(reward) if reward_values is None else np.asarray(reward_values, dtype=float)
+    j = np.searchsorted(values, reward)
+    j_clip = np.clip(j, 0, len(values) - 1)
+    if len(reward) and not np.allclose(values[j_clip], reward):
+        bad = int(np.flatnonzero(~np.isclose(values[j_clip], reward))[0])
+        raise ValueError(f"record {bad}: reward {reward[bad]} is not in the reward alphabet {values.tolist()}")
+    for name, arr, hi in (("state", state, n_states), ("action", action, n_actions), ("next_state", next_state, n_states)):
+        if len(arr) and (arr.min() < 0 or arr.max() >= hi):
+            bad = int(np.flatnonzero((arr < 0) | (arr >= hi))[0])
+            raise ValueError(f"record {bad}: {name} {arr[bad]} is out of range 0..{hi - 1}")
+    counts = np.bincount(state, minlength=n_states).astype(float)
+    rj = np.zeros((n_states, n_actions, len(values)))
+    np.add.at(rj, (state, action, j_clip), 1.0)
+    tj = np.zeros((n_states, n_actions, n_states))
+    np.add.at(tj, (state, action, next_state), 1.0)
+    denom = np.maximum(counts, 1.0)[:, None, None]
+    return ObservationalData(rj / denom, tj / denom, values, counts.astype(int))
