@@ -1,0 +1,57 @@
+"""The ``causalnav`` command line: one subcommand per job, each defined in its own module."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Subcommand name -> module exposing ``register(subparsers)``; each module keeps heavy
+# imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
+SUBCOMMANDS = {
+    "tables": "causalnav.experiments.tables",
+    "bounds": "causalnav.experiments.bounds_cli",
+    "reproduce": "causalnav.experiments.reproduce",
+    "run": "causalnav.sim.run",
+}
+
+
+class UserError(Exception):
+    """An error caused by the user's input, reported without a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="causalnav",
+        description="Transfer reinforcement learning under hidden context: causal bounds, bound-constrained learners, and a MuJoCo testbed.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module in SUBCOMMANDS.items():
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name == module:
+                continue  # not built yet
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from causalnav.configio import ConfigError
+    from causalnav.tabular.dataset import DatasetError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, DatasetError, UserError) as exc:
+        print(f"causalnav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"causalnav {args.command}: interrupted; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

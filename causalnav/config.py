@@ -1,0 +1,105 @@
+"""The run configuration: one TOML file in ``runs/`` fills these dataclasses.
+
+Sections: ``[scenario]`` (the arena and its hidden context), ``[demonstrator]``,
+``[bounds]``, ``[paper]`` (the paper's printed numbers, for comparison only),
+``[learning]`` and ``[mujoco]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from causalnav.agents.config import LearningConfig
+from causalnav.configio import ConfigError, from_dict, load_toml
+from causalnav.sim.config import MujocoConfig
+from causalnav.tabular.demonstrator import DemonstratorConfig
+from causalnav.tabular.scenario import ScenarioConfig
+
+#: The shipped configs live in the repository's top-level ``runs/`` folder.
+RUNS_DIR = Path(__file__).resolve().parent.parent / "runs"
+
+
+@dataclass(frozen=True)
+class BoundsConfig:
+    method: Literal["closed_form", "lp"] = "closed_form"
+    """How every reward and transition bound is computed: the closed form, or the paper's response-function LP."""
+    support: Literal["observed", "global"] = "observed"
+    """Outcomes allowed under do(a): those the demonstrator was seen to produce at (s, a), or every value."""
+    data: Literal["exact", "sampled"] = "exact"
+    """``exact``: the paper's observational distribution from the model; ``sampled``: a demonstrator dataset."""
+    collection: Literal["trajectories", "independent"] = "independent"
+    """For sampled data: demonstrator episodes, or independent (state, context) draws."""
+    episodes: int = 2000
+    """For sampled data: demonstrator episodes K (or K * episode_length independent draws)."""
+    episode_length: int = 50
+    """For sampled data: steps per demonstrator episode T."""
+    delta: float | None = None
+    """For sampled data: all bounds hold together with probability >= 1 - delta; absent = plug-in."""
+    theorem1_target_weight: float = 100.0
+    """The paper's Theorem 1 weight c(s) on the bounded state (1 on every other state)."""
+
+    def __post_init__(self) -> None:
+        if self.delta is not None and not 0 < self.delta < 1:
+            raise ValueError(f"bounds.delta must lie in (0, 1), got {self.delta}")
+        if self.method == "lp" and self.delta is not None:
+            raise ValueError("bounds.method = 'lp' gives plug-in bounds; remove bounds.delta or use 'closed_form'")
+        if self.episodes < 1 or self.episode_length < 1:
+            raise ValueError("bounds.episodes and bounds.episode_length must be positive")
+        if self.theorem1_target_weight <= 0:
+            raise ValueError("bounds.theorem1_target_weight must be positive")
+
+
+@dataclass(frozen=True)
+class PaperRow:
+    state: tuple[int, int]
+    """``[x, y]``."""
+    action: int
+    """Paper action 1-4."""
+    true: float
+    naive: float
+    lower: float
+    upper: float
+    next_state: tuple[int, int] | None = None
+    """For transition rows, ``[x, y]`` of s'."""
+
+
+@dataclass(frozen=True)
+class PaperTable:
+    name: Literal["table1", "table2"]
+    """Which of the paper's tables these rows are."""
+    quantity: Literal["reward", "transition"]
+    """Rows bound ``E[r | s, do(a)]`` or ``P(s' | s, do(a))``."""
+    rows: tuple[PaperRow, ...]
+    """The paper's printed numbers."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    scenario: ScenarioConfig
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+    bounds: BoundsConfig = field(default_factory=BoundsConfig)
+    paper: PaperTable | None = None
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    mujoco: MujocoConfig | None = None
+    seed: int = 0
+    """Root seed; every generator in a run is derived from it."""
+
+
+def resolve_config_path(name_or_path: str | Path) -> Path:
+    """A path as given, or a shipped config by name (``paper-reward`` -> ``runs/paper-reward.toml``)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    for cand in (RUNS_DIR / p.name, RUNS_DIR / f"{p.name}.toml"):
+        if cand.is_file():
+            return cand
+    shipped = sorted(q.stem for q in RUNS_DIR.glob("*.toml")) if RUNS_DIR.is_dir() else []
+    raise ConfigError(f"no config file {name_or_path!s}; shipped configs: {shipped}")
+
+
+def load_run_config(name_or_path: str | Path) -> RunConfig:
+    """Load and validate a run config, naming the bad key on error."""
+    path = resolve_config_path(name_or_path)
+    return from_dict(RunConfig, load_toml(path), where=path.name)
