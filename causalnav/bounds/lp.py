@@ -16,14 +16,31 @@ of the alphabet, or those observed at ``(s, a)``), so the LP has
 
 from __future__ import annotations
 
+import contextlib
 import itertools
-from typing import Mapping
+import os
+import sys
+from typing import Iterator, Mapping
 
 import numpy as np
 
 from causalnav.bounds.causal import Support, _check_joint, _check_outside_support, resolve_support
 
 MAX_MAPPINGS = 200_000
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Send C-level stdout to stderr: HiGHS prints a banner there, which would corrupt ``--json`` output."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 class InfeasiblePriorError(ValueError):
@@ -93,7 +110,8 @@ class _ResponseLP:
         self.c.value = coeff
         out = []
         for prob in (self.min_problem, self.max_problem):
-            prob.solve(solver=cp.HIGHS)
+            with _stdout_to_stderr():
+                prob.solve(solver=cp.HIGHS, output_flag=False)
             if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
                 where = f"state {self.state}" if self.state is not None else "this state"
                 raise InfeasiblePriorError(f"{where}: the prior knowledge and the data admit no joint model (LP infeasible)")

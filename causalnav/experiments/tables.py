@@ -1,0 +1,162 @@
+"""``causalnav tables``: the paper's Tables 1 and 2, recomputed from the scenario configs, beside the printed numbers."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from typing import Any
+
+import numpy as np
+
+from causalnav.config import RunConfig, load_run_config
+from causalnav.experiments.pipeline import BoundsResult, compute_bounds
+from causalnav.tabular.demonstrator import DemonstratorRule
+from causalnav.tabular.model import policy_value
+from causalnav.tabular.scenario import build_model
+
+#: Tolerance for agreeing with a printed number (the paper prints 2-4 decimals).
+MATCH_TOL = 6e-3
+DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
+
+
+def _row_values(result: BoundsResult, quantity: str, state: int, action: int, next_state: int | None) -> dict[str, float]:
+    model = result.scenario.model
+    P_bar, r_bar = model.marginal()
+    iv = result.intervals
+    from causalnav.bounds import naive_model
+
+    P_hat, r_hat = naive_model(result.data)
+    if quantity == "reward":
+        return {"true": r_bar[state, action], "naive": r_hat[state, action], "lower": iv.r_lo[state, action], "upper": iv.r_hi[state, action]}
+    k = next_state
+    return {"true": P_bar[state, action, k], "naive": P_hat[state, action, k], "lower": iv.p_lo[state, action, k], "upper": iv.p_hi[state, action, k]}
+
+
+def _matches(ours: dict[str, float], paper: dict[str, float]) -> bool:
+    return all(abs(ours[k] - paper[k]) <= MATCH_TOL for k in ("true", "naive", "lower", "upper"))
+
+
+def _swapped_rule_explains(config: RunConfig, quantity: str, cell, action: int, next_cell, paper: dict[str, float]) -> bool:
+    """Whether the printed row is reproduced when the demonstrator's per-context actions at ``cell`` are reversed."""
+    rules = []
+    found = False
+    for rule in config.demonstrator.rules:
+        if tuple(rule.state) == tuple(cell):
+            rules.append(DemonstratorRule(state=rule.state, actions=tuple(reversed(rule.actions))))
+            found = True
+        else:
+            rules.append(rule)
+    if not found:
+        return False
+    alt = dataclasses.replace(config, demonstrator=dataclasses.replace(config.demonstrator, rules=tuple(rules)))
+    res = compute_bounds(alt)
+    s = res.scenario.state(cell)
+    k = res.scenario.state(next_cell) if next_cell is not None else None
+    return _matches(_row_values(res, quantity, s, action - 1, k), paper)
+
+
+def scenario_values(result: BoundsResult, config: RunConfig) -> dict[str, Any]:
+    """Value bounds at the start state: exact, the paper's Theorem 1, ``V*``, the naive model and its policy."""
+    s0 = result.scenario.start_state
+    return {
+        "scenario": config.scenario.name,
+        "start_state": result.scenario.cell(s0),
+        "V_star": float(result.optimum.V[s0]),
+        "value_bounds": [float(result.values.V_lo[s0]), float(result.values.V_hi[s0])],
+        "theorem1_bounds": [float(result.paper_values.V_lo[s0]), float(result.paper_values.V_hi[s0])],
+        "theorem1_target_weight": config.bounds.theorem1_target_weight,
+        "naive_value": float(result.naive.V[s0]),
+        "naive_policy_return": float(result.naive_policy_return[s0]),
+        "context_timing": result.scenario.model.timing,
+        "bounds_method": config.bounds.method,
+        "bounds_support": config.bounds.support,
+    }
+
+
+def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = None) -> dict[str, Any]:
+    """The ``--json`` object: ``table1`` / ``table2`` rows and per-scenario value bounds.
+
+    Each row: ``state`` [x, y], ``action`` 1-4, ``next_state`` (table2 only), ``true``,
+    ``naive``, ``lower``, ``upper``, ``paper`` (the printed four), ``matches_paper`` (all
+    four within 6e-3) and ``explanation`` (why a row disagrees, when that is found by
+    recomputation, else null).
+    """
+    out: dict[str, Any] = {"table1": [], "table2": [], "values": {}}
+    results = results or [compute_bounds(c) for c in configs]
+    for config, result in zip(configs, results):
+        out["values"][config.scenario.name] = scenario_values(result, config)
+        table = config.paper
+        if table is None:
+            continue
+        for row in table.rows:
+            s = result.scenario.state(row.state)
+            k = result.scenario.state(row.next_state) if row.next_state is not None else None
+            ours = {key: float(v) for key, v in _row_values(result, table.quantity, s, row.action - 1, k).items()}
+            paper = {"true": row.true, "naive": row.naive, "lower": row.lower, "upper": row.upper}
+            entry: dict[str, Any] = {"state": list(row.state), "action": row.action}
+            if table.quantity == "transition":
+                entry["next_state"] = list(row.next_state)
+            entry.update(ours)
+            entry["paper"] = paper
+            entry["matches_paper"] = _matches(ours, paper)
+            entry["explanation"] = None
+            if not entry["matches_paper"] and _swapped_rule_explains(config, table.quantity, row.state, row.action, row.next_state, paper):
+                entry["explanation"] = (
+                    f"the printed numbers follow from a demonstrator whose actions at {list(row.state)} are those of the "
+                    "printed policy with the contexts swapped; with the policy as printed (which per-context value "
+                    "iteration confirms) the row is the computed one"
+                )
+            out[table.name].append(entry)
+    return out
+
+
+def _fmt(x: float) -> str:
+    return f"{x:8.4f}"
+
+
+def render_text(tables: dict[str, Any]) -> str:
+    lines = []
+    for name, title in (("table1", "Table 1: E[r | s, do(a)]"), ("table2", "Table 2: P(s' | s, do(a))")):
+        rows = tables[name]
+        if not rows:
+            continue
+        lines.append(title + "   (ours / paper)")
+        head = f"{'(s, a' + (', s′)' if name == 'table2' else ')'):<24} {'true':>17} {'naive':>17} {'lower':>17} {'upper':>17}  match"
+        lines.append(head)
+        for r in rows:
+            key = f"({r['state']}, {r['action']}" + (f", {r['next_state']})" if name == "table2" else ")")
+            cells = " ".join(f"{_fmt(r[k])}/{r['paper'][k]:<8.4g}" for k in ("true", "naive", "lower", "upper"))
+            lines.append(f"{key:<24} {cells}  {'yes' if r['matches_paper'] else 'NO'}")
+            if r["explanation"]:
+                lines.append(f"{'':<24} -> {r['explanation']}")
+        lines.append("")
+    lines.append("Value bounds at the start state")
+    for name, v in tables["values"].items():
+        lines.append(
+            f"  {name} (start {v['start_state']}, {v['context_timing']}): V* = {v['V_star']:.4f}; "
+            f"exact bounds [{v['value_bounds'][0]:.4f}, {v['value_bounds'][1]:.4f}]; "
+            f"Theorem 1 (c = {v['theorem1_target_weight']:g}) [{v['theorem1_bounds'][0]:.4f}, {v['theorem1_bounds'][1]:.4f}]; "
+            f"naive model {v['naive_value']:.4f}, naive policy's true return {v['naive_policy_return']:.4f}"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    configs = [load_run_config(name) for name in (args.config or DEFAULT_CONFIGS)]
+    if args.method is not None:
+        configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method=args.method)) for c in configs]
+    tables = build_tables(configs)
+    if args.json:
+        print(json.dumps(tables, indent=2))
+    else:
+        print(render_text(tables))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("tables", help="recompute the paper's Tables 1 and 2 and the value bounds at the start state")
+    p.add_argument("--json", action="store_true", help="print one JSON object (keys table1, table2, values)")
+    p.add_argument("--config", action="append", metavar="NAME_OR_PATH", help="scenario config(s); default: paper-reward and paper-transition")
+    p.add_argument("--method", choices=("closed_form", "lp"), default=None, help="override every config's bounds.method")
+    p.set_defaults(func=run)
