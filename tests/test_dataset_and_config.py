@@ -1,0 +1,91 @@
+"""Dataset files and run configs: round trips, and clear errors on bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from causalnav.config import load_run_config
+from causalnav.configio import ConfigError
+from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
+from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.scenario import build_model
+
+HEADER = "x,y,action,next_x,next_y,reward\n"
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return build_model(load_run_config("paper-reward").scenario)
+
+
+def test_dataset_round_trip(tmp_path, scenario):
+    cfg = load_run_config("paper-reward")
+    pi = demonstrator_policy(scenario, cfg.demonstrator)
+    recs = collect(scenario, pi, episodes=20, episode_length=30, rng=np.random.default_rng(0))
+    path = write_dataset(tmp_path / "demo.csv", recs, scenario.arena)
+    back = load_dataset(path, scenario.arena, reward_values=scenario.model.reward_values)
+    for field in ("state", "action", "next_state", "reward", "episode"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(recs, field))
+    assert not list(tmp_path.glob(".*tmp"))  # the atomic write left no temporary file
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("", "empty"),
+        (HEADER, "no records"),
+        ("x,y,action,next_x,next_y\n0,0,1,0,1\n", "lacks column"),
+        ("x,y,action,next_x,next_y,reward,context\n0,0,1,0,1,-1,1\n", "unknown column 'context'"),
+        (HEADER + "0,0,1,0,1,-1\n0,0,5,0,1,-1\n", r"line 3: field 'action' is 5"),
+        (HEADER + "0,0,1,0,1,nan\n", r"line 2: field 'reward'.*finite"),
+        (HEADER + "0,0,1,0,1\n", "line 2 has 5 fields"),
+        (HEADER + "2,3,1,2,4,-1\n", r"line 2: fields x, y = \[2, 3\] is not a free cell"),
+        (HEADER + "0,0,1,0,9,-1\n", r"next_x, next_y = \[0, 9\]"),
+        (HEADER + "0,0.5,1,0,1,-1\n", "field 'y' is '0.5'"),
+        (HEADER + "0,0,1,0,1,7\n", "not in the reward alphabet"),
+    ],
+)
+def test_bad_dataset_names_what_is_wrong(tmp_path, scenario, body, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(body)
+    with pytest.raises(DatasetError, match=message):
+        load_dataset(path, scenario.arena, reward_values=scenario.model.reward_values)
+
+
+def test_missing_dataset_file(tmp_path, scenario):
+    with pytest.raises(DatasetError, match="does not exist"):
+        load_dataset(tmp_path / "nope.csv", scenario.arena)
+
+
+def _write_config(tmp_path, text):
+    path = tmp_path / "c.toml"
+    base = (load_run_config.__globals__["RUNS_DIR"] / "paper-reward.toml").read_text()
+    path.write_text(text(base))
+    return path
+
+
+def test_unknown_key_is_named(tmp_path):
+    path = _write_config(tmp_path, lambda b: b.replace("[bounds]\n", "[bounds]\nmethd = 'lp'\n"))
+    with pytest.raises(ConfigError, match=r"bounds: unknown key 'methd'"):
+        load_run_config(path)
+
+
+def test_wrong_value_is_named(tmp_path):
+    path = _write_config(tmp_path, lambda b: b.replace('method = "closed_form"', 'method = "simplex"'))
+    with pytest.raises(ConfigError, match=r"bounds.method: 'simplex' is not allowed"):
+        load_run_config(path)
+    path = _write_config(tmp_path, lambda b: b.replace("context_prior = [0.2, 0.8]", "context_prior = [0.2, 0.9]"))
+    with pytest.raises(ConfigError, match="context_prior must be a probability vector"):
+        load_run_config(path)
+
+
+def test_inconsistent_config_is_caught(tmp_path):
+    path = _write_config(tmp_path, lambda b: b.replace("hit_probability = [0.6, 0.1]", "hit_probability = [0.6]"))
+    with pytest.raises(ConfigError, match="hit_probability has 1 entries but there are 2 contexts"):
+        load_run_config(path)
+
+
+def test_unknown_config_name_lists_the_shipped_ones():
+    with pytest.raises(ConfigError, match="paper-reward"):
+        load_run_config("no-such-config")

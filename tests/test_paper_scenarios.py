@@ -1,0 +1,79 @@
+"""The paper's two scenarios: Tables 1 and 2 recomputed, the layouts checked against value iteration."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from causalnav.config import load_run_config
+from causalnav.experiments.pipeline import compute_bounds
+from causalnav.experiments.tables import build_tables
+from causalnav.tabular.demonstrator import check_rules_against_value_iteration
+from causalnav.tabular.scenario import build_model
+
+
+@pytest.fixture(scope="module")
+def tables():
+    return build_tables([load_run_config("paper-reward"), load_run_config("paper-transition")])
+
+
+def test_rows_agreeing_with_the_paper(tables):
+    agree = {(tuple(r["state"]), r["action"], tuple(r.get("next_state") or ())) for r in tables["table1"] + tables["table2"] if r["matches_paper"]}
+    assert ((0, 3), 1, ()) in agree and ((1, 4), 4, ()) in agree and ((4, 3), 1, ()) in agree
+    assert ((0, 2), 1, (0, 3)) in agree and ((0, 2), 1, (0, 1)) in agree
+
+
+def test_every_disagreement_is_explained_by_recomputation(tables):
+    for row in tables["table1"] + tables["table2"]:
+        assert row["matches_paper"] or row["explanation"], row
+        # The interventional truth never disagrees: only the demonstrator-dependent columns can.
+        assert abs(row["true"] - row["paper"]["true"]) <= 6e-3
+
+
+def test_true_values_lie_inside_the_bounds(tables):
+    for row in tables["table1"] + tables["table2"]:
+        assert row["lower"] - 1e-12 <= row["true"] <= row["upper"] + 1e-12
+
+
+@pytest.mark.parametrize("name", ["paper-reward", "paper-transition"])
+def test_value_bounds_contain_v_star_and_naive_policy_is_worse(name):
+    res = compute_bounds(load_run_config(name))
+    s0 = res.scenario.start_state
+    assert np.all(res.values.V_lo <= res.optimum.V + 1e-9) and np.all(res.optimum.V <= res.values.V_hi + 1e-9)
+    assert np.all(res.values.Q_lo <= res.optimum.Q + 1e-9) and np.all(res.optimum.Q <= res.values.Q_hi + 1e-9)
+    # The paper's Figs. 4 and 6: the naive model is over-optimistic and its policy is worse than V*.
+    assert res.naive.V[s0] > res.optimum.V[s0]
+    assert res.naive_policy_return[s0] < res.optimum.V[s0] - 0.5
+    assert res.paper_values.V_lo[s0] <= res.values.V_lo[s0] and res.paper_values.V_hi[s0] >= res.values.V_hi[s0]
+
+
+def test_layouts_reproduce_the_printed_policies_under_value_iteration():
+    trans = load_run_config("paper-transition")
+    assert check_rules_against_value_iteration(build_model(trans.scenario), trans.demonstrator) == []
+    reward = load_run_config("paper-reward")
+    mismatches = check_rules_against_value_iteration(build_model(reward.scenario), reward.demonstrator)
+    # Only the printed 'up' at [1, 4] under u = 1, a bump into the border; it leaves P(a = 4 | [1, 4]) unchanged.
+    assert [(m.state, m.context, m.configured) for m in mismatches] == [([1, 4], 1, 1)]
+
+
+def test_lp_method_gives_the_same_tables(tables):
+    configs = [load_run_config(n) for n in ("paper-reward", "paper-transition")]
+    configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method="lp")) for c in configs]
+    lp_tables = build_tables(configs)
+    for a, b in zip(tables["table1"] + tables["table2"], lp_tables["table1"] + lp_tables["table2"]):
+        assert a["lower"] == pytest.approx(b["lower"], abs=1e-7) and a["upper"] == pytest.approx(b["upper"], abs=1e-7)
+
+
+def test_tables_cli_prints_one_json_object():
+    out = subprocess.run([sys.executable, "-m", "causalnav.cli", "tables", "--json"], capture_output=True, text=True, check=True)
+    data = json.loads(out.stdout)
+    assert len(data["table1"]) == 4 and len(data["table2"]) == 4
+    for row in data["table1"] + data["table2"]:
+        assert {"state", "action", "true", "naive", "lower", "upper", "paper", "matches_paper"} <= set(row)
+        assert set(row["paper"]) == {"true", "naive", "lower", "upper"}
+    assert all("next_state" in r for r in data["table2"])
