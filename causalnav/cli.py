@@ -10,7 +10,7 @@ import sys
 # imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
 SUBCOMMANDS = {
     "tables": "causalnav.experiments.tables",
-    "bounds": "causalnav.experiments.bounds_cli",
+    "bounds": "causalnav.experiments.bounds_cli",  # also registers `collect`
     "reproduce": "causalnav.experiments.reproduce",
     "run": "causalnav.sim.run",
 }
@@ -48,6 +48,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, DatasetError, UserError) as exc:
         print(f"causalnav {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # Output piped into `head` and the like: not an error of ours.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print(f"causalnav {args.command}: interrupted; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
         return 130

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Set causalnav up on a fresh machine: system libraries for headless MuJoCo rendering,
+# a virtual environment in .venv, and the package (with the test extra when --test).
+# Used by the README's two commands and by .ci/run, so all three install the same way.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+extra=""
+[ "${1:-}" = "--test" ] && extra="[test]"
+
+# Headless rendering: EGL (libegl1 + Mesa's EGL driver) and OSMesa (libosmesa6).
+# MuJoCo's wheels bundle everything else.
+need=()
+for pkg in libegl1 libegl-mesa0 libgl1 libosmesa6 libglib2.0-0; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
+done
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "bootstrap: installing ${need[*]}" >&2
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+  elif command -v sudo >/dev/null && command -v apt-get >/dev/null; then
+    echo "bootstrap: installing ${need[*]} with sudo" >&2
+    sudo apt-get update -qq
+    sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+  else
+    echo "bootstrap: missing system libraries for headless rendering: ${need[*]}; install them with your package manager (rendering tests will fail without them)" >&2
+  fi
+fi
+
+python3 -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q -e ".${extra}"
+echo "bootstrap: ready; the environment is .venv" >&2
