@@ -87,3 +87,46 @@ def empirical_joints(
     np.add.at(tj, (state, action, next_state), 1.0)
     denom = np.maximum(counts, 1.0)[:, None, None]
     return ObservationalData(rj / denom, tj / denom, values, counts.astype(int))
+
+
+def demonstrator_context_weights(model: ContextualMDP, policy: np.ndarray, episode_length: int) -> np.ndarray:
+    """``P_demo(u | s)``: the context mix in the demonstrator's records at each state, shape (S, U).
+
+    With one context per episode and trajectories of ``episode_length`` steps from the
+    start distribution (stopping at absorbing states), a state's records come from the
+    contexts in proportion to ``rho(u)`` times the expected visits under ``u``, not in
+    proportion to ``rho(u)``. With per-step contexts, or independent (state, context)
+    samples, it is ``rho`` at every state. Unvisited states get ``rho``.
+
+    Args:
+        policy: ``pi(a | s, u)``, shape (U, S, A).
+    """
+    U, S = model.n_contexts, model.n_states
+    if model.timing == "per_step":
+        return np.broadcast_to(model.rho, (S, U)).copy()
+    live = ~model.absorbing
+    visits = np.zeros((U, S))
+    for u in range(U):
+        P_pi = np.einsum("sa,sat->st", policy[u], model.P[u])
+        mu = model.start * live
+        for _ in range(episode_length):
+            visits[u] += mu
+            mu = (mu @ P_pi) * live
+    w = model.rho[:, None] * visits  # (U, S)
+    total = w.sum(0)
+    out = np.where(total > 0, w / np.where(total > 0, total, 1.0), model.rho[:, None])
+    return out.T
+
+
+def trajectory_joints(model: ContextualMDP, policy: np.ndarray, episode_length: int) -> ObservationalData:
+    """The joints that trajectory data converges to: the paper's formula with ``P_demo(u | s)`` for ``rho(u)``.
+
+    Bounds computed from such data bound ``sum_u P(. | s, do(a), u) P_demo(u | s)``, which
+    is the learner's target only when ``P_demo(u | s) = rho(u)`` (see
+    :func:`demonstrator_context_weights`).
+    """
+    w_su = demonstrator_context_weights(model, policy, episode_length)  # (S, U)
+    w = w_su.T[:, :, None] * policy  # (U, S, A)
+    reward_joint = np.einsum("usa,usaj->saj", w, model.reward_distribution())
+    transition_joint = np.einsum("usa,usat->sat", w, model.P)
+    return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
