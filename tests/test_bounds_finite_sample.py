@@ -44,8 +44,9 @@ def test_coverage_of_all_bounds_at_all_states_is_at_least_one_minus_delta():
             else:
                 plug_in_covered += ok
     assert covered / trials >= 1 - delta
-    # The finite-sample widening is what buys the coverage: plug-in bounds alone do not hold as often.
-    assert plug_in_covered <= covered
+    # The finite-sample widening is what buys the coverage: plug-in bounds alone fail on
+    # some of these datasets (181 of 200 held when measured), so the check can fail.
+    assert plug_in_covered < covered
 
 
 def test_finite_sample_bounds_shrink_to_the_exact_ones():
