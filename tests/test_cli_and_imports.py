@@ -1,0 +1,39 @@
+"""The command line through a subprocess, and imports that must stay light."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def _run(*args, check=True):
+    return subprocess.run([sys.executable, "-m", "causalnav.cli", *args], capture_output=True, text=True, check=check)
+
+
+def test_bounds_package_loads_neither_mujoco_nor_cvxpy():
+    code = "import sys, causalnav, causalnav.bounds, causalnav.config; print(sorted(m for m in ('mujoco', 'cvxpy', 'rerun', 'matplotlib') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_collect_then_bounds_round_trip(tmp_path):
+    data = tmp_path / "demo.csv"
+    _run("collect", "paper-transition", "--out", str(data), "--episodes", "200", "--mode", "independent", "--seed", "3")
+    out = _run("bounds", "paper-transition", "--dataset", str(data), "--delta", "0.05", "--json")
+    report = json.loads(out.stdout)
+    lo, hi = report["value_bounds"]
+    assert lo <= hi
+    pair = next(p for p in report["pairs"] if p["state"] == [0, 2] and p["action"] == 1)
+    up = next(t for t in pair["transitions"] if t["next_state"] == [0, 3])
+    assert up["bounds"][0] <= 0.18 <= up["bounds"][1]  # the true P([0,3] | [0,2], do(up))
+
+
+def test_bad_input_gives_a_one_line_error_and_exit_code_2(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y,action,next_x,next_y,reward\n0,0,9,0,1,-1\n")
+    out = _run("bounds", "paper-reward", "--dataset", str(bad), check=False)
+    assert out.returncode == 2
+    assert "line 2: field 'action' is 9" in out.stderr and "Traceback" not in out.stderr
+    out = _run("tables", "--config", "no-such-config", check=False)
+    assert out.returncode == 2 and "shipped configs" in out.stderr
