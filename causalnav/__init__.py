@@ -1,3 +1,18 @@
 """causalnav: a testbed for reinforcement learning under hidden context."""
 
 __version__ = "0.1.0"
+
+
+def _register_envs() -> None:
+    # Entry points are strings, so registering imports neither the environments nor MuJoCo.
+    import gymnasium
+
+    if "causalnav/TabularArena-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="causalnav/TabularArena-v0",
+            entry_point="causalnav.tabular.env:TabularArenaEnv",
+            kwargs={"config": "paper-reward"},
+        )
+
+
+_register_envs()

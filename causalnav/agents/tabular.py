@@ -1,0 +1,262 @@
+"""The four tabular learners: Q-learning, CBC-Q (paper Alg. 2), discounted UCB-Q (Dong et al. 2019) and CB-UCB-Q (paper Alg. 3).
+
+Tables are plain Python lists (one list of A floats per state): a learner touches
+one (s, a) per step, and list indexing costs a fraction of a numpy scalar access,
+which would dominate the loop. Every random choice comes from the one
+``numpy.random.Generator`` given to the learner, read in blocks for speed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from causalnav.agents.config import QLearningHyper, UCBQHyper
+
+_BLOCK = 4096  # uniforms drawn from the generator at a time
+
+
+class _Uniforms:
+    """A stream of U(0, 1) floats from one generator, drawn in blocks (the stream is the same whatever the block size)."""
+
+    __slots__ = ("_rng", "_buf", "_i")
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        self._rng = rng
+        self._buf: list[float] = []
+        self._i = 0
+
+    def next(self) -> float:
+        i = self._i
+        if i >= len(self._buf):
+            self._buf = self._rng.random(_BLOCK).tolist()
+            i = 0
+        self._i = i + 1
+        return self._buf[i]
+
+
+def _argmax_random_tie(row: list[float], u: float) -> int:
+    """Index of the largest entry; ties broken uniformly using the uniform ``u``."""
+    best = max(row)
+    ties = [a for a, q in enumerate(row) if q == best]
+    return ties[0] if len(ties) == 1 else ties[int(u * len(ties))]
+
+
+def _check_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = (np.asarray(b, dtype=float) for b in q_bounds)
+    if lo.shape != (n_states, n_actions) or hi.shape != (n_states, n_actions):
+        raise ValueError(f"q_bounds must be two arrays of shape {(n_states, n_actions)}, got {lo.shape} and {hi.shape}")
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise ValueError("q_bounds contain NaN")
+    if (lo > hi + 1e-9).any():
+        s, a = np.argwhere(lo > hi + 1e-9)[0]
+        raise ValueError(f"q_bounds cross at state {s}, action {a}: Q_lo = {lo[s, a]} > Q_hi = {hi[s, a]}")
+    return lo, hi
+
+
+class QLearning:
+    """Tabular Q-learning with epsilon-greedy exploration (Watkins 1992; the paper's Eq. (Qlearning)).
+
+    At the n-th visit of ``(s, a)``, with ``alpha_n = 1 / n**omega``::
+
+        Q(s, a) <- (1 - alpha_n) Q(s, a) + alpha_n (r + gamma * max_a' Q(s', a'))
+
+    with the bootstrap term dropped when ``s'`` is terminal. Behaviour: a uniformly random
+    action with probability ``epsilon``, else a greedy one (ties broken at random).
+    The value estimate is ``V_hat(s) = max_a Q(s, a)``.
+
+    Args:
+        n_states, n_actions: table size S, A.
+        gamma: discount factor.
+        hyper: :class:`QLearningHyper`.
+        rng: the learner's only source of randomness.
+    """
+
+    name = "q"
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator) -> None:
+        self.n_states, self.n_actions, self.gamma, self.hyper = n_states, n_actions, float(gamma), hyper
+        self._u = _Uniforms(rng)
+        self.Q: list[list[float]] = [[float(hyper.q_init)] * n_actions for _ in range(n_states)]
+        self.N: list[list[int]] = [[0] * n_actions for _ in range(n_states)]
+        self._omega = float(hyper.lr_exponent)
+        self._eps = float(hyper.epsilon)
+
+    def act(self, s: int) -> int:
+        """Epsilon-greedy action at state ``s`` (0-based action index)."""
+        nxt = self._u.next
+        if nxt() < self._eps:
+            return int(nxt() * self.n_actions)
+        return _argmax_random_tie(self.Q[s], nxt())
+
+    def _target(self, r: float, s2: int, terminated: bool) -> float:
+        return r if terminated else r + self.gamma * max(self.Q[s2])
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        """One Q-learning step on the transition ``(s, a, r, s2)``."""
+        n = self.N[s][a] + 1
+        self.N[s][a] = n
+        alpha = n ** -self._omega
+        row = self.Q[s]
+        row[a] += alpha * (self._target(r, s2, terminated) - row[a])
+
+    def value(self, s: int) -> float:
+        """``V_hat(s) = max_a Q(s, a)``."""
+        return max(self.Q[s])
+
+    def q_table(self) -> np.ndarray:
+        """The current estimate, shape (S, A)."""
+        return np.array(self.Q)
+
+    def greedy_policy(self) -> np.ndarray:
+        """Greedy actions, shape (S,), ties to the lowest index."""
+        return np.array([row.index(max(row)) for row in self.Q], dtype=np.int64)
+
+
+class CBCQLearning(QLearning):
+    """Causal-bound-constrained Q-learning (the paper's Algorithm 2, Eq. (Qlearning_Constrained)).
+
+    The Q-learning step followed by the projection::
+
+        Q(s, a) <- clip((1 - alpha_n) Q(s, a) + alpha_n (r + gamma * max_a' Q(s', a')), Q_lo(s, a), Q_hi(s, a))
+
+    The table starts at the projection of ``q_init``, so every entry (and so every
+    bootstrap target) lies in the bounds from the first step on.
+
+    Args:
+        q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A), from the demonstrator's data.
+    """
+
+    name = "cbc_q"
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
+                 q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
+        super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, rng=rng)
+        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
+        self.lo: list[list[float]] = lo.tolist()
+        self.hi: list[list[float]] = hi.tolist()
+        self.Q = np.clip(np.array(self.Q), lo, hi).tolist()
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        n = self.N[s][a] + 1
+        self.N[s][a] = n
+        alpha = n ** -self._omega
+        row = self.Q[s]
+        q = row[a] + alpha * (self._target(r, s2, terminated) - row[a])
+        lo, hi = self.lo[s][a], self.hi[s][a]
+        row[a] = lo if q < lo else (hi if q > hi else q)
+
+
+class UCBQLearning:
+    """Discounted UCB-Q (Dong, Wang, Chen & Wang 2019, Algorithm 1), for rewards in ``[r_min, r_max]``.
+
+    Exact update implemented, with ``span = r_max - r_min``, ``k = N(s, a)`` after
+    counting the current visit, ``S, A`` the table size and ``H`` the horizon
+    (``hyper.horizon``, or ``ln(1 / ((1 - gamma) eps)) / ln(1 / gamma)`` with
+    ``eps = hyper.horizon_tolerance``)::
+
+        iota(k)  = ln(S * A * (k + 1) * (k + 2) / delta)
+        alpha_k  = (H + 1) / (H + k)
+        b_k      = c * span * sqrt(H * iota(k) / k) / (1 - gamma)
+        V_hat(s') = max_a' Q_hat(s', a')            (0 if s' is terminal)
+        Q(s, a)     <- (1 - alpha_k) Q(s, a) + alpha_k (r + b_k + gamma * V_hat(s'))
+        Q_hat(s, a) <- min(Q_hat(s, a), Q(s, a))
+
+    Both tables start at the largest possible return ``r_max / (1 - gamma)``, where
+    Dong et al. start at ``1 / (1 - gamma)`` for rewards in [0, 1]; the bonus is
+    scaled by ``span`` for the same reason (their bound is for unit-range rewards).
+    Actions are greedy on ``Q_hat`` (ties broken at random), and the value estimate
+    is ``V_hat(s) = max_a Q_hat(s, a)``. Since ``alpha_1 = 1``, the first visit of
+    ``(s, a)`` replaces its optimistic initial value by a one-sample target.
+
+    Args:
+        n_states, n_actions: table size S, A.
+        gamma: discount factor.
+        hyper: :class:`UCBQHyper` (the bonus scale ``c``, ``H``, ``delta``).
+        reward_range: ``(r_min, r_max)`` of the environment's rewards.
+        rng: the learner's only source of randomness (used for tie-breaking).
+    """
+
+    name = "ucb_q"
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
+                 rng: np.random.Generator) -> None:
+        r_min, r_max = (float(x) for x in reward_range)
+        if not r_max > r_min:
+            raise ValueError(f"reward_range must be (r_min, r_max) with r_max > r_min, got {reward_range}")
+        self.n_states, self.n_actions, self.gamma, self.hyper = n_states, n_actions, float(gamma), hyper
+        self._u = _Uniforms(rng)
+        self.horizon = hyper.effective_horizon(gamma)
+        self.span = r_max - r_min
+        q0 = r_max / (1.0 - gamma)
+        self.Q: list[list[float]] = [[q0] * n_actions for _ in range(n_states)]
+        self.Q_hat: list[list[float]] = [[q0] * n_actions for _ in range(n_states)]
+        self.N: list[list[int]] = [[0] * n_actions for _ in range(n_states)]
+        # Constants of the bonus, hoisted out of the per-step work.
+        self._bonus_coef = hyper.bonus_scale * self.span * math.sqrt(self.horizon) / (1.0 - gamma)
+        self._log_sa_delta = math.log(n_states * n_actions / hyper.delta)
+
+    def act(self, s: int) -> int:
+        """Greedy action on ``Q_hat`` at state ``s``."""
+        return _argmax_random_tie(self.Q_hat[s], self._u.next())
+
+    def bonus(self, k: int) -> float:
+        """``b_k`` at the k-th visit."""
+        iota = self._log_sa_delta + math.log((k + 1) * (k + 2))
+        return self._bonus_coef * math.sqrt(iota / k)
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        """One UCB-Q step on the transition ``(s, a, r, s2)``."""
+        k = self.N[s][a] + 1
+        self.N[s][a] = k
+        H = self.horizon
+        alpha = (H + 1.0) / (H + k)
+        v_next = 0.0 if terminated else max(self.Q_hat[s2])
+        q = (1.0 - alpha) * self.Q[s][a] + alpha * (r + self.bonus(k) + self.gamma * v_next)
+        self.Q[s][a] = q
+        row = self.Q_hat[s]
+        if q < row[a]:
+            row[a] = q
+
+    def value(self, s: int) -> float:
+        """``V_hat(s) = max_a Q_hat(s, a)``."""
+        return max(self.Q_hat[s])
+
+    def q_table(self) -> np.ndarray:
+        """The running-minimum upper estimate ``Q_hat`` (the paper's ``Q_U``), shape (S, A)."""
+        return np.array(self.Q_hat)
+
+    def greedy_policy(self) -> np.ndarray:
+        """Greedy actions on ``Q_hat``, shape (S,), ties to the lowest index."""
+        return np.array([row.index(max(row)) for row in self.Q_hat], dtype=np.int64)
+
+
+class CBUCBQLearning(UCBQLearning):
+    """Causal-bound-aided UCB-Q (the paper's Algorithm 3, Eq. (UCBQ_constraint)).
+
+    The UCB-Q step followed by ``Q_hat(s, a) <- min(Q_hat(s, a), Q_hi(s, a))``; ``Q_hat``
+    (the paper's ``Q_U``) also starts at ``min(r_max / (1 - gamma), Q_hi)``, so it never
+    exceeds the causal upper bound.
+
+    Args:
+        q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A); only ``Q_hi`` is used.
+    """
+
+    name = "cb_ucb_q"
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
+                 rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
+        super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
+        _, hi = _check_bounds(q_bounds, n_states, n_actions)
+        self.hi: list[list[float]] = hi.tolist()
+        self.Q_hat = np.minimum(np.array(self.Q_hat), hi).tolist()
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        super().update(s, a, r, s2, terminated)
+        row = self.Q_hat[s]
+        hi = self.hi[s][a]
+        if row[a] > hi:
+            row[a] = hi

@@ -1,0 +1,116 @@
+"""The training loop: one learner, one environment, one seed; returns the learning curve."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+
+class Agent(Protocol):
+    """What :func:`train` needs from a learner (all four tabular learners provide it)."""
+
+    name: str
+
+    def act(self, s: int) -> int: ...
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None: ...
+
+    def value(self, s: int) -> float: ...
+
+    def greedy_policy(self) -> np.ndarray: ...
+
+    def q_table(self) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """A learning curve.
+
+    Attributes:
+        values: ``V_hat(start_state)`` after each episode, shape (episodes,).
+        policy_values: the true value of the greedy policy after each episode, shape
+            (episodes,), or None when no ``eval_policy_value`` was given.
+        lengths: steps taken in each episode, shape (episodes,).
+        q_table: the learner's final table, shape (S, A).
+    """
+
+    values: np.ndarray
+    policy_values: np.ndarray | None
+    lengths: np.ndarray
+    q_table: np.ndarray
+
+
+def train(
+    env: Any,
+    agent: Agent,
+    *,
+    episodes: int,
+    max_steps: int,
+    seed: int,
+    start_state: int,
+    eval_policy_value: Callable[[np.ndarray], float] | None = None,
+    progress: Callable[[int, float], None] | None = None,
+) -> TrainResult:
+    """Run ``agent`` on ``env`` for ``episodes`` episodes of at most ``max_steps`` steps.
+
+    The environment is reset with ``seed`` once, then continues its own stream, so a
+    (seed, agent generator) pair fixes the whole curve. A terminated step (a goal) is
+    learned without bootstrapping; a truncated one (time limit) bootstraps as usual.
+
+    Args:
+        env: a Gymnasium environment with Discrete observations and actions (integer obs).
+        agent: a learner (see :class:`Agent`).
+        episodes: number of episodes.
+        max_steps: episode length bound (the environment may truncate earlier).
+        seed: passed to the first ``env.reset(seed=...)``.
+        start_state: the state whose estimate ``V_hat`` is recorded.
+        eval_policy_value: maps a greedy policy (S,) to its true value at the start state.
+        progress: called as ``progress(episode_index, V_hat)`` after each episode.
+
+    Returns:
+        A :class:`TrainResult`.
+    """
+    if episodes < 1 or max_steps < 1:
+        raise ValueError("episodes and max_steps must be positive")
+    values = np.empty(episodes)
+    lengths = np.empty(episodes, dtype=np.int64)
+    policy_values = np.empty(episodes) if eval_policy_value is not None else None
+    act, update, step, reset = agent.act, agent.update, env.step, env.reset
+    obs, _ = reset(seed=int(seed))
+    for ep in range(episodes):
+        if ep:
+            obs, _ = reset()
+        s = int(obs)
+        t = 0
+        while t < max_steps:
+            a = act(s)
+            obs, r, terminated, truncated, _ = step(a)
+            s2 = int(obs)
+            update(s, a, float(r), s2, bool(terminated))
+            s = s2
+            t += 1
+            if terminated or truncated:
+                break
+        lengths[ep] = t
+        values[ep] = agent.value(start_state)
+        if policy_values is not None:
+            policy_values[ep] = eval_policy_value(agent.greedy_policy())
+        if progress is not None:
+            progress(ep, float(values[ep]))
+    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table())
+
+
+def cached_policy_evaluator(evaluate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], float]:
+    """Wrap an exact policy evaluator with a cache keyed by the policy (greedy policies repeat across episodes)."""
+    cache: dict[bytes, float] = {}
+
+    def cached(policy: np.ndarray) -> float:
+        key = np.ascontiguousarray(policy, dtype=np.int64).tobytes()
+        v = cache.get(key)
+        if v is None:
+            v = cache[key] = float(evaluate(policy))
+        return v
+
+    return cached

@@ -1,0 +1,172 @@
+"""The learner's Gymnasium environment over a tabular contextual MDP: the context acts, the learner never sees it.
+
+Registered as ``causalnav/TabularArena-v0``::
+
+    env = gymnasium.make("causalnav/TabularArena-v0", config="paper-transition")
+
+Observations are state indices (``Discrete(S)``), actions 0-based indices (``Discrete(4)``:
+0 up, 1 right, 2 down, 3 left = the paper's actions 1-4). The hidden context is drawn
+at every reset, and also before every step when ``model.timing == "per_step"``; it is
+never in the observation or ``info``. It is available only through
+:meth:`TabularArenaEnv.hidden_context`, the ground truth for a context-aware
+demonstrator. Every random draw comes from ``self.np_random`` (seeded by
+``reset(seed=...)``), so two environments reset with one seed give identical episodes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from causalnav.tabular.model import ContextualMDP
+
+_BLOCK = 1024  # uniforms drawn from np_random at a time
+
+
+def _cumulative(probs: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+    """Support and cumulative probabilities of a distribution, for inverse-CDF sampling."""
+    support = np.flatnonzero(probs > 0)
+    cum = np.cumsum(probs[support])
+    cum[-1] = 1.0  # guard against round-off: u < 1 always lands on the support
+    return tuple(float(c) for c in cum), tuple(int(k) for k in support)
+
+
+def _sample(cum: tuple[float, ...], support: tuple[int, ...], u: float) -> int:
+    for c, k in zip(cum, support):
+        if u < c:
+            return k
+    return support[-1]
+
+
+class TabularArenaEnv(gym.Env):
+    """A :class:`ContextualMDP` as a Gymnasium environment, with the context hidden.
+
+    Args:
+        config: a shipped run config name or a path (``runs/<name>.toml``); ignored when
+            ``model`` is given.
+        model: the contextual MDP to sample (takes precedence over ``config``).
+        timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
+        max_episode_steps: an episode is truncated after this many steps.
+        render_mode: ``None`` or ``"ansi"`` (a text line with the state, never the context).
+
+    Raises:
+        ValueError: neither ``config`` nor ``model``, or a non-positive ``max_episode_steps``.
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        config: str | None = "paper-reward",
+        *,
+        model: ContextualMDP | None = None,
+        timing: str | None = None,
+        max_episode_steps: int = 100,
+        render_mode: str | None = None,
+    ) -> None:
+        if model is None:
+            if config is None:
+                raise ValueError("give a run config name or a ContextualMDP")
+            from causalnav.config import load_run_config
+            from causalnav.tabular.scenario import build_model
+
+            model = build_model(load_run_config(config).scenario, timing=timing).model
+        elif timing is not None and timing != model.timing:
+            from dataclasses import replace
+
+            model = replace(model, timing=timing)
+        if max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be positive, got {max_episode_steps}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        self.model = model
+        self.max_episode_steps = int(max_episode_steps)
+        self.render_mode = render_mode
+        U, S, A = model.n_contexts, model.n_states, model.n_actions
+        self.observation_space = spaces.Discrete(S)
+        self.action_space = spaces.Discrete(A)
+        self._per_step = model.timing == "per_step"
+        # Kernels as nested tuples of (cumulative probabilities, outcomes): sampling a step
+        # is then a couple of Python comparisons instead of numpy calls.
+        self._next = [[[_cumulative(model.P[u, s, a]) for a in range(A)] for s in range(S)] for u in range(U)]
+        rv = model.reward_values.tolist()
+        self._reward = [
+            [[{s2: tuple((c, rv[j]) for c, j in zip(*_cumulative(model.reward_probs[u, s, a, s2])))
+               for s2 in np.flatnonzero(model.P[u, s, a] > 0).tolist()} for a in range(A)] for s in range(S)]
+            for u in range(U)
+        ]
+        self._rho = _cumulative(model.rho)
+        self._start = _cumulative(model.start)
+        self._absorbing = model.absorbing.tolist()
+        self._buf: list[float] = []
+        self._i = 0
+        self._state = 0
+        self._context = 0
+        self._t = 0
+        self._ready = False
+
+    def _uniform(self) -> float:
+        i = self._i
+        if i >= len(self._buf):
+            self._buf = self.np_random.random(_BLOCK).tolist()
+            i = 0
+        self._i = i + 1
+        return self._buf[i]
+
+    def _draw_context(self) -> int:
+        cum, sup = self._rho
+        return sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
+        """Start an episode: draw the start state and the hidden context. ``info`` is empty."""
+        super().reset(seed=seed)
+        if seed is not None:
+            self._buf, self._i = [], 0  # a new seed starts a new stream
+        cum, sup = self._start
+        self._state = sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
+        self._context = self._draw_context()
+        self._t = 0
+        self._ready = True
+        return self._state, {}
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
+        """Move under the hidden context. ``terminated`` on entering (or staying in) an absorbing state."""
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        a = int(action)
+        if not 0 <= a < self.action_space.n:
+            raise ValueError(f"action must be in 0..{self.action_space.n - 1}, got {action!r}")
+        u, s = self._context, self._state
+        cum, sup = self._next[u][s][a]
+        s2 = sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
+        outcomes = self._reward[u][s][a][s2]
+        if len(outcomes) == 1:
+            r = outcomes[0][1]
+        else:
+            x = self._uniform()
+            r = outcomes[-1][1]
+            for c, v in outcomes:
+                if x < c:
+                    r = v
+                    break
+        self._state = s2
+        self._t += 1
+        if self._per_step:
+            self._context = self._draw_context()
+        terminated = bool(self._absorbing[s2])
+        truncated = not terminated and self._t >= self.max_episode_steps
+        if terminated or truncated:
+            self._ready = False
+        return s2, float(r), terminated, truncated, {}
+
+    def hidden_context(self) -> int:
+        """The context that governs the next step. Ground truth for the context-aware demonstrator only; a learner must not call it."""
+        return self._context
+
+    def render(self) -> str | None:
+        if self.render_mode == "ansi":
+            return f"t={self._t} state={self._state}\n"
+        return None
