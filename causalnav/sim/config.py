@@ -1,6 +1,7 @@
-"""MuJoCo testbed configuration (the ``[mujoco]`` table of a run config).
+"""MuJoCo testbed configuration (the ``[mujoco]`` table of a run config); importable without MuJoCo.
 
-Placeholder: the MuJoCo issue fills this in. Must stay importable without MuJoCo.
+The scenario's map builds the arena; these fields set the robot, its macro-action
+controller, the hidden wind and lighting, and the Monte Carlo and recording budgets.
 """
 
 from __future__ import annotations
@@ -9,6 +10,119 @@ from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
+class WindCell:
+    cell: tuple[int, int]
+    """The cell ``[x, y]`` where gusts blow."""
+    direction: tuple[float, float] = (0.0, -1.0)
+    """Direction of the gust force in the plane (normalised on use); ``[0, -1]`` blows down."""
+    storm_probability: tuple[float, ...] = (0.5, 0.5)
+    """Per context ``u``, the probability that a macro-action started here meets a storm gust
+    (else a calm one)."""
+    calm_force: tuple[float, float] = (0.0, 5.0)
+    """Newtons: a calm gust's magnitude is uniform in this range (below the servo's force limit)."""
+    storm_force: tuple[float, float] = (14.0, 17.5)
+    """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
+
+    def __post_init__(self) -> None:
+        if not all(0.0 <= p <= 1.0 for p in self.storm_probability):
+            raise ValueError(f"mujoco.wind at {list(self.cell)}: storm_probability entries must lie in [0, 1]")
+        for name, (lo, hi) in (("calm_force", self.calm_force), ("storm_force", self.storm_force)):
+            if not 0.0 <= lo <= hi:
+                raise ValueError(f"mujoco.wind at {list(self.cell)}: {name} must be [lo, hi] with 0 <= lo <= hi")
+        if self.direction[0] == 0.0 and self.direction[1] == 0.0:
+            raise ValueError(f"mujoco.wind at {list(self.cell)}: direction must not be zero")
+
+
+@dataclass(frozen=True)
 class MujocoConfig:
     cell_size: float = 1.0
-    """Edge of one arena cell, metres."""
+    """Edge of one arena cell, metres; cell ``[x, y]`` has its centre at ``(x, y) * cell_size``."""
+    wall_height: float = 0.5
+    """Height of the wall boxes, metres."""
+    timestep: float = 0.01
+    """Physics time step, seconds."""
+    robot_radius: float = 0.2
+    """Radius of the spherical robot, metres."""
+    robot_mass: float = 1.0
+    """Mass of the robot, kilograms."""
+    damping: float = 5.0
+    """Viscous drag on each slide joint, N s / m (the floor's rolling resistance)."""
+    servo_kp: float = 60.0
+    """Position servo stiffness, N / m."""
+    servo_kv: float = 10.0
+    """Position servo damping, N s / m."""
+    max_force: float = 10.0
+    """The servo's force limit per axis, newtons; a gust stronger than this pushes the robot back."""
+    move_time: float = 1.0
+    """Simulated seconds of a macro-action's move phase (servo target: the neighbouring cell's centre)."""
+    settle_time: float = 0.5
+    """Simulated seconds of the settle phase (servo target: the centre of the cell the robot is in)."""
+    breeze_std: float = 0.5
+    """Newtons: every macro-action, in every cell, a constant random force ``N(0, breeze_std^2)`` per
+    axis (calm conditions are not perfectly calm)."""
+    wind: tuple[WindCell, ...] = ()
+    """Cells where gusts blow (the wind context); empty for no wind."""
+    light_diffuse: tuple[tuple[float, float, float], ...] = ()
+    """Per context ``u``, the room light's diffuse colour (the lighting context); empty: one white light."""
+    max_speed: float = 10.0
+    """Bound of the continuous environment's velocity observation, m / s (the velocity is clipped)."""
+    control_time: float = 0.1
+    """Simulated seconds per action of the continuous environment ``causalnav/PointArena-v0``."""
+    centre_tolerance: float = 0.05
+    """Metres: a macro-step whose end lies further than this from its cell's centre counts as off-centre."""
+    mc_rollouts: int = 200
+    """Monte Carlo rollouts per (context, state, action) for the lifted model (ground truth only)."""
+    max_steps: int = 50
+    """Macro-steps per learner episode in the simulator (truncation)."""
+    render_size: int = 256
+    """Width and height of rendered frames, pixels."""
+    rerun_episodes: int = 3
+    """Demonstrator episodes recorded physics step by physics step into the ``.rrd``."""
+    rerun_frame_every: int = 2
+    """Record a rendered camera frame every this many macro-steps (0: no frames)."""
+
+    def __post_init__(self) -> None:
+        positive = ("cell_size", "wall_height", "timestep", "robot_radius", "robot_mass", "servo_kp", "max_force", "move_time", "control_time", "max_speed", "centre_tolerance")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"mujoco.{name} must be positive, got {getattr(self, name)}")
+        for name in ("damping", "servo_kv", "settle_time", "breeze_std"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"mujoco.{name} must not be negative, got {getattr(self, name)}")
+        if self.robot_radius >= self.cell_size / 2:
+            raise ValueError("mujoco.robot_radius must be less than half of mujoco.cell_size")
+        if self.mc_rollouts < 1 or self.max_steps < 1 or self.render_size < 16 or self.rerun_episodes < 0 or self.rerun_frame_every < 0:
+            raise ValueError("mujoco.mc_rollouts, max_steps must be >= 1, render_size >= 16, rerun_* >= 0")
+        for c in self.light_diffuse:
+            if not all(0.0 <= v <= 1.0 for v in c):
+                raise ValueError(f"mujoco.light_diffuse entries are RGB in [0, 1], got {list(c)}")
+
+    @property
+    def move_steps(self) -> int:
+        return max(1, round(self.move_time / self.timestep))
+
+    @property
+    def settle_steps(self) -> int:
+        return round(self.settle_time / self.timestep)
+
+    @property
+    def control_steps(self) -> int:
+        return max(1, round(self.control_time / self.timestep))
+
+
+def check_against_scenario(config: MujocoConfig, n_contexts: int, free_cells: set[tuple[int, int]]) -> None:
+    """Per-context lists must have one entry per context; wind cells must be free cells.
+
+    Raises:
+        ValueError: naming the offending field.
+    """
+    for w in config.wind:
+        if len(w.storm_probability) != n_contexts:
+            raise ValueError(f"mujoco.wind at {list(w.cell)}: storm_probability has {len(w.storm_probability)} entries but there are {n_contexts} contexts")
+        if tuple(w.cell) not in free_cells:
+            raise ValueError(f"mujoco.wind: cell {list(w.cell)} is not a free cell of the map")
+    if config.light_diffuse and len(config.light_diffuse) != n_contexts:
+        raise ValueError(f"mujoco.light_diffuse has {len(config.light_diffuse)} entries but there are {n_contexts} contexts")
+    if len({tuple(w.cell) for w in config.wind}) != len(config.wind):
+        raise ValueError("mujoco.wind lists a cell twice")
+

@@ -1,0 +1,238 @@
+"""The discretiser: positions to cells, continuous rollouts to ``(s, a, s', r)``, and the Monte Carlo lifted model.
+
+Lifting rule (macro-steps, :func:`lift_macro_steps`): a record's ``s`` is the cell
+containing the robot's position when the macro-action is issued, ``a`` the macro-action,
+``s'`` the cell containing the position at the end of the settle phase, ``r`` the payout
+of the task rules at ``s'``. "Containing" means ``round(position / cell_size)``: the
+cell whose centre is nearest, which is the cell the robot is in (its centre cannot enter
+a wall cell, the radius being under half a cell). A macro-step whose end lies more than
+``centre_tolerance`` from that centre is *off-centre*: the next macro-step does not start
+exactly where the lifted model assumes, and :func:`off_centre_rate` reports how often.
+
+Continuous paths (:func:`lift_path`): a record each time the robot's cell changes,
+``s`` the cell left, ``s'`` the cell entered, ``a`` the direction of the move (a jump over
+a corner is split through the cell entered first along x), ``r`` the sum of the rewards
+since ``s`` was entered; the time spent in a cell without leaving it is not a record.
+
+The Monte Carlo lifted model (:func:`estimate_lifted_model`) is ground truth for
+validation only (coverage, ``V*``, the demonstrator's planning); it is never shown to a learner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from causalnav.sim.task import ArenaTask
+from causalnav.tabular.arena import ACTION_DELTAS, Arena
+from causalnav.tabular.demonstrator import Transitions
+from causalnav.tabular.model import ContextualMDP
+from causalnav.tabular.scenario import Scenario
+
+
+def cells_of(position: np.ndarray, cell_size: float) -> np.ndarray:
+    """Integer cell ``[x, y]`` containing each position, shape (..., 2)."""
+    return np.round(np.asarray(position) / cell_size).astype(int)
+
+
+def states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarray:
+    """State index of the cell containing each position, shape (N,).
+
+    Raises:
+        ValueError: a position outside every free cell (the robot left the arena).
+    """
+    cells = cells_of(np.atleast_2d(position), cell_size)
+    out = np.empty(len(cells), dtype=int)
+    for i, c in enumerate(cells):
+        try:
+            out[i] = arena.state_index(c)
+        except KeyError:
+            raise ValueError(f"position {np.atleast_2d(position)[i].tolist()} lies in no free cell (cell {c.tolist()}): the robot left the arena") from None
+    return out
+
+
+def centre_offset(position: np.ndarray, cell_size: float) -> np.ndarray:
+    """Distance from each position to its cell's centre, metres, shape (N,)."""
+    p = np.atleast_2d(position)
+    return np.linalg.norm(p - np.round(p / cell_size) * cell_size, axis=1)
+
+
+def off_centre_rate(end_positions: np.ndarray, cell_size: float, tolerance: float) -> float:
+    """Fraction of macro-steps that end further than ``tolerance`` from their cell's centre."""
+    if len(end_positions) == 0:
+        return 0.0
+    return float(np.mean(centre_offset(end_positions, cell_size) > tolerance))
+
+
+def lift_macro_steps(arena: Arena, cell_size: float, start: np.ndarray, action: np.ndarray, end: np.ndarray, reward: np.ndarray, episode: np.ndarray | None = None) -> Transitions:
+    """Macro-steps to context-free records (the module's lifting rule).
+
+    Args:
+        start, end: positions, shape (N, 2). action: 0-based, shape (N,). reward: shape (N,).
+    """
+    n = len(action)
+    return Transitions(
+        state=states_of(arena, start, cell_size) if n else np.zeros(0, int),
+        action=np.asarray(action, dtype=int),
+        next_state=states_of(arena, end, cell_size) if n else np.zeros(0, int),
+        reward=np.asarray(reward, dtype=float),
+        episode=np.full(n, -1, dtype=int) if episode is None else np.asarray(episode, dtype=int),
+    )
+
+
+_DIR_TO_ACTION = {d: a - 1 for a, d in ACTION_DELTAS.items()}
+
+
+def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np.ndarray) -> Transitions:
+    """A continuous path to records, one per change of cell (the module's rule).
+
+    Args:
+        positions: shape (T + 1, 2), the position before and after each control step.
+        rewards: shape (T,), the reward of each control step.
+    """
+    cells = cells_of(positions, cell_size)
+    recs: list[tuple[int, int, int, float]] = []
+    acc = 0.0
+    for t in range(len(rewards)):
+        acc += float(rewards[t])
+        a, b = cells[t], cells[t + 1]
+        if (a == b).all():
+            continue
+        path = [tuple(a)]
+        if a[0] != b[0]:
+            path.append((int(b[0]), int(a[1])))
+        if a[1] != b[1]:
+            path.append((int(b[0]), int(b[1])))
+        for c0, c1 in zip(path[:-1], path[1:]):
+            step = (int(np.sign(c1[0] - c0[0])), int(np.sign(c1[1] - c0[1])))
+            s0 = arena.state_index(c0) if arena.is_free(c0) else None
+            s1 = arena.state_index(c1) if arena.is_free(c1) else None
+            if s0 is None or s1 is None or step not in _DIR_TO_ACTION:
+                continue
+            recs.append((s0, _DIR_TO_ACTION[step], s1, acc))
+            acc = 0.0
+    arr = np.array(recs, dtype=float).reshape(-1, 4)
+    return Transitions(state=arr[:, 0].astype(int), action=arr[:, 1].astype(int), next_state=arr[:, 2].astype(int), reward=arr[:, 3], episode=np.full(len(arr), -1, dtype=int))
+
+
+@dataclass(frozen=True)
+class LiftedModel:
+    """The Monte Carlo estimate of the lifted per-context model.
+
+    Attributes:
+        scenario: the scenario with ``model`` replaced by the lifted one (ground truth).
+        counts: shape (U, S, A, S), rollouts from ``s`` under ``u`` and ``a`` ending in ``s'``.
+        rollouts: rollouts per (u, s, a).
+        off_centre_rate: fraction of all rollouts that ended off-centre.
+        calm_landing_rate: over rollouts from cells without wind, the fraction that ended in
+            the designed cell (the neighbour, or ``s`` when a wall blocks the move).
+    """
+
+    scenario: Scenario
+    counts: np.ndarray
+    rollouts: int
+    off_centre_rate: float
+    calm_landing_rate: float
+
+    @property
+    def model(self) -> ContextualMDP:
+        return self.scenario.model
+
+
+def estimate_lifted_model(task: ArenaTask, stepper, *, rollouts: int, rng: np.random.Generator, progress=None) -> LiftedModel:
+    """Monte Carlo estimate of ``P(s' | s, a, u)`` by batched macro-steps from every cell centre.
+
+    Rewards are not sampled: given the lifted ``s'``, the payout law is the task rule's
+    exact Bernoulli (:meth:`ArenaTask.reward_law`), so only the physics is estimated.
+
+    Args:
+        stepper: a :class:`causalnav.sim.macro.BatchStepper` on the task's arena.
+        rollouts: per (u, s, a), from the cell's centre at rest.
+        progress: optional ``callback(done, total)`` per context.
+    """
+    arena = task.arena
+    cs = task.config.cell_size
+    U, S, A = task.n_contexts, arena.n_states, 4
+    free = [s for s in range(S) if not task.is_goal(s)]
+    counts = np.zeros((U, S, A, S))
+    calm_hits = calm_total = off = total = 0
+    for u in range(U):
+        rows = [(s, a) for s in free for a in range(A) for _ in range(rollouts)]
+        s_idx = np.array([r[0] for r in rows])
+        a_idx = np.array([r[1] for r in rows])
+        start = np.array([arena.cell_of(s) for s in s_idx], dtype=float) * cs
+        target = np.array([task.target(arena.cell_of(s), a + 1) for s, a in rows])
+        br = np.empty((len(rows), 2))
+        gu = np.empty((len(rows), 2))
+        for i, s in enumerate(s_idx):
+            br[i], gu[i] = task.forces(rng, u, arena.cell_of(s))
+        end, _, _ = stepper.step(start, np.zeros_like(start), target, br, gu)
+        s2 = states_of(arena, end, cs)
+        np.add.at(counts, (u, s_idx, a_idx, s2), 1.0)
+        off += int((centre_offset(end, cs) > task.config.centre_tolerance).sum())
+        total += len(rows)
+        calm = np.array([arena.cell_of(s) not in task.wind_of for s in s_idx])
+        designed = np.array([arena.state_index(arena.move(arena.cell_of(s), a + 1)) for s, a in rows])
+        calm_hits += int((s2 == designed)[calm].sum())
+        calm_total += int(calm.sum())
+        if progress is not None:
+            progress(u + 1, U)
+    return LiftedModel(
+        scenario=lifted_scenario(task, counts),
+        counts=counts,
+        rollouts=rollouts,
+        off_centre_rate=off / max(total, 1),
+        calm_landing_rate=calm_hits / max(calm_total, 1),
+    )
+
+
+def lifted_scenario(task: ArenaTask, counts: np.ndarray) -> Scenario:
+    """The :class:`Scenario` whose model has the empirical kernel ``counts`` and the task's payout laws."""
+    sc = task.scenario
+    arena = task.arena
+    U, S, A, _ = counts.shape
+    values = sorted({sc.step_reward, 0.0} | {g.reward for g in sc.goals} | {g.miss_reward for g in sc.goals})
+    vidx = {v: j for j, v in enumerate(values)}
+    P = np.zeros((U, S, A, S))
+    reward_probs = np.zeros((U, S, A, S, len(values)))
+    absorbing = np.zeros(S, dtype=bool)
+    for s in range(S):
+        if task.is_goal(s):
+            absorbing[s] = True
+            P[:, s, :, s] = 1.0
+            reward_probs[:, s, :, s, vidx[0.0]] = 1.0
+            continue
+        n = counts[:, s].sum(-1, keepdims=True)
+        P[:, s] = counts[:, s] / np.maximum(n, 1.0)
+        for u in range(U):
+            for s2 in range(S):
+                for v, p in task.reward_law(u, s2).items():
+                    reward_probs[u, s, :, s2, vidx[v]] += p
+    start = np.zeros(S)
+    start[arena.state_index(arena.start)] = 1.0
+    model = ContextualMDP(
+        P=P, reward_values=np.asarray(values, dtype=float), reward_probs=reward_probs,
+        rho=np.asarray(sc.context_prior, dtype=float), start=start, gamma=sc.gamma,
+        absorbing=absorbing, timing=sc.context_timing,
+    )
+    return Scenario(config=sc, arena=arena, model=model, goal_states=tuple(sorted(task.goal_of)))
+
+
+def bounds_coverage(model: ContextualMDP, intervals, arena: Arena, *, tol: float = 1e-9) -> dict:
+    """How many non-goal ``(s, a)`` pairs have their interventional truth inside the bounds.
+
+    A pair is covered when ``r_lo <= E[r | s, do(a)] <= r_hi`` and
+    ``p_lo <= P(s' | s, do(a)) <= p_hi`` for every ``s'``, the truth being the
+    prior-weighted lifted model.
+
+    Returns:
+        ``{"pairs": int, "covered": int, "uncovered": [[x, y, action], ...]}`` (paper actions).
+    """
+    P_bar, r_bar = model.marginal()
+    ok_r = (intervals.r_lo - tol <= r_bar) & (r_bar <= intervals.r_hi + tol)
+    ok_p = ((intervals.p_lo - tol <= P_bar) & (P_bar <= intervals.p_hi + tol)).all(-1)
+    ok = ok_r & ok_p
+    live = ~model.absorbing
+    bad = np.argwhere(~ok & live[:, None])
+    return {"pairs": int(live.sum() * model.n_actions), "covered": int((ok & live[:, None]).sum()), "uncovered": [[*map(int, arena.cell_of(s)), int(a) + 1] for s, a in bad]}

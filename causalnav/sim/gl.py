@@ -1,0 +1,121 @@
+"""Headless OpenGL backend selection for MuJoCo, done before ``mujoco`` is first imported.
+
+MuJoCo reads ``MUJOCO_GL`` once, when ``import mujoco`` runs. If it is unset, causalnav
+probes the headless backends in order (EGL, then OSMesa) in a *subprocess* each, so a
+backend that crashes (a segfault in a broken driver) cannot take this process down, and
+sets ``MUJOCO_GL`` to the first that renders a frame. If it is set, it is respected.
+Every causalnav module that needs MuJoCo goes through :func:`import_mujoco`.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+#: Tried in this order when ``MUJOCO_GL`` is unset.
+HEADLESS_BACKENDS = ("egl", "osmesa")
+
+INSTALL_HINT = (
+    "no headless OpenGL backend works for MuJoCo rendering. Install one: "
+    "EGL (Debian/Ubuntu: apt-get install libegl1 libgl1, with a GPU driver or Mesa: libegl-mesa0) or "
+    "OSMesa (apt-get install libosmesa6), or set MUJOCO_GL to a backend that works here "
+    "(MUJOCO_GL=glfw needs a display)"
+)
+
+_PROBE = r"""
+import mujoco, numpy as np
+m = mujoco.MjModel.from_xml_string('<mujoco><visual><global offwidth="32" offheight="32"/></visual><worldbody><light pos="0 0 3"/><geom type="sphere" size="1" rgba="1 0 0 1"/></worldbody></mujoco>')
+d = mujoco.MjData(m)
+mujoco.mj_forward(m, d)
+with mujoco.Renderer(m, 32, 32) as r:
+    r.update_scene(d)
+    img = r.render()
+assert img.shape == (32, 32, 3) and int(img.max()) > 0, "blank frame"
+print("ok")
+"""
+
+_probed: dict[str, tuple[bool, str]] = {}
+
+
+class RenderingUnavailable(RuntimeError):
+    """No OpenGL backend can render here; the message says what to install."""
+
+
+def probe_backend(backend: str, *, timeout: float = 60.0) -> tuple[bool, str]:
+    """Render one tiny frame with ``MUJOCO_GL=backend`` in a subprocess.
+
+    Returns:
+        ``(works, detail)``: detail is the subprocess's last error line when it fails
+        (a crash shows as its signal or exit status, a hang as a timeout).
+    """
+    if backend in _probed:
+        return _probed[backend]
+    env = dict(os.environ, MUJOCO_GL=backend)
+    if backend == "egl":
+        env.setdefault("PYOPENGL_PLATFORM", "egl")
+    elif backend == "osmesa":
+        env.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    try:
+        proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        result = (False, f"timed out after {timeout:.0f} s")
+    else:
+        if proc.returncode == 0 and proc.stdout.strip().endswith("ok"):
+            result = (True, "")
+        else:
+            lines = [ln for ln in (proc.stderr or "").strip().splitlines() if ln.strip()]
+            status = f"exit status {proc.returncode}" if proc.returncode >= 0 else f"killed by signal {-proc.returncode}"
+            result = (False, f"{status}: {lines[-1] if lines else 'no error message'}")
+    _probed[backend] = result
+    return result
+
+
+def select_backend() -> str:
+    """Make sure ``MUJOCO_GL`` names a backend before ``mujoco`` is imported, and return it.
+
+    An explicit ``MUJOCO_GL`` is kept as given (checked only when rendering, see
+    :func:`check_rendering`). If unset, the first working headless backend is chosen; if
+    none works, ``MUJOCO_GL`` is set to ``disable`` so physics still runs, and rendering
+    raises :class:`RenderingUnavailable` with :data:`INSTALL_HINT`.
+    """
+    current = os.environ.get("MUJOCO_GL", "").strip()
+    if current:
+        return current
+    if "mujoco" in sys.modules:
+        # Too late to choose: MuJoCo has already read the (unset) variable.
+        return ""
+    for backend in HEADLESS_BACKENDS:
+        ok, _ = probe_backend(backend)
+        if ok:
+            os.environ["MUJOCO_GL"] = backend
+            if backend in ("egl", "osmesa"):
+                os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            return backend
+    os.environ["MUJOCO_GL"] = "disable"
+    return "disable"
+
+
+def check_rendering() -> None:
+    """Raise one clear error if the selected backend cannot render here (probed in a subprocess).
+
+    Raises:
+        RenderingUnavailable: what failed and what to install.
+    """
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if backend in ("disable", "disabled", "off", "false", "0"):
+        details = "; ".join(f"{b}: {_probed[b][1]}" for b in HEADLESS_BACKENDS if b in _probed)
+        raise RenderingUnavailable(f"rendering is disabled (MUJOCO_GL={backend}): {INSTALL_HINT}" + (f" (probes: {details})" if details else ""))
+    if backend in ("", "glfw", "glx", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
+        raise RenderingUnavailable(f"MUJOCO_GL={backend or '(unset, glfw)'} needs a display but DISPLAY is not set: unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or {INSTALL_HINT}")
+    ok, detail = probe_backend(backend)
+    if not ok:
+        raise RenderingUnavailable(f"MUJOCO_GL={backend} cannot render here ({detail}): {INSTALL_HINT}")
+
+
+def import_mujoco():
+    """``import mujoco`` after :func:`select_backend`; the one way causalnav imports MuJoCo."""
+    select_backend()
+    import mujoco
+
+    return mujoco

@@ -1,0 +1,232 @@
+"""The arena's physics: the MJCF robot plus walls and markers built from the ASCII map, and named accessors.
+
+Physics apart from task (as dm_control's ``Physics`` / ``Task``): this module knows
+bodies, joints, forces and lights; the rules of the game (contexts, gusts, payouts,
+termination) live in :mod:`causalnav.sim.task`. Every process compiles its own model
+in memory from ``assets/mjcf/point_robot.xml`` and the map; nothing is written to disk.
+
+Frames: cell ``[x, y]`` has its centre at world ``(x, y) * cell_size``; the robot's
+joint positions are its world ``x, y``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from causalnav.sim.config import MujocoConfig
+from causalnav.sim.gl import import_mujoco
+from causalnav.tabular.arena import Arena
+
+mujoco = import_mujoco()
+
+ASSET = Path(__file__).resolve().parent.parent.parent / "assets" / "mjcf" / "point_robot.xml"
+
+BORDER = 0.25
+"""Thickness of the border walls, metres."""
+
+GOAL_COLOURS = {"red": (0.85, 0.15, 0.15, 0.9), "green": (0.15, 0.7, 0.2, 0.9)}
+OTHER_GOAL_COLOURS = ((0.9, 0.7, 0.1, 0.9), (0.6, 0.2, 0.8, 0.9), (0.1, 0.6, 0.8, 0.9))
+
+
+class SimulationError(RuntimeError):
+    """The simulation diverged (non-finite state or MuJoCo's bad-acceleration warning)."""
+
+
+def merged_wall_boxes(arena: Arena) -> list[tuple[int, int, int, int]]:
+    """Wall cells merged into rectangles ``(x0, y0, x1, y1)`` (inclusive cell ranges).
+
+    Greedy: runs of wall cells along each row, then identical runs on consecutive rows
+    merged upwards. Every wall cell is covered by exactly one rectangle.
+    """
+    runs: dict[int, list[tuple[int, int]]] = {}
+    for y in range(arena.height):
+        x = 0
+        while x < arena.width:
+            if (x, y) in arena.walls:
+                x0 = x
+                while x + 1 < arena.width and (x + 1, y) in arena.walls:
+                    x += 1
+                runs.setdefault(y, []).append((x0, x))
+            x += 1
+    boxes: list[tuple[int, int, int, int]] = []
+    open_: dict[tuple[int, int], int] = {}  # run -> start row, still growing
+    for y in range(arena.height + 1):
+        row = set(runs.get(y, []))
+        for run in list(open_):
+            if run not in row:
+                boxes.append((run[0], open_.pop(run), run[1], y - 1))
+        for run in sorted(row):
+            open_.setdefault(run, y)
+    return sorted(boxes, key=lambda b: (b[1], b[0]))
+
+
+def _goal_colour(name: str, k: int) -> tuple[float, float, float, float]:
+    return GOAL_COLOURS.get(name.lower(), OTHER_GOAL_COLOURS[k % len(OTHER_GOAL_COLOURS)])
+
+
+def build_spec(
+    arena: Arena,
+    config: MujocoConfig,
+    *,
+    goals: dict[str, list[tuple[int, int]]] | None = None,
+    wind_cells: list[tuple[int, int]] | None = None,
+    actuation: str = "servo",
+):
+    """The arena's ``mujoco.MjSpec``: the robot MJCF plus walls, border, markers and camera framing.
+
+    Args:
+        arena: the map's geometry.
+        config: robot, controller and rendering parameters.
+        goals: goal name -> its cells, drawn as coloured discs (visual only).
+        wind_cells: cells drawn as translucent blue tiles (visual only).
+        actuation: ``"servo"`` (position servos, ctrl = target position, for macro-actions)
+            or ``"motor"`` (ctrl in [-1, 1] times ``max_force``, for continuous control).
+    """
+    spec = mujoco.MjSpec.from_file(str(ASSET))
+    cs, h = config.cell_size, config.wall_height
+    spec.option.timestep = config.timestep
+    W, H = arena.width, arena.height
+    off = max(W, H) * cs + 2 * BORDER + 0.4
+    spec.visual.global_.offwidth = max(640, config.render_size)
+    spec.visual.global_.offheight = max(640, config.render_size)
+    world = spec.worldbody
+    floor = spec.geom("floor")
+    floor.size = [W * cs / 2 + BORDER + 1, H * cs / 2 + BORDER + 1, 0.05]
+    floor.pos = [(W - 1) * cs / 2, (H - 1) * cs / 2, 0]
+    for k, (x0, y0, x1, y1) in enumerate(merged_wall_boxes(arena)):
+        world.add_geom(
+            name=f"wall{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[(x1 - x0 + 1) * cs / 2, (y1 - y0 + 1) * cs / 2, h / 2],
+            pos=[(x0 + x1) * cs / 2, (y0 + y1) * cs / 2, h / 2], material="wall",
+        )
+    # The border: four boxes just outside the cells.
+    lo_x, hi_x, lo_y, hi_y = -cs / 2, (W - 0.5) * cs, -cs / 2, (H - 0.5) * cs
+    cx, cy = (lo_x + hi_x) / 2, (lo_y + hi_y) / 2
+    for name, pos, size in (
+        ("border_s", [cx, lo_y - BORDER / 2, h / 2], [(hi_x - lo_x) / 2 + BORDER, BORDER / 2, h / 2]),
+        ("border_n", [cx, hi_y + BORDER / 2, h / 2], [(hi_x - lo_x) / 2 + BORDER, BORDER / 2, h / 2]),
+        ("border_w", [lo_x - BORDER / 2, cy, h / 2], [BORDER / 2, (hi_y - lo_y) / 2, h / 2]),
+        ("border_e", [hi_x + BORDER / 2, cy, h / 2], [BORDER / 2, (hi_y - lo_y) / 2, h / 2]),
+    ):
+        world.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=size, pos=pos, material="wall")
+    for k, (name, cells) in enumerate((goals or {}).items()):
+        for j, (x, y) in enumerate(cells):
+            world.add_geom(
+                name=f"goal_{name}_{j}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.4 * cs, 0.005, 0],
+                pos=[x * cs, y * cs, 0.006], rgba=list(_goal_colour(name, k)), contype=0, conaffinity=0,
+            )
+    for j, (x, y) in enumerate(wind_cells or []):
+        world.add_geom(
+            name=f"wind_{j}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.48 * cs, 0.48 * cs, 0.004],
+            pos=[x * cs, y * cs, 0.005], rgba=[0.3, 0.6, 1.0, 0.45], contype=0, conaffinity=0,
+        )
+    robot = spec.geom("robot")
+    robot.size = [config.robot_radius, 0, 0]
+    robot.mass = config.robot_mass
+    spec.body("robot").pos = [0, 0, config.robot_radius]
+    for j in ("x", "y"):
+        spec.joint(j).damping = [config.damping, 0.0, 0.0]
+    for name in ("servo_x", "servo_y"):
+        act = spec.actuator(name)
+        if actuation == "servo":
+            act.set_to_position(kp=config.servo_kp, kv=config.servo_kv)
+            act.forcerange = [-config.max_force, config.max_force]
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        elif actuation == "motor":
+            act.set_to_motor()
+            act.gear = [config.max_force, 0, 0, 0, 0, 0]
+            act.ctrlrange = [-1.0, 1.0]
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        else:
+            raise ValueError(f"actuation must be 'servo' or 'motor', got {actuation!r}")
+    cam = spec.camera("top")
+    cam.pos = [cx, cy, 10.0]
+    cam.proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    cam.fovy = off
+    light = spec.light("room")
+    light.pos = [cx, cy, 6.0]
+    return spec
+
+
+@dataclass
+class Physics:
+    """A compiled arena model and its data, with named accessors.
+
+    Attributes:
+        model, data: ``mujoco.MjModel`` / ``mujoco.MjData`` (this object's own).
+        config: the MuJoCo config the model was built from.
+    """
+
+    model: object
+    data: object
+    config: MujocoConfig
+    arena: Arena
+
+    @classmethod
+    def build(cls, arena: Arena, config: MujocoConfig, **kwargs) -> "Physics":
+        spec = build_spec(arena, config, **kwargs)
+        model = spec.compile()
+        return cls(model=model, data=mujoco.MjData(model), config=config, arena=arena)
+
+    # --- state -------------------------------------------------------------------
+    def position(self) -> np.ndarray:
+        """World ``(x, y)`` of the robot, shape (2,)."""
+        return self.data.qpos[:2].copy()
+
+    def velocity(self) -> np.ndarray:
+        return self.data.qvel[:2].copy()
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def reset_to(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:2] = position
+        self.data.qvel[:2] = 0.0 if velocity is None else velocity
+        self.data.ctrl[:] = 0.0
+        if self.model.actuator_biastype[0] != mujoco.mjtBias.mjBIAS_NONE:
+            self.data.ctrl[:2] = position  # servos hold the start position
+        mujoco.mj_forward(self.model, self.data)
+
+    def cell_centre(self, cell: tuple[int, int]) -> np.ndarray:
+        return np.asarray(cell, dtype=float) * self.config.cell_size
+
+    # --- inputs ------------------------------------------------------------------
+    def set_control(self, ctrl: np.ndarray) -> None:
+        """Servo targets (world metres) or motor commands in [-1, 1], shape (2,)."""
+        self.data.ctrl[:2] = ctrl
+
+    def set_force(self, force: np.ndarray) -> None:
+        """External planar force on the robot (wind), newtons, shape (2,)."""
+        self.data.qfrc_applied[:2] = force
+
+    def set_light(self, diffuse: tuple[float, float, float]) -> None:
+        lid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_LIGHT, "room")
+        self.model.light_diffuse[lid] = diffuse
+
+    # --- stepping ----------------------------------------------------------------
+    def step(self, nstep: int = 1) -> None:
+        """Advance ``nstep`` physics steps; raises :class:`SimulationError` if the state diverges."""
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        self.check()
+
+    def check(self) -> None:
+        bad = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        if bad or not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all()):
+            raise SimulationError(
+                f"the simulation diverged at t = {self.data.time:.3f} s (position {self.data.qpos[:2].tolist()}): "
+                "reduce mujoco.timestep, mujoco.servo_kp or the wind forces"
+            )
+
+
+def full_state_size(model) -> int:
+    return mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+
+def default_threads() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
