@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
+from causalnav.atomicio import atomic_save_npz, atomic_write_bytes, atomic_write_json, atomic_write_text
 from causalnav.config import RUNS_DIR
+
+__all__ = ["OUT_DIR", "run_dir", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_save_npz"]
 
 OUT_DIR = RUNS_DIR / "out"
 
@@ -24,44 +21,3 @@ def run_dir(config_name: str, out: str | Path | None = None) -> Path:
         path = OUT_DIR / f"{config_name}-{time.strftime('%Y%m%d-%H%M%S')}"
     path.mkdir(parents=True, exist_ok=True)
     return path
-
-
-def _default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(f"cannot write {type(o).__name__} as JSON")
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    return atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def atomic_write_json(path: str | Path, obj: Any) -> Path:
-    return atomic_write_text(path, json.dumps(obj, indent=2, default=_default) + "\n")
-
-
-def atomic_save_npz(path: str | Path, **arrays: np.ndarray) -> Path:
-    """``np.savez`` through a temporary file, so a partial checkpoint is never read back."""
-    import io
-
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return atomic_write_bytes(path, buf.getvalue())

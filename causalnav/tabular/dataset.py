@@ -22,12 +22,11 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from causalnav.atomicio import atomic_write_text
 from causalnav.tabular.arena import Arena
 from causalnav.tabular.demonstrator import Transitions
 
@@ -119,20 +118,11 @@ def load_dataset(path: str | Path, arena: Arena, *, reward_values: np.ndarray | 
 
 
 def write_dataset(path: str | Path, records: Transitions, arena: Arena) -> Path:
-    """Write records atomically (a temporary file in the same folder, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(REQUIRED + ("episode",))
-            for s, a, s2, r, e in zip(records.state, records.action, records.next_state, records.reward, records.episode):
-                (x, y), (nx, ny) = arena.cell_of(s), arena.cell_of(s2)
-                w.writerow([x, y, int(a) + 1, nx, ny, repr(float(r)), int(e)])
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write records atomically in the format above (with the ``episode`` column)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(REQUIRED + ("episode",))
+    for s, a, s2, r, e in zip(records.state, records.action, records.next_state, records.reward, records.episode):
+        (x, y), (nx, ny) = arena.cell_of(s), arena.cell_of(s2)
+        w.writerow([x, y, int(a) + 1, nx, ny, repr(float(r)), int(e)])
+    return atomic_write_text(path, buf.getvalue())
