@@ -24,7 +24,10 @@ Supports:
 - ``None`` (global): every value of the alphabet (the global reward range; every next state);
 - ``"observed"``: the outcomes seen at ``(s, a)``. Valid when the demonstrator gives every
   action positive probability under every context (an epsilon-greedy demonstrator does),
-  since then every outcome possible under ``do(a)`` has positive observational mass;
+  since then every outcome possible under ``do(a)`` has positive observational mass.
+  From finite data this is an assumption (an outcome may exist and not have been seen
+  yet); the finite-sample guarantee below is unconditional only for the global or a
+  correct user-given support;
 - a boolean mask, shape (Y,) or (A, Y): a user-given support.
 
 Finite-sample validity (``n`` and ``delta`` given): each endpoint is the mean of a

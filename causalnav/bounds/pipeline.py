@@ -43,15 +43,15 @@ def model_intervals(
         support: ``"observed"`` (outcomes seen at (s, a)) or ``"global"`` (every reward
             value, every state).
         delta: with estimated joints, all bounds at all states hold together with
-            probability at least ``1 - delta``: each state with data gets
-            ``delta / (2 * states with data)`` for its reward and its transition bounds.
-            Ignored for exact joints.
+            probability at least ``1 - delta``: every state gets ``delta / (2 S)`` for its
+            reward and for its transition bounds (a union bound over all states, fixed
+            before the data are seen). Ignored for exact joints.
     """
     S, A, _ = data.reward_joint.shape
     sup = None if support == "global" else "observed"
     finite = delta is not None and data.counts is not None
     visited = data.counts > 0 if data.counts is not None else np.ones(S, dtype=bool)
-    per_state_delta = delta / (2 * max(int(visited.sum()), 1)) if finite else None
+    per_state_delta = delta / (2 * S) if finite else None
     r_lo = np.empty((S, A))
     r_hi = np.empty((S, A))
     p_lo = np.empty((S, A, S))
