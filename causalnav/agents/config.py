@@ -75,9 +75,9 @@ class GridConfig:
     """Candidate ``q.epsilon`` values."""
     q_lr_exponent: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0)
     """Candidate ``q.lr_exponent`` values."""
-    ucb_bonus_scale: tuple[float, ...] = (0.0003, 0.001, 0.003, 0.01, 0.03, 0.1)
+    ucb_bonus_scale: tuple[float, ...] = (0.0003, 0.001, 0.003, 0.01, 0.03)
     """Candidate ``ucb.bonus_scale`` values."""
-    ucb_horizon: tuple[float, ...] = (5.0, 10.0, 20.0)
+    ucb_horizon: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0, 20.0)
     """Candidate ``ucb.horizon`` values (H)."""
     trials: int = 6
     """Trials per grid point (fewer than a full run: the grid is a screening, not the measurement)."""

@@ -1,0 +1,218 @@
+"""The learners: convergence on a tiny MDP, the projections' invariants, the UCB-Q update as documented, seeding."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from causalnav.agents import (
+    CBCQLearning,
+    CBUCBQLearning,
+    QLearningHyper,
+    UCBQHyper,
+    UCBQLearning,
+    cached_policy_evaluator,
+    make_agent,
+    naive_baseline,
+    train,
+)
+from causalnav.tabular.env import TabularArenaEnv
+from causalnav.tabular.model import ContextualMDP, learner_optimum, policy_value
+
+
+def chain_mdp(*, stochastic_reward: bool, slip: bool = True, timing: str = "per_step") -> ContextualMDP:
+    """A 4-state corridor: action 0 moves right, 1 stays, 2 moves left, 3 resets to 0; state 3 is an absorbing goal.
+
+    Entering the goal pays 4 under u = 0 and 2 under u = 1 when ``stochastic_reward``
+    (3 otherwise); every other move costs 1. With ``slip``, the context also decides
+    whether 'right' from state 1 slips back to 0.
+    """
+    U, S, A = 2, 4, 4
+    values = np.array([-1.0, 0.0, 2.0, 3.0, 4.0])
+    vidx = {v: j for j, v in enumerate(values)}
+    P = np.zeros((U, S, A, S))
+    R = np.zeros((U, S, A, S, len(values)))
+    for u in range(U):
+        for s in range(S):
+            if s == 3:
+                P[u, s, :, s] = 1.0
+                R[u, s, :, s, vidx[0.0]] = 1.0
+                continue
+            moves = {0: [(min(s + 1, 3), 1.0)], 1: [(s, 1.0)], 2: [(max(s - 1, 0), 1.0)], 3: [(0, 1.0)]}
+            if s == 1 and slip:
+                ok = 0.9 if u == 0 else 0.6
+                moves[0] = [(2, ok), (0, 1.0 - ok)]
+            for a, outs in moves.items():
+                for s2, p in outs:
+                    P[u, s, a, s2] += p
+                    if s2 == 3:
+                        r = (4.0 if u == 0 else 2.0) if stochastic_reward else 3.0
+                    else:
+                        r = -1.0
+                    R[u, s, a, s2, vidx[r]] = 1.0
+    start = np.array([1.0, 0.0, 0.0, 0.0])
+    return ContextualMDP(P=P, reward_values=values, reward_probs=R, rho=np.array([0.5, 0.5]), start=start, gamma=0.9,
+                         absorbing=np.array([False, False, False, True]), timing=timing)
+
+
+def _bounds_around(Q: np.ndarray, rng: np.random.Generator, width: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """Valid Q bounds: random intervals that contain ``Q``."""
+    return Q - width * rng.random(Q.shape), Q + width * rng.random(Q.shape)
+
+
+def _run(name: str, hyper, model: ContextualMDP, *, episodes: int, seed: int, q_bounds=None):
+    opt = learner_optimum(model)
+    agent = make_agent(name, n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma, hyper=hyper,
+                       q_bounds=q_bounds, reward_range=model.reward_range, rng=np.random.default_rng(seed))
+    env = TabularArenaEnv(model=model, max_episode_steps=30)
+    evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[0])
+    res = train(env, agent, episodes=episodes, max_steps=30, seed=seed, start_state=0, eval_policy_value=evaluate)
+    return agent, res, opt
+
+
+Q_HYPER = QLearningHyper(epsilon=0.2, lr_exponent=0.7)
+UCB_HYPER = UCBQHyper(bonus_scale=0.0005, horizon=5.0)
+
+
+@pytest.mark.parametrize("name", ["q", "cbc_q"])
+def test_q_learners_converge_on_a_tiny_mdp(name):
+    model = chain_mdp(stochastic_reward=True)
+    opt = learner_optimum(model)
+    bounds = _bounds_around(opt.Q, np.random.default_rng(1))
+    for seed in range(3):
+        _, res, opt = _run(name, Q_HYPER, model, episodes=1500, seed=seed, q_bounds=bounds)
+        assert abs(res.values[-1] - opt.V[0]) < 0.1
+        assert res.policy_values[-1] == pytest.approx(opt.V[0])
+
+
+@pytest.mark.parametrize("name", ["ucb_q", "cb_ucb_q"])
+def test_ucb_learners_converge_on_a_tiny_mdp(name):
+    # Deterministic, so Q_hat >= Q* at every step and the running minimum converges from
+    # above; with noisy targets a small bonus lets the minimum lock in low values.
+    model = chain_mdp(stochastic_reward=False, slip=False)
+    opt = learner_optimum(model)
+    bounds = _bounds_around(opt.Q, np.random.default_rng(2))
+    for seed in range(3):
+        _, res, opt = _run(name, UCB_HYPER, model, episodes=1500, seed=seed, q_bounds=bounds)
+        assert abs(res.values[-1] - opt.V[0]) < 0.1
+        assert res.policy_values[-1] == pytest.approx(opt.V[0])
+
+
+def test_naive_baseline_plans_on_the_estimates_and_reports_the_true_return():
+    model = chain_mdp(stochastic_reward=True)
+    P_bar, r_bar = model.marginal()
+    r_biased = r_bar.copy()
+    r_biased[0, 1] = 10.0  # a confounded estimate: 'stay' at the start looks lucrative
+    nb = naive_baseline(P_bar, r_biased, model)
+    assert nb.policy[0] == 1
+    assert nb.V[0] > learner_optimum(model).V[0]
+    assert nb.true_return[0] < learner_optimum(model).V[0]
+
+
+def _step_through(agent, model: ContextualMDP, steps: int, seed: int, check) -> None:
+    env = TabularArenaEnv(model=model, max_episode_steps=20)
+    s, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        a = agent.act(s)
+        s2, r, term, trunc, _ = env.step(a)
+        agent.update(s, a, r, s2, term)
+        check(agent)
+        s = s2
+        if term or trunc:
+            s, _ = env.reset()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cbc_projection_never_leaves_the_bounds(seed):
+    model = chain_mdp(stochastic_reward=True)
+    rng = np.random.default_rng(seed)
+    # Arbitrary (even wrong) bounds: the projection must hold whatever they are.
+    lo = rng.normal(size=(4, 4)) * 3
+    hi = lo + rng.random((4, 4)) * 2
+    agent = CBCQLearning(n_states=4, n_actions=4, gamma=0.9, hyper=QLearningHyper(epsilon=0.5), rng=rng, q_bounds=(lo, hi))
+
+    def check(ag):
+        Q = ag.q_table()
+        assert (Q >= lo).all() and (Q <= hi).all()
+
+    check(agent)
+    _step_through(agent, model, 600, seed, check)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cb_ucb_upper_estimate_never_exceeds_q_hi(seed):
+    model = chain_mdp(stochastic_reward=True)
+    rng = np.random.default_rng(seed)
+    Q_star = learner_optimum(model).Q
+    lo, hi = _bounds_around(Q_star, rng, width=1.0)
+    agent = CBUCBQLearning(n_states=4, n_actions=4, gamma=0.9, hyper=UCBQHyper(bonus_scale=0.05, horizon=5.0), rng=rng,
+                           reward_range=model.reward_range, q_bounds=(lo, hi))
+
+    def check(ag):
+        assert (ag.q_table() <= hi).all()
+
+    check(agent)
+    _step_through(agent, model, 600, seed, check)
+
+
+def test_ucb_update_is_the_documented_one():
+    hyper = UCBQHyper(bonus_scale=0.3, horizon=4.0, delta=0.1)
+    agent = UCBQLearning(n_states=3, n_actions=2, gamma=0.8, hyper=hyper, reward_range=(-1.0, 2.0), rng=np.random.default_rng(0))
+    q0 = 2.0 / (1 - 0.8)
+    assert agent.value(0) == pytest.approx(q0)
+    span, H = 3.0, 4.0
+
+    def bonus(k):
+        return 0.3 * span * math.sqrt(H * math.log(3 * 2 * (k + 1) * (k + 2) / 0.1) / k) / (1 - 0.8)
+
+    agent.update(0, 1, 0.5, 2, False)  # alpha_1 = 1: the optimistic start is replaced
+    expected1 = 0.5 + bonus(1) + 0.8 * q0
+    assert agent.Q[0][1] == pytest.approx(expected1)
+    assert agent.Q_hat[0][1] == pytest.approx(min(q0, expected1))
+    agent.update(0, 1, -1.0, 2, True)  # terminal: no bootstrap; alpha_2 = 5 / 6
+    expected2 = (1 - 5 / 6) * expected1 + 5 / 6 * (-1.0 + bonus(2))
+    assert agent.Q[0][1] == pytest.approx(expected2)
+    assert agent.Q_hat[0][1] == pytest.approx(min(q0, expected1, expected2))
+
+
+def test_dong_et_al_horizon_when_none_is_given():
+    hyper = UCBQHyper(horizon=None, horizon_tolerance=0.1)
+    assert hyper.effective_horizon(0.9) == pytest.approx(math.log(1 / (0.1 * 0.1)) / math.log(1 / 0.9))
+
+
+def test_same_generator_seed_same_curve_and_different_seed_different_curve():
+    model = chain_mdp(stochastic_reward=True)
+    a = _run("q", Q_HYPER, model, episodes=200, seed=5)[1]
+    b = _run("q", Q_HYPER, model, episodes=200, seed=5)[1]
+    c = _run("q", Q_HYPER, model, episodes=200, seed=6)[1]
+    np.testing.assert_array_equal(a.values, b.values)
+    np.testing.assert_array_equal(a.lengths, b.lengths)
+    assert not np.array_equal(a.values, c.values)
+
+
+def test_make_agent_rejects_what_it_cannot_use():
+    kw = dict(n_states=4, n_actions=4, gamma=0.9, reward_range=(-1.0, 4.0), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="q_bounds"):
+        make_agent("cbc_q", hyper=Q_HYPER, **kw)
+    with pytest.raises(ValueError, match="UCBQHyper"):
+        make_agent("ucb_q", hyper=Q_HYPER, **kw)
+    with pytest.raises(ValueError, match="unknown learner"):
+        make_agent("sarsa", hyper=Q_HYPER, **kw)
+    with pytest.raises(ValueError, match="shape"):
+        make_agent("cb_ucb_q", hyper=UCB_HYPER, q_bounds=(np.zeros((3, 4)), np.ones((3, 4))), **kw)
+    with pytest.raises(ValueError, match="cross"):
+        make_agent("cbc_q", hyper=Q_HYPER, q_bounds=(np.ones((4, 4)), np.zeros((4, 4))), **kw)
+
+
+@pytest.mark.parametrize("bad", [dict(epsilon=1.5), dict(lr_exponent=0.4), dict(lr_exponent=1.2)])
+def test_q_hyper_validation(bad):
+    with pytest.raises(ValueError):
+        QLearningHyper(**bad)
+
+
+@pytest.mark.parametrize("bad", [dict(bonus_scale=-1.0), dict(horizon=0.5), dict(delta=0.0), dict(horizon_tolerance=1.0)])
+def test_ucb_hyper_validation(bad):
+    with pytest.raises(ValueError):
+        UCBQHyper(**bad)

@@ -1,0 +1,142 @@
+"""The learner's environment: Gymnasium-conformant, seeded, and it never shows the hidden context."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import causalnav  # noqa: F401  (registers the environment ids)
+from causalnav.config import load_run_config
+from causalnav.tabular.env import TabularArenaEnv
+from causalnav.tabular.scenario import build_model
+
+
+@pytest.fixture(scope="module")
+def transition_model():
+    return build_model(load_run_config("paper-transition").scenario).model
+
+
+@pytest.mark.parametrize("config", ["paper-reward", "paper-transition"])
+def test_check_env_passes_without_warnings(config):
+    env = gym.make("causalnav/TabularArena-v0", config=config)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+
+
+def test_observation_and_info_carry_no_context(transition_model):
+    env = TabularArenaEnv(model=transition_model, max_episode_steps=50)
+    assert env.observation_space == gym.spaces.Discrete(transition_model.n_states)
+    assert env.action_space == gym.spaces.Discrete(4)
+    rng = np.random.default_rng(0)
+    for episode in range(20):
+        obs, info = env.reset(seed=episode)
+        assert info == {} and type(obs) is int
+        done = False
+        while not done:
+            obs, r, term, trunc, info = env.step(int(rng.integers(4)))
+            assert info == {} and type(obs) is int and env.observation_space.contains(obs)
+            done = term or trunc
+
+
+def test_context_prior_and_timing(transition_model):
+    from dataclasses import replace
+
+    rho = transition_model.rho
+    per_episode = TabularArenaEnv(model=replace(transition_model, timing="per_episode"), max_episode_steps=10)
+    per_step = TabularArenaEnv(model=replace(transition_model, timing="per_step"), max_episode_steps=10)
+    drawn, changed = [], 0
+    for k in range(2000):
+        per_episode.reset(seed=k)
+        u0 = per_episode.hidden_context()
+        drawn.append(u0)
+        per_episode.step(1)  # 'right' from the start never ends an episode
+        assert per_episode.hidden_context() == u0  # one context for the whole episode
+    per_step.reset(seed=0)
+    us = []
+    for _ in range(2000):
+        us.append(per_step.hidden_context())
+        _, _, term, trunc, _ = per_step.step(1)
+        if term or trunc:
+            per_step.reset()
+    changed = sum(a != b for a, b in zip(us, us[1:]))
+    assert abs(np.mean(drawn) - rho[1]) < 0.04
+    assert abs(np.mean(us) - rho[1]) < 0.04
+    assert changed > 200  # redrawn at every step: consecutive contexts differ about 2 * 0.2 * 0.8 of the time
+
+
+def test_same_seed_same_episodes_and_gymnasium_make_matches(transition_model):
+    def rollout(env, seed):
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(123)
+        trace = [obs]
+        for _ in range(300):
+            obs, r, term, trunc, _ = env.step(int(rng.integers(4)))
+            trace += [obs, r, term, trunc]
+            if term or trunc:
+                trace.append(env.reset()[0])
+        return trace
+
+    a = rollout(TabularArenaEnv("paper-transition"), 7)
+    b = rollout(gym.make("causalnav/TabularArena-v0", config="paper-transition"), 7)
+    c = rollout(TabularArenaEnv("paper-transition"), 8)
+    assert a == b
+    assert a != c
+
+
+def test_termination_at_goals_and_truncation(transition_model):
+    model = transition_model
+    env = TabularArenaEnv(model=model, max_episode_steps=3)
+    env.reset(seed=0)
+    for t in range(3):
+        _, _, term, trunc, _ = env.step(2)  # 'down' from the start: bumps the border, never a goal
+        assert not term and trunc == (t == 2)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+    # Walk into the green goal along x = 4: right twice from [2, 0], then up.
+    env = TabularArenaEnv(model=model, max_episode_steps=100)
+    env.reset(seed=0)
+    for a in (1, 1):
+        env.step(a)
+    term = False
+    for _ in range(30):
+        _, _, term, _, _ = env.step(0)
+        if term:
+            break
+    assert term and model.absorbing[env._state]
+
+
+def test_empirical_kernel_is_the_marginal_under_per_step(transition_model):
+    """Under per-step contexts the learner faces the marginal MDP: check the slipping move's frequencies."""
+    model = transition_model
+    P_bar, _ = model.marginal()
+    env = TabularArenaEnv(model=model, max_episode_steps=1)
+    # [0, 2] 'up' is one of the two context-dependent moves; put the robot there directly.
+    from causalnav.tabular.scenario import build_model as _bm
+
+    sc = _bm(load_run_config("paper-transition").scenario)
+    s = sc.state((0, 2))
+    counts = np.zeros(model.n_states)
+    env.reset(seed=3)
+    n = 4000
+    for _ in range(n):
+        env.reset()
+        env._state = s  # test-only teleport: the start state is [2, 0]
+        s2, *_ = env.step(0)
+        counts[s2] += 1
+    assert np.abs(counts / n - P_bar[s, 0]).max() < 0.03
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError):
+        TabularArenaEnv(None)
+    with pytest.raises(ValueError):
+        TabularArenaEnv("paper-reward", max_episode_steps=0)
+    env = TabularArenaEnv("paper-reward")
+    env.reset(seed=0)
+    with pytest.raises(ValueError):
+        env.step(4)
