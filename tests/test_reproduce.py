@@ -1,0 +1,150 @@
+"""``causalnav reproduce``: every output file, resume, independence from --workers, config errors, scoring."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from causalnav.config import RUNS_DIR, load_run_config
+from causalnav.configio import ConfigError
+from causalnav.experiments.reproduce import (
+    _MEASURE,
+    episodes_to_band,
+    load_finished,
+    make_specs,
+    prepare,
+    quantile_or_none,
+    run_trials,
+    scenario_key,
+)
+
+METHODS = ("q", "cbc_q", "ucb_q", "cb_ucb_q")
+
+
+def _cli(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "causalnav.cli", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_smoke_run_writes_every_file_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    proc = _cli("reproduce", "--trials", "2", "--episodes", "25", "--workers", "2", "--out", str(out), "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) == {"scenarios"} and set(summary["scenarios"]) == {"reward", "transition"}
+    for S in summary["scenarios"].values():
+        assert set(S) == {"start_state", "V_star", "naive_value", "naive_policy_return", "value_bounds", "band", "trials",
+                          "episodes", "methods"}
+        assert S["start_state"] == [2, 0] and S["band"] == 0.1 and S["trials"] == 2 and S["episodes"] == 25
+        lo, hi = S["value_bounds"]
+        assert lo <= S["V_star"] <= hi
+        assert S["naive_policy_return"] < S["V_star"]
+        assert set(S["methods"]) == set(METHODS)
+        for M in S["methods"].values():
+            assert set(M) == {"episodes_to_band", "final_abs_error", "final_policy_value"}
+            assert set(M["episodes_to_band"]) == {"median", "q25", "q75"}
+            assert M["final_policy_value"] <= S["V_star"] + 1e-9  # no context-blind policy beats V* (per-step / exact case)
+    for fig in ("fig4-reward-q-vs-cbc_q", "fig5-reward-ucb_q-vs-cb_ucb_q", "fig6-transition-q-vs-cbc_q",
+                "fig7-transition-ucb_q-vs-cb_ucb_q"):
+        png = out / f"{fig}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with (out / "curves.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * 4 * 25
+    assert {"v_hat_mean", "policy_value_mean"} <= set(rows[0])
+    tables = json.loads((out / "tables.json").read_text())
+    assert tables["table1"] and tables["table2"]
+    for key in ("reward", "transition"):
+        cfg = json.loads((out / f"config-{key}.json").read_text())
+        assert cfg["learning"]["trials"] == 2 and cfg["learning"]["episodes"] == 25
+    trial_files = sorted((out / "trials").rglob("trial-*.npz"))
+    assert len(trial_files) == 2 * 4 * 2
+    stamps = {p: p.stat().st_mtime_ns for p in trial_files}
+
+    again = _cli("reproduce", "--trials", "2", "--episodes", "25", "--workers", "1", "--out", str(out), "--no-progress")
+    assert again.returncode == 0, again.stderr
+    assert {p: p.stat().st_mtime_ns for p in trial_files} == stamps  # finished trials are skipped
+    assert json.loads((out / "summary.json").read_text()) == summary
+
+
+def test_results_do_not_depend_on_workers():
+    (run,) = prepare(["paper-transition"], trials=2, episodes=40, seed=None)
+    specs = make_specs(run, METHODS, trials=2, purpose=_MEASURE, out=None)
+    serial = run_trials(specs, workers=1, desc="", show_progress=False)
+    parallel = run_trials(specs, workers=2, desc="", show_progress=False)
+    for a, b in zip(serial, parallel):
+        for k in ("values", "policy_values", "lengths"):
+            np.testing.assert_array_equal(a[k], b[k])
+    # Trials are independent streams: no two trials of a method share a curve.
+    assert not np.array_equal(serial[0]["values"], serial[1]["values"])
+
+
+def test_a_stale_trial_is_recomputed(tmp_path):
+    (run,) = prepare(["paper-reward"], trials=1, episodes=10, seed=None)
+    (spec,) = make_specs(run, ["q"], trials=1, purpose=_MEASURE, out=tmp_path)
+    run_trials([spec], workers=1, desc="", show_progress=False)
+    assert load_finished(spec.path, spec.fingerprint) is not None
+    (other,) = prepare(["paper-reward"], trials=1, episodes=10, seed=99)
+    (spec2,) = make_specs(other, ["q"], trials=1, purpose=_MEASURE, out=tmp_path)
+    assert spec2.path == spec.path and spec2.fingerprint != spec.fingerprint
+    assert load_finished(spec2.path, spec2.fingerprint) is None
+
+
+def _config_with(tmp_path: Path, old: str, new: str) -> Path:
+    text = (RUNS_DIR / "paper-reward.toml").read_text()
+    assert old in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    "old,new,named",
+    [
+        ("band = 0.1", "bandwidth = 0.1", "bandwidth"),
+        ("lr_exponent = ", "learning_rate = ", "learning_rate"),
+        ("[learning.ucb]\n", "[learning.ucb]\nbonus = 1.0\n", "bonus"),
+    ],
+)
+def test_a_bad_learning_key_names_the_key(tmp_path, old, new, named):
+    path = _config_with(tmp_path, old, new)
+    with pytest.raises(ConfigError, match=named):
+        load_run_config(path)
+
+
+def test_a_bad_learning_value_and_the_cli_error(tmp_path):
+    text = (RUNS_DIR / "paper-reward.toml").read_text()
+    path = tmp_path / "bad-value.toml"
+    path.write_text(text[: text.index("[learning]")] + "[learning]\n[learning.q]\nepsilon = 2.0\n")
+    with pytest.raises(ConfigError, match=r"learning\.q.*epsilon"):
+        load_run_config(path)
+    bad_key = _config_with(tmp_path, "band = 0.1", "bandwidth = 0.1")
+    proc = _cli("reproduce", "--config", str(bad_key), "--trials", "1", "--episodes", "2", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    assert "bandwidth" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_episodes_to_band_definition():
+    v_star, band = 0.0, 0.1
+    assert episodes_to_band(np.array([0.0, 0.0]), v_star, band) == 1
+    assert episodes_to_band(np.array([1.0, 0.05, 0.5, 0.05, 0.0]), v_star, band) == 4
+    assert episodes_to_band(np.array([0.0, 0.0, 0.2]), v_star, band) is None
+
+
+def test_quantiles_treat_never_as_larger_than_everything():
+    assert quantile_or_none([1, 3, 5], 0.5) == 3
+    assert quantile_or_none([1, 2, 3, 4], 0.5) == 2.5
+    assert quantile_or_none([1, None, None], 0.5) is None
+    assert quantile_or_none([1, 2, None], 0.25) == 1.5
+    assert quantile_or_none([1, 2, 3, None], 0.5) == 2.5
+
+
+def test_scenario_keys():
+    assert scenario_key("paper-reward") == "reward"
+    assert scenario_key("runs/paper-transition-episodic.toml") == "transition-episodic"
+    assert scenario_key("my-arena") == "my-arena"
