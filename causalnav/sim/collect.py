@@ -1,0 +1,132 @@
+"""The context-aware demonstrator in the simulator: K episodes (or independent draws) batched through ``mujoco.rollout``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from causalnav.sim.discretise import lift_macro_steps, states_of
+from causalnav.sim.task import ArenaTask
+from causalnav.tabular.demonstrator import Transitions
+
+
+@dataclass(frozen=True)
+class Collected:
+    """Demonstrator data and what the recording needs.
+
+    Attributes:
+        records: context-free lifted records (what goes into the dataset file).
+        contexts: the hidden context of each record, shape (N,) (ground truth; never written to the dataset).
+        start, end: positions at the start and end of each macro-step, shape (N, 2).
+        paths: per recorded episode, a list of (record index, path (n_phys, 2)) for physics-step replay.
+        off_centre_rate: fraction of macro-steps that ended off-centre.
+    """
+
+    records: Transitions
+    contexts: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    paths: dict[int, list[tuple[int, np.ndarray]]]
+    off_centre_rate: float
+
+
+def _choose(rng: np.random.Generator, policy: np.ndarray, u: np.ndarray, s: np.ndarray) -> np.ndarray:
+    p = policy[u, s]  # (B, A)
+    c = np.cumsum(p, axis=1)
+    x = rng.random(len(s))[:, None]
+    return np.minimum((x > c).sum(axis=1), p.shape[1] - 1)
+
+
+def collect_demonstrations(
+    task: ArenaTask,
+    stepper,
+    policy: np.ndarray,
+    *,
+    episodes: int,
+    episode_length: int,
+    mode: str,
+    rng: np.random.Generator,
+    record_paths: int = 0,
+    progress=None,
+) -> Collected:
+    """Run the demonstrator ``pi(a | s, u)`` in the simulator, all episodes in lock-step.
+
+    ``trajectories``: ``episodes`` episodes from the start cell, the context drawn per the
+    scenario's timing, each ending at a goal or after ``episode_length`` macro-steps; a
+    macro-step starts where the previous one ended (not snapped to the centre).
+    ``independent``: ``episodes * episode_length`` single macro-steps from the centre of a
+    uniformly drawn non-goal cell under a context drawn from the prior.
+
+    Args:
+        policy: shape (U, S, A), e.g. per-context value iteration on the lifted model, epsilon-greedy.
+        record_paths: keep the physics-step paths of the first this many episodes.
+        progress: optional ``callback(done, total)`` per macro-step round.
+    """
+    arena, cs = task.arena, task.config.cell_size
+    rho = np.asarray(task.scenario.context_prior)
+    starts, ends, acts, rews, eps, ctxs = [], [], [], [], [], []
+    paths: dict[int, list[tuple[int, np.ndarray]]] = {}
+    n_rec = 0
+    if mode == "independent":
+        free = np.array([s for s in range(arena.n_states) if not task.is_goal(s)])
+        n = episodes * episode_length
+        s = rng.choice(free, size=n)
+        u = rng.choice(len(rho), size=n, p=rho)
+        rounds = [(np.arange(n), s, u, np.array([arena.cell_of(x) for x in s], dtype=float) * cs, np.zeros((n, 2)))]
+        for idx, s, u, pos, vel in rounds:
+            a = _choose(rng, policy, u, s)
+            br, gu, tg = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
+            for i in range(n):
+                c = arena.cell_of(s[i])
+                br[i], gu[i] = task.forces(rng, int(u[i]), c)
+                tg[i] = task.target(c, int(a[i]) + 1)
+            end, _, _ = stepper.step(pos, vel, tg, br, gu)
+            s2 = states_of(arena, end, cs)
+            r = np.array([task.payout(rng, int(u[i]), int(s2[i])) for i in range(n)])
+            starts.append(pos), ends.append(end), acts.append(a), rews.append(r), eps.append(np.full(n, -1)), ctxs.append(u)
+        if progress is not None:
+            progress(1, 1)
+    elif mode == "trajectories":
+        K = episodes
+        s0 = arena.state_index(arena.start)
+        pos = np.tile(np.asarray(arena.start, dtype=float) * cs, (K, 1))
+        vel = np.zeros((K, 2))
+        state = np.full(K, s0)
+        ctx = rng.choice(len(rho), size=K, p=rho)
+        alive = np.ones(K, dtype=bool)
+        for t in range(episode_length):
+            idx = np.flatnonzero(alive)
+            if idx.size == 0:
+                break
+            if task.per_step and t > 0:
+                ctx[idx] = rng.choice(len(rho), size=idx.size, p=rho)
+            a = _choose(rng, policy, ctx[idx], state[idx])
+            n = idx.size
+            br, gu, tg = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
+            for j, k in enumerate(idx):
+                c = arena.cell_of(state[k])
+                br[j], gu[j] = task.forces(rng, int(ctx[k]), c)
+                tg[j] = task.target(c, int(a[j]) + 1)
+            want = record_paths > 0 and idx[0] < record_paths
+            end, v2, path = stepper.step(pos[idx], vel[idx], tg, br, gu, trajectory=want)
+            s2 = states_of(arena, end, cs)
+            r = np.array([task.payout(rng, int(ctx[k]), int(s2[j])) for j, k in enumerate(idx)])
+            if want:
+                for j, k in enumerate(idx):
+                    if k < record_paths:
+                        paths.setdefault(int(k), []).append((n_rec + j, path[j]))
+            starts.append(pos[idx].copy()), ends.append(end), acts.append(a), rews.append(r), eps.append(idx), ctxs.append(ctx[idx].copy())
+            n_rec += n
+            pos[idx], vel[idx], state[idx] = end, v2, s2
+            alive[idx] = ~np.array([task.is_goal(x) for x in s2])
+            if progress is not None:
+                progress(t + 1, episode_length)
+    else:
+        raise ValueError(f"collection mode must be 'trajectories' or 'independent', got {mode!r}")
+    start, end = np.concatenate(starts), np.concatenate(ends)
+    recs = lift_macro_steps(arena, cs, start, np.concatenate(acts), end, np.concatenate(rews), np.concatenate(eps))
+    from causalnav.sim.discretise import off_centre_rate
+
+    return Collected(records=recs, contexts=np.concatenate(ctxs), start=start, end=end, paths=paths,
+                     off_centre_rate=off_centre_rate(end, cs, task.config.centre_tolerance))

@@ -1,0 +1,199 @@
+"""Gymnasium environments of the MuJoCo testbed: ``causalnav/PointArena-v0`` (continuous) and ``causalnav/PointArenaGrid-v0`` (lifted).
+
+Both draw the hidden context from the scenario's prior (per episode, or per step per
+``scenario.context_timing``) with ``self.np_random`` and never put it in the
+observation or ``info``; the context-aware demonstrator reads it only through the
+explicit accessor :attr:`context` of the unwrapped environment. Seeded through
+``reset(seed=...)``: two environments with one seed give the same episodes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from causalnav.config import RunConfig, load_run_config
+from causalnav.sim.config import MujocoConfig
+from causalnav.sim.task import ArenaTask
+
+DEFAULT_CONFIG = "mujoco-wind"
+
+
+def _resolve(config: str | Path | RunConfig) -> RunConfig:
+    cfg = config if isinstance(config, RunConfig) else load_run_config(config)
+    if cfg.mujoco is None:
+        from causalnav.configio import ConfigError
+
+        raise ConfigError(f"config {cfg.scenario.name!r} has no [mujoco] table; the MuJoCo environments need one (see runs/mujoco-wind.toml)")
+    return cfg
+
+
+class _ArenaBase(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, config: str | Path | RunConfig, render_mode: str | None, actuation: str) -> None:
+        from causalnav.sim.physics import Physics
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.run_config = _resolve(config)
+        self.task = ArenaTask.build(self.run_config.scenario, self.run_config.mujoco)
+        self.cfg: MujocoConfig = self.run_config.mujoco
+        self.arena = self.task.arena
+        self.physics = Physics.build(self.arena, self.cfg, goals=self.task.goals_by_name(), wind_cells=list(self.task.wind_of), actuation=actuation)
+        self.render_mode = render_mode
+        self._renderer = None
+        self._u = 0
+        self._t = 0
+
+    # The demonstrator's accessor; never part of an observation or info.
+    @property
+    def context(self) -> int:
+        """The current hidden context ``u`` (for the context-aware demonstrator only)."""
+        return self._u
+
+    def _draw_context(self) -> None:
+        self._u = self.task.draw_context(self.np_random)
+        self.physics.set_light(self.task.light(self._u))
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gymnasium.make")
+            return None
+        if self._renderer is None:
+            from causalnav.sim.render import make_renderer
+
+            self._renderer = make_renderer(self.physics, self.cfg.render_size)
+        return self._renderer.render(self.physics)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class PointArenaGridEnv(_ArenaBase):
+    """The lifted task: ``Discrete(4)`` macro-actions, the cell index as observation, the paper's rewards.
+
+    Action ``a`` (0-based; paper action ``a + 1``: 1 up, 2 right, 3 down, 4 left) drives
+    the robot to the neighbouring cell's centre for ``move_time`` simulated seconds, then
+    settles on the centre of the cell it is in (:mod:`causalnav.sim.macro`). The reward is
+    ``step_reward``, or the goal's payout when the move ends in a goal, which terminates
+    the episode; the episode is truncated after ``mujoco.max_steps`` macro-steps.
+
+    ``info``: ``cell`` ([x, y]), ``sim_time`` (s), ``off_centre`` (the end lies further than
+    ``centre_tolerance`` from the cell's centre). Nothing about the context.
+
+    Args:
+        config: a run config, or the name or path of one (default ``mujoco-wind``).
+        render_mode: ``None`` or ``"rgb_array"``.
+        on_physics_step: optional ``callback(physics)`` after every physics step (recording).
+    """
+
+    def __init__(self, config: str | Path | RunConfig = DEFAULT_CONFIG, render_mode: str | None = None, on_physics_step=None) -> None:
+        super().__init__(config, render_mode, actuation="servo")
+        S = self.arena.n_states
+        self.observation_space = spaces.Discrete(S)
+        self.action_space = spaces.Discrete(4)
+        self.on_physics_step = on_physics_step
+        self._state = self.arena.state_index(self.arena.start)
+
+    @property
+    def state(self) -> int:
+        return self._state
+
+    def _info(self, off_centre: bool = False) -> dict[str, Any]:
+        return {"cell": list(self.arena.cell_of(self._state)), "sim_time": self.physics.time, "off_centre": bool(off_centre)}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.physics.reset_to(self.physics.cell_centre(self.arena.start))
+        self._state = self.arena.state_index(self.arena.start)
+        self._t = 0
+        self._draw_context()
+        return self._state, self._info()
+
+    def step(self, action):
+        from causalnav.sim.discretise import centre_offset, states_of
+        from causalnav.sim.macro import macro_step
+
+        a = int(action)
+        if not 0 <= a < 4:
+            raise ValueError(f"action must be 0-3 (paper actions 1-4), got {action!r}")
+        if self.task.per_step and self._t > 0:
+            self._draw_context()
+        rng = self.np_random
+        cell = self.arena.cell_of(self._state)
+        breeze, gust = self.task.forces(rng, self._u, cell)
+        macro_step(self.physics, self.task.target(cell, a + 1), breeze, gust, on_step=self.on_physics_step)
+        pos = self.physics.position()
+        s2 = int(states_of(self.arena, pos, self.cfg.cell_size)[0])
+        r = self.task.payout(rng, self._u, s2)
+        self._state = s2
+        self._t += 1
+        terminated = self.task.is_goal(s2)
+        truncated = (not terminated) and self._t >= self.cfg.max_steps
+        off = bool(centre_offset(pos, self.cfg.cell_size)[0] > self.cfg.centre_tolerance)
+        return s2, r, terminated, truncated, self._info(off)
+
+
+class PointArenaEnv(_ArenaBase):
+    """Continuous control of the point robot: action ``Box(-1, 1, (2,))`` the planar motor force
+    as a fraction of ``max_force``, observation ``[x, y, vx, vy]`` (metres, m/s; velocity
+    clipped to ``max_speed``).
+
+    Each step holds the action for ``control_time`` simulated seconds. Wind: a step that
+    starts in a wind cell meets one gust drawn as in the grid task. The reward is
+    ``step_reward * control_time / (move_time + settle_time)`` per step (the grid's cost per
+    unit of time), or the goal's payout on entering a goal, which terminates the episode;
+    truncated after ``max_steps`` macro-steps' worth of time.
+    """
+
+    def __init__(self, config: str | Path | RunConfig = DEFAULT_CONFIG, render_mode: str | None = None) -> None:
+        super().__init__(config, render_mode, actuation="motor")
+        cs, W, H, v = self.cfg.cell_size, self.arena.width, self.arena.height, self.cfg.max_speed
+        lo = np.array([-0.5 * cs, -0.5 * cs, -v, -v], dtype=np.float32)
+        hi = np.array([(W - 0.5) * cs, (H - 0.5) * cs, v, v], dtype=np.float32)
+        self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        macro = self.cfg.move_time + self.cfg.settle_time
+        self._step_cost = float(self.run_config.scenario.step_reward) * self.cfg.control_time / macro
+        self._limit = max(1, round(self.cfg.max_steps * macro / self.cfg.control_time))
+
+    def _obs(self) -> np.ndarray:
+        p, v = self.physics.position(), np.clip(self.physics.velocity(), -self.cfg.max_speed, self.cfg.max_speed)
+        obs = np.concatenate([p, v]).astype(np.float32)
+        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.physics.reset_to(self.physics.cell_centre(self.arena.start))
+        self._t = 0
+        self._draw_context()
+        return self._obs(), {}
+
+    def step(self, action):
+        from causalnav.sim.discretise import cells_of
+
+        a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
+        if self.task.per_step and self._t > 0:
+            self._draw_context()
+        rng = self.np_random
+        cell = tuple(cells_of(self.physics.position(), self.cfg.cell_size))
+        breeze, gust = self.task.forces(rng, self._u, cell)
+        self.physics.set_control(a)
+        self.physics.set_force(breeze + gust)
+        self.physics.step(self.cfg.control_steps)
+        c2 = tuple(int(v) for v in cells_of(self.physics.position(), self.cfg.cell_size))
+        self._t += 1
+        terminated = False
+        r = self._step_cost
+        if self.arena.is_free(c2) and c2 != cell and self.task.is_goal(self.arena.state_index(c2)):
+            r = self.task.payout(rng, self._u, self.arena.state_index(c2))
+            terminated = True
+        truncated = (not terminated) and self._t >= self._limit
+        return self._obs(), float(r), terminated, truncated, {}

@@ -1,0 +1,371 @@
+"""``causalnav run CONFIG``: the MuJoCo testbed end to end, from the simulator's demonstrator to the learners.
+
+Stages, each written atomically into the run folder and skipped on a rerun with the same
+``--out`` when its inputs have not changed (a fingerprint of the config):
+
+1. ``lifted_model.npz``: the Monte Carlo lifted per-context model (ground truth only);
+2. ``dataset.csv``: the context-aware demonstrator (per-context value iteration on the
+   lifted model, epsilon-greedy) in the simulator, in the dataset file format;
+3. bounds from that file (``bounds.delta``), and ``bounds_coverage`` against the MC truth;
+4. ``trials/<method>/trial-NNN.npz``: the four learners in ``PointArenaGrid-v0``, in parallel;
+5. ``summary.json``, ``curves.csv``, the plots and ``<name>.rrd``.
+
+Randomness: every stage has its own generator from ``SeedSequence([seed, stage, ...])``;
+a learner trial's environment and agent seeds follow ``causalnav reproduce``, so nothing
+depends on ``--workers``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+_STAGE_MC, _STAGE_DEMO, _STAGE_REC = 1, 2, 3
+
+
+def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
+    from causalnav.configio import to_dict
+
+    h = hashlib.sha256(json.dumps(to_dict(obj), sort_keys=True, default=str).encode())
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return h.hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class SimTrialSpec:
+    """One learner trial in the simulator; picklable for a spawned worker."""
+
+    config: Any
+    method: str
+    trial: int
+    episodes: int
+    max_steps: int
+    q_lo: np.ndarray
+    q_hi: np.ndarray
+    model: Any
+    start_state: int
+    path: str | None
+    fingerprint: str
+
+    def seeds(self) -> tuple[int, np.random.Generator]:
+        from causalnav.agents import METHODS
+
+        c = zlib.crc32(self.config.scenario.name.encode())
+        env_seed = int(np.random.SeedSequence([self.config.seed, c, self.trial]).generate_state(1)[0])
+        return env_seed, np.random.default_rng(np.random.SeedSequence([self.config.seed, c, METHODS.index(self.method), self.trial]))
+
+
+def run_sim_trial(spec: SimTrialSpec) -> dict[str, np.ndarray]:
+    """Train one learner in ``PointArenaGrid-v0``; write the result atomically if ``spec.path`` is set."""
+    from causalnav.agents import cached_policy_evaluator, make_agent, train
+    from causalnav.sim.envs import PointArenaGridEnv
+    from causalnav.tabular.model import policy_value
+
+    L = spec.config.learning
+    hyper = L.q if spec.method in ("q", "cbc_q") else L.ucb
+    env = PointArenaGridEnv(spec.config)
+    env_seed, rng = spec.seeds()
+    m, s0 = spec.model, spec.start_state
+    agent = make_agent(spec.method, n_states=m.n_states, n_actions=m.n_actions, gamma=m.gamma, hyper=hyper,
+                       q_bounds=(spec.q_lo, spec.q_hi), reward_range=m.reward_range, rng=rng)
+    evaluate = cached_policy_evaluator(lambda pi: policy_value(m, pi)[s0])
+    res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0, eval_policy_value=evaluate)
+    env.close()
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths}
+    if spec.path is not None:
+        from causalnav.runio import atomic_save_npz
+
+        atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint), **out)
+    return out
+
+
+def _run_trials(specs: list[SimTrialSpec], *, workers: int, show_progress: bool) -> list[dict[str, np.ndarray]]:
+    from tqdm import tqdm
+
+    from causalnav.experiments.reproduce import load_finished
+
+    results: list[dict | None] = [None] * len(specs)
+    todo = []
+    for i, sp in enumerate(specs):
+        done = load_finished(sp.path, sp.fingerprint) if sp.path else None
+        if done is None:
+            todo.append(i)
+        else:
+            results[i] = done
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="learners in the simulator", unit="trial",
+               disable=not show_progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        if workers <= 1 or len(todo) <= 1:
+            for i in todo:
+                results[i] = run_sim_trial(specs[i])
+                bar.update()
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            ctx = multiprocessing.get_context("spawn")  # each worker compiles its own model
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+                futs = {pool.submit(run_sim_trial, specs[i]): i for i in todo}
+                for f in as_completed(futs):
+                    results[futs[f]] = f.result()
+                    bar.update()
+    finally:
+        bar.close()
+    return results  # type: ignore[return-value]
+
+
+def _bar(desc: str, total: int, show: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not show, file=sys.stderr, dynamic_ncols=True)
+
+
+def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
+        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``)."""
+    from causalnav.cli import UserError
+    from causalnav.config import load_run_config
+    from causalnav.configio import ConfigError, to_dict
+    from causalnav.experiments.pipeline import bounds_from_data
+    from causalnav.experiments.reproduce import COMPARISONS, score_method, write_curves_csv
+    from causalnav.runio import atomic_save_npz, atomic_write_json
+    from causalnav.sim.collect import collect_demonstrations
+    from causalnav.sim.discretise import bounds_coverage, estimate_lifted_model, lifted_scenario
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+    from causalnav.sim.task import ArenaTask
+    from causalnav.tabular.dataset import load_dataset, write_dataset
+    from causalnav.tabular.demonstrator import demonstrator_policy
+    from causalnav.tabular.observational import empirical_joints
+
+    t0 = time.perf_counter()
+    cfg = load_run_config(config_name)
+    if cfg.mujoco is None:
+        raise ConfigError(f"{config_name}: `causalnav run` needs a [mujoco] table (see runs/mujoco-wind.toml); for the tabular scenarios use `causalnav reproduce`")
+    if cfg.bounds.data != "sampled":
+        raise ConfigError(f"{config_name}: bounds.data must be 'sampled' for `causalnav run` (the demonstrator's data come from the simulator)")
+    try:
+        L = dataclasses.replace(cfg.learning, **{k: v for k, v in (("trials", trials), ("episodes", episodes)) if v is not None})
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    cfg = dataclasses.replace(cfg, learning=L, seed=cfg.seed if seed is None else seed)
+    M = cfg.mujoco
+    try:
+        task = ArenaTask.build(cfg.scenario, M)
+    except ValueError as exc:
+        raise ConfigError(f"{config_name}: {exc}") from None
+    atomic_write_json(out / "config.json", {"config_name": config_name, **to_dict(cfg)})
+    physics = Physics.build(task.arena, M, goals=task.goals_by_name(), wind_cells=list(task.wind_of))
+    stepper = BatchStepper(physics)
+
+    # 1. The Monte Carlo lifted model (ground truth for validation and the demonstrator's planning).
+    fp_mc = _fingerprint({"scenario": cfg.scenario, "mujoco": M, "seed": cfg.seed, "v": 1})
+    mc_path = out / "lifted_model.npz"
+    lifted = None
+    if mc_path.is_file():
+        with np.load(mc_path) as z:
+            if str(z["fingerprint"]) == fp_mc:
+                counts = z["counts"]
+                lifted = (lifted_scenario(task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]))
+    if lifted is None:
+        t = time.perf_counter()
+        bar = _bar("Monte Carlo lifted model (contexts)", task.n_contexts, show_progress)
+        lm = estimate_lifted_model(task, stepper, rollouts=M.mc_rollouts, rng=np.random.default_rng([cfg.seed, _STAGE_MC]),
+                                   progress=lambda d, n: bar.update())
+        bar.close()
+        atomic_save_npz(mc_path, fingerprint=np.array(fp_mc), counts=lm.counts, off_centre_rate=np.array(lm.off_centre_rate),
+                        calm_landing_rate=np.array(lm.calm_landing_rate))
+        lifted = (lm.scenario, lm.counts, lm.off_centre_rate, lm.calm_landing_rate)
+        log(f"lifted model: {M.mc_rollouts} rollouts per (u, s, a) in {time.perf_counter() - t:.1f} s")
+    scenario, counts, mc_off, calm_rate = lifted
+    model = scenario.model
+
+    # 2. The demonstrator's data, in the dataset file format.
+    try:
+        policy = demonstrator_policy(scenario, cfg.demonstrator)
+    except ValueError as exc:
+        raise ConfigError(f"{config_name}: demonstrator: {exc}") from None
+    b = cfg.bounds
+    ds_path = out / "dataset.csv"
+    fp_demo = _fingerprint({"fp": fp_mc, "demo": cfg.demonstrator, "bounds": b}, policy)
+    meta_path = out / "dataset.json"
+    collected = None
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    if not (ds_path.is_file() and meta.get("fingerprint") == fp_demo):
+        t = time.perf_counter()
+        bar = _bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1, show_progress)
+        collected = collect_demonstrations(task, stepper, policy, episodes=b.episodes, episode_length=b.episode_length, mode=b.collection,
+                                           rng=np.random.default_rng([cfg.seed, _STAGE_DEMO]), record_paths=M.rerun_episodes,
+                                           progress=lambda d, n: bar.update())
+        bar.close()
+        dt = time.perf_counter() - t
+        write_dataset(ds_path, collected.records, task.arena)
+        meta = {"fingerprint": fp_demo, "records": len(collected.records), "off_centre_rate": collected.off_centre_rate,
+                "seconds": dt, "macro_steps_per_second": len(collected.records) / dt}
+        atomic_write_json(meta_path, meta)
+        log(f"demonstrator: {len(collected.records)} macro-steps in {dt:.1f} s ({meta['macro_steps_per_second']:.0f}/s through mujoco.rollout)")
+
+    # 3. Bounds from the file, and their coverage of the MC interventional truth.
+    recs = load_dataset(ds_path, task.arena, reward_values=model.reward_values)
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
+                            n_actions=model.n_actions, reward_values=model.reward_values)
+    bres = bounds_from_data(cfg, scenario, policy, data)
+    coverage = bounds_coverage(model, bres.intervals, task.arena)
+    s0 = scenario.start_state
+
+    # 4. The learners in the simulator.
+    specs = []
+    max_steps = min(L.max_steps, M.max_steps)
+    for method in L.methods:
+        for k in range(L.trials):
+            fp = _fingerprint({"fp": fp_demo, "learning": L, "method": method, "trial": k, "max_steps": max_steps}, bres.values.Q_lo, bres.values.Q_hi)
+            specs.append(SimTrialSpec(config=cfg, method=method, trial=k, episodes=L.episodes, max_steps=max_steps, q_lo=bres.values.Q_lo,
+                                      q_hi=bres.values.Q_hi, model=model, start_state=s0,
+                                      path=str(out / "trials" / method / f"trial-{k:03d}.npz"), fingerprint=fp))
+    t = time.perf_counter()
+    results = _run_trials(specs, workers=workers, show_progress=show_progress)
+    learn_s = time.perf_counter() - t
+    curves: dict[str, dict[str, np.ndarray]] = {}
+    for method in L.methods:
+        rs = [r for sp, r in zip(specs, results) if sp.method == method]
+        curves[method] = {k: np.stack([x[k] for x in rs]) for k in ("values", "policy_values", "lengths")}
+
+    # 5. Summary, curves, plots, recording.
+    v_star = float(bres.optimum.V[s0])
+    summary = {
+        "config": config_name,
+        "start_state": scenario.cell(s0),
+        "context_timing": cfg.scenario.context_timing,
+        "V_star": v_star,
+        "naive_value": float(bres.naive.V[s0]),
+        "naive_policy_return": float(bres.naive_policy_return[s0]),
+        "value_bounds": [float(bres.values.V_lo[s0]), float(bres.values.V_hi[s0])],
+        "band": L.band,
+        "trials": L.trials,
+        "episodes": L.episodes,
+        "max_steps": max_steps,
+        "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band) for m, c in curves.items()},
+        "bounds_coverage": coverage,
+        "bounds": {"delta": b.delta, "method": b.method, "support": b.support, "collection": b.collection, "records": int(len(recs))},
+        "lifted_model": {"rollouts_per_pair": M.mc_rollouts, "calm_landing_rate": calm_rate, "off_centre_rate": mc_off},
+        "demonstrator": {"off_centre_rate": meta.get("off_centre_rate"), "macro_steps_per_second": meta.get("macro_steps_per_second")},
+        "paper_comparison": _paper_comparison(cfg, task, model),
+        "learning_seconds": learn_s,
+    }
+    atomic_write_json(out / "summary.json", summary)
+    write_curves_csv(out / "curves.csv", {cfg.scenario.name: curves})
+    _plots(out, cfg.scenario.name, summary, curves, COMPARISONS)
+    if rerun:
+        from causalnav.viz.recording import record_sim_run
+
+        if collected is None:
+            collected = collect_demonstrations(task, stepper, policy, episodes=max(1, M.rerun_episodes), episode_length=b.episode_length,
+                                               mode="trajectories", rng=np.random.default_rng([cfg.seed, _STAGE_REC]),
+                                               record_paths=M.rerun_episodes)
+        record_sim_run(out / f"{cfg.scenario.name}.rrd", task=task, physics=physics, collected=collected, bounds=bres,
+                       curves=curves, v_star=v_star, log=log)
+    summary["seconds"] = time.perf_counter() - t0
+    atomic_write_json(out / "summary.json", summary)
+    log(_format(summary))
+    log(f"wrote {out} in {summary['seconds']:.1f} s")
+    return summary
+
+
+def _paper_comparison(cfg, task, model) -> list[dict[str, Any]]:
+    """The scenario's tabular slips (the paper's model) beside the lifted success probabilities."""
+    rows = []
+    arena = task.arena
+    for sl in cfg.scenario.slips:
+        s = arena.state_index(sl.state)
+        a = sl.action - 1
+        s_ok = arena.state_index(arena.move(tuple(sl.state), sl.action))
+        s_fail = arena.state_index(arena.move(tuple(sl.state), sl.failure_action))
+        rows.append({"state": list(sl.state), "action": sl.action, "paper_success": list(sl.success_probability),
+                     "lifted_success": [float(model.P[u, s, a, s_ok]) for u in range(model.n_contexts)],
+                     "lifted_failure": [float(model.P[u, s, a, s_fail]) for u in range(model.n_contexts)]})
+    return rows
+
+
+def _plots(out: Path, name: str, S: dict[str, Any], curves, comparisons) -> None:
+    from causalnav.experiments.plots import plot_comparison
+
+    for comp, (base, causal) in comparisons.items():
+        if base not in curves and causal not in curves:
+            continue
+        lines = {"V* (true model)": S["V_star"]}
+        if comp == "q":
+            lines = {"naive model value": S["naive_value"], "naive policy, true return": S["naive_policy_return"], **lines}
+        plot_comparison(out / f"{name}-{base}-vs-{causal}.png", {m: curves[m] for m in (base, causal) if m in curves}, lines=lines,
+                        band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
+                        title=f"{name} (MuJoCo), {S['trials']} trials, start {S['start_state']}")
+
+
+def _format(S: dict[str, Any]) -> str:
+    f = lambda x: "never" if x is None else f"{x:.0f}"  # noqa: E731
+    c = S["bounds_coverage"]
+    lines = [
+        f"{S['config']}: V*(s0) = {S['V_star']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
+        f"naive value {S['naive_value']:.4f}, naive policy return {S['naive_policy_return']:.4f}",
+        f"  bounds coverage: {c['covered']} / {c['pairs']} (s, a) pairs at delta = {S['bounds']['delta']}; "
+        f"calm landing rate {S['lifted_model']['calm_landing_rate']:.4f}; off-centre {S['lifted_model']['off_centre_rate']:.4f} (MC), "
+        f"{S['demonstrator']['off_centre_rate']:.4f} (demonstrator)",
+        f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'final |err|':>12} {'final policy value':>19}",
+    ]
+    for m, R in S["methods"].items():
+        e = R["episodes_to_band"]
+        lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {R['final_abs_error']:>12.4f} {R['final_policy_value']:>19.4f}")
+    return "\n".join(lines)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="the MuJoCo testbed: demonstrator in the simulator, causal bounds from its data, the four learners in the simulator",
+        description="Monte Carlo lifted model, the context-aware demonstrator's dataset (dataset.csv), finite-sample causal "
+                    "bounds from it and their coverage, Q / CBC-Q / UCB-Q / CB-UCB-Q in causalnav/PointArenaGrid-v0, plots, "
+                    "summary.json and a Rerun recording. Rerunning with the same --out resumes.",
+    )
+    p.add_argument("config", help="a run config with a [mujoco] table (name in runs/ such as mujoco-wind, or a path)")
+    p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
+    p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes for the learners (default: all cores)")
+    p.add_argument("--out", type=Path, help="run folder (default: runs/out/<config>-<timestamp>/)")
+    p.add_argument("--seed", type=int, help="root seed (default: the config's seed)")
+    p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording (default on)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from causalnav.cli import UserError
+    from causalnav.runio import run_dir
+    from causalnav.sim.gl import RenderingUnavailable
+
+    for flag in ("trials", "episodes", "workers"):
+        v = getattr(args, flag)
+        if v is not None and v < 1:
+            raise UserError(f"--{flag} must be a positive whole number, got {v}")
+    from causalnav.config import resolve_config_path
+
+    name = resolve_config_path(args.config).stem
+    out = run_dir(name, args.out)
+    try:
+        from causalnav.sim.physics import SimulationError
+
+        run(args.config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+            show_progress=not args.no_progress, rerun=args.rerun == "on")
+    except (SimulationError, RenderingUnavailable) as exc:
+        raise UserError(str(exc)) from None
+    return 0
