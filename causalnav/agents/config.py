@@ -75,12 +75,12 @@ class GridConfig:
     """Candidate ``q.epsilon`` values."""
     q_lr_exponent: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0)
     """Candidate ``q.lr_exponent`` values."""
-    ucb_bonus_scale: tuple[float, ...] = (0.0003, 0.001, 0.003, 0.01, 0.03)
+    ucb_bonus_scale: tuple[float, ...] = (0.0003, 0.001, 0.003, 0.01)
     """Candidate ``ucb.bonus_scale`` values."""
-    ucb_horizon: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0, 20.0)
+    ucb_horizon: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0)
     """Candidate ``ucb.horizon`` values (H)."""
-    trials: int = 6
-    """Trials per grid point (fewer than a full run: the grid is a screening, not the measurement)."""
+    trials: int = 12
+    """Trials per grid point, on seeds the measurement does not use (episodes-to-band is noisy: 6 trials mis-ranked points)."""
 
     def __post_init__(self) -> None:
         for name in ("q_epsilon", "q_lr_exponent", "ucb_bonus_scale", "ucb_horizon"):

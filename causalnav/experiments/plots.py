@@ -26,9 +26,10 @@ def plot_comparison(
     *,
     lines: dict[str, float],
     band: tuple[float, float] | None = None,
+    value_bounds: tuple[float, float] | None = None,
     title: str = "",
 ) -> Path:
-    """Two panels against episodes: the learner's ``V_hat(s0)`` and its greedy policy's true value.
+    """Two panels against episodes (log scale): the learner's ``V_hat(s0)`` and its greedy policy's true value.
 
     Each method is drawn as the mean over trials with the 10-90 % range of the trials
     shaded; ``lines`` are horizontal references (naive value, naive policy return, V*).
@@ -38,6 +39,7 @@ def plot_comparison(
         curves: method -> ``{"values": (trials, E), "policy_values": (trials, E)}``.
         lines: label -> value at the start state.
         band: ``(V* - band, V* + band)``, drawn lightly in the top panel.
+        value_bounds: the causal bounds ``[V_lo(s0), V_hi(s0)]``, drawn as dotted lines in the top panel.
         title: figure title.
     """
     import matplotlib
@@ -45,39 +47,48 @@ def plot_comparison(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_v, ax_p) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
-    refs = list(lines.values())
-    lo_ref, hi_ref = min(refs), max(refs)
+    fig, (ax_v, ax_p) = plt.subplots(2, 1, figsize=(8.5, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    refs = list(lines.values()) + (list(value_bounds) if value_bounds else [])
+    means = []
     for method, c in curves.items():
         label, colour = METHOD_STYLE.get(method, (method, None))
-        for ax, arr in ((ax_v, c["values"]), (ax_p, c["policy_values"])):
+        for ax, arr, tag in ((ax_v, c["values"], ""), (ax_p, c["policy_values"], "_")):
             episodes = np.arange(1, arr.shape[1] + 1)
             p10, p90 = np.quantile(arr, [0.1, 0.9], axis=0)
-            ax.plot(episodes, arr.mean(0), color=colour, lw=1.6, label=f"{label}, mean")
-            ax.fill_between(episodes, p10, p90, color=colour, alpha=0.18, lw=0, label=f"{label}, 10-90 % of trials")
-    for ax in (ax_v, ax_p):
+            ax.plot(episodes, arr.mean(0), color=colour, lw=1.6, label=f"{tag}{label}: mean over trials")
+            ax.fill_between(episodes, p10, p90, color=colour, alpha=0.18, lw=0, label=f"{tag}{label}: 10-90 % of trials")
+        means.append(c["values"].mean(0))
+    for ax, tag in ((ax_v, ""), (ax_p, "_")):
         for label, value in lines.items():
             colour, ls = LINE_STYLE.get(label, ("grey", ":"))
-            ax.axhline(value, color=colour, ls=ls, lw=1.3, label=f"{label} = {value:.3f}")
-        ax.grid(alpha=0.3)
+            ax.axhline(value, color=colour, ls=ls, lw=1.3, label=f"{tag}{label} = {value:.3f}")
+        ax.grid(alpha=0.3, which="both")
+        ax.set_xscale("log")
     if band is not None:
-        ax_v.axhspan(*band, color="tab:green", alpha=0.08, lw=0, label="band around V*")
-    # Optimistic learners start near r_max / (1 - gamma); clip the view so the reference lines stay readable.
-    span = max(hi_ref - lo_ref, 1.0)
-    ax_v.set_ylim(lo_ref - 1.0 * span, hi_ref + 1.5 * span)
+        ax_v.axhspan(*band, color="tab:green", alpha=0.10, lw=0, label=f"band V* +/- {(band[1] - band[0]) / 2:g}")
+    if value_bounds is not None:
+        for v in value_bounds:
+            ax_v.axhline(v, color="grey", ls=":", lw=1.2)
+        ax_v.plot([], [], color="grey", ls=":", label=f"causal bounds on V*(s0): [{value_bounds[0]:.2f}, {value_bounds[1]:.2f}]")
+    # Optimistic learners start near r_max / (1 - gamma): show where the means spend most
+    # of the run, not their first episodes, so the reference lines stay readable.
+    m = np.concatenate(means)
+    lo = min(min(refs), float(np.quantile(m, 0.02))) - 0.3
+    hi = max(max(refs), float(np.quantile(m, 0.9))) + 0.3
+    ax_v.set_ylim(lo, hi)
     all_pol = np.concatenate([c["policy_values"].ravel() for c in curves.values()])
-    ax_p.set_ylim(min(lo_ref - 0.5, float(np.quantile(all_pol, 0.02)) - 0.3), hi_ref + 0.5)
+    ax_p.set_ylim(min(min(lines.values()) - 0.5, float(np.quantile(all_pol, 0.02)) - 0.3), max(lines.values()) + 0.5)
     ax_v.set_ylabel(r"value estimate $\hat V(s_0)$")
-    ax_p.set_ylabel("true value of greedy policy at $s_0$")
-    ax_p.set_xlabel("episode")
+    ax_p.set_ylabel("true value of the greedy policy at $s_0$")
+    ax_p.set_xlabel("episode (log scale)")
     ax_v.set_title(title, fontsize=10)
-    ax_v.legend(fontsize=7.5, loc="upper right", ncol=2)
-    ax_p.legend(fontsize=7.5, loc="lower right", ncol=2)
-    fig.tight_layout()
+    handles, labels = ax_v.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.13, 1, 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
+    fig.savefig(tmp, dpi=110)
     plt.close(fig)
     tmp.replace(path)  # appear whole or not at all, like every other result file
     return path

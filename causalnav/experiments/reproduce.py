@@ -392,6 +392,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
                 {m: all_curves[r.key][m] for m in (base, causal) if m in all_curves[r.key]},
                 lines=lines,
                 band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
+                value_bounds=tuple(S["value_bounds"]),
                 title=f"{label}{r.key} scenario ({r.name}), {S['trials']} trials, start {S['start_state']}",
             )
     if rerun:
