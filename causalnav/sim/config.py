@@ -20,7 +20,7 @@ class WindCell:
     (else a calm one)."""
     calm_force: tuple[float, float] = (0.0, 5.0)
     """Newtons: a calm gust's magnitude is uniform in this range (below the servo's force limit)."""
-    storm_force: tuple[float, float] = (14.0, 17.5)
+    storm_force: tuple[float, float] = (15.0, 17.5)
     """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
 
     def __post_init__(self) -> None:
@@ -64,6 +64,10 @@ class MujocoConfig:
     """Cells where gusts blow (the wind context); empty for no wind."""
     light_diffuse: tuple[tuple[float, float, float], ...] = ()
     """Per context ``u``, the room light's diffuse colour (the lighting context); empty: one white light."""
+    support_radius: int | None = 1
+    """Prior knowledge for the bounds: the next states allowed under ``do(a)`` are the free cells within
+    this Manhattan distance of ``s`` (a macro-step cannot carry the robot further); absent: ``bounds.support``
+    decides for transitions too."""
     max_speed: float = 10.0
     """Bound of the continuous environment's velocity observation, m / s (the velocity is clipped)."""
     control_time: float = 0.1

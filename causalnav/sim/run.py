@@ -221,8 +221,10 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
     recs = load_dataset(ds_path, task.arena, reward_values=model.reward_values)
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
                             n_actions=model.n_actions, reward_values=model.reward_values)
-    bres = bounds_from_data(cfg, scenario, policy, data)
+    bres = sim_bounds(cfg, bounds_from_data(cfg, scenario, policy, data), task.arena, model.absorbing)
     coverage = bounds_coverage(model, bres.intervals, task.arena)
+    atomic_save_npz(out / "bounds.npz", r_lo=bres.intervals.r_lo, r_hi=bres.intervals.r_hi, p_lo=bres.intervals.p_lo, p_hi=bres.intervals.p_hi,
+                    V_lo=bres.values.V_lo, V_hi=bres.values.V_hi, Q_lo=bres.values.Q_lo, Q_hi=bres.values.Q_hi, V_star=bres.optimum.V, Q_star=bres.optimum.Q)
     s0 = scenario.start_state
 
     # 4. The learners in the simulator.
@@ -281,6 +283,57 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
     log(_format(summary))
     log(f"wrote {out} in {summary['seconds']:.1f} s")
     return summary
+
+
+def reachable_mask(arena, radius: int) -> np.ndarray:
+    """``mask[s, s2]``: ``s2`` lies within Manhattan distance ``radius`` of ``s``, shape (S, S)."""
+    c = np.array(arena.cells)
+    return np.abs(c[:, None, :] - c[None, :, :]).sum(-1) <= radius
+
+
+def sim_bounds(cfg, bres, arena, terminal: np.ndarray):
+    """The causal bounds of a simulator run, from the same data as ``bres`` (``bounds_from_data``), with two pieces
+    of prior knowledge that every learner in the simulator has:
+
+    - transition support: with ``mujoco.support_radius`` set, the next states allowed under
+      ``do(a)`` at ``s`` are the free cells within that Manhattan distance of ``s`` (no
+      macro-step carries the robot further); rewards keep ``bounds.support``;
+    - goals are terminal: the demonstrator's episodes stop there, so the data hold no record
+      from them and their intervals would be vacuous (``V_hi(goal) = r_max / (1 - gamma)``)
+      and leak into every bound upstream. A goal ends the learner's episode too
+      (``terminated``), whatever the context: its rows become reward 0 and a self-loop.
+
+    The finite-sample split of ``delta`` is that of :func:`causalnav.bounds.model_intervals`.
+    """
+    from causalnav.bounds import ModelIntervals, interval_value_iteration, reward_bounds, transition_bounds
+    from causalnav.bounds.paper import paper_value_bounds
+
+    b, M = cfg.bounds, cfg.mujoco
+    iv = bres.intervals
+    r_lo, r_hi, p_lo, p_hi = iv.r_lo.copy(), iv.r_hi.copy(), iv.p_lo.copy(), iv.p_hi.copy()
+    data = bres.data
+    if M.support_radius is not None:
+        if b.method != "closed_form":
+            raise ValueError("mujoco.support_radius needs bounds.method = 'closed_form'")
+        reach = reachable_mask(arena, M.support_radius)
+        visited = data.counts > 0
+        level = b.delta / (2 * max(int(visited.sum()), 1)) if b.delta is not None else None
+        sup = None if b.support == "global" else "observed"
+        for s in np.flatnonzero(visited):
+            n = int(data.counts[s]) if level is not None else None
+            r_lo[s], r_hi[s] = reward_bounds(data.reward_joint[s], data.reward_values, support=sup, n=n, delta=level)
+            mask = reach[s] | (data.transition_joint[s].sum(0) > 0)
+            p_lo[s], p_hi[s] = transition_bounds(data.transition_joint[s], support=mask, n=n, delta=level)
+    for g in np.flatnonzero(terminal):
+        r_lo[g] = r_hi[g] = 0.0
+        p_lo[g] = p_hi[g] = 0.0
+        p_lo[g, :, g] = p_hi[g, :, g] = 1.0
+    intervals = ModelIntervals(r_lo, r_hi, p_lo, p_hi)
+    values = interval_value_iteration(r_lo, r_hi, p_lo, p_hi, bres.scenario.model.gamma)
+    vals = bres.data.reward_values
+    paper = paper_value_bounds(values, r_lo, r_hi, p_lo, p_hi, reward_min=float(vals.min()), reward_max=float(vals.max()),
+                               gamma=bres.scenario.model.gamma, target_weight=cfg.bounds.theorem1_target_weight)
+    return dataclasses.replace(bres, intervals=intervals, values=values, paper_values=paper)
 
 
 def _paper_comparison(cfg, task, model) -> list[dict[str, Any]]:
