@@ -4,7 +4,7 @@
      Units: metres, kilograms, seconds, newtons. -->
 <mujoco model="causalnav_point_robot">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.01" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <option timestep="0.02" integrator="implicitfast" gravity="0 0 -9.81"/>
   <visual>
     <global offwidth="640" offheight="640"/>
     <headlight ambient="0.15 0.15 0.15" diffuse="0.2 0.2 0.2" specular="0 0 0"/>

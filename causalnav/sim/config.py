@@ -18,7 +18,7 @@ class WindCell:
     storm_probability: tuple[float, ...] = (0.5, 0.5)
     """Per context ``u``, the probability that a macro-action started here meets a storm gust
     (else a calm one)."""
-    calm_force: tuple[float, float] = (0.0, 5.0)
+    calm_force: tuple[float, float] = (0.0, 4.0)
     """Newtons: a calm gust's magnitude is uniform in this range (below the servo's force limit)."""
     storm_force: tuple[float, float] = (15.0, 17.5)
     """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
@@ -39,7 +39,7 @@ class MujocoConfig:
     """Edge of one arena cell, metres; cell ``[x, y]`` has its centre at ``(x, y) * cell_size``."""
     wall_height: float = 0.5
     """Height of the wall boxes, metres."""
-    timestep: float = 0.01
+    timestep: float = 0.02
     """Physics time step, seconds."""
     robot_radius: float = 0.2
     """Radius of the spherical robot, metres."""

@@ -91,11 +91,15 @@ class BatchStepper:
         from mujoco import rollout
 
         B = state0.shape[0]
+        for d in self._datas:
+            for w in range(len(d.warning)):
+                d.warning[w].number = 0
         ctrl = np.ascontiguousarray(np.broadcast_to(control[:, None, :], (B, nstep, control.shape[1])))
         out, _ = rollout.rollout(self.physics.model, self._datas, state0, ctrl, control_spec=_control_spec(), nstep=nstep)
-        if not np.isfinite(out).all():
-            bad = int(np.flatnonzero(~np.isfinite(out).all(axis=(1, 2)))[0])
-            raise SimulationError(f"the simulation diverged in batched rollout {bad}: reduce mujoco.timestep, mujoco.servo_kp or the wind forces")
+        W = mujoco.mjtWarning
+        warned = sum(d.warning[w].number for d in self._datas for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS))
+        if warned or not np.isfinite(out).all():
+            raise SimulationError("the simulation diverged in a batched rollout (non-finite state or MuJoCo's bad-state warning): reduce mujoco.timestep, mujoco.servo_kp or the wind forces")
         return out
 
     def step(

@@ -216,7 +216,9 @@ class Physics:
         self.check()
 
     def check(self) -> None:
-        bad = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        # MuJoCo resets a diverged state itself and only counts a warning: check the counters.
+        W = mujoco.mjtWarning
+        bad = sum(self.data.warning[w].number for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS))
         if bad or not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all()):
             raise SimulationError(
                 f"the simulation diverged at t = {self.data.time:.3f} s (position {self.data.qpos[:2].tolist()}): "

@@ -1,0 +1,194 @@
+"""The MuJoCo testbed: arena geometry, environments (check_env, seeding, hidden context), macro-steps, discretiser."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+import causalnav  # noqa: F401  (registers the environments)
+from causalnav.config import load_run_config
+from causalnav.configio import ConfigError, from_dict
+from causalnav.tabular.arena import parse_map
+
+gym = pytest.importorskip("gymnasium")
+pytest.importorskip("mujoco")
+
+
+def test_import_causalnav_does_not_import_mujoco():
+    code = "import sys, causalnav, causalnav.bounds, causalnav.config, gymnasium; assert 'causalnav/PointArenaGrid-v0' in gymnasium.registry; print('mujoco' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
+
+
+def test_merged_wall_boxes_cover_each_wall_cell_once():
+    from causalnav.sim.physics import merged_wall_boxes
+
+    arena = parse_map("#..##\n#..##\n.###.\n.....\n..S.#")
+    boxes = merged_wall_boxes(arena)
+    covered = [(x, y) for x0, y0, x1, y1 in boxes for x in range(x0, x1 + 1) for y in range(y0, y1 + 1)]
+    assert sorted(covered) == sorted(arena.walls)
+    assert len(boxes) == 4  # the 2x2 block, the left column, the row of three, the single cell
+    assert merged_wall_boxes(parse_map("R...G\n.###.\n.....\n.....\n..S..")) == [(1, 3, 3, 3)]
+
+
+def test_model_has_merged_walls_border_and_markers():
+    from causalnav.sim.physics import Physics, mujoco
+
+    cfg = load_run_config("mujoco-wind")
+    from causalnav.sim.task import ArenaTask
+
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    ph = Physics.build(task.arena, cfg.mujoco, goals=task.goals_by_name(), wind_cells=list(task.wind_of))
+    names = [mujoco.mj_id2name(ph.model, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(ph.model.ngeom)]
+    assert sum(n.startswith("wall") for n in names) == 1
+    assert sum(n.startswith("border") for n in names) == 4
+    assert {"goal_red_0", "goal_green_0", "wind_0", "wind_1"} <= set(names)
+    assert ph.model.ncam == 1 and ph.model.nlight == 1
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("config", ["mujoco-wind", "mujoco-lighting"])
+def test_check_env_without_warnings(env_id, config):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id, config=config)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def _rollout(env_id, config, seed, n=25):
+    env = gym.make(env_id, config=config)
+    env.action_space.seed(seed)
+    obs, info = env.reset(seed=seed)
+    out = [np.asarray(obs).tolist()]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        out.append((np.asarray(obs).tolist(), float(r), term, trunc))
+        if term or trunc:
+            obs, info = env.reset()
+            out.append(np.asarray(obs).tolist())
+    env.close()
+    return out
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_same_seed_same_episodes(env_id):
+    assert _rollout(env_id, "mujoco-wind", 3) == _rollout(env_id, "mujoco-wind", 3)
+    assert _rollout(env_id, "mujoco-wind", 3) != _rollout(env_id, "mujoco-wind", 4)
+
+
+def test_context_hidden_from_observation_and_info():
+    env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-lighting")
+    obs, info = env.reset(seed=0)
+    assert set(info) == {"cell", "sim_time", "off_centre"}
+    assert env.observation_space.contains(obs)
+    seen = set()
+    for seed in range(30):
+        env.reset(seed=seed)
+        seen.add(env.unwrapped.context)  # the demonstrator's explicit accessor
+        obs, r, term, trunc, info = env.step(0)
+        assert set(info) == {"cell", "sim_time", "off_centre"}
+        assert isinstance(obs, int)
+    assert seen == {0, 1}
+    env.close()
+
+
+def test_batched_rollout_matches_single_macro_steps():
+    from causalnav.sim.macro import BatchStepper, macro_step
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind").mujoco
+    arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
+    ph = Physics.build(arena, cfg)
+    rng = np.random.default_rng(0)
+    pos = np.array([[2, 0], [0, 2], [0, 2], [2, 2], [4, 2], [1, 2]], float)
+    tgt = pos + np.array([[0, 1], [0, 1], [0, 1], [0, 1], [0, 1], [-1, 0]])
+    br = rng.normal(0, 0.5, (6, 2))
+    gust = np.zeros((6, 2))
+    gust[2] = [0, -16]
+    end, _, path = BatchStepper(ph).step(pos, np.zeros((6, 2)), tgt, br, gust, trajectory=True)
+    assert path.shape == (6, cfg.move_steps + cfg.settle_steps, 2)
+    for i in range(6):
+        ph.reset_to(pos[i])
+        macro_step(ph, tgt[i], br[i], gust[i])
+        np.testing.assert_allclose(ph.position(), end[i], atol=1e-9)
+    # Calm moves land on the neighbour's centre; the wall at [2, 3] stops the robot; the storm blows it down.
+    np.testing.assert_allclose(np.round(end), [[2, 1], [0, 3], [0, 1], [2, 2], [4, 3], [0, 2]])
+
+
+def test_calm_moves_land_in_the_designed_cell_and_wind_depends_on_context():
+    from causalnav.sim.discretise import estimate_lifted_model
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+    from causalnav.sim.task import ArenaTask
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    ph = Physics.build(task.arena, cfg.mujoco)
+    lm = estimate_lifted_model(task, BatchStepper(ph), rollouts=40, rng=np.random.default_rng(1))
+    assert lm.calm_landing_rate >= 0.99
+    assert 0.0 <= lm.off_centre_rate < 0.05
+    P = lm.model.P
+    s, up = task.arena.state_index((0, 2)), 0
+    climb, pushed = task.arena.state_index((0, 3)), task.arena.state_index((0, 1))
+    assert P[0, s, up, climb] > 0.4 and P[1, s, up, climb] < 0.2  # 0.7 and 0.05 by design
+    assert P[1, s, up, pushed] > 0.8
+    np.testing.assert_allclose(P.sum(-1), 1.0)
+
+
+def test_lifting_rules():
+    from causalnav.sim.discretise import centre_offset, lift_macro_steps, lift_path, off_centre_rate, states_of
+
+    arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
+    start = np.array([[2.0, 0.0], [0.04, 2.02]])
+    end = np.array([[2.01, 0.98], [0.0, 1.1]])
+    recs = lift_macro_steps(arena, 1.0, start, np.array([0, 0]), end, np.array([-1.0, -1.0]))
+    assert [arena.cell_of(s) for s in recs.state] == [(2, 0), (0, 2)]
+    assert [arena.cell_of(s) for s in recs.next_state] == [(2, 1), (0, 1)]
+    assert off_centre_rate(end, 1.0, 0.05) == 0.5
+    np.testing.assert_allclose(centre_offset(np.array([[0.03, 0.04]]), 1.0), [0.05])
+    with pytest.raises(ValueError, match="left the arena"):
+        states_of(arena, np.array([[2.0, 3.0]]), 1.0)  # inside the wall
+    path = np.array([[2.0, 0.0], [2.0, 0.3], [2.0, 0.7], [2.6, 1.2], [2.6, 1.3]])
+    rec = lift_path(arena, 1.0, path, np.array([-0.1, -0.1, -0.1, -0.1]))
+    assert [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [((2, 0), 1, (2, 1)), ((2, 1), 2, (3, 1))]
+    np.testing.assert_allclose(rec.reward, [-0.2, -0.1])
+
+
+def test_diverging_simulation_raises_a_clear_error():
+    from causalnav.sim.physics import Physics, SimulationError
+
+    cfg = load_run_config("mujoco-wind").mujoco
+    ph = Physics.build(parse_map("..\n.S"), cfg)
+    ph.reset_to(np.array([1.0, 0.0]))
+    ph.data.qvel[0] = np.nan
+    with pytest.raises(SimulationError, match="diverged"):
+        ph.step(3)
+
+
+def test_mujoco_config_errors_name_the_key():
+    from causalnav.sim.config import MujocoConfig
+    from causalnav.sim.task import ArenaTask
+
+    with pytest.raises(ConfigError, match="unknown key 'wnd'"):
+        from_dict(MujocoConfig, {"wnd": []}, where="mujoco")
+    with pytest.raises(ConfigError, match="max_force"):
+        from_dict(MujocoConfig, {"max_force": -1.0}, where="mujoco")
+    cfg = load_run_config("mujoco-wind")
+    bad = from_dict(MujocoConfig, {"wind": [{"cell": [2, 3], "storm_probability": [0.5, 0.5]}]}, where="mujoco")
+    with pytest.raises(ValueError, match=r"cell \[2, 3\] is not a free cell"):
+        ArenaTask.build(cfg.scenario, bad)
+    bad = from_dict(MujocoConfig, {"light_diffuse": [[1.0, 1.0, 1.0]]}, where="mujoco")
+    with pytest.raises(ValueError, match="light_diffuse has 1 entries but there are 2 contexts"):
+        ArenaTask.build(cfg.scenario, bad)
+
+
+def test_env_without_mujoco_table_is_a_config_error():
+    with pytest.raises(ConfigError, match=r"no \[mujoco\] table"):
+        gym.make("causalnav/PointArenaGrid-v0", config="paper-reward")
