@@ -56,7 +56,7 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
     with (out / "curves.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 4 * 25
-    assert {"v_hat_mean", "policy_value_mean"} <= set(rows[0])
+    assert {"v_hat_mean", "abs_error_mean", "policy_value_mean"} <= set(rows[0])
     tables = json.loads((out / "tables.json").read_text())
     assert tables["table1"] and tables["table2"]
     for key in ("reward", "transition"):

@@ -302,19 +302,22 @@ def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]])
     }
 
 
-def write_curves_csv(path: Path, all_curves: dict[str, dict[str, dict[str, np.ndarray]]]) -> None:
-    """Per scenario, method and episode: mean, std, quartiles of ``V_hat(s0)`` and of the greedy policy's true value."""
+def write_curves_csv(path: Path, all_curves: dict[str, dict[str, dict[str, np.ndarray]]], v_star: dict[str, float]) -> None:
+    """Per scenario, method and episode: mean, std, quartiles of ``V_hat(s0)``, the mean ``|V_hat(s0) - V*(s0)|``,
+    and mean, std, quartiles of the greedy policy's true value at s0."""
     from causalnav.runio import atomic_write_text
 
-    cols = ["scenario", "method", "episode", "v_hat_mean", "v_hat_std", "v_hat_q25", "v_hat_q75",
+    cols = ["scenario", "method", "episode", "v_hat_mean", "v_hat_std", "v_hat_q25", "v_hat_q75", "abs_error_mean",
             "policy_value_mean", "policy_value_std", "policy_value_q25", "policy_value_q75"]
     lines = [",".join(cols)]
     for key, by_method in all_curves.items():
         for method, c in by_method.items():
             stats = []
+            err = np.abs(c["values"] - v_star[key]).mean(0)
             for arr in (c["values"], c["policy_values"]):
                 q25, q75 = np.quantile(arr, [0.25, 0.75], axis=0)
                 stats += [arr.mean(0), arr.std(0), q25, q75]
+            stats.insert(4, err)
             table = np.column_stack(stats)
             for e, row in enumerate(table, start=1):
                 lines.append(f"{key},{method},{e}," + ",".join(f"{x:.6g}" for x in row))
@@ -373,7 +376,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
 
     summary = {"scenarios": {r.key: scenario_summary(r, all_curves[r.key]) for r in runs}}
     atomic_write_json(out / "summary.json", summary)
-    write_curves_csv(out / "curves.csv", all_curves)
+    write_curves_csv(out / "curves.csv", all_curves, {k: S["V_star"] for k, S in summary["scenarios"].items()})
     write_tables(out, runs)
 
     for r in runs:
