@@ -267,12 +267,13 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
         "learning_seconds": learn_s,
     }
     atomic_write_json(out / "summary.json", summary)
-    write_curves_csv(out / "curves.csv", {cfg.scenario.name: curves})
+    write_curves_csv(out / "curves.csv", {cfg.scenario.name: curves}, {cfg.scenario.name: v_star})
     _plots(out, cfg.scenario.name, summary, curves, COMPARISONS)
     if rerun:
         from causalnav.viz.recording import record_sim_run
 
-        if collected is None:
+        if collected is None or not collected.paths:
+            # Resumed, or independent draws (no episodes): record a few demonstrator episodes afresh.
             collected = collect_demonstrations(task, stepper, policy, episodes=max(1, M.rerun_episodes), episode_length=b.episode_length,
                                                mode="trajectories", rng=np.random.default_rng([cfg.seed, _STAGE_REC]),
                                                record_paths=M.rerun_episodes)

@@ -1,0 +1,96 @@
+"""Headless rendering: a non-blank top-down frame through each backend (one subprocess per backend), and clear errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+FRAME = r"""
+import json, sys, numpy as np, gymnasium as gym, causalnav
+env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-lighting", render_mode="rgb_array")
+frames = []
+for u in (0, 1):
+    env.reset(seed=0)
+    env.unwrapped._u = u                      # test only: force the lighting context
+    env.unwrapped.physics.set_light(env.unwrapped.task.light(u))
+    frames.append(env.render())
+env.close()
+f = frames[0]
+print(json.dumps({"backend": __import__("os").environ.get("MUJOCO_GL"), "shape": list(f.shape), "dtype": str(f.dtype),
+                  "std": float(f.std()), "diff": float(np.abs(frames[0].astype(int) - frames[1].astype(int)).mean())}))
+"""
+
+
+def _run(code: str, env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+
+
+def _env(**kw: str | None) -> dict[str, str]:
+    e = dict(os.environ)
+    for k in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
+        e.pop(k, None)
+    for k, v in kw.items():
+        if v is None:
+            e.pop(k, None)
+        else:
+            e[k] = v
+    return e
+
+
+@pytest.mark.parametrize("backend", ["egl", "osmesa"])
+def test_non_blank_frame_through_each_backend(backend):
+    from causalnav.sim.gl import probe_backend
+
+    ok, detail = probe_backend(backend)
+    if not ok:
+        pytest.skip(f"{backend} is not available here ({detail}); CI installs it")
+    proc = _run(FRAME, _env(MUJOCO_GL=backend))
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    out = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1])
+    assert out["backend"] == backend
+    assert out["shape"] == [256, 256, 3] and out["dtype"] == "uint8"
+    assert out["std"] > 5.0  # not blank
+    assert out["diff"] > 5.0  # the lighting context visibly changes the scene
+
+
+def test_backend_is_chosen_before_mujoco_is_imported():
+    proc = _run(FRAME, _env())
+    if proc.returncode != 0 and "no headless OpenGL backend" in proc.stderr:
+        pytest.skip("no headless backend here")
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    assert json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1])["backend"] in ("egl", "osmesa")
+
+
+def test_missing_display_is_a_clear_error_not_a_crash():
+    code = (
+        "import gymnasium as gym, causalnav\n"
+        "from causalnav.sim.gl import RenderingUnavailable\n"
+        "env = gym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "try:\n    env.render()\nexcept RenderingUnavailable as e:\n    print('CLEAR:', e)\n"
+    )
+    proc = _run(code, _env(MUJOCO_GL="glfw", DISPLAY=None))
+    assert proc.returncode == 0, proc.stderr
+    assert "CLEAR:" in proc.stdout and "needs a display" in proc.stdout
+
+
+def test_disabled_rendering_says_what_to_install():
+    code = (
+        "import gymnasium as gym, causalnav\n"
+        "from causalnav.sim.gl import RenderingUnavailable\n"
+        "env = gym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0); env.step(0)\n"  # physics still runs
+        "try:\n    env.render()\nexcept RenderingUnavailable as e:\n    print('CLEAR:', e)\n"
+    )
+    proc = _run(code, _env(MUJOCO_GL="disable"))
+    assert proc.returncode == 0, proc.stderr
+    assert "CLEAR:" in proc.stdout and "libosmesa6" in proc.stdout

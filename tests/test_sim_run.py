@@ -1,0 +1,88 @@
+"""Smoke run of ``causalnav run`` through a subprocess with tiny budgets: every output, coverage, resume, the .rrd."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+RUNS = Path(__file__).resolve().parent.parent / "runs"
+
+
+def tiny_config(tmp_path: Path, name: str) -> Path:
+    text = (RUNS / f"{name}.toml").read_text()
+    text = text.replace("mc_rollouts = 300", "mc_rollouts = 12\nrerun_episodes = 1\nrender_size = 64")
+    text = text.replace("episodes = 1000\nepisode_length = 30", "episodes = 40\nepisode_length = 20")
+    assert "mc_rollouts = 12" in text and "episodes = 40" in text
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def _run(args, **kw):
+    return subprocess.run([sys.executable, "-m", "causalnav.cli", "run", *map(str, args)], capture_output=True, text=True, timeout=300, **kw)
+
+
+@pytest.mark.parametrize("name", ["mujoco-wind", "mujoco-lighting"])
+def test_causalnav_run_smoke(tmp_path, name):
+    cfg = tiny_config(tmp_path, name)
+    out = tmp_path / "out"
+    proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 3, "--workers", 1, "--no-progress"])
+    assert proc.returncode == 0, proc.stderr
+    for f in ("config.json", "lifted_model.npz", "dataset.csv", "bounds.npz", "summary.json", "curves.csv",
+              f"{name}-q-vs-cbc_q.png", f"{name}-ucb_q-vs-cb_ucb_q.png", f"{name}.rrd"):
+        assert (out / f).is_file(), f
+    S = json.loads((out / "summary.json").read_text())
+    assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}
+    for m in S["methods"].values():
+        assert set(m) == {"episodes_to_band", "final_abs_error", "final_policy_value"}
+    cov = S["bounds_coverage"]
+    assert cov["pairs"] > 0 and 0 <= cov["covered"] <= cov["pairs"]
+    assert S["lifted_model"]["calm_landing_rate"] >= 0.99
+    lo, hi = S["value_bounds"]
+    assert lo <= S["V_star"] <= hi
+
+    # The dataset is the documented file format, and has no context column.
+    from causalnav.config import load_run_config
+    from causalnav.tabular.dataset import load_dataset
+
+    header = (out / "dataset.csv").read_text().splitlines()[0]
+    assert header == "x,y,action,next_x,next_y,reward,episode"
+    assert len(load_dataset(out / "dataset.csv", load_run_config(cfg).scenario.arena())) == S["bounds"]["records"]
+
+    # The recording has the entities of the issue.
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(str(out / f"{name}.rrd"))
+    ents, static = {}, set()
+    for chunk in reader.stream():
+        ents.setdefault(chunk.entity_path, set()).update(chunk.timeline_names)
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+    n_bp = len(reader.blueprints())
+    assert {"/arena/walls", "/arena/goals/red", "/bounds/V_lo"} <= static
+    assert {"sim_time", "step"} <= ents["/arena/robot"]
+    assert "step" in ents["/ground_truth/context"]
+    assert "/camera" in ents and "/curves/cbc_q" in ents
+    assert n_bp == 1
+
+    # Resumable: a rerun with the same --out keeps the finished trials and the dataset.
+    stamp = {p: p.stat().st_mtime_ns for p in [out / "dataset.csv", *sorted((out / "trials").rglob("*.npz"))]}
+    proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 3, "--workers", 1, "--no-progress", "--rerun", "off"])
+    assert proc.returncode == 0, proc.stderr
+    assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
+    assert json.loads((out / "summary.json").read_text())["methods"] == S["methods"]
+
+
+def test_run_errors_are_one_line(tmp_path):
+    proc = _run(["paper-reward", "--out", tmp_path])
+    assert proc.returncode == 2 and "needs a [mujoco] table" in proc.stderr and "Traceback" not in proc.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text((RUNS / "mujoco-wind.toml").read_text().replace("mc_rollouts = 300", "mc_rolouts = 300"))
+    proc = _run([bad, "--out", tmp_path])
+    assert proc.returncode == 2 and "unknown key 'mc_rolouts'" in proc.stderr and "Traceback" not in proc.stderr
