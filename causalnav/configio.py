@@ -55,6 +55,8 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
                 return _convert(option, value, where)
             except ConfigError as exc:
                 errors.append(str(exc))
+        if len(errors) == 1:
+            raise ConfigError(errors[0])  # an optional table or value: its own error names the bad key
         raise ConfigError(f"{where}: expected {_describe(tp)}, got {value!r}")
     if origin is tuple:
         args = get_args(tp)
