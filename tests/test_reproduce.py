@@ -57,13 +57,16 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 4 * 25
     assert {"v_hat_mean", "abs_error_mean", "policy_value_mean"} <= set(rows[0])
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert set(diag["scenarios"]) == {"reward", "transition"}
+    assert set(diag["scenarios"]["reward"]["q_from_q_star"]) == {"episodes_to_band", "final_abs_error", "final_policy_value"}
     tables = json.loads((out / "tables.json").read_text())
     assert tables["table1"] and tables["table2"]
     for key in ("reward", "transition"):
         cfg = json.loads((out / f"config-{key}.json").read_text())
         assert cfg["learning"]["trials"] == 2 and cfg["learning"]["episodes"] == 25
     trial_files = sorted((out / "trials").rglob("trial-*.npz"))
-    assert len(trial_files) == 2 * 4 * 2
+    assert len(trial_files) == 2 * 5 * 2  # four learners and the noise-floor diagnostic
     stamps = {p: p.stat().st_mtime_ns for p in trial_files}
 
     again = _cli("reproduce", "--trials", "2", "--episodes", "25", "--workers", "1", "--out", str(out), "--no-progress")

@@ -12,6 +12,11 @@ paired environment streams) and the agent generator ``SeedSequence([seed, crc32(
 index(m), k])`` with ``index`` the method's position in :data:`METHODS`. Nothing
 depends on ``--workers`` or on which other scenarios or methods run.
 
+Outputs: ``summary.json``, ``curves.csv``, ``tables.json``, ``diagnostics.json`` (the
+noise floor: Q-learning started at the exact ``Q*``, see :data:`NOISE_FLOOR`), the
+figures ``fig4``-``fig7`` (``<scenario>-<base>-vs-<causal>.png`` for other configs),
+``config-<scenario>.json`` (the resolved config) and ``trials/``.
+
 Scoring: ``V_hat(s0)`` after each episode; ``episodes_to_band`` of a trial is the
 1-based number ``n`` of the first episode after which ``|V_hat(s0) - V*(s0)| <= band``
 holds at every later episode end (None if it fails at the last one).
@@ -45,6 +50,9 @@ PAPER_FIGURES = {("reward", "q"): 4, ("reward", "ucb"): 5, ("transition", "q"): 
 
 COMPARISONS = {"q": ("q", "cbc_q"), "ucb": ("ucb_q", "cb_ucb_q")}
 
+#: Name of the noise-floor diagnostic (Q-learning started at Q*) in diagnostics.json and trials/.
+NOISE_FLOOR = "q_from_q_star"
+
 # Purpose tags in the seed sequences: the hyperparameter grid is screened on seeds the
 # measurement never uses, so the choice is not fitted to the measured trials' noise.
 _MEASURE, _TUNE = 0, 1
@@ -73,6 +81,8 @@ class TrialSpec:
         start_state: s0.
         path: where the result goes (None: return it, write nothing).
         fingerprint: identifies the inputs, to tell a finished trial from a stale one.
+        q_start: optional initial table (S, A) for Q-learning (the noise-floor diagnostic
+            starts it at ``Q*``); None: the hyperparameters' ``q_init``.
     """
 
     key: str
@@ -89,6 +99,7 @@ class TrialSpec:
     start_state: int
     path: str | None
     fingerprint: str
+    q_start: np.ndarray | None = None
 
     def seeds(self) -> tuple[int, np.random.Generator]:
         """The environment seed and the agent's generator (see the module docstring)."""
@@ -100,14 +111,16 @@ class TrialSpec:
 
 
 def fingerprint(*, key: str, method: str, trial: int, seed: int, purpose: int, episodes: int, max_steps: int,
-                hyper: Any, model: ContextualMDP, q_lo: np.ndarray, q_hi: np.ndarray, start_state: int) -> str:
+                hyper: Any, model: ContextualMDP, q_lo: np.ndarray, q_hi: np.ndarray, start_state: int,
+                q_start: np.ndarray | None = None) -> str:
     """A hash of every input of a trial."""
     h = hashlib.sha256()
     meta = dict(key=key, method=method, trial=trial, seed=seed, purpose=purpose, episodes=episodes, max_steps=max_steps,
                 hyper=dataclasses.asdict(hyper), hyper_type=type(hyper).__name__, gamma=model.gamma, timing=model.timing,
                 start_state=start_state, version=1)
     h.update(json.dumps(meta, sort_keys=True).encode())
-    for arr in (model.P, model.reward_values, model.reward_probs, model.rho, model.start, q_lo, q_hi):
+    extra = () if q_start is None else (np.asarray(q_start),)
+    for arr in (model.P, model.reward_values, model.reward_probs, model.rho, model.start, q_lo, q_hi, *extra):
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     return h.hexdigest()[:20]
 
@@ -125,6 +138,8 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     env_seed, rng = spec.seeds()
     agent = make_agent(spec.method, n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma, hyper=spec.hyper,
                        q_bounds=(spec.q_lo, spec.q_hi), reward_range=model.reward_range, rng=rng)
+    if spec.q_start is not None:
+        agent.Q = np.asarray(spec.q_start, dtype=float).tolist()
     evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])
     res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
                 eval_policy_value=evaluate)
@@ -246,8 +261,13 @@ def _hyper_for(method: str, learning: LearningConfig) -> QLearningHyper | UCBQHy
 
 
 def make_specs(run: ScenarioRun, methods: Iterable[str], *, trials: int, purpose: int, out: Path | None,
-               hyper_override: dict[str, Any] | None = None) -> list[TrialSpec]:
-    """The trial specs of one scenario (``out`` None: results are returned, not written)."""
+               hyper_override: dict[str, Any] | None = None, q_start: np.ndarray | None = None,
+               folder: str | None = None) -> list[TrialSpec]:
+    """The trial specs of one scenario (``out`` None: results are returned, not written).
+
+    ``q_start`` and ``folder`` serve the noise-floor diagnostic: Q-learning on the same
+    seeds as its measured trials, started at a given table, written under ``folder``.
+    """
     b, L = run.bounds, run.learning
     model, s0 = b.scenario.model, b.scenario.start_state
     specs = []
@@ -256,8 +276,8 @@ def make_specs(run: ScenarioRun, methods: Iterable[str], *, trials: int, purpose
         for k in range(trials):
             kw = dict(key=run.key, method=method, trial=k, seed=run.config.seed, purpose=purpose, episodes=L.episodes,
                       max_steps=L.max_steps, hyper=hyper, model=model, q_lo=b.values.Q_lo, q_hi=b.values.Q_hi, start_state=s0)
-            path = None if out is None else str(out / "trials" / run.key / method / f"trial-{k:03d}.npz")
-            specs.append(TrialSpec(**kw, path=path, fingerprint=fingerprint(**kw)))
+            path = None if out is None else str(out / "trials" / run.key / (folder or method) / f"trial-{k:03d}.npz")
+            specs.append(TrialSpec(**kw, path=path, fingerprint=fingerprint(**kw, q_start=q_start), q_start=q_start))
     return specs
 
 
@@ -365,7 +385,14 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     for r in runs:
         atomic_write_json(out / f"config-{r.key}.json", {"config_name": r.name, **to_dict(r.config)})
     specs = [s for r in runs for s in make_specs(r, r.learning.methods, trials=r.learning.trials, purpose=_MEASURE, out=out)]
-    results = run_trials(specs, workers=workers, desc="reproduce", show_progress=show_progress)
+    # Noise floor: Q-learning started at the exact Q*, on the measured Q-learning trials' seeds.
+    # No initial bias is left to remove, so its episodes-to-band is what the reward and
+    # transition noise alone cost; no bound-based speed-up can beat it by much.
+    floor = [s for r in runs if "q" in r.learning.methods
+             for s in make_specs(r, ["q"], trials=r.learning.trials, purpose=_MEASURE, out=out,
+                                 q_start=r.bounds.optimum.Q, folder=NOISE_FLOOR)]
+    results = run_trials(specs + floor, workers=workers, desc="reproduce", show_progress=show_progress)
+    results, floor_results = results[: len(specs)], results[len(specs):]
 
     all_curves: dict[str, dict[str, dict[str, np.ndarray]]] = {r.key: {} for r in runs}
     grouped: dict[tuple[str, str], list[dict[str, np.ndarray]]] = {}
@@ -376,6 +403,19 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
 
     summary = {"scenarios": {r.key: scenario_summary(r, all_curves[r.key]) for r in runs}}
     atomic_write_json(out / "summary.json", summary)
+    diagnostics: dict[str, Any] = {}
+    for key in all_curves:
+        rs = [res for spec, res in zip(floor, floor_results) if spec.key == key]
+        if rs:
+            S = summary["scenarios"][key]
+            vals = np.stack([x["values"] for x in rs])
+            pols = np.stack([x["policy_values"] for x in rs])
+            diagnostics[key] = {NOISE_FLOOR: score_method(vals, pols, S["V_star"], S["band"])}
+    atomic_write_json(out / "diagnostics.json", {
+        "note": f"{NOISE_FLOOR}: Q-learning with the config's hyperparameters, started at the exact Q* on the "
+                "same seeds as the measured Q-learning trials. It has no initial bias to remove, so its "
+                "episodes_to_band is the cost of the reward and transition noise alone.",
+        "scenarios": diagnostics})
     write_curves_csv(out / "curves.csv", all_curves, {k: S["V_star"] for k, S in summary["scenarios"].items()})
     write_tables(out, runs)
 
@@ -402,6 +442,10 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
         record_rerun(out, runs, all_curves)
     elapsed = time.perf_counter() - t0
     log(format_summary(summary))
+    for key, D in diagnostics.items():
+        e = D[NOISE_FLOOR]["episodes_to_band"]
+        log(f"{key}: noise floor (Q-learning started at Q*): episodes to band q25 / median / q75 = "
+            f"{e['q25']} / {e['median']} / {e['q75']}")
     log(f"wrote {out} in {elapsed:.1f} s")
     return summary
 
