@@ -172,6 +172,12 @@ class UCBQLearning:
     is ``V_hat(s) = max_a Q_hat(s, a)``. Since ``alpha_1 = 1``, the first visit of
     ``(s, a)`` replaces its optimistic initial value by a one-sample target.
 
+    With noisy targets (random payouts or moves), the running minimum keeps the lowest
+    value ``Q`` ever took. Both the noise of ``Q`` and the bonus scale as ``sqrt(H / k)``,
+    so ``Q_hat`` stays above ``Q*`` only if ``c`` is at least of order
+    ``sigma (1 - gamma) / (span sqrt(iota))`` (``sigma`` the target's standard deviation);
+    with a smaller ``c``, ``Q_hat`` drifts below ``Q*`` once the optimism has worn off.
+
     Args:
         n_states, n_actions: table size S, A.
         gamma: discount factor.
