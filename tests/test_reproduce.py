@@ -151,3 +151,20 @@ def test_scenario_keys():
     assert scenario_key("paper-reward") == "reward"
     assert scenario_key("runs/paper-transition-episodic.toml") == "transition-episodic"
     assert scenario_key("my-arena") == "my-arena"
+
+
+def test_tune_screens_each_baseline_and_reports_the_best(tmp_path):
+    from causalnav.experiments.reproduce import tune
+
+    text = (RUNS_DIR / "paper-transition.toml").read_text()
+    grid = ("[learning.grid]\nq_epsilon = [0.1, 0.3]\nq_lr_exponent = [0.8]\nucb_bonus_scale = [0.001]\n"
+            "ucb_horizon = [5.0]\ntrials = 2\n")
+    path = tmp_path / "paper-transition.toml"
+    path.write_text(text[: text.index("[learning.grid]")] + grid)
+    report = tune([str(path)], out=tmp_path, episodes=20, seed=None, workers=1, show_progress=False, log=lambda _: None)
+    saved = json.loads((tmp_path / "tuning.json").read_text())
+    assert saved == json.loads(json.dumps(report))
+    R = saved["transition"]
+    assert len(R["grid"]["q"]) == 2 and len(R["grid"]["ucb_q"]) == 1
+    assert R["best"]["q"] in [row["hyper"] for row in R["grid"]["q"]]
+    assert R["best"]["q"] == R["grid"]["q"][0]["hyper"]  # rows are sorted best first
