@@ -17,6 +17,12 @@ noise floor: Q-learning started at the exact ``Q*``, see :data:`NOISE_FLOOR`), t
 figures ``fig4``-``fig7`` (``<scenario>-<base>-vs-<causal>.png`` for other configs),
 ``config-<scenario>.json`` (the resolved config) and ``trials/``.
 
+Ground truth: ``V_star`` is ``V*(s0)`` of the context-marginal MDP (:func:`learner_optimum`),
+exact for per-step contexts and for the reward scenario; the greedy policies' true values
+come from :func:`policy_value`, under the config's context timing. Under per-episode
+contexts in the transition scenario (``runs/paper-transition-episodic.toml``) the learner
+faces a latent MDP, and the gap between ``V_star`` and what it reaches is the effect to measure.
+
 Scoring: ``V_hat(s0)`` after each episode; ``episodes_to_band`` of a trial is the
 1-based number ``n`` of the first episode after which ``|V_hat(s0) - V*(s0)| <= band``
 holds at every later episode end (None if it fails at the last one).
