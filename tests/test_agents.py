@@ -177,6 +177,21 @@ def test_ucb_update_is_the_documented_one():
     assert agent.Q_hat[0][1] == pytest.approx(min(q0, expected1, expected2))
 
 
+def test_paper_form_keeps_one_table_and_caps_it():
+    """running_minimum = False: the paper's Eq. (UCBQ), Q_U follows the update up and down; CB-UCB-Q caps that one table."""
+    hyper = UCBQHyper(bonus_scale=0.0, horizon=4.0, running_minimum=False)
+    agent = UCBQLearning(n_states=3, n_actions=2, gamma=0.8, hyper=hyper, reward_range=(-1.0, 2.0), rng=np.random.default_rng(0))
+    agent.update(0, 1, -1.0, 2, True)
+    low = agent.Q_hat[0][1]
+    agent.update(0, 1, 2.0, 2, True)
+    assert agent.Q_hat[0][1] > low and agent.Q_hat[0][1] == agent.Q[0][1]
+    hi = np.full((3, 2), 1.5)
+    capped = CBUCBQLearning(n_states=3, n_actions=2, gamma=0.8, hyper=hyper, reward_range=(-1.0, 2.0), rng=np.random.default_rng(0),
+                            q_bounds=(np.full((3, 2), -5.0), hi))
+    capped.update(0, 1, 2.0, 2, False)
+    assert capped.Q[0][1] == capped.Q_hat[0][1] == 1.5
+
+
 def test_dong_et_al_horizon_when_none_is_given():
     hyper = UCBQHyper(horizon=None, horizon_tolerance=0.1)
     assert hyper.effective_horizon(0.9) == pytest.approx(math.log(1 / (0.1 * 0.1)) / math.log(1 / 0.9))

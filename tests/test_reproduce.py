@@ -46,7 +46,7 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
         assert S["naive_policy_return"] < S["V_star"]
         assert set(S["methods"]) == set(METHODS)
         for M in S["methods"].values():
-            assert set(M) == {"episodes_to_band", "final_abs_error", "final_policy_value"}
+            assert set(M) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band"}
             assert set(M["episodes_to_band"]) == {"median", "q25", "q75"}
             assert M["final_policy_value"] <= S["V_star"] + 1e-9  # no context-blind policy beats V* (per-step / exact case)
     for fig in ("fig4-reward-q-vs-cbc_q", "fig5-reward-ucb_q-vs-cb_ucb_q", "fig6-transition-q-vs-cbc_q",
@@ -59,7 +59,7 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
     assert {"v_hat_mean", "abs_error_mean", "policy_value_mean"} <= set(rows[0])
     diag = json.loads((out / "diagnostics.json").read_text())
     assert set(diag["scenarios"]) == {"reward", "transition"}
-    assert set(diag["scenarios"]["reward"]["q_from_q_star"]) == {"episodes_to_band", "final_abs_error", "final_policy_value"}
+    assert set(diag["scenarios"]["reward"]["q_from_q_star"]) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band"}
     tables = json.loads((out / "tables.json").read_text())
     assert tables["table1"] and tables["table2"]
     for key in ("reward", "transition"):

@@ -163,7 +163,8 @@ class UCBQLearning:
         b_k      = c * span * sqrt(H * iota(k) / k) / (1 - gamma)
         V_hat(s') = max_a' Q_hat(s', a')            (0 if s' is terminal)
         Q(s, a)     <- (1 - alpha_k) Q(s, a) + alpha_k (r + b_k + gamma * V_hat(s'))
-        Q_hat(s, a) <- min(Q_hat(s, a), Q(s, a))
+        Q_hat(s, a) <- min(Q_hat(s, a), Q(s, a))      (running_minimum = True, the default)
+        Q_hat(s, a) <- Q(s, a)                        (running_minimum = False: the paper's Eq. (UCBQ))
 
     Both tables start at the largest possible return ``r_max / (1 - gamma)``, where
     Dong et al. start at ``1 / (1 - gamma)`` for rewards in [0, 1]; the bonus is
@@ -204,6 +205,8 @@ class UCBQLearning:
         # Constants of the bonus, hoisted out of the per-step work.
         self._bonus_coef = hyper.bonus_scale * self.span * math.sqrt(self.horizon) / (1.0 - gamma)
         self._log_sa_delta = math.log(n_states * n_actions / hyper.delta)
+        # False: the paper's Eq. (UCBQ), where Q_hat is simply the current Q (one table).
+        self._running_minimum = hyper.running_minimum
 
     def act(self, s: int) -> int:
         """Greedy action on ``Q_hat`` at state ``s``."""
@@ -224,7 +227,7 @@ class UCBQLearning:
         q = (1.0 - alpha) * self.Q[s][a] + alpha * (r + self.bonus(k) + self.gamma * v_next)
         self.Q[s][a] = q
         row = self.Q_hat[s]
-        if q < row[a]:
+        if q < row[a] or not self._running_minimum:
             row[a] = q
 
     def value(self, s: int) -> float:
@@ -266,3 +269,5 @@ class CBUCBQLearning(UCBQLearning):
         hi = self.hi[s][a]
         if row[a] > hi:
             row[a] = hi
+            if not self._running_minimum:
+                self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it

@@ -242,6 +242,9 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
         "episodes_to_band": {"median": quantile_or_none(etb, 0.5), "q25": quantile_or_none(etb, 0.25), "q75": quantile_or_none(etb, 0.75)},
         "final_abs_error": float(np.mean(np.abs(values[:, -1] - v_star))),
         "final_policy_value": float(np.mean(policy_values[:, -1])),
+        # What the paper's figures show: the curve averaged over trials, whose noise
+        # shrinks with the number of trials, unlike a single trial's.
+        "mean_curve_episodes_to_band": episodes_to_band(values.mean(axis=0), v_star, band),
     }
 
 
@@ -463,11 +466,12 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"{key}: V*(s0) = {S['V_star']:.4f}, naive value {S['naive_value']:.4f}, naive policy return "
                      f"{S['naive_policy_return']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
                      f"{S['trials']} trials x {S['episodes']} episodes")
-        lines.append(f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'final |err|':>12} {'final policy value':>19}")
+        lines.append(f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'mean curve to band':>19} {'final |err|':>12} {'final policy value':>19}")
         for m, M in S["methods"].items():
             e = M["episodes_to_band"]
             f = lambda x: "never" if x is None else f"{x:.0f}"
-            lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {M['final_abs_error']:>12.4f} {M['final_policy_value']:>19.4f}")
+            lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {f(M.get('mean_curve_episodes_to_band')):>19} "
+                         f"{M['final_abs_error']:>12.4f} {M['final_policy_value']:>19.4f}")
     return "\n".join(lines)
 
 
