@@ -1,0 +1,141 @@
+"""Benchmark of the MuJoCo testbed (not part of the tests): environment overhead and batched data collection.
+
+    python benchmarks/bench_sim.py [--config mujoco-wind] [--seconds 5]
+
+1. Physics steps per second of ``causalnav/PointArenaGrid-v0`` (random macro-actions,
+   resets included) against raw ``mujoco.mj_step`` on the same compiled model, as the
+   ratio raw / env (the environment's overhead; target <= 1.5). Raw is measured two ways:
+   ``mj_step(m, d, nstep=n)`` (C loop, what the environment calls) and one ``mj_step``
+   call per step from Python.
+2. The context-aware demonstrator's data collection through ``mujoco.rollout`` (batched,
+   all episodes in lock-step), in macro-steps and physics steps per second, against the
+   same demonstrator stepping one ``PointArenaGrid-v0`` environment.
+3. The Monte Carlo lifted model, rollouts per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def _timed(fn, seconds: float) -> tuple[int, float]:
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        n += fn()
+    return n, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="mujoco-wind")
+    ap.add_argument("--seconds", type=float, default=5.0, help="wall-clock per measurement")
+    ap.add_argument("--episodes", type=int, default=1000, help="demonstrator episodes for the collection benchmark")
+    args = ap.parse_args(argv)
+
+    import gymnasium as gym
+
+    import causalnav  # noqa: F401
+    from causalnav.sim.collect import collect_demonstrations
+    from causalnav.sim.discretise import estimate_lifted_model
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics, mujoco
+    from causalnav.sim.task import ArenaTask
+    from causalnav.tabular.demonstrator import demonstrator_policy
+
+    env = gym.make("causalnav/PointArenaGrid-v0", config=args.config).unwrapped
+    cfg = env.cfg
+    per_macro = cfg.move_steps + cfg.settle_steps
+    print(f"config {args.config}: timestep {cfg.timestep} s, {per_macro} physics steps per macro-step, {os.cpu_count()} cores, mujoco {mujoco.__version__}")
+
+    # 1. Environment against raw physics on the same model.
+    m, d = env.physics.model, env.physics.data
+    env.reset(seed=0)
+    d.ctrl[:2] = [2.0, 1.0]
+
+    def raw_c() -> int:
+        mujoco.mj_step(m, d, nstep=per_macro)
+        return per_macro
+
+    def raw_py() -> int:
+        for _ in range(per_macro):
+            mujoco.mj_step(m, d)
+        return per_macro
+
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 4, size=1_000_000)
+    k = [0]
+
+    def env_step() -> int:
+        _, _, term, trunc, _ = env.step(int(actions[k[0] % len(actions)]))
+        k[0] += 1
+        if term or trunc:
+            env.reset()
+        return per_macro
+
+    env.reset(seed=0)
+    n_c, t_c = _timed(raw_c, args.seconds)
+    env.reset(seed=0)
+    d.ctrl[:2] = [2.0, 1.0]
+    n_p, t_p = _timed(raw_py, args.seconds)
+    env.reset(seed=0)
+    n_e, t_e = _timed(env_step, args.seconds)
+    raw_c_rate, raw_py_rate, env_rate = n_c / t_c, n_p / t_p, n_e / t_e
+    print(f"raw mj_step(nstep={per_macro}):     {raw_c_rate:12,.0f} physics steps/s")
+    print(f"raw mj_step, one call per step:   {raw_py_rate:12,.0f} physics steps/s")
+    print(f"PointArenaGrid-v0 (random moves): {env_rate:12,.0f} physics steps/s ({env_rate / per_macro:,.0f} macro-steps/s)")
+    print(f"overhead ratio raw(nstep) / env:  {raw_c_rate / env_rate:.3f}  (target <= 1.5)")
+    print(f"ratio raw(per call) / env:        {raw_py_rate / env_rate:.3f}")
+
+    # 2. Demonstrator data collection: batched through mujoco.rollout vs one environment.
+    from causalnav.config import load_run_config
+
+    rc = load_run_config(args.config)
+    task = ArenaTask.build(rc.scenario, rc.mujoco)
+    ph = Physics.build(task.arena, rc.mujoco, goals=task.goals_by_name(), wind_cells=list(task.wind_of))
+    stepper = BatchStepper(ph)
+    t0 = time.perf_counter()
+    lm = estimate_lifted_model(task, stepper, rollouts=100, rng=np.random.default_rng(1))
+    t_mc = time.perf_counter() - t0
+    n_mc = int(lm.counts.sum())
+    print(f"MC lifted model through mujoco.rollout: {n_mc / t_mc:,.0f} macro-step rollouts/s ({n_mc * per_macro / t_mc:,.0f} physics steps/s)")
+    policy = demonstrator_policy(lm.scenario, rc.demonstrator)
+    b = rc.bounds
+    t0 = time.perf_counter()
+    col = collect_demonstrations(task, stepper, policy, episodes=args.episodes, episode_length=b.episode_length, mode="trajectories",
+                                 rng=np.random.default_rng(2))
+    t_col = time.perf_counter() - t0
+    n_col = len(col.records)
+    print(f"demonstrator, {args.episodes} episodes through mujoco.rollout ({stepper.threads or len(stepper._datas)} threads): "
+          f"{n_col / t_col:,.0f} macro-steps/s ({n_col * per_macro / t_col:,.0f} physics steps/s), {n_col} records in {t_col:.2f} s")
+
+    # The same demonstrator, one environment, one macro-step at a time.
+    demo_env = gym.make("causalnav/PointArenaGrid-v0", config=args.config).unwrapped
+    prng = np.random.default_rng(3)
+    state = {"s": demo_env.reset(seed=0)[0], "t": 0}
+
+    def demo_step() -> int:
+        u = demo_env.context
+        a = int(prng.choice(4, p=policy[u, state["s"]]))
+        s2, _, term, trunc, _ = demo_env.step(a)
+        state["t"] += 1
+        if term or state["t"] >= b.episode_length:
+            s2, _ = demo_env.reset()
+            state["t"] = 0
+        state["s"] = s2
+        return 1
+
+    n_seq, t_seq = _timed(demo_step, args.seconds)
+    print(f"demonstrator, one environment:      {n_seq / t_seq:,.0f} macro-steps/s; batched speed-up {n_col / t_col / (n_seq / t_seq):.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
