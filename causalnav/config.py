@@ -99,7 +99,37 @@ def resolve_config_path(name_or_path: str | Path) -> Path:
     raise ConfigError(f"no config file {name_or_path!s}; shipped configs: {shipped}")
 
 
+def _merge(base: dict, override: dict) -> dict:
+    """Tables merge key by key; any other value (arrays included) replaces the base's."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def load_config_data(name_or_path: str | Path, _seen: tuple[Path, ...] = ()) -> tuple[Path, dict]:
+    """The config's plain data, with ``extends = "other-config"`` resolved (the file overrides what it extends)."""
+    path = resolve_config_path(name_or_path).resolve()
+    if path in _seen:
+        chain = " -> ".join(p.name for p in (*_seen, path))
+        raise ConfigError(f"{path.name}: 'extends' forms a cycle ({chain})")
+    data = load_toml(path)
+    parent = data.pop("extends", None)
+    if parent is None:
+        return path, data
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path.name}.extends: expected the name or path of another config, got {parent!r}")
+    try:
+        _, base = load_config_data(parent if Path(parent).is_absolute() or not (path.parent / parent).is_file() else path.parent / parent, (*_seen, path))
+    except ConfigError as exc:
+        raise ConfigError(f"{path.name}.extends: {exc}") from None
+    return path, _merge(base, data)
+
+
 def load_run_config(name_or_path: str | Path) -> RunConfig:
-    """Load and validate a run config, naming the bad key on error."""
-    path = resolve_config_path(name_or_path)
-    return from_dict(RunConfig, load_toml(path), where=path.name)
+    """Load and validate a run config, naming the bad key on error.
+
+    A config may start with ``extends = "paper-reward"`` and give only what differs.
+    """
+    path, data = load_config_data(name_or_path)
+    return from_dict(RunConfig, data, where=path.name)

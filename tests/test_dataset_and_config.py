@@ -89,3 +89,22 @@ def test_inconsistent_config_is_caught(tmp_path):
 def test_unknown_config_name_lists_the_shipped_ones():
     with pytest.raises(ConfigError, match="paper-reward"):
         load_run_config("no-such-config")
+
+
+def test_extends_overrides_only_what_it_gives(tmp_path):
+    path = tmp_path / "variant.toml"
+    path.write_text('extends = "paper-reward"\n[learning.ucb]\nrunning_minimum = false\n')
+    variant, base = load_run_config(path), load_run_config("paper-reward")
+    assert variant.learning.ucb.running_minimum is False
+    assert variant.learning.ucb.bonus_scale == base.learning.ucb.bonus_scale
+    assert variant.scenario == base.scenario and variant.demonstrator == base.demonstrator
+
+
+def test_extends_cycle_and_bad_override_are_named(tmp_path):
+    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+    with pytest.raises(ConfigError, match="cycle"):
+        load_run_config(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text('extends = "paper-reward"\n[bounds]\nsuport = "global"\n')
+    with pytest.raises(ConfigError, match="unknown key 'suport'"):
+        load_run_config(tmp_path / "c.toml")

@@ -305,7 +305,8 @@ def prepare(config_names: list[str], *, trials: int | None, episodes: int | None
         except ValueError as exc:
             raise UserError(str(exc)) from None
         cfg = dataclasses.replace(cfg, learning=L, seed=cfg.seed if seed is None else seed)
-        key = scenario_key(name)
+        # The scenario's own name, not the file's: a config that extends another keeps its seeds.
+        key = scenario_key(cfg.scenario.name)
         if key in keys:
             raise UserError(f"two configs map to the scenario key {key!r}; give each scenario once")
         keys.add(key)
