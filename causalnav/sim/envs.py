@@ -101,13 +101,15 @@ class PointArenaGridEnv(_ArenaBase):
         self.action_space = spaces.Discrete(4)
         self.on_physics_step = on_physics_step
         self._state = self.arena.state_index(self.arena.start)
+        self._index = {c: i for i, c in enumerate(self.arena.cells)}
 
     @property
     def state(self) -> int:
         return self._state
 
     def _info(self, off_centre: bool = False) -> dict[str, Any]:
-        return {"cell": list(self.arena.cell_of(self._state)), "sim_time": self.physics.time, "off_centre": bool(off_centre)}
+        c = self.arena.cells[self._state]
+        return {"cell": [c[0], c[1]], "sim_time": float(self.physics.data.time), "off_centre": bool(off_centre)}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -118,7 +120,6 @@ class PointArenaGridEnv(_ArenaBase):
         return self._state, self._info()
 
     def step(self, action):
-        from causalnav.sim.discretise import centre_offset, states_of
         from causalnav.sim.macro import macro_step
 
         a = int(action)
@@ -130,14 +131,21 @@ class PointArenaGridEnv(_ArenaBase):
         cell = self.arena.cell_of(self._state)
         breeze, gust = self.task.forces(rng, self._u, cell)
         macro_step(self.physics, self.task.target(cell, a + 1), breeze, gust, on_step=self.on_physics_step)
-        pos = self.physics.position()
-        s2 = int(states_of(self.arena, pos, self.cfg.cell_size)[0])
+        # The lifting rule of causalnav.sim.discretise, inlined on scalars (the hot path).
+        cs = self.cfg.cell_size
+        x, y = float(self.physics.data.qpos[0]) / cs, float(self.physics.data.qpos[1]) / cs
+        cx, cy = round(x), round(y)
+        s2 = self._index.get((cx, cy))
+        if s2 is None:
+            from causalnav.sim.physics import SimulationError
+
+            raise SimulationError(f"the robot left the arena: position {[x * cs, y * cs]} lies in no free cell")
         r = self.task.payout(rng, self._u, s2)
         self._state = s2
         self._t += 1
         terminated = self.task.is_goal(s2)
         truncated = (not terminated) and self._t >= self.cfg.max_steps
-        off = bool(centre_offset(pos, self.cfg.cell_size)[0] > self.cfg.centre_tolerance)
+        off = ((x - cx) ** 2 + (y - cy) ** 2) ** 0.5 * cs > self.cfg.centre_tolerance
         return s2, r, terminated, truncated, self._info(off)
 
 

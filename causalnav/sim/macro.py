@@ -40,11 +40,14 @@ def macro_step(physics: Physics, target: np.ndarray, breeze: np.ndarray, gust: n
             without it the phases run as two ``mj_step(..., nstep=n)`` calls.
     """
     cfg = physics.config
-    physics.set_control(target)
-    physics.set_force(breeze + gust)
+    d = physics.data
+    d.ctrl[:2] = target
+    d.qfrc_applied[:2] = breeze + gust
     _run(physics, cfg.move_steps, on_step)
-    physics.set_control(nearest_centre(physics.position(), cfg.cell_size))
-    physics.set_force(breeze)
+    cs = cfg.cell_size
+    d.ctrl[0] = round(float(d.qpos[0]) / cs) * cs  # == nearest_centre, on scalars
+    d.ctrl[1] = round(float(d.qpos[1]) / cs) * cs
+    d.qfrc_applied[:2] = breeze
     if cfg.settle_steps:
         _run(physics, cfg.settle_steps, on_step)
 

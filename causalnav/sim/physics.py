@@ -166,6 +166,11 @@ class Physics:
     config: MujocoConfig
     arena: Arena
 
+    def __post_init__(self) -> None:
+        W = mujoco.mjtWarning
+        # Views on the data's warning counters, read after every step (cheaper than indexing anew).
+        self._warnings = [self.data.warning[w] for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)]
+
     @classmethod
     def build(cls, arena: Arena, config: MujocoConfig, **kwargs) -> "Physics":
         spec = build_spec(arena, config, **kwargs)
@@ -217,9 +222,8 @@ class Physics:
 
     def check(self) -> None:
         # MuJoCo resets a diverged state itself and only counts a warning: check the counters.
-        W = mujoco.mjtWarning
-        bad = sum(self.data.warning[w].number for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS))
-        if bad or not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all()):
+        w = self._warnings
+        if w[0].number or w[1].number or w[2].number or not np.isfinite(self.data.qvel).all():
             raise SimulationError(
                 f"the simulation diverged at t = {self.data.time:.3f} s (position {self.data.qpos[:2].tolist()}): "
                 "reduce mujoco.timestep, mujoco.servo_kp or the wind forces"

@@ -37,13 +37,15 @@ class ArenaTask:
     arena: Arena
     goal_of: dict[int, GoalSpec]
     wind_of: dict[tuple[int, int], WindCell]
+    cum_prior: tuple[float, ...] = ()
 
     @classmethod
     def build(cls, scenario: ScenarioConfig, config: MujocoConfig) -> "ArenaTask":
         arena = scenario.arena()
         check_against_scenario(config, scenario.n_contexts, set(arena.cells))
         goal_of = {arena.state_index(c): g for g in scenario.goals for c in arena.labelled(g.label)}
-        return cls(scenario=scenario, config=config, arena=arena, goal_of=goal_of, wind_of={tuple(w.cell): w for w in config.wind})
+        return cls(scenario=scenario, config=config, arena=arena, goal_of=goal_of, wind_of={tuple(w.cell): w for w in config.wind},
+                   cum_prior=tuple(np.cumsum(scenario.context_prior)[:-1].tolist()))
 
     @property
     def n_contexts(self) -> int:
@@ -57,7 +59,13 @@ class ArenaTask:
         return {(g.name or g.label): list(self.arena.labelled(g.label)) for g in self.scenario.goals}
 
     def draw_context(self, rng: np.random.Generator) -> int:
-        return int(rng.choice(self.n_contexts, p=np.asarray(self.scenario.context_prior)))
+        """One context from the prior (one uniform draw, inverted through the prior's CDF)."""
+        x = rng.random()
+        u = 0
+        for c in self.cum_prior:
+            if x >= c:
+                u += 1
+        return u
 
     def is_goal(self, state: int) -> bool:
         return int(state) in self.goal_of
