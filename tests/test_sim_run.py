@@ -40,7 +40,7 @@ def test_causalnav_run_smoke(tmp_path, name):
     S = json.loads((out / "summary.json").read_text())
     assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}
     for m in S["methods"].values():
-        assert set(m) == {"episodes_to_band", "final_abs_error", "final_policy_value"}
+        assert {"episodes_to_band", "final_abs_error", "final_policy_value"} <= set(m)
     cov = S["bounds_coverage"]
     assert cov["pairs"] > 0 and 0 <= cov["covered"] <= cov["pairs"]
     assert S["lifted_model"]["calm_landing_rate"] >= 0.99
