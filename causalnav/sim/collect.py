@@ -8,6 +8,7 @@ import numpy as np
 
 from causalnav.sim.discretise import lift_macro_steps, states_of
 from causalnav.sim.task import ArenaTask
+from causalnav.tabular.arena import ACTION_DELTAS
 from causalnav.tabular.demonstrator import Transitions
 
 
@@ -29,6 +30,10 @@ class Collected:
     end: np.ndarray
     paths: dict[int, list[tuple[int, np.ndarray]]]
     off_centre_rate: float
+
+
+#: Paper action index (0-based) -> (dx, dy) of the servo target.
+_DELTAS = np.array([ACTION_DELTAS[a] for a in (1, 2, 3, 4)], dtype=float)
 
 
 def _choose(rng: np.random.Generator, policy: np.ndarray, u: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -65,6 +70,8 @@ def collect_demonstrations(
     """
     arena, cs = task.arena, task.config.cell_size
     rho = np.asarray(task.scenario.context_prior)
+    cell_xy = np.array(arena.cells, dtype=float)
+    is_goal = np.array([task.is_goal(s) for s in range(arena.n_states)])
     starts, ends, acts, rews, eps, ctxs = [], [], [], [], [], []
     paths: dict[int, list[tuple[int, np.ndarray]]] = {}
     n_rec = 0
@@ -76,14 +83,12 @@ def collect_demonstrations(
         rounds = [(np.arange(n), s, u, np.array([arena.cell_of(x) for x in s], dtype=float) * cs, np.zeros((n, 2)))]
         for idx, s, u, pos, vel in rounds:
             a = _choose(rng, policy, u, s)
-            br, gu, tg = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
-            for i in range(n):
-                c = arena.cell_of(s[i])
-                br[i], gu[i] = task.forces(rng, int(u[i]), c)
-                tg[i] = task.target(c, int(a[i]) + 1)
+            cells = cell_xy[s]
+            br, gu = task.forces_batch(rng, u, cells)
+            tg = (cells + _DELTAS[a]) * cs
             end, _, _ = stepper.step(pos, vel, tg, br, gu)
             s2 = states_of(arena, end, cs)
-            r = np.array([task.payout(rng, int(u[i]), int(s2[i])) for i in range(n)])
+            r = task.payout_batch(rng, u, s2)
             starts.append(pos), ends.append(end), acts.append(a), rews.append(r), eps.append(np.full(n, -1)), ctxs.append(u)
         if progress is not None:
             progress(1, 1)
@@ -103,15 +108,13 @@ def collect_demonstrations(
                 ctx[idx] = rng.choice(len(rho), size=idx.size, p=rho)
             a = _choose(rng, policy, ctx[idx], state[idx])
             n = idx.size
-            br, gu, tg = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
-            for j, k in enumerate(idx):
-                c = arena.cell_of(state[k])
-                br[j], gu[j] = task.forces(rng, int(ctx[k]), c)
-                tg[j] = task.target(c, int(a[j]) + 1)
+            cells = cell_xy[state[idx]]
+            br, gu = task.forces_batch(rng, ctx[idx], cells)
+            tg = (cells + _DELTAS[a]) * cs
             want = record_paths > 0 and idx[0] < record_paths
             end, v2, path = stepper.step(pos[idx], vel[idx], tg, br, gu, trajectory=want)
             s2 = states_of(arena, end, cs)
-            r = np.array([task.payout(rng, int(ctx[k]), int(s2[j])) for j, k in enumerate(idx)])
+            r = task.payout_batch(rng, ctx[idx], s2)
             if want:
                 for j, k in enumerate(idx):
                     if k < record_paths:
@@ -119,7 +122,7 @@ def collect_demonstrations(
             starts.append(pos[idx].copy()), ends.append(end), acts.append(a), rews.append(r), eps.append(idx), ctxs.append(ctx[idx].copy())
             n_rec += n
             pos[idx], vel[idx], state[idx] = end, v2, s2
-            alive[idx] = ~np.array([task.is_goal(x) for x in s2])
+            alive[idx] = ~is_goal[s2]
             if progress is not None:
                 progress(t + 1, episode_length)
     else:

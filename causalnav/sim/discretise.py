@@ -42,13 +42,17 @@ def states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarra
     Raises:
         ValueError: a position outside every free cell (the robot left the arena).
     """
-    cells = cells_of(np.atleast_2d(position), cell_size)
-    out = np.empty(len(cells), dtype=int)
-    for i, c in enumerate(cells):
-        try:
-            out[i] = arena.state_index(c)
-        except KeyError:
-            raise ValueError(f"position {np.atleast_2d(position)[i].tolist()} lies in no free cell (cell {c.tolist()}): the robot left the arena") from None
+    pos = np.atleast_2d(position)
+    cells = cells_of(pos, cell_size)
+    grid = np.full((arena.width, arena.height), -1, dtype=int)
+    for i, (x, y) in enumerate(arena.cells):
+        grid[x, y] = i
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < arena.width) & (cells[:, 1] >= 0) & (cells[:, 1] < arena.height)
+    out = np.full(len(cells), -1, dtype=int)
+    out[inside] = grid[cells[inside, 0], cells[inside, 1]]
+    if (out < 0).any():
+        i = int(np.flatnonzero(out < 0)[0])
+        raise ValueError(f"position {pos[i].tolist()} lies in no free cell (cell {cells[i].tolist()}): the robot left the arena")
     return out
 
 
@@ -158,22 +162,22 @@ def estimate_lifted_model(task: ArenaTask, stepper, *, rollouts: int, rng: np.ra
     counts = np.zeros((U, S, A, S))
     calm_hits = calm_total = off = total = 0
     for u in range(U):
-        rows = [(s, a) for s in free for a in range(A) for _ in range(rollouts)]
-        s_idx = np.array([r[0] for r in rows])
-        a_idx = np.array([r[1] for r in rows])
-        start = np.array([arena.cell_of(s) for s in s_idx], dtype=float) * cs
-        target = np.array([task.target(arena.cell_of(s), a + 1) for s, a in rows])
-        br = np.empty((len(rows), 2))
-        gu = np.empty((len(rows), 2))
-        for i, s in enumerate(s_idx):
-            br[i], gu[i] = task.forces(rng, u, arena.cell_of(s))
+        s_idx = np.repeat(np.array(free), A * rollouts)
+        a_idx = np.tile(np.repeat(np.arange(A), rollouts), len(free))
+        cells = np.array(arena.cells, dtype=float)[s_idx]
+        start = cells * cs
+        deltas = np.array([ACTION_DELTAS[a] for a in (1, 2, 3, 4)], dtype=float)
+        target = (cells + deltas[a_idx]) * cs
+        br, gu = task.forces_batch(rng, np.full(len(s_idx), u), cells)
         end, _, _ = stepper.step(start, np.zeros_like(start), target, br, gu)
         s2 = states_of(arena, end, cs)
         np.add.at(counts, (u, s_idx, a_idx, s2), 1.0)
         off += int((centre_offset(end, cs) > task.config.centre_tolerance).sum())
-        total += len(rows)
-        calm = np.array([arena.cell_of(s) not in task.wind_of for s in s_idx])
-        designed = np.array([arena.state_index(arena.move(arena.cell_of(s), a + 1)) for s, a in rows])
+        total += len(s_idx)
+        windy = np.array([arena.cell_of(s) in task.wind_of for s in range(S)])
+        calm = ~windy[s_idx]
+        move = np.array([[arena.state_index(arena.move(arena.cell_of(s), a + 1)) for a in range(A)] for s in range(S)])
+        designed = move[s_idx, a_idx]
         calm_hits += int((s2 == designed)[calm].sum())
         calm_total += int(calm.sum())
         if progress is not None:

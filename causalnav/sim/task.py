@@ -88,6 +88,39 @@ class ArenaTask:
         d = np.asarray(w.direction, dtype=float)
         return breeze, mag * d / np.linalg.norm(d)
 
+    def forces_batch(self, rng: np.random.Generator, u: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`forces` for ``B`` macro-steps at once (batched collection), shape (B, 2) each.
+
+        Draw order: all breezes (B x 2 normals), then per wind cell (in config order) the
+        storm uniforms and the magnitude uniforms of the rows that start there.
+        """
+        B = len(u)
+        breeze = rng.normal(0.0, self.config.breeze_std, size=(B, 2)) if self.config.breeze_std > 0 else np.zeros((B, 2))
+        gust = np.zeros((B, 2))
+        cells = np.asarray(cells, dtype=int).reshape(B, 2)
+        for w in self.config.wind:
+            rows = np.flatnonzero((cells[:, 0] == w.cell[0]) & (cells[:, 1] == w.cell[1]))
+            if rows.size == 0:
+                continue
+            storm = rng.random(rows.size) < np.asarray(w.storm_probability)[u[rows]]
+            lo = np.where(storm, w.storm_force[0], w.calm_force[0])
+            hi = np.where(storm, w.storm_force[1], w.calm_force[1])
+            mag = lo + (hi - lo) * rng.random(rows.size)
+            d = np.asarray(w.direction, dtype=float)
+            gust[rows] = mag[:, None] * (d / np.linalg.norm(d))[None, :]
+        return breeze, gust
+
+    def payout_batch(self, rng: np.random.Generator, u: np.ndarray, next_state: np.ndarray) -> np.ndarray:
+        """:meth:`payout` for ``B`` macro-steps at once: one uniform per row, shape (B,)."""
+        x = rng.random(len(u))
+        r = np.full(len(u), float(self.scenario.step_reward))
+        for s, g in self.goal_of.items():
+            rows = np.flatnonzero(next_state == s)
+            if rows.size:
+                hit = x[rows] < np.asarray(g.hit_probability)[u[rows]]
+                r[rows] = np.where(hit, g.reward, g.miss_reward)
+        return r
+
     def payout(self, rng: np.random.Generator, u: int, next_state: int) -> float:
         g = self.goal_of.get(int(next_state))
         if g is None:
