@@ -161,15 +161,23 @@ def test_lifting_rules():
     np.testing.assert_allclose(rec.reward, [-0.2, -0.1])
 
 
-def test_diverging_simulation_raises_a_clear_error():
+def test_diverging_simulation_raises_a_clear_error(tmp_path, monkeypatch):
+    from causalnav.sim.macro import BatchStepper
     from causalnav.sim.physics import Physics, SimulationError
 
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to MUJOCO_LOG.TXT in the working directory
     cfg = load_run_config("mujoco-wind").mujoco
     ph = Physics.build(parse_map("..\n.S"), cfg)
     ph.reset_to(np.array([1.0, 0.0]))
     ph.data.qvel[0] = np.nan
     with pytest.raises(SimulationError, match="diverged"):
         ph.step(3)
+    bs = BatchStepper(ph)
+    z = np.zeros((1, 2))
+    with pytest.raises(SimulationError, match="diverged"):
+        bs.step(np.array([[1.0, 0.0]]), np.array([[np.nan, 0.0]]), np.array([[1.0, 1.0]]), z, z)
+    end, _, _ = bs.step(np.array([[1.0, 0.0]]), z, np.array([[1.0, 1.0]]), z, z)  # the stepper recovers
+    np.testing.assert_allclose(end, [[1.0, 1.0]], atol=0.02)
 
 
 def test_mujoco_config_errors_name_the_key():
