@@ -200,3 +200,21 @@ def test_mujoco_config_errors_name_the_key():
 def test_env_without_mujoco_table_is_a_config_error():
     with pytest.raises(ConfigError, match=r"no \[mujoco\] table"):
         gym.make("causalnav/PointArenaGrid-v0", config="paper-reward")
+
+
+def test_continuous_env_paths_lift_to_records():
+    from causalnav.sim.discretise import lift_path
+
+    env = gym.make("causalnav/PointArena-v0", config="mujoco-lighting").unwrapped
+    obs, _ = env.reset(seed=0)
+    positions, rewards = [obs[:2].astype(float)], []
+    for _ in range(40):  # a P-D controller to the centre of [2, 2], two cells up
+        a = np.clip(2.0 * (np.array([2.0, 2.0]) - obs[:2]) - 0.8 * obs[2:], -1, 1)
+        obs, r, term, trunc, info = env.step(a.astype(np.float32))
+        assert info == {}
+        positions.append(obs[:2].astype(float))
+        rewards.append(r)
+    rec = lift_path(env.arena, 1.0, np.array(positions), np.array(rewards))
+    cells = [(env.arena.cell_of(s), int(a) + 1, env.arena.cell_of(s2)) for s, a, s2 in zip(rec.state, rec.action, rec.next_state)]
+    assert cells[:2] == [((2, 0), 1, (2, 1)), ((2, 1), 1, (2, 2))]
+    env.close()
