@@ -39,13 +39,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from causalnav.configio import ConfigError
+    from causalnav.sim.gl import RenderingUnavailable  # no MuJoCo import
     from causalnav.tabular.dataset import DatasetError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, DatasetError, UserError) as exc:
+    except (ConfigError, DatasetError, UserError, RenderingUnavailable) as exc:
         print(f"causalnav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

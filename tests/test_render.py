@@ -48,7 +48,10 @@ def test_non_blank_frame_through_each_backend(backend):
 
     ok, detail = probe_backend(backend)
     if not ok:
-        pytest.skip(f"{backend} is not available here ({detail}); CI installs it")
+        # scripts/bootstrap.sh installs both backends, so under CI a missing one is a failure.
+        if os.environ.get("CI"):
+            pytest.fail(f"{backend} does not render under CI ({detail}); scripts/bootstrap.sh should have installed it")
+        pytest.skip(f"{backend} is not available here ({detail}); scripts/bootstrap.sh installs it")
     proc = _run(FRAME, _env(MUJOCO_GL=backend))
     assert proc.returncode == 0, proc.stderr
     import json
@@ -94,3 +97,10 @@ def test_disabled_rendering_says_what_to_install():
     proc = _run(code, _env(MUJOCO_GL="disable"))
     assert proc.returncode == 0, proc.stderr
     assert "CLEAR:" in proc.stdout and "libosmesa6" in proc.stdout
+
+
+def test_unknown_backend_name_is_a_clear_error():
+    code = "import gymnasium as gym, causalnav\ngym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array')\n"
+    proc = _run(code, _env(MUJOCO_GL="vulkan-please"))
+    assert proc.returncode != 0
+    assert "MUJOCO_GL=vulkan-please is not a MuJoCo backend" in proc.stderr and "Segmentation" not in proc.stderr

@@ -37,6 +37,9 @@ print("ok")
 
 _probed: dict[str, tuple[bool, str]] = {}
 
+#: Values of MUJOCO_GL that MuJoCo's Python bindings accept.
+_KNOWN_VALUES = {"egl", "osmesa", "glfw", "glx", "cgl", "wgl", "disable", "disabled", "off", "false", "0", "enable", "enabled", "on", "true", "1"}
+
 
 class RenderingUnavailable(RuntimeError):
     """No OpenGL backend can render here; the message says what to install."""
@@ -81,6 +84,12 @@ def select_backend() -> str:
     """
     current = os.environ.get("MUJOCO_GL", "").strip()
     if current:
+        if current.lower() not in _KNOWN_VALUES:
+            # MuJoCo would fail at import with a bare RuntimeError; say what is accepted instead.
+            raise RenderingUnavailable(
+                f"MUJOCO_GL={current} is not a MuJoCo backend; use egl or osmesa (headless), glfw (needs a display), "
+                "or unset it to let causalnav pick one"
+            )
         return current
     if "mujoco" in sys.modules:
         # Too late to choose: MuJoCo has already read the (unset) variable.
