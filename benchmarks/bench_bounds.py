@@ -25,7 +25,7 @@ from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds  # noqa: 
 from causalnav.bounds.value import SuccessorIntervals  # noqa: E402
 from causalnav.config import load_run_config  # noqa: E402
 from causalnav.experiments.pipeline import compute_bounds  # noqa: E402
-from causalnav.tabular.arena import ACTION_DELTAS, parse_map  # noqa: E402
+from causalnav.tabular.arena import parse_map  # noqa: E402
 from causalnav.tabular.observational import exact_joints  # noqa: E402
 
 

@@ -35,7 +35,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import os
 import sys
 import time
 import zlib
@@ -532,6 +531,8 @@ def _chunks(index: list[tuple[str, Any]], size: int) -> Iterable[tuple[tuple[str
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from causalnav.cli import add_learning_arguments
+
     p = subparsers.add_parser(
         "reproduce",
         help="the paper's learning experiments: bounds, Q / CBC-Q / UCB-Q / CB-UCB-Q over seeded trials, Figs. 4-7",
@@ -541,25 +542,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--config", action="append", metavar="NAME",
                    help=f"a run config (name in runs/ or a path); repeat for several (default: {' and '.join(DEFAULT_CONFIGS)})")
-    p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
-    p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
-    p.add_argument("--out", type=Path, help="run folder (default: runs/out/reproduce-<timestamp>/)")
-    p.add_argument("--seed", type=int, help="root seed (default: the config's seed)")
-    p.add_argument("--rerun", choices=("on", "off"), default="off", help="also write a Rerun recording of the curves")
+    add_learning_arguments(p, out_default="runs/out/reproduce-<timestamp>/")
     p.add_argument("--tune", action="store_true", help="screen the baselines' hyperparameter grid instead (writes tuning.json)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    from causalnav.cli import UserError
+    from causalnav.cli import check_learning_arguments
     from causalnav.runio import run_dir
 
-    for flag in ("trials", "episodes", "workers"):
-        v = getattr(args, flag)
-        if v is not None and v < 1:
-            raise UserError(f"--{flag} must be a positive whole number, got {v}")
+    check_learning_arguments(args)
     names = args.config or list(DEFAULT_CONFIGS)
     out = run_dir("tune" if args.tune else "reproduce", args.out)
     if args.tune:

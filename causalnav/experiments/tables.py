@@ -7,13 +7,10 @@ import dataclasses
 import json
 from typing import Any
 
-import numpy as np
 
 from causalnav.config import RunConfig, load_run_config
 from causalnav.experiments.pipeline import BoundsResult, compute_bounds
 from causalnav.tabular.demonstrator import DemonstratorRule
-from causalnav.tabular.model import policy_value
-from causalnav.tabular.scenario import build_model
 
 #: Tolerance for agreeing with a printed number (the paper prints 2-4 decimals).
 MATCH_TOL = 6e-3

@@ -21,7 +21,6 @@ import argparse
 import dataclasses
 import hashlib
 import json
-import os
 import sys
 import time
 import zlib
@@ -384,6 +383,8 @@ def _format(S: dict[str, Any]) -> str:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from causalnav.cli import add_learning_arguments
+
     p = subparsers.add_parser(
         "run",
         help="the MuJoCo testbed: demonstrator in the simulator, causal bounds from its data, the four learners in the simulator",
@@ -392,25 +393,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "summary.json and a Rerun recording. Rerunning with the same --out resumes.",
     )
     p.add_argument("config", help="a run config with a [mujoco] table (name in runs/ such as mujoco-wind, or a path)")
-    p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
-    p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes for the learners (default: all cores)")
-    p.add_argument("--out", type=Path, help="run folder (default: runs/out/<config>-<timestamp>/)")
-    p.add_argument("--seed", type=int, help="root seed (default: the config's seed)")
-    p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording (default on)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_learning_arguments(p, out_default="runs/out/<config>-<timestamp>/")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
-    from causalnav.cli import UserError
+    from causalnav.cli import UserError, check_learning_arguments
     from causalnav.runio import run_dir
     from causalnav.sim.gl import RenderingUnavailable
 
-    for flag in ("trials", "episodes", "workers"):
-        v = getattr(args, flag)
-        if v is not None and v < 1:
-            raise UserError(f"--{flag} must be a positive whole number, got {v}")
+    check_learning_arguments(args)
     from causalnav.config import resolve_config_path
 
     name = resolve_config_path(args.config).stem
