@@ -158,7 +158,7 @@ def test_cb_ucb_upper_estimate_never_exceeds_q_hi(seed):
 
 
 def test_ucb_update_is_the_documented_one():
-    hyper = UCBQHyper(bonus_scale=0.3, horizon=4.0, delta=0.1)
+    hyper = UCBQHyper(bonus_scale=0.3, horizon=4.0, delta=0.1, running_minimum=True)
     agent = UCBQLearning(n_states=3, n_actions=2, gamma=0.8, hyper=hyper, reward_range=(-1.0, 2.0), rng=np.random.default_rng(0))
     q0 = 2.0 / (1 - 0.8)
     assert agent.value(0) == pytest.approx(q0)

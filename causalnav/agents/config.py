@@ -44,9 +44,10 @@ class UCBQHyper:
     """eps in Dong et al.'s horizon ``H = ln(1 / ((1 - gamma) eps)) / ln(1 / gamma)``, used when ``horizon`` is absent."""
     delta: float = 0.05
     """Failure probability delta in ``iota(k) = ln(S * A * (k + 1) * (k + 2) / delta)``."""
-    running_minimum: bool = True
-    """True: Dong et al.'s form, acting on and bootstrapping from the running minimum ``Q_hat``.
-    False: the paper's Eq. (UCBQ), one table ``Q_U`` updated from ``max_a Q_U(s', a)``."""
+    running_minimum: bool = False
+    """False (default): the paper's Eq. (UCBQ), one table ``Q_U`` updated from ``max_a Q_U(s', a)``.
+    True: Dong et al.'s form, acting on and bootstrapping from the running minimum ``Q_hat``,
+    which with noisy payouts ends below ``Q*`` unless the bonus dominates the noise."""
 
     def __post_init__(self) -> None:
         if self.bonus_scale < 0 or not math.isfinite(self.bonus_scale):

@@ -151,7 +151,10 @@ class CBCQLearning(QLearning):
 
 
 class UCBQLearning:
-    """Discounted UCB-Q (Dong, Wang, Chen & Wang 2019, Algorithm 1), for rewards in ``[r_min, r_max]``.
+    """Discounted UCB-Q with Dong, Wang, Chen & Wang's (2019) rate and bonus, for rewards in ``[r_min, r_max]``.
+
+    By default the paper's Eq. (UCBQ): one table (``Q_hat`` is ``Q``); with
+    ``hyper.running_minimum`` Dong et al.'s Algorithm 1, acting on a running minimum.
 
     Exact update implemented, with ``span = r_max - r_min``, ``k = N(s, a)`` after
     counting the current visit, ``S, A`` the table size and ``H`` the horizon
@@ -163,8 +166,8 @@ class UCBQLearning:
         b_k      = c * span * sqrt(H * iota(k) / k) / (1 - gamma)
         V_hat(s') = max_a' Q_hat(s', a')            (0 if s' is terminal)
         Q(s, a)     <- (1 - alpha_k) Q(s, a) + alpha_k (r + b_k + gamma * V_hat(s'))
-        Q_hat(s, a) <- min(Q_hat(s, a), Q(s, a))      (running_minimum = True, the default)
-        Q_hat(s, a) <- Q(s, a)                        (running_minimum = False: the paper's Eq. (UCBQ))
+        Q_hat(s, a) <- Q(s, a)                        (running_minimum = False, the default: the paper's Eq. (UCBQ))
+        Q_hat(s, a) <- min(Q_hat(s, a), Q(s, a))      (running_minimum = True: Dong et al.)
 
     Both tables start at the largest possible return ``r_max / (1 - gamma)``, where
     Dong et al. start at ``1 / (1 - gamma)`` for rewards in [0, 1]; the bonus is

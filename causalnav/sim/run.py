@@ -317,7 +317,8 @@ def sim_bounds(cfg, bres, arena, terminal: np.ndarray):
             raise ValueError("mujoco.support_radius needs bounds.method = 'closed_form'")
         reach = reachable_mask(arena, M.support_radius)
         visited = data.counts > 0
-        level = b.delta / (2 * max(int(visited.sum()), 1)) if b.delta is not None else None
+        # The same split as model_intervals: a union bound over all states, fixed before the data.
+        level = b.delta / (2 * data.n_states) if b.delta is not None else None
         sup = None if b.support == "global" else "observed"
         for s in np.flatnonzero(visited):
             n = int(data.counts[s]) if level is not None else None
