@@ -7,6 +7,7 @@ controller, the hidden wind and lighting, and the Monte Carlo and recording budg
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,9 @@ class MujocoConfig:
     """Prior knowledge for the bounds: the next states allowed under ``do(a)`` are the free cells within
     this Manhattan distance of ``s`` (a macro-step cannot carry the robot further); absent: ``bounds.support``
     decides for transitions too."""
+    support_radius_at: Literal["all", "wind_cells"] = "all"
+    """Where ``support_radius`` applies: every cell, or only the wind cells (the cells known to be
+    context-dependent, the paper's 'expert knowledge'), with ``bounds.support`` everywhere else."""
     max_speed: float = 10.0
     """Bound of the continuous environment's velocity observation, m / s (the velocity is clipped)."""
     control_time: float = 0.1

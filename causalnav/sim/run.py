@@ -320,10 +320,20 @@ def sim_bounds(cfg, bres, arena, terminal: np.ndarray):
         # The same split as model_intervals: a union bound over all states, fixed before the data.
         level = b.delta / (2 * data.n_states) if b.delta is not None else None
         sup = None if b.support == "global" else "observed"
+        if M.support_radius_at == "wind_cells":
+            windy = np.zeros(data.n_states, dtype=bool)
+            windy[[arena.state_index(w.cell) for w in M.wind]] = True
+        else:
+            windy = np.ones(data.n_states, dtype=bool)
         for s in np.flatnonzero(visited):
             n = int(data.counts[s]) if level is not None else None
             r_lo[s], r_hi[s] = reward_bounds(data.reward_joint[s], data.reward_values, support=sup, n=n, delta=level)
-            mask = reach[s] | (data.transition_joint[s].sum(0) > 0)
+            observed = data.transition_joint[s] > 0  # (A, S)
+            if windy[s]:
+                mask = np.broadcast_to(reach[s] | observed.any(0), observed.shape).copy()
+            else:
+                mask = observed.copy()
+                mask[~mask.any(1)] = reach[s]  # an action never seen at s: any neighbour
             p_lo[s], p_hi[s] = transition_bounds(data.transition_joint[s], support=mask, n=n, delta=level)
     for g in np.flatnonzero(terminal):
         r_lo[g] = r_hi[g] = 0.0
