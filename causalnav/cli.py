@@ -83,4 +83,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the imported module, so that its exception classes are the ones the
+    # subcommands raise (under `python -m`, this file is also loaded as `__main__`).
+    from causalnav import cli as _cli
+
+    sys.exit(_cli.main())

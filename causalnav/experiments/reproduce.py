@@ -553,6 +553,10 @@ def main(args: argparse.Namespace) -> int:
 
     check_learning_arguments(args)
     names = args.config or list(DEFAULT_CONFIGS)
+    from causalnav.config import load_run_config
+
+    for name in names:  # a bad config fails before any run folder is made
+        load_run_config(name)
     out = run_dir("tune" if args.tune else "reproduce", args.out)
     if args.tune:
         tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)

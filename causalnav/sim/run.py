@@ -417,6 +417,10 @@ def main(args: argparse.Namespace) -> int:
     from causalnav.config import resolve_config_path
 
     name = resolve_config_path(args.config).stem
+    from causalnav.config import load_run_config
+
+    if load_run_config(args.config).mujoco is None:  # fail before any run folder is made
+        raise UserError(f"{name}: `causalnav run` needs a [mujoco] table (see runs/mujoco-wind.toml); for the tabular scenarios use `causalnav reproduce`")
     out = run_dir(name, args.out)
     try:
         from causalnav.sim.physics import SimulationError
