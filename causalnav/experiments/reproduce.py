@@ -167,9 +167,19 @@ def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.n
         return None
 
 
-def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True) -> list[dict[str, np.ndarray]]:
-    """Run trials (skipping finished ones) over ``workers`` spawned processes; results in the order of ``specs``."""
+def run_trials(specs: list[Any], *, workers: int, desc: str, show_progress: bool = True,
+               trial_fn: Callable[[Any], dict[str, np.ndarray]] | None = None) -> list[dict[str, np.ndarray]]:
+    """Run trials (skipping finished ones) over ``workers`` spawned processes; results in the order of ``specs``.
+
+    Args:
+        specs: trial specs with ``path`` and ``fingerprint`` (a finished trial's file is reused
+            only if its fingerprint matches).
+        trial_fn: a picklable top-level function running one spec (default :func:`run_trial`);
+            the simulator passes its own.
+    """
     from tqdm import tqdm
+
+    trial_fn = trial_fn or run_trial
 
     results: list[dict[str, np.ndarray] | None] = [None] * len(specs)
     todo = []
@@ -185,7 +195,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
     try:
         if workers <= 1 or len(todo) <= 1:
             for i in todo:
-                results[i] = run_trial(specs[i])
+                results[i] = trial_fn(specs[i])
                 bar.update()
         else:
             import multiprocessing
@@ -193,7 +203,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
 
             ctx = multiprocessing.get_context("spawn")  # fork is unsafe with threads and absent on some platforms
             with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
-                futures = {pool.submit(run_trial, specs[i]): i for i in todo}
+                futures = {pool.submit(trial_fn, specs[i]): i for i in todo}
                 for fut in as_completed(futures):
                     results[futures[fut]] = fut.result()
                     bar.update()

@@ -91,38 +91,10 @@ def run_sim_trial(spec: SimTrialSpec) -> dict[str, np.ndarray]:
 
 
 def _run_trials(specs: list[SimTrialSpec], *, workers: int, show_progress: bool) -> list[dict[str, np.ndarray]]:
-    from tqdm import tqdm
+    """The learners' trials in spawned processes (each worker compiles its own model), resuming finished ones."""
+    from causalnav.experiments.reproduce import run_trials
 
-    from causalnav.experiments.reproduce import load_finished
-
-    results: list[dict | None] = [None] * len(specs)
-    todo = []
-    for i, sp in enumerate(specs):
-        done = load_finished(sp.path, sp.fingerprint) if sp.path else None
-        if done is None:
-            todo.append(i)
-        else:
-            results[i] = done
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="learners in the simulator", unit="trial",
-               disable=not show_progress, file=sys.stderr, dynamic_ncols=True)
-    try:
-        if workers <= 1 or len(todo) <= 1:
-            for i in todo:
-                results[i] = run_sim_trial(specs[i])
-                bar.update()
-        else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            ctx = multiprocessing.get_context("spawn")  # each worker compiles its own model
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
-                futs = {pool.submit(run_sim_trial, specs[i]): i for i in todo}
-                for f in as_completed(futs):
-                    results[futs[f]] = f.result()
-                    bar.update()
-    finally:
-        bar.close()
-    return results  # type: ignore[return-value]
+    return run_trials(specs, workers=workers, desc="learners in the simulator", show_progress=show_progress, trial_fn=run_sim_trial)
 
 
 def _bar(desc: str, total: int, show: bool):
