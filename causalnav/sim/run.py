@@ -344,7 +344,7 @@ def _plots(out: Path, name: str, S: dict[str, Any], curves, comparisons) -> None
         if comp == "q":
             lines = {"naive model value": S["naive_value"], "naive policy, true return": S["naive_policy_return"], **lines}
         plot_comparison(out / f"{name}-{base}-vs-{causal}.png", {m: curves[m] for m in (base, causal) if m in curves}, lines=lines,
-                        band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
+                        band=(S["V_star"] - S["band"], S["V_star"] + S["band"]), value_bounds=tuple(S["value_bounds"]),
                         title=f"{name} (MuJoCo), {S['trials']} trials, start {S['start_state']}")
 
 
