@@ -469,6 +469,17 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     return summary
 
 
+def format_methods(methods: dict[str, dict[str, Any]]) -> list[str]:
+    """The per-method rows of a summary, with their header (shared with ``causalnav run``)."""
+    f = lambda x: "never" if x is None else f"{x:.0f}"  # noqa: E731
+    lines = [f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'mean curve to band':>19} {'final |err|':>12} {'final policy value':>19}"]
+    for m, M in methods.items():
+        e = M["episodes_to_band"]
+        lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {f(M.get('mean_curve_episodes_to_band')):>19} "
+                     f"{M['final_abs_error']:>12.4f} {M['final_policy_value']:>19.4f}")
+    return lines
+
+
 def format_summary(summary: dict[str, Any]) -> str:
     """A readable table of the summary."""
     lines = []
@@ -476,12 +487,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"{key}: V*(s0) = {S['V_star']:.4f}, naive value {S['naive_value']:.4f}, naive policy return "
                      f"{S['naive_policy_return']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
                      f"{S['trials']} trials x {S['episodes']} episodes")
-        lines.append(f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'mean curve to band':>19} {'final |err|':>12} {'final policy value':>19}")
-        for m, M in S["methods"].items():
-            e = M["episodes_to_band"]
-            f = lambda x: "never" if x is None else f"{x:.0f}"
-            lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {f(M.get('mean_curve_episodes_to_band')):>19} "
-                         f"{M['final_abs_error']:>12.4f} {M['final_policy_value']:>19.4f}")
+        lines += format_methods(S["methods"])
     return "\n".join(lines)
 
 

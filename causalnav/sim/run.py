@@ -349,7 +349,8 @@ def _plots(out: Path, name: str, S: dict[str, Any], curves, comparisons) -> None
 
 
 def _format(S: dict[str, Any]) -> str:
-    f = lambda x: "never" if x is None else f"{x:.0f}"  # noqa: E731
+    from causalnav.experiments.reproduce import format_methods
+
     c = S["bounds_coverage"]
     lines = [
         f"{S['config']}: V*(s0) = {S['V_star']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
@@ -357,11 +358,8 @@ def _format(S: dict[str, Any]) -> str:
         f"  bounds coverage: {c['covered']} / {c['pairs']} (s, a) pairs at delta = {S['bounds']['delta']}; "
         f"calm landing rate {S['lifted_model']['calm_landing_rate']:.4f}; off-centre {S['lifted_model']['off_centre_rate']:.4f} (MC), "
         f"{S['demonstrator']['off_centre_rate']:.4f} (demonstrator)",
-        f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'final |err|':>12} {'final policy value':>19}",
+        *format_methods(S["methods"]),
     ]
-    for m, R in S["methods"].items():
-        e = R["episodes_to_band"]
-        lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {R['final_abs_error']:>12.4f} {R['final_policy_value']:>19.4f}")
     return "\n".join(lines)
 
 
