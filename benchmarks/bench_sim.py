@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"ratio raw(per call) / env:        {raw_py_rate / env_rate:.3f}")
 
     # 2. Demonstrator data collection: batched through mujoco.rollout vs one environment.
-    from causalnav.config import load_run_config
+    from causalnav.experiments.config import load_run_config
 
     rc = load_run_config(args.config)
     task = ArenaTask.build(rc.scenario, rc.mujoco)

@@ -1,4 +1,8 @@
-"""The ``causalnav`` command line: one subcommand per job, each defined in its own module."""
+"""The ``causalnav`` command line: one subcommand per job, each defined in its own module of :mod:`causalnav.experiments`.
+
+Every error a user can fix (a bad config, dataset, flag or rendering setup) is printed as
+one line naming what is wrong, with exit code 2 and no traceback.
+"""
 
 from __future__ import annotations
 
@@ -10,36 +14,10 @@ import sys
 # imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
 SUBCOMMANDS = {
     "tables": "causalnav.experiments.tables",
-    "bounds": "causalnav.experiments.bounds_cli",  # also registers `collect`
+    "datasets": "causalnav.experiments.datasets",  # registers `collect` and `bounds`
     "reproduce": "causalnav.experiments.reproduce",
-    "run": "causalnav.sim.run",
+    "run": "causalnav.experiments.simulate",
 }
-
-
-class UserError(Exception):
-    """An error caused by the user's input, reported without a traceback."""
-
-
-def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> None:
-    """The flags ``reproduce`` and ``run`` share: budgets, workers, output folder, seed, rerun, progress."""
-    import os
-    from pathlib import Path
-
-    p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
-    p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
-    p.add_argument("--out", type=Path, help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
-    p.add_argument("--seed", type=int, help="root seed (default: the config's seed)")
-    p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-
-def check_learning_arguments(args: argparse.Namespace) -> None:
-    """Reject non-positive budgets with a one-line error."""
-    for flag in ("trials", "episodes", "workers"):
-        v = getattr(args, flag)
-        if v is not None and v < 1:
-            raise UserError(f"--{flag} must be a positive whole number, got {v}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,27 +26,28 @@ def build_parser() -> argparse.ArgumentParser:
         description="Transfer reinforcement learning under hidden context: causal bounds, bound-constrained learners, and a MuJoCo testbed.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, module in SUBCOMMANDS.items():
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name == module:
-                continue  # not built yet
-            raise
-        mod.register(sub)
+    for module in SUBCOMMANDS.values():
+        importlib.import_module(module).register(sub)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The exception classes reported as one line (exit code 2) rather than a traceback."""
     from causalnav.configio import ConfigError
+    from causalnav.errors import UserError
     from causalnav.sim.gl import RenderingUnavailable  # no MuJoCo import
     from causalnav.tabular.dataset import DatasetError
 
+    return (ConfigError, DatasetError, UserError, RenderingUnavailable)
+
+
+def main(argv: list[str] | None = None) -> int:
+    errors = user_errors()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, DatasetError, UserError, RenderingUnavailable) as exc:
+    except errors as exc:
         print(f"causalnav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -125,6 +125,14 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def load_toml_text(text: str, name: str) -> dict[str, Any]:
+    """Parse TOML text, turning a syntax error into a :class:`ConfigError` naming ``name``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{name}: not valid TOML ({exc})") from exc
+
+
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file, turning a syntax error into a :class:`ConfigError` naming the file."""
     path = Path(path)

@@ -31,4 +31,8 @@ fi
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".${extra}"
+# An editable install does not carry the wheel's causalnav_gymnasium.pth (it registers the
+# environments when Gymnasium is imported, since Gymnasium 1.x has no plugin entry points).
+site=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+cp causalnav_gymnasium.pth "$site/"
 echo "bootstrap: ready; the environment is .venv" >&2

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from causalnav.bounds import transition_bounds
-from causalnav.config import load_run_config
+from causalnav.experiments.config import load_run_config
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.observational import demonstrator_context_weights, empirical_joints, exact_joints, trajectory_joints
 from causalnav.tabular.scenario import build_model

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from causalnav.config import load_run_config
+from causalnav.experiments.config import load_run_config
 from causalnav.configio import ConfigError
 from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
 from causalnav.tabular.demonstrator import collect, demonstrator_policy

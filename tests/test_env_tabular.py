@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import causalnav  # noqa: F401  (registers the environment ids)
-from causalnav.config import load_run_config
+from causalnav.experiments.config import load_run_config
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.scenario import build_model
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from causalnav.config import RUNS_DIR, load_run_config
+from causalnav.experiments.config import RUNS_DIR, load_run_config
 from causalnav.configio import ConfigError
 from causalnav.experiments.reproduce import (
     _MEASURE,

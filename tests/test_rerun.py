@@ -21,9 +21,9 @@ def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:
 
 
 def test_record_tabular_run_reads_back(tmp_path):
-    from causalnav.config import load_run_config
-    from causalnav.experiments.pipeline import compute_bounds
-    from causalnav.viz.recording import record_tabular_run
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.recording import record_tabular_run
 
     b = compute_bounds(load_run_config("paper-reward"))
     rng = np.random.default_rng(0)

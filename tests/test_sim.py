@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import causalnav  # noqa: F401  (registers the environments)
-from causalnav.config import load_run_config
+from causalnav.experiments.config import load_run_config
 from causalnav.configio import ConfigError, from_dict
 from causalnav.tabular.arena import parse_map
 

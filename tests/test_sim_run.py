@@ -48,7 +48,7 @@ def test_causalnav_run_smoke(tmp_path, name):
     assert lo <= S["V_star"] <= hi
 
     # The dataset is the documented file format, and has no context column.
-    from causalnav.config import load_run_config
+    from causalnav.experiments.config import load_run_config
     from causalnav.tabular.dataset import load_dataset
 
     header = (out / "dataset.csv").read_text().splitlines()[0]

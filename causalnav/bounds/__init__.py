@@ -4,9 +4,10 @@ Pure numpy / scipy; the LP (cvxpy + HiGHS) is imported only when used.
 """
 
 from causalnav.bounds.causal import reward_bounds, transition_bounds
-from causalnav.bounds.naive import naive_model
+from causalnav.bounds.config import BoundsConfig
+from causalnav.bounds.intervals import ModelIntervals, model_intervals, per_state_level, transition_support_mask, unobserved_pairs
+from causalnav.bounds.naive import NaiveBaseline, naive_baseline, naive_model
 from causalnav.bounds.paper import PaperValueBounds, appendix_b_q_bounds, paper_value_bounds, theorem1_bounds
-from causalnav.bounds.pipeline import ModelIntervals, model_intervals
 from causalnav.bounds.value import SuccessorIntervals, ValueBounds, interval_value_iteration
 
 
@@ -22,12 +23,18 @@ def __getattr__(name):
 __all__ = [
     "reward_bounds",
     "transition_bounds",
+    "BoundsConfig",
     "interval_value_iteration",
     "ValueBounds",
     "SuccessorIntervals",
     "ModelIntervals",
     "model_intervals",
+    "per_state_level",
+    "transition_support_mask",
+    "unobserved_pairs",
     "naive_model",
+    "naive_baseline",
+    "NaiveBaseline",
     "theorem1_bounds",
     "appendix_b_q_bounds",
     "paper_value_bounds",

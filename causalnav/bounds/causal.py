@@ -44,7 +44,6 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy import stats
 
 Support = None | Literal["observed"] | np.ndarray
 
@@ -147,6 +146,8 @@ def reward_bounds(
 
 def _clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, np.ndarray]:
     """One-sided Clopper-Pearson bounds of a Bernoulli mean, each at confidence ``1 - level``."""
+    from scipy import stats  # scipy.stats costs a third of a second at import; only finite-sample bounds need it
+
     k = np.asarray(k, dtype=float)
     lower = np.where(k > 0, stats.beta.ppf(level, k, n - k + 1), 0.0)
     upper = np.where(k < n, stats.beta.ppf(1.0 - level, k + 1, n - k), 1.0)

@@ -1,28 +1,61 @@
-"""The naive, confounded model: ``E[r | s, a]`` and ``P(s' | s, a)`` read straight off the data."""
+"""The naive, confounded baseline: ``E[r | s, a]`` and ``P(s' | s, a)`` read straight off the data, planned on as if causal."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from causalnav.tabular.model import ContextualMDP, policy_value, value_iteration
 from causalnav.tabular.observational import ObservationalData
 
 
-def naive_model(data: ObservationalData) -> tuple[np.ndarray, np.ndarray]:
+def naive_model(data: ObservationalData, terminal: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Conditional estimates that ignore the hidden context.
 
+    Args:
+        terminal: shape (S,) bool, absorbing states with value 0 (a reached goal): reward 0
+            and a self-loop, whatever the data say (they hold no record from there).
+
     Returns:
-        ``(P_hat (S, A, S), r_hat (S, A))``. A pair ``(s, a)`` with no data gets a
-        self-loop with the lowest reward of the alphabet, so the naive planner avoids
-        what it has never seen rather than inventing an outcome.
+        ``(P_hat (S, A, S), r_hat (S, A))``. A non-terminal pair ``(s, a)`` with no data
+        gets a self-loop with the lowest reward of the alphabet, so the naive planner
+        avoids what it has never seen rather than inventing an outcome.
     """
     p_a = data.action_probs()  # (S, A)
     seen = p_a > 0
     safe = np.where(seen, p_a, 1.0)[..., None]
     P_hat = data.transition_joint / safe
     r_hat = (data.reward_joint @ data.reward_values) / safe[..., 0]
-    S, A = p_a.shape
     unseen_s, unseen_a = np.nonzero(~seen)
     P_hat[unseen_s, unseen_a, :] = 0.0
     P_hat[unseen_s, unseen_a, unseen_s] = 1.0
     r_hat[unseen_s, unseen_a] = data.reward_values.min()
+    if terminal is not None:
+        g = np.flatnonzero(np.asarray(terminal, dtype=bool))
+        P_hat[g] = 0.0
+        P_hat[g, :, g] = 1.0
+        r_hat[g] = 0.0
     return P_hat, r_hat
+
+
+@dataclass(frozen=True)
+class NaiveBaseline:
+    """Value iteration on the naive estimates and what its policy really earns.
+
+    Attributes:
+        V: the naive model's optimal value, shape (S,) (the paper's black dashed line).
+        policy: its greedy policy, shape (S,), 0-based actions.
+        true_return: the true value of that policy in the real environment, shape (S,) (the red line).
+    """
+
+    V: np.ndarray
+    policy: np.ndarray
+    true_return: np.ndarray
+
+
+def naive_baseline(data: ObservationalData, model: ContextualMDP, terminal: np.ndarray | None = None) -> NaiveBaseline:
+    """Plan on :func:`naive_model` and evaluate the plan in the true ``model`` (under its context timing)."""
+    P_hat, r_hat = naive_model(data, terminal)
+    sol = value_iteration(P_hat, r_hat, model.gamma)
+    return NaiveBaseline(V=sol.V, policy=sol.policy, true_return=policy_value(model, sol.policy))

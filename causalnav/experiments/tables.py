@@ -8,8 +8,9 @@ import json
 from typing import Any
 
 
-from causalnav.config import RunConfig, load_run_config
-from causalnav.experiments.pipeline import BoundsResult, compute_bounds
+from causalnav.experiments.arguments import add_config_argument, configs_of
+from causalnav.experiments.bounds_stage import BoundsResult, compute_bounds
+from causalnav.experiments.config import RunConfig, load_run_config
 from causalnav.tabular.demonstrator import DemonstratorRule
 
 #: Tolerance for agreeing with a printed number (the paper prints 2-4 decimals).
@@ -140,7 +141,7 @@ def render_text(tables: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    configs = [load_run_config(name) for name in (args.config or DEFAULT_CONFIGS)]
+    configs = [load_run_config(name) for name in configs_of(args)]
     if args.method is not None:
         configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method=args.method)) for c in configs]
     tables = build_tables(configs)
@@ -154,6 +155,6 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tables", help="recompute the paper's Tables 1 and 2 and the value bounds at the start state")
     p.add_argument("--json", action="store_true", help="print one JSON object (keys table1, table2, values)")
-    p.add_argument("--config", action="append", metavar="NAME_OR_PATH", help="scenario config(s); default: paper-reward and paper-transition")
+    add_config_argument(p, multiple=True, default=DEFAULT_CONFIGS)
     p.add_argument("--method", choices=("closed_form", "lp"), default=None, help="override every config's bounds.method")
     p.set_defaults(func=run)

@@ -1,13 +1,14 @@
 """MuJoCo testbed configuration (the ``[mujoco]`` table of a run config); importable without MuJoCo.
 
 The scenario's map builds the arena; these fields set the robot, its macro-action
-controller, the hidden wind and lighting, and the Monte Carlo and recording budgets.
+controller, the environments' episodes and frames, and the hidden wind and lighting (the
+task rules' parameters). What the bounds may assume about the motion (``support_radius``)
+is in ``[bounds]``; the simulator run's budgets are in ``[simulate]``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 
 @dataclass(frozen=True)
@@ -65,29 +66,16 @@ class MujocoConfig:
     """Cells where gusts blow (the wind context); empty for no wind."""
     light_diffuse: tuple[tuple[float, float, float], ...] = ()
     """Per context ``u``, the room light's diffuse colour (the lighting context); empty: one white light."""
-    support_radius: int | None = 1
-    """Prior knowledge for the bounds: the next states allowed under ``do(a)`` are the free cells within
-    this Manhattan distance of ``s`` (a macro-step cannot carry the robot further); absent: ``bounds.support``
-    decides for transitions too."""
-    support_radius_at: Literal["all", "wind_cells"] = "all"
-    """Where ``support_radius`` applies: every cell, or only the wind cells (the cells known to be
-    context-dependent, the paper's 'expert knowledge'), with ``bounds.support`` everywhere else."""
     max_speed: float = 10.0
     """Bound of the continuous environment's velocity observation, m / s (the velocity is clipped)."""
     control_time: float = 0.1
     """Simulated seconds per action of the continuous environment ``causalnav/PointArena-v0``."""
     centre_tolerance: float = 0.05
     """Metres: a macro-step whose end lies further than this from its cell's centre counts as off-centre."""
-    mc_rollouts: int = 200
-    """Monte Carlo rollouts per (context, state, action) for the lifted model (ground truth only)."""
     max_steps: int = 50
     """Macro-steps per learner episode in the simulator (truncation)."""
     render_size: int = 256
     """Width and height of rendered frames, pixels."""
-    rerun_episodes: int = 3
-    """Demonstrator episodes recorded physics step by physics step into the ``.rrd``."""
-    rerun_frame_every: int = 2
-    """Record a rendered camera frame every this many macro-steps (0: no frames)."""
 
     def __post_init__(self) -> None:
         positive = ("cell_size", "wall_height", "timestep", "robot_radius", "robot_mass", "servo_kp", "max_force", "move_time", "control_time", "max_speed", "centre_tolerance")
@@ -99,8 +87,8 @@ class MujocoConfig:
                 raise ValueError(f"mujoco.{name} must not be negative, got {getattr(self, name)}")
         if self.robot_radius >= self.cell_size / 2:
             raise ValueError("mujoco.robot_radius must be less than half of mujoco.cell_size")
-        if self.mc_rollouts < 1 or self.max_steps < 1 or self.render_size < 16 or self.rerun_episodes < 0 or self.rerun_frame_every < 0:
-            raise ValueError("mujoco.mc_rollouts, max_steps must be >= 1, render_size >= 16, rerun_* >= 0")
+        if self.max_steps < 1 or self.render_size < 16:
+            raise ValueError("mujoco.max_steps must be >= 1 and mujoco.render_size >= 16")
         for c in self.light_diffuse:
             if not all(0.0 <= v <= 1.0 for v in c):
                 raise ValueError(f"mujoco.light_diffuse entries are RGB in [0, 1], got {list(c)}")

@@ -5,44 +5,39 @@ Both draw the hidden context from the scenario's prior (per episode, or per step
 observation or ``info``; the context-aware demonstrator reads it only through the
 explicit accessor :attr:`context` of the unwrapped environment. Seeded through
 ``reset(seed=...)``: two environments with one seed give the same episodes.
+
+Each environment is built from the parts it needs: the scenario (map, goals, context
+prior and timing) and the ``[mujoco]`` table (physics, wind, lighting). The registered
+ids resolve a config name into those parts (:mod:`causalnav.registration`)::
+
+    env = gymnasium.make("causalnav/PointArenaGrid-v0", config="mujoco-wind")
+    env = PointArenaGridEnv(run_config.scenario, run_config.mujoco)
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from causalnav.config import RunConfig, load_run_config
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
-
-DEFAULT_CONFIG = "mujoco-wind"
-
-
-def _resolve(config: str | Path | RunConfig) -> RunConfig:
-    cfg = config if isinstance(config, RunConfig) else load_run_config(config)
-    if cfg.mujoco is None:
-        from causalnav.configio import ConfigError
-
-        raise ConfigError(f"config {cfg.scenario.name!r} has no [mujoco] table; the MuJoCo environments need one (see runs/mujoco-wind.toml)")
-    return cfg
+from causalnav.tabular.scenario import ScenarioConfig
 
 
 class _ArenaBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, config: str | Path | RunConfig, render_mode: str | None, actuation: str) -> None:
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None, actuation: str) -> None:
         from causalnav.sim.physics import Physics
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.run_config = _resolve(config)
-        self.task = ArenaTask.build(self.run_config.scenario, self.run_config.mujoco)
-        self.cfg: MujocoConfig = self.run_config.mujoco
+        self.scenario = scenario
+        self.task = ArenaTask.build(scenario, mujoco)
+        self.cfg: MujocoConfig = mujoco
         self.arena = self.task.arena
         self.physics = Physics.build(self.arena, self.cfg, goals=self.task.goals_by_name(), wind_cells=list(self.task.wind_of), actuation=actuation)
         self.render_mode = render_mode
@@ -89,13 +84,14 @@ class PointArenaGridEnv(_ArenaBase):
     ``centre_tolerance`` from the cell's centre). Nothing about the context.
 
     Args:
-        config: a run config, or the name or path of one (default ``mujoco-wind``).
+        scenario: the scenario table of a run config (map, goals, context prior and timing).
+        mujoco: the ``[mujoco]`` table (physics, wind, lighting).
         render_mode: ``None`` or ``"rgb_array"``.
         on_physics_step: optional ``callback(physics)`` after every physics step (recording).
     """
 
-    def __init__(self, config: str | Path | RunConfig = DEFAULT_CONFIG, render_mode: str | None = None, on_physics_step=None) -> None:
-        super().__init__(config, render_mode, actuation="servo")
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None, on_physics_step=None) -> None:
+        super().__init__(scenario, mujoco, render_mode, actuation="servo")
         S = self.arena.n_states
         self.observation_space = spaces.Discrete(S)
         self.action_space = spaces.Discrete(4)
@@ -161,15 +157,15 @@ class PointArenaEnv(_ArenaBase):
     truncated after ``max_steps`` macro-steps' worth of time.
     """
 
-    def __init__(self, config: str | Path | RunConfig = DEFAULT_CONFIG, render_mode: str | None = None) -> None:
-        super().__init__(config, render_mode, actuation="motor")
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None) -> None:
+        super().__init__(scenario, mujoco, render_mode, actuation="motor")
         cs, W, H, v = self.cfg.cell_size, self.arena.width, self.arena.height, self.cfg.max_speed
         lo = np.array([-0.5 * cs, -0.5 * cs, -v, -v], dtype=np.float32)
         hi = np.array([(W - 0.5) * cs, (H - 0.5) * cs, v, v], dtype=np.float32)
         self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         macro = self.cfg.move_time + self.cfg.settle_time
-        self._step_cost = float(self.run_config.scenario.step_reward) * self.cfg.control_time / macro
+        self._step_cost = float(scenario.step_reward) * self.cfg.control_time / macro
         self._limit = max(1, round(self.cfg.max_steps * macro / self.cfg.control_time))
 
     def _obs(self) -> np.ndarray:

@@ -1,10 +1,11 @@
-"""Headless OpenGL backend selection for MuJoCo, done before ``mujoco`` is first imported.
+"""Headless OpenGL backend selection for MuJoCo, at the first render and never at import.
 
-MuJoCo reads ``MUJOCO_GL`` once, when ``import mujoco`` runs. If it is unset, causalnav
-probes the headless backends in order (EGL, then OSMesa) in a *subprocess* each, so a
-backend that crashes (a segfault in a broken driver) cannot take this process down, and
-sets ``MUJOCO_GL`` to the first that renders a frame. If it is set, it is respected.
-Every causalnav module that needs MuJoCo goes through :func:`import_mujoco`.
+Physics needs no OpenGL, so importing MuJoCo (through :func:`import_mujoco`) probes
+nothing. The first render calls :func:`prepare_rendering`: an explicit ``MUJOCO_GL`` is
+checked; if it is unset, the headless backends are probed in order (EGL, then OSMesa),
+each in a *subprocess*, so a backend that crashes (a segfault in a broken driver)
+cannot take this process down, and the first that renders a frame is installed as
+MuJoCo's GL context.
 """
 
 from __future__ import annotations
@@ -74,57 +75,89 @@ def probe_backend(backend: str, *, timeout: float = 60.0) -> tuple[bool, str]:
     return result
 
 
-def select_backend() -> str:
-    """Make sure ``MUJOCO_GL`` names a backend before ``mujoco`` is imported, and return it.
-
-    An explicit ``MUJOCO_GL`` is kept as given (checked only when rendering, see
-    :func:`check_rendering`). If unset, the first working headless backend is chosen; if
-    none works, ``MUJOCO_GL`` is set to ``disable`` so physics still runs, and rendering
-    raises :class:`RenderingUnavailable` with :data:`INSTALL_HINT`.
-    """
+def _check_explicit_value() -> str:
+    """The explicit ``MUJOCO_GL`` (lower case, maybe empty); an unknown value is a clear error before MuJoCo sees it."""
     current = os.environ.get("MUJOCO_GL", "").strip()
-    if current:
-        if current.lower() not in _KNOWN_VALUES:
-            # MuJoCo would fail at import with a bare RuntimeError; say what is accepted instead.
-            raise RenderingUnavailable(
-                f"MUJOCO_GL={current} is not a MuJoCo backend; use egl or osmesa (headless), glfw (needs a display), "
-                "or unset it to let causalnav pick one"
-            )
-        return current
-    if "mujoco" in sys.modules:
-        # Too late to choose: MuJoCo has already read the (unset) variable.
-        return ""
-    for backend in HEADLESS_BACKENDS:
-        ok, _ = probe_backend(backend)
-        if ok:
-            os.environ["MUJOCO_GL"] = backend
-            if backend in ("egl", "osmesa"):
-                os.environ.setdefault("PYOPENGL_PLATFORM", backend)
-            return backend
-    os.environ["MUJOCO_GL"] = "disable"
-    return "disable"
+    if current and current.lower() not in _KNOWN_VALUES:
+        # MuJoCo would fail at import with a bare RuntimeError; say what is accepted instead.
+        raise RenderingUnavailable(
+            f"MUJOCO_GL={current} is not a MuJoCo backend; use egl or osmesa (headless), glfw (needs a display), "
+            "or unset it to let causalnav pick one"
+        )
+    return current.lower()
 
 
-def check_rendering() -> None:
-    """Raise one clear error if the selected backend cannot render here (probed in a subprocess).
+def _install_gl_context(backend: str) -> None:
+    """Point MuJoCo's renderer at ``backend``'s GL context, whatever ``MUJOCO_GL`` was when MuJoCo was imported.
+
+    MuJoCo picks its ``GLContext`` class once, when its GL module is imported; the backend is
+    chosen later, at the first render, so the class is set here. PyOpenGL reads
+    ``PYOPENGL_PLATFORM`` when first imported, which the backend's module does.
+    """
+    import importlib
+
+    os.environ["MUJOCO_GL"] = backend
+    os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+    context_cls = importlib.import_module(f"mujoco.{backend}").GLContext
+    gl_context = importlib.import_module("mujoco.rendering.classic.gl_context")
+    gl_context.GLContext = context_cls
+    sys.modules["mujoco"].GLContext = context_cls
+
+
+_selected: str | None = None
+
+
+def prepare_rendering() -> str:
+    """Choose and check the OpenGL backend at the first render (probed in a subprocess); returns it.
+
+    An explicit ``MUJOCO_GL`` is kept and checked. If unset, the first headless backend of
+    :data:`HEADLESS_BACKENDS` that renders a frame is chosen. Nothing here runs at import
+    time: physics never needs OpenGL.
 
     Raises:
         RenderingUnavailable: what failed and what to install.
     """
-    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    global _selected
+    if _selected is not None:
+        return _selected
+    explicit = _check_explicit_value()
+    if explicit:
+        check_rendering()
+        _selected = explicit
+        return explicit
+    for backend in HEADLESS_BACKENDS:
+        ok, _ = probe_backend(backend)
+        if ok:
+            _install_gl_context(backend)
+            _selected = backend
+            return backend
+    details = "; ".join(f"{b}: {_probed[b][1]}" for b in HEADLESS_BACKENDS if b in _probed)
+    raise RenderingUnavailable(f"{INSTALL_HINT} (probes: {details})")
+
+
+def check_rendering() -> None:
+    """Raise one clear error if the explicit ``MUJOCO_GL`` backend cannot render here (probed in a subprocess).
+
+    Raises:
+        RenderingUnavailable: what failed and what to install.
+    """
+    backend = _check_explicit_value()
     if backend in ("disable", "disabled", "off", "false", "0"):
-        details = "; ".join(f"{b}: {_probed[b][1]}" for b in HEADLESS_BACKENDS if b in _probed)
-        raise RenderingUnavailable(f"rendering is disabled (MUJOCO_GL={backend}): {INSTALL_HINT}" + (f" (probes: {details})" if details else ""))
-    if backend in ("", "glfw", "glx", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
-        raise RenderingUnavailable(f"MUJOCO_GL={backend or '(unset, glfw)'} needs a display but DISPLAY is not set: unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or {INSTALL_HINT}")
+        raise RenderingUnavailable(f"rendering is disabled (MUJOCO_GL={backend}): {INSTALL_HINT}")
+    if backend in ("glfw", "glx", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
+        raise RenderingUnavailable(f"MUJOCO_GL={backend} needs a display but DISPLAY is not set: unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or {INSTALL_HINT}")
     ok, detail = probe_backend(backend)
     if not ok:
         raise RenderingUnavailable(f"MUJOCO_GL={backend} cannot render here ({detail}): {INSTALL_HINT}")
 
 
 def import_mujoco():
-    """``import mujoco`` after :func:`select_backend`; the one way causalnav imports MuJoCo."""
-    select_backend()
+    """``import mujoco`` without choosing a GL backend (that waits for the first render); the one way causalnav imports MuJoCo.
+
+    Raises:
+        RenderingUnavailable: ``MUJOCO_GL`` holds a value MuJoCo does not know.
+    """
+    _check_explicit_value()
     import mujoco
 
     return mujoco

@@ -13,17 +13,18 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from causalnav.resources import mjcf_asset
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.gl import import_mujoco
 from causalnav.tabular.arena import Arena
 
 mujoco = import_mujoco()
 
-ASSET = Path(__file__).resolve().parent.parent.parent / "assets" / "mjcf" / "point_robot.xml"
+#: The robot's MJCF, shipped in ``assets/mjcf/`` (found in a checkout and in an installed wheel alike).
+ROBOT_MJCF = "point_robot.xml"
 
 BORDER = 0.25
 """Thickness of the border walls, metres."""
@@ -86,7 +87,7 @@ def build_spec(
         actuation: ``"servo"`` (position servos, ctrl = target position, for macro-actions)
             or ``"motor"`` (ctrl in [-1, 1] times ``max_force``, for continuous control).
     """
-    spec = mujoco.MjSpec.from_file(str(ASSET))
+    spec = mujoco.MjSpec.from_string(mjcf_asset(ROBOT_MJCF).read_text(encoding="utf-8"))
     cs, h = config.cell_size, config.wall_height
     spec.option.timestep = config.timestep
     W, H = arena.width, arena.height

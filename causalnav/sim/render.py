@@ -7,7 +7,7 @@ import weakref
 
 import numpy as np
 
-from causalnav.sim.gl import RenderingUnavailable, check_rendering
+from causalnav.sim.gl import RenderingUnavailable, prepare_rendering
 from causalnav.sim.physics import Physics, mujoco
 
 
@@ -25,7 +25,7 @@ class TopDownRenderer:
     """``rgb_array`` frames of shape (size, size, 3), uint8, from the camera ``top``."""
 
     def __init__(self, physics: Physics, size: int) -> None:
-        check_rendering()  # probes the backend in a subprocess: a crashing driver cannot take us down
+        prepare_rendering()  # probes the backend in a subprocess: a crashing driver cannot take us down
         try:
             self._r = mujoco.Renderer(physics.model, height=size, width=size)
         except Exception as exc:  # MuJoCo raises several types for GL failures

@@ -1,8 +1,10 @@
 """The learner's Gymnasium environment over a tabular contextual MDP: the context acts, the learner never sees it.
 
-Registered as ``causalnav/TabularArena-v0``::
+Registered as ``causalnav/TabularArena-v0`` (the factory in :mod:`causalnav.registration`
+builds the model from a config)::
 
     env = gymnasium.make("causalnav/TabularArena-v0", config="paper-transition")
+    env = TabularArenaEnv(model)  # any ContextualMDP
 
 Observations are state indices (``Discrete(S)``), actions 0-based indices (``Discrete(4)``:
 0 up, 1 right, 2 down, 3 left = the paper's actions 1-4). The hidden context is drawn
@@ -45,36 +47,29 @@ class TabularArenaEnv(gym.Env):
     """A :class:`ContextualMDP` as a Gymnasium environment, with the context hidden.
 
     Args:
-        config: a shipped run config name or a path (``runs/<name>.toml``); ignored when
-            ``model`` is given.
-        model: the contextual MDP to sample (takes precedence over ``config``).
+        model: the contextual MDP to sample.
         timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
         max_episode_steps: an episode is truncated after this many steps.
         render_mode: ``None`` or ``"ansi"`` (a text line with the state, never the context).
 
     Raises:
-        ValueError: neither ``config`` nor ``model``, or a non-positive ``max_episode_steps``.
+        ValueError: a non-positive ``max_episode_steps`` or an unknown ``render_mode``.
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
 
     def __init__(
         self,
-        config: str | None = "paper-reward",
+        model: ContextualMDP,
         *,
-        model: ContextualMDP | None = None,
         timing: str | None = None,
         max_episode_steps: int = 100,
         render_mode: str | None = None,
     ) -> None:
-        if model is None:
-            if config is None:
-                raise ValueError("give a run config name or a ContextualMDP")
-            from causalnav.config import load_run_config
-            from causalnav.tabular.scenario import build_model
-
-            model = build_model(load_run_config(config).scenario, timing=timing).model
-        elif timing is not None and timing != model.timing:
+        if not isinstance(model, ContextualMDP):
+            raise TypeError(f"TabularArenaEnv takes a ContextualMDP, got {type(model).__name__}; "
+                            "for a config name use gymnasium.make('causalnav/TabularArena-v0', config=NAME)")
+        if timing is not None and timing != model.timing:
             from dataclasses import replace
 
             model = replace(model, timing=timing)

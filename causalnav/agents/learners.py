@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from causalnav.agents.config import QLearningHyper, UCBQHyper
+from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 
 _BLOCK = 4096  # uniforms drawn from the generator at a time
 

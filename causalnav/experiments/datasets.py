@@ -11,10 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from causalnav.config import load_run_config
+from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
-from causalnav.experiments.pipeline import bounds_from_data
-from causalnav.runio import atomic_write_json
+from causalnav.errors import UserError
+from causalnav.experiments.arguments import add_config_argument, configs_of
+from causalnav.experiments.bounds_stage import bounds_from_data
+from causalnav.experiments.config import load_run_config
 from causalnav.tabular.arena import ACTION_NAMES
 from causalnav.tabular.dataset import load_dataset, write_dataset
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
@@ -23,13 +25,22 @@ from causalnav.tabular.scenario import build_model
 
 
 def run_collect(args: argparse.Namespace) -> int:
-    config = load_run_config(args.config)
+    (name,) = configs_of(args)
+    config = load_run_config(name)
+    b = config.bounds
+    episodes = b.episodes if args.episodes is None else args.episodes
+    length = b.episode_length if args.episode_length is None else args.episode_length
+    mode = b.collection if args.mode is None else args.mode
+    if episodes < 1 or length < 1:
+        raise UserError(f"--episodes and --episode-length must be positive whole numbers, got {episodes} and {length}")
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
     scenario = build_model(config.scenario)
     policy = demonstrator_policy(scenario, config.demonstrator)
     rng = np.random.default_rng([args.seed if args.seed is not None else config.seed, 2])
-    recs = collect(scenario, policy, episodes=args.episodes, episode_length=args.episode_length, rng=rng, mode=args.mode)
+    recs = collect(scenario, policy, episodes=episodes, episode_length=length, rng=rng, mode=mode)
     path = write_dataset(args.out, recs, scenario.arena)
-    print(f"wrote {len(recs)} records from {args.episodes} demonstrator {'episodes' if args.mode == 'trajectories' else 'batches'} to {path}", file=sys.stderr)
+    print(f"wrote {len(recs)} records from {episodes} demonstrator {'episodes' if mode == 'trajectories' else 'batches'} to {path}", file=sys.stderr)
     return 0
 
 
@@ -74,7 +85,8 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
 
 
 def run_bounds(args: argparse.Namespace) -> int:
-    config = load_run_config(args.config)
+    (name,) = configs_of(args)
+    config = load_run_config(name)
     b = config.bounds
     overrides = {k: v for k, v in (("delta", args.delta), ("support", args.support), ("method", args.method)) if v is not None}
     config = dataclasses.replace(config, bounds=dataclasses.replace(b, data="sampled", **overrides))
@@ -102,20 +114,23 @@ def run_bounds(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect", help="run a config's demonstrator in the tabular model and write a dataset file")
-    p.add_argument("config", help="run config name or path")
+    add_config_argument(p, multiple=False)
     p.add_argument("--out", required=True, help="dataset CSV to write")
-    p.add_argument("--episodes", type=int, default=500, help="demonstrator episodes (default 500)")
-    p.add_argument("--episode-length", type=int, default=50, help="steps per episode (default 50)")
-    p.add_argument("--mode", choices=("trajectories", "independent"), default="trajectories", help="episodes from the start, or independent (state, context) draws")
-    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--episodes", type=int, default=None, help="demonstrator episodes (default: the config's bounds.episodes)")
+    p.add_argument("--episode-length", type=int, default=None, help="steps per episode (default: the config's bounds.episode_length)")
+    p.add_argument("--mode", choices=("trajectories", "independent"), default=None,
+                   help="episodes from the start, or independent (state, context) draws (default: the config's bounds.collection)")
+    p.add_argument("--seed", type=int, default=None, help="root seed of the demonstrator's draws, >= 0 (default: the config's seed)")
     p.set_defaults(func=run_collect)
 
     q = sub.add_parser("bounds", help="causal bounds on rewards, transitions and values from a dataset file")
-    q.add_argument("config", help="run config name or path: the arena and reward alphabet the dataset refers to")
+    add_config_argument(q, multiple=False)
     q.add_argument("--dataset", required=True, help="CSV of x,y,action,next_x,next_y,reward records (see causalnav/tabular/dataset.py)")
-    q.add_argument("--delta", type=float, default=None, help="all bounds hold together with probability >= 1 - delta (default: the config's)")
-    q.add_argument("--support", choices=("observed", "global"), default=None)
-    q.add_argument("--method", choices=("closed_form", "lp"), default=None)
+    q.add_argument("--delta", type=float, default=None, help="all bounds hold together with probability >= 1 - delta, in (0, 1) (default: the config's)")
+    q.add_argument("--support", choices=("observed", "global"), default=None,
+                   help="outcomes allowed under do(a): those seen at (s, a), or every value (default: the config's bounds.support)")
+    q.add_argument("--method", choices=("closed_form", "lp"), default=None,
+                   help="the closed form (Manski bounds, finite-sample with --delta) or the paper's LP (plug-in only) (default: the config's)")
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
     q.set_defaults(func=run_bounds)

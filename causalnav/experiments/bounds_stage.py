@@ -1,4 +1,11 @@
-"""From a run config to bounds: scenario, demonstrator, observational data, causal intervals and value bounds."""
+"""The bounds stage of every job: from observational data and what is known about the world to intervals, value bounds and the naive baseline.
+
+Every path (exact joints, a sampled demonstrator, a user's dataset, the simulator) calls
+:func:`bounds_from_data`, which hands the one bounds mechanism
+(:func:`causalnav.bounds.model_intervals`) the config's prior knowledge: the supports,
+the terminal states (the scenario's goals), the motion radius and the cells known to be
+context-dependent, and the finite-sample level.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +13,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from causalnav.bounds import ModelIntervals, ValueBounds, interval_value_iteration, model_intervals, naive_model
+from causalnav.bounds import (
+    ModelIntervals,
+    NaiveBaseline,
+    ValueBounds,
+    interval_value_iteration,
+    model_intervals,
+    naive_baseline,
+    transition_support_mask,
+)
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
-from causalnav.config import RunConfig
+from causalnav.experiments.config import RunConfig
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
-from causalnav.tabular.model import Solution, learner_optimum, policy_value, value_iteration
+from causalnav.tabular.model import Solution, learner_optimum
 from causalnav.tabular.observational import ObservationalData, empirical_joints, exact_joints
 from causalnav.tabular.scenario import Scenario, build_model
 
@@ -27,8 +42,7 @@ class BoundsResult:
         values: exact value bounds (interval value iteration).
         paper_values: the paper's Theorem 1 + Appendix B bounds.
         optimum: ``V*``, ``Q*`` of the learner's problem (marginal MDP).
-        naive: value iteration on the naive, confounded model.
-        naive_policy_return: true value of the naive greedy policy, shape (S,).
+        naive: value iteration on the naive, confounded model, and its policy's true return.
     """
 
     scenario: Scenario
@@ -38,8 +52,12 @@ class BoundsResult:
     values: ValueBounds
     paper_values: PaperValueBounds
     optimum: Solution
-    naive: Solution
-    naive_policy_return: np.ndarray
+    naive: NaiveBaseline
+
+    @property
+    def naive_policy_return(self) -> np.ndarray:
+        """True value of the naive greedy policy, shape (S,)."""
+        return self.naive.true_return
 
 
 def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, rng: np.random.Generator) -> ObservationalData:
@@ -52,19 +70,48 @@ def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray
     return empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
 
 
-def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, data: ObservationalData) -> BoundsResult:
-    """Causal intervals, value bounds and the naive baseline from given observational data."""
+def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData,
+                             context_cells: list[tuple[int, int]] | None = None) -> np.ndarray | None:
+    """The transition support the config's ``bounds.support_radius`` implies, shape (S, A, S) bool, or None.
+
+    Args:
+        context_cells: the cells known to be context-dependent (``support_radius_at =
+            "wind_cells"``): the simulator's wind cells; default the scenario's slip cells.
+    """
+    b = config.bounds
+    if b.support_radius is None:
+        return None
+    arena = scenario.arena
+    if b.support_radius_at == "all":
+        widen = np.ones(arena.n_states, dtype=bool)
+    else:
+        cells = [tuple(sl.state) for sl in config.scenario.slips] if context_cells is None else context_cells
+        widen = np.zeros(arena.n_states, dtype=bool)
+        widen[[arena.state_index(c) for c in cells]] = True
+    return transition_support_mask(data, support=b.support, reachable=arena.within_distance(b.support_radius), widen_at=widen)
+
+
+def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, data: ObservationalData, *,
+                     context_cells: list[tuple[int, int]] | None = None) -> BoundsResult:
+    """Causal intervals, value bounds and the naive baseline from given observational data.
+
+    Terminal states are the scenario's absorbing states (its goals): reward 0 and a
+    self-loop in the intervals and in the naive model, whatever the data say.
+
+    Args:
+        context_cells: see :func:`prior_transition_support`.
+    """
     m = scenario.model
     b = config.bounds
-    intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta)
+    terminal = m.absorbing
+    intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta, terminal=terminal,
+                                transition_support=prior_transition_support(config, scenario, data, context_cells))
     values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
     paper = paper_value_bounds(
         values, intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi,
         reward_min=r_min, reward_max=r_max, gamma=m.gamma, target_weight=b.theorem1_target_weight,
     )
-    P_hat, r_hat = naive_model(data)
-    naive = value_iteration(P_hat, r_hat, m.gamma)
     return BoundsResult(
         scenario=scenario,
         policy=policy,
@@ -73,8 +120,7 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
         values=values,
         paper_values=paper,
         optimum=learner_optimum(m),
-        naive=naive,
-        naive_policy_return=policy_value(m, naive.policy),
+        naive=naive_baseline(data, m),
     )
 
 

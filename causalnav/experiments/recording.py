@@ -9,7 +9,7 @@ rerun is imported inside the functions only. Entities:
   (seconds) and per macro-step on the ``step`` timeline (simulator runs only);
 - ``ground_truth/context``: the hidden context ``u`` per macro-step (ground truth, never
   given to a learner), with ``ground_truth/context_name`` as text;
-- ``camera``: rendered top-down frames every ``rerun_frame_every`` macro-steps;
+- ``camera``: rendered top-down frames every ``simulate.rerun_frame_every`` macro-steps;
 - ``curves/<method>``, ``curves/V_star``: mean ``V_hat(s0)`` over trials per episode (``episode`` timeline);
 - ``bounds/V_lo``, ``bounds/V_hi``, ``bounds/width``: the value bounds as per-cell images (static).
 
@@ -157,6 +157,7 @@ def record_sim_run(
     bounds: Any,
     curves: dict[str, dict[str, np.ndarray]],
     v_star: float,
+    frame_every: int = 2,
     log: Callable[[str], None] = print,
 ) -> Path:
     """A MuJoCo run as an ``.rrd``: the arena, the demonstrator's recorded episodes physics step by physics step,
@@ -166,6 +167,7 @@ def record_sim_run(
         task: :class:`causalnav.sim.task.ArenaTask`. physics: the run's :class:`causalnav.sim.physics.Physics`
             (used to render frames; its state is overwritten).
         collected: :class:`causalnav.sim.collect.Collected` with ``paths`` of the recorded episodes.
+        frame_every: a rendered camera frame every this many macro-steps (0: none).
     """
     import rerun as rr
 
@@ -175,7 +177,7 @@ def record_sim_run(
     arena = task.arena
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    frames = cfg.rerun_frame_every > 0
+    frames = frame_every > 0
     renderer = None
     if frames:
         try:
@@ -208,7 +210,7 @@ def record_sim_run(
             rec.log("arena/robot", rr.Points2D(_map_xy(arena, start[None]), radii=0.2, colors=(25, 115, 217)))
             rec.log("ground_truth/context", rr.Scalars(float(u)))
             rec.log("ground_truth/context_name", rr.TextLog(f"episode {ep}, macro-step {i}: {names[u]}; action {int(rec_idx.action[k]) + 1}, reward {float(rec_idx.reward[k]):g}"))
-            if renderer is not None and step % cfg.rerun_frame_every == 0:
+            if renderer is not None and step % frame_every == 0:
                 physics.reset_to(p[-1])
                 physics.set_light(task.light(u))
                 rec.log("camera", rr.Image(renderer.render(physics)).compress(jpeg_quality=80))

@@ -1,0 +1,50 @@
+"""The ``[bounds]`` table of a run config: how the causal bounds are computed and what is assumed known."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class BoundsConfig:
+    method: Literal["closed_form", "lp"] = "closed_form"
+    """How every reward and transition bound is computed: the closed form, or the paper's response-function LP."""
+    support: Literal["observed", "global"] = "observed"
+    """Outcomes allowed under do(a): those the demonstrator was seen to produce at (s, a), or every value."""
+    data: Literal["exact", "sampled"] = "exact"
+    """``exact``: the paper's observational distribution from the model; ``sampled``: a demonstrator dataset."""
+    collection: Literal["trajectories", "independent"] = "independent"
+    """For sampled data: demonstrator episodes, or independent (state, context) draws."""
+    episodes: int = 2000
+    """For sampled data: demonstrator episodes K (or K * episode_length independent draws)."""
+    episode_length: int = 50
+    """For sampled data: steps per demonstrator episode T."""
+    delta: float | None = None
+    """For sampled data: all bounds hold together with probability >= 1 - delta; absent = plug-in."""
+    theorem1_target_weight: float = 100.0
+    """The paper's Theorem 1 weight c(s) on the bounded state (1 on every other state)."""
+    support_radius: int | None = None
+    """Prior knowledge of the motion: a move from ``s`` ends in a free cell within this Manhattan
+    distance of ``s`` (no macro-step of the simulator carries the robot further). Where it applies
+    (``support_radius_at``) transitions are bounded over those cells; absent: ``support`` decides."""
+    support_radius_at: Literal["all", "wind_cells"] = "all"
+    """Where every cell within ``support_radius`` is allowed whatever the data showed: every cell, or
+    only the cells known to be context-dependent (the simulator's wind cells, the tabular slips; the
+    paper's 'expert knowledge'). Elsewhere the observed outcomes are kept, and a pair never seen gets
+    every cell within the radius."""
+
+    def __post_init__(self) -> None:
+        if self.delta is not None and not (math.isfinite(self.delta) and 0 < self.delta < 1):
+            raise ValueError(f"bounds.delta must lie in (0, 1), got {self.delta}")
+        if self.method == "lp" and self.delta is not None:
+            raise ValueError("bounds.method = 'lp' gives plug-in bounds; remove bounds.delta or use 'closed_form'")
+        if self.method == "lp" and self.support_radius is not None:
+            raise ValueError("bounds.support_radius needs bounds.method = 'closed_form'")
+        if self.episodes < 1 or self.episode_length < 1:
+            raise ValueError("bounds.episodes and bounds.episode_length must be positive")
+        if not (math.isfinite(self.theorem1_target_weight) and self.theorem1_target_weight > 0):
+            raise ValueError("bounds.theorem1_target_weight must be positive")
+        if self.support_radius is not None and self.support_radius < 1:
+            raise ValueError(f"bounds.support_radius must be at least 1, got {self.support_radius}")

@@ -1,0 +1,184 @@
+"""Causal intervals for every ``(s, a)`` of a tabular problem, from its observational data: the one bounds mechanism.
+
+Every path (exact joints, a sampled demonstrator, a user's dataset, the simulator) goes
+through :func:`model_intervals`; what differs between them is data and prior knowledge,
+passed as arguments:
+
+- ``support``: the outcomes allowed under ``do(a)`` (see :mod:`causalnav.bounds.causal`);
+- ``transition_support``: a per-pair mask of allowed next states from prior knowledge
+  (for example the cells a macro-step can reach), built by :func:`transition_support_mask`;
+- ``terminal``: absorbing states with value 0 (a goal ends the episode whatever the
+  context). The data hold no record from them, so without this their intervals would be
+  vacuous (``V_hi = r_max / (1 - gamma)``) and leak into every bound upstream;
+- ``delta``: the finite-sample level, split over states by a union bound fixed before the
+  data are seen.
+
+A pair never observed (a state without records, or an action the demonstrator never
+took there) gets its natural interval: rewards over the whole reward support, next states
+over the allowed ones (``p_lo = 0`` unless only one is allowed, ``p_hi = 1``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.tabular.observational import ObservationalData
+
+Method = Literal["closed_form", "lp"]
+SupportName = Literal["observed", "global"]
+
+
+@dataclass(frozen=True)
+class ModelIntervals:
+    """Interval model: every MDP with ``r`` and ``P`` inside these is consistent with the data.
+
+    Attributes:
+        r_lo, r_hi: shape (S, A). p_lo, p_hi: shape (S, A, S).
+    """
+
+    r_lo: np.ndarray
+    r_hi: np.ndarray
+    p_lo: np.ndarray
+    p_hi: np.ndarray
+
+
+def per_state_level(delta: float, n_states: int) -> float:
+    """The finite-sample level of one state's reward (or transition) bounds: ``delta / (2 S)``.
+
+    All reward and transition bounds at all ``S`` states then hold together with
+    probability at least ``1 - delta`` (a union bound over ``2 S`` families).
+    """
+    return delta / (2 * n_states)
+
+
+def transition_support_mask(
+    data: ObservationalData,
+    *,
+    support: SupportName,
+    reachable: np.ndarray,
+    widen_at: np.ndarray | None = None,
+) -> np.ndarray:
+    """Allowed next states per pair from prior knowledge of where a move can go, shape (S, A, S) bool.
+
+    Args:
+        data: the observational joints (their observed next states).
+        support: ``"global"``: every reachable state; ``"observed"``: the next states seen
+            at ``(s, a)``, and every reachable state for a pair never seen.
+        reachable: shape (S, S) bool, ``reachable[s, s2]``: a move from ``s`` can end in
+            ``s2`` (e.g. the free cells within a Manhattan radius).
+        widen_at: shape (S,) bool, states whose outcomes are known to depend on the hidden
+            context (wind cells): there every reachable state is allowed for every action,
+            plus anything seen at the state, since the data may not have shown every
+            outcome yet. None: nowhere.
+    """
+    S, A, _ = data.transition_joint.shape
+    reachable = np.asarray(reachable, dtype=bool)
+    if reachable.shape != (S, S):
+        raise ValueError(f"reachable must have shape ({S}, {S}), got {reachable.shape}")
+    if support == "global":
+        return np.broadcast_to(reachable[:, None, :], (S, A, S)).copy()
+    observed = data.transition_joint > 1e-12  # (S, A, S)
+    mask = observed.copy()
+    unseen = ~mask.any(axis=2)  # (S, A)
+    mask[unseen] = np.broadcast_to(reachable[:, None, :], (S, A, S))[unseen]
+    if widen_at is not None:
+        widen = np.asarray(widen_at, dtype=bool)
+        wide = reachable[widen] | observed[widen].any(axis=1)  # (W, S)
+        mask[widen] = wide[:, None, :]
+    return mask
+
+
+def model_intervals(
+    data: ObservationalData,
+    *,
+    method: Method = "closed_form",
+    support: SupportName = "observed",
+    delta: float | None = None,
+    terminal: np.ndarray | None = None,
+    transition_support: np.ndarray | None = None,
+) -> ModelIntervals:
+    """Reward and transition bounds at every state.
+
+    Args:
+        data: exact or estimated joints.
+        method: ``"closed_form"`` or the paper's response-function ``"lp"``.
+        support: ``"observed"`` (outcomes seen at (s, a)) or ``"global"`` (every reward
+            value, every state) for rewards, and for transitions unless
+            ``transition_support`` is given.
+        delta: with estimated joints, all bounds at all states hold together with
+            probability at least ``1 - delta``: every state gets :func:`per_state_level`
+            for its reward and for its transition bounds. Ignored for exact joints.
+        terminal: shape (S,) bool, absorbing states: reward 0 and a self-loop under every
+            action, whatever the data say.
+        transition_support: shape (S, A, S) bool, the next states allowed under ``do(a)``
+            at ``s`` (see :func:`transition_support_mask`); needs ``method = "closed_form"``.
+
+    Raises:
+        ValueError: an unknown method, the LP with ``delta`` or with a support mask, or
+            masks of the wrong shape.
+    """
+    if method not in ("closed_form", "lp"):
+        raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
+    S, A, _ = data.reward_joint.shape
+    finite = delta is not None and data.counts is not None
+    if method == "lp" and finite:
+        raise ValueError("the paper's LP gives plug-in bounds only; use method = 'closed_form' with delta")
+    if transition_support is not None:
+        transition_support = np.asarray(transition_support, dtype=bool)
+        if transition_support.shape != (S, A, S):
+            raise ValueError(f"transition_support must have shape ({S}, {A}, {S}), got {transition_support.shape}")
+        if method != "closed_form":
+            raise ValueError("a transition support mask needs bounds.method = 'closed_form'")
+    terminal = np.zeros(S, dtype=bool) if terminal is None else np.asarray(terminal, dtype=bool)
+    if terminal.shape != (S,):
+        raise ValueError(f"terminal must have shape ({S},), got {terminal.shape}")
+
+    sup = None if support == "global" else "observed"
+    visited = data.counts > 0 if data.counts is not None else np.ones(S, dtype=bool)
+    level = per_state_level(delta, S) if finite else None
+    values = data.reward_values
+    r_lo = np.empty((S, A))
+    r_hi = np.empty((S, A))
+    p_lo = np.empty((S, A, S))
+    p_hi = np.empty((S, A, S))
+    for s in range(S):
+        if terminal[s]:
+            r_lo[s] = r_hi[s] = 0.0
+            p_lo[s] = p_hi[s] = 0.0
+            p_lo[s, :, s] = p_hi[s, :, s] = 1.0
+            continue
+        t_sup = sup if transition_support is None else transition_support[s]
+        if not visited[s]:
+            # No record at s: the natural interval over the supports.
+            r_lo[s], r_hi[s] = values.min(), values.max()
+            allowed = np.ones((A, S), dtype=bool) if transition_support is None else transition_support[s]
+            single = allowed.sum(axis=1, keepdims=True) == 1
+            p_lo[s] = (allowed & single).astype(float)
+            p_hi[s] = allowed.astype(float)
+            continue
+        n = int(data.counts[s]) if data.counts is not None else None
+        rj, tj = data.reward_joint[s], data.transition_joint[s]
+        if method == "lp":
+            from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds
+
+            r_lo[s], r_hi[s] = lp_reward_bounds(rj, values, support=sup, state=s)
+            p_lo[s], p_hi[s] = lp_transition_bounds(tj, support=sup, state=s)
+        else:
+            r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=level)
+            p_lo[s], p_hi[s] = transition_bounds(tj, support=t_sup, n=n, delta=level)
+    return ModelIntervals(r_lo, r_hi, p_lo, p_hi)
+
+
+def unobserved_pairs(data: ObservationalData, terminal: np.ndarray | None = None) -> np.ndarray:
+    """The non-terminal pairs ``(s, a)`` with no record, shape (S, A) bool: their bounds are the natural intervals."""
+    seen = data.action_probs() > 0
+    if data.counts is not None:
+        seen &= (data.counts > 0)[:, None]
+    out = ~seen
+    if terminal is not None:
+        out[np.asarray(terminal, dtype=bool)] = False
+    return out

@@ -1,0 +1,82 @@
+"""Command-line pieces every job shares: how a config is named, the learning flags, and the run folder.
+
+Each job module (``tables``, ``datasets``, ``reproduce``, ``simulate``) registers its own
+subcommand with these, so every subcommand takes its config the same way: as
+positional names or paths, or with ``--config`` (repeatable), never both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+from causalnav.errors import UserError
+from causalnav.resources import default_output_root
+
+
+def add_config_argument(p: argparse.ArgumentParser, *, multiple: bool, default: tuple[str, ...] = ()) -> None:
+    """The config(s) of a subcommand: ``CONFIG ...`` positionally or ``--config CONFIG`` (repeatable)."""
+    shown = " and ".join(default) if default else None
+    what = "run config(s)" if multiple else "a run config"
+    tail = f" (default: {shown})" if shown else ""
+    p.add_argument("configs", nargs="*", metavar="CONFIG", help=f"{what}: a shipped name such as paper-reward, or a TOML path{tail}")
+    p.add_argument("--config", action="append", dest="config_flags", metavar="CONFIG", default=[],
+                   help="the same as a positional CONFIG; repeat for several")
+    p.set_defaults(_config_multiple=multiple, _config_default=tuple(default))
+
+
+def configs_of(args: argparse.Namespace) -> list[str]:
+    """The configs the user named (positional or ``--config``), or the subcommand's default.
+
+    Raises:
+        UserError: none given where one is needed, or several where one is allowed.
+    """
+    names = [*args.configs, *args.config_flags]
+    if not names:
+        names = list(args._config_default)
+    if not names:
+        raise UserError("name a config (a shipped name such as mujoco-wind, or a TOML path)")
+    if not args._config_multiple and len(names) > 1:
+        raise UserError(f"this command takes one config, got {len(names)}: {names}")
+    return names
+
+
+def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> None:
+    """The flags ``reproduce`` and ``run`` share: budgets, workers, output folder, seed, rerun, progress."""
+    p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
+    p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
+    p.add_argument("--out", type=Path, help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
+    p.add_argument("--seed", type=int, help="root seed, a whole number >= 0 (default: the config's seed)")
+    p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def check_learning_arguments(args: argparse.Namespace) -> None:
+    """Reject non-positive budgets and negative seeds with a one-line error."""
+    for flag in ("trials", "episodes", "workers"):
+        v = getattr(args, flag)
+        if v is not None and v < 1:
+            raise UserError(f"--{flag} must be a positive whole number, got {v}")
+    if getattr(args, "seed", None) is not None and args.seed < 0:
+        raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
+
+
+def run_dir(config_name: str, out: str | Path | None = None) -> Path:
+    """``out`` if given (created if needed), else ``runs/out/<config>-<timestamp>/`` under the working directory.
+
+    Raises:
+        UserError: ``out`` exists and is not a folder, or cannot be created or written.
+    """
+    path = Path(out) if out is not None else default_output_root() / f"{config_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if path.exists() and not path.is_dir():
+        raise UserError(f"--out {path}: exists and is not a folder; give a folder (new or from an earlier run to resume)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {path}: cannot create the folder ({exc.strerror}); give a writable folder") from None
+    if not os.access(path, os.W_OK):
+        raise UserError(f"--out {path}: the folder is not writable; give a writable folder")
+    return path

@@ -1,0 +1,359 @@
+"""``causalnav run CONFIG``: the MuJoCo testbed end to end, from the simulator's demonstrator to the learners.
+
+One function per stage, each written atomically into the run folder and skipped on a
+rerun with the same ``--out`` when its inputs have not changed (a fingerprint):
+
+1. :func:`lift`: ``lifted_model.npz``, the Monte Carlo lifted per-context model (ground truth only);
+2. :func:`collect`: ``dataset.csv``, the context-aware demonstrator (per-context value
+   iteration on the lifted model, epsilon-greedy) in the simulator, in the dataset file format;
+3. :func:`bound`: bounds from that file through the one bounds stage
+   (:func:`causalnav.experiments.bounds_stage.bounds_from_data`, with the wind cells as the
+   context-dependent cells), and ``bounds_coverage`` against the MC truth;
+4. :func:`learn`: the config's learners in ``PointArenaGrid-v0`` through the shared trial
+   runner (:mod:`causalnav.experiments.trials`), in parallel;
+5. :func:`score` and :func:`report`: ``summary.json``, ``curves.csv``, the plots and ``<name>.rrd``.
+
+Randomness: every stage has its own generator from ``SeedSequence([seed, stage, ...])``;
+a learner trial's seeds follow the trial runner's (seed key: the scenario's name), so
+nothing depends on ``--workers``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from causalnav.atomicio import atomic_save_npz, atomic_write_json
+from causalnav.configio import ConfigError, to_dict
+from causalnav.errors import UserError
+from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
+from causalnav.experiments.config import RunConfig, config_name, load_run_config
+from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
+from causalnav.experiments.trials import MEASURE, SimEnvFactory, TrialSpec, run_trials, stack_results
+from causalnav.tabular.dataset import load_dataset, write_dataset
+from causalnav.tabular.demonstrator import demonstrator_policy
+from causalnav.tabular.observational import empirical_joints
+
+_STAGE_MC, _STAGE_DEMO, _STAGE_REC = 1, 2, 3
+
+
+def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
+    h = hashlib.sha256(json.dumps(to_dict(obj), sort_keys=True, default=str).encode())
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return h.hexdigest()[:20]
+
+
+def _bar(desc: str, total: int, show: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not show, file=sys.stderr, dynamic_ncols=True)
+
+
+@dataclass
+class SimWorld:
+    """The simulator of a run: the task rules, the physics and a batched stepper (built once per process)."""
+
+    task: Any
+    physics: Any
+    stepper: Any
+
+    @classmethod
+    def build(cls, cfg: RunConfig, name: str) -> "SimWorld":
+        from causalnav.sim.macro import BatchStepper
+        from causalnav.sim.physics import Physics
+        from causalnav.sim.task import ArenaTask
+
+        try:
+            task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+        except ValueError as exc:
+            raise ConfigError(f"{name}: {exc}") from None
+        physics = Physics.build(task.arena, cfg.mujoco, goals=task.goals_by_name(), wind_cells=list(task.wind_of))
+        return cls(task=task, physics=physics, stepper=BatchStepper(physics))
+
+
+@dataclass(frozen=True)
+class Lifted:
+    """The Monte Carlo lifted model: the lifted scenario (ground truth) and its diagnostics."""
+
+    scenario: Any
+    counts: np.ndarray
+    off_centre_rate: float
+    calm_landing_rate: float
+    fingerprint: str
+
+
+def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log: Callable[[str], None]) -> Lifted:
+    """Stage 1: the Monte Carlo lifted model (ground truth for validation and the demonstrator's planning)."""
+    from causalnav.sim.discretise import estimate_lifted_model, lifted_scenario
+
+    rollouts = cfg.simulate.mc_rollouts
+    fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2})
+    path = out / "lifted_model.npz"
+    if path.is_file():
+        try:
+            with np.load(path) as z:
+                if str(z["fingerprint"]) == fp:
+                    counts = z["counts"]
+                    return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]),
+                                  float(z["calm_landing_rate"]), fp)
+        except (OSError, KeyError, ValueError, EOFError):
+            pass  # unreadable: recompute
+    t = time.perf_counter()
+    bar = _bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show_progress)
+    lm = estimate_lifted_model(world.task, world.stepper, rollouts=rollouts, rng=np.random.default_rng([cfg.seed, _STAGE_MC]),
+                               progress=lambda d, n: bar.update())
+    bar.close()
+    atomic_save_npz(path, fingerprint=np.array(fp), counts=lm.counts, off_centre_rate=np.array(lm.off_centre_rate),
+                    calm_landing_rate=np.array(lm.calm_landing_rate))
+    log(f"lifted model: {rollouts} rollouts per (u, s, a) in {time.perf_counter() - t:.1f} s")
+    return Lifted(lm.scenario, lm.counts, lm.off_centre_rate, lm.calm_landing_rate, fp)
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """The demonstrator's dataset file and what was measured while collecting it."""
+
+    path: Path
+    policy: np.ndarray
+    meta: dict[str, Any]
+    collected: Any | None
+    fingerprint: str
+
+
+def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name: str, show_progress: bool,
+            log: Callable[[str], None]) -> Demonstrations:
+    """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv``."""
+    from causalnav.sim.collect import collect_demonstrations
+
+    try:
+        policy = demonstrator_policy(lifted.scenario, cfg.demonstrator)
+    except ValueError as exc:
+        raise ConfigError(f"{name}: demonstrator: {exc}") from None
+    b = cfg.bounds
+    data_keys = {k: getattr(b, k) for k in ("collection", "episodes", "episode_length")}
+    fp = _fingerprint({"fp": lifted.fingerprint, "demo": cfg.demonstrator, "data": data_keys,
+                       "record_paths": cfg.simulate.rerun_episodes}, policy)
+    ds_path, meta_path = out / "dataset.csv", out / "dataset.json"
+    try:
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    except (OSError, ValueError):
+        meta = {}
+    if ds_path.is_file() and meta.get("fingerprint") == fp:
+        return Demonstrations(ds_path, policy, meta, None, fp)
+    t = time.perf_counter()
+    bar = _bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1, show_progress)
+    collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
+                                       mode=b.collection, rng=np.random.default_rng([cfg.seed, _STAGE_DEMO]),
+                                       record_paths=cfg.simulate.rerun_episodes, progress=lambda d, n: bar.update())
+    bar.close()
+    dt = time.perf_counter() - t
+    write_dataset(ds_path, collected.records, world.task.arena)
+    meta = {"fingerprint": fp, "records": len(collected.records), "off_centre_rate": collected.off_centre_rate,
+            "seconds": dt, "macro_steps_per_second": len(collected.records) / dt}
+    atomic_write_json(meta_path, meta)
+    log(f"demonstrator: {len(collected.records)} macro-steps in {dt:.1f} s ({meta['macro_steps_per_second']:.0f}/s through mujoco.rollout)")
+    return Demonstrations(ds_path, policy, meta, collected, fp)
+
+
+def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations, out: Path) -> tuple[BoundsResult, dict[str, Any], int]:
+    """Stage 3: causal bounds from the dataset file, and their coverage of the MC interventional truth.
+
+    Returns:
+        the bounds, the coverage report, and the number of records.
+    """
+    from causalnav.sim.discretise import bounds_coverage
+
+    model = lifted.scenario.model
+    recs = load_dataset(demos.path, world.task.arena, reward_values=model.reward_values)
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
+                            n_actions=model.n_actions, reward_values=model.reward_values)
+    bres = bounds_from_data(cfg, lifted.scenario, demos.policy, data, context_cells=[tuple(w.cell) for w in cfg.mujoco.wind])
+    coverage = bounds_coverage(model, bres.intervals, world.task.arena)
+    iv, vb = bres.intervals, bres.values
+    atomic_save_npz(out / "bounds.npz", r_lo=iv.r_lo, r_hi=iv.r_hi, p_lo=iv.p_lo, p_hi=iv.p_hi, V_lo=vb.V_lo, V_hi=vb.V_hi,
+                    Q_lo=vb.Q_lo, Q_hi=vb.Q_hi, V_star=bres.optimum.V, Q_star=bres.optimum.Q)
+    return bres, coverage, len(recs)
+
+
+def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool) -> tuple[dict[str, dict[str, np.ndarray]], float]:
+    """Stage 4: the config's learners in ``PointArenaGrid-v0`` (resumable trials).
+
+    Returns:
+        per method the stacked curves (trials, E), and the seconds it took.
+    """
+    L = cfg.learning
+    model, s0 = bres.scenario.model, bres.scenario.start_state
+    max_steps = min(L.max_steps, cfg.mujoco.max_steps)
+    env = SimEnvFactory(cfg.scenario, cfg.mujoco)
+    specs = [TrialSpec(key=cfg.scenario.name, method=m, trial=k, seed=cfg.seed, purpose=MEASURE, episodes=L.episodes,
+                       max_steps=max_steps, hyper=L.hyper_for(m), model=model, env=env, q_lo=bres.values.Q_lo,
+                       q_hi=bres.values.Q_hi, start_state=s0, path=str(out / "trials" / m / f"trial-{k:03d}.npz"))
+             for m in L.methods for k in range(L.trials)]
+    t = time.perf_counter()
+    results = run_trials(specs, workers=workers, desc="learners in the simulator", show_progress=show_progress)
+    return stack_results(specs, results)[cfg.scenario.name], time.perf_counter() - t
+
+
+def _paper_comparison(cfg: RunConfig, arena, model) -> list[dict[str, Any]]:
+    """The scenario's tabular slips (the paper's model) beside the lifted success probabilities."""
+    rows = []
+    for sl in cfg.scenario.slips:
+        s = arena.state_index(sl.state)
+        a = sl.action - 1
+        s_ok = arena.state_index(arena.move(tuple(sl.state), sl.action))
+        s_fail = arena.state_index(arena.move(tuple(sl.state), sl.failure_action))
+        rows.append({"state": list(sl.state), "action": sl.action, "paper_success": list(sl.success_probability),
+                     "lifted_success": [float(model.P[u, s, a, s_ok]) for u in range(model.n_contexts)],
+                     "lifted_failure": [float(model.P[u, s, a, s_fail]) for u in range(model.n_contexts)]})
+    return rows
+
+
+def score(cfg: RunConfig, name: str, lifted: Lifted, demos: Demonstrations, bres: BoundsResult, coverage: dict[str, Any],
+          records: int, curves: dict[str, dict[str, np.ndarray]], learn_seconds: float, arena) -> dict[str, Any]:
+    """Stage 5a: the run's summary (``summary.json``)."""
+    L, b = cfg.learning, cfg.bounds
+    s0 = bres.scenario.start_state
+    v_star = float(bres.optimum.V[s0])
+    return {
+        "config": name,
+        "start_state": bres.scenario.cell(s0),
+        "context_timing": cfg.scenario.context_timing,
+        "V_star": v_star,
+        "naive_value": float(bres.naive.V[s0]),
+        "naive_policy_return": float(bres.naive_policy_return[s0]),
+        "value_bounds": [float(bres.values.V_lo[s0]), float(bres.values.V_hi[s0])],
+        "band": L.band,
+        "trials": L.trials,
+        "episodes": L.episodes,
+        "max_steps": min(L.max_steps, cfg.mujoco.max_steps),
+        "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band) for m, c in curves.items()},
+        "bounds_coverage": coverage,
+        "bounds": {"delta": b.delta, "method": b.method, "support": b.support, "collection": b.collection, "records": int(records)},
+        "lifted_model": {"rollouts_per_pair": cfg.simulate.mc_rollouts, "calm_landing_rate": lifted.calm_landing_rate,
+                         "off_centre_rate": lifted.off_centre_rate},
+        "demonstrator": {"off_centre_rate": demos.meta.get("off_centre_rate"), "macro_steps_per_second": demos.meta.get("macro_steps_per_second")},
+        "paper_comparison": _paper_comparison(cfg, arena, lifted.scenario.model),
+        "learning_seconds": learn_seconds,
+    }
+
+
+def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsResult, summary: dict[str, Any],
+           curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None]) -> None:
+    """Stage 5b: ``curves.csv``, the comparison plots and the Rerun recording."""
+    from causalnav.experiments.reproduce import plot_comparisons
+
+    key = cfg.scenario.name
+    write_curves_csv(out / "curves.csv", {key: curves}, {key: summary["V_star"]})
+    plot_comparisons(out, key, summary, curves, figure_numbers={},
+                     title=f"{key} (MuJoCo), {summary['trials']} trials, start {summary['start_state']}")
+    if not rerun:
+        return
+    from causalnav.experiments.recording import record_sim_run
+    from causalnav.sim.collect import collect_demonstrations
+
+    collected = demos.collected
+    if collected is None or not collected.paths:
+        # Resumed, or independent draws (no episodes): record a few demonstrator episodes afresh.
+        b = cfg.bounds
+        collected = collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, cfg.simulate.rerun_episodes),
+                                           episode_length=b.episode_length, mode="trajectories",
+                                           rng=np.random.default_rng([cfg.seed, _STAGE_REC]), record_paths=cfg.simulate.rerun_episodes)
+    record_sim_run(out / f"{key}.rrd", task=world.task, physics=world.physics, collected=collected, bounds=bres, curves=curves,
+                   v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, log=log)
+
+
+def prepare(config: str | Path, *, trials: int | None, episodes: int | None, seed: int | None) -> RunConfig:
+    """Load a simulator config and apply the command-line overrides.
+
+    Raises:
+        ConfigError: no ``[mujoco]`` table, or bounds that are not from sampled data.
+    """
+    name = config_name(config)
+    cfg = load_run_config(config)
+    if cfg.mujoco is None:
+        raise ConfigError(f"{name}: `causalnav run` needs a [mujoco] table (see runs/mujoco-wind.toml); for the tabular scenarios use `causalnav reproduce`")
+    if cfg.bounds.data != "sampled":
+        raise ConfigError(f"{name}: bounds.data must be 'sampled' for `causalnav run` (the demonstrator's data come from the simulator)")
+    try:
+        L = dataclasses.replace(cfg.learning, **{k: v for k, v in (("trials", trials), ("episodes", episodes)) if v is not None})
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return dataclasses.replace(cfg, learning=L, seed=cfg.seed if seed is None else seed)
+
+
+def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
+        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``)."""
+    t0 = time.perf_counter()
+    name = config_name(config)
+    cfg = prepare(config, trials=trials, episodes=episodes, seed=seed)
+    world = SimWorld.build(cfg, name)
+    atomic_write_json(out / "config.json", {"config_name": name, **to_dict(cfg)})
+    lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
+    demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
+    bres, coverage, records = bound(cfg, world, lifted, demos, out)
+    curves, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress)
+    summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena)
+    atomic_write_json(out / "summary.json", summary)
+    report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log)
+    summary["seconds"] = time.perf_counter() - t0
+    atomic_write_json(out / "summary.json", summary)
+    log(format_run(summary))
+    log(f"wrote {out} in {summary['seconds']:.1f} s")
+    return summary
+
+
+def format_run(S: dict[str, Any]) -> str:
+    """A readable table of a simulator run's summary."""
+    c = S["bounds_coverage"]
+    lines = [
+        f"{S['config']}: V*(s0) = {S['V_star']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
+        f"naive value {S['naive_value']:.4f}, naive policy return {S['naive_policy_return']:.4f}",
+        f"  bounds coverage: {c['covered']} / {c['pairs']} (s, a) pairs at delta = {S['bounds']['delta']}; "
+        f"calm landing rate {S['lifted_model']['calm_landing_rate']:.4f}; off-centre {S['lifted_model']['off_centre_rate']:.4f} (MC), "
+        f"{S['demonstrator']['off_centre_rate']:.4f} (demonstrator)",
+        *format_methods(S["methods"]),
+    ]
+    return "\n".join(lines)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from causalnav.experiments.arguments import add_config_argument, add_learning_arguments
+
+    p = subparsers.add_parser(
+        "run",
+        help="the MuJoCo testbed: demonstrator in the simulator, causal bounds from its data, the learners in the simulator",
+        description="Monte Carlo lifted model, the context-aware demonstrator's dataset (dataset.csv), finite-sample causal "
+                    "bounds from it and their coverage, the config's learners in causalnav/PointArenaGrid-v0, plots, "
+                    "summary.json and a Rerun recording. Rerunning with the same --out resumes.",
+    )
+    add_config_argument(p, multiple=False)
+    add_learning_arguments(p, out_default="runs/out/<config>-<timestamp>/")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from causalnav.experiments.arguments import check_learning_arguments, configs_of, run_dir
+    from causalnav.sim.gl import RenderingUnavailable
+    from causalnav.sim.physics import SimulationError
+
+    check_learning_arguments(args)
+    (config,) = configs_of(args)
+    prepare(config, trials=args.trials, episodes=args.episodes, seed=args.seed)  # fail before any run folder is made
+    out = run_dir(config_name(config), args.out)
+    try:
+        run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+            show_progress=not args.no_progress, rerun=args.rerun == "on")
+    except (SimulationError, RenderingUnavailable) as exc:
+        raise UserError(str(exc)) from None
+    return 0

@@ -1,0 +1,77 @@
+"""Gymnasium registration: environment ids and the factories that resolve a config name into an environment.
+
+:func:`register_envs` runs when Gymnasium is imported (:mod:`causalnav._gymnasium_hook`,
+installed by the package's ``.pth`` file), so ``gymnasium.make("causalnav/PointArena-v0")``
+needs no ``import causalnav`` first. Entry points are strings: registering imports
+neither the environments nor MuJoCo.
+
+The factories sit above the worlds: they read a run config (:mod:`causalnav.experiments.config`)
+and hand each environment only the parts it needs (a :class:`~causalnav.tabular.model.ContextualMDP`,
+or the scenario and MuJoCo tables), as dm_control's suite resolves a task name.
+
+    env = gymnasium.make("causalnav/PointArenaGrid-v0", config="mujoco-wind")
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+#: Environment id -> (factory entry point, default config).
+ENVIRONMENTS = {
+    "causalnav/TabularArena-v0": ("causalnav.registration:make_tabular_arena", "paper-reward"),
+    "causalnav/PointArena-v0": ("causalnav.registration:make_point_arena", "mujoco-wind"),
+    "causalnav/PointArenaGrid-v0": ("causalnav.registration:make_point_arena_grid", "mujoco-wind"),
+}
+
+
+def register_envs() -> None:
+    """Register every causalnav environment id with Gymnasium (idempotent)."""
+    import gymnasium
+
+    for env_id, (entry_point, config) in ENVIRONMENTS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point, kwargs={"config": config})
+
+
+def make_tabular_arena(config: str | Path = "paper-reward", *, timing: str | None = None, max_episode_steps: int | None = None,
+                       render_mode: str | None = None):
+    """``causalnav/TabularArena-v0``: the config's scenario as a tabular environment.
+
+    Args:
+        config: a shipped config name or a path.
+        timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
+        max_episode_steps: truncation (default: the config's ``learning.max_steps``).
+    """
+    from causalnav.experiments.config import load_run_config
+    from causalnav.tabular.env import TabularArenaEnv
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config(config)
+    model = build_model(cfg.scenario, timing=timing).model
+    steps = cfg.learning.max_steps if max_episode_steps is None else max_episode_steps
+    return TabularArenaEnv(model, max_episode_steps=steps, render_mode=render_mode)
+
+
+def _mujoco_parts(config: str | Path) -> tuple[Any, Any]:
+    from causalnav.configio import ConfigError
+    from causalnav.experiments.config import load_run_config
+
+    cfg = load_run_config(config)
+    if cfg.mujoco is None:
+        raise ConfigError(f"config {cfg.scenario.name!r} has no [mujoco] table; the MuJoCo environments need one (see runs/mujoco-wind.toml)")
+    return cfg.scenario, cfg.mujoco
+
+
+def make_point_arena(config: str | Path = "mujoco-wind", **kwargs: Any):
+    """``causalnav/PointArena-v0``: the continuous point robot of the config's arena."""
+    from causalnav.sim.envs import PointArenaEnv
+
+    return PointArenaEnv(*_mujoco_parts(config), **kwargs)
+
+
+def make_point_arena_grid(config: str | Path = "mujoco-wind", **kwargs: Any):
+    """``causalnav/PointArenaGrid-v0``: the config's arena with macro-actions between cells."""
+    from causalnav.sim.envs import PointArenaGridEnv
+
+    return PointArenaGridEnv(*_mujoco_parts(config), **kwargs)

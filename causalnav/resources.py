@@ -1,0 +1,44 @@
+"""Where the shipped files are, in a source checkout and in an installed wheel alike.
+
+The wheel carries the repository's top-level ``runs/`` (the shipped configs) and
+``assets/mjcf/`` (the robot's MJCF) as the subpackages ``causalnav._shipped.runs`` and
+``causalnav._shipped.mjcf``; a source checkout on ``PYTHONPATH`` has no such
+subpackages, and the files are read from the checkout instead. Outputs never go here:
+see :func:`default_output_root`.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+
+_CHECKOUT = Path(__file__).resolve().parent.parent
+
+
+def _shipped(package: str, checkout_dir: Path) -> Traversable:
+    try:
+        files = importlib.resources.files(package)
+    except ModuleNotFoundError:
+        return checkout_dir
+    return files
+
+
+def shipped_configs() -> Traversable:
+    """The folder of shipped run configs (``runs/*.toml``)."""
+    return _shipped("causalnav._shipped.runs", _CHECKOUT / "runs")
+
+
+def shipped_config_names() -> list[str]:
+    """The names of the shipped configs, sorted (``paper-reward``, ...)."""
+    return sorted(p.name[: -len(".toml")] for p in shipped_configs().iterdir() if p.name.endswith(".toml"))
+
+
+def mjcf_asset(name: str = "point_robot.xml") -> Traversable:
+    """An MJCF file shipped in ``assets/mjcf/``."""
+    return _shipped("causalnav._shipped.mjcf", _CHECKOUT / "assets" / "mjcf") / name
+
+
+def default_output_root() -> Path:
+    """``runs/out`` under the working directory: run outputs are the user's, never inside the package."""
+    return Path.cwd() / "runs" / "out"
