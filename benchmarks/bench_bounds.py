@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from causalnav.bounds import interval_value_iteration, reward_bounds, transition_bounds  # noqa: E402
 from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds  # noqa: E402
 from causalnav.bounds.value import SuccessorIntervals  # noqa: E402
-from causalnav.experiments.config import load_run_config  # noqa: E402
 from causalnav.experiments.bounds_stage import compute_bounds  # noqa: E402
+from causalnav.experiments.config import load_run_config  # noqa: E402
 from causalnav.tabular.arena import parse_map  # noqa: E402
 from causalnav.tabular.observational import exact_joints  # noqa: E402
 

@@ -34,14 +34,15 @@ def register_envs() -> None:
             gymnasium.register(id=env_id, entry_point=entry_point, kwargs={"config": config})
 
 
-def make_tabular_arena(config: str | Path = "paper-reward", *, timing: str | None = None, max_episode_steps: int | None = None,
-                       render_mode: str | None = None):
-    """``causalnav/TabularArena-v0``: the config's scenario as a tabular environment.
+def make_tabular_arena(config: str | Path = "paper-reward", *, timing: str | None = None, render_mode: str | None = None):
+    """``causalnav/TabularArena-v0``: the config's scenario as a tabular environment, truncated at ``learning.max_steps``.
 
     Args:
         config: a shipped config name or a path.
         timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
-        max_episode_steps: truncation (default: the config's ``learning.max_steps``).
+        render_mode: ``None`` or ``"ansi"``.
+
+    (``gymnasium.make(..., max_episode_steps=N)`` adds Gymnasium's own, shorter time limit.)
     """
     from causalnav.experiments.config import load_run_config
     from causalnav.tabular.env import TabularArenaEnv
@@ -49,8 +50,7 @@ def make_tabular_arena(config: str | Path = "paper-reward", *, timing: str | Non
 
     cfg = load_run_config(config)
     model = build_model(cfg.scenario, timing=timing).model
-    steps = cfg.learning.max_steps if max_episode_steps is None else max_episode_steps
-    return TabularArenaEnv(model, max_episode_steps=steps, render_mode=render_mode)
+    return TabularArenaEnv(model, max_episode_steps=cfg.learning.max_steps, render_mode=render_mode)
 
 
 def _mujoco_parts(config: str | Path) -> tuple[Any, Any]:

@@ -15,7 +15,6 @@ from causalnav.agents import (
     UCBQLearning,
     cached_policy_evaluator,
     make_agent,
-    naive_baseline,
     train,
 )
 from causalnav.tabular.env import TabularArenaEnv
@@ -101,14 +100,21 @@ def test_ucb_learners_converge_on_a_tiny_mdp(name):
 
 
 def test_naive_baseline_plans_on_the_estimates_and_reports_the_true_return():
-    model = chain_mdp(stochastic_reward=True)
-    P_bar, r_bar = model.marginal()
-    r_biased = r_bar.copy()
-    r_biased[0, 1] = 10.0  # a confounded estimate: 'stay' at the start looks lucrative
-    nb = naive_baseline(P_bar, r_biased, model)
-    assert nb.policy[0] == 1
-    assert nb.V[0] > learner_optimum(model).V[0]
-    assert nb.true_return[0] < learner_optimum(model).V[0]
+    from causalnav.bounds import naive_baseline
+    from causalnav.experiments.config import load_run_config
+    from causalnav.tabular.demonstrator import demonstrator_policy
+    from causalnav.tabular.observational import exact_joints
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config("paper-reward")
+    sc = build_model(cfg.scenario)
+    data = exact_joints(sc.model, demonstrator_policy(sc, cfg.demonstrator))
+    nb = naive_baseline(data, sc.model, terminal=sc.model.absorbing)
+    v_star = learner_optimum(sc.model).V[sc.start_state]
+    # The paper's Fig. 4: the confounded model promises more than V*, and its plan earns less.
+    assert nb.V[sc.start_state] > v_star + 0.1
+    assert nb.true_return[sc.start_state] < v_star - 0.1
+    assert nb.true_return == pytest.approx(policy_value(sc.model, nb.policy))
 
 
 def _step_through(agent, model: ContextualMDP, steps: int, seed: int, check) -> None:

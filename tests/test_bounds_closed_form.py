@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_confounding_policy, random_contextual_mdp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from causalnav.bounds import reward_bounds, transition_bounds
 from causalnav.tabular.observational import exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 TOL = 1e-9
 

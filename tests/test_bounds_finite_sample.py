@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import random_confounding_policy, random_contextual_mdp
 
 from causalnav.bounds import model_intervals, reward_bounds, transition_bounds
 from causalnav.tabular.observational import empirical_joints, exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 
 def _sample_dataset(model, pi, n_per_state, rng):

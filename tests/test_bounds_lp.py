@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_confounding_policy, random_contextual_mdp
 
 from causalnav.bounds import reward_bounds, transition_bounds
 from causalnav.bounds.lp import InfeasiblePriorError, lp_reward_bounds, lp_transition_bounds
 from causalnav.tabular.observational import exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 
 @pytest.mark.parametrize("seed", range(8))

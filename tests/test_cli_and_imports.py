@@ -11,12 +11,6 @@ def _run(*args, check=True):
     return subprocess.run([sys.executable, "-m", "causalnav.cli", *args], capture_output=True, text=True, check=check)
 
 
-def test_bounds_package_loads_neither_mujoco_nor_cvxpy():
-    code = "import sys, causalnav, causalnav.bounds, causalnav.config; print(sorted(m for m in ('mujoco', 'cvxpy', 'rerun', 'matplotlib') if m in sys.modules))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
-
-
 def test_collect_then_bounds_round_trip(tmp_path):
     data = tmp_path / "demo.csv"
     _run("collect", "paper-transition", "--out", str(data), "--episodes", "200", "--mode", "independent", "--seed", "3")

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from causalnav.experiments.config import load_run_config
 from causalnav.configio import ConfigError
+from causalnav.experiments.config import load_run_config
+from causalnav.resources import shipped_configs
 from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.scenario import build_model
@@ -60,7 +61,7 @@ def test_missing_dataset_file(tmp_path, scenario):
 
 def _write_config(tmp_path, text):
     path = tmp_path / "c.toml"
-    base = (load_run_config.__globals__["RUNS_DIR"] / "paper-reward.toml").read_text()
+    base = (shipped_configs() / "paper-reward.toml").read_text()
     path.write_text(text(base))
     return path
 

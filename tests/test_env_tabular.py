@@ -81,9 +81,10 @@ def test_same_seed_same_episodes_and_gymnasium_make_matches(transition_model):
                 trace.append(env.reset()[0])
         return trace
 
-    a = rollout(TabularArenaEnv("paper-transition"), 7)
+    steps = load_run_config("paper-transition").learning.max_steps  # the registered factory's truncation
+    a = rollout(TabularArenaEnv(transition_model, max_episode_steps=steps), 7)
     b = rollout(gym.make("causalnav/TabularArena-v0", config="paper-transition"), 7)
-    c = rollout(TabularArenaEnv("paper-transition"), 8)
+    c = rollout(TabularArenaEnv(transition_model, max_episode_steps=steps), 8)
     assert a == b
     assert a != c
 
@@ -131,12 +132,12 @@ def test_empirical_kernel_is_the_marginal_under_per_step(transition_model):
     assert np.abs(counts / n - P_bar[s, 0]).max() < 0.03
 
 
-def test_bad_arguments():
+def test_bad_arguments(transition_model):
+    with pytest.raises(TypeError, match="ContextualMDP"):
+        TabularArenaEnv("paper-reward")  # a config name goes through gymnasium.make
     with pytest.raises(ValueError):
-        TabularArenaEnv(None)
-    with pytest.raises(ValueError):
-        TabularArenaEnv("paper-reward", max_episode_steps=0)
-    env = TabularArenaEnv("paper-reward")
+        TabularArenaEnv(transition_model, max_episode_steps=0)
+    env = TabularArenaEnv(transition_model)
     env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(4)

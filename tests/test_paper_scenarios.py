@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from causalnav.experiments.config import load_run_config
 from causalnav.experiments.bounds_stage import compute_bounds
+from causalnav.experiments.config import load_run_config
 from causalnav.experiments.tables import build_tables
 from causalnav.tabular.demonstrator import check_rules_against_value_iteration
 from causalnav.tabular.scenario import build_model

@@ -8,8 +8,6 @@ import sys
 
 import pytest
 
-pytest.importorskip("mujoco")
-
 FRAME = r"""
 import json, sys, numpy as np, gymnasium as gym, causalnav
 env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-lighting", render_mode="rgb_array")
@@ -63,7 +61,7 @@ def test_non_blank_frame_through_each_backend(backend):
     assert out["diff"] > 5.0  # the lighting context visibly changes the scene
 
 
-def test_backend_is_chosen_before_mujoco_is_imported():
+def test_backend_is_chosen_at_the_first_render():
     proc = _run(FRAME, _env())
     if proc.returncode != 0 and "no headless OpenGL backend" in proc.stderr:
         pytest.skip("no headless backend here")

@@ -11,18 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from causalnav.experiments.config import RUNS_DIR, load_run_config
 from causalnav.configio import ConfigError
-from causalnav.experiments.reproduce import (
-    _MEASURE,
-    episodes_to_band,
-    load_finished,
-    make_specs,
-    prepare,
-    quantile_or_none,
-    run_trials,
-    scenario_key,
-)
+from causalnav.experiments.config import load_run_config
+from causalnav.experiments.reproduce import make_specs, prepare, scenario_key
+from causalnav.experiments.scoring import episodes_to_band, quantile_or_none
+from causalnav.experiments.trials import MEASURE as _MEASURE
+from causalnav.experiments.trials import load_finished, run_trials
+from causalnav.resources import shipped_configs
 
 METHODS = ("q", "cbc_q", "ucb_q", "cb_ucb_q")
 
@@ -91,15 +86,15 @@ def test_a_stale_trial_is_recomputed(tmp_path):
     (run,) = prepare(["paper-reward"], trials=1, episodes=10, seed=None)
     (spec,) = make_specs(run, ["q"], trials=1, purpose=_MEASURE, out=tmp_path)
     run_trials([spec], workers=1, desc="", show_progress=False)
-    assert load_finished(spec.path, spec.fingerprint) is not None
+    assert load_finished(spec.path, spec.fingerprint()) is not None
     (other,) = prepare(["paper-reward"], trials=1, episodes=10, seed=99)
     (spec2,) = make_specs(other, ["q"], trials=1, purpose=_MEASURE, out=tmp_path)
-    assert spec2.path == spec.path and spec2.fingerprint != spec.fingerprint
-    assert load_finished(spec2.path, spec2.fingerprint) is None
+    assert spec2.path == spec.path and spec2.fingerprint() != spec.fingerprint()
+    assert load_finished(spec2.path, spec2.fingerprint()) is None
 
 
 def _config_with(tmp_path: Path, old: str, new: str) -> Path:
-    text = (RUNS_DIR / "paper-reward.toml").read_text()
+    text = (shipped_configs() / "paper-reward.toml").read_text()
     assert old in text
     path = tmp_path / "bad.toml"
     path.write_text(text.replace(old, new, 1))
@@ -121,7 +116,7 @@ def test_a_bad_learning_key_names_the_key(tmp_path, old, new, named):
 
 
 def test_a_bad_learning_value_and_the_cli_error(tmp_path):
-    text = (RUNS_DIR / "paper-reward.toml").read_text()
+    text = (shipped_configs() / "paper-reward.toml").read_text()
     path = tmp_path / "bad-value.toml"
     path.write_text(text[: text.index("[learning]")] + "[learning]\n[learning.q]\nepsilon = 2.0\n")
     with pytest.raises(ConfigError, match=r"learning\.q.*epsilon"):
@@ -156,7 +151,7 @@ def test_scenario_keys():
 def test_tune_screens_each_baseline_and_reports_the_best(tmp_path):
     from causalnav.experiments.reproduce import tune
 
-    text = (RUNS_DIR / "paper-transition.toml").read_text()
+    text = (shipped_configs() / "paper-transition.toml").read_text()
     grid = ("[learning.grid]\nq_epsilon = [0.1, 0.3]\nq_lr_exponent = [0.8]\nucb_bonus_scale = [0.001]\n"
             "ucb_horizon = [5.0]\ntrials = 2\n")
     path = tmp_path / "paper-transition.toml"

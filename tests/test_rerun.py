@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
-
-rr = pytest.importorskip("rerun")
+import rerun as rr
 
 
 def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:
@@ -21,8 +19,8 @@ def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:
 
 
 def test_record_tabular_run_reads_back(tmp_path):
-    from causalnav.experiments.config import load_run_config
     from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.config import load_run_config
     from causalnav.experiments.recording import record_tabular_run
 
     b = compute_bounds(load_run_config("paper-reward"))
@@ -37,10 +35,10 @@ def test_record_tabular_run_reads_back(tmp_path):
     assert n_blueprints == 1
 
 
-def test_import_viz_does_not_import_rerun_or_mujoco():
+def test_import_recording_does_not_import_rerun_or_mujoco():
     import subprocess
     import sys
 
-    code = "import sys, causalnav.viz.recording; print('rerun' in sys.modules, 'mujoco' in sys.modules)"
+    code = "import sys, causalnav.experiments.recording; print('rerun' in sys.modules, 'mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False False"

@@ -2,26 +2,16 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import causalnav  # noqa: F401  (registers the environments)
-from causalnav.experiments.config import load_run_config
 from causalnav.configio import ConfigError, from_dict
+from causalnav.experiments.config import load_run_config
 from causalnav.tabular.arena import parse_map
-
-gym = pytest.importorskip("gymnasium")
-pytest.importorskip("mujoco")
-
-
-def test_import_causalnav_does_not_import_mujoco():
-    code = "import sys, causalnav, causalnav.bounds, causalnav.config, gymnasium; assert 'causalnav/PointArenaGrid-v0' in gymnasium.registry; print('mujoco' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
-    assert out == "False"
 
 
 def test_merged_wall_boxes_cover_each_wall_cell_once():

@@ -9,14 +9,12 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("mujoco")
-
 RUNS = Path(__file__).resolve().parent.parent / "runs"
 
 
 def tiny_config(tmp_path: Path, name: str) -> Path:
     text = (RUNS / f"{name}.toml").read_text()
-    text = text.replace("mc_rollouts = 300", "mc_rollouts = 12\nrerun_episodes = 1\nrender_size = 64")
+    text = text.replace("mc_rollouts = 300", "mc_rollouts = 12\nrerun_episodes = 1").replace("[mujoco]\n", "[mujoco]\nrender_size = 64\n")
     text = text.replace("episodes = 1000\nepisode_length = 30", "episodes = 40\nepisode_length = 20")
     assert "mc_rollouts = 12" in text and "episodes = 40" in text
     path = tmp_path / f"{name}.toml"

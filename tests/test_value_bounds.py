@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from conftest import random_confounding_policy, random_contextual_mdp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
@@ -15,7 +16,6 @@ from causalnav.bounds import appendix_b_q_bounds, interval_value_iteration, mode
 from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals, extreme_expectation
 from causalnav.tabular.model import value_iteration
 from causalnav.tabular.observational import exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 
 def _random_intervals(rng, S, A, max_succ=3):

@@ -20,7 +20,7 @@ import contextlib
 import itertools
 import os
 import sys
-from typing import Iterator, Mapping
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 

@@ -18,8 +18,9 @@ A default blueprint shows the arena, the camera and the curves.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -27,18 +27,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
-import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import numpy as np
 
 from causalnav.agents import QLearningHyper, comparisons
 from causalnav.atomicio import atomic_write_json
 from causalnav.errors import UserError
-from causalnav.experiments.config import LearningConfig, RunConfig, load_run_config
+from causalnav.experiments.config import LearningConfig, load_run_config
 from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
 from causalnav.experiments.trials import MEASURE, TUNE, TabularEnvFactory, TrialSpec, run_trials, stack_results
 

@@ -5,8 +5,9 @@ Pure functions of arrays, plus :func:`write_curves_csv` (an atomic file write).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 

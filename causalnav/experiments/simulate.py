@@ -26,9 +26,10 @@ import hashlib
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,7 @@ class SimWorld:
     stepper: Any
 
     @classmethod
-    def build(cls, cfg: RunConfig, name: str) -> "SimWorld":
+    def build(cls, cfg: RunConfig, name: str) -> SimWorld:
         from causalnav.sim.macro import BatchStepper
         from causalnav.sim.physics import Physics
         from causalnav.sim.task import ArenaTask

@@ -7,7 +7,6 @@ import dataclasses
 import json
 from typing import Any
 
-
 from causalnav.experiments.arguments import add_config_argument, configs_of
 from causalnav.experiments.bounds_stage import BoundsResult, compute_bounds
 from causalnav.experiments.config import RunConfig, load_run_config

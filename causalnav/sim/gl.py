@@ -157,7 +157,16 @@ def import_mujoco():
     Raises:
         RenderingUnavailable: ``MUJOCO_GL`` holds a value MuJoCo does not know.
     """
-    _check_explicit_value()
-    import mujoco
+    if "mujoco" in sys.modules or _check_explicit_value():
+        import mujoco
 
+        return mujoco
+    # With MUJOCO_GL unset, MuJoCo would load its GLFW context at import, and the glfw
+    # package starts a subprocess to read its library's version. "disable" loads no GL at
+    # all; the backend is installed at the first render (prepare_rendering).
+    os.environ["MUJOCO_GL"] = "disable"
+    try:
+        import mujoco
+    finally:
+        del os.environ["MUJOCO_GL"]
     return mujoco

@@ -20,7 +20,6 @@ import numpy as np
 from causalnav.sim.physics import Physics, SimulationError, default_threads, mujoco
 
 
-
 def _control_spec() -> int:
     return int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
 

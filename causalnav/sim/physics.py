@@ -173,7 +173,7 @@ class Physics:
         self._warnings = [self.data.warning[w] for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)]
 
     @classmethod
-    def build(cls, arena: Arena, config: MujocoConfig, **kwargs) -> "Physics":
+    def build(cls, arena: Arena, config: MujocoConfig, **kwargs) -> Physics:
         spec = build_spec(arena, config, **kwargs)
         model = spec.compile()
         return cls(model=model, data=mujoco.MjData(model), config=config, arena=arena)

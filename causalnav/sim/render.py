@@ -10,8 +10,7 @@ import numpy as np
 from causalnav.sim.gl import RenderingUnavailable, prepare_rendering
 from causalnav.sim.physics import Physics, mujoco
 
-
-_LIVE: "weakref.WeakSet[TopDownRenderer]" = weakref.WeakSet()
+_LIVE: weakref.WeakSet[TopDownRenderer] = weakref.WeakSet()
 
 
 @atexit.register

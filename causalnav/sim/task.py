@@ -40,7 +40,7 @@ class ArenaTask:
     cum_prior: tuple[float, ...] = ()
 
     @classmethod
-    def build(cls, scenario: ScenarioConfig, config: MujocoConfig) -> "ArenaTask":
+    def build(cls, scenario: ScenarioConfig, config: MujocoConfig) -> ArenaTask:
         arena = scenario.arena()
         check_against_scenario(config, scenario.n_contexts, set(arena.cells))
         goal_of = {arena.state_index(c): g for g in scenario.goals for c in arena.labelled(g.label)}

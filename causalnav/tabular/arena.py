@@ -19,8 +19,8 @@ this package index them ``0..3`` (``action_index = paper_action - 1``).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 

@@ -1,0 +1,181 @@
+"""The house reads one way down: imports only go down the layers, imports stay light, the package finds its own files, the CLI is uniform."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "causalnav"
+
+# Layer of each part of the package, bottom (0) to top; a module may import its own layer and below.
+# Small helpers import nothing of causalnav above them; the worlds import helpers; and so on.
+LAYERS = {
+    "causalnav": 0,  # the package's __init__: a docstring and the version
+    "causalnav.errors": 0,
+    "causalnav.atomicio": 0,
+    "causalnav.configio": 0,
+    "causalnav.resources": 0,
+    "causalnav._shipped": 0,
+    "causalnav.tabular": 1,
+    "causalnav.sim": 1,
+    "causalnav.bounds": 2,
+    "causalnav.agents": 2,
+    "causalnav.experiments": 3,
+    "causalnav.registration": 4,
+    "causalnav._gymnasium_hook": 4,
+    "causalnav.cli": 5,
+    "causalnav.__main__": 5,
+}
+# The worlds know each other in one direction only: the simulator lifts to the tabular MDP.
+FORBIDDEN_SIDEWAYS = {("causalnav.tabular", "causalnav.sim"), ("causalnav.bounds", "causalnav.agents"), ("causalnav.agents", "causalnav.bounds")}
+
+
+def _part(module: str) -> str:
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        cand = ".".join(parts[:n])
+        if cand in LAYERS and (n > 1 or len(parts) == 1):
+            return cand
+    raise AssertionError(f"module {module} belongs to no layer of tests/test_architecture.py: add it to LAYERS")
+
+
+def _imports(path: Path, module: str) -> list[tuple[str, int]]:
+    """Every causalnav module imported by the file, top-level and inside functions, with its line."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(a.name, node.lineno) for a in node.names if a.name.startswith("causalnav")]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative import: resolve against the module's package
+                base = module.split(".")[: -node.level] if not path.name == "__init__.py" else module.split(".")[: len(module.split(".")) - node.level + 1]
+                target = ".".join([*base, node.module] if node.module else base)
+            else:
+                target = node.module or ""
+            if target.startswith("causalnav"):
+                out.append((target, node.lineno))
+                # `from causalnav import cli` imports the submodule cli
+                out += [(f"{target}.{a.name}", node.lineno) for a in node.names if (PACKAGE.parent / f"{target}.{a.name}".replace(".", "/")).with_suffix(".py").is_file()]
+    return out
+
+
+def _modules() -> list[tuple[str, Path]]:
+    mods = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE.parent).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        mods.append((".".join(parts), path))
+    return mods
+
+
+def test_imports_only_go_down_the_layers():
+    violations = []
+    for module, path in _modules():
+        mine = _part(module)
+        for target, line in _imports(path, module):
+            theirs = _part(target)
+            if LAYERS[theirs] > LAYERS[mine] or (mine, theirs) in FORBIDDEN_SIDEWAYS:
+                violations.append(f"{path.relative_to(PACKAGE.parent)}:{line}: {module} imports {target} (layer {theirs} sits above {mine})")
+    assert not violations, "imports that run up the house:\n" + "\n".join(violations)
+
+
+def test_the_layer_check_catches_an_upward_import(tmp_path):
+    # The check itself must be able to fail: an import of experiments from the worlds is flagged.
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from causalnav.experiments.trials import run_trial\n")
+    found = _imports(bad, "causalnav.sim.bad")
+    assert ("causalnav.experiments.trials", 2) in found
+    assert LAYERS[_part("causalnav.experiments.trials")] > LAYERS[_part("causalnav.sim.bad")]
+
+
+def test_every_package_is_listed_for_the_wheel():
+    import tomllib
+
+    listed = set(tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(PACKAGE.parent).parts) for p in PACKAGE.rglob("__init__.py")}
+    assert found <= listed, f"packages missing from pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
+
+
+def _light(code: str) -> list[str]:
+    heavy = ("mujoco", "cvxpy", "gymnasium", "rerun", "matplotlib", "scipy.stats", "tqdm")
+    probe = f"import sys\n{code}\nprint(' '.join(m for m in {heavy!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    return out.stdout.split()
+
+
+def test_import_causalnav_and_the_bounds_load_nothing_heavy():
+    assert _light("import causalnav") == []
+    assert _light("import causalnav.bounds") == []
+    assert _light("import causalnav.agents") == []
+
+
+def test_importing_the_simulator_starts_no_subprocess_and_no_gl_probe():
+    code = (
+        "import subprocess, sys\n"
+        "calls = []\n"
+        "orig = subprocess.Popen.__init__\n"
+        "def spy(self, *a, **k):\n    calls.append(a[0] if a else k.get('args'))\n    orig(self, *a, **k)\n"
+        "subprocess.Popen.__init__ = spy\n"
+        "import causalnav.sim.physics, causalnav.sim.envs, causalnav.sim.render, causalnav.experiments.simulate\n"
+        "import os\n"
+        "print(len(calls), os.environ.get('MUJOCO_GL', ''))\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert out.stdout.split() == ["0"], out.stdout
+
+
+def test_gym_make_works_without_importing_causalnav(tmp_path):
+    code = (
+        "import sys, gymnasium as gym\n"
+        "env = gym.make('causalnav/TabularArena-v0', config='paper-transition')\n"
+        "obs, info = env.reset(seed=0)\n"
+        "obs, r, term, trunc, info = env.step(0)\n"
+        "print(type(obs).__name__, 'mujoco' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["int", "False"]
+
+
+def _subcommand_parsers() -> dict[str, argparse.ArgumentParser]:
+    from causalnav.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def test_every_flag_of_every_subcommand_has_help_text():
+    missing = [f"{name} {'/'.join(a.option_strings) or a.dest}" for name, p in _subcommand_parsers().items()
+               for a in p._actions if not isinstance(a, argparse._HelpAction) and not a.help]
+    assert not missing, f"flags without help: {missing}"
+
+
+@pytest.mark.parametrize("command", ["tables", "collect", "bounds", "reproduce", "run"])
+def test_every_subcommand_takes_the_config_the_same_way(command):
+    from causalnav.experiments.arguments import configs_of
+
+    p = _subcommand_parsers()[command]
+    extra = {"collect": ["--out", "x.csv"], "bounds": ["--dataset", "x.csv"]}.get(command, [])
+    positional = p.parse_args(["paper-reward", *extra])
+    flagged = p.parse_args(["--config", "paper-reward", *extra])
+    assert configs_of(positional) == configs_of(flagged) == ["paper-reward"]
+
+
+def test_shipped_configs_and_mjcf_are_read_through_the_package():
+    from causalnav.experiments.config import load_run_config
+    from causalnav.resources import mjcf_asset, shipped_config_names
+
+    names = shipped_config_names()
+    assert {"paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting"} <= set(names)
+    for name in names:
+        load_run_config(name)  # every shipped config loads
+    assert "<mujoco" in mjcf_asset().read_text()
