@@ -73,6 +73,10 @@ class PaperTable:
     """Rows bound ``E[r | s, do(a)]`` or ``P(s' | s, do(a))``."""
     rows: tuple[PaperRow, ...]
     """The paper's printed numbers."""
+    reading: str = ""
+    """One line saying which reading of the paper the config is (e.g. the demonstrator
+    policy as printed, or the one that reproduces the printed numbers); ``causalnav
+    tables`` prints it above the config's rows."""
 
 
 @dataclass(frozen=True)

@@ -70,10 +70,10 @@ def test_lp_method_gives_the_same_tables(tables):
 
 
 def test_tables_cli_prints_one_json_object():
-    out = subprocess.run([sys.executable, "-m", "causalnav.cli", "tables", "--json"], capture_output=True, text=True, check=True)
-    data = json.loads(out.stdout)
+    argv = [sys.executable, "-m", "causalnav.cli", "tables", "--json", "--config", "paper-reward", "--config", "paper-transition"]
+    data = json.loads(subprocess.run(argv, capture_output=True, text=True, check=True).stdout)
     assert len(data["table1"]) == 4 and len(data["table2"]) == 4
     for row in data["table1"] + data["table2"]:
-        assert {"state", "action", "true", "naive", "lower", "upper", "paper", "matches_paper"} <= set(row)
+        assert {"scenario", "reading", "state", "action", "true", "naive", "lower", "upper", "paper", "matches_paper"} <= set(row)
         assert set(row["paper"]) == {"true", "naive", "lower", "upper"}
     assert all("next_state" in r for r in data["table2"])

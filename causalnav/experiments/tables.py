@@ -1,4 +1,10 @@
-"""``causalnav tables``: the paper's Tables 1 and 2, recomputed from the scenario configs, beside the printed numbers."""
+"""``causalnav tables``: the paper's Tables 1 and 2, recomputed from the scenario configs, beside the printed numbers.
+
+Two readings of the paper ship side by side: ``paper-reward`` / ``paper-transition`` keep
+the demonstrator policy as printed (5 of the 8 printed rows follow from it), and the
+``*-as-published`` configs swap its contexts at the second critical state, which gives
+every printed number.
+"""
 
 from __future__ import annotations
 
@@ -10,11 +16,12 @@ from typing import Any
 
 from causalnav.config import RunConfig, load_run_config
 from causalnav.experiments.pipeline import BoundsResult, compute_bounds
-from causalnav.tabular.demonstrator import DemonstratorRule
+from causalnav.tabular.demonstrator import with_contexts_swapped
 
 #: Tolerance for agreeing with a printed number (the paper prints 2-4 decimals).
 MATCH_TOL = 6e-3
-DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
+#: The policy as printed, then the reading that reproduces the printed numbers.
+DEFAULT_CONFIGS = ("paper-reward", "paper-transition", "paper-reward-as-published", "paper-transition-as-published")
 
 
 def _row_values(result: BoundsResult, quantity: str, state: int, action: int, next_state: int | None) -> dict[str, float]:
@@ -36,17 +43,10 @@ def _matches(ours: dict[str, float], paper: dict[str, float]) -> bool:
 
 def _swapped_rule_explains(config: RunConfig, quantity: str, cell, action: int, next_cell, paper: dict[str, float]) -> bool:
     """Whether the printed row is reproduced when the demonstrator's per-context actions at ``cell`` are reversed."""
-    rules = []
-    found = False
-    for rule in config.demonstrator.rules:
-        if tuple(rule.state) == tuple(cell):
-            rules.append(DemonstratorRule(state=rule.state, actions=tuple(reversed(rule.actions))))
-            found = True
-        else:
-            rules.append(rule)
-    if not found:
+    swapped = with_contexts_swapped(config.demonstrator, cell)
+    if swapped is None:
         return False
-    alt = dataclasses.replace(config, demonstrator=dataclasses.replace(config.demonstrator, rules=tuple(rules)))
+    alt = dataclasses.replace(config, demonstrator=swapped)
     res = compute_bounds(alt)
     s = res.scenario.state(cell)
     k = res.scenario.state(next_cell) if next_cell is not None else None
@@ -74,7 +74,9 @@ def scenario_values(result: BoundsResult, config: RunConfig) -> dict[str, Any]:
 def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = None) -> dict[str, Any]:
     """The ``--json`` object: ``table1`` / ``table2`` rows and per-scenario value bounds.
 
-    Each row: ``state`` [x, y], ``action`` 1-4, ``next_state`` (table2 only), ``true``,
+    Each row: ``scenario`` and ``reading`` (the config's scenario name and its
+    ``paper.reading``: which reading of the paper the row comes from), ``state`` [x, y],
+    ``action`` 1-4, ``next_state`` (table2 only), ``true``,
     ``naive``, ``lower``, ``upper``, ``paper`` (the printed four), ``matches_paper`` (all
     four within 6e-3) and ``explanation`` (why a row disagrees, when that is found by
     recomputation, else null).
@@ -91,7 +93,8 @@ def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = 
             k = result.scenario.state(row.next_state) if row.next_state is not None else None
             ours = {key: float(v) for key, v in _row_values(result, table.quantity, s, row.action - 1, k).items()}
             paper = {"true": row.true, "naive": row.naive, "lower": row.lower, "upper": row.upper}
-            entry: dict[str, Any] = {"state": list(row.state), "action": row.action}
+            entry: dict[str, Any] = {"scenario": config.scenario.name, "reading": table.reading,
+                                     "state": list(row.state), "action": row.action}
             if table.quantity == "transition":
                 entry["next_state"] = list(row.next_state)
             entry.update(ours)
@@ -113,21 +116,26 @@ def _fmt(x: float) -> str:
 
 
 def render_text(tables: dict[str, Any]) -> str:
+    """The tables as text: one block per table and config, headed by the config's reading of the paper."""
     lines = []
     for name, title in (("table1", "Table 1: E[r | s, do(a)]"), ("table2", "Table 2: P(s' | s, do(a))")):
         rows = tables[name]
-        if not rows:
-            continue
-        lines.append(title + "   (ours / paper)")
-        head = f"{'(s, a' + (', s′)' if name == 'table2' else ')'):<24} {'true':>17} {'naive':>17} {'lower':>17} {'upper':>17}  match"
-        lines.append(head)
-        for r in rows:
-            key = f"({r['state']}, {r['action']}" + (f", {r['next_state']})" if name == "table2" else ")")
-            cells = " ".join(f"{_fmt(r[k])}/{r['paper'][k]:<8.4g}" for k in ("true", "naive", "lower", "upper"))
-            lines.append(f"{key:<24} {cells}  {'yes' if r['matches_paper'] else 'NO'}")
-            if r["explanation"]:
-                lines.append(f"{'':<24} -> {r['explanation']}")
-        lines.append("")
+        # One block per config, in the order given, so each reading is labelled where it is read.
+        for scenario in dict.fromkeys(r["scenario"] for r in rows):
+            block = [r for r in rows if r["scenario"] == scenario]
+            n_match = sum(r["matches_paper"] for r in block)
+            lines.append(f"{title} from {scenario}   (ours / paper; {n_match} of {len(block)} rows match)")
+            if block[0]["reading"]:
+                lines.append(f"  reading: {block[0]['reading']}")
+            head = f"{'(s, a' + (', s′)' if name == 'table2' else ')'):<24} {'true':>17} {'naive':>17} {'lower':>17} {'upper':>17}  match"
+            lines.append(head)
+            for r in block:
+                key = f"({r['state']}, {r['action']}" + (f", {r['next_state']})" if name == "table2" else ")")
+                cells = " ".join(f"{_fmt(r[k])}/{r['paper'][k]:<8.4g}" for k in ("true", "naive", "lower", "upper"))
+                lines.append(f"{key:<24} {cells}  {'yes' if r['matches_paper'] else 'NO'}")
+                if r["explanation"]:
+                    lines.append(f"{'':<24} -> {r['explanation']}")
+            lines.append("")
     lines.append("Value bounds at the start state")
     for name, v in tables["values"].items():
         lines.append(
@@ -154,6 +162,6 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tables", help="recompute the paper's Tables 1 and 2 and the value bounds at the start state")
     p.add_argument("--json", action="store_true", help="print one JSON object (keys table1, table2, values)")
-    p.add_argument("--config", action="append", metavar="NAME_OR_PATH", help="scenario config(s); default: paper-reward and paper-transition")
+    p.add_argument("--config", action="append", metavar="NAME_OR_PATH", help="scenario config(s); default: paper-reward, paper-transition and their -as-published readings")
     p.add_argument("--method", choices=("closed_form", "lp"), default=None, help="override every config's bounds.method")
     p.set_defaults(func=run)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -92,6 +92,29 @@ def check_rules_against_value_iteration(scenario: Scenario, config: Demonstrator
             if rule.actions[u] not in best:
                 out.append(PolicyCheck(state=list(rule.state), context=u, configured=rule.actions[u], optimal=best.tolist()))
     return out
+
+
+def with_contexts_swapped(config: DemonstratorConfig, cell: tuple[int, int]) -> DemonstratorConfig | None:
+    """The demonstrator with its per-context actions at ``cell`` in reverse order (two contexts: swapped).
+
+    The paper's printed numbers at its second critical state follow from this demonstrator
+    rather than from its printed policy; ``causalnav tables`` uses it to explain those rows
+    and the ``*-as-published`` configs spell its rules out.
+
+    Args:
+        config: the demonstrator to change.
+        cell: ``[x, y]`` of a state some rule of ``config`` sets.
+
+    Returns:
+        A copy of ``config`` with that rule's actions reversed, or None when no rule sets ``cell``.
+    """
+    if not any(tuple(rule.state) == tuple(cell) for rule in config.rules):
+        return None
+    rules = tuple(
+        DemonstratorRule(state=rule.state, actions=tuple(reversed(rule.actions))) if tuple(rule.state) == tuple(cell) else rule
+        for rule in config.rules
+    )
+    return replace(config, rules=rules)
 
 
 @dataclass(frozen=True)
