@@ -14,6 +14,7 @@ from typing import Literal
 from causalnav.agents.config import LearningConfig
 from causalnav.configio import ConfigError, from_dict, load_toml
 from causalnav.sim.config import MujocoConfig
+from causalnav.tabular.arena import N_ACTIONS
 from causalnav.tabular.demonstrator import DemonstratorConfig
 from causalnav.tabular.scenario import ScenarioConfig
 
@@ -39,6 +40,10 @@ class BoundsConfig:
     """For sampled data: all bounds hold together with probability >= 1 - delta; absent = plug-in."""
     theorem1_target_weight: float = 100.0
     """The paper's Theorem 1 weight c(s) on the bounded state (1 on every other state)."""
+    behaviour_floor: float = 0.0
+    """Known lower bound f on every pi(a | s, u) of the demonstrator, in [0, 1/A] (sharp tighter
+    bounds, causalnav/bounds/floor.py); 0 assumes nothing. An epsilon-greedy demonstrator that splits
+    epsilon over the other A - 1 actions has f = min(epsilon / (A - 1), 1 - epsilon)."""
 
     def __post_init__(self) -> None:
         if self.delta is not None and not 0 < self.delta < 1:
@@ -49,6 +54,8 @@ class BoundsConfig:
             raise ValueError("bounds.episodes and bounds.episode_length must be positive")
         if self.theorem1_target_weight <= 0:
             raise ValueError("bounds.theorem1_target_weight must be positive")
+        if not 0.0 <= self.behaviour_floor <= 1.0 / N_ACTIONS:
+            raise ValueError(f"bounds.behaviour_floor must lie in [0, 1/{N_ACTIONS}] (every action at least f), got {self.behaviour_floor}")
 
 
 @dataclass(frozen=True)

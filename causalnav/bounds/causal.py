@@ -37,6 +37,10 @@ the exact Clopper-Pearson interval of a Bernoulli mean, each endpoint at level
 ``delta / (number of endpoints)``, so all bounds at the state hold together with
 probability at least ``1 - delta`` (union bound), for records that are independent given
 the state (per-step contexts or independent (state, context) samples).
+
+A known behaviour floor (``behaviour_floor = f > 0``: every ``pi(a | s, u) >= f``) gives
+tighter sharp bounds; their derivation and finite-sample guarantee are in
+:mod:`causalnav.bounds.floor`. ``f = 0`` is exactly the closed form above.
 """
 
 from __future__ import annotations
@@ -105,6 +109,7 @@ def reward_bounds(
     support: Support = None,
     n: int | None = None,
     delta: float | None = None,
+    behaviour_floor: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds on ``E[r | s, do(a)]`` for every action at one state.
 
@@ -115,9 +120,14 @@ def reward_bounds(
         n: number of records at the state behind ``joint`` (plug-in estimate).
         delta: with ``n``, the bounds hold together with probability at least ``1 - delta``.
             ``None`` gives the plug-in (exact when ``joint`` is exact) bounds.
+        behaviour_floor: ``f`` in ``[0, 1 / A]``, known ``pi(a | s, u) >= f`` for every action
+            and context; ``f > 0`` gives the sharp bounds of :mod:`causalnav.bounds.floor`.
 
     Returns:
         ``(lo, hi)``, each shape (A,), with ``lo <= hi``.
+
+    Raises:
+        causalnav.bounds.floor.InfeasibleFloorError: the data contradict the floor.
     """
     joint = _check_joint(joint, "reward joint")
     values = np.asarray(values, dtype=float)
@@ -125,6 +135,10 @@ def reward_bounds(
         raise ValueError(f"values must have shape ({joint.shape[1]},), got {values.shape}")
     mask = resolve_support(joint, support)
     _check_outside_support(joint, mask, "reward joint")
+    if behaviour_floor != 0.0:
+        from causalnav.bounds.floor import floor_reward_bounds
+
+        return floor_reward_bounds(joint, values, mask, behaviour_floor, n=n, delta=delta)
     v_min = np.where(mask, values, np.inf).min(axis=1)
     v_max = np.where(mask, values, -np.inf).max(axis=1)
     p_a = joint.sum(axis=1)
@@ -159,13 +173,14 @@ def transition_bounds(
     support: Support = None,
     n: int | None = None,
     delta: float | None = None,
+    behaviour_floor: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds on ``P(S' = k | s, do(a))`` for every action and next state at one state.
 
     Args:
         joint: shape (A, K), ``joint[a, k] = P(A = a, S' = k | s)``.
         support: allowed next states (see the module docstring).
-        n, delta: as in :func:`reward_bounds`.
+        n, delta, behaviour_floor: as in :func:`reward_bounds`.
 
     Returns:
         ``(lo, hi)``, each shape (A, K); outside the support both are 0.
@@ -174,6 +189,10 @@ def transition_bounds(
     A, K = joint.shape
     mask = resolve_support(joint, support)
     _check_outside_support(joint, mask, "transition joint")
+    if behaviour_floor != 0.0:
+        from causalnav.bounds.floor import floor_transition_bounds
+
+        return floor_transition_bounds(joint, mask, behaviour_floor, n=n, delta=delta)
     single = mask.sum(axis=1) == 1
     p_a = joint.sum(axis=1, keepdims=True)
     if delta is None:

@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 
 from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.tabular.observational import ObservationalData
 
 Method = Literal["closed_form", "lp"]
@@ -34,6 +35,7 @@ def model_intervals(
     method: Method = "closed_form",
     support: SupportName = "observed",
     delta: float | None = None,
+    behaviour_floor: float = 0.0,
 ) -> ModelIntervals:
     """Reward and transition bounds at every state.
 
@@ -46,6 +48,12 @@ def model_intervals(
             probability at least ``1 - delta``: every state gets ``delta / (2 S)`` for its
             reward and for its transition bounds (a union bound over all states, fixed
             before the data are seen). Ignored for exact joints.
+        behaviour_floor: known ``f <= pi(a | s, u)`` for every state, action and context
+            (:mod:`causalnav.bounds.floor`); with ``method = "lp"`` the response-type LP.
+
+    Raises:
+        causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the
+            floor; the message names the state index and the action.
     """
     S, A, _ = data.reward_joint.shape
     sup = None if support == "global" else "observed"
@@ -65,15 +73,24 @@ def model_intervals(
         n = int(data.counts[s]) if data.counts is not None else None
         rj, tj = data.reward_joint[s], data.transition_joint[s]
         if method == "lp":
-            from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds
+            from causalnav.bounds import floor as floor_lp
+            from causalnav.bounds import lp as paper_lp
 
             if finite:
                 raise ValueError("the paper's LP gives plug-in bounds only; use method = 'closed_form' with delta")
-            r_lo[s], r_hi[s] = lp_reward_bounds(rj, values, support=sup, state=s)
-            p_lo[s], p_hi[s] = lp_transition_bounds(tj, support=sup, state=s)
+            if behaviour_floor:
+                r_lo[s], r_hi[s] = floor_lp.lp_reward_bounds(rj, values, support=sup, behaviour_floor=behaviour_floor, state=s)
+                p_lo[s], p_hi[s] = floor_lp.lp_transition_bounds(tj, support=sup, behaviour_floor=behaviour_floor, state=s)
+            else:
+                r_lo[s], r_hi[s] = paper_lp.lp_reward_bounds(rj, values, support=sup, state=s)
+                p_lo[s], p_hi[s] = paper_lp.lp_transition_bounds(tj, support=sup, state=s)
         elif method == "closed_form":
-            r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=per_state_delta)
-            p_lo[s], p_hi[s] = transition_bounds(tj, support=sup, n=n, delta=per_state_delta)
+            f = behaviour_floor
+            try:
+                r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=per_state_delta, behaviour_floor=f)
+                p_lo[s], p_hi[s] = transition_bounds(tj, support=sup, n=n, delta=per_state_delta, behaviour_floor=f)
+            except InfeasibleFloorError as exc:
+                raise InfeasibleFloorError(f"state {s}, {exc}", action=exc.action, state=s, p_action=exc.p_action, floor=exc.floor) from None
         else:
             raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
     return ModelIntervals(r_lo, r_hi, p_lo, p_hi)

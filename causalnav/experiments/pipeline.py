@@ -7,8 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from causalnav.bounds import ModelIntervals, ValueBounds, interval_value_iteration, model_intervals, naive_model
+from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
 from causalnav.config import RunConfig
+from causalnav.configio import ConfigError
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import Solution, learner_optimum, policy_value, value_iteration
 from causalnav.tabular.observational import ObservationalData, empirical_joints, exact_joints
@@ -56,7 +58,11 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     """Causal intervals, value bounds and the naive baseline from given observational data."""
     m = scenario.model
     b = config.bounds
-    intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta)
+    try:
+        intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta, behaviour_floor=b.behaviour_floor)
+    except InfeasibleFloorError as exc:
+        where = f"cell {scenario.cell(exc.state)}, action {exc.action + 1}" if exc.state is not None and exc.action >= 0 else "some state"
+        raise ConfigError(f"bounds.behaviour_floor = {b.behaviour_floor} contradicts the demonstrator's data at {where}: {exc}") from exc
     values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
     paper = paper_value_bounds(

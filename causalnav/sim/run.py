@@ -170,7 +170,9 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
         raise ConfigError(f"{config_name}: demonstrator: {exc}") from None
     b = cfg.bounds
     ds_path = out / "dataset.csv"
-    fp_demo = _fingerprint({"fp": fp_mc, "demo": cfg.demonstrator, "bounds": b}, policy)
+    # The floor changes the bounds, not the data: runs that differ only in it share the dataset.
+    data_keys = {k: v for k, v in to_dict(b).items() if k != "behaviour_floor"}
+    fp_demo = _fingerprint({"fp": fp_mc, "demo": cfg.demonstrator, "bounds": data_keys}, policy)
     meta_path = out / "dataset.json"
     collected = None
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
@@ -231,7 +233,8 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
         "max_steps": max_steps,
         "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band) for m, c in curves.items()},
         "bounds_coverage": coverage,
-        "bounds": {"delta": b.delta, "method": b.method, "support": b.support, "collection": b.collection, "records": int(len(recs))},
+        "bounds": {"delta": b.delta, "method": b.method, "support": b.support, "collection": b.collection, "records": int(len(recs)),
+                   "behaviour_floor": b.behaviour_floor},
         "lifted_model": {"rollouts_per_pair": M.mc_rollouts, "calm_landing_rate": calm_rate, "off_centre_rate": mc_off},
         "demonstrator": {"off_centre_rate": meta.get("off_centre_rate"), "macro_steps_per_second": meta.get("macro_steps_per_second")},
         "paper_comparison": _paper_comparison(cfg, task, model),
@@ -299,14 +302,15 @@ def sim_bounds(cfg, bres, arena, terminal: np.ndarray):
             windy = np.ones(data.n_states, dtype=bool)
         for s in np.flatnonzero(visited):
             n = int(data.counts[s]) if level is not None else None
-            r_lo[s], r_hi[s] = reward_bounds(data.reward_joint[s], data.reward_values, support=sup, n=n, delta=level)
+            f = b.behaviour_floor
+            r_lo[s], r_hi[s] = reward_bounds(data.reward_joint[s], data.reward_values, support=sup, n=n, delta=level, behaviour_floor=f)
             observed = data.transition_joint[s] > 0  # (A, S)
             if windy[s]:
                 mask = np.broadcast_to(reach[s] | observed.any(0), observed.shape).copy()
             else:
                 mask = observed.copy()
                 mask[~mask.any(1)] = reach[s]  # an action never seen at s: any neighbour
-            p_lo[s], p_hi[s] = transition_bounds(data.transition_joint[s], support=mask, n=n, delta=level)
+            p_lo[s], p_hi[s] = transition_bounds(data.transition_joint[s], support=mask, n=n, delta=level, behaviour_floor=f)
     for g in np.flatnonzero(terminal):
         r_lo[g] = r_hi[g] = 0.0
         p_lo[g] = p_hi[g] = 0.0
