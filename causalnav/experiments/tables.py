@@ -68,6 +68,7 @@ def scenario_values(result: BoundsResult, config: RunConfig) -> dict[str, Any]:
         "context_timing": result.scenario.model.timing,
         "bounds_method": config.bounds.method,
         "bounds_support": config.bounds.support,
+        "bounds_behaviour_floor": config.bounds.behaviour_floor,
     }
 
 

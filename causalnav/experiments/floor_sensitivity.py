@@ -1,0 +1,185 @@
+"""How the start state's value interval shrinks with the behaviour floor f: a sweep per scenario, a CSV and a plot.
+
+The tabular paper scenarios use their exact observational joints (``compute_bounds``); the
+MuJoCo configs use the simulator's demonstrator dataset and the simulator's bounds
+(``sim_bounds``, finite-sample at the config's ``delta``), from a work folder that
+``causalnav run`` fills once (reused when its fingerprints match).
+
+Run: ``python scripts/floor_sensitivity.py`` (writes ``docs/floor-sensitivity.png`` and ``.csv``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from causalnav.config import RunConfig, load_run_config
+from causalnav.configio import ConfigError
+from causalnav.experiments.pipeline import BoundsResult, bounds_from_data, observational_data
+from causalnav.tabular.demonstrator import demonstrator_policy
+from causalnav.tabular.observational import ObservationalData
+from causalnav.tabular.scenario import Scenario, build_model
+
+#: Floors swept by default: 0 to 1/4 (the largest floor four actions admit) in steps of 0.005.
+DEFAULT_FLOORS = tuple(np.round(np.arange(0.0, 0.25 + 1e-9, 0.005), 4))
+
+Finisher = Callable[[RunConfig, BoundsResult], BoundsResult]
+
+
+@dataclass(frozen=True)
+class FloorPoint:
+    """The value interval at the start state for one floor.
+
+    Attributes:
+        scenario: config name.
+        floor: ``f``.
+        feasible: whether the data admit the floor (else the bounds are absent, NaN).
+        V_lo, V_hi: the interval on ``V*(s0)``.
+        V_star: the true ``V*(s0)`` of the learner's problem.
+        data: ``"exact"`` or ``"sampled"``.
+    """
+
+    scenario: str
+    floor: float
+    feasible: bool
+    V_lo: float
+    V_hi: float
+    V_star: float
+    data: str
+
+    @property
+    def width(self) -> float:
+        return self.V_hi - self.V_lo
+
+
+@dataclass(frozen=True)
+class SweepInputs:
+    """What a sweep re-bounds at every floor: the data stay fixed."""
+
+    name: str
+    config: RunConfig
+    scenario: Scenario
+    policy: np.ndarray
+    data: ObservationalData
+    finish: Finisher | None = None
+
+
+def tabular_inputs(name: str) -> SweepInputs:
+    """A tabular config's scenario, demonstrator and observational data (exact or sampled per its ``bounds.data``)."""
+    cfg = load_run_config(name)
+    scenario = build_model(cfg.scenario)
+    policy = demonstrator_policy(scenario, cfg.demonstrator)
+    data = observational_data(cfg, scenario, policy, np.random.default_rng([cfg.seed, 1]))
+    return SweepInputs(name, cfg, scenario, policy, data)
+
+
+def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) -> SweepInputs:
+    """A MuJoCo config's lifted scenario, demonstrator and simulator dataset, from ``work`` (filled by ``causalnav run``).
+
+    The run is a one-trial, one-episode ``causalnav run`` into ``work``: it builds (or reuses)
+    the Monte Carlo lifted model and the demonstrator's dataset exactly as a full run does.
+    """
+    from causalnav.sim.discretise import lifted_scenario
+    from causalnav.sim.run import run, sim_bounds
+    from causalnav.sim.task import ArenaTask
+    from causalnav.tabular.dataset import load_dataset
+    from causalnav.tabular.observational import empirical_joints
+
+    cfg = load_run_config(name)
+    run(name, out=work, trials=1, episodes=1, workers=1, show_progress=False, rerun=False, log=lambda msg: None)
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    with np.load(work / "lifted_model.npz") as z:
+        scenario = lifted_scenario(task, z["counts"])
+    model = scenario.model
+    policy = demonstrator_policy(scenario, cfg.demonstrator)
+    recs = load_dataset(work / "dataset.csv", task.arena, reward_values=model.reward_values)
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
+                            n_actions=model.n_actions, reward_values=model.reward_values)
+    log(f"{name}: {len(recs)} demonstrator records from {work}")
+    return SweepInputs(name, cfg, scenario, policy, data, finish=lambda c, b: sim_bounds(c, b, task.arena, model.absorbing))
+
+
+def sweep(inputs: SweepInputs, floors: Sequence[float] = DEFAULT_FLOORS) -> list[FloorPoint]:
+    """The start state's value interval at every floor; floors the data contradict are marked infeasible."""
+    out = []
+    s0 = inputs.scenario.start_state
+    b = inputs.config.bounds
+    for f in floors:
+        cfg = dataclasses.replace(inputs.config, bounds=dataclasses.replace(b, behaviour_floor=float(f)))
+        try:
+            res = bounds_from_data(cfg, inputs.scenario, inputs.policy, inputs.data)
+            if inputs.finish is not None:
+                res = inputs.finish(cfg, res)
+        except ConfigError:
+            out.append(FloorPoint(inputs.name, float(f), False, np.nan, np.nan, np.nan, b.data))
+            continue
+        out.append(FloorPoint(inputs.name, float(f), True, float(res.values.V_lo[s0]), float(res.values.V_hi[s0]), float(res.optimum.V[s0]), b.data))
+    return out
+
+
+def write_csv(path: Path, points: Sequence[FloorPoint]) -> None:
+    """One row per (scenario, floor): ``scenario, data, floor, feasible, V_lo, V_hi, width, relative_width, V_star``."""
+    base = {p.scenario: p.width for p in points if p.floor == 0.0 and p.feasible}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["scenario", "data", "floor", "feasible", "V_lo", "V_hi", "width", "relative_width", "V_star"])
+        for p in points:
+            rel = p.width / base[p.scenario] if p.feasible and p.scenario in base else float("nan")
+            w.writerow([p.scenario, p.data, f"{p.floor:.4f}", int(p.feasible), f"{p.V_lo:.6f}", f"{p.V_hi:.6f}", f"{p.width:.6f}", f"{rel:.6f}", f"{p.V_star:.6f}"])
+
+
+def plot(path: Path, points: Sequence[FloorPoint], *, marks: dict[str, float] | None = None) -> None:
+    """Top: interval width against f, one line per scenario. Bottom: each scenario's interval with ``V*``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(p.scenario for p in points))
+    fig = plt.figure(figsize=(3.2 * max(len(names), 2), 7.5), constrained_layout=True)
+    grid = fig.add_gridspec(2, len(names), height_ratios=[1.2, 1.0])
+    top = fig.add_subplot(grid[0, :])
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    marks = marks or {}
+    f_right = min(0.25, 1.2 * max(p.floor for p in points if p.feasible) + 0.005)
+    for i, name in enumerate(names):
+        pts = [p for p in points if p.scenario == name and p.feasible]
+        f = np.array([p.floor for p in pts])
+        width = np.array([p.width for p in pts])
+        label = f"{name} ({pts[0].data} data): {width[0]:.2f} at f = 0"
+        for x in marks.values():
+            at = np.flatnonzero(np.isclose(f, x))
+            if at.size:
+                label += f", {width[at[0]] / width[0] - 1:+.0%} at {x:g}"
+        top.plot(f, width, "-o", ms=2.5, color=colours[i % len(colours)], label=label)
+        refused = [p.floor for p in points if p.scenario == name and not p.feasible]
+        if refused:
+            top.plot([f[-1]], [width[-1]], "x", ms=8, color=colours[i % len(colours)])
+        ax = fig.add_subplot(grid[1, i])
+        ax.fill_between(f, [p.V_lo for p in pts], [p.V_hi for p in pts], color=colours[i % len(colours)], alpha=0.3, label="value interval")
+        ax.plot(f, [p.V_star for p in pts], "k--", lw=1, label="V*(s0)")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("behaviour floor f")
+        ax.set_xlim(0, f_right)
+        if i == 0:
+            ax.set_ylabel("V*(s0) bounds")
+            ax.legend(fontsize=7, loc="lower left")
+    for label, x in marks.items():
+        top.axvline(x, color="grey", ls=":", lw=1)
+        top.text(x, top.get_ylim()[1], label, rotation=90, va="top", ha="right", fontsize=7, color="grey")
+    top.set_xlabel("behaviour floor f (every pi(a | s, u) >= f)")
+    top.set_ylabel("width of the value interval at s0")
+    top.set_xlim(0, f_right)
+    top.set_ylim(bottom=0)
+    top.set_title("Width of the value interval at the start state against the assumed behaviour floor\n"
+                  "(x: the largest floor the data admit; a floor above the demonstrator's true one voids the guarantee)", fontsize=10)
+    top.legend(fontsize=8, loc="lower left")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

@@ -1,0 +1,367 @@
+"""Bounds under a behaviour floor (every pi(a | s, u) >= f): sharp against the response-type LP, valid on random
+confounded problems and on sampled data, exact at f = 0, point-identified at P(a | s) = f."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from causalnav.bounds import model_intervals, reward_bounds, transition_bounds
+from causalnav.bounds.causal import resolve_support
+from causalnav.bounds.floor import (
+    InfeasibleFloorError,
+    _TypeLP,
+    floor_reward_bounds,
+    floor_transition_bounds,
+    joint_box,
+    lp_reward_bounds,
+    lp_transition_bounds,
+)
+from causalnav.config import load_run_config
+from causalnav.configio import ConfigError
+from causalnav.tabular.observational import empirical_joints, exact_joints
+from conftest import random_confounding_policy, random_contextual_mdp
+
+TOL = 1e-9
+
+
+def _instance(seed: int, A: int = 3, floor: float = 0.08, R: int = 3, max_succ: int = 3):
+    rng = np.random.default_rng(seed)
+    model = random_contextual_mdp(rng, S=3, A=A, U=3, R=R, max_succ=max_succ)
+    pi = random_confounding_policy(rng, model.n_contexts, model.n_states, A, floor=floor)
+    return model, pi, exact_joints(model, pi)
+
+
+def _quantile_reward_bounds(joint: np.ndarray, values: np.ndarray, f: float) -> tuple[np.ndarray, np.ndarray]:
+    """The per-action quantile formula of shared/NOTES.md, written from its description.
+
+    The unobserved mass ``1 - p`` is spent on the top (bottom) ``q = (1 - p) f / ((1 - f) p)``
+    share of the observed outcomes at ``(s, a)``.
+    """
+    lo, hi = np.empty(joint.shape[0]), np.empty(joint.shape[0])
+    for a, row in enumerate(joint):
+        p = row.sum()
+        cond = row / p
+        q = (1 - p) * f / ((1 - f) * p)
+        out = []
+        for order in (np.argsort(values), np.argsort(-values)):
+            before = np.cumsum(cond[order]) - cond[order]
+            part = np.clip(q - before, 0.0, cond[order])
+            tail_mean = part @ values[order] / q if q > 0 else 0.0
+            out.append(row @ values + (1 - p) * tail_mean)
+        lo[a], hi[a] = out
+    return lo, hi
+
+
+# --- f = 0 -----------------------------------------------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from([None, "observed"]))
+def test_zero_floor_is_exactly_the_natural_bounds(seed, support):
+    """The API at f = 0 is today's closed form to the bit; the floor machinery at f = 0 agrees with it too."""
+    model, _, data = _instance(seed % 10_000)
+    for s in range(model.n_states):
+        rj, tj = data.reward_joint[s], data.transition_joint[s]
+        today_r = reward_bounds(rj, data.reward_values, support=support)
+        today_p = transition_bounds(tj, support=support)
+        for got, want in zip(reward_bounds(rj, data.reward_values, support=support, behaviour_floor=0.0), today_r):
+            assert np.array_equal(got, want)
+        for got, want in zip(transition_bounds(tj, support=support, behaviour_floor=0.0), today_p):
+            assert np.array_equal(got, want)
+        mask_r, mask_p = resolve_support(rj, support), resolve_support(tj, support)
+        for got, want in zip(floor_reward_bounds(rj, data.reward_values, mask_r, 0.0), today_r):
+            np.testing.assert_allclose(got, want, atol=1e-12)
+        for got, want in zip(floor_transition_bounds(tj, mask_p, 0.0), today_p):
+            np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+# --- sharpness: the closed form is the response-type LP ---------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("A", [2, 3, 4])
+def test_closed_form_equals_the_response_type_lp(seed, A):
+    floor = 0.08 if A < 4 else 0.06
+    model, pi, data = _instance(100 * A + seed, A=A, floor=floor, max_succ=3)
+    for s in range(model.n_states):
+        rj, tj = data.reward_joint[s], data.transition_joint[s]
+        for f in (0.0, floor / 3, floor):
+            for support in (None, "observed"):
+                cf = reward_bounds(rj, data.reward_values, support=support, behaviour_floor=f)
+                lp = lp_reward_bounds(rj, data.reward_values, support=support, behaviour_floor=f)
+                np.testing.assert_allclose(cf, lp, atol=1e-7)
+            cf = transition_bounds(tj, support="observed", behaviour_floor=f)
+            lp = lp_transition_bounds(tj, support="observed", behaviour_floor=f)
+            np.testing.assert_allclose(cf, lp, atol=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_floor_couples_no_pair_of_actions(seed):
+    """The LP's set of interventional laws is a product over actions: the joint extreme of
+    ``sum_a E[g_a(Y_a)]`` is the sum of per-action closed-form extremes, for random ``g``."""
+    model, pi, data = _instance(seed, A=3, floor=0.1)
+    rng = np.random.default_rng(seed)
+    f = 0.1
+    for s in range(model.n_states):
+        joint = data.reward_joint[s]
+        mask = resolve_support(joint, "observed")
+        lp = _TypeLP(joint, joint, mask, f)
+        g = rng.normal(size=joint.shape)  # (A, R)
+        type_coeff = sum(g[a][lp.types[:, a]] for a in range(joint.shape[0]))
+        lo, hi = lp.solve(type_coeff)
+        per_action = [floor_reward_bounds(joint, g[a], mask, f) for a in range(joint.shape[0])]
+        assert lo == pytest.approx(sum(b[0][a] for a, b in enumerate(per_action)), abs=1e-7)
+        assert hi == pytest.approx(sum(b[1][a] for a, b in enumerate(per_action)), abs=1e-7)
+
+
+# --- validity on random confounded contextual MDPs ---------------------------------------------
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), A=st.sampled_from([2, 3, 4]), share=st.floats(0.0, 1.0), support=st.sampled_from([None, "observed"]))
+def test_bounds_contain_the_truth_and_shrink_with_the_floor(seed, A, share, support):
+    """A demonstrator with floor f0: bounds at every f <= f0 contain E[r | do(a)] and P(s' | do(a)),
+    and a larger f gives nested bounds."""
+    rng = np.random.default_rng(seed)
+    model = random_contextual_mdp(rng, S=4, A=A, U=3, R=3)
+    f0 = share / A
+    pi = random_confounding_policy(rng, model.n_contexts, model.n_states, A, floor=f0)
+    data = exact_joints(model, pi)
+    P_bar, r_bar = model.marginal()
+    for s in range(model.n_states):
+        prev = None
+        for f in (0.0, 0.5 * f0, f0):
+            lo, hi = reward_bounds(data.reward_joint[s], data.reward_values, support=support, behaviour_floor=f)
+            plo, phi = transition_bounds(data.transition_joint[s], support=support, behaviour_floor=f)
+            assert np.all(lo <= r_bar[s] + TOL) and np.all(r_bar[s] <= hi + TOL)
+            assert np.all(plo <= P_bar[s] + TOL) and np.all(P_bar[s] <= phi + TOL)
+            assert np.all(plo.sum(-1) <= 1 + TOL) and np.all(phi.sum(-1) >= 1 - TOL)
+            if prev is not None:
+                assert np.all(lo >= prev[0] - TOL) and np.all(hi <= prev[1] + TOL)
+                assert np.all(plo >= prev[2] - TOL) and np.all(phi <= prev[3] + TOL)
+            prev = (lo, hi, plo, phi)
+
+
+def test_an_action_played_at_the_floor_is_point_identified():
+    """Every context plays action 0 with probability exactly f: its interventional law is the conditional."""
+    rng = np.random.default_rng(5)
+    A, f = 4, 0.1
+    model = random_contextual_mdp(rng, S=3, A=A, U=3, R=3)
+    pi = np.empty((3, 3, A))
+    pi[..., 0] = f
+    pi[..., 1:] = f + (1 - A * f) * rng.dirichlet(np.ones(A - 1), size=(3, 3))
+    data = exact_joints(model, pi)
+    P_bar, r_bar = model.marginal()
+    for s in range(3):
+        rj, tj = data.reward_joint[s], data.transition_joint[s]
+        assert rj[0].sum() == pytest.approx(f)
+        lo, hi = reward_bounds(rj, data.reward_values, support="observed", behaviour_floor=f)
+        conditional = rj[0] @ data.reward_values / rj[0].sum()
+        assert lo[0] == pytest.approx(conditional, abs=1e-9) and hi[0] == pytest.approx(conditional, abs=1e-9)
+        assert conditional == pytest.approx(r_bar[s, 0], abs=1e-9)
+        plo, phi = transition_bounds(tj, support="observed", behaviour_floor=f)
+        np.testing.assert_allclose(plo[0], tj[0] / f, atol=1e-9)
+        np.testing.assert_allclose(phi[0], tj[0] / f, atol=1e-9)
+        np.testing.assert_allclose(plo[0], P_bar[s, 0], atol=1e-9)
+
+
+def test_the_uniform_demonstrator_identifies_everything():
+    """f = 1/A: the only policy is uniform, so no action is confounded."""
+    rng = np.random.default_rng(8)
+    model = random_contextual_mdp(rng, S=3, A=4, U=2, R=3)
+    data = exact_joints(model, np.full((2, 3, 4), 0.25))
+    P_bar, r_bar = model.marginal()
+    iv = model_intervals(data, behaviour_floor=0.25)
+    np.testing.assert_allclose(iv.r_lo, r_bar, atol=1e-9)
+    np.testing.assert_allclose(iv.r_hi, r_bar, atol=1e-9)
+    np.testing.assert_allclose(iv.p_lo, P_bar, atol=1e-9)
+    np.testing.assert_allclose(iv.p_hi, P_bar, atol=1e-9)
+
+
+def test_the_per_action_quantile_formula_is_valid_but_looser():
+    """NOTES' formula (the floor of the action alone) contains the sharp bounds, and is strictly
+    wider on some instance: the other actions' floors cap pi(a | u) at 1 - (A - 1) f."""
+    widest_gap = 0.0
+    for seed in range(20):
+        model, pi, data = _instance(seed, A=4, floor=0.1)
+        _, r_bar = model.marginal()
+        for s in range(model.n_states):
+            rj = data.reward_joint[s]
+            q_lo, q_hi = _quantile_reward_bounds(rj, data.reward_values, 0.1)
+            lo, hi = reward_bounds(rj, data.reward_values, support="observed", behaviour_floor=0.1)
+            assert np.all(q_lo <= r_bar[s] + TOL) and np.all(r_bar[s] <= q_hi + TOL)
+            assert np.all(q_lo <= lo + TOL) and np.all(hi <= q_hi + TOL)
+            widest_gap = max(widest_gap, float(((q_hi - q_lo) - (hi - lo)).max()))
+    assert widest_gap > 0.1
+
+
+# --- contradicting floors ----------------------------------------------------------------------
+
+
+def test_a_floor_the_data_contradict_names_state_and_action():
+    joint = np.array([[0.05, 0.15], [0.3, 0.1], [0.2, 0.2]])  # P(a = index 0) = 0.2
+    values = np.array([0.0, 1.0])
+    reward_bounds(joint, values, behaviour_floor=0.2)  # exactly at the floor: fine
+    with pytest.raises(InfeasibleFloorError, match=r"action index 0: .*P\(a \| s\) = 0.2.*below the behaviour floor 0.25") as err:
+        reward_bounds(joint, values, behaviour_floor=0.25)
+    assert isinstance(err.value, ValueError) and err.value.action == 0
+    with pytest.raises(ValueError, match=r"behaviour_floor must lie in \[0, 1/A\]"):
+        transition_bounds(joint, behaviour_floor=0.4)
+    with pytest.raises(ValueError, match="behaviour_floor"):
+        transition_bounds(joint, behaviour_floor=-0.1)
+    # model_intervals names the state.
+    rng = np.random.default_rng(1)
+    model = random_contextual_mdp(rng, S=3, A=3, U=2, R=3)
+    pi = random_confounding_policy(rng, 2, 3, 3, floor=0.2)
+    pi[:, 1, 2], pi[:, 1, 0] = 0.05, pi[:, 1, 0] + pi[:, 1, 2] - 0.05
+    data = exact_joints(model, pi)
+    with pytest.raises(InfeasibleFloorError, match=r"state 1, action index 2: .*0.05.*at most 0.05") as err:
+        model_intervals(data, behaviour_floor=0.1)
+    assert (err.value.state, err.value.action) == (1, 2)
+    with pytest.raises(InfeasibleFloorError, match=r"state 1, action index 2"):
+        model_intervals(data, behaviour_floor=0.1, method="lp")
+
+
+def test_sampling_error_is_not_a_contradiction_but_a_clear_shortfall_is():
+    values = np.array([0.0, 1.0])
+    n = 200
+    # Observed P(a0) = 0.09 from 200 records: within sampling error of a floor 0.1.
+    joint = np.array([[0.04, 0.05], [0.30, 0.21], [0.2, 0.2]])
+    with pytest.raises(InfeasibleFloorError):
+        reward_bounds(joint, values, behaviour_floor=0.1)  # exact data: a contradiction
+    reward_bounds(joint, values, n=n, delta=0.05, behaviour_floor=0.1)
+    # Observed P(a0) = 0.02 from 2000 records: no sampling error explains that.
+    joint = np.array([[0.01, 0.01], [0.38, 0.2], [0.2, 0.2]])
+    with pytest.raises(InfeasibleFloorError, match="beyond sampling error"):
+        reward_bounds(joint, values, n=2000, delta=0.05, behaviour_floor=0.1)
+
+
+def test_the_run_pipeline_reports_the_cell_and_the_paper_action(tmp_path):
+    from causalnav.experiments.pipeline import compute_bounds
+
+    path = tmp_path / "c.toml"
+    path.write_text('extends = "paper-reward"\n[demonstrator]\nepsilon = 0.15\n[bounds]\nbehaviour_floor = 0.1\n')
+    with pytest.raises(ConfigError, match=r"bounds.behaviour_floor = 0.1 contradicts the demonstrator's data at cell \[\d, \d\], action \d"):
+        compute_bounds(load_run_config(path))
+
+
+# --- finite samples ----------------------------------------------------------------------------
+
+
+def _sample_dataset(model, pi, n_per_state, rng):
+    """Independent (state, context) draws: ``n_per_state`` records per state, the context from the prior."""
+    S, A = model.n_states, model.n_actions
+    s = np.repeat(np.arange(S), n_per_state)
+    u = rng.choice(model.n_contexts, size=s.size, p=model.rho)
+    a = (rng.random((s.size, 1)) > pi[u, s].cumsum(-1)).sum(-1)
+    s2 = (rng.random((s.size, 1)) > model.P[u, s, a].cumsum(-1)).sum(-1)
+    r = model.reward_values[(rng.random((s.size, 1)) > model.reward_probs[u, s, a, s2].cumsum(-1)).sum(-1)]
+    return empirical_joints(s, a, s2, r, n_states=S, n_actions=A, reward_values=model.reward_values)
+
+
+def test_finite_sample_floor_bounds_cover_with_probability_one_minus_delta():
+    model_rng = np.random.default_rng(11)
+    model = random_contextual_mdp(model_rng, S=4, A=3, U=2, R=3)
+    pi = random_confounding_policy(model_rng, 2, 4, 3, floor=0.15)
+    P_bar, r_bar = model.marginal()
+    delta, trials, f = 0.1, 200, 0.15
+    covered = {"finite": 0, "plug-in": 0}
+    for t in range(trials):
+        data = _sample_dataset(model, pi, 150, np.random.default_rng([11, t]))
+        for d, key in ((delta, "finite"), (None, "plug-in")):
+            try:
+                iv = model_intervals(data, support="global", delta=d, behaviour_floor=f)
+            except InfeasibleFloorError:
+                continue  # no bounds is a miss
+            covered[key] += bool(
+                np.all(iv.r_lo <= r_bar + 1e-12) and np.all(r_bar <= iv.r_hi + 1e-12)
+                and np.all(iv.p_lo <= P_bar + 1e-12) and np.all(P_bar <= iv.p_hi + 1e-12)
+            )
+    assert covered["finite"] / trials >= 1 - delta
+    # Plug-in bounds under the floor are often wrong (or refused) on these datasets, so the check can fail.
+    assert covered["plug-in"] < 0.5 * trials
+
+
+def test_finite_sample_floor_bounds_contain_the_box_lp_and_shrink_to_the_sharp_ones():
+    rng = np.random.default_rng(4)
+    model = random_contextual_mdp(rng, S=2, A=3, U=2, R=3, max_succ=2)
+    pi = random_confounding_policy(rng, 2, 2, 3, floor=0.12)
+    exact = exact_joints(model, pi)
+    f = 0.12
+    mask = resolve_support(exact.reward_joint[0], "observed")
+    sharp = floor_reward_bounds(exact.reward_joint[0], exact.reward_values, mask, f)
+    widths = []
+    for n in (200, 2000, 20000):
+        data = _sample_dataset(model, pi, n, np.random.default_rng(n))
+        rj, k = data.reward_joint[0], int(data.counts[0])
+        lo, hi = reward_bounds(rj, data.reward_values, support=mask, n=k, delta=0.05, behaviour_floor=f)
+        # The closed form over the confidence box contains the LP over the same box (the LP also
+        # knows that the joint sums to one).
+        box = joint_box(rj, mask, n=k, delta=0.05)
+        lp_lo, lp_hi = lp_reward_bounds(rj, data.reward_values, support=mask, behaviour_floor=f, box=box)
+        assert np.all(lo <= lp_lo + 1e-7) and np.all(lp_hi <= hi + 1e-7)
+        widths.append(float((hi - lo).sum()))
+    sharp_width = float((sharp[1] - sharp[0]).sum())
+    assert widths[0] > widths[1] > widths[2] > sharp_width - 1e-9
+    assert widths[2] - sharp_width < 0.2 * (widths[0] - sharp_width)
+
+
+def test_no_samples_give_the_vacuous_bounds_under_a_floor():
+    values = np.array([-1.0, 0.0, 10.0])
+    lo, hi = reward_bounds(np.full((2, 3), 1 / 6), values, n=0, delta=0.1, behaviour_floor=0.2)
+    np.testing.assert_allclose(lo, [-1, -1])
+    np.testing.assert_allclose(hi, [10, 10])
+    plo, phi = transition_bounds(np.full((2, 2), 0.25), n=0, delta=0.1, behaviour_floor=0.2)
+    np.testing.assert_allclose(plo, 0)
+    np.testing.assert_allclose(phi, 1)
+
+
+# --- config and the shipped scenarios ----------------------------------------------------------
+
+
+def test_config_key_is_validated(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('extends = "paper-reward"\n[bounds]\nbehaviour_floor = 0.3\n')
+    with pytest.raises(ConfigError, match=r"behaviour_floor must lie in \[0, 1/4\]"):
+        load_run_config(path)
+    assert load_run_config("paper-reward").bounds.behaviour_floor == 0.0
+    assert load_run_config("paper-transition-floor").bounds.behaviour_floor == 0.1
+
+
+@pytest.mark.parametrize("name", ["paper-reward", "paper-transition"])
+def test_the_shipped_floor_tightens_the_paper_scenarios_and_keeps_v_star(name):
+    from causalnav.experiments.pipeline import compute_bounds
+
+    base = load_run_config(name)
+    floor = load_run_config(f"{name}-floor")
+    assert dataclasses.replace(floor.bounds, behaviour_floor=0.0) == base.bounds
+    r0, r1 = compute_bounds(base), compute_bounds(floor)
+    P_bar, r_bar = r1.scenario.model.marginal()
+    iv = r1.intervals
+    assert np.all(iv.r_lo <= r_bar + TOL) and np.all(r_bar <= iv.r_hi + TOL)
+    assert np.all(iv.p_lo <= P_bar + TOL) and np.all(P_bar <= iv.p_hi + TOL)
+    s0 = r1.scenario.start_state
+    v = r1.optimum.V[s0]
+    assert r1.values.V_lo[s0] - 1e-8 <= v <= r1.values.V_hi[s0] + 1e-8
+    assert r1.values.V_hi[s0] - r1.values.V_lo[s0] < r0.values.V_hi[s0] - r0.values.V_lo[s0] - 0.1
+
+
+def test_the_sensitivity_sweep_writes_a_curve_that_reads_back(tmp_path):
+    import csv
+
+    from causalnav.experiments.floor_sensitivity import plot, sweep, tabular_inputs, write_csv
+
+    points = sweep(tabular_inputs("paper-reward"), [0.0, 0.05, 0.1, 0.15])
+    write_csv(tmp_path / "s.csv", points)
+    plot(tmp_path / "s.png", points, marks={"0.1": 0.1})
+    rows = list(csv.DictReader(open(tmp_path / "s.csv")))
+    assert [r["feasible"] for r in rows] == ["1", "1", "1", "0"]  # the demonstrator's true floor is 0.1
+    widths = [float(r["width"]) for r in rows[:3]]
+    assert widths[0] > widths[1] > widths[2]
+    assert all(float(r["V_lo"]) - 1e-8 <= float(r["V_star"]) <= float(r["V_hi"]) + 1e-8 for r in rows[:3])
+    assert (tmp_path / "s.png").stat().st_size > 10_000
