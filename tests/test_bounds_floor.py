@@ -18,8 +18,8 @@ from causalnav.bounds.floor import (
     floor_reward_bounds,
     floor_transition_bounds,
     joint_box,
-    lp_reward_bounds,
-    lp_transition_bounds,
+    type_lp_reward_bounds,
+    type_lp_transition_bounds,
 )
 from causalnav.config import load_run_config
 from causalnav.configio import ConfigError
@@ -93,10 +93,10 @@ def test_closed_form_equals_the_response_type_lp(seed, A):
         for f in (0.0, floor / 3, floor):
             for support in (None, "observed"):
                 cf = reward_bounds(rj, data.reward_values, support=support, behaviour_floor=f)
-                lp = lp_reward_bounds(rj, data.reward_values, support=support, behaviour_floor=f)
+                lp = type_lp_reward_bounds(rj, data.reward_values, support=support, behaviour_floor=f)
                 np.testing.assert_allclose(cf, lp, atol=1e-7)
             cf = transition_bounds(tj, support="observed", behaviour_floor=f)
-            lp = lp_transition_bounds(tj, support="observed", behaviour_floor=f)
+            lp = type_lp_transition_bounds(tj, support="observed", behaviour_floor=f)
             np.testing.assert_allclose(cf, lp, atol=1e-7)
 
 
@@ -303,7 +303,7 @@ def test_finite_sample_floor_bounds_contain_the_box_lp_and_shrink_to_the_sharp_o
         # The closed form over the confidence box contains the LP over the same box (the LP also
         # knows that the joint sums to one).
         box = joint_box(rj, mask, n=k, delta=0.05)
-        lp_lo, lp_hi = lp_reward_bounds(rj, data.reward_values, support=mask, behaviour_floor=f, box=box)
+        lp_lo, lp_hi = type_lp_reward_bounds(rj, data.reward_values, support=mask, behaviour_floor=f, box=box)
         assert np.all(lo <= lp_lo + 1e-7) and np.all(lp_hi <= hi + 1e-7)
         widths.append(float((hi - lo).sum()))
     sharp_width = float((sharp[1] - sharp[0]).sum())

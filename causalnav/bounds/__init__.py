@@ -4,6 +4,7 @@ Pure numpy / scipy; the LP (cvxpy + HiGHS) is imported only when used.
 """
 
 from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.naive import naive_model
 from causalnav.bounds.paper import PaperValueBounds, appendix_b_q_bounds, paper_value_bounds, theorem1_bounds
 from causalnav.bounds.pipeline import ModelIntervals, model_intervals
@@ -35,4 +36,5 @@ __all__ = [
     "lp_reward_bounds",
     "lp_transition_bounds",
     "InfeasiblePriorError",
+    "InfeasibleFloorError",
 ]

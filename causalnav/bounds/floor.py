@@ -8,7 +8,7 @@ allowed under ``do(a)`` (the support, :mod:`causalnav.bounds.causal`), ``f`` for
 behaviour floor and ``c = 1 - (A - 1) f`` for the ceiling it implies: if every action has
 probability at least ``f`` under every context, none has more than ``c``.
 
-The sharp set. The response-type LP of the brief (latent types ``t = (y_1, ..., y_A)``,
+The sharp set. The response-type LP (latent types ``t = (y_1, ..., y_A)``,
 variables ``q(a, t) >= 0``, marginals ``sum_{t: t_a = y} q(a, t) = P(a, y)``, floor
 ``q(a, t) >= f sum_b q(b, t)``) has an exact reduction: the set of interventional laws
 ``(mu_1, ..., mu_A)`` it allows is the product over actions of::
@@ -29,8 +29,10 @@ the type as the context (``pi(a | t) = q(a, t) / w(t)``), this is a demonstrator
 obeying the floor. So the sharp bounds of every linear functional of one action's law
 are extremes over the interval simplex ``M_a``: a fractional knapsack (start at the lower
 end, give the rest of the unit mass to the best outcomes up to their upper ends).
-``tests/test_bounds_floor.py`` checks this against the full type LP (:func:`lp_reward_bounds`,
-:func:`lp_transition_bounds`), which grows as ``prod_a |S_a|`` and is only a reference.
+``tests/test_bounds_floor.py`` checks this against the full type LP (:func:`type_lp_reward_bounds`,
+:func:`type_lp_transition_bounds`), which grows as ``prod_a |S_a|`` and is only a reference
+(it refuses more than ``MAX_TYPES`` types); the closed form never builds the types and costs
+``O(A Y log Y)`` per state whatever the supports (the global next-state support included).
 
 Consequences:
 
@@ -179,7 +181,7 @@ def interventional_box(
     f = check_behaviour_floor(behaviour_floor, A)
     c = 1.0 - (A - 1) * f
     m_lo = np.where(mask, joint_lo / c, 0.0)
-    m_hi = np.where(mask, np.minimum(joint_hi / f, 1.0) if f > 0 else 1.0, 0.0)
+    m_hi = np.where(mask, np.minimum(joint_hi, f) / f if f > 0 else 1.0, 0.0)  # min(U / f, 1) without overflow
     p_hat = (plug_in if plug_in is not None else 0.5 * (joint_lo + joint_hi)).sum(axis=1)
     p_hi, p_lo = joint_hi.sum(axis=1), joint_lo.sum(axis=1)
     # The largest floor this box admits: every action at least f, none above 1 - (A - 1) f.
@@ -378,7 +380,7 @@ class _TypeLP:
         return out[0], out[1]
 
 
-def lp_reward_bounds(
+def type_lp_reward_bounds(
     joint: np.ndarray,
     values: np.ndarray,
     *,
@@ -419,7 +421,7 @@ def lp_reward_bounds(
     return lo, hi
 
 
-def lp_transition_bounds(
+def type_lp_transition_bounds(
     joint: np.ndarray,
     *,
     support=None,
@@ -431,7 +433,7 @@ def lp_transition_bounds(
 
     Args:
         joint: shape (A, K), plug-in ``P(A = a, S' = k | s)``.
-        support, behaviour_floor, box, state: as in :func:`lp_reward_bounds`.
+        support, behaviour_floor, box, state: as in :func:`type_lp_reward_bounds`.
 
     Returns:
         ``(lo, hi)``, each shape (A, K); 0 outside the support.

@@ -79,8 +79,8 @@ def model_intervals(
             if finite:
                 raise ValueError("the paper's LP gives plug-in bounds only; use method = 'closed_form' with delta")
             if behaviour_floor:
-                r_lo[s], r_hi[s] = floor_lp.lp_reward_bounds(rj, values, support=sup, behaviour_floor=behaviour_floor, state=s)
-                p_lo[s], p_hi[s] = floor_lp.lp_transition_bounds(tj, support=sup, behaviour_floor=behaviour_floor, state=s)
+                r_lo[s], r_hi[s] = floor_lp.type_lp_reward_bounds(rj, values, support=sup, behaviour_floor=behaviour_floor, state=s)
+                p_lo[s], p_hi[s] = floor_lp.type_lp_transition_bounds(tj, support=sup, behaviour_floor=behaviour_floor, state=s)
             else:
                 r_lo[s], r_hi[s] = paper_lp.lp_reward_bounds(rj, values, support=sup, state=s)
                 p_lo[s], p_hi[s] = paper_lp.lp_transition_bounds(tj, support=sup, state=s)
