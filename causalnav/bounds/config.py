@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from causalnav.tabular.arena import N_ACTIONS
+
 
 @dataclass(frozen=True)
 class BoundsConfig:
@@ -25,6 +27,10 @@ class BoundsConfig:
     """For sampled data: all bounds hold together with probability >= 1 - delta; absent = plug-in."""
     theorem1_target_weight: float = 100.0
     """The paper's Theorem 1 weight c(s) on the bounded state (1 on every other state)."""
+    behaviour_floor: float = 0.0
+    """Known lower bound f on every pi(a | s, u) of the demonstrator, in [0, 1/A] (sharp tighter
+    bounds, causalnav/bounds/floor.py); 0 assumes nothing. An epsilon-greedy demonstrator that splits
+    epsilon over the other A - 1 actions has f = min(epsilon / (A - 1), 1 - epsilon)."""
     support_radius: int | None = None
     """Prior knowledge of the motion: a move from ``s`` ends in a free cell within this Manhattan
     distance of ``s`` (no macro-step of the simulator carries the robot further). Where it applies
@@ -46,5 +52,7 @@ class BoundsConfig:
             raise ValueError("bounds.episodes and bounds.episode_length must be positive")
         if not (math.isfinite(self.theorem1_target_weight) and self.theorem1_target_weight > 0):
             raise ValueError("bounds.theorem1_target_weight must be positive")
+        if not (math.isfinite(self.behaviour_floor) and 0.0 <= self.behaviour_floor <= 1.0 / N_ACTIONS):
+            raise ValueError(f"bounds.behaviour_floor must lie in [0, 1/{N_ACTIONS}] (every action at least f), got {self.behaviour_floor}")
         if self.support_radius is not None and self.support_radius < 1:
             raise ValueError(f"bounds.support_radius must be at least 1, got {self.support_radius}")

@@ -26,6 +26,7 @@ from typing import Literal
 import numpy as np
 
 from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.tabular.observational import ObservationalData
 
 Method = Literal["closed_form", "lp"]
@@ -100,6 +101,7 @@ def model_intervals(
     delta: float | None = None,
     terminal: np.ndarray | None = None,
     transition_support: np.ndarray | None = None,
+    behaviour_floor: float = 0.0,
 ) -> ModelIntervals:
     """Reward and transition bounds at every state.
 
@@ -116,10 +118,14 @@ def model_intervals(
             action, whatever the data say.
         transition_support: shape (S, A, S) bool, the next states allowed under ``do(a)``
             at ``s`` (see :func:`transition_support_mask`); needs ``method = "closed_form"``.
+        behaviour_floor: known ``f <= pi(a | s, u)`` for every state, action and context
+            (:mod:`causalnav.bounds.floor`); with ``method = "lp"`` the response-type LP.
 
     Raises:
         ValueError: an unknown method, the LP with ``delta`` or with a support mask, or
             masks of the wrong shape.
+        causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the
+            floor; the message names the state index and the action.
     """
     if method not in ("closed_form", "lp"):
         raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
@@ -162,14 +168,23 @@ def model_intervals(
             continue
         n = int(data.counts[s]) if data.counts is not None else None
         rj, tj = data.reward_joint[s], data.transition_joint[s]
+        f = behaviour_floor
         if method == "lp":
-            from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds
+            from causalnav.bounds import floor as floor_lp
+            from causalnav.bounds import lp as paper_lp
 
-            r_lo[s], r_hi[s] = lp_reward_bounds(rj, values, support=sup, state=s)
-            p_lo[s], p_hi[s] = lp_transition_bounds(tj, support=sup, state=s)
+            if f:
+                r_lo[s], r_hi[s] = floor_lp.type_lp_reward_bounds(rj, values, support=sup, behaviour_floor=f, state=s)
+                p_lo[s], p_hi[s] = floor_lp.type_lp_transition_bounds(tj, support=sup, behaviour_floor=f, state=s)
+            else:
+                r_lo[s], r_hi[s] = paper_lp.lp_reward_bounds(rj, values, support=sup, state=s)
+                p_lo[s], p_hi[s] = paper_lp.lp_transition_bounds(tj, support=sup, state=s)
         else:
-            r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=level)
-            p_lo[s], p_hi[s] = transition_bounds(tj, support=t_sup, n=n, delta=level)
+            try:
+                r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=level, behaviour_floor=f)
+                p_lo[s], p_hi[s] = transition_bounds(tj, support=t_sup, n=n, delta=level, behaviour_floor=f)
+            except InfeasibleFloorError as exc:
+                raise InfeasibleFloorError(f"state {s}, {exc}", action=exc.action, state=s, p_action=exc.p_action, floor=exc.floor) from None
     return ModelIntervals(r_lo, r_hi, p_lo, p_hi)
 
 

@@ -22,7 +22,9 @@ from causalnav.bounds import (
     naive_baseline,
     transition_support_mask,
 )
+from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
+from causalnav.configio import ConfigError
 from causalnav.experiments.config import RunConfig
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import Solution, learner_optimum
@@ -104,8 +106,13 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     m = scenario.model
     b = config.bounds
     terminal = m.absorbing
-    intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta, terminal=terminal,
-                                transition_support=prior_transition_support(config, scenario, data, context_cells))
+    try:
+        intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta, terminal=terminal,
+                                    transition_support=prior_transition_support(config, scenario, data, context_cells),
+                                    behaviour_floor=b.behaviour_floor)
+    except InfeasibleFloorError as exc:
+        where = f"cell {scenario.cell(exc.state)}, action {exc.action + 1}" if exc.state is not None and exc.action >= 0 else "some state"
+        raise ConfigError(f"bounds.behaviour_floor = {b.behaviour_floor} contradicts the demonstrator's data at {where}: {exc}") from exc
     values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
     paper = paper_value_bounds(

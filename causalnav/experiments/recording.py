@@ -116,7 +116,7 @@ def record_tabular_run(
     Args:
         path: the ``.rrd`` to write.
         scenario: a :class:`causalnav.tabular.scenario.Scenario` (its arena and goals).
-        bounds: a :class:`causalnav.experiments.pipeline.BoundsResult` (``values.V_lo``/``V_hi`` per state).
+        bounds: a :class:`causalnav.experiments.bounds_stage.BoundsResult` (``values.V_lo``/``V_hi`` per state).
         values: method -> ``V_hat(s0)`` per trial and episode, shape (trials, E).
         policy_values: method -> the greedy policy's true value, shape (trials, E) (logged as ``policy_value/<method>``).
         v_star: ``V*(s0)``, drawn as a reference line.
