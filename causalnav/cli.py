@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     "datasets": "causalnav.experiments.datasets",  # registers `collect` and `bounds`
     "reproduce": "causalnav.experiments.reproduce",
     "run": "causalnav.experiments.simulate",
+    "datasize": "causalnav.experiments.datasize",
 }
 
 

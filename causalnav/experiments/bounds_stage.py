@@ -127,7 +127,7 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
         values=values,
         paper_values=paper,
         optimum=learner_optimum(m),
-        naive=naive_baseline(data, m),
+        naive=naive_baseline(data, m, terminal=terminal),
     )
 
 

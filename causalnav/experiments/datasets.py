@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from causalnav.atomicio import atomic_write_json
+from causalnav.bounds import unobserved_pairs
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.arguments import add_config_argument, configs_of
@@ -50,7 +51,7 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
     iv = result.intervals
     from causalnav.bounds import naive_model
 
-    P_hat, r_hat = naive_model(result.data)
+    P_hat, r_hat = naive_model(result.data, sc.model.absorbing)
     pairs = []
     for s in range(sc.model.n_states):
         if sc.model.absorbing[s]:
@@ -80,6 +81,10 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
         "start_state": sc.cell(s0),
         "value_bounds": [float(result.values.V_lo[s0]), float(result.values.V_hi[s0])],
         "naive_value": float(result.naive.V[s0]),
+        # Ground truth: the naive plan evaluated in the config's model (meaningful when the
+        # data come from that model, as with `causalnav collect` or the simulator).
+        "naive_policy_return_in_config_model": float(result.naive_policy_return[s0]),
+        "unobserved_pairs": [[*sc.cell(int(s)), int(a) + 1] for s, a in np.argwhere(unobserved_pairs(result.data, sc.model.absorbing))],
         "pairs": pairs,
     }
 
@@ -98,6 +103,13 @@ def run_bounds(args: argparse.Namespace) -> int:
     policy = demonstrator_policy(scenario, config.demonstrator)
     result = bounds_from_data(config, scenario, policy, data)
     report = bounds_report(config, result, data.counts)
+    unseen = report["unobserved_pairs"]
+    if unseen:
+        cells = sorted({(x, y) for x, y, _ in unseen})
+        shown = ", ".join(f"[{x}, {y}]" for x, y in cells[:12]) + (" ..." if len(cells) > 12 else "")
+        print(f"causalnav bounds: warning: {len(unseen)} (state, action) pairs have no record, at {len(cells)} cells ({shown}); "
+              "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)",
+              file=sys.stderr)
     if args.out:
         atomic_write_json(Path(args.out), report)
     if args.json:
@@ -105,7 +117,8 @@ def run_bounds(args: argparse.Namespace) -> int:
     else:
         lo, hi = report["value_bounds"]
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, support = {config.bounds.support}")
-        print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f}")
+        print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f} "
+              f"(its policy's true return in the config's model: {report['naive_policy_return_in_config_model']:.4f})")
         print(f"{'state':<9}{'action':<8}{'n':>7}  {'E[r | do(a)]':<22}{'naive':>8}  {'Q*':<22}")
         for p in report["pairs"]:
             print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  [{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]    {p['naive_reward']:8.3f}  [{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]")

@@ -1,0 +1,182 @@
+"""``causalnav datasize CONFIG``: how much data do I need? Bound width and coverage against dataset size.
+
+For each dataset size ``n`` (records drawn from the config's demonstrator as independent
+``(state, context)`` samples, the setting in which the bounds' guarantees hold), and a few
+seeded repeats per size, the bounds stage is run twice: plug-in (``delta`` absent) and
+finite-sample (``--delta``). Recorded per run:
+
+- the value interval ``[V_lo(s0), V_hi(s0)]`` at the start state and its width, beside the
+  exact interval (the bounds from the exact observational distribution);
+- the coverage of the per-pair intervals: the fraction of non-terminal ``(s, a)`` whose
+  reward and transition intervals contain the true interventional ``E[r | s, do(a)]`` and
+  ``P(. | s, do(a))`` of the config's model (ground truth).
+
+Writes ``datasize.csv`` (one row per size, repeat and kind) and ``datasize.png`` (width and
+coverage against n, log scale, the exact width as a line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from causalnav.atomicio import atomic_write_text
+from causalnav.errors import UserError
+from causalnav.experiments.arguments import add_config_argument, configs_of, run_dir
+from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
+from causalnav.experiments.config import RunConfig, config_name, load_run_config
+from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.model import ContextualMDP
+from causalnav.tabular.observational import empirical_joints
+from causalnav.tabular.scenario import build_model
+
+DEFAULT_SIZES = (100, 300, 1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
+_STAGE_DATASIZE = 7  # seed-sequence tag of this job's draws
+
+
+def interventional_truth(model: ContextualMDP) -> tuple[np.ndarray, np.ndarray]:
+    """``E[r | s, do(a)]`` shape (S, A) and ``P(s' | s, do(a))`` shape (S, A, S) under the context prior."""
+    r = np.einsum("u,usa->sa", model.rho, model.expected_reward())
+    P = np.einsum("u,usat->sat", model.rho, model.P)
+    return r, P
+
+
+def coverage(result, model: ContextualMDP, tol: float = 1e-9) -> float:
+    """Fraction of non-terminal pairs whose reward and transition intervals both contain the truth."""
+    r, P = interventional_truth(model)
+    iv = result.intervals
+    ok_r = (iv.r_lo - tol <= r) & (r <= iv.r_hi + tol)
+    ok_p = ((iv.p_lo - tol <= P) & (P <= iv.p_hi + tol)).all(axis=2)
+    live = ~model.absorbing
+    return float((ok_r & ok_p)[live].mean())
+
+
+def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: float, seed: int,
+            progress: Callable[[], None] | None = None) -> tuple[list[dict[str, Any]], tuple[float, float]]:
+    """Rows ``{n, repeat, kind, V_lo, V_hi, width, coverage}`` and the exact interval at the start state."""
+    scenario = build_model(config.scenario)
+    policy = demonstrator_policy(scenario, config.demonstrator)
+    m, s0 = scenario.model, scenario.start_state
+    exact = compute_bounds(dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="exact", delta=None)))
+    exact_iv = (float(exact.values.V_lo[s0]), float(exact.values.V_hi[s0]))
+    rows = []
+    for n in sizes:
+        for k in range(repeats):
+            rng = np.random.default_rng([seed, _STAGE_DATASIZE, int(n), k])
+            # Independent (state, context) draws in batches of `length`: n records in all.
+            length = min(int(n), 100)
+            recs = collect(scenario, policy, episodes=-(-int(n) // length), episode_length=length, rng=rng, mode="independent")
+            data = empirical_joints(recs.state[:n], recs.action[:n], recs.next_state[:n], recs.reward[:n], n_states=m.n_states,
+                                    n_actions=m.n_actions, reward_values=m.reward_values)
+            for kind, d in (("plug-in", None), ("finite-sample", delta)):
+                cfg = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="sampled", delta=d))
+                res = bounds_from_data(cfg, scenario, policy, data)
+                lo, hi = float(res.values.V_lo[s0]), float(res.values.V_hi[s0])
+                rows.append({"n": int(n), "repeat": k, "kind": kind, "delta": d, "V_lo": lo, "V_hi": hi, "width": hi - lo,
+                             "coverage": coverage(res, m), "exact_V_lo": exact_iv[0], "exact_V_hi": exact_iv[1]})
+            if progress is not None:
+                progress()
+    return rows, exact_iv
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    cols = ["n", "repeat", "kind", "delta", "V_lo", "V_hi", "width", "coverage", "exact_V_lo", "exact_V_hi"]
+    lines = [",".join(cols)] + [",".join("" if r[c] is None else (f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c])) for c in cols) for r in rows]
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def plot(path: Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, title: str) -> None:
+    """Left: the start state's value interval against n (median over repeats), the exact one as dashed lines.
+    Right: per-pair coverage against n (mean over repeats)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    colours = {"plug-in": "tab:orange", "finite-sample": "tab:blue"}
+    for kind, c in colours.items():
+        rs = [r for r in rows if r["kind"] == kind]
+        ns = sorted({r["n"] for r in rs})
+        lo = [np.median([r["V_lo"] for r in rs if r["n"] == n]) for n in ns]
+        hi = [np.median([r["V_hi"] for r in rs if r["n"] == n]) for n in ns]
+        cov = [np.mean([r["coverage"] for r in rs if r["n"] == n]) for n in ns]
+        label = kind if kind == "plug-in" else f"finite-sample (delta = {rs[0]['delta']})"
+        ax1.fill_between(ns, lo, hi, color=c, alpha=0.25, label=f"{label}: [V_lo, V_hi]")
+        ax1.plot(ns, lo, color=c, lw=1.2)
+        ax1.plot(ns, hi, color=c, lw=1.2)
+        ax2.plot(ns, cov, "o-", color=c, label=label)
+    for v in exact:
+        ax1.axhline(v, color="k", ls="--", lw=1)
+    ax1.plot([], [], "k--", label=f"exact bounds [{exact[0]:.2f}, {exact[1]:.2f}]")
+    ax1.set_xscale("log")
+    ax1.set_xlabel("records in the dataset")
+    ax1.set_ylabel("V*(s0) bounds")
+    ax1.set_title("value interval at the start state")
+    # Few records give vacuous upper bounds (r_max / (1 - gamma)); keep the converging part readable.
+    span = exact[1] - exact[0]
+    ax1.set_ylim(exact[0] - 2 * span, exact[1] + 2 * span)
+    ax1.text(0.02, 0.02, "y-axis clipped: small datasets give wider (vacuous) intervals", transform=ax1.transAxes, fontsize=7, color="0.3")
+    ax1.legend(fontsize=7, loc="upper right")
+    ax2.set_xscale("log")
+    ax2.set_ylim(-0.02, 1.02)
+    ax2.axhline(1.0, color="0.5", lw=0.8)
+    ax2.set_xlabel("records in the dataset")
+    ax2.set_ylabel("fraction of (s, a) whose intervals contain the truth")
+    ax2.set_title("coverage of the per-pair intervals")
+    ax2.legend(fontsize=7, loc="lower right")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    from causalnav.atomicio import atomic_write_bytes
+
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("datasize", help="how much data do I need: bound width and coverage against dataset size (CSV and plot)",
+                       description=__doc__.split("\n\n")[0])
+    add_config_argument(p, multiple=False)
+    p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES), help="dataset sizes in records (default 1e2 to 1e6)")
+    p.add_argument("--repeats", type=int, default=3, help="seeded datasets per size (default 3)")
+    p.add_argument("--delta", type=float, default=0.05, help="finite-sample level, in (0, 1) (default 0.05)")
+    p.add_argument("--seed", type=int, default=None, help="root seed, >= 0 (default: the config's seed)")
+    p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    (name,) = configs_of(args)
+    if not 0.0 < args.delta < 1.0:
+        raise UserError(f"--delta must lie in (0, 1), got {args.delta}")
+    if args.repeats < 1 or any(n < 1 for n in args.sizes):
+        raise UserError("--repeats and every --sizes value must be positive whole numbers")
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
+    config = load_run_config(name)
+    out = run_dir(f"datasize-{config_name(name)}", args.out)
+    bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
+    rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
+                          seed=config.seed if args.seed is None else args.seed, progress=bar.update)
+    bar.close()
+    write_csv(out / "datasize.csv", rows)
+    plot(out / "datasize.png", rows, exact, title=f"{config_name(name)}: how much data the bounds need (independent samples)")
+    for kind in ("plug-in", "finite-sample"):
+        for n in sorted(args.sizes):
+            rs = [r for r in rows if r["kind"] == kind and r["n"] == n]
+            print(f"{kind:>13} n={n:>8}: V*(s0) in [{np.median([r['V_lo'] for r in rs]):8.3f}, {np.median([r['V_hi'] for r in rs]):8.3f}] "
+                  f"(exact [{exact[0]:.3f}, {exact[1]:.3f}]), coverage {np.mean([r['coverage'] for r in rs]):.3f}")
+    print(f"wrote {out / 'datasize.csv'} and {out / 'datasize.png'}")
+    return 0
