@@ -62,6 +62,7 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
     scenario = build_model(config.scenario)
     policy = demonstrator_policy(scenario, config.demonstrator)
     m, s0 = scenario.model, scenario.start_state
+    # The exact bounds of the same support, from the exact observational distribution.
     exact = compute_bounds(dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="exact", delta=None)))
     exact_iv = (float(exact.values.V_lo[s0]), float(exact.values.V_hi[s0]))
     rows = []
@@ -150,6 +151,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--repeats", type=int, default=3, help="seeded datasets per size (default 3)")
     p.add_argument("--delta", type=float, default=0.05, help="finite-sample level, in (0, 1) (default 0.05)")
     p.add_argument("--seed", type=int, default=None, help="root seed, >= 0 (default: the config's seed)")
+    p.add_argument("--support", choices=("observed", "global"), default=None,
+                   help="outcomes allowed under do(a) (default: the config's bounds.support); 'observed' assumes "
+                        "nothing possible went unseen, which small datasets break")
     p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -166,13 +170,16 @@ def main(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
     config = load_run_config(name)
+    if args.support is not None:
+        config = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, support=args.support))
     out = run_dir(f"datasize-{config_name(name)}", args.out)
     bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
     rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
                           seed=config.seed if args.seed is None else args.seed, progress=bar.update)
     bar.close()
     write_csv(out / "datasize.csv", rows)
-    plot(out / "datasize.png", rows, exact, title=f"{config_name(name)}: how much data the bounds need (independent samples)")
+    plot(out / "datasize.png", rows, exact,
+         title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, independent samples)")
     for kind in ("plug-in", "finite-sample"):
         for n in sorted(args.sizes):
             rs = [r for r in rows if r["kind"] == kind and r["n"] == n]
