@@ -92,54 +92,48 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def plot(path: Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, title: str) -> None:
-    """Left: the start state's value interval against n (median over repeats), the exact one as dashed lines.
-    Right: per-pair coverage against n (mean over repeats)."""
+    """Three panels against n (log scale): the start state's interval width (median over repeats) beside the
+    exact width; the interval's ends beside the exact ones; and the per-pair coverage (mean over repeats)."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    from causalnav.atomicio import atomic_write_bytes
+
+    fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(14, 4.2))
     colours = {"plug-in": "tab:orange", "finite-sample": "tab:blue"}
+    span = exact[1] - exact[0]
     for kind, c in colours.items():
         rs = [r for r in rows if r["kind"] == kind]
         ns = sorted({r["n"] for r in rs})
-        lo = [np.median([r["V_lo"] for r in rs if r["n"] == n]) for n in ns]
-        hi = [np.median([r["V_hi"] for r in rs if r["n"] == n]) for n in ns]
-        cov = [np.mean([r["coverage"] for r in rs if r["n"] == n]) for n in ns]
-        label = kind if kind == "plug-in" else f"finite-sample (delta = {rs[0]['delta']})"
-        ax1.fill_between(ns, lo, hi, color=c, alpha=0.25, label=f"{label}: [V_lo, V_hi]")
-        ax1.plot(ns, lo, color=c, lw=1.2)
-        ax1.plot(ns, hi, color=c, lw=1.2)
-        ax2.plot(ns, cov, "o-", color=c, label=label)
+        med = lambda key: [float(np.median([r[key] for r in rs if r["n"] == n])) for n in ns]  # noqa: E731
+        label = kind if kind == "plug-in" else f"finite-sample, delta = {rs[0]['delta']}"
+        ax0.plot(ns, med("width"), "o-", color=c, label=label)
+        ax1.plot(ns, med("V_hi"), "o-", color=c, label=f"{label}: V_hi")
+        ax1.plot(ns, med("V_lo"), "s--", color=c, label=f"{label}: V_lo")
+        ax2.plot(ns, [float(np.mean([r["coverage"] for r in rs if r["n"] == n])) for n in ns], "o-", color=c, label=label)
+    ax0.axhline(span, color="k", ls="--", lw=1, label=f"exact width {span:.2f}")
+    ax0.set(xscale="log", yscale="log", xlabel="records in the dataset", ylabel="V_hi(s0) - V_lo(s0)",
+            title="width of the value interval at the start state")
+    ax0.legend(fontsize=7)
     for v in exact:
         ax1.axhline(v, color="k", ls="--", lw=1)
-    ax1.plot([], [], "k--", label=f"exact bounds [{exact[0]:.2f}, {exact[1]:.2f}]")
-    ax1.set_xscale("log")
-    ax1.set_xlabel("records in the dataset")
-    ax1.set_ylabel("V*(s0) bounds")
-    ax1.set_title("value interval at the start state")
-    # Few records give vacuous upper bounds (r_max / (1 - gamma)); keep the converging part readable.
-    span = exact[1] - exact[0]
-    ax1.set_ylim(exact[0] - 2 * span, exact[1] + 2 * span)
-    ax1.text(0.02, 0.02, "y-axis clipped: small datasets give wider (vacuous) intervals", transform=ax1.transAxes, fontsize=7, color="0.3")
-    ax1.legend(fontsize=7, loc="upper right")
-    ax2.set_xscale("log")
-    ax2.set_ylim(-0.02, 1.02)
+    ax1.plot([], [], "k--", label=f"exact [{exact[0]:.2f}, {exact[1]:.2f}]")
+    ax1.set(xscale="log", xlabel="records in the dataset", ylabel="V*(s0) bounds", title="its ends (y-axis clipped)",
+            ylim=(exact[0] - 1.5 * span, exact[1] + 1.5 * span))
+    ax1.legend(fontsize=6, loc="upper right")
+    ax2.set(xscale="log", ylim=(-0.02, 1.02), xlabel="records in the dataset", ylabel="fraction of (s, a) covering the truth",
+            title="coverage of the per-pair intervals")
     ax2.axhline(1.0, color="0.5", lw=0.8)
-    ax2.set_xlabel("records in the dataset")
-    ax2.set_ylabel("fraction of (s, a) whose intervals contain the truth")
-    ax2.set_title("coverage of the per-pair intervals")
     ax2.legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    import io
-
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    from causalnav.atomicio import atomic_write_bytes
-
     atomic_write_bytes(path, buf.getvalue())
 
 
