@@ -6,6 +6,8 @@ import argparse
 import importlib
 import sys
 
+from causalnav.errors import UserError  # re-exported: subcommands raise cli.UserError
+
 # Subcommand name -> module exposing ``register(subparsers)``; each module keeps heavy
 # imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
 SUBCOMMANDS = {
@@ -16,8 +18,11 @@ SUBCOMMANDS = {
 }
 
 
-class UserError(Exception):
-    """An error caused by the user's input, reported without a traceback."""
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (what is wrong, and where to look), exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> None:
@@ -35,15 +40,17 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
 
 
 def check_learning_arguments(args: argparse.Namespace) -> None:
-    """Reject non-positive budgets with a one-line error."""
+    """Reject non-positive budgets, a negative seed and an unusable ``--out`` with a one-line error, before any work."""
+    from causalnav import argcheck
+
     for flag in ("trials", "episodes", "workers"):
-        v = getattr(args, flag)
-        if v is not None and v < 1:
-            raise UserError(f"--{flag} must be a positive whole number, got {v}")
+        argcheck.positive(getattr(args, flag), f"--{flag}")
+    argcheck.seed(args.seed)
+    argcheck.out_dir(args.out)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="causalnav",
         description="Transfer reinforcement learning under hidden context: causal bounds, bound-constrained learners, and a MuJoCo testbed.",
     )
@@ -65,11 +72,14 @@ def main(argv: list[str] | None = None) -> int:
     from causalnav.tabular.dataset import DatasetError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a one-line usage error: a return code, so that main() can be called in-process
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except (ConfigError, DatasetError, UserError, RenderingUnavailable) as exc:
-        print(f"causalnav {args.command}: error: {exc}", file=sys.stderr)
+        print(f"causalnav {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # Output piped into `head` and the like: not an error of ours.
@@ -77,9 +87,19 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        # A file the user named could not be read or written (permissions, a full disk, a
+        # folder where a file was expected): theirs to fix, so one line, not a traceback.
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"causalnav {args.command}: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"causalnav {args.command}: interrupted; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
         return 130
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

@@ -7,9 +7,12 @@ Sections: ``[scenario]`` (the arena and its hidden context), ``[demonstrator]``,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
+
+import numpy as np
 
 from causalnav.agents.config import LearningConfig
 from causalnav.configio import ConfigError, from_dict, load_toml
@@ -19,6 +22,10 @@ from causalnav.tabular.scenario import ScenarioConfig
 
 #: The shipped configs live in the repository's top-level ``runs/`` folder.
 RUNS_DIR = Path(__file__).resolve().parent.parent / "runs"
+
+#: The most demonstrator records a sampled-data config (or ``causalnav collect``) may ask for:
+#: the tabular demonstrator records in a Python loop and keeps every record in memory.
+MAX_RECORDS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -47,8 +54,10 @@ class BoundsConfig:
             raise ValueError("bounds.method = 'lp' gives plug-in bounds; remove bounds.delta or use 'closed_form'")
         if self.episodes < 1 or self.episode_length < 1:
             raise ValueError("bounds.episodes and bounds.episode_length must be positive")
-        if self.theorem1_target_weight <= 0:
-            raise ValueError("bounds.theorem1_target_weight must be positive")
+        if self.episodes * self.episode_length > MAX_RECORDS:
+            raise ValueError(f"bounds.episodes x bounds.episode_length = {self.episodes * self.episode_length:.3g} records, over the limit {MAX_RECORDS:.0e}")
+        if not (math.isfinite(self.theorem1_target_weight) and self.theorem1_target_weight > 0):
+            raise ValueError(f"bounds.theorem1_target_weight must be a finite positive number, got {self.theorem1_target_weight}")
 
 
 @dataclass(frozen=True)
@@ -63,6 +72,13 @@ class PaperRow:
     upper: float
     next_state: tuple[int, int] | None = None
     """For transition rows, ``[x, y]`` of s'."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.action <= 4:
+            raise ValueError(f"paper row at {list(self.state)}: action must be 1-4, got {self.action}")
+        for key in ("true", "naive", "lower", "upper"):
+            if not math.isfinite(getattr(self, key)):
+                raise ValueError(f"paper row at {list(self.state)}: {key} must be a finite number, got {getattr(self, key)}")
 
 
 @dataclass(frozen=True)
@@ -84,7 +100,51 @@ class RunConfig:
     learning: LearningConfig = field(default_factory=LearningConfig)
     mujoco: MujocoConfig | None = None
     seed: int = 0
-    """Root seed; every generator in a run is derived from it."""
+    """Root seed; every generator in a run is derived from it (a whole number >= 0)."""
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed must be a whole number >= 0 (numpy seeds are non-negative), got {self.seed}")
+        arena = self.scenario.arena()  # the scenario validated its own map already
+        U = self.scenario.n_contexts
+        where = f"the {arena.width}x{arena.height} map of scenario {self.scenario.name!r}"
+        seen = set()
+        for rule in self.demonstrator.rules:
+            if not arena.is_free(tuple(rule.state)):
+                raise ValueError(f"demonstrator rule at {list(rule.state)}: not a free cell of {where} (a wall or outside)")
+            if len(rule.actions) != U:
+                raise ValueError(f"demonstrator rule at {list(rule.state)} gives {len(rule.actions)} actions but there are {U} contexts")
+            if tuple(rule.state) in seen:
+                raise ValueError(f"demonstrator: two rules are given for {list(rule.state)}")
+            seen.add(tuple(rule.state))
+        if self.paper is not None:
+            for row in self.paper.rows:
+                for name, cell in (("state", row.state), ("next_state", row.next_state)):
+                    if cell is not None and not arena.is_free(tuple(cell)):
+                        raise ValueError(f"paper row: {name} {list(cell)} is not a free cell of {where} (a wall or outside)")
+                if self.paper.quantity == "transition" and row.next_state is None:
+                    raise ValueError(f"paper row at {list(row.state)}: a transition table's rows need next_state")
+        if self.mujoco is not None:
+            from causalnav.sim.config import check_against_scenario
+
+            check_against_scenario(self.mujoco, U, set(arena.cells))
+
+    def support_radii(self, arena) -> np.ndarray:
+        """The declared transition support: per state, how many arena moves one record may cover, shape (S,).
+
+        1 everywhere (stay, or step to a free neighbour), unless ``mujoco.support_radius`` is set:
+        then that radius at every cell, or only at the wind cells (``mujoco.support_radius_at``).
+        See :mod:`causalnav.tabular.support`.
+        """
+        r = np.ones(arena.n_states, dtype=int)
+        M = self.mujoco
+        if M is not None and M.support_radius is not None:
+            if M.support_radius_at == "all":
+                r[:] = M.support_radius
+            else:
+                for w in M.wind:
+                    r[arena.state_index(w.cell)] = M.support_radius
+        return np.maximum(r, 1)
 
 
 def resolve_config_path(name_or_path: str | Path) -> Path:

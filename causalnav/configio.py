@@ -74,7 +74,10 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise ConfigError(f"{where}: {value} is too large for a number") from None
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected a whole number, got {value!r}")
@@ -125,16 +128,51 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+#: A config larger than this is not a hand-written config (the shipped ones are a few kB).
+MAX_CONFIG_BYTES = 1_000_000
+
+
+def decode_text(data: bytes, name: str) -> str:
+    """UTF-8 text (a leading byte-order mark dropped), or a :class:`ConfigError` saying how to fix the file.
+
+    Raises:
+        ConfigError: UTF-16/32 or gzip content, or bytes that are not UTF-8, naming the line.
+    """
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff") or data[:4] in (b"\x00\x00\xfe\xff", b"\xff\xfe\x00\x00"):
+        raise ConfigError(f"{name}: the file is UTF-16 or UTF-32; save it as UTF-8")
+    if data[:2] == b"\x1f\x8b":
+        raise ConfigError(f"{name}: the file is gzip-compressed; decompress it (gunzip) first")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ConfigError(f"{name}: line {line}: byte 0x{data[exc.start]:02x} is not UTF-8; save the file as UTF-8") from None
+
+
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file, turning a syntax error into a :class:`ConfigError` naming the file."""
+    """Read a TOML file, turning a syntax error into a :class:`ConfigError` naming the file.
+
+    A UTF-8 byte-order mark and CRLF line ends are accepted; other encodings are named.
+    """
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist")
+        raise ConfigError(f"config file {path} does not exist" if not path.is_dir() else f"{path} is a directory, not a config file")
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"{path}: {size} bytes is too large for a config file (limit {MAX_CONFIG_BYTES}); is it the right file?")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    text = decode_text(data, str(path))
+    if "\x00" in text:
+        raise ConfigError(f"{path}: the file contains NUL bytes (binary, or UTF-16 without a byte-order mark); save it as UTF-8 text")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply to be a config") from None
 
 
 def dumps_json(obj: Any) -> str:

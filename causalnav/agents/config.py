@@ -11,6 +11,10 @@ MethodName = Literal["q", "cbc_q", "ucb_q", "cb_ucb_q"]
 #: Every learner ``causalnav reproduce`` runs, in plotting order.
 METHODS: tuple[str, ...] = ("q", "cbc_q", "ucb_q", "cb_ucb_q")
 
+#: Caps on the learning budget: every trial keeps three curves of ``episodes`` floats in memory.
+MAX_TRIALS = 10_000
+MAX_EPISODE_CELLS = 10_000_000  # trials x episodes, per method
+
 
 @dataclass(frozen=True)
 class QLearningHyper:
@@ -52,8 +56,8 @@ class UCBQHyper:
     def __post_init__(self) -> None:
         if self.bonus_scale < 0 or not math.isfinite(self.bonus_scale):
             raise ValueError(f"bonus_scale must be a finite number >= 0, got {self.bonus_scale}")
-        if self.horizon is not None and not self.horizon >= 1.0:
-            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.horizon is not None and not (self.horizon >= 1.0 and math.isfinite(self.horizon)):
+            raise ValueError(f"horizon must be a finite number >= 1, got {self.horizon}")
         if not 0.0 < self.horizon_tolerance < 1.0:
             raise ValueError(f"horizon_tolerance must lie in (0, 1), got {self.horizon_tolerance}")
         if not 0.0 < self.delta < 1.0:
@@ -90,8 +94,8 @@ class GridConfig:
         for name in ("q_epsilon", "q_lr_exponent", "ucb_bonus_scale", "ucb_horizon"):
             if not getattr(self, name):
                 raise ValueError(f"grid.{name} must list at least one value")
-        if self.trials < 1:
-            raise ValueError("grid.trials must be positive")
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise ValueError(f"grid.trials must be a positive whole number up to {MAX_TRIALS}, got {self.trials}")
 
 
 @dataclass(frozen=True)
@@ -120,12 +124,16 @@ class LearningConfig:
     def __post_init__(self) -> None:
         if self.trials < 1:
             raise ValueError(f"trials must be positive, got {self.trials}")
+        if self.trials > MAX_TRIALS:
+            raise ValueError(f"trials = {self.trials} is over the cap {MAX_TRIALS}; run several smaller runs (each --seed gives independent trials)")
         if self.episodes < 1:
             raise ValueError(f"episodes must be positive, got {self.episodes}")
+        if self.trials * self.episodes > MAX_EPISODE_CELLS:
+            raise ValueError(f"trials x episodes = {self.trials * self.episodes:.3g} is over the cap {MAX_EPISODE_CELLS:.0e} (the curves are kept in memory); lower one of them")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be positive, got {self.max_steps}")
-        if not self.band > 0:
-            raise ValueError(f"band must be positive, got {self.band}")
+        if not (self.band > 0 and math.isfinite(self.band)):
+            raise ValueError(f"band must be a finite positive number, got {self.band}")
         if not self.methods:
             raise ValueError("methods must name at least one learner")
         unknown = [m for m in self.methods if m not in METHODS]

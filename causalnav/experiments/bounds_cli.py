@@ -11,25 +11,49 @@ from typing import Any
 
 import numpy as np
 
-from causalnav.config import load_run_config
+from causalnav import argcheck
+from causalnav.config import MAX_RECORDS, load_run_config
 from causalnav.configio import to_dict
+from causalnav.errors import UserError
+from causalnav.experiments import dataset_io
 from causalnav.experiments.pipeline import bounds_from_data
 from causalnav.runio import atomic_write_json
 from causalnav.tabular.arena import ACTION_NAMES
-from causalnav.tabular.dataset import load_dataset, write_dataset
-from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
 from causalnav.tabular.scenario import build_model
 
 
 def run_collect(args: argparse.Namespace) -> int:
+    # Every flag is checked before the config is loaded or any record drawn.
+    argcheck.positive(args.episodes, "--episodes")
+    argcheck.positive(args.episode_length, "--episode-length")
+    if args.episodes * args.episode_length > MAX_RECORDS:
+        raise UserError(f"--episodes x --episode-length = {args.episodes * args.episode_length:.3g} records, over the limit {MAX_RECORDS:.0e}")
+    argcheck.seed(args.seed)
+    if args.format == "csv":
+        if args.out is None:
+            raise UserError("--out is required for --format csv (the dataset file to write)")
+        out = argcheck.out_file(args.out)
     config = load_run_config(args.config)
+    if args.format == "minari":
+        from causalnav.sim.minari_io import minari_root
+
+        dataset_id = args.dataset_id or f"causalnav/{config.scenario.name}-{args.source}-v0"
+        out = argcheck.new_dir(args.out if args.out is not None else minari_root() / dataset_id)
+    elif args.dataset_id is not None:
+        raise UserError("--dataset-id names a Minari dataset; add --format minari")
     scenario = build_model(config.scenario)
-    policy = demonstrator_policy(scenario, config.demonstrator)
-    rng = np.random.default_rng([args.seed if args.seed is not None else config.seed, 2])
-    recs = collect(scenario, policy, episodes=args.episodes, episode_length=args.episode_length, rng=rng, mode=args.mode)
-    path = write_dataset(args.out, recs, scenario.arena)
-    print(f"wrote {len(recs)} records from {args.episodes} demonstrator {'episodes' if args.mode == 'trajectories' else 'batches'} to {path}", file=sys.stderr)
+    seed = args.seed if args.seed is not None else config.seed
+    col = dataset_io.collect_demonstrator(config, scenario, source=args.source, episodes=args.episodes, episode_length=args.episode_length, mode=args.mode, seed=seed)
+    try:
+        path = dataset_io.write_collection(out, col, config, scenario, fmt=args.format, dataset_id=dataset_id if args.format == "minari" else "")
+    except (FileExistsError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    what = "episodes" if args.mode == "trajectories" else "batches"
+    print(f"wrote {len(col.records)} records from {args.episodes} demonstrator {what} ({args.source}) to {path}"
+          + (f" (Minari dataset {dataset_id}; the hidden context is only in infos['context'], ground truth for evaluation)" if args.format == "minari" else ""),
+          file=sys.stderr)
     return 0
 
 
@@ -73,27 +97,49 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
     }
 
 
-def run_bounds(args: argparse.Namespace) -> int:
-    config = load_run_config(args.config)
+def bounds_overrides(config, *, delta, method, support):
+    """The config with ``bounds`` set from the command line, or a :class:`UserError` naming the flags that conflict."""
     b = config.bounds
-    overrides = {k: v for k, v in (("delta", args.delta), ("support", args.support), ("method", args.method)) if v is not None}
-    config = dataclasses.replace(config, bounds=dataclasses.replace(b, data="sampled", **overrides))
+    method = method or b.method
+    d = b.delta if delta is None else (None if delta == "none" else delta)
+    if method == "lp" and d is not None:
+        given = f"--delta {delta}" if delta not in (None, "none") else f"the config's bounds.delta = {b.delta}"
+        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")
+    try:
+        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return dataclasses.replace(config, bounds=nb)
+
+
+def run_bounds(args: argparse.Namespace) -> int:
+    delta = argcheck.delta(args.delta)
+    out = argcheck.out_file(args.out, example="bounds.json")
+    config = bounds_overrides(load_run_config(args.config), delta=delta, method=args.method, support=args.support)
     scenario = build_model(config.scenario)
-    recs = load_dataset(args.dataset, scenario.arena)
+    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context)
+    recs = loaded.records
     m = scenario.model
-    values = np.union1d(m.reward_values, np.unique(recs.reward))
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=values)
+    # The config's alphabet, never grown by the data: the loader rejected every other reward.
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
     policy = demonstrator_policy(scenario, config.demonstrator)
     result = bounds_from_data(config, scenario, policy, data)
     report = bounds_report(config, result, data.counts)
-    if args.out:
-        atomic_write_json(Path(args.out), report)
+    report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
+    if args.compare_context:
+        report["context_check"] = dataset_io.context_check(recs, loaded.contexts, scenario, result.intervals)
+    if out:
+        atomic_write_json(out, report)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         lo, hi = report["value_bounds"]
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, support = {config.bounds.support}")
         print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f}")
+        if "context_check" in report:
+            c = report["context_check"]
+            print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "
+                  f"(prior {c['prior']}); the context-aware plug-in estimate lies inside the bounds at {c['pairs_inside']} of {c['pairs_checked']} pairs")
         print(f"{'state':<9}{'action':<8}{'n':>7}  {'E[r | do(a)]':<22}{'naive':>8}  {'Q*':<22}")
         for p in report["pairs"]:
             print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  [{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]    {p['naive_reward']:8.3f}  [{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]")
@@ -101,9 +147,13 @@ def run_bounds(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("collect", help="run a config's demonstrator in the tabular model and write a dataset file")
+    p = sub.add_parser("collect", help="run a config's demonstrator (tabular model or MuJoCo simulator) and write a dataset (CSV or Minari)")
     p.add_argument("config", help="run config name or path")
-    p.add_argument("--out", required=True, help="dataset CSV to write")
+    p.add_argument("--out", default=None, help="the dataset CSV to write, or the Minari dataset folder (default for minari: <Minari root>/<dataset id>)")
+    p.add_argument("--format", choices=("csv", "minari"), default="csv",
+                   help="csv: context-free records; minari: a Minari dataset, the hidden context only in infos['context'] (ground truth, for evaluation)")
+    p.add_argument("--source", choices=("tabular", "mujoco"), default="tabular", help="the tabular model, or the MuJoCo simulator (configs with a [mujoco] table)")
+    p.add_argument("--dataset-id", default=None, help="Minari dataset id (default causalnav/<scenario>-<source>-v0)")
     p.add_argument("--episodes", type=int, default=500, help="demonstrator episodes (default 500)")
     p.add_argument("--episode-length", type=int, default=50, help="steps per episode (default 50)")
     p.add_argument("--mode", choices=("trajectories", "independent"), default="trajectories", help="episodes from the start, or independent (state, context) draws")
@@ -112,10 +162,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     q = sub.add_parser("bounds", help="causal bounds on rewards, transitions and values from a dataset file")
     q.add_argument("config", help="run config name or path: the arena and reward alphabet the dataset refers to")
-    q.add_argument("--dataset", required=True, help="CSV of x,y,action,next_x,next_y,reward records (see causalnav/tabular/dataset.py)")
-    q.add_argument("--delta", type=float, default=None, help="all bounds hold together with probability >= 1 - delta (default: the config's)")
+    q.add_argument("--dataset", required=True, help="a CSV of x,y,action,next_x,next_y,reward records (see causalnav/tabular/dataset.py), "
+                   "a Minari dataset folder, or a local Minari dataset id")
+    q.add_argument("--delta", default=None, help="all bounds hold together with probability >= 1 - delta, in (0, 1); 'none' for plug-in bounds (default: the config's)")
     q.add_argument("--support", choices=("observed", "global"), default=None)
     q.add_argument("--method", choices=("closed_form", "lp"), default=None)
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
+    q.add_argument("--compare-context", action="store_true", help="(Minari datasets) compare the bounds with the hidden context recorded in infos, ground truth for evaluation")
     q.set_defaults(func=run_bounds)

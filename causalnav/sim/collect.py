@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,8 @@ class Collected:
         start, end: positions at the start and end of each macro-step, shape (N, 2).
         paths: per recorded episode, a list of (record index, path (n_phys, 2)) for physics-step replay.
         off_centre_rate: fraction of macro-steps that ended off-centre.
+        start_velocity, end_velocity: the robot's velocity at the start and end of each
+            macro-step, m/s, shape (N, 2) (with the positions, the ``PointArena-v0`` observation).
     """
 
     records: Transitions
@@ -30,6 +33,8 @@ class Collected:
     end: np.ndarray
     paths: dict[int, list[tuple[int, np.ndarray]]]
     off_centre_rate: float
+    start_velocity: np.ndarray | None = None
+    end_velocity: np.ndarray | None = None
 
 
 #: Paper action index (0-based) -> (dx, dy) of the servo target.
@@ -72,7 +77,7 @@ def collect_demonstrations(
     rho = np.asarray(task.scenario.context_prior)
     cell_xy = np.array(arena.cells, dtype=float)
     is_goal = np.array([task.is_goal(s) for s in range(arena.n_states)])
-    starts, ends, acts, rews, eps, ctxs = [], [], [], [], [], []
+    starts, ends, acts, rews, eps, ctxs, v0s, v1s, last = [], [], [], [], [], [], [], [], []
     paths: dict[int, list[tuple[int, np.ndarray]]] = {}
     n_rec = 0
     if mode == "independent":
@@ -86,10 +91,11 @@ def collect_demonstrations(
             cells = cell_xy[s]
             br, gu = task.forces_batch(rng, u, cells)
             tg = (cells + _DELTAS[a]) * cs
-            end, _, _ = stepper.step(pos, vel, tg, br, gu)
+            end, v2, _ = stepper.step(pos, vel, tg, br, gu)
             s2 = states_of(arena, end, cs)
             r = task.payout_batch(rng, u, s2)
             starts.append(pos), ends.append(end), acts.append(a), rews.append(r), eps.append(np.full(n, -1)), ctxs.append(u)
+            v0s.append(vel), v1s.append(v2), last.append(np.ones(n, dtype=bool))
         if progress is not None:
             progress(1, 1)
     elif mode == "trajectories":
@@ -120,6 +126,7 @@ def collect_demonstrations(
                     if k < record_paths:
                         paths.setdefault(int(k), []).append((n_rec + j, path[j]))
             starts.append(pos[idx].copy()), ends.append(end), acts.append(a), rews.append(r), eps.append(idx), ctxs.append(ctx[idx].copy())
+            v0s.append(vel[idx].copy()), v1s.append(v2), last.append(np.full(n, t == episode_length - 1))
             n_rec += n
             pos[idx], vel[idx], state[idx] = end, v2, s2
             alive[idx] = ~is_goal[s2]
@@ -129,7 +136,11 @@ def collect_demonstrations(
         raise ValueError(f"collection mode must be 'trajectories' or 'independent', got {mode!r}")
     start, end = np.concatenate(starts), np.concatenate(ends)
     recs = lift_macro_steps(arena, cs, start, np.concatenate(acts), end, np.concatenate(rews), np.concatenate(eps))
+    # Gymnasium's flags: a goal ends the episode; the time limit (or a single independent draw) cuts it.
+    terminated = is_goal[recs.next_state]
+    recs = dataclasses.replace(recs, terminated=terminated, truncated=np.concatenate(last) & ~terminated)
     from causalnav.sim.discretise import off_centre_rate
 
     return Collected(records=recs, contexts=np.concatenate(ctxs), start=start, end=end, paths=paths,
-                     off_centre_rate=off_centre_rate(end, cs, task.config.centre_tolerance))
+                     off_centre_rate=off_centre_rate(end, cs, task.config.centre_tolerance),
+                     start_velocity=np.concatenate(v0s), end_velocity=np.concatenate(v1s))

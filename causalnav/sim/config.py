@@ -6,6 +6,7 @@ controller, the hidden wind and lighting, and the Monte Carlo and recording budg
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -25,6 +26,8 @@ class WindCell:
     """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
 
     def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (*self.direction, *self.calm_force, *self.storm_force)):
+            raise ValueError(f"mujoco.wind at {list(self.cell)}: direction and forces must be finite numbers")
         if not all(0.0 <= p <= 1.0 for p in self.storm_probability):
             raise ValueError(f"mujoco.wind at {list(self.cell)}: storm_probability entries must lie in [0, 1]")
         for name, (lo, hi) in (("calm_force", self.calm_force), ("storm_force", self.storm_force)):
@@ -92,11 +95,17 @@ class MujocoConfig:
     def __post_init__(self) -> None:
         positive = ("cell_size", "wall_height", "timestep", "robot_radius", "robot_mass", "servo_kp", "max_force", "move_time", "control_time", "max_speed", "centre_tolerance")
         for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"mujoco.{name} must be positive, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"mujoco.{name} must be a finite positive number, got {v}")
         for name in ("damping", "servo_kv", "settle_time", "breeze_std"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"mujoco.{name} must not be negative, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ValueError(f"mujoco.{name} must be a finite number >= 0, got {v}")
+        if self.support_radius is not None and self.support_radius < 1:
+            raise ValueError(f"mujoco.support_radius must be at least 1 (or absent), got {self.support_radius}")
+        if self.mc_rollouts > 100_000 or self.max_steps > 100_000 or self.render_size > 4096:
+            raise ValueError("mujoco.mc_rollouts and max_steps are capped at 100000 and render_size at 4096 (memory grows with each)")
         if self.robot_radius >= self.cell_size / 2:
             raise ValueError("mujoco.robot_radius must be less than half of mujoco.cell_size")
         if self.mc_rollouts < 1 or self.max_steps < 1 or self.render_size < 16 or self.rerun_episodes < 0 or self.rerun_frame_every < 0:

@@ -1,78 +1,194 @@
 """The demonstrator dataset file: context-free ``(s, a, s', r)`` records as CSV, validated on load.
 
-A user can write this file from their own robot's logs. Format (UTF-8 CSV, a header
-line, ``#`` starts a comment line)::
+A user can write this file from their own robot's logs. Format (UTF-8 CSV, optionally
+with a byte-order mark, LF or CRLF line ends, or gzip-compressed; a header line; a line
+starting with ``#`` is a comment, in any encoding)::
 
-    x,y,action,next_x,next_y,reward[,episode][,t]
+    x,y,action,next_x,next_y,reward[,episode][,t][,terminated][,truncated]
 
 - ``x, y``: the cell ``[x, y]`` the record starts in (whole numbers, a free cell of the arena);
 - ``action``: the paper's numbering, 1 up, 2 right, 3 down, 4 left;
 - ``next_x, next_y``: the cell after the move;
-- ``reward``: a finite number;
-- ``episode``, ``t`` (optional): the demonstrator episode and step, kept for reference.
+- ``reward``: a finite number of the config's reward alphabet (step reward, goal payouts, 0);
+- ``episode``, ``t`` (optional): the demonstrator episode (-1: an independent sample) and
+  step (a whole number >= 0), kept for reference;
+- ``terminated``, ``truncated`` (optional, ``0``/``1`` or ``true``/``false``): as in Gymnasium
+  and Minari, the record's next cell is terminal (a goal or another absorbing state), or
+  the episode was cut after it by a time limit.
+
+Numbers are plain ASCII decimals (``-1``, ``0.5``, ``1e-3``); Python's looser spellings
+(``0_2``, full-width digits) are rejected rather than silently read as something else.
 
 There is deliberately no context column: the learner never sees the context. A file
 with a column that is not listed above is rejected, so a context column cannot slip in.
-Loading is all-or-nothing: any bad row raises :class:`DatasetError` naming the row
-(counting the header as line 1) and the field, and returns nothing.
+
+Checks against the config (:func:`validate_records`, shared with the Minari loader):
+every reward lies in the alphabet; no record starts in a terminal state (the config's
+goals and ``scenario.terminal`` cells, and every cell a record marks ``terminated``); a
+record entering a config-terminal cell does not say ``terminated = 0``; every transition
+lies inside the declared support (:mod:`causalnav.tabular.support`). Loading is
+all-or-nothing: any bad row raises :class:`DatasetError` naming the file, the line
+(counting every physical line, the header included, from 1) and the field, and returns nothing.
 """
 
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import math
+import re
+import zlib
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from causalnav.atomicio import atomic_write_text
 from causalnav.tabular.arena import Arena
 from causalnav.tabular.demonstrator import Transitions
+from causalnav.tabular.support import SupportError, check_support, terminal_states
 
 REQUIRED = ("x", "y", "action", "next_x", "next_y", "reward")
-OPTIONAL = ("episode", "t")
+OPTIONAL = ("episode", "t", "terminated", "truncated")
+
+#: A record is a handful of short numbers; a longer line is not a record (and would make csv fail).
+MAX_LINE_CHARS = 1000
+#: Decompressed size limit of a gzipped dataset.
+MAX_GZIP_BYTES = 2 * 1024**3
+
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NON_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+_TRUE, _FALSE = {"1", "true"}, {"0", "false"}
 
 
 class DatasetError(ValueError):
-    """A dataset file that cannot be read as context-free demonstrator records."""
+    """A dataset that cannot be read as context-free demonstrator records of the config's world."""
 
 
-def _int_field(value: str, line: int, name: str) -> int:
-    try:
-        f = float(value)
-    except ValueError:
-        raise DatasetError(f"line {line}: field {name!r} is {value!r}, not a whole number") from None
+def _int_field(value: str, where: str, name: str) -> int:
+    if not _NUMBER.fullmatch(value):
+        raise DatasetError(f"{where}: field {name!r} is {value!r}, not a whole number")
+    f = float(value)
     if not math.isfinite(f) or f != int(f):
-        raise DatasetError(f"line {line}: field {name!r} is {value!r}, not a whole number")
+        raise DatasetError(f"{where}: field {name!r} is {value!r}, not a whole number")
     return int(f)
 
 
-def load_dataset(path: str | Path, arena: Arena, *, reward_values: np.ndarray | None = None) -> Transitions:
-    """Read and validate a dataset file against an arena.
+def _reward_field(value: str, where: str) -> float:
+    if value.lower() in _NON_FINITE:
+        raise DatasetError(f"{where}: field 'reward' is {value!r}; rewards must be finite")
+    if not _NUMBER.fullmatch(value):
+        raise DatasetError(f"{where}: field 'reward' is {value!r}, not a number")
+    r = float(value)
+    if not math.isfinite(r):
+        raise DatasetError(f"{where}: field 'reward' is {value!r}; rewards must be finite")
+    return r
+
+
+def _bool_field(value: str, where: str, name: str) -> bool:
+    v = value.lower()
+    if v in _TRUE:
+        return True
+    if v in _FALSE:
+        return False
+    raise DatasetError(f"{where}: field {name!r} is {value!r}; write 0 or 1 (or false / true)")
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if data[:2] == b"\x1f\x8b":
+        try:
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as fh:
+                data = fh.read(MAX_GZIP_BYTES + 1)
+        except (OSError, EOFError, zlib.error) as exc:
+            raise DatasetError(f"{path}: looks gzip-compressed but cannot be decompressed ({exc}); is the file complete?") from None
+        if len(data) > MAX_GZIP_BYTES:
+            raise DatasetError(f"{path}: decompresses to more than {MAX_GZIP_BYTES} bytes; split the dataset")
+    return data
+
+
+def _data_lines(path: Path) -> list[tuple[int, str]]:
+    """``(line number, text)`` of every non-blank, non-comment line, decoded as UTF-8."""
+    data = _read_bytes(path)
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise DatasetError(f"{path}: the file is UTF-16 or UTF-32; save it as UTF-8 (CSV UTF-8 in a spreadsheet's save dialog)")
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # a UTF-8 byte-order mark, as spreadsheets write
+    out = []
+    for i, raw in enumerate(data.splitlines()):  # bytes.splitlines: \n, \r\n and \r only
+        stripped = raw.strip()
+        if not stripped or stripped.startswith(b"#"):
+            continue  # a comment may be in any encoding: it is never read
+        where = f"{path}: line {i + 1}"
+        if b"\x00" in raw:
+            raise DatasetError(f"{where} contains NUL bytes: the file is binary, or UTF-16 without a byte-order mark; save it as UTF-8 CSV")
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise DatasetError(f"{where}: byte 0x{raw[exc.start]:02x} is not UTF-8; save the file as UTF-8") from None
+        if len(text) > MAX_LINE_CHARS:
+            raise DatasetError(f"{where} is {len(text)} characters long; a record is a few short numbers (limit {MAX_LINE_CHARS})")
+        out.append((i + 1, text))
+    return out
+
+
+def _fields(text: str, where: str) -> list[str]:
+    try:
+        return [f.strip() for f in next(csv.reader([text]))]
+    except (csv.Error, StopIteration) as exc:
+        raise DatasetError(f"{where}: not a CSV line ({exc})") from None
+
+
+def load_dataset(
+    path: str | Path,
+    arena: Arena,
+    *,
+    reward_values: np.ndarray | None = None,
+    terminal: np.ndarray | None = None,
+    support: np.ndarray | None = None,
+    support_radius: np.ndarray | int | None = None,
+) -> Transitions:
+    """Read and validate a dataset file against an arena (and, when given, the config's declarations).
 
     Args:
-        path: the CSV file.
+        path: the CSV file (plain or gzipped).
         arena: the arena whose cells the records refer to.
-        reward_values: if given, every reward must be one of these.
+        reward_values: the reward alphabet, shape (R,); every reward must be one of these.
+        terminal: the config's terminal states (goals, ``scenario.terminal``), shape (S,) bool.
+        support: the declared transition support, shape (S, S) or (S, A, S) bool
+            (:func:`causalnav.tabular.support.support_mask`).
+        support_radius: the radius ``support`` was built from, for the error message.
+
+    Returns:
+        The records; ``terminated`` is filled from the column, or else from ``terminal``
+        (the next state is terminal); ``truncated`` from its column, else ``None``.
 
     Raises:
-        DatasetError: a missing file, an empty file, a wrong header, a malformed, NaN or
-            out-of-range field, or a cell that is a wall or outside the arena.
+        DatasetError: a missing, unreadable or non-UTF-8 file, an empty file, a wrong header,
+            a malformed, NaN or out-of-range field, a cell that is a wall or outside the
+            arena, or a record that breaks one of the checks of :func:`validate_records`.
     """
     path = Path(path)
+    if path.is_dir():
+        raise DatasetError(f"{path} is a directory, not a dataset file (a Minari dataset folder has data/metadata.json)")
     if not path.is_file():
         raise DatasetError(f"dataset file {path} does not exist")
-    text = path.read_text(encoding="utf-8")
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
+    lines = _data_lines(path)
     if not lines:
         raise DatasetError(f"{path}: the file is empty; expected a header {','.join(REQUIRED)} and one record per line")
     header_line, header_text = lines[0]
-    header = [h.strip() for h in next(csv.reader([header_text]))]
+    header = _fields(header_text, f"{path}: line {header_line}")
     missing = [c for c in REQUIRED if c not in header]
     unknown = [c for c in header if c not in REQUIRED + OPTIONAL]
     if unknown:
-        raise DatasetError(f"{path}: unknown column {unknown[0]!r} on line {header_line}; columns are {', '.join(REQUIRED)} and optionally {', '.join(OPTIONAL)} (no context column: the learner must not see it)")
+        raise DatasetError(
+            f"{path}: unknown column {unknown[0]!r} on line {header_line} (the first line must be the header); columns are "
+            f"{', '.join(REQUIRED)} and optionally {', '.join(OPTIONAL)} (no context column: the learner must not see it)"
+        )
     if missing:
         raise DatasetError(f"{path}: the header on line {header_line} lacks column(s) {', '.join(missing)}; expected {','.join(REQUIRED)}")
     if len(set(header)) != len(header):
@@ -86,43 +202,119 @@ def load_dataset(path: str | Path, arena: Arena, *, reward_values: np.ndarray | 
     next_state = np.empty(n, dtype=int)
     reward = np.empty(n)
     episode = np.full(n, -1, dtype=int)
-    values = None if reward_values is None else np.asarray(reward_values, dtype=float)
+    terminated = np.zeros(n, dtype=bool) if "terminated" in col else None
+    truncated = np.zeros(n, dtype=bool) if "truncated" in col else None
+    line_of = np.array([ln for ln, _ in lines[1:]])
     for k, (line, row_text) in enumerate(lines[1:]):
-        row = [f.strip() for f in next(csv.reader(io.StringIO(row_text)))]
+        where = f"{path}: line {line}"
+        row = _fields(row_text, where)
         if len(row) != len(header):
-            raise DatasetError(f"{path}: line {line} has {len(row)} fields but the header has {len(header)}")
+            raise DatasetError(f"{where} has {len(row)} fields but the header has {len(header)}")
         get = lambda name: row[col[name]]  # noqa: E731
-        x, y = _int_field(get("x"), line, "x"), _int_field(get("y"), line, "y")
-        nx, ny = _int_field(get("next_x"), line, "next_x"), _int_field(get("next_y"), line, "next_y")
-        a = _int_field(get("action"), line, "action")
+        x, y = _int_field(get("x"), where, "x"), _int_field(get("y"), where, "y")
+        nx, ny = _int_field(get("next_x"), where, "next_x"), _int_field(get("next_y"), where, "next_y")
+        a = _int_field(get("action"), where, "action")
         if not 1 <= a <= 4:
-            raise DatasetError(f"{path}: line {line}: field 'action' is {a}; actions are 1 up, 2 right, 3 down, 4 left")
-        try:
-            r = float(get("reward"))
-        except ValueError:
-            raise DatasetError(f"{path}: line {line}: field 'reward' is {get('reward')!r}, not a number") from None
-        if not math.isfinite(r):
-            raise DatasetError(f"{path}: line {line}: field 'reward' is {get('reward')!r}; rewards must be finite")
-        if values is not None and not np.isclose(values, r).any():
-            raise DatasetError(f"{path}: line {line}: reward {r} is not in the reward alphabet {values.tolist()}")
+            raise DatasetError(f"{where}: field 'action' is {a}; actions are 1 up, 2 right, 3 down, 4 left")
+        r = _reward_field(get("reward"), where)
         for fx, fy, what in ((x, y, "x, y"), (nx, ny, "next_x, next_y")):
             if not arena.is_free((fx, fy)):
-                raise DatasetError(f"{path}: line {line}: fields {what} = [{fx}, {fy}] is not a free cell of the {arena.width}x{arena.height} arena")
+                raise DatasetError(f"{where}: fields {what} = [{fx}, {fy}] is not a free cell of the {arena.width}x{arena.height} arena")
         state[k] = arena.state_index((x, y))
         next_state[k] = arena.state_index((nx, ny))
         action[k] = a - 1
         reward[k] = r
         if "episode" in col:
-            episode[k] = _int_field(get("episode"), line, "episode")
-    return Transitions(state=state, action=action, next_state=next_state, reward=reward, episode=episode)
+            episode[k] = _int_field(get("episode"), where, "episode")
+            if episode[k] < -1:
+                raise DatasetError(f"{where}: field 'episode' is {episode[k]}; episodes are numbered from 0 (-1: an independent sample)")
+        if "t" in col and _int_field(get("t"), where, "t") < 0:
+            raise DatasetError(f"{where}: field 't' is {get('t')!r}; steps are numbered from 0")
+        if terminated is not None:
+            terminated[k] = _bool_field(get("terminated"), where, "terminated")
+        if truncated is not None:
+            truncated[k] = _bool_field(get("truncated"), where, "truncated")
+    if terminated is None and terminal is not None:
+        terminated = np.asarray(terminal, dtype=bool)[next_state]
+    recs = Transitions(state=state, action=action, next_state=next_state, reward=reward, episode=episode, terminated=terminated, truncated=truncated)
+    validate_records(
+        recs, arena, reward_values=reward_values, terminal=terminal, support=support, support_radius=support_radius,
+        where=lambda i: f"{path}: line {line_of[i]}", terminated_given="terminated" in col,
+    )
+    return recs
+
+
+def validate_records(
+    recs: Transitions,
+    arena: Arena,
+    *,
+    reward_values: np.ndarray | None = None,
+    terminal: np.ndarray | None = None,
+    support: np.ndarray | None = None,
+    support_radius: np.ndarray | int | None = None,
+    where: Callable[[int], str] | None = None,
+    terminated_given: bool = True,
+) -> None:
+    """The checks of a dataset against the config's declarations (see the module docstring).
+
+    Args:
+        recs: records with 0-based indices in the arena's state order.
+        where: ``callable(i) -> str`` locating record ``i`` in its source, for the messages.
+        terminated_given: whether ``recs.terminated`` came from the data (else it was inferred,
+            and is not checked against ``terminal``).
+
+    Raises:
+        DatasetError: naming the first offending record.
+    """
+    loc = where or (lambda i: f"record {i}")
+    cell = lambda s: list(arena.cell_of(int(s)))  # noqa: E731
+    if reward_values is not None and len(recs):
+        values = np.asarray(reward_values, dtype=float)
+        ok = np.isclose(recs.reward[:, None], values[None, :], rtol=1e-9, atol=1e-9).any(1)
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            raise DatasetError(
+                f"{loc(i)}: reward {recs.reward[i]!r} is not in the reward alphabet {values.tolist()} of the config "
+                f"({int((~ok).sum())} such records); fix the record or the config's step_reward / goal rewards"
+            )
+    declared = np.zeros(arena.n_states, dtype=bool) if terminal is None else np.asarray(terminal, dtype=bool)
+    term = recs.terminated if terminated_given else None
+    marked = terminal_states(arena.n_states, None, recs.next_state, term)
+    first_mark = {}
+    if term is not None:
+        for i in np.flatnonzero(term):
+            first_mark.setdefault(int(recs.next_state[i]), int(i))
+    starts = np.flatnonzero(declared[recs.state] | marked[recs.state])
+    if starts.size:
+        i = int(starts[0])
+        s = int(recs.state[i])
+        why = "a terminal state of the config (a goal or scenario.terminal)" if declared[s] else f"marked terminated by {loc(first_mark[s])}"
+        raise DatasetError(
+            f"{loc(i)}: the record starts in {cell(s)}, {why}; an episode ends there, so no record may start there "
+            f"({starts.size} such records): drop them, or remove the cell from the config's terminal cells"
+        )
+    if term is not None:
+        bad = np.flatnonzero((declared[recs.next_state] | marked[recs.next_state]) & ~term)
+        if bad.size:
+            i = int(bad[0])
+            s2 = int(recs.next_state[i])
+            why = "a terminal state of the config" if declared[s2] else f"a state {loc(first_mark[s2])} marks terminated"
+            raise DatasetError(f"{loc(i)}: the record enters {cell(s2)}, {why}, but says terminated = 0; set it to 1 ({bad.size} such records)")
+    if support is not None:
+        try:
+            check_support(arena, recs.state, recs.action, recs.next_state, support, where=loc, radius=support_radius)
+        except SupportError as exc:
+            raise DatasetError(str(exc)) from None
 
 
 def write_dataset(path: str | Path, records: Transitions, arena: Arena) -> Path:
-    """Write records atomically in the format above (with the ``episode`` column)."""
+    """Write records atomically in the format above (with ``episode``, and ``terminated`` / ``truncated`` when known)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(REQUIRED + ("episode",))
-    for s, a, s2, r, e in zip(records.state, records.action, records.next_state, records.reward, records.episode):
-        (x, y), (nx, ny) = arena.cell_of(s), arena.cell_of(s2)
-        w.writerow([x, y, int(a) + 1, nx, ny, repr(float(r)), int(e)])
+    flags = [(name, arr) for name, arr in (("terminated", records.terminated), ("truncated", records.truncated)) if arr is not None]
+    w.writerow(REQUIRED + ("episode",) + tuple(name for name, _ in flags))
+    cells = arena.cells
+    for k, (s, a, s2, r, e) in enumerate(zip(records.state, records.action, records.next_state, records.reward, records.episode)):
+        (x, y), (nx, ny) = cells[int(s)], cells[int(s2)]
+        w.writerow([x, y, int(a) + 1, nx, ny, repr(float(r)), int(e), *(int(bool(arr[k])) for _, arr in flags)])
     return atomic_write_text(path, buf.getvalue())

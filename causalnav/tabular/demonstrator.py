@@ -100,7 +100,12 @@ class Transitions:
 
     Attributes:
         state, action, next_state: 0-based indices. reward: the reward received.
-        episode: the episode each record came from (-1 for independent samples).
+        episode: the episode each record came from (-1 for independent samples, each its own
+            one-record episode).
+        terminated: bool, optional: the record's ``s'`` is terminal (a goal or another absorbing
+            state), as Gymnasium's ``terminated``; ``None`` when unknown.
+        truncated: bool, optional: the episode was cut after this record (a time limit), as
+            Gymnasium's ``truncated``; ``None`` when unknown.
     """
 
     state: np.ndarray
@@ -108,6 +113,8 @@ class Transitions:
     next_state: np.ndarray
     reward: np.ndarray
     episode: np.ndarray
+    terminated: np.ndarray | None = None
+    truncated: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.state.shape[0])
@@ -130,14 +137,35 @@ def collect(
     state (uniform) and a context (from the prior), one step each; the data's
     ``P(u | s)`` is then exactly the prior, which the formulas assume.
 
+    ``terminated`` marks records entering an absorbing state; ``truncated`` the last record
+    of an episode cut by ``episode_length`` (every independent draw not terminated).
+
     Args:
         policy: ``pi(a | s, u)``, shape (U, S, A).
+    """
+    return collect_with_contexts(scenario, policy, episodes=episodes, episode_length=episode_length, rng=rng, mode=mode)[0]
+
+
+def collect_with_contexts(
+    scenario: Scenario,
+    policy: np.ndarray,
+    *,
+    episodes: int,
+    episode_length: int,
+    rng: np.random.Generator,
+    mode: Literal["trajectories", "independent"] = "trajectories",
+) -> tuple[Transitions, np.ndarray]:
+    """Run the demonstrator in the tabular model: context-free records, and apart from them the hidden contexts.
+
+    The records are those of :func:`collect` (the same draws from ``rng``); the contexts,
+    shape (N,), are the ground truth of each record, for evaluation only (they never enter
+    a dataset's records; a Minari dataset keeps them in ``infos``). Modes and arguments as in :func:`collect`.
     """
     model = scenario.model
     S, A = model.n_states, model.n_actions
     R_values = model.reward_values
     reward_law = model.reward_probs  # (U, S, A, S, R)
-    recs: list[tuple[int, int, int, float, int]] = []
+    recs: list[tuple[int, int, int, float, int, int, int]] = []  # (s, a, s', r, episode, truncated, u)
     if mode == "independent":
         free = np.flatnonzero(~model.absorbing)
         n = episodes * episode_length
@@ -147,28 +175,33 @@ def collect(
             a = rng.choice(A, p=policy[u, s])
             s2 = rng.choice(S, p=model.P[u, s, a])
             r = R_values[rng.choice(len(R_values), p=reward_law[u, s, a, s2])]
-            recs.append((s, a, s2, r, -1))
+            recs.append((s, a, s2, r, -1, 1, u))
     elif mode == "trajectories":
         for k in range(episodes):
             s = rng.choice(S, p=model.start)
             u = rng.choice(model.n_contexts, p=model.rho)
-            for _ in range(episode_length):
+            for t in range(episode_length):
                 if model.timing == "per_step":
                     u = rng.choice(model.n_contexts, p=model.rho)
                 a = rng.choice(A, p=policy[u, s])
                 s2 = rng.choice(S, p=model.P[u, s, a])
                 r = R_values[rng.choice(len(R_values), p=reward_law[u, s, a, s2])]
-                recs.append((s, a, s2, r, k))
+                recs.append((s, a, s2, r, k, int(t == episode_length - 1), u))
                 s = s2
                 if model.absorbing[s]:
                     break
     else:
         raise ValueError(f"collection mode must be 'trajectories' or 'independent', got {mode!r}")
-    arr = np.array(recs, dtype=float).reshape(-1, 5)
-    return Transitions(
+    arr = np.array(recs, dtype=float).reshape(-1, 7)
+    next_state = arr[:, 2].astype(int)
+    terminated = model.absorbing[next_state]
+    records = Transitions(
         state=arr[:, 0].astype(int),
         action=arr[:, 1].astype(int),
-        next_state=arr[:, 2].astype(int),
+        next_state=next_state,
         reward=arr[:, 3],
         episode=arr[:, 4].astype(int),
+        terminated=terminated,
+        truncated=(arr[:, 5] > 0) & ~terminated,
     )
+    return records, arr[:, 6].astype(int)

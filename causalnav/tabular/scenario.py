@@ -6,11 +6,19 @@ slip per context. :func:`build_model` turns it into a :class:`ContextualMDP`.
 Dynamics: a move goes to the neighbouring cell unless a wall or the border blocks it
 (then the robot stays). Every step costs ``step_reward``; entering a goal instead pays
 ``reward`` with the goal's per-context hit probability and ``miss_reward`` otherwise.
-Goals are absorbing: any action there stays, with reward 0.
+Goals are absorbing: any action there stays, with reward 0; so are the extra
+``terminal`` cells a config declares (entering one costs ``step_reward`` and ends the episode).
+
+A :class:`ScenarioConfig` is validated when it is made: the map parses, every number is
+finite, every goal, slip and terminal cell lies on a free cell, and every goal can be
+reached from the start, so :func:`build_model` cannot fail on a config that loaded.
 """
 
 from __future__ import annotations
 
+import math
+import re
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -33,6 +41,13 @@ class GoalSpec:
     name: str = ""
     """Display name (``"red"``, ``"green"``)."""
 
+    def __post_init__(self) -> None:
+        for key in ("reward", "miss_reward"):
+            if not math.isfinite(getattr(self, key)):
+                raise ValueError(f"goal {self.label!r}: {key} must be a finite number, got {getattr(self, key)}")
+        if not all(0.0 <= p <= 1.0 for p in self.hit_probability):
+            raise ValueError(f"goal {self.label!r}: hit probabilities must lie in [0, 1], got {list(self.hit_probability)}")
+
 
 @dataclass(frozen=True)
 class SlipSpec:
@@ -44,6 +59,36 @@ class SlipSpec:
     """Per context, the probability the move goes as intended."""
     failure_action: int
     """The move made instead, otherwise (3 = the robot is pushed down)."""
+
+    def __post_init__(self) -> None:
+        if self.action not in ACTION_DELTAS or self.failure_action not in ACTION_DELTAS:
+            raise ValueError(f"slip at {list(self.state)}: actions are numbered 1-4 (1 up, 2 right, 3 down, 4 left)")
+        if not all(0.0 <= p <= 1.0 for p in self.success_probability):
+            raise ValueError(f"slip at {list(self.state)}: probabilities must lie in [0, 1], got {list(self.success_probability)}")
+
+
+#: The dense model has U x S x A x S x R reward entries; beyond this many it no longer fits comfortably in memory.
+MAX_MODEL_ENTRIES = 50_000_000
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def reachable_from(arena: Arena, start: tuple[int, int], stop: set[int]) -> np.ndarray:
+    """States reachable from ``start`` by the arena's moves without passing through a ``stop`` state, shape (S,)."""
+    seen = np.zeros(arena.n_states, dtype=bool)
+    s0 = arena.state_index(start)
+    seen[s0] = True
+    q = deque([s0])
+    while q:
+        s = q.popleft()
+        if s in stop:
+            continue  # absorbing: an episode ends there
+        c = arena.cell_of(s)
+        for a in ACTION_DELTAS:
+            t = arena.state_index(arena.move(c, a))
+            if not seen[t]:
+                seen[t] = True
+                q.append(t)
+    return seen
 
 
 @dataclass(frozen=True)
@@ -68,25 +113,78 @@ class ScenarioConfig:
     """Optional names of the contexts, for display."""
     layout_note: str = ""
     """Why the map looks the way it does (the paper's figures are missing)."""
+    terminal: tuple[tuple[int, int], ...] = ()
+    """Extra terminal cells ``[x, y]`` besides the goals (a charger, a drop-off, a cliff): entering
+    one costs ``step_reward`` and ends the episode; the model, the bounds and the dataset loader
+    treat them as absorbing with value 0, and a record may not start in one."""
 
     def __post_init__(self) -> None:
+        if not _NAME_RE.fullmatch(self.name):
+            raise ValueError(f"name {self.name!r} is used in file names: give letters, digits, '.', '_' or '-' (not starting with '.' or '-')")
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError(f"gamma must lie strictly between 0 and 1, got {self.gamma}")
+        if not math.isfinite(self.step_reward):
+            raise ValueError(f"step_reward must be a finite number, got {self.step_reward}")
         U = len(self.context_prior)
-        if U < 1 or abs(sum(self.context_prior) - 1.0) > 1e-9 or min(self.context_prior) < 0:
-            raise ValueError(f"context_prior must be a probability vector, got {list(self.context_prior)}")
+        prior_ok = U >= 1 and all(0.0 <= p <= 1.0 for p in self.context_prior) and abs(sum(self.context_prior) - 1.0) <= 1e-9
+        if not prior_ok:
+            raise ValueError(f"context_prior must be a probability vector (entries in [0, 1] summing to 1), got {list(self.context_prior)}")
+        if not self.goals:
+            raise ValueError("goals is empty: give at least one [[scenario.goals]] table (label, reward, hit_probability)")
         for g in self.goals:
             if len(g.hit_probability) != U:
                 raise ValueError(f"goal {g.label!r}: hit_probability has {len(g.hit_probability)} entries but there are {U} contexts")
-            if not all(0 <= p <= 1 for p in g.hit_probability):
-                raise ValueError(f"goal {g.label!r}: hit probabilities must lie in [0, 1]")
+        labels = [g.label for g in self.goals]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"two goals share the label {next(x for x in labels if labels.count(x) > 1)!r}: give each goal its own map letter")
         for sl in self.slips:
             if len(sl.success_probability) != U:
                 raise ValueError(f"slip at {list(sl.state)}: success_probability has {len(sl.success_probability)} entries but there are {U} contexts")
-            if sl.action not in ACTION_DELTAS or sl.failure_action not in ACTION_DELTAS:
-                raise ValueError(f"slip at {list(sl.state)}: actions are numbered 1-4")
-            if not all(0 <= p <= 1 for p in sl.success_probability):
-                raise ValueError(f"slip at {list(sl.state)}: probabilities must lie in [0, 1]")
         if self.context_names and len(self.context_names) != U:
             raise ValueError(f"context_names has {len(self.context_names)} entries but there are {U} contexts")
+        self._check_against_map()
+
+    def _check_against_map(self) -> None:
+        """The map parses and every cell the config names is a free cell of it; goals can be reached."""
+        try:
+            arena = parse_map(self.map)
+        except ValueError as exc:
+            raise ValueError(f"map: {exc}") from None
+        goal_states: set[int] = set()
+        for g in self.goals:
+            try:
+                goal_states.update(arena.state_index(c) for c in arena.labelled(g.label))
+            except ValueError as exc:
+                raise ValueError(f"goal {g.label!r}: {exc}") from None
+        seen: set[tuple[tuple[int, int], int]] = set()
+        for sl in self.slips:
+            if not arena.is_free(tuple(sl.state)):
+                raise ValueError(f"slip at {list(sl.state)}: not a free cell of the {arena.width}x{arena.height} map (a wall or outside)")
+            if (tuple(sl.state), sl.action) in seen:
+                raise ValueError(f"two slips are given for state {list(sl.state)}, action {sl.action}")
+            seen.add((tuple(sl.state), sl.action))
+        terminal: set[int] = set()
+        for c in self.terminal:
+            if not arena.is_free(tuple(c)):
+                raise ValueError(f"terminal cell {list(c)}: not a free cell of the {arena.width}x{arena.height} map (a wall or outside)")
+            if tuple(c) == arena.start:
+                raise ValueError(f"terminal cell {list(c)} is the start cell: every episode would end before it begins")
+            terminal.add(arena.state_index(c))
+        reach = reachable_from(arena, arena.start, goal_states | terminal)
+        for g in self.goals:
+            for c in arena.labelled(g.label):
+                if not reach[arena.state_index(c)]:
+                    raise ValueError(
+                        f"goal {g.label!r} at {list(c)} cannot be reached from the start {list(arena.start)} "
+                        "(walls, other goals or terminal cells enclose it): open a path on the map or remove the goal"
+                    )
+        R = len({self.step_reward, 0.0} | {g.reward for g in self.goals} | {g.miss_reward for g in self.goals})
+        entries = len(self.context_prior) * arena.n_states * N_ACTIONS * arena.n_states * R
+        if entries > MAX_MODEL_ENTRIES:
+            raise ValueError(
+                f"the map has {arena.n_states} free cells: the dense tabular model would hold {entries:.3g} reward entries "
+                f"(contexts x S x A x S x rewards), over the limit {MAX_MODEL_ENTRIES:.0e}; use a smaller map or fewer contexts"
+            )
 
     @property
     def n_contexts(self) -> int:
@@ -133,6 +231,7 @@ def build_model(config: ScenarioConfig, *, timing: str | None = None) -> Scenari
     for g in config.goals:
         for cell in arena.labelled(g.label):
             goal_of[arena.state_index(cell)] = g
+    terminal = {arena.state_index(c) for c in config.terminal}
     values = sorted({config.step_reward, 0.0} | {g.reward for g in config.goals} | {g.miss_reward for g in config.goals})
     vidx = {v: j for j, v in enumerate(values)}
     R = len(values)
@@ -152,7 +251,7 @@ def build_model(config: ScenarioConfig, *, timing: str | None = None) -> Scenari
     reward_probs = np.zeros((U, S, A, S, R))
     absorbing = np.zeros(S, dtype=bool)
     for s, cell in enumerate(arena.cells):
-        if s in goal_of:
+        if s in goal_of or s in terminal:
             absorbing[s] = True
             P[:, s, :, s] = 1.0
             reward_probs[:, s, :, s, vidx[0.0]] = 1.0

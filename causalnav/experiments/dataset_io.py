@@ -1,0 +1,207 @@
+"""Demonstrator datasets for ``causalnav collect`` and ``causalnav bounds``: CSV or Minari, collected in the tabular model or the simulator, read back against a run config.
+
+What a config declares about its world, and every dataset is checked against
+(:func:`declarations`): the reward alphabet; the terminal states (goals and
+``scenario.terminal``); the transition support (one arena move, or ``mujoco.support_radius``
+moves where the config says so).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from causalnav.config import RunConfig
+from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
+from causalnav.tabular.demonstrator import Transitions, collect_with_contexts, demonstrator_policy
+from causalnav.tabular.scenario import Scenario
+from causalnav.tabular.support import support_mask
+
+
+@dataclass(frozen=True)
+class Declarations:
+    """What the config says the data may contain.
+
+    Attributes:
+        reward_values: the reward alphabet, shape (R,).
+        terminal: the config's terminal states (goals, ``scenario.terminal``), shape (S,).
+        support_radius: arena moves one record may cover, per state, shape (S,).
+        support: the declared transition support, shape (S, S).
+        cell_size: metres per cell, for continuous positions (``mujoco.cell_size``, else 1).
+    """
+
+    reward_values: np.ndarray
+    terminal: np.ndarray
+    support_radius: np.ndarray
+    support: np.ndarray
+    cell_size: float
+
+    def loader_kwargs(self) -> dict[str, Any]:
+        return {"reward_values": self.reward_values, "terminal": self.terminal, "support": self.support, "support_radius": self.support_radius}
+
+
+def declarations(config: RunConfig, scenario: Scenario) -> Declarations:
+    radius = config.support_radii(scenario.arena)
+    return Declarations(
+        reward_values=scenario.model.reward_values,
+        terminal=scenario.model.absorbing.copy(),
+        support_radius=radius,
+        support=support_mask(scenario.arena, radius),
+        cell_size=config.mujoco.cell_size if config.mujoco is not None else 1.0,
+    )
+
+
+@dataclass(frozen=True)
+class LoadedRecords:
+    """A dataset read against a config.
+
+    Attributes:
+        records: context-free records.
+        contexts: the hidden context per record (Minari ``infos``, only when asked), else ``None``.
+        source: ``"csv"`` or ``"minari"``. name: what the user gave.
+    """
+
+    records: Transitions
+    contexts: np.ndarray | None
+    source: Literal["csv", "minari"]
+    name: str
+
+
+def load_records(spec: str, config: RunConfig, scenario: Scenario, *, with_context: bool = False) -> LoadedRecords:
+    """A CSV file (plain or gzipped), a Minari dataset folder, or a local Minari dataset id, validated against the config.
+
+    Raises:
+        DatasetError: naming the file and line (or episode and step) and what to do.
+    """
+    d = declarations(config, scenario)
+    p = Path(spec)
+    if p.is_file():
+        if with_context:
+            raise DatasetError(f"{spec}: a CSV file has no context column (by design); --compare-context needs a Minari dataset written by `causalnav collect --format minari`")
+        return LoadedRecords(load_dataset(p, scenario.arena, **d.loader_kwargs()), None, "csv", spec)
+    from causalnav.sim.minari_io import minari_data_dir, read_minari
+
+    if minari_data_dir(spec) is None:
+        if p.is_dir():
+            raise DatasetError(f"{spec} is a folder but not a Minari dataset (no data/metadata.json in it); give a CSV file or a Minari dataset")
+        raise DatasetError(f"dataset {spec} does not exist: give a CSV file, a Minari dataset folder, or a local Minari dataset id")
+    got = read_minari(spec, scenario.arena, cell_size=d.cell_size, with_context=with_context, **d.loader_kwargs())
+    return LoadedRecords(got.records, got.contexts, "minari", spec)
+
+
+@dataclass(frozen=True)
+class Collection:
+    """Demonstrator data and what a Minari dataset of it needs.
+
+    Attributes:
+        records, contexts: the context-free records and (apart) their hidden contexts, shape (N,).
+        start_obs, end_obs: the observation before and after each record: state indices
+            (tabular), or ``[x, y, vx, vy]`` (simulator), shape (N,) or (N, 4).
+        source: ``"tabular"`` or ``"mujoco"``.
+    """
+
+    records: Transitions
+    contexts: np.ndarray
+    start_obs: np.ndarray
+    end_obs: np.ndarray
+    source: Literal["tabular", "mujoco"]
+
+
+def collect_demonstrator(config: RunConfig, scenario: Scenario, *, source: Literal["tabular", "mujoco"], episodes: int,
+                         episode_length: int, mode: str, seed: int) -> Collection:
+    """The config's demonstrator in the tabular model, or in the MuJoCo simulator (macro-steps through ``mujoco.rollout``).
+
+    In both, the demonstrator's policy is the config's, on the tabular model (its rules, and
+    per-context value iteration on the scenario's model elsewhere); ``causalnav run`` plans
+    on the Monte Carlo lifted model instead.
+    """
+    policy = demonstrator_policy(scenario, config.demonstrator)
+    rng = np.random.default_rng([seed, 2])
+    if source == "tabular":
+        recs, ctx = collect_with_contexts(scenario, policy, episodes=episodes, episode_length=episode_length, rng=rng, mode=mode)
+        return Collection(recs, ctx, recs.state, recs.next_state, "tabular")
+    from causalnav.configio import ConfigError
+
+    if config.mujoco is None:
+        raise ConfigError(f"{config.scenario.name}: --source mujoco needs a [mujoco] table (see runs/mujoco-wind.toml)")
+    from causalnav.sim.collect import collect_demonstrations
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+    from causalnav.sim.task import ArenaTask
+
+    task = ArenaTask.build(config.scenario, config.mujoco)
+    physics = Physics.build(task.arena, config.mujoco, goals=task.goals_by_name(), wind_cells=list(task.wind_of))
+    got = collect_demonstrations(task, BatchStepper(physics), policy, episodes=episodes, episode_length=episode_length, mode=mode, rng=rng)
+    v = config.mujoco.max_speed
+    start = np.concatenate([got.start, np.clip(got.start_velocity, -v, v)], axis=1)
+    end = np.concatenate([got.end, np.clip(got.end_velocity, -v, v)], axis=1)
+    return Collection(got.records, got.contexts, start, end, "mujoco")
+
+
+def write_collection(out: Path, col: Collection, config: RunConfig, scenario: Scenario, *, fmt: Literal["csv", "minari"], dataset_id: str) -> Path:
+    """Write a collection as CSV (records only) or as a Minari dataset (the hidden context only in ``infos``)."""
+    if fmt == "csv":
+        return write_dataset(out, col.records, scenario.arena)
+    from causalnav.sim.minari_io import CONTEXT_NOTE, cell_observation_space, episodes_from_records, position_observation_space, write_minari
+
+    arena = scenario.arena
+    if col.source == "tabular":
+        space, what = cell_observation_space(arena), "the cell's state index (Discrete(S), cells sorted by (y, x), bottom row first)"
+        extra: dict[str, Any] = {"causalnav_observation": "state_index"}
+    else:
+        M = config.mujoco
+        space, what = position_observation_space(arena, M.cell_size, M.max_speed), "the PointArena-v0 observation [x, y, vx, vy] (m, m/s) after each macro-step"
+        extra = {"causalnav_observation": "position", "causalnav_cell_size": M.cell_size}
+    extra.update({"causalnav_config": config.scenario.name, "causalnav_source": col.source, "causalnav_reward_alphabet": scenario.model.reward_values.tolist(),
+                  "causalnav_context_timing": scenario.model.timing})
+    description = (
+        f"The context-aware demonstrator of causalnav config {config.scenario.name!r} ({col.source} model). Observations: {what}; "
+        f"actions: the macro-action, 0 up, 1 right, 2 down, 3 left. {CONTEXT_NOTE}"
+    )
+    return write_minari(out, episodes_from_records(col.records, col.contexts, start_obs=col.start_obs, end_obs=col.end_obs),
+                        dataset_id=dataset_id, observation_space=space, description=description, extra_metadata=extra)
+
+
+def context_check(records: Transitions, contexts: np.ndarray, scenario: Scenario, intervals) -> dict[str, Any]:
+    """The bounds against the hidden contexts the dataset recorded (ground truth, for evaluation).
+
+    From context-labelled records, the plug-in ``sum_u rho(u) P_hat(. | s, a, u)`` and
+    ``sum_u rho(u) E_hat[r | s, a, u]`` estimate the interventional quantities; a pair is
+    checked where every context has a record at ``(s, a)``. Also the data's context mix
+    beside the prior (with per-episode contexts and trajectories they differ).
+
+    Returns:
+        ``{"context_frequencies", "prior", "pairs_checked", "pairs_inside", "outside": [[x, y, action], ...]}``.
+    """
+    m = scenario.model
+    U, S, A = m.n_contexts, m.n_states, m.n_actions
+    if contexts.size and (contexts.min() < 0 or contexts.max() >= U):
+        raise DatasetError(f"infos['context'] holds {int(contexts.max())}, but the config has {U} contexts (0..{U - 1})")
+    n = np.zeros((U, S, A))
+    np.add.at(n, (contexts, records.state, records.action), 1.0)
+    trans = np.zeros((U, S, A, S))
+    np.add.at(trans, (contexts, records.state, records.action, records.next_state), 1.0)
+    rew = np.zeros((U, S, A))
+    np.add.at(rew, (contexts, records.state, records.action), records.reward)
+    seen = (n > 0).all(0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        P_u = trans / n[..., None]
+        r_u = rew / n
+    P_est = np.einsum("u,usat->sat", m.rho, np.nan_to_num(P_u))
+    r_est = np.einsum("u,usa->sa", m.rho, np.nan_to_num(r_u))
+    tol = 1e-9
+    inside = ((intervals.r_lo - tol <= r_est) & (r_est <= intervals.r_hi + tol)
+              & ((intervals.p_lo - tol <= P_est) & (P_est <= intervals.p_hi + tol)).all(-1))
+    live = seen & ~m.absorbing[:, None]
+    out = np.argwhere(live & ~inside)
+    freq = np.bincount(contexts, minlength=U) / max(len(contexts), 1)
+    return {
+        "context_frequencies": freq.tolist(),
+        "prior": m.rho.tolist(),
+        "pairs_checked": int(live.sum()),
+        "pairs_inside": int((live & inside).sum()),
+        "outside": [[*map(int, scenario.arena.cell_of(s)), int(a) + 1] for s, a in out],
+    }

@@ -1,0 +1,120 @@
+"""Declared transition supports and terminal states, checked against records of ``(s, a, s')``.
+
+A record is physically possible only if its next cell can be reached from its cell by
+the arena's moves (:meth:`causalnav.tabular.arena.Arena.move`: stay, or step to a free
+4-neighbour) within the *declared radius* of the start cell: 1 everywhere unless the
+config declares a wider one (the simulator's ``mujoco.support_radius``). Distances are
+counted in moves through free cells, so a record never passes through a wall, even
+when the radius allows two cells. A record outside the declared support is a data error
+(wrong units, swapped coordinates, a gust the config does not allow for), not something
+the bounds may silently absorb: a support mask built from the declaration would give it
+probability zero.
+
+The same check serves a user's file, a Minari dataset, the bounds stage and the Monte
+Carlo ground truth of the simulator run (:func:`support_violations` takes plain arrays).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from causalnav.tabular.arena import ACTION_NAMES, N_ACTIONS, Arena
+
+
+class SupportError(ValueError):
+    """Records whose transition lies outside the declared support, or that start in a terminal state."""
+
+
+def move_distances(arena: Arena) -> np.ndarray:
+    """Fewest arena moves between free cells (breadth-first through free cells), shape (S, S).
+
+    Unreachable pairs get ``S`` (more than any path), so ``d <= radius`` is false for them.
+    """
+    S = arena.n_states
+    nbrs = [[arena.state_index(arena.move(c, a)) for a in range(1, N_ACTIONS + 1)] for c in arena.cells]
+    dist = np.full((S, S), S, dtype=int)
+    for s in range(S):
+        dist[s, s] = 0
+        q = deque([s])
+        while q:
+            x = q.popleft()
+            for y in nbrs[x]:
+                if dist[s, y] > dist[s, x] + 1:
+                    dist[s, y] = dist[s, x] + 1
+                    q.append(y)
+    return dist
+
+
+def support_mask(arena: Arena, radius: np.ndarray | int = 1) -> np.ndarray:
+    """``mask[s, s2]``: ``s2`` is within ``radius[s]`` arena moves of ``s``, shape (S, S).
+
+    Args:
+        radius: one radius for every state, or one per state, shape (S,); at least 1.
+    """
+    r = np.broadcast_to(np.asarray(radius, dtype=int), (arena.n_states,))
+    if (r < 1).any():
+        raise ValueError(f"support radii must be at least 1, got {int(r.min())}")
+    return move_distances(arena) <= r[:, None]
+
+
+def support_violations(state: np.ndarray, action: np.ndarray, next_state: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """Indices of the records ``(s, a, s')`` outside the support, shape (K,).
+
+    Args:
+        state, action, next_state: 0-based indices, shape (N,).
+        allowed: shape (S, S) (the same support for every action) or (S, A, S).
+    """
+    s, a, s2 = (np.asarray(x, dtype=int) for x in (state, action, next_state))
+    ok = allowed[s, s2] if allowed.ndim == 2 else allowed[s, a, s2]
+    return np.flatnonzero(~ok)
+
+
+def describe_pair(arena: Arena, s: int, a: int, s2: int) -> str:
+    """``[x, y] --right--> [x', y']`` for a 0-based record, for messages."""
+    (x, y), (nx, ny) = arena.cell_of(s), arena.cell_of(s2)
+    return f"[{x}, {y}] --{ACTION_NAMES[int(a) + 1]}--> [{nx}, {ny}]"
+
+
+def check_support(
+    arena: Arena,
+    state: np.ndarray,
+    action: np.ndarray,
+    next_state: np.ndarray,
+    allowed: np.ndarray,
+    *,
+    where=None,
+    radius: np.ndarray | int | None = None,
+) -> None:
+    """Raise :class:`SupportError` on the first record outside the support.
+
+    The message names the record (``where(i)``, default ``"record i"``), the pair, how far
+    the move went, the total number of such records, and what to do.
+
+    Args:
+        where: ``callable(i) -> str`` locating record ``i`` (a file line, an episode step).
+        radius: the declared radius (for the message only).
+    """
+    bad = support_violations(state, action, next_state, allowed)
+    if bad.size == 0:
+        return
+    i = int(bad[0])
+    s, a, s2 = int(state[i]), int(action[i]), int(next_state[i])
+    d = int(move_distances(arena)[s, s2])
+    loc = where(i) if where is not None else f"record {i}"
+    far = "cannot be reached from there" if d >= arena.n_states else f"is {d} moves away"
+    r = "" if radius is None else f" (declared radius {int(np.broadcast_to(np.asarray(radius), (arena.n_states,))[s])} at [{arena.cell_of(s)[0]}, {arena.cell_of(s)[1]}])"
+    more = f"; {bad.size} records in all" if bad.size > 1 else ""
+    raise SupportError(
+        f"{loc}: transition {describe_pair(arena, s, a, s2)} leaves the declared support{r}: the next cell {far} "
+        f"through free cells{more}. Fix the record, or declare a wider support (mujoco.support_radius)"
+    )
+
+
+def terminal_states(n_states: int, declared: np.ndarray | None, next_state: np.ndarray, terminated: np.ndarray | None) -> np.ndarray:
+    """The terminal states: those declared (goals, ``scenario.terminal``) and every ``s'`` a record marks ``terminated``, shape (S,)."""
+    out = np.zeros(n_states, dtype=bool) if declared is None else np.asarray(declared, dtype=bool).copy()
+    if terminated is not None:
+        out[np.asarray(next_state)[np.asarray(terminated, dtype=bool)]] = True
+    return out
