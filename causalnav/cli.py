@@ -43,8 +43,10 @@ def check_learning_arguments(args: argparse.Namespace) -> None:
     """Reject non-positive budgets, a negative seed and an unusable ``--out`` with a one-line error, before any work."""
     from causalnav import argcheck
 
-    for flag in ("trials", "episodes", "workers"):
-        argcheck.positive(getattr(args, flag), f"--{flag}")
+    from causalnav.agents.config import MAX_TRIALS
+
+    for flag, cap in (("trials", MAX_TRIALS), ("episodes", None), ("workers", 1024)):
+        argcheck.positive(getattr(args, flag), f"--{flag}", cap)
     argcheck.seed(args.seed)
     argcheck.out_dir(args.out)
 

@@ -142,7 +142,12 @@ def render_text(tables: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     configs = [load_run_config(name) for name in (args.config or DEFAULT_CONFIGS)]
     if args.method is not None:
-        configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method=args.method)) for c in configs]
+        from causalnav.errors import UserError
+
+        try:
+            configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method=args.method)) for c in configs]
+        except ValueError as exc:
+            raise UserError(f"--method {args.method}: {exc}") from None
     tables = build_tables(configs)
     if args.json:
         print(json.dumps(tables, indent=2))

@@ -60,6 +60,9 @@ MAX_GZIP_BYTES = 2 * 1024**3
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _NON_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
 _TRUE, _FALSE = {"1", "true"}, {"0", "false"}
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+# A line of a joined column that is not one plain number (surrounded by blanks at most).
+_NOT_A_NUMBER_LINE = re.compile(r"^(?![ \t]*[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*$)", re.M)
 
 
 class DatasetError(ValueError):
@@ -118,8 +121,17 @@ def _data_lines(path: Path) -> list[tuple[int, str]]:
         raise DatasetError(f"{path}: the file is UTF-16 or UTF-32; save it as UTF-8 (CSV UTF-8 in a spreadsheet's save dialog)")
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]  # a UTF-8 byte-order mark, as spreadsheets write
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        text = None
+    if text is not None and "\x00" not in text:
+        # The common case, at C speed; the same line breaks as bytes.splitlines (\n, \r\n, \r).
+        out = [(i + 1, ln) for i, ln in enumerate(_LINE_BREAK.split(text)) if ln.strip() and not ln.lstrip().startswith("#")]
+        if not out or max(len(ln) for _, ln in out) <= MAX_LINE_CHARS:
+            return out
     out = []
-    for i, raw in enumerate(data.splitlines()):  # bytes.splitlines: \n, \r\n and \r only
+    for i, raw in enumerate(data.splitlines()):
         stripped = raw.strip()
         if not stripped or stripped.startswith(b"#"):
             continue  # a comment may be in any encoding: it is never read
@@ -127,12 +139,12 @@ def _data_lines(path: Path) -> list[tuple[int, str]]:
         if b"\x00" in raw:
             raise DatasetError(f"{where} contains NUL bytes: the file is binary, or UTF-16 without a byte-order mark; save it as UTF-8 CSV")
         try:
-            text = raw.decode("utf-8")
+            line = raw.decode("utf-8")
         except UnicodeDecodeError as exc:
             raise DatasetError(f"{where}: byte 0x{raw[exc.start]:02x} is not UTF-8; save the file as UTF-8") from None
-        if len(text) > MAX_LINE_CHARS:
-            raise DatasetError(f"{where} is {len(text)} characters long; a record is a few short numbers (limit {MAX_LINE_CHARS})")
-        out.append((i + 1, text))
+        if len(line) > MAX_LINE_CHARS:
+            raise DatasetError(f"{where} is {len(line)} characters long; a record is a few short numbers (limit {MAX_LINE_CHARS})")
+        out.append((i + 1, line))
     return out
 
 
@@ -195,8 +207,26 @@ def load_dataset(
         raise DatasetError(f"{path}: the header on line {header_line} repeats a column")
     if len(lines) == 1:
         raise DatasetError(f"{path}: the file has a header but no records")
+    line_of = np.array([ln for ln, _ in lines[1:]])
+    parsed = _parse_fast(header, [t for _, t in lines[1:]], arena)
+    if parsed is None:
+        # Something is off: the row-by-row reader finds the first bad field and names it.
+        parsed = _parse_slow(path, header, lines[1:], arena)
+    state, action, next_state, reward, episode, terminated, truncated = parsed
+    if terminated is None and terminal is not None:
+        terminated = np.asarray(terminal, dtype=bool)[next_state]
+    recs = Transitions(state=state, action=action, next_state=next_state, reward=reward, episode=episode, terminated=terminated, truncated=truncated)
+    validate_records(
+        recs, arena, reward_values=reward_values, terminal=terminal, support=support, support_radius=support_radius,
+        where=lambda i: f"{path}: line {line_of[i]}", terminated_given="terminated" in header,
+    )
+    return recs
+
+
+def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], arena: Arena):
+    """Row by row, raising :class:`DatasetError` at the first bad field (naming the line and the field)."""
     col = {c: header.index(c) for c in header}
-    n = len(lines) - 1
+    n = len(lines)
     state = np.empty(n, dtype=int)
     action = np.empty(n, dtype=int)
     next_state = np.empty(n, dtype=int)
@@ -204,8 +234,7 @@ def load_dataset(
     episode = np.full(n, -1, dtype=int)
     terminated = np.zeros(n, dtype=bool) if "terminated" in col else None
     truncated = np.zeros(n, dtype=bool) if "truncated" in col else None
-    line_of = np.array([ln for ln, _ in lines[1:]])
-    for k, (line, row_text) in enumerate(lines[1:]):
+    for k, (line, row_text) in enumerate(lines):
         where = f"{path}: line {line}"
         row = _fields(row_text, where)
         if len(row) != len(header):
@@ -234,14 +263,70 @@ def load_dataset(
             terminated[k] = _bool_field(get("terminated"), where, "terminated")
         if truncated is not None:
             truncated[k] = _bool_field(get("truncated"), where, "truncated")
-    if terminated is None and terminal is not None:
-        terminated = np.asarray(terminal, dtype=bool)[next_state]
-    recs = Transitions(state=state, action=action, next_state=next_state, reward=reward, episode=episode, terminated=terminated, truncated=truncated)
-    validate_records(
-        recs, arena, reward_values=reward_values, terminal=terminal, support=support, support_radius=support_radius,
-        where=lambda i: f"{path}: line {line_of[i]}", terminated_given="terminated" in col,
-    )
-    return recs
+    return state, action, next_state, reward, episode, terminated, truncated
+
+
+def _parse_fast(header: list[str], texts: list[str], arena: Arena):
+    """Whole columns at once (csv and numpy at C speed); ``None`` as soon as anything is off, for :func:`_parse_slow` to name."""
+    try:
+        rows = list(csv.reader(texts))
+    except csv.Error:
+        return None
+    if len(rows) != len(texts) or set(map(len, rows)) != {len(header)}:
+        return None
+    cols = dict(zip(header, zip(*rows)))
+
+    def numbers(name: str) -> np.ndarray | None:
+        column = cols[name]
+        if _NOT_A_NUMBER_LINE.search("\n".join(column)):
+            return None
+        v = np.array(column, dtype=float)
+        return v if np.isfinite(v).all() else None
+
+    def whole(name: str) -> np.ndarray | None:
+        v = numbers(name)
+        if v is None or (v != np.round(v)).any() or (np.abs(v) > 2**52).any():
+            return None
+        return v.astype(np.int64)
+
+    def flags(name: str) -> np.ndarray | None:
+        low = [f.strip().lower() for f in cols[name]]
+        if not set(low) <= _TRUE | _FALSE:
+            return None
+        return np.array([f in _TRUE for f in low], dtype=bool)
+
+    x, y, nx, ny, a = (whole(c) for c in ("x", "y", "next_x", "next_y", "action"))
+    r = numbers("reward")
+    if any(v is None for v in (x, y, nx, ny, a, r)) or (a < 1).any() or (a > 4).any():
+        return None
+    grid = np.full((arena.width, arena.height), -1, dtype=np.int64)
+    for i, (cx, cy) in enumerate(arena.cells):
+        grid[cx, cy] = i
+
+    def states(cx: np.ndarray, cy: np.ndarray) -> np.ndarray | None:
+        inside = (cx >= 0) & (cx < arena.width) & (cy >= 0) & (cy < arena.height)
+        if not inside.all():
+            return None
+        st = grid[cx, cy]
+        return None if (st < 0).any() else st
+
+    s, s2 = states(x, y), states(nx, ny)
+    if s is None or s2 is None:
+        return None
+    episode = np.full(len(rows), -1, dtype=np.int64)
+    if "episode" in cols:
+        episode = whole("episode")
+        if episode is None or (episode < -1).any():
+            return None
+    if "t" in cols:
+        t = whole("t")
+        if t is None or (t < 0).any():
+            return None
+    terminated = flags("terminated") if "terminated" in cols else None
+    truncated = flags("truncated") if "truncated" in cols else None
+    if ("terminated" in cols and terminated is None) or ("truncated" in cols and truncated is None):
+        return None
+    return s, a - 1, s2, r, episode, terminated, truncated
 
 
 def validate_records(
