@@ -28,12 +28,11 @@ class OneLineParser(argparse.ArgumentParser):
 def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> None:
     """The flags ``reproduce`` and ``run`` share: budgets, workers, output folder, seed, rerun, progress."""
     import os
-    from pathlib import Path
 
     p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
     p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
-    p.add_argument("--out", type=Path, help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
+    p.add_argument("--out", help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
     p.add_argument("--seed", type=int, help="root seed (default: the config's seed)")
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -37,9 +37,10 @@ def run_collect(args: argparse.Namespace) -> int:
         out = argcheck.out_file(args.out)
     config = load_run_config(args.config)
     if args.format == "minari":
-        from causalnav.sim.minari_io import minari_root
+        from causalnav.sim.minari_io import check_dataset_id, minari_root
 
         dataset_id = args.dataset_id or f"causalnav/{config.scenario.name}-{args.source}-v0"
+        check_dataset_id(dataset_id)
         out = argcheck.new_dir(args.out if args.out is not None else minari_root() / dataset_id)
     elif args.dataset_id is not None:
         raise UserError("--dataset-id names a Minari dataset; add --format minari")

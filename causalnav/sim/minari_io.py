@@ -64,6 +64,17 @@ def _minari(for_what: str):
     return minari, EpisodeBuffer, MinariDataset, MinariStorage
 
 
+def check_dataset_id(dataset_id: str) -> None:
+    """Minari's id syntax ``(namespace/)name-v(version)``, checked before any work; a :class:`DatasetError` otherwise."""
+    _minari("writing a Minari dataset")
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    try:
+        parse_dataset_id(dataset_id)
+    except ValueError:
+        raise DatasetError(f"--dataset-id {dataset_id!r} is not a Minari dataset id: give (namespace/)name-v(version), such as causalnav/my-robot-v0") from None
+
+
 def minari_root() -> Path:
     """Where Minari keeps local datasets: ``$MINARI_DATASETS_PATH``, else ``~/.minari/datasets`` (Minari's own rule)."""
     env = os.environ.get("MINARI_DATASETS_PATH")
