@@ -1,0 +1,77 @@
+"""Declared supports and terminal states: the move distances are the arena's, and the check names the offending record."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from causalnav.config import load_run_config
+from causalnav.tabular.arena import parse_map
+from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
+from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.scenario import build_model
+from causalnav.tabular.support import SupportError, check_support, move_distances, support_mask, support_violations, terminal_states
+
+ARENA = parse_map("R...G\n..##.\n.....\n.....\n..S..")
+
+
+def test_one_move_is_exactly_the_arenas_moves():
+    d = move_distances(ARENA)
+    for s, c in enumerate(ARENA.cells):
+        one = {ARENA.state_index(ARENA.move(c, a)) for a in (1, 2, 3, 4)} - {s}
+        assert set(np.flatnonzero(d[s] == 1)) == one
+        assert d[s, s] == 0
+
+
+def test_distances_go_around_walls():
+    d = move_distances(ARENA)
+    s, t = ARENA.state_index((2, 2)), ARENA.state_index((2, 4))
+    assert abs(2 - 2) + abs(4 - 2) == 2 and d[s, t] == 4  # Manhattan 2, but [2, 3] is a wall
+    assert (d == d.T).all()
+    walled = parse_map("S#.\n.#.")
+    assert move_distances(walled)[walled.state_index((0, 1)), walled.state_index((2, 1))] >= walled.n_states  # unreachable
+
+
+def test_support_check_names_the_first_offending_record():
+    mask = support_mask(ARENA, 1)
+    s = np.array([ARENA.state_index(c) for c in ((2, 0), (0, 0), (2, 2))])
+    s2 = np.array([ARENA.state_index(c) for c in ((2, 1), (1, 1), (2, 4))])
+    a = np.array([0, 1, 0])
+    assert support_violations(s, a, s2, mask).tolist() == [1, 2]
+    with pytest.raises(SupportError, match=r"line 7: transition \[0, 0\] --right--> \[1, 1\].*2 moves away.*2 records in all"):
+        check_support(ARENA, s, a, s2, mask, where=lambda i: f"line {i + 6}")
+    wide = support_mask(ARENA, 4)
+    assert support_violations(s, a, s2, wide).size == 0
+    per_action = np.broadcast_to(mask[:, None, :], (ARENA.n_states, 4, ARENA.n_states))
+    assert support_violations(s, a, s2, per_action).tolist() == [1, 2]
+
+
+def test_terminal_states_are_declared_or_marked():
+    declared = np.zeros(ARENA.n_states, dtype=bool)
+    declared[ARENA.state_index((0, 4))] = True
+    marked = terminal_states(ARENA.n_states, declared, np.array([3, 5]), np.array([True, False]))
+    assert set(np.flatnonzero(marked)) == {ARENA.state_index((0, 4)), 3}
+
+
+def test_demonstrator_data_pass_their_own_checks_and_flags_round_trip(tmp_path):
+    """Data drawn from the model lie inside its declared support and never start in a goal."""
+    cfg = load_run_config("paper-transition")
+    sc = build_model(cfg.scenario)
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=200, episode_length=30, rng=np.random.default_rng(1))
+    assert recs.terminated.any() and recs.truncated.any() and not (recs.terminated & recs.truncated).any()
+    path = write_dataset(tmp_path / "d.csv", recs, sc.arena)
+    back = load_dataset(path, sc.arena, reward_values=sc.model.reward_values, terminal=sc.model.absorbing,
+                        support=support_mask(sc.arena, cfg.support_radii(sc.arena)))
+    for f in ("state", "action", "next_state", "reward", "episode", "terminated", "truncated"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(recs, f))
+
+
+def test_a_declared_terminal_cell_is_absorbing_and_checked(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text('extends = "paper-reward"\n[scenario]\nterminal = [[1, 1]]\n')
+    sc = build_model(load_run_config(path).scenario)
+    s = sc.state((1, 1))
+    assert sc.model.absorbing[s] and (sc.model.P[:, s, :, s] == 1).all()
+    (tmp_path / "d.csv").write_text("x,y,action,next_x,next_y,reward\n1,0,1,1,1,-1\n1,1,1,1,2,-1\n")
+    with pytest.raises(DatasetError, match=r"line 3: the record starts in \[1, 1\]"):
+        load_dataset(tmp_path / "d.csv", sc.arena, reward_values=sc.model.reward_values, terminal=sc.model.absorbing)
