@@ -52,7 +52,7 @@ def test_causalnav_run_smoke(tmp_path, name):
     from causalnav.tabular.dataset import load_dataset
 
     header = (out / "dataset.csv").read_text().splitlines()[0]
-    assert header == "x,y,action,next_x,next_y,reward,episode"
+    assert header == "x,y,action,next_x,next_y,reward,episode,terminated,truncated"
     assert len(load_dataset(out / "dataset.csv", load_run_config(cfg).scenario.arena())) == S["bounds"]["records"]
 
     # The recording has the entities of the issue.

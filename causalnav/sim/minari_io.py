@@ -59,6 +59,7 @@ def _minari(for_what: str):
         from minari.data_collector.episode_buffer import EpisodeBuffer
         from minari.dataset.minari_dataset import MinariDataset
         from minari.dataset.minari_storage import MinariStorage
+        from minari.dataset._storages import hdf5_storage  # noqa: F401  (h5py and pillow)
     except ImportError as exc:
         raise MinariNotInstalled(f"{for_what} needs the minari package ({exc.name or exc} is missing): {INSTALL_HINT}") from None
     return minari, EpisodeBuffer, MinariDataset, MinariStorage
@@ -281,6 +282,8 @@ def read_minari(
         ds = MinariDataset(data)
         episodes = list(ds.iterate_episodes())
         meta = json.loads((data / "metadata.json").read_text(encoding="utf-8"))
+    except ImportError as exc:  # a storage format whose backend is missing (pyarrow for "arrow" datasets)
+        raise MinariNotInstalled(f"{name}: reading this Minari dataset needs {exc.name or exc}: pip install \"minari[arrow]\" for arrow datasets") from None
     except (OSError, ValueError, KeyError, AssertionError, TypeError) as exc:
         raise DatasetError(f"{name}: cannot be read as a Minari dataset ({type(exc).__name__}: {exc})") from None
     obs_space, act_space = ds.observation_space, ds.action_space
