@@ -20,6 +20,7 @@ LAYERS = {
     "causalnav.atomicio": 0,
     "causalnav.configio": 0,
     "causalnav.resources": 0,
+    "causalnav.argcheck": 0,
     "causalnav._shipped": 0,
     "causalnav.tabular": 1,
     "causalnav.sim": 1,

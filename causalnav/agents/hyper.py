@@ -46,8 +46,8 @@ class UCBQHyper:
     def __post_init__(self) -> None:
         if self.bonus_scale < 0 or not math.isfinite(self.bonus_scale):
             raise ValueError(f"bonus_scale must be a finite number >= 0, got {self.bonus_scale}")
-        if self.horizon is not None and not self.horizon >= 1.0:
-            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.horizon is not None and not (self.horizon >= 1.0 and math.isfinite(self.horizon)):
+            raise ValueError(f"horizon must be a finite number >= 1, got {self.horizon}")
         if not 0.0 < self.horizon_tolerance < 1.0:
             raise ValueError(f"horizon_tolerance must lie in (0, 1), got {self.horizon_tolerance}")
         if not 0.0 < self.delta < 1.0:

@@ -8,6 +8,10 @@ from typing import Literal
 
 from causalnav.tabular.arena import N_ACTIONS
 
+#: The most demonstrator records a sampled-data config (or ``causalnav collect``) may ask for:
+#: the tabular demonstrator records in a Python loop and keeps every record in memory.
+MAX_RECORDS = 10_000_000
+
 
 @dataclass(frozen=True)
 class BoundsConfig:
@@ -50,6 +54,8 @@ class BoundsConfig:
             raise ValueError("bounds.support_radius needs bounds.method = 'closed_form'")
         if self.episodes < 1 or self.episode_length < 1:
             raise ValueError("bounds.episodes and bounds.episode_length must be positive")
+        if self.episodes * self.episode_length > MAX_RECORDS:
+            raise ValueError(f"bounds.episodes x bounds.episode_length = {self.episodes * self.episode_length:.3g} records, over the limit {MAX_RECORDS:.0e}")
         if not (math.isfinite(self.theorem1_target_weight) and self.theorem1_target_weight > 0):
             raise ValueError("bounds.theorem1_target_weight must be positive")
         if not (math.isfinite(self.behaviour_floor) and 0.0 <= self.behaviour_floor <= 1.0 / N_ACTIONS):

@@ -48,20 +48,22 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
     p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
-    p.add_argument("--out", type=Path, help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
+    # A plain string, not a Path: Path("") silently becomes the working directory.
+    p.add_argument("--out", help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
     p.add_argument("--seed", type=int, help="root seed, a whole number >= 0 (default: the config's seed)")
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def check_learning_arguments(args: argparse.Namespace) -> None:
-    """Reject non-positive budgets and negative seeds with a one-line error."""
-    for flag in ("trials", "episodes", "workers"):
-        v = getattr(args, flag)
-        if v is not None and v < 1:
-            raise UserError(f"--{flag} must be a positive whole number, got {v}")
-    if getattr(args, "seed", None) is not None and args.seed < 0:
-        raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
+    """Reject non-positive budgets, a negative seed and an unusable ``--out`` with a one-line error, before any work."""
+    from causalnav import argcheck
+    from causalnav.experiments.config import MAX_TRIALS
+
+    for flag, cap in (("trials", MAX_TRIALS), ("episodes", None), ("workers", 1024)):
+        argcheck.positive(getattr(args, flag), f"--{flag}", cap)
+    argcheck.seed(args.seed)
+    argcheck.out_dir(args.out)
 
 
 def run_dir(config_name: str, out: str | Path | None = None) -> Path:

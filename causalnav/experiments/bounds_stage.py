@@ -30,6 +30,7 @@ from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import Solution, learner_optimum
 from causalnav.tabular.observational import ObservationalData, empirical_joints, exact_joints
 from causalnav.tabular.scenario import Scenario, build_model
+from causalnav.tabular.support import support_mask
 
 
 @dataclass(frozen=True)
@@ -72,13 +73,14 @@ def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray
     return empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
 
 
-def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData,
-                             context_cells: list[tuple[int, int]] | None = None) -> np.ndarray | None:
+def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData) -> np.ndarray | None:
     """The transition support the config's ``bounds.support_radius`` implies, shape (S, A, S) bool, or None.
 
-    Args:
-        context_cells: the cells known to be context-dependent (``support_radius_at =
-            "wind_cells"``): the simulator's wind cells; default the scenario's slip cells.
+    A move from ``s`` may end within ``config.support_radii`` arena moves of ``s`` through free
+    cells (:func:`causalnav.tabular.support.support_mask`: the same declaration the dataset
+    loader checks the records against). At the context cells (``support_radius_at =
+    "wind_cells"``: the simulator's wind cells, else the scenario's slips) or everywhere
+    (``"all"``), every such cell is allowed whatever the data showed.
     """
     b = config.bounds
     if b.support_radius is None:
@@ -87,28 +89,25 @@ def prior_transition_support(config: RunConfig, scenario: Scenario, data: Observ
     if b.support_radius_at == "all":
         widen = np.ones(arena.n_states, dtype=bool)
     else:
-        cells = [tuple(sl.state) for sl in config.scenario.slips] if context_cells is None else context_cells
         widen = np.zeros(arena.n_states, dtype=bool)
-        widen[[arena.state_index(c) for c in cells]] = True
-    return transition_support_mask(data, support=b.support, reachable=arena.within_distance(b.support_radius), widen_at=widen)
+        widen[[arena.state_index(c) for c in config.context_cells()]] = True
+    reachable = support_mask(arena, config.support_radii(arena))
+    return transition_support_mask(data, support=b.support, reachable=reachable, widen_at=widen)
 
 
-def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, data: ObservationalData, *,
-                     context_cells: list[tuple[int, int]] | None = None) -> BoundsResult:
+def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, data: ObservationalData) -> BoundsResult:
     """Causal intervals, value bounds and the naive baseline from given observational data.
 
     Terminal states are the scenario's absorbing states (its goals): reward 0 and a
     self-loop in the intervals and in the naive model, whatever the data say.
 
-    Args:
-        context_cells: see :func:`prior_transition_support`.
     """
     m = scenario.model
     b = config.bounds
     terminal = m.absorbing
     try:
         intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta, terminal=terminal,
-                                    transition_support=prior_transition_support(config, scenario, data, context_cells),
+                                    transition_support=prior_transition_support(config, scenario, data),
                                     behaviour_floor=b.behaviour_floor)
     except InfeasibleFloorError as exc:
         where = f"cell {scenario.cell(exc.state)}, action {exc.action + 1}" if exc.state is not None and exc.action >= 0 else "some state"

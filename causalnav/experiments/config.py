@@ -11,9 +11,12 @@ Shipped configs are read from the package (:mod:`causalnav.resources`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
+
+import numpy as np
 
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.registry import learner
@@ -24,8 +27,9 @@ from causalnav.sim.config import MujocoConfig
 from causalnav.tabular.demonstrator import DemonstratorConfig
 from causalnav.tabular.scenario import ScenarioConfig
 
-#: Trials per method above this are refused: every trial's curves are held in memory.
-MAX_TRIALS = 100_000
+#: Caps on the learning budget: every trial keeps its curves of ``episodes`` floats in memory.
+MAX_TRIALS = 10_000
+MAX_EPISODE_CELLS = 10_000_000  # trials x episodes, per method
 
 @dataclass(frozen=True)
 class GridConfig:
@@ -51,8 +55,8 @@ class GridConfig:
         for name in ("q_epsilon", "q_lr_exponent", "ucb_bonus_scale", "ucb_horizon"):
             if not getattr(self, name):
                 raise ValueError(f"grid.{name} must list at least one value")
-        if self.trials < 1:
-            raise ValueError("grid.trials must be positive")
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise ValueError(f"grid.trials must be a positive whole number up to {MAX_TRIALS}, got {self.trials}")
 
 
 @dataclass(frozen=True)
@@ -82,14 +86,17 @@ class LearningConfig:
         if self.trials < 1:
             raise ValueError(f"trials must be positive, got {self.trials}")
         if self.trials > MAX_TRIALS:
-            raise ValueError(f"trials = {self.trials} is more than {MAX_TRIALS} (every trial's curves are kept in memory); "
-                             "split the study into several runs or a sweep")
+            raise ValueError(f"trials = {self.trials} is over the cap {MAX_TRIALS} (every trial's curves are kept in memory); "
+                             "run several smaller runs (each --seed gives independent trials) or a sweep")
         if self.episodes < 1:
             raise ValueError(f"episodes must be positive, got {self.episodes}")
+        if self.trials * self.episodes > MAX_EPISODE_CELLS:
+            raise ValueError(f"trials x episodes = {self.trials * self.episodes:.3g} is over the cap {MAX_EPISODE_CELLS:.0e} "
+                             "(the curves are kept in memory); lower one of them")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be positive, got {self.max_steps}")
-        if not self.band > 0:
-            raise ValueError(f"band must be positive, got {self.band}")
+        if not (self.band > 0 and math.isfinite(self.band)):
+            raise ValueError(f"band must be a finite positive number, got {self.band}")
         if not self.methods:
             raise ValueError("methods must name at least one learner")
         for m in self.methods:
@@ -134,6 +141,13 @@ class PaperRow:
     next_state: tuple[int, int] | None = None
     """For transition rows, ``[x, y]`` of s'."""
 
+    def __post_init__(self) -> None:
+        if not 1 <= self.action <= 4:
+            raise ValueError(f"paper row at {list(self.state)}: action must be 1-4, got {self.action}")
+        for key in ("true", "naive", "lower", "upper"):
+            if not math.isfinite(getattr(self, key)):
+                raise ValueError(f"paper row at {list(self.state)}: {key} must be a finite number, got {getattr(self, key)}")
+
 
 @dataclass(frozen=True)
 class PaperTable:
@@ -159,7 +173,57 @@ class RunConfig:
     mujoco: MujocoConfig | None = None
     simulate: SimulateConfig = field(default_factory=SimulateConfig)
     seed: int = 0
-    """Root seed; every generator in a run is derived from it."""
+    """Root seed; every generator in a run is derived from it (a whole number >= 0)."""
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"seed must be a whole number >= 0 (numpy seeds are non-negative), got {self.seed}")
+        arena = self.scenario.arena()  # the scenario validated its own map already
+        U = self.scenario.n_contexts
+        where = f"the {arena.width}x{arena.height} map of scenario {self.scenario.name!r}"
+        seen = set()
+        for rule in self.demonstrator.rules:
+            if not arena.is_free(tuple(rule.state)):
+                raise ValueError(f"demonstrator rule at {list(rule.state)}: not a free cell of {where} (a wall or outside)")
+            if len(rule.actions) != U:
+                raise ValueError(f"demonstrator rule at {list(rule.state)} gives {len(rule.actions)} actions but there are {U} contexts")
+            if tuple(rule.state) in seen:
+                raise ValueError(f"demonstrator: two rules are given for {list(rule.state)}")
+            seen.add(tuple(rule.state))
+        if self.paper is not None:
+            for row in self.paper.rows:
+                for name, cell in (("state", row.state), ("next_state", row.next_state)):
+                    if cell is not None and not arena.is_free(tuple(cell)):
+                        raise ValueError(f"paper row: {name} {list(cell)} is not a free cell of {where} (a wall or outside)")
+                if self.paper.quantity == "transition" and row.next_state is None:
+                    raise ValueError(f"paper row at {list(row.state)}: a transition table's rows need next_state")
+        if self.mujoco is not None:
+            from causalnav.sim.config import check_against_scenario
+
+            check_against_scenario(self.mujoco, U, set(arena.cells))
+
+    def context_cells(self) -> list[tuple[int, int]]:
+        """The cells known to be context-dependent: the simulator's wind cells, else the scenario's slip cells."""
+        if self.mujoco is not None and self.mujoco.wind:
+            return [tuple(w.cell) for w in self.mujoco.wind]
+        return [tuple(sl.state) for sl in self.scenario.slips]
+
+    def support_radii(self, arena) -> np.ndarray:
+        """The declared transition support: per state, how many arena moves one record may cover, shape (S,).
+
+        1 everywhere (stay, or step to a free neighbour), unless ``bounds.support_radius`` is set:
+        then that radius at every cell, or only at the context cells (``bounds.support_radius_at``).
+        See :mod:`causalnav.tabular.support`.
+        """
+        r = np.ones(arena.n_states, dtype=int)
+        b = self.bounds
+        if b.support_radius is not None:
+            if b.support_radius_at == "all":
+                r[:] = b.support_radius
+            else:
+                for c in self.context_cells():
+                    r[arena.state_index(c)] = b.support_radius
+        return np.maximum(r, 1)
 
 
 def config_name(name_or_path: str | Path) -> str:

@@ -6,42 +6,62 @@ import argparse
 import dataclasses
 import json
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from causalnav import argcheck
 from causalnav.atomicio import atomic_write_json
 from causalnav.bounds import unobserved_pairs
+from causalnav.bounds.config import MAX_RECORDS
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
+from causalnav.experiments import dataset_io
 from causalnav.experiments.arguments import add_config_argument, configs_of
 from causalnav.experiments.bounds_stage import bounds_from_data
 from causalnav.experiments.config import load_run_config
 from causalnav.tabular.arena import ACTION_NAMES
-from causalnav.tabular.dataset import load_dataset, write_dataset
-from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
 from causalnav.tabular.scenario import build_model
 
 
 def run_collect(args: argparse.Namespace) -> int:
+    # Every flag is checked before any record is drawn; budgets default to the config's data settings.
     (name,) = configs_of(args)
+    argcheck.positive(args.episodes, "--episodes")
+    argcheck.positive(args.episode_length, "--episode-length")
+    argcheck.seed(args.seed)
+    if args.format == "csv":
+        if args.out is None:
+            raise UserError("--out is required for --format csv (the dataset file to write)")
+        out = argcheck.out_file(args.out)
     config = load_run_config(name)
     b = config.bounds
-    episodes = b.episodes if args.episodes is None else args.episodes
-    length = b.episode_length if args.episode_length is None else args.episode_length
-    mode = b.collection if args.mode is None else args.mode
-    if episodes < 1 or length < 1:
-        raise UserError(f"--episodes and --episode-length must be positive whole numbers, got {episodes} and {length}")
-    if args.seed is not None and args.seed < 0:
-        raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
+    args.episodes = b.episodes if args.episodes is None else args.episodes
+    args.episode_length = b.episode_length if args.episode_length is None else args.episode_length
+    args.mode = b.collection if args.mode is None else args.mode
+    if args.episodes * args.episode_length > MAX_RECORDS:
+        raise UserError(f"--episodes x --episode-length = {args.episodes * args.episode_length:.3g} records, over the limit {MAX_RECORDS:.0e}")
+    if args.format == "minari":
+        from causalnav.sim.minari_io import check_dataset_id, minari_root
+
+        dataset_id = args.dataset_id or f"causalnav/{config.scenario.name}-{args.source}-v0"
+        check_dataset_id(dataset_id)
+        out = argcheck.new_dir(args.out if args.out is not None else minari_root() / dataset_id)
+    elif args.dataset_id is not None:
+        raise UserError("--dataset-id names a Minari dataset; add --format minari")
     scenario = build_model(config.scenario)
-    policy = demonstrator_policy(scenario, config.demonstrator)
-    rng = np.random.default_rng([args.seed if args.seed is not None else config.seed, 2])
-    recs = collect(scenario, policy, episodes=episodes, episode_length=length, rng=rng, mode=mode)
-    path = write_dataset(args.out, recs, scenario.arena)
-    print(f"wrote {len(recs)} records from {episodes} demonstrator {'episodes' if mode == 'trajectories' else 'batches'} to {path}", file=sys.stderr)
+    seed = args.seed if args.seed is not None else config.seed
+    col = dataset_io.collect_demonstrator(config, scenario, source=args.source, episodes=args.episodes, episode_length=args.episode_length, mode=args.mode, seed=seed)
+    try:
+        path = dataset_io.write_collection(out, col, config, scenario, fmt=args.format, dataset_id=dataset_id if args.format == "minari" else "")
+    except (FileExistsError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    what = "episodes" if args.mode == "trajectories" else "batches"
+    print(f"wrote {len(col.records)} records from {args.episodes} demonstrator {what} ({args.source}) to {path}"
+          + (f" (Minari dataset {dataset_id}; the hidden context is only in infos['context'], ground truth for evaluation)" if args.format == "minari" else ""),
+          file=sys.stderr)
     return 0
 
 
@@ -89,20 +109,36 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
     }
 
 
-def run_bounds(args: argparse.Namespace) -> int:
-    (name,) = configs_of(args)
-    config = load_run_config(name)
+def bounds_overrides(config, *, delta, method, support):
+    """The config with ``bounds`` set from the command line, or a :class:`UserError` naming the flags that conflict."""
     b = config.bounds
-    overrides = {k: v for k, v in (("delta", args.delta), ("support", args.support), ("method", args.method)) if v is not None}
-    config = dataclasses.replace(config, bounds=dataclasses.replace(b, data="sampled", **overrides))
+    method = method or b.method
+    d = b.delta if delta is None else (None if delta == "none" else delta)
+    if method == "lp" and d is not None:
+        given = f"--delta {delta}" if delta not in (None, "none") else f"the config's bounds.delta = {b.delta}"
+        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")
+    try:
+        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return dataclasses.replace(config, bounds=nb)
+
+
+def run_bounds(args: argparse.Namespace) -> int:
+    delta = argcheck.delta(args.delta)
+    out = argcheck.out_file(args.out, example="bounds.json")
+    (name,) = configs_of(args)
+    config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support)
     scenario = build_model(config.scenario)
-    recs = load_dataset(args.dataset, scenario.arena)
+    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context)
+    recs = loaded.records
     m = scenario.model
-    values = np.union1d(m.reward_values, np.unique(recs.reward))
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=values)
+    # The config's alphabet, never grown by the data: the loader rejected every other reward.
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
     policy = demonstrator_policy(scenario, config.demonstrator)
     result = bounds_from_data(config, scenario, policy, data)
     report = bounds_report(config, result, data.counts)
+    report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
     unseen = report["unobserved_pairs"]
     if unseen:
         cells = sorted({(x, y) for x, y, _ in unseen})
@@ -110,8 +146,10 @@ def run_bounds(args: argparse.Namespace) -> int:
         print(f"causalnav bounds: warning: {len(unseen)} (state, action) pairs have no record, at {len(cells)} cells ({shown}); "
               "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)",
               file=sys.stderr)
-    if args.out:
-        atomic_write_json(Path(args.out), report)
+    if args.compare_context:
+        report["context_check"] = dataset_io.context_check(recs, loaded.contexts, scenario, result.intervals)
+    if out:
+        atomic_write_json(out, report)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -119,6 +157,10 @@ def run_bounds(args: argparse.Namespace) -> int:
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, support = {config.bounds.support}")
         print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f} "
               f"(its policy's true return in the config's model: {report['naive_policy_return_in_config_model']:.4f})")
+        if "context_check" in report:
+            c = report["context_check"]
+            print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "
+                  f"(prior {c['prior']}); the context-aware plug-in estimate lies inside the bounds at {c['pairs_inside']} of {c['pairs_checked']} pairs")
         print(f"{'state':<9}{'action':<8}{'n':>7}  {'E[r | do(a)]':<22}{'naive':>8}  {'Q*':<22}")
         for p in report["pairs"]:
             print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  [{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]    {p['naive_reward']:8.3f}  [{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]")
@@ -126,9 +168,13 @@ def run_bounds(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("collect", help="run a config's demonstrator in the tabular model and write a dataset file")
+    p = sub.add_parser("collect", help="run a config's demonstrator (tabular model or MuJoCo simulator) and write a dataset (CSV or Minari)")
     add_config_argument(p, multiple=False)
-    p.add_argument("--out", required=True, help="dataset CSV to write")
+    p.add_argument("--out", default=None, help="the dataset CSV to write, or the Minari dataset folder (default for minari: <Minari root>/<dataset id>)")
+    p.add_argument("--format", choices=("csv", "minari"), default="csv",
+                   help="csv: context-free records; minari: a Minari dataset, the hidden context only in infos['context'] (ground truth, for evaluation)")
+    p.add_argument("--source", choices=("tabular", "mujoco"), default="tabular", help="the tabular model, or the MuJoCo simulator (configs with a [mujoco] table)")
+    p.add_argument("--dataset-id", default=None, help="Minari dataset id (default causalnav/<scenario>-<source>-v0)")
     p.add_argument("--episodes", type=int, default=None, help="demonstrator episodes (default: the config's bounds.episodes)")
     p.add_argument("--episode-length", type=int, default=None, help="steps per episode (default: the config's bounds.episode_length)")
     p.add_argument("--mode", choices=("trajectories", "independent"), default=None,
@@ -138,12 +184,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     q = sub.add_parser("bounds", help="causal bounds on rewards, transitions and values from a dataset file")
     add_config_argument(q, multiple=False)
-    q.add_argument("--dataset", required=True, help="CSV of x,y,action,next_x,next_y,reward records (see causalnav/tabular/dataset.py)")
-    q.add_argument("--delta", type=float, default=None, help="all bounds hold together with probability >= 1 - delta, in (0, 1) (default: the config's)")
+    q.add_argument("--dataset", required=True, help="a CSV of x,y,action,next_x,next_y,reward records (see causalnav/tabular/dataset.py), "
+                   "a Minari dataset folder, or a local Minari dataset id")
+    q.add_argument("--delta", default=None, help="all bounds hold together with probability >= 1 - delta, in (0, 1); 'none' for plug-in bounds (default: the config's)")
     q.add_argument("--support", choices=("observed", "global"), default=None,
                    help="outcomes allowed under do(a): those seen at (s, a), or every value (default: the config's bounds.support)")
     q.add_argument("--method", choices=("closed_form", "lp"), default=None,
                    help="the closed form (Manski bounds, finite-sample with --delta) or the paper's LP (plug-in only) (default: the config's)")
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
+    q.add_argument("--compare-context", action="store_true", help="(Minari datasets) compare the bounds with the hidden context recorded in infos, ground truth for evaluation")
     q.set_defaults(func=run_bounds)

@@ -65,7 +65,6 @@ class SweepInputs:
     scenario: Scenario
     policy: np.ndarray
     data: ObservationalData
-    context_cells: list[tuple[int, int]] | None = None
 
 
 def tabular_inputs(name: str) -> SweepInputs:
@@ -100,7 +99,7 @@ def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) 
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
                             n_actions=model.n_actions, reward_values=model.reward_values)
     log(f"{name}: {len(recs)} demonstrator records from {work}")
-    return SweepInputs(name, cfg, scenario, policy, data, context_cells=[tuple(w.cell) for w in cfg.mujoco.wind])
+    return SweepInputs(name, cfg, scenario, policy, data)
 
 
 def sweep(inputs: SweepInputs, floors: Sequence[float] = DEFAULT_FLOORS) -> list[FloorPoint]:
@@ -111,7 +110,7 @@ def sweep(inputs: SweepInputs, floors: Sequence[float] = DEFAULT_FLOORS) -> list
     for f in floors:
         cfg = dataclasses.replace(inputs.config, bounds=dataclasses.replace(b, behaviour_floor=float(f)))
         try:
-            res = bounds_from_data(cfg, inputs.scenario, inputs.policy, inputs.data, context_cells=inputs.context_cells)
+            res = bounds_from_data(cfg, inputs.scenario, inputs.policy, inputs.data)
         except ConfigError:
             out.append(FloorPoint(inputs.name, float(f), False, np.nan, np.nan, np.nan, b.data))
             continue

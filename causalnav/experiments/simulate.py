@@ -174,11 +174,23 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     """
     from causalnav.sim.discretise import bounds_coverage
 
+    from causalnav.experiments.dataset_io import declarations
+    from causalnav.tabular.support import check_support
+
     model = lifted.scenario.model
-    recs = load_dataset(demos.path, world.task.arena, reward_values=model.reward_values)
+    declared = declarations(cfg, lifted.scenario)
+    # The Monte Carlo ground truth must respect the declared support too: a gust that carries the
+    # robot further than the config assumes would make the bounds silently unsound.
+    u, s, a, s2 = np.nonzero(lifted.counts)  # counts: (U, S, A, S)
+    try:
+        check_support(world.task.arena, s, a, s2, declared.support, radius=declared.support_radius,
+                      where=lambda i: f"the Monte Carlo lifted model (context {int(u[i])})")
+    except ValueError as exc:
+        raise ConfigError(f"{cfg.scenario.name}: {exc}") from None
+    recs = load_dataset(demos.path, world.task.arena, **declared.loader_kwargs())
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
                             n_actions=model.n_actions, reward_values=model.reward_values)
-    bres = bounds_from_data(cfg, lifted.scenario, demos.policy, data, context_cells=[tuple(w.cell) for w in cfg.mujoco.wind])
+    bres = bounds_from_data(cfg, lifted.scenario, demos.policy, data)
     coverage = bounds_coverage(model, bres.intervals, world.task.arena)
     iv, vb = bres.intervals, bres.values
     atomic_save_npz(out / "bounds.npz", r_lo=iv.r_lo, r_hi=iv.r_hi, p_lo=iv.p_lo, p_hi=iv.p_hi, V_lo=vb.V_lo, V_hi=vb.V_hi,

@@ -8,6 +8,7 @@ is in ``[bounds]``; the simulator run's budgets are in ``[simulate]``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -26,6 +27,8 @@ class WindCell:
     """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
 
     def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (*self.direction, *self.calm_force, *self.storm_force)):
+            raise ValueError(f"mujoco.wind at {list(self.cell)}: direction and forces must be finite numbers")
         if not all(0.0 <= p <= 1.0 for p in self.storm_probability):
             raise ValueError(f"mujoco.wind at {list(self.cell)}: storm_probability entries must lie in [0, 1]")
         for name, (lo, hi) in (("calm_force", self.calm_force), ("storm_force", self.storm_force)):
@@ -80,11 +83,15 @@ class MujocoConfig:
     def __post_init__(self) -> None:
         positive = ("cell_size", "wall_height", "timestep", "robot_radius", "robot_mass", "servo_kp", "max_force", "move_time", "control_time", "max_speed", "centre_tolerance")
         for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"mujoco.{name} must be positive, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"mujoco.{name} must be a finite positive number, got {v}")
         for name in ("damping", "servo_kv", "settle_time", "breeze_std"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"mujoco.{name} must not be negative, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ValueError(f"mujoco.{name} must be a finite number >= 0, got {v}")
+        if self.max_steps > 100_000 or self.render_size > 4096:
+            raise ValueError("mujoco.max_steps is capped at 100000 and render_size at 4096 (memory grows with each)")
         if self.robot_radius >= self.cell_size / 2:
             raise ValueError("mujoco.robot_radius must be less than half of mujoco.cell_size")
         if self.max_steps < 1 or self.render_size < 16:
