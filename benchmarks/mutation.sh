@@ -21,12 +21,16 @@ JOBS=${JOBS:-2}
 # mutmut puts mutants/ first on sys.path; a PYTHONPATH pointing at the source tree would not hurt
 # (mutmut removes the working directory from sys.path), but keep the environment plain.
 unset PYTHONPATH
+# Derandomised hypothesis, no example database (tests/conftest.py).
+export CAUSALNAV_HYPOTHESIS_PROFILE=mutation
 
 if [ "${RESUME:-0}" != 1 ]; then
   rm -rf mutants
   # Generate every mutant and collect the per-test call stats (one run of the selected tests),
   # with a single mutant run so that mutmut has something to do.
-  nice -n 10 "$MUTMUT" run --max-children "$JOBS" "causalnav.bounds.naive.x_naive_model__mutmut_1" >/dev/null
+  nice -n 10 "$MUTMUT" run --max-children "$JOBS" "causalnav.bounds.naive.x_naive_model__mutmut_1" > mutants-setup.log 2>&1 || {
+    echo "mutation.sh: mutmut could not set up; see mutants-setup.log" >&2; tail -5 mutants-setup.log >&2; exit 1; }
+  mv mutants-setup.log mutants/setup.log
 fi
 
 mapfile -t names < <("$PY" benchmarks/mutation_score.py sample --every "$EVERY" --pending)

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import settings
 
 from causalnav.tabular.model import ContextualMDP
 
-# Mutation runs (benchmarks/mutation.sh) pass --hypothesis-profile=mutation: the same
-# examples for every mutant and no example database, so a verdict does not depend on
+# Mutation runs (benchmarks/mutation.sh) set CAUSALNAV_HYPOTHESIS_PROFILE=mutation: the
+# same examples for every mutant and no example database, so a verdict does not depend on
 # what an earlier mutant's failure left behind.
 settings.register_profile("mutation", derandomize=True, database=None)
+settings.load_profile(os.environ.get("CAUSALNAV_HYPOTHESIS_PROFILE", "default"))
 
 
 def random_contextual_mdp(rng: np.random.Generator, S: int = 4, A: int = 3, U: int = 2, R: int = 3, max_succ: int = 3, timing: str = "per_step") -> ContextualMDP:
