@@ -18,14 +18,17 @@ EVERY=${EVERY:-10}
 JOBS=${JOBS:-2}
 [ -x "$MUTMUT" ] || { echo "mutation.sh: no mutmut next to $PY; install it: $PY -m pip install 'mutmut>=3.8,<4'" >&2; exit 2; }
 
-# mutmut puts mutants/ first on sys.path; a PYTHONPATH pointing at the source tree would not hurt
-# (mutmut removes the working directory from sys.path), but keep the environment plain.
-unset PYTHONPATH
+# The tests must import the mutated copy. mutmut puts mutants/ first on sys.path, but only
+# after start-up, and an installed package may be imported before that (an editable install's
+# .pth hook imports `causalnav` at interpreter start): so mutants/ goes first from the start.
+export PYTHONPATH="$PWD/mutants"
 # Derandomised hypothesis, no example database (tests/conftest.py).
 export CAUSALNAV_HYPOTHESIS_PROFILE=mutation
 
 if [ "${RESUME:-0}" != 1 ]; then
   rm -rf mutants
+  # The package's __init__ (never mutated) must exist there at start-up; mutmut adds the rest.
+  mkdir -p mutants/causalnav && cp -p causalnav/__init__.py mutants/causalnav/
   # Generate every mutant and collect the per-test call stats (one run of the selected tests),
   # with a single mutant run so that mutmut has something to do.
   nice -n 10 "$MUTMUT" run --max-children "$JOBS" "causalnav.bounds.naive.x_naive_model__mutmut_1" > mutants-setup.log 2>&1 || {

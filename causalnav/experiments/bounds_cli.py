@@ -77,7 +77,14 @@ def run_bounds(args: argparse.Namespace) -> int:
     config = load_run_config(args.config)
     b = config.bounds
     overrides = {k: v for k, v in (("delta", args.delta), ("support", args.support), ("method", args.method)) if v is not None}
-    config = dataclasses.replace(config, bounds=dataclasses.replace(b, data="sampled", **overrides))
+    try:
+        bounds = dataclasses.replace(b, data="sampled", **overrides)
+    except ValueError as exc:  # e.g. --delta 1.5, or --method lp with a delta: one line, exit 2
+        from causalnav.cli import UserError
+
+        given = ", ".join(f"--{k} {v}" for k, v in overrides.items())
+        raise UserError(f"{exc} (given {given})" if given else str(exc)) from None
+    config = dataclasses.replace(config, bounds=bounds)
     scenario = build_model(config.scenario)
     recs = load_dataset(args.dataset, scenario.arena)
     m = scenario.model

@@ -37,6 +37,7 @@ import itertools
 import json
 import sys
 import time
+import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,10 +123,11 @@ def fingerprint(*, key: str, method: str, trial: int, seed: int, purpose: int, e
     h = hashlib.sha256()
     meta = dict(key=key, method=method, trial=trial, seed=seed, purpose=purpose, episodes=episodes, max_steps=max_steps,
                 hyper=dataclasses.asdict(hyper), hyper_type=type(hyper).__name__, gamma=model.gamma, timing=model.timing,
-                start_state=start_state, version=1)
+                start_state=start_state, version=2)
     h.update(json.dumps(meta, sort_keys=True).encode())
     extra = () if q_start is None else (np.asarray(q_start),)
-    for arr in (model.P, model.reward_values, model.reward_probs, model.rho, model.start, q_lo, q_hi, *extra):
+    # Every array of the model, absorbing states included (they end the learner's episodes).
+    for arr in (model.P, model.reward_values, model.reward_probs, model.rho, model.start, model.absorbing, q_lo, q_hi, *extra):
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     return h.hexdigest()[:20]
 
@@ -156,14 +158,22 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     return out
 
 
-def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.ndarray] | None:
-    """A finished trial's arrays, or None if missing, unreadable or computed from other inputs."""
+TRIAL_ARRAYS = ("values", "policy_values", "lengths")
+
+
+def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, ...] = TRIAL_ARRAYS) -> dict[str, np.ndarray] | None:
+    """A finished result's arrays, or None if missing, unreadable (truncated, corrupt) or computed from other inputs.
+
+    Args:
+        keys: the arrays to read besides ``fingerprint`` (default: a trial's).
+    """
     try:
         with np.load(path) as z:
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
-            return {k: z[k] for k in ("values", "policy_values", "lengths")}
-    except (OSError, KeyError, ValueError):
+            return {k: z[k] for k in keys}
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        # A file cut short by a crash or a full disk is not a result: recompute it.
         return None
 
 

@@ -110,7 +110,7 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
     from causalnav.config import load_run_config
     from causalnav.configio import ConfigError, to_dict
     from causalnav.experiments.pipeline import bounds_from_data
-    from causalnav.experiments.reproduce import COMPARISONS, score_method, write_curves_csv
+    from causalnav.experiments.reproduce import COMPARISONS, load_finished, score_method, write_curves_csv
     from causalnav.runio import atomic_save_npz, atomic_write_json
     from causalnav.sim.collect import collect_demonstrations
     from causalnav.sim.discretise import bounds_coverage, estimate_lifted_model, lifted_scenario
@@ -145,11 +145,11 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
     fp_mc = _fingerprint({"scenario": cfg.scenario, "mujoco": M, "seed": cfg.seed, "v": 1})
     mc_path = out / "lifted_model.npz"
     lifted = None
-    if mc_path.is_file():
-        with np.load(mc_path) as z:
-            if str(z["fingerprint"]) == fp_mc:
-                counts = z["counts"]
-                lifted = (lifted_scenario(task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]))
+    # The trial runner's guarded reader: a truncated or stale file is recomputed, not fatal.
+    z = load_finished(mc_path, fp_mc, keys=("counts", "off_centre_rate", "calm_landing_rate"))
+    if z is not None:
+        counts = z["counts"]
+        lifted = (lifted_scenario(task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]))
     if lifted is None:
         t = time.perf_counter()
         bar = _bar("Monte Carlo lifted model (contexts)", task.n_contexts, show_progress)

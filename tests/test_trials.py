@@ -1,0 +1,182 @@
+"""The trial runner: a fingerprint that changes with every input, environment seeds paired across methods,
+truncated trial files recomputed, and the bounds command's one-line errors."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from causalnav.agents import METHODS, QLearningHyper, UCBQHyper
+from causalnav.experiments import reproduce
+from causalnav.experiments.reproduce import _MEASURE, _TUNE, TrialSpec, fingerprint, load_finished, run_trial, run_trials
+from causalnav.tabular.model import ContextualMDP, learner_optimum
+from test_agents import chain_mdp
+
+SPEC_INPUTS = [f.name for f in dataclasses.fields(TrialSpec) if f.name not in ("path", "fingerprint")]
+
+
+def _base_inputs(model: ContextualMDP | None = None, method: str = "q") -> dict:
+    model = model or chain_mdp(stochastic_reward=True)
+    Q = learner_optimum(model).Q
+    hyper = QLearningHyper(epsilon=0.2, lr_exponent=0.7) if method in ("q", "cbc_q") else UCBQHyper(bonus_scale=0.001, horizon=5.0)
+    return dict(key="chain", method=method, trial=3, seed=11, purpose=_MEASURE, episodes=40, max_steps=20, hyper=hyper,
+                model=model, q_lo=Q - 1.0, q_hi=Q + 1.0, start_state=0, q_start=None)
+
+
+def _perturb(value, rng: np.random.Generator):
+    """A different value of the same kind (a changed array entry, a changed field, ...)."""
+    if isinstance(value, bool) or isinstance(value, np.bool_):
+        return not value
+    if isinstance(value, (int, np.integer)):
+        return value + 1
+    if isinstance(value, float):
+        return value * 0.5 + 0.01
+    if isinstance(value, str):
+        return {"per_episode": "per_step", "per_step": "per_episode"}.get(value, value + "x")
+    if isinstance(value, np.ndarray):
+        out = value.copy()
+        idx = tuple(rng.integers(n) for n in out.shape)
+        out[idx] = (not out[idx]) if out.dtype == bool else out[idx] + 0.125
+        return out
+    raise TypeError(type(value))
+
+
+def _fp(inputs: dict) -> str:
+    return fingerprint(**inputs)
+
+
+def _replace_unchecked(obj, **changes):
+    """A copy of a frozen dataclass with fields changed, skipping its validation (the hash must not rely on it)."""
+    out = copy.copy(obj)
+    for k, v in changes.items():
+        object.__setattr__(out, k, v)
+    return out
+
+
+def test_fingerprint_is_stable_and_changes_with_every_input_of_a_trial():
+    rng = np.random.default_rng(0)
+    base = _base_inputs()
+    ref = _fp(base)
+    assert _fp(copy.deepcopy(base)) == ref  # equal inputs, equal fingerprints
+    assert set(SPEC_INPUTS) == set(base)  # every TrialSpec field but path and fingerprint is an input
+    changed = {}
+    for name in SPEC_INPUTS:
+        value = base[name]
+        if name == "model":
+            for f in dataclasses.fields(ContextualMDP):
+                changed[f"model.{f.name}"] = _fp({**base, "model": _replace_unchecked(value, **{f.name: _perturb(getattr(value, f.name), rng)})})
+        elif name == "hyper":
+            for f in dataclasses.fields(value):
+                changed[f"hyper.{f.name}"] = _fp({**base, "hyper": _replace_unchecked(value, **{f.name: _perturb(getattr(value, f.name), rng)})})
+            changed["hyper type"] = _fp({**base, "hyper": UCBQHyper()})
+        elif name == "method":
+            changed[name] = _fp({**base, "method": "cbc_q"})
+        elif name == "purpose":
+            changed[name] = _fp({**base, "purpose": _TUNE})
+        elif name == "q_start":
+            changed["q_start given"] = _fp({**base, "q_start": base["q_lo"]})
+            changed["q_start changed"] = _fp({**base, "q_start": _perturb(base["q_lo"], rng)})
+        else:
+            changed[name] = _fp({**base, name: _perturb(value, rng)})
+    same = [k for k, v in changed.items() if v == ref]
+    assert not same, f"the fingerprint ignores {same}"
+    assert "model.absorbing" in changed and "q_lo" in changed and "q_hi" in changed
+    assert changed["q_start given"] != changed["q_start changed"]
+
+
+def test_environment_seed_is_shared_by_the_methods_and_differs_between_trials(monkeypatch):
+    """Trial k of every method meets the same environment stream (paired comparison); the agents' streams,
+    and the streams of other trials and of tuning, differ."""
+    base = _base_inputs()
+    specs = {}
+    for m in METHODS:
+        kw = {**_base_inputs(method=m)}
+        specs[m] = TrialSpec(**kw, path=None, fingerprint="")
+    env_seeds = {m: s.seeds()[0] for m, s in specs.items()}
+    assert len(set(env_seeds.values())) == 1
+    agent_draws = {m: s.seeds()[1].random() for m, s in specs.items()}
+    assert len(set(agent_draws.values())) == len(METHODS)
+    other_trial = TrialSpec(**{**base, "trial": base["trial"] + 1}, path=None, fingerprint="")
+    tuning = TrialSpec(**{**base, "purpose": _TUNE}, path=None, fingerprint="")
+    assert len({env_seeds["q"], other_trial.seeds()[0], tuning.seeds()[0]}) == 3
+
+    # And run_trial hands that seed to the training loop, whatever the method.
+    seen = {}
+
+    def fake_train(env, agent, *, seed, episodes, **kw):
+        seen[agent.name] = seed
+        return SimpleNamespace(values=np.zeros(episodes), policy_values=np.zeros(episodes), lengths=np.zeros(episodes, int))
+
+    monkeypatch.setattr(reproduce, "train", fake_train)
+    for spec in specs.values():
+        run_trial(spec)
+    assert set(seen) == set(METHODS) and len(set(seen.values())) == 1
+    assert seen["q"] == env_seeds["q"]
+
+
+def _finished_spec(tmp_path) -> TrialSpec:
+    kw = _base_inputs()
+    return TrialSpec(**kw, path=str(tmp_path / "trial-000.npz"), fingerprint=fingerprint(**kw))
+
+
+@pytest.mark.parametrize("cut", [0, 10, "half", -1])
+def test_a_truncated_trial_file_is_recomputed(tmp_path, cut):
+    spec = _finished_spec(tmp_path)
+    (first,) = run_trials([spec], workers=1, desc="", show_progress=False)
+    data = open(spec.path, "rb").read()
+    n = {"half": len(data) // 2, -1: len(data) - 1}.get(cut, cut)
+    open(spec.path, "wb").write(data[:n])
+    assert load_finished(spec.path, spec.fingerprint) is None
+    (again,) = run_trials([spec], workers=1, desc="", show_progress=False)
+    for k in ("values", "policy_values", "lengths"):
+        np.testing.assert_array_equal(again[k], first[k])
+    assert load_finished(spec.path, spec.fingerprint) is not None  # rewritten whole
+
+
+def test_finished_trials_are_reused_and_stale_ones_recomputed(tmp_path, monkeypatch):
+    spec = _finished_spec(tmp_path)
+    run_trials([spec], workers=1, desc="", show_progress=False)
+    calls = []
+    monkeypatch.setattr(reproduce, "run_trial", lambda s: calls.append(s) or {"values": np.zeros(1), "policy_values": np.zeros(1), "lengths": np.zeros(1)})
+    reused = run_trials([spec], workers=1, desc="", show_progress=False)
+    assert calls == [] and reused[0]["values"].shape == (spec.episodes,)
+    # The same file under a model with other absorbing states is stale.
+    model = spec.model
+    moved = _replace_unchecked(model, absorbing=np.array([False, False, True, True]))
+    kw = {**_base_inputs(), "model": moved}
+    stale = TrialSpec(**kw, path=spec.path, fingerprint=fingerprint(**kw))
+    run_trials([stale], workers=1, desc="", show_progress=False)
+    assert calls == [stale]
+
+
+def _dataset(tmp_path):
+    path = tmp_path / "tiny.csv"
+    path.write_text("x,y,action,next_x,next_y,reward\n2,0,1,2,1,-1\n2,1,1,2,2,-1\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "flags,named",
+    [
+        (["--delta", "1.5"], "delta must lie in (0, 1), got 1.5"),
+        (["--delta", "0"], "delta must lie in (0, 1)"),
+        (["--method", "lp", "--delta", "0.05"], "'lp' gives plug-in bounds"),
+    ],
+)
+def test_bounds_command_rejects_bad_flags_in_one_line(tmp_path, capsys, flags, named):
+    from causalnav.cli import main
+
+    code = main(["bounds", "paper-reward", "--dataset", str(_dataset(tmp_path)), *flags])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert named in err and err.count("\n") == 1 and err.startswith("causalnav bounds: error: ")
+
+
+def test_bounds_command_accepts_a_valid_delta(tmp_path, capsys):
+    from causalnav.cli import main
+
+    assert main(["bounds", "paper-reward", "--dataset", str(_dataset(tmp_path)), "--delta", "0.05", "--json"]) == 0
