@@ -1,0 +1,288 @@
+"""The MuJoCo testbed's rules that no observation may break: the hidden context stays hidden (reset and step, both
+environments) and is redrawn per step when the config says so; the simulator's bounds (goals terminal, the
+support radius at wind cells); the discretiser (diagonal jumps split x-first, the Monte Carlo lifted model)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import mujoco  # noqa: F401  (a hard dependency: a broken install must fail here, not skip)
+import numpy as np
+import pytest
+
+import causalnav  # noqa: F401  (registers the environments)
+from causalnav.config import load_run_config
+from causalnav.sim.task import ArenaTask
+from causalnav.tabular.arena import parse_map
+from test_bounds_levels import _cp_lower
+
+ENVS = ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"]
+
+
+def _force_context(monkeypatch, u: int) -> None:
+    """Every context draw returns ``u`` (still consuming the uniform a real draw takes, so the streams stay aligned)."""
+    monkeypatch.setattr(ArenaTask, "draw_context", lambda self, rng: (rng.random(), u)[1])
+
+
+def _trace(env_id: str, config, steps: int, seed: int = 5):
+    env = gym.make(env_id, config=config)
+    rng = np.random.default_rng(0)
+    obs, info = env.reset(seed=seed)
+    out = [("reset", np.asarray(obs).tolist(), info)]
+    for _ in range(steps):
+        a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+        obs, r, term, trunc, info = env.step(a)
+        out.append(("step", np.asarray(obs).tolist(), info, term, trunc))
+        if term or trunc:
+            break
+    context = env.unwrapped.context
+    env.close()
+    return out, context
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_observation_and_info_do_not_depend_on_the_hidden_context(monkeypatch, env_id):
+    """Under the lighting config the context changes only the light and the payouts, so with one seed and one
+    action sequence every observation and info must be the same under u = 0 and u = 1."""
+    steps = 8 if env_id.endswith("Grid-v0") else 40
+    traces = {}
+    for u in (0, 1):
+        _force_context(monkeypatch, u)
+        traces[u], seen = _trace(env_id, "mujoco-lighting", steps)
+        assert seen == u  # the accessor reports the forced context
+    assert traces[0] == traces[1]
+    # And the wind config at reset (where the robot has not moved yet).
+    resets = []
+    for u in (0, 1):
+        _force_context(monkeypatch, u)
+        resets.append(_trace(env_id, "mujoco-wind", 0)[0])
+    assert resets[0] == resets[1]
+
+
+def _timed(name: str, timing: str):
+    cfg = load_run_config(name)
+    return dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, context_timing=timing))
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_context_is_redrawn_at_every_step_under_per_step_timing(env_id):
+    cfg = _timed("mujoco-lighting", "per_step")
+    rho1 = cfg.scenario.context_prior[1]
+    n = 120
+    env = gym.make(env_id, config=cfg)
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    us = []
+    for _ in range(n):
+        a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+        _, _, term, trunc, _ = env.step(a)
+        us.append(env.unwrapped.context)
+        if term or trunc:
+            env.reset()
+    env.close()
+    us = np.array(us)
+    changes = int((us[1:] != us[:-1]).sum())
+    p_change = 2 * rho1 * (1 - rho1)  # two independent draws differ
+    # Five standard deviations below the mean of a Binomial(n - 1, p_change) (the pairs overlap, so the
+    # true spread is somewhat larger; 5 sigma leaves room).
+    assert changes >= (n - 1) * p_change - 5 * np.sqrt((n - 1) * p_change * (1 - p_change))
+    assert abs(us.mean() - rho1) <= 5 * np.sqrt(rho1 * (1 - rho1) / n)
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_context_is_held_for_the_episode_under_per_episode_timing(env_id):
+    env = gym.make(env_id, config=_timed("mujoco-lighting", "per_episode"))
+    rng = np.random.default_rng(2)
+    firsts = []
+    for ep in range(12):
+        env.reset(seed=100 + ep)
+        u0 = env.unwrapped.context
+        firsts.append(u0)
+        for _ in range(5):
+            a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+            _, _, term, trunc, _ = env.step(a)
+            assert env.unwrapped.context == u0
+            if term or trunc:
+                break
+    env.close()
+    assert len(set(firsts)) == 2  # drawn afresh per episode
+
+
+# ---------------------------------------------------------------------------- the simulator's bounds
+
+
+@pytest.fixture(scope="module")
+def wind_bounds():
+    """``sim_bounds`` on tabular demonstrator data of the wind config (per-step contexts, trajectories)."""
+    from causalnav.experiments.pipeline import bounds_from_data
+    from causalnav.sim.run import reachable_mask, sim_bounds
+    from causalnav.tabular.demonstrator import collect, demonstrator_policy
+    from causalnav.tabular.observational import empirical_joints
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config("mujoco-wind")
+    sc = build_model(cfg.scenario)
+    m = sc.model
+    pi = demonstrator_policy(sc, cfg.demonstrator)
+    recs = collect(sc, pi, episodes=300, episode_length=30, rng=np.random.default_rng(3))
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
+                            reward_values=m.reward_values)
+    bres = sim_bounds(cfg, bounds_from_data(cfg, sc, pi, data), sc.arena, m.absorbing)
+    return cfg, sc, data, bres, reachable_mask(sc.arena, cfg.mujoco.support_radius)
+
+
+def test_simulator_bounds_treat_goals_as_terminal(wind_bounds):
+    _, sc, _, b, _ = wind_bounds
+    goals = np.flatnonzero(sc.model.absorbing)
+    assert len(goals) == 2
+    iv = b.intervals
+    for g in goals:
+        assert (iv.r_lo[g] == 0).all() and (iv.r_hi[g] == 0).all()
+        assert (iv.p_lo[g] == np.eye(sc.model.n_states)[g]).all() and (iv.p_hi[g] == np.eye(sc.model.n_states)[g]).all()
+    np.testing.assert_allclose(b.values.V_lo[goals], 0.0, atol=1e-9)
+    np.testing.assert_allclose(b.values.V_hi[goals], 0.0, atol=1e-9)
+
+
+def test_simulator_bounds_allow_every_cell_within_the_radius_at_wind_cells_only(wind_bounds):
+    cfg, sc, data, b, reach = wind_bounds
+    arena = sc.arena
+    windy = {arena.state_index(w.cell) for w in cfg.mujoco.wind}
+    assert cfg.mujoco.support_radius_at == "wind_cells" and windy
+    p_hi = b.intervals.p_hi
+    observed = data.transition_joint > 0  # (S, A, S)
+    for s in np.flatnonzero(data.counts > 0):
+        if sc.model.absorbing[s]:
+            continue
+        for a in range(sc.model.n_actions):
+            if s in windy:  # prior knowledge: any cell within the radius, and whatever was seen
+                allowed = reach[s] | observed[s].any(0)
+            elif observed[s, a].any():
+                allowed = observed[s, a]
+            else:
+                allowed = reach[s]
+            np.testing.assert_array_equal(p_hi[s, a] > 0, allowed, err_msg=f"state {arena.cell_of(s)}, action {a + 1}")
+    # The radius is real prior knowledge here: at a wind cell it allows moves never seen under that action.
+    s = min(windy)
+    assert any((reach[s] & ~observed[s, a]).any() for a in range(sc.model.n_actions))
+
+
+def test_simulator_bounds_split_delta_over_states_and_contain_the_truth(wind_bounds):
+    cfg, sc, data, b, reach = wind_bounds
+    S = data.n_states
+    iv = b.intervals
+    windy = [sc.arena.state_index(w.cell) for w in cfg.mujoco.wind]
+    for s in windy:
+        n = int(data.counts[s])
+        mask = iv.p_hi[s] > 0
+        level = cfg.bounds.delta / (2 * S) / (2 * mask.sum())
+        for a in range(sc.model.n_actions):
+            hit = np.rint(data.transition_joint[s, a] * n).astype(int)
+            for k in np.flatnonzero(mask[a]):
+                assert iv.p_lo[s, a, k] == pytest.approx(_cp_lower(int(hit[k]), n, level), abs=1e-9)
+    P_bar, r_bar = sc.model.marginal()
+    live = (data.counts > 0) & ~sc.model.absorbing
+    assert np.all(iv.p_lo[live] <= P_bar[live] + 1e-12) and np.all(P_bar[live] <= iv.p_hi[live] + 1e-12)
+    assert np.all(iv.r_lo[live] <= r_bar[live] + 1e-12) and np.all(r_bar[live] <= iv.r_hi[live] + 1e-12)
+
+
+# ---------------------------------------------------------------------------- the discretiser
+
+
+def test_a_diagonal_jump_is_lifted_through_the_cell_entered_first_along_x():
+    from causalnav.sim.discretise import lift_path
+
+    arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
+    path = np.array([[1.0, 1.0], [2.0, 2.0], [1.0, 1.0], [1.1, 1.0]])
+    rec = lift_path(arena, 1.0, path, np.array([-0.25, -0.5, -0.125]))
+    got = [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)]
+    assert got == [((1, 1), 2, (2, 1)), ((2, 1), 1, (2, 2)), ((2, 2), 4, (1, 2)), ((1, 2), 3, (1, 1))]
+    # The reward gathered since the cell was entered goes with the first record of a jump; the rest carry 0.
+    np.testing.assert_allclose(rec.reward, [-0.25, 0.0, -0.5, 0.0])
+
+
+class _GridStepper:
+    """A stand-in for the MuJoCo stepper: a calm macro-step lands on the target cell's centre (or stays, blocked by
+    a wall); a gust stronger than the servo pushes the robot one cell along the gust (or keeps it, blocked)."""
+
+    def __init__(self, arena, cell_size: float, servo_limit: float):
+        self.arena, self.cs, self.limit = arena, cell_size, servo_limit
+
+    def step(self, start, vel, target, breeze, gust):
+        start_c = np.round(start / self.cs).astype(int)
+        out = []
+        for c, t, g in zip(start_c, np.round(target / self.cs).astype(int), gust):
+            if np.linalg.norm(g) > self.limit:
+                t = c + np.round(g / np.linalg.norm(g)).astype(int)
+            out.append(t if self.arena.is_free(tuple(t)) else c)
+        return np.array(out, dtype=float) * self.cs, None, None
+
+
+def test_lifted_model_estimates_the_stepper_it_is_given():
+    from causalnav.sim.discretise import estimate_lifted_model
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    arena, cs = task.arena, cfg.mujoco.cell_size
+    rollouts = 300
+    done = []
+    lm = estimate_lifted_model(task, _GridStepper(arena, cs, 10.0), rollouts=rollouts, rng=np.random.default_rng(0),
+                               progress=lambda d, n: done.append((d, n)))
+    m = lm.model
+    assert done == [(1, 2), (2, 2)]
+    assert lm.calm_landing_rate == 1.0 and lm.off_centre_rate == 0.0
+    np.testing.assert_allclose(m.P.sum(-1), 1.0)
+    windy = {tuple(w.cell): w for w in cfg.mujoco.wind}
+    for s, cell in enumerate(arena.cells):
+        if task.is_goal(s):
+            assert m.absorbing[s] and (m.P[:, s, :, s] == 1).all()
+            assert (lm.counts[:, s] == 0).all()
+            continue
+        assert not m.absorbing[s]
+        np.testing.assert_array_equal(lm.counts[:, s].sum(-1), rollouts)
+        for a in range(4):
+            designed = arena.state_index(arena.move(cell, a + 1))
+            if cell not in windy:
+                assert (m.P[:, s, a, designed] == 1).all()
+                continue
+            pushed = arena.state_index(arena.move(cell, 3))  # the gusts blow down
+            for u in range(2):
+                p_storm = windy[cell].storm_probability[u]
+                if designed == pushed:
+                    assert m.P[u, s, a, designed] == 1
+                else:
+                    tol = 5 * np.sqrt(p_storm * (1 - p_storm) / rollouts) + 1e-12
+                    assert abs(m.P[u, s, a, pushed] - p_storm) <= tol
+                    assert m.P[u, s, a, designed] == pytest.approx(1 - m.P[u, s, a, pushed])
+    # Payout laws: entering a goal pays by the task's rules, any other move the step reward.
+    values = list(m.reward_values)
+    start = arena.state_index(arena.start)
+    for s2 in task.goal_of:
+        for u in range(2):
+            for v, p in task.reward_law(u, s2).items():
+                assert m.reward_probs[u, start, 0, s2, values.index(v)] == pytest.approx(p)
+    assert m.reward_probs[0, start, 0, start, values.index(cfg.scenario.step_reward)] == 1.0
+    assert (m.start == np.eye(arena.n_states)[start]).all()
+
+
+def test_bounds_coverage_counts_and_names_the_uncovered_pairs():
+    from causalnav.bounds import ModelIntervals
+    from causalnav.sim.discretise import bounds_coverage
+    from causalnav.tabular.scenario import build_model
+
+    sc = build_model(load_run_config("paper-transition").scenario)
+    m = sc.model
+    P_bar, r_bar = m.marginal()
+    iv = ModelIntervals(r_bar - 0.1, r_bar + 0.1, np.clip(P_bar - 0.1, 0, 1), np.clip(P_bar + 0.1, 0, 1))
+    live = int((~m.absorbing).sum()) * m.n_actions
+    assert bounds_coverage(m, iv, sc.arena) == {"pairs": live, "covered": live, "uncovered": []}
+    s = sc.state((0, 2))
+    r_hi = iv.r_hi.copy()
+    r_hi[s, 0] = r_bar[s, 0] - 0.01  # reward bound misses
+    p_lo = iv.p_lo.copy()
+    p_lo[s, 3, :] = np.where(P_bar[s, 3] > 0, P_bar[s, 3] + 0.01, 0)  # transition bound misses
+    g = int(np.flatnonzero(m.absorbing)[0])
+    p_lo[g, :, :] = 1.0  # a goal's rows do not count
+    cov = bounds_coverage(m, ModelIntervals(iv.r_lo, r_hi, p_lo, iv.p_hi), sc.arena)
+    assert cov["pairs"] == live and cov["covered"] == live - 2
+    assert cov["uncovered"] == [[0, 2, 1], [0, 2, 4]]
