@@ -41,6 +41,11 @@ def test_unconfounded_data_gives_bounds_around_the_conditional(rng):
     _, r_bar = model.marginal()
     cond = data.reward_joint @ data.reward_values / data.action_probs()
     np.testing.assert_allclose(cond, r_bar, atol=1e-12)
+    for s in range(model.n_states):
+        for support in (None, "observed"):
+            lo, hi = reward_bounds(data.reward_joint[s], data.reward_values, support=support)
+            assert np.all(lo <= cond[s] + TOL) and np.all(cond[s] <= hi + TOL)
+            assert np.all(lo < hi)  # confounding or not, the data cannot rule out other outcomes of untaken actions
 
 
 def test_bounds_are_tight_when_the_action_is_always_taken():

@@ -43,6 +43,8 @@ def test_coverage_of_all_bounds_at_all_states_is_at_least_one_minus_delta():
                 covered += ok
             else:
                 plug_in_covered += ok
+    # Under confounding the truth sits well inside Manski's interval, so this check alone would not notice a
+    # missing union bound; tests/test_bounds_levels.py holds each endpoint's level and a coverage test that does.
     assert covered / trials >= 1 - delta
     # The finite-sample widening is what buys the coverage: plug-in bounds alone fail on
     # some of these datasets (181 of 200 held when measured), so the check can fail.

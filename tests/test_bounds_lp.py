@@ -23,9 +23,11 @@ def test_lp_equals_closed_form_on_random_instances(seed, support):
         lo_lp, hi_lp = lp_reward_bounds(data.reward_joint[s], data.reward_values, support=support)
         np.testing.assert_allclose(lo_lp, lo_cf, atol=1e-7)
         np.testing.assert_allclose(hi_lp, hi_cf, atol=1e-7)
-        sup = support if support is not None else None
-        plo_cf, phi_cf = transition_bounds(data.transition_joint[s], support="observed" if sup is None else sup)
-        plo_lp, phi_lp = lp_transition_bounds(data.transition_joint[s], support="observed" if sup is None else sup)
+        # Transitions under the same support as the rewards: global (every next state) or observed.
+        plo_cf, phi_cf = transition_bounds(data.transition_joint[s], support=support)
+        plo_lp, phi_lp = lp_transition_bounds(data.transition_joint[s], support=support)
+        if support is None:
+            assert (phi_cf > 0).all()  # the global support really is global
         np.testing.assert_allclose(plo_lp, plo_cf, atol=1e-7)
         np.testing.assert_allclose(phi_lp, phi_cf, atol=1e-7)
 

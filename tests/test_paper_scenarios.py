@@ -69,10 +69,12 @@ def test_lp_method_gives_the_same_tables(tables):
         assert a["lower"] == pytest.approx(b["lower"], abs=1e-7) and a["upper"] == pytest.approx(b["upper"], abs=1e-7)
 
 
-def test_tables_cli_prints_one_json_object():
+def test_tables_cli_prints_one_json_object(tables):
     out = subprocess.run([sys.executable, "-m", "causalnav.cli", "tables", "--json"], capture_output=True, text=True, check=True)
     data = json.loads(out.stdout)
     assert len(data["table1"]) == 4 and len(data["table2"]) == 4
+    # The printed numbers are the library's: the same as building the tables in process.
+    assert data == json.loads(json.dumps(tables, default=float))
     for row in data["table1"] + data["table2"]:
         assert {"state", "action", "true", "naive", "lower", "upper", "paper", "matches_paper"} <= set(row)
         assert set(row["paper"]) == {"true", "naive", "lower", "upper"}

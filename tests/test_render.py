@@ -6,9 +6,8 @@ import os
 import subprocess
 import sys
 
+import mujoco  # noqa: F401  (a hard dependency: a broken install must fail, not skip)
 import pytest
-
-pytest.importorskip("mujoco")
 
 FRAME = r"""
 import json, sys, numpy as np, gymnasium as gym, causalnav

@@ -22,7 +22,10 @@ from causalnav.experiments.reproduce import (
     quantile_or_none,
     run_trials,
     scenario_key,
+    score_method,
 )
+from causalnav.tabular.model import learner_optimum
+from causalnav.tabular.scenario import build_model
 
 METHODS = ("q", "cbc_q", "ucb_q", "cb_ucb_q")
 
@@ -57,6 +60,19 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 4 * 25
     assert {"v_hat_mean", "abs_error_mean", "policy_value_mean"} <= set(rows[0])
+    # The numbers, not only the keys: each scenario's V* from its model, and each method's scores and mean
+    # curve recomputed from its trial files.
+    for key, S in summary["scenarios"].items():
+        sc = build_model(load_run_config(f"paper-{key}").scenario)
+        assert S["V_star"] == pytest.approx(learner_optimum(sc.model).V[sc.start_state], abs=1e-9)
+        for m, M in S["methods"].items():
+            files = sorted((out / "trials" / key / m).glob("trial-*.npz"))
+            assert len(files) == 2
+            vals = np.stack([np.load(f)["values"] for f in files])
+            pols = np.stack([np.load(f)["policy_values"] for f in files])
+            assert M == json.loads(json.dumps(score_method(vals, pols, S["V_star"], S["band"])))
+            curve = [float(r["v_hat_mean"]) for r in rows if r["scenario"] == key and r["method"] == m]
+            np.testing.assert_allclose(curve, vals.mean(0), rtol=1e-5, atol=1e-9)
     diag = json.loads((out / "diagnostics.json").read_text())
     assert set(diag["scenarios"]) == {"reward", "transition"}
     assert set(diag["scenarios"]["reward"]["q_from_q_star"]) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band"}

@@ -6,6 +6,8 @@ import subprocess
 import sys
 import warnings
 
+import gymnasium as gym
+import mujoco  # noqa: F401  (a hard dependency: a broken install must fail the suite, not skip it)
 import numpy as np
 import pytest
 
@@ -13,9 +15,6 @@ import causalnav  # noqa: F401  (registers the environments)
 from causalnav.config import load_run_config
 from causalnav.configio import ConfigError, from_dict
 from causalnav.tabular.arena import parse_map
-
-gym = pytest.importorskip("gymnasium")
-pytest.importorskip("mujoco")
 
 
 def test_import_causalnav_does_not_import_mujoco():

@@ -7,9 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mujoco  # noqa: F401  (a hard dependency: a broken install must fail, not skip)
+import numpy as np
 import pytest
 
-pytest.importorskip("mujoco")
+from causalnav.experiments.reproduce import score_method
 
 RUNS = Path(__file__).resolve().parent.parent / "runs"
 
@@ -39,16 +41,26 @@ def test_causalnav_run_smoke(tmp_path, name):
         assert (out / f).is_file(), f
     S = json.loads((out / "summary.json").read_text())
     assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}
-    for m in S["methods"].values():
-        assert {"episodes_to_band", "final_abs_error", "final_policy_value"} <= set(m)
+    for m, M in S["methods"].items():  # the scores are those of the trial files
+        (f,) = sorted((out / "trials" / m).glob("trial-*.npz"))
+        with np.load(f) as z:
+            assert M == json.loads(json.dumps(score_method(z["values"][None], z["policy_values"][None], S["V_star"], S["band"])))
     cov = S["bounds_coverage"]
-    assert cov["pairs"] > 0 and 0 <= cov["covered"] <= cov["pairs"]
+    # The bounds claim all pairs at once (with probability >= 1 - delta): every non-goal pair is covered.
+    from causalnav.config import load_run_config
+    from causalnav.tabular.scenario import build_model
+
+    live = int((~build_model(load_run_config(cfg).scenario).model.absorbing).sum())
+    assert cov["pairs"] == 4 * live and cov["covered"] == cov["pairs"] and cov["uncovered"] == []
     assert S["lifted_model"]["calm_landing_rate"] >= 0.99
     lo, hi = S["value_bounds"]
     assert lo <= S["V_star"] <= hi
+    with np.load(out / "bounds.npz") as b:
+        s0 = 2  # [2, 0], the start, is state 2 (cells sorted by y, then x)
+        assert [b["V_lo"][s0], b["V_hi"][s0]] == pytest.approx([lo, hi]) and b["V_star"][s0] == pytest.approx(S["V_star"])
+        assert (b["V_lo"] <= b["V_star"] + 1e-9).all() and (b["V_star"] <= b["V_hi"] + 1e-9).all()
 
     # The dataset is the documented file format, and has no context column.
-    from causalnav.config import load_run_config
     from causalnav.tabular.dataset import load_dataset
 
     header = (out / "dataset.csv").read_text().splitlines()[0]
@@ -76,6 +88,15 @@ def test_causalnav_run_smoke(tmp_path, name):
     proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 3, "--workers", 1, "--no-progress", "--rerun", "off"])
     assert proc.returncode == 0, proc.stderr
     assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
+    assert json.loads((out / "summary.json").read_text())["methods"] == S["methods"]
+
+    # A file cut short (a crash, a full disk) is recomputed, not fatal: a trial and the lifted model.
+    trial = out / "trials" / "q" / "trial-000.npz"
+    for f in (trial, out / "lifted_model.npz"):
+        f.write_bytes(f.read_bytes()[:50])
+    proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 3, "--workers", 1, "--no-progress", "--rerun", "off"])
+    assert proc.returncode == 0, proc.stderr
+    assert np.load(trial)["values"].shape == (3,)
     assert json.loads((out / "summary.json").read_text())["methods"] == S["methods"]
 
 

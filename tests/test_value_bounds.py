@@ -82,9 +82,15 @@ def test_true_optimal_values_lie_within_the_value_bounds(seed, support):
     assert np.all(vb.V_lo <= opt.V + 1e-7) and np.all(opt.V <= vb.V_hi + 1e-7)
     assert np.all(vb.Q_lo <= opt.Q + 1e-7) and np.all(opt.Q <= vb.Q_hi + 1e-7)
     assert np.all(vb.Q_lo <= vb.Q_hi + 1e-12) and np.all(vb.V_lo <= vb.V_hi + 1e-12)
-    # The paper's Theorem 1 bound is never tighter than the exact one.
-    lo1, hi1 = theorem1_bounds(vb, reward_min=model.reward_values.min(), reward_max=model.reward_values.max(), gamma=model.gamma, target_weight=50.0)
+    # The paper's Theorem 1 bound is never tighter than the exact one, and is exactly its formula with
+    # c(s) = 50 on the bounded state and 1 elsewhere (a hand-derived value: tests/test_bounds_levels.py).
+    r_min, r_max, g = model.reward_values.min(), model.reward_values.max(), model.gamma
+    lo1, hi1 = theorem1_bounds(vb, reward_min=r_min, reward_max=r_max, gamma=g, target_weight=50.0)
     assert np.all(lo1 <= vb.V_lo + 1e-9) and np.all(hi1 >= vb.V_hi - 1e-9)
+    for s in range(model.n_states):
+        others = [t for t in range(model.n_states) if t != s]
+        assert hi1[s] == pytest.approx(vb.V_hi[s] + sum(vb.V_hi[t] - r_min / (1 - g) for t in others) / 50.0, abs=1e-9)
+        assert lo1[s] == pytest.approx(vb.V_lo[s] - sum(r_max / (1 - g) - vb.V_lo[t] for t in others) / 50.0, abs=1e-9)
 
 
 def test_any_model_inside_the_intervals_has_its_optimum_inside_the_bounds(rng):

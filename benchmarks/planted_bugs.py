@@ -1,0 +1,122 @@
+"""Re-plant the bugs of issue 13 one at a time and check that the suite catches each; not part of the test run.
+
+Each bug is a small edit of the source (a behaviour: "the finite-sample split over states dropped"), applied to
+the working tree, the named test files run, and the file restored. A bug is caught when at least one test fails;
+the failing tests are printed. The edits match the source lines as of issue 13: one that no longer applies (the
+code moved or changed) is reported as such, not as caught.
+
+Run: ``python benchmarks/planted_bugs.py [NAME ...]`` (from the repository root; ``--list`` names them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BOUNDS_TESTS = ["tests/test_bounds_levels.py", "tests/test_bounds_closed_form.py", "tests/test_bounds_finite_sample.py"]
+
+# name: (file, old, new, tests to run)
+BUGS: dict[str, tuple[str, str, str, list[str]]] = {
+    "transition lower bound: wrong support test": (
+        "causalnav/bounds/causal.py", "single = mask.sum(axis=1) == 1", "single = mask.sum(axis=1) >= 1", BOUNDS_TESTS),
+    "Clopper-Pearson: wrong side for the complement": (
+        "causalnav/bounds/causal.py", "other_lo, _ = _clopper_pearson(count_other, n, level)",
+        "_, other_lo = _clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
+    "finite-sample split over states dropped": (
+        "causalnav/bounds/pipeline.py", "per_state_delta = delta / (2 * S) if finite else None",
+        "per_state_delta = delta if finite else None", BOUNDS_TESTS),
+    "Hoeffding level not split over actions": (
+        "causalnav/bounds/causal.py", "delta / (2 * joint.shape[0])", "delta / 2", BOUNDS_TESTS),
+    "CBC-Q without the projection": (
+        "causalnav/agents/tabular.py", "row[a] = lo if q < lo else (hi if q > hi else q)", "row[a] = q", ["tests/test_agents.py"]),
+    "tabular env puts the context in info": (
+        "causalnav/tabular/env.py", "return s2, float(r), terminated, truncated, {}",
+        "return s2, float(r), terminated, truncated, {'context': u}", ["tests/test_env_tabular.py"]),
+    "PointArena-v0 returns the context from reset": (
+        "causalnav/sim/envs.py", "        self._draw_context()\n        return self._obs(), {}",
+        "        self._draw_context()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
+    "MuJoCo envs never redraw the context under per_step": (
+        "causalnav/sim/envs.py", "if self.task.per_step and self._t > 0:", "if False:", ["tests/test_sim_context.py"]),
+    "environment seed depends on the method": (
+        "causalnav/experiments/reproduce.py", "SeedSequence([self.seed, c, self.trial, *tail])",
+        "SeedSequence([self.seed, c, METHODS.index(self.method), self.trial, *tail])", ["tests/test_trials.py"]),
+    "episodes-to-band off by one": (
+        "causalnav/experiments/reproduce.py", "return None if last == len(values) - 1 else last + 2",
+        "return None if last == len(values) - 1 else last + 1", ["tests/test_reproduce.py::test_episodes_to_band_definition"]),
+    "trial fingerprint ignores Q_lo, Q_hi": (
+        "causalnav/experiments/reproduce.py", "model.absorbing, q_lo, q_hi, *extra)", "model.absorbing, *extra)", ["tests/test_trials.py"]),
+    "Theorem 1 slack doubled": (
+        "causalnav/bounds/paper.py", "upper = V_hi + (sum_hi_others - v_floor * others) / target_weight",
+        "upper = V_hi + 2 * (sum_hi_others - v_floor * others) / target_weight", ["tests/test_bounds_levels.py", "tests/test_value_bounds.py"]),
+    "a diagonal jump lifted y-first": (
+        "causalnav/sim/discretise.py",
+        "        if a[0] != b[0]:\n            path.append((int(b[0]), int(a[1])))",
+        "        if a[1] != b[1] and a[0] != b[0]:\n            path.append((int(a[0]), int(b[1])))\n        elif a[0] != b[0]:\n            path.append((int(b[0]), int(a[1])))",
+        ["tests/test_sim_context.py", "tests/test_sim.py::test_lifting_rules"]),
+    "naive model gives unseen pairs the largest reward": (
+        "causalnav/bounds/naive.py", "r_hat[unseen_s, unseen_a] = data.reward_values.min()",
+        "r_hat[unseen_s, unseen_a] = data.reward_values.max()", ["tests/test_bounds_levels.py"]),
+    "dataset loader ignores the header's column order": (
+        "causalnav/tabular/dataset.py", "col = {c: header.index(c) for c in header}",
+        "col = {c: i for i, c in enumerate(REQUIRED + OPTIONAL)}", ["tests/test_dataset_format.py", "tests/test_dataset_and_config.py"]),
+    "simulator bounds stop treating goals as terminal": (
+        "causalnav/sim/run.py", "for g in np.flatnonzero(terminal):", "for g in []:", ["tests/test_sim_context.py"]),
+    "simulator bounds ignore the support radius": (
+        "causalnav/sim/run.py", "if M.support_radius is not None:", "if False:", ["tests/test_sim_context.py"]),
+    # The three real bugs of the issue, put back.
+    "bounds --delta 1.5 ends in a traceback": (
+        "causalnav/experiments/bounds_cli.py", "    except ValueError as exc:  # e.g. --delta 1.5", "    except ZeroDivisionError as exc:  # e.g. --delta 1.5",
+        ["tests/test_trials.py"]),
+    "load_finished raises on a truncated file": (
+        "causalnav/experiments/reproduce.py", "except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):",
+        "except (OSError, KeyError, ValueError):", ["tests/test_trials.py"]),
+    "trial fingerprint ignores the absorbing states": (
+        "causalnav/experiments/reproduce.py", "model.start, model.absorbing, q_lo", "model.start, q_lo", ["tests/test_trials.py"]),
+}
+
+
+def plant(name: str, python: str) -> tuple[str, list[str]]:
+    rel, old, new, tests = BUGS[name]
+    path = ROOT / rel
+    original = path.read_text()
+    if original.count(old) < 1:
+        return "patch does not apply", []
+    path.write_text(original.replace(old, new))
+    try:
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        proc = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--tb=no", *tests], cwd=ROOT, env=env,
+                              capture_output=True, text=True)
+    finally:
+        path.write_text(original)
+    failed = re.findall(r"^FAILED (\S+)", proc.stdout, flags=re.M)
+    if proc.returncode == 0:
+        return "NOT caught", []
+    return ("caught" if failed else f"pytest exit {proc.returncode}"), failed
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("names", nargs="*", help="bugs to plant (default: all)")
+    p.add_argument("--list", action="store_true")
+    args = p.parse_args()
+    if args.list:
+        print("\n".join(BUGS))
+        return 0
+    names = args.names or list(BUGS)
+    missed = 0
+    for name in names:
+        verdict, failed = plant(name, sys.executable)
+        missed += verdict != "caught"
+        shown = ", ".join(f.split("::", 1)[1] if "::" in f else f for f in failed[:4]) + (" ..." if len(failed) > 4 else "")
+        print(f"{verdict:>12}  {name}  [{shown}]", flush=True)
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
