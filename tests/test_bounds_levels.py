@@ -188,3 +188,13 @@ def test_naive_model_reads_the_conditionals_and_avoids_unseen_pairs():
     assert np.isfinite(P_hat).all() and np.isfinite(r_hat).all()
     # The planner takes the seen action at state 1 (reward 2) over the unseen one.
     assert value_iteration(P_hat, r_hat, 0.9).policy[1] == 0
+
+
+def test_the_lp_is_reachable_from_the_package_on_first_use():
+    import causalnav.bounds as B
+    from causalnav.bounds import lp
+
+    assert B.lp_reward_bounds is lp.lp_reward_bounds and B.lp_transition_bounds is lp.lp_transition_bounds
+    assert B.InfeasiblePriorError is lp.InfeasiblePriorError
+    with pytest.raises(AttributeError):
+        B.no_such_bound  # noqa: B018

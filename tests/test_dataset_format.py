@@ -55,6 +55,7 @@ def test_columns_are_read_by_the_header_in_any_order(tmp_path, scenario, records
     _write(tmp_path / "b.csv", [header[i] for i in order], [[r[i] for i in order] for r in rows])
     back = load_dataset(tmp_path / "b.csv", scenario.arena, reward_values=scenario.model.reward_values)
     _same(back, records)
+    assert all(getattr(back, f).dtype.kind == "i" for f in ("state", "action", "next_state", "episode"))
 
 
 def test_optional_columns_may_be_left_out(tmp_path, scenario, records):
@@ -87,3 +88,25 @@ def test_a_repeated_column_is_refused(tmp_path, scenario, header):
     (tmp_path / "r.csv").write_text(header + "\n" + ",".join(["0"] * n) + "\n")
     with pytest.raises(DatasetError, match="repeats a column"):
         load_dataset(tmp_path / "r.csv", scenario.arena)
+
+
+@pytest.mark.parametrize(
+    "row,message",
+    [
+        ("0,0,1.5,0,1,-1", r"line 2: field 'action' is '1.5', not a whole number"),
+        ("0,0,up,0,1,-1", r"line 2: field 'action' is 'up', not a whole number"),
+        ("0,0,1,0,1,abc", r"line 2: field 'reward' is 'abc', not a number"),
+        ("0,0,1,0,1,inf", r"line 2: field 'reward' is 'inf'; rewards must be finite"),
+        ("0,0,1,nan,1,-1", r"line 2: field 'next_x' is 'nan', not a whole number"),
+    ],
+)
+def test_a_bad_field_is_named_with_its_line(tmp_path, scenario, row, message):
+    (tmp_path / "e.csv").write_text("x,y,action,next_x,next_y,reward\n" + row + "\n")
+    with pytest.raises(DatasetError, match=message):
+        load_dataset(tmp_path / "e.csv", scenario.arena)
+
+
+def test_an_unknown_column_lists_the_allowed_ones(tmp_path, scenario):
+    (tmp_path / "u.csv").write_text("x,y,action,next_x,next_y,reward,wind\n0,0,1,0,1,-1,1\n")
+    with pytest.raises(DatasetError, match=r"columns are x, y, action, next_x, next_y, reward and optionally episode, t"):
+        load_dataset(tmp_path / "u.csv", scenario.arena)

@@ -199,6 +199,26 @@ def test_a_diagonal_jump_is_lifted_through_the_cell_entered_first_along_x():
     assert got == [((1, 1), 2, (2, 1)), ((2, 1), 1, (2, 2)), ((2, 2), 4, (1, 2)), ((1, 2), 3, (1, 1))]
     # The reward gathered since the cell was entered goes with the first record of a jump; the rest carry 0.
     np.testing.assert_allclose(rec.reward, [-0.25, 0.0, -0.5, 0.0])
+    assert rec.state.dtype.kind == rec.action.dtype.kind == "i" and (rec.episode == -1).all()
+    # A jump whose x-first corner is a wall ([1, 3]) has no record: no move into or out of a wall exists.
+    corner = lift_path(arena, 1.0, np.array([[0.0, 3.0], [1.0, 4.0], [2.0, 4.0]]), np.array([-1.0, -1.0]))
+    got = [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(corner.state, corner.action, corner.next_state)]
+    assert got == [((1, 4), 2, (2, 4))]
+
+
+def test_macro_steps_lift_to_records_with_integer_fields():
+    from causalnav.sim.discretise import lift_macro_steps
+
+    arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
+    start = np.array([[2.0, 0.0], [2.0, 1.02]])
+    end = np.array([[2.0, 1.0], [1.97, 2.1]])
+    recs = lift_macro_steps(arena, 1.0, start, np.array([0.0, 0.0]), end, np.array([-1.0, -1.0]))
+    assert recs.action.dtype.kind == "i" and recs.action.tolist() == [0, 0]
+    np.testing.assert_array_equal(recs.episode, [-1, -1])
+    with_ep = lift_macro_steps(arena, 1.0, start, np.array([0, 0]), end, np.array([-1.0, -1.0]), episode=np.array([4.0, 4.0]))
+    assert with_ep.episode.tolist() == [4, 4] and with_ep.episode.dtype.kind == "i"
+    empty = lift_macro_steps(arena, 1.0, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
+    assert len(empty) == 0 and empty.state.dtype.kind == "i"
 
 
 class _GridStepper:
@@ -231,6 +251,7 @@ def test_lifted_model_estimates_the_stepper_it_is_given():
     m = lm.model
     assert done == [(1, 2), (2, 2)]
     assert lm.calm_landing_rate == 1.0 and lm.off_centre_rate == 0.0
+    assert m.absorbing.dtype == bool and lm.rollouts == rollouts
     np.testing.assert_allclose(m.P.sum(-1), 1.0)
     windy = {tuple(w.cell): w for w in cfg.mujoco.wind}
     for s, cell in enumerate(arena.cells):

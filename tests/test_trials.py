@@ -180,3 +180,22 @@ def test_bounds_command_accepts_a_valid_delta(tmp_path, capsys):
     from causalnav.cli import main
 
     assert main(["bounds", "paper-reward", "--dataset", str(_dataset(tmp_path)), "--delta", "0.05", "--json"]) == 0
+
+
+def test_a_given_start_table_is_where_q_learning_starts():
+    """The noise-floor diagnostic starts Q-learning at a given table: after one episode V_hat(s0) still shows it
+    (every target is r + 0.9 * 50 > 40), where the plain start (Q = 0) cannot rise above the largest reward."""
+    kw = {**_base_inputs(), "episodes": 1, "q_start": np.full((4, 4), 50.0)}
+    out = run_trial(TrialSpec(**kw, path=None, fingerprint=""))
+    assert out["values"][0] > 40.0
+    plain = run_trial(TrialSpec(**{**kw, "q_start": None}, path=None, fingerprint=""))
+    assert plain["values"][0] < 10.0
+
+
+def test_progress_is_shown_by_default_and_counts_trials(tmp_path, capsys):
+    spec = _finished_spec(tmp_path)
+    run_trials([spec], workers=1, desc="chain trials")
+    err = capsys.readouterr().err
+    assert "chain trials" in err and "1/1" in err and "trial" in err.split("chain trials", 1)[1]
+    run_trials([spec], workers=1, desc="again", show_progress=False)
+    assert "again" not in capsys.readouterr().err
