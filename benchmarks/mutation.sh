@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Mutation score of the core with mutmut 3 (pip install "mutmut>=3.8,<4"); not part of CI.
+# Mutation score of the core with mutmut 3 (pip install -e ".[mutation]"); not part of CI.
 #
 #   bash benchmarks/mutation.sh            # every 10th core mutant (about 400; ~30 min on 2 busy cores)
 #   EVERY=1 bash benchmarks/mutation.sh    # every core mutant (about 4,000; hours)
