@@ -4,6 +4,8 @@
 #   bash benchmarks/mutation.sh            # every 10th core mutant (about 400; ~30 min on 2 busy cores)
 #   EVERY=1 bash benchmarks/mutation.sh    # every core mutant (about 4,000; hours)
 #   RESUME=1 bash benchmarks/mutation.sh   # keep mutants/ and run only the sampled mutants without a verdict
+#   RETEST=1 bash benchmarks/mutation.sh   # keep mutants/ and rerun the sampled survivors (after adding tests:
+#                                          # a test added can only kill more, so this equals a fresh run)
 #
 # What is mutated, and which tests run, is [tool.mutmut] in pyproject.toml; the core and
 # the sampling rule are in benchmarks/mutation_score.py. mutmut copies causalnav/ into
@@ -25,7 +27,7 @@ export PYTHONPATH="$PWD/mutants"
 # Derandomised hypothesis, no example database (tests/conftest.py).
 export CAUSALNAV_HYPOTHESIS_PROFILE=mutation
 
-if [ "${RESUME:-0}" != 1 ]; then
+if [ "${RESUME:-0}" != 1 ] && [ "${RETEST:-0}" != 1 ]; then
   rm -rf mutants
   # The package's __init__ (never mutated) must exist there at start-up; mutmut adds the rest.
   mkdir -p mutants/causalnav && cp -p causalnav/__init__.py mutants/causalnav/
@@ -36,10 +38,12 @@ if [ "${RESUME:-0}" != 1 ]; then
   mv mutants-setup.log mutants/setup.log
 fi
 
-mapfile -t names < <("$PY" benchmarks/mutation_score.py sample --every "$EVERY" --pending)
-echo "mutation.sh: ${#names[@]} sampled core mutants to run (every ${EVERY}th)" >&2
+which=--pending
+[ "${RETEST:-0}" = 1 ] && which=--survivors
+mapfile -t names < <("$PY" benchmarks/mutation_score.py sample --every "$EVERY" "$which")
+echo "mutation.sh: ${#names[@]} sampled core mutants to run (every ${EVERY}th; $which)" >&2
 if [ ${#names[@]} -gt 0 ]; then
-  nice -n 10 "$MUTMUT" run --max-children "$JOBS" "${names[@]}" > mutants/run.log 2>&1 || {
+  nice -n 10 "$MUTMUT" run --max-children "$JOBS" "${names[@]}" >> mutants/run.log 2>&1 || {
     echo "mutation.sh: mutmut failed; see mutants/run.log" >&2; tail -20 mutants/run.log >&2; exit 1; }
 fi
 "$PY" benchmarks/mutation_score.py score --every "$EVERY" --json mutants/score.json

@@ -20,7 +20,7 @@ reason) are reported apart and left out of the denominator.
 
 Usage::
 
-    python benchmarks/mutation_score.py sample --every 10 [--pending]   # names, one per line
+    python benchmarks/mutation_score.py sample --every 10 [--pending | --survivors]   # names, one per line
     python benchmarks/mutation_score.py score --every 10 [--json out.json]
 """
 
@@ -140,12 +140,16 @@ def main() -> int:
     p.add_argument("--every", type=int, default=10, help="score every k-th core mutant (default 10; 1 = all)")
     p.add_argument("--json", type=Path, help="also write the score report as JSON")
     p.add_argument("--pending", action="store_true", help="sample: only the mutants without a verdict yet")
+    p.add_argument("--survivors", action="store_true", help="sample: only the mutants that survived (to retest after adding tests)")
     args = p.parse_args()
     if args.every < 1:
         p.error("--every must be a positive whole number")
     if args.what == "sample":
         results = load_results()
-        names = [n for n in sample(results, args.every) if not args.pending or results[n] is None]
+        equivalent = load_equivalent()
+        names = [n for n in sample(results, args.every)
+                 if (not args.pending or results[n] is None)
+                 and (not args.survivors or (results[n] is not None and results[n] not in KILLED and n not in equivalent))]
         print("\n".join(names))
         return 0
     rep = score(args.every)

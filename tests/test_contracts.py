@@ -1,0 +1,150 @@
+"""Small contracts the rest relies on: every validation error names the field and the value, the edges of each
+valid range are accepted, the training loop counts the steps it takes, and the bounds name the joint at fault."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from causalnav.agents import GridConfig, LearningConfig, QLearningHyper, UCBQHyper, make_agent, train
+from causalnav.bounds import reward_bounds, transition_bounds
+from causalnav.bounds.lp import InfeasiblePriorError, lp_reward_bounds
+from causalnav.tabular.arena import MapError, parse_map
+from causalnav.tabular.demonstrator import DemonstratorConfig, DemonstratorRule
+from causalnav.tabular.env import TabularArenaEnv
+from causalnav.tabular.scenario import GoalSpec, ScenarioConfig, SlipSpec, build_model
+
+MAP = "R..\n...\n.S."
+GOAL = GoalSpec(label="R", reward=1.0, hit_probability=(0.5, 0.5))
+
+
+@pytest.mark.parametrize(
+    "make,message",
+    [
+        (lambda: QLearningHyper(epsilon=1.5), r"epsilon must lie in \[0, 1\], got 1.5"),
+        (lambda: QLearningHyper(lr_exponent=0.5), r"lr_exponent must lie in \(0.5, 1\] \(Robbins-Monro\), got 0.5"),
+        (lambda: QLearningHyper(q_init=math.inf), r"^q_init must be finite$"),
+        (lambda: UCBQHyper(bonus_scale=math.nan), r"bonus_scale must be a finite number >= 0, got nan"),
+        (lambda: UCBQHyper(horizon=0.5), r"horizon must be >= 1, got 0.5"),
+        (lambda: UCBQHyper(horizon_tolerance=0.0), r"horizon_tolerance must lie in \(0, 1\), got 0.0"),
+        (lambda: UCBQHyper(delta=1.0), r"delta must lie in \(0, 1\), got 1.0"),
+        (lambda: GridConfig(q_epsilon=()), r"^grid.q_epsilon must list at least one value$"),
+        (lambda: GridConfig(trials=0), r"^grid.trials must be positive$"),
+        (lambda: LearningConfig(trials=0), r"trials must be positive, got 0"),
+        (lambda: LearningConfig(episodes=0), r"episodes must be positive, got 0"),
+        (lambda: LearningConfig(max_steps=0), r"max_steps must be positive, got 0"),
+        (lambda: LearningConfig(band=0.0), r"band must be positive, got 0.0"),
+        (lambda: LearningConfig(methods=()), r"^methods must name at least one learner$"),
+        (lambda: LearningConfig(methods=("q", "sarsa")), r"unknown method 'sarsa'; choose from \['q', 'cbc_q', 'ucb_q', 'cb_ucb_q'\]"),
+        (lambda: LearningConfig(methods=("q", "q")), r"^methods lists a learner twice$"),
+        (lambda: DemonstratorConfig(epsilon=-0.1), r"demonstrator.epsilon must lie in \[0, 1\], got -0.1"),
+        (lambda: DemonstratorConfig(default=5), r"demonstrator.default must be an action 1-4 or 'value_iteration', got 5"),
+        (lambda: DemonstratorConfig(rules=(DemonstratorRule(state=(1, 1), actions=(1, 0)),)), r"demonstrator rule at \[1, 1\]: actions are numbered 1-4"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.6), goals=()), r"context_prior must be a probability vector, got \[0.5, 0.6\]"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GoalSpec("R", 1.0, (0.5,)),)),
+         r"goal 'R': hit_probability has 1 entries but there are 2 contexts"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GoalSpec("R", 1.0, (0.5, 1.5)),)),
+         r"goal 'R': hit probabilities must lie in \[0, 1\]"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,), slips=(SlipSpec((1, 1), 1, (0.5,), 3),)),
+         r"slip at \[1, 1\]: success_probability has 1 entries but there are 2 contexts"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,), slips=(SlipSpec((1, 1), 5, (0.5, 0.5), 3),)),
+         r"slip at \[1, 1\]: actions are numbered 1-4"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,), slips=(SlipSpec((1, 1), 1, (0.5, 2.0), 3),)),
+         r"slip at \[1, 1\]: probabilities must lie in \[0, 1\]"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,), context_names=("a",)),
+         r"context_names has 1 entries but there are 2 contexts"),
+        (lambda: parse_map("..S\n.."), r"map row 2 has 2 cells but the first row has 3: every row must be as wide"),
+        (lambda: parse_map("..S\n.?."), r"map row 2, column 2: unknown character '\?'"),
+        (lambda: parse_map("...\n..."), r"exactly one start cell 'S', found 0"),
+        (lambda: parse_map("\n  \n"), r"the map is empty"),
+        (lambda: parse_map(MAP).labelled("G"), r"the map has no cell labelled 'G'; labels present: \['R'\]"),
+    ],
+)
+def test_validation_names_the_field_and_the_value(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_the_edges_of_each_valid_range_are_accepted():
+    QLearningHyper(epsilon=0.0, lr_exponent=1.0)
+    QLearningHyper(epsilon=1.0)
+    UCBQHyper(bonus_scale=0.0, horizon=1.0)
+    DemonstratorConfig(epsilon=1.0, default=4)
+    DemonstratorConfig(epsilon=0.0, default=1)
+    LearningConfig(trials=1, episodes=1, max_steps=1, methods=("cb_ucb_q",))
+    GridConfig(trials=1)
+    # One context is a valid prior (no hidden context at all), and probabilities 0 and 1 are allowed.
+    cfg = ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(1.0,), goals=(GoalSpec("R", 1.0, (1.0,)),),
+                         slips=(SlipSpec((1, 1), 1, (0.0,), 3),))
+    m = build_model(cfg).model
+    assert m.n_contexts == 1 and np.allclose(m.P.sum(-1), 1.0)
+    assert parse_map("\n..S\n...\n").height == 2  # blank lines around the map are ignored
+
+
+def test_the_training_loop_counts_its_steps():
+    """A deterministic corridor: 'right' reaches the goal in exactly three steps from the start; a learner that
+    never leaves the start is cut at max_steps."""
+    from test_agents import chain_mdp
+
+    model = chain_mdp(stochastic_reward=False, slip=False)
+    env = TabularArenaEnv(model=model, max_episode_steps=50)
+
+    class Always:
+        name = "fixed"
+
+        def __init__(self, a):
+            self.a, self.updates = a, []
+
+        def act(self, s):
+            return self.a
+
+        def update(self, *rec):
+            self.updates.append(rec)
+
+        def value(self, s):
+            return float(len(self.updates))
+
+        def greedy_policy(self):
+            return np.full(4, self.a)
+
+        def q_table(self):
+            return np.zeros((4, 4))
+
+    right = Always(0)
+    seen = []
+    res = train(env, right, episodes=2, max_steps=7, seed=0, start_state=0, eval_policy_value=lambda pi: 1.5,
+                progress=lambda e, v: seen.append((e, v)))
+    np.testing.assert_array_equal(res.lengths, [3, 3])
+    assert [u[-1] for u in right.updates] == [False, False, True] * 2  # terminated only on entering the goal
+    np.testing.assert_array_equal(res.values, [3.0, 6.0])
+    np.testing.assert_array_equal(res.policy_values, [1.5, 1.5])
+    assert seen == [(0, 3.0), (1, 6.0)]
+    stay = Always(1)
+    res = train(env, stay, episodes=1, max_steps=7, seed=0, start_state=0)
+    assert res.lengths.tolist() == [7] and res.policy_values is None
+    with pytest.raises(ValueError, match="positive"):
+        train(env, stay, episodes=0, max_steps=7, seed=0, start_state=0)
+    agent = make_agent("q", n_states=4, n_actions=4, gamma=0.9, hyper=QLearningHyper(), reward_range=(-1.0, 3.0),
+                       rng=np.random.default_rng(0))
+    assert train(env, agent, episodes=3, max_steps=5, seed=1, start_state=0).q_table.shape == (4, 4)
+
+
+def test_bound_errors_name_the_joint_at_fault():
+    with pytest.raises(ValueError, match="^transition joint must sum to one"):
+        transition_bounds(np.array([[0.5, 0.1]]))
+    with pytest.raises(ValueError, match="^transition joint must have shape"):
+        transition_bounds(np.array([0.5, 0.5]))
+    with pytest.raises(ValueError, match=r"^transition joint: outcome 1 has observed mass 0.5 under action index 0 but the support excludes it"):
+        transition_bounds(np.array([[0.5, 0.5]]), support=np.array([True, False]))
+    with pytest.raises(ValueError, match=r"^reward joint: outcome 0 has observed mass 0.3"):
+        reward_bounds(np.array([[0.3, 0.7]]), np.array([0.0, 1.0]), support=np.array([False, True]))
+    with pytest.raises(ValueError, match=r"values must have shape \(2,\)"):
+        reward_bounds(np.array([[0.3, 0.7]]), np.array([0.0, 1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"delta must lie in \(0, 1\), got 1.0"):
+        transition_bounds(np.array([[0.3, 0.7]]), n=10, delta=1.0)
+    with pytest.raises(ValueError, match=r"support mask allows no outcome for action\(s\) \[0\]"):
+        transition_bounds(np.array([[0.0, 0.0], [0.3, 0.7]]), support=np.array([[False, False], [True, True]]))
+    with pytest.raises(InfeasiblePriorError, match=r"state \[3, 1\], action 1: prior on P\(r \| do\(a\)\) must have shape \(2,\), got \(3,\)"):
+        lp_reward_bounds(np.array([[0.3, 0.2], [0.1, 0.4]]), np.array([0.0, 1.0]), priors={0: np.ones(3) / 3}, state=[3, 1])
