@@ -11,7 +11,7 @@ import pytest
 from causalnav.agents import GridConfig, LearningConfig, QLearningHyper, UCBQHyper, make_agent, train
 from causalnav.bounds import reward_bounds, transition_bounds
 from causalnav.bounds.lp import InfeasiblePriorError, lp_reward_bounds
-from causalnav.tabular.arena import MapError, parse_map
+from causalnav.tabular.arena import parse_map
 from causalnav.tabular.demonstrator import DemonstratorConfig, DemonstratorRule
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.scenario import GoalSpec, ScenarioConfig, SlipSpec, build_model

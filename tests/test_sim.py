@@ -35,7 +35,7 @@ def test_merged_wall_boxes_cover_each_wall_cell_once():
 
 
 def test_model_has_merged_walls_border_and_markers():
-    from causalnav.sim.physics import Physics, mujoco
+    from causalnav.sim.physics import Physics
 
     cfg = load_run_config("mujoco-wind")
     from causalnav.sim.task import ArenaTask
