@@ -38,26 +38,31 @@ def make_tabular_arena(config: str | Path = "paper-reward", *, timing: str | Non
     """``causalnav/TabularArena-v0``: the config's scenario as a tabular environment, truncated at ``learning.max_steps``.
 
     Args:
-        config: a shipped config name or a path.
+        config: a shipped config name, a path, or a loaded run config.
         timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
         render_mode: ``None`` or ``"ansi"``.
 
     (``gymnasium.make(..., max_episode_steps=N)`` adds Gymnasium's own, shorter time limit.)
     """
-    from causalnav.experiments.config import load_run_config
     from causalnav.tabular.env import TabularArenaEnv
     from causalnav.tabular.scenario import build_model
 
-    cfg = load_run_config(config)
+    cfg = _load(config)
     model = build_model(cfg.scenario, timing=timing).model
     return TabularArenaEnv(model, max_episode_steps=cfg.learning.max_steps, render_mode=render_mode)
 
 
-def _mujoco_parts(config: str | Path) -> tuple[Any, Any]:
-    from causalnav.configio import ConfigError
-    from causalnav.experiments.config import load_run_config
+def _load(config: Any):
+    """A run config given by name, path, or as a loaded ``RunConfig``."""
+    from causalnav.experiments.config import RunConfig, load_run_config
 
-    cfg = load_run_config(config)
+    return config if isinstance(config, RunConfig) else load_run_config(config)
+
+
+def _mujoco_parts(config: Any) -> tuple[Any, Any]:
+    from causalnav.configio import ConfigError
+
+    cfg = _load(config)
     if cfg.mujoco is None:
         raise ConfigError(f"config {cfg.scenario.name!r} has no [mujoco] table; the MuJoCo environments need one (see runs/mujoco-wind.toml)")
     return cfg.scenario, cfg.mujoco

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+import mujoco  # noqa: F401  (a hard dependency: a broken install must fail, not skip)
 import pytest
 
 FRAME = r"""

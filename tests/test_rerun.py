@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-import rerun as rr
+import rerun as rr  # a hard dependency: a broken install must fail, not skip
 
 
 def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 
 import gymnasium as gym
+import mujoco  # noqa: F401  (a hard dependency: a broken install must fail the suite, not skip it)
 import numpy as np
 import pytest
 
@@ -26,7 +27,7 @@ def test_merged_wall_boxes_cover_each_wall_cell_once():
 
 
 def test_model_has_merged_walls_border_and_markers():
-    from causalnav.sim.physics import Physics, mujoco
+    from causalnav.sim.physics import Physics
 
     cfg = load_run_config("mujoco-wind")
     from causalnav.sim.task import ArenaTask

@@ -39,7 +39,7 @@ from causalnav.errors import UserError
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
-from causalnav.experiments.trials import MEASURE, SimEnvFactory, TrialSpec, run_trials, stack_results
+from causalnav.experiments.trials import MEASURE, SimEnvFactory, TrialSpec, load_finished, run_trials, stack_results
 from causalnav.tabular.dataset import load_dataset, write_dataset
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
@@ -100,15 +100,11 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
     rollouts = cfg.simulate.mc_rollouts
     fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2})
     path = out / "lifted_model.npz"
-    if path.is_file():
-        try:
-            with np.load(path) as z:
-                if str(z["fingerprint"]) == fp:
-                    counts = z["counts"]
-                    return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]),
-                                  float(z["calm_landing_rate"]), fp)
-        except (OSError, KeyError, ValueError, EOFError):
-            pass  # unreadable: recompute
+    # The trial runner's guarded reader: a truncated or stale file is recomputed, not fatal.
+    z = load_finished(path, fp, keys=("counts", "off_centre_rate", "calm_landing_rate"))
+    if z is not None:
+        counts = z["counts"]
+        return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]), fp)
     t = time.perf_counter()
     bar = _bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show_progress)
     lm = estimate_lifted_model(world.task, world.stepper, rollouts=rollouts, rng=np.random.default_rng([cfg.seed, _STAGE_MC]),

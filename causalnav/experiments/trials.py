@@ -174,29 +174,35 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     return out
 
 
-def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.ndarray] | None:
-    """A finished trial's arrays, or None if missing, unreadable (truncated, empty, not a zip) or computed from other inputs."""
+def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, ...] = RESULT_KEYS) -> dict[str, np.ndarray] | None:
+    """A finished result's arrays, or None if missing, unreadable (truncated, empty, not a zip) or computed from other inputs.
+
+    Args:
+        keys: the arrays to read besides ``fingerprint`` (default: a trial's).
+    """
     try:
         with np.load(path) as z:
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
-            return {k: z[k] for k in RESULT_KEYS}
+            return {k: z[k] for k in keys}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        # A file cut short by a crash or a full disk is not a result: recompute it.
         return None
 
 
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
-               trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] = run_trial) -> list[dict[str, np.ndarray]]:
+               trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] | None = None) -> list[dict[str, np.ndarray]]:
     """Run trials (skipping finished ones) over ``workers`` spawned processes; results in the order of ``specs``.
 
     Args:
         specs: trial specs; one with a ``path`` whose file holds its fingerprint is reused.
         workers: processes (1: this process).
         desc: the progress bar's label.
-        trial_fn: a picklable top-level function running one spec.
+        trial_fn: a picklable top-level function running one spec (default :func:`run_trial`).
     """
     from tqdm import tqdm
 
+    trial_fn = trial_fn or run_trial
     results: list[dict[str, np.ndarray] | None] = [None] * len(specs)
     todo = []
     for i, spec in enumerate(specs):
