@@ -2,7 +2,7 @@
 
 Each bug is a small edit of the source (a behaviour: "the finite-sample split over states dropped"), applied to
 the working tree, the named test files run, and the file restored. A bug is caught when at least one test fails;
-the failing tests are printed. The edits match the source lines as of issue 13: one that no longer applies (the
+the failing tests are printed. The edits match the source lines as of the restructured house (issue 7): one that no longer applies (the
 code moved or changed) is reported as such, not as caught.
 
 Run: ``python benchmarks/planted_bugs.py [NAME ...]`` (from the repository root; ``--list`` names them).
@@ -21,6 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 BOUNDS_TESTS = ["tests/test_bounds_levels.py", "tests/test_bounds_closed_form.py", "tests/test_bounds_finite_sample.py"]
 
+# The bounds command's checks before the BoundsConfig is made, and its guard after: the issue's
+# traceback on `--method lp --delta 0.05` comes back when both are gone.
+OLD_BOUNDS_BLOCK = '    if method == "lp" and d is not None:\n        given = f"--delta {delta}" if delta not in (None, "none") else f"the config\'s bounds.delta = {b.delta}"\n        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")\n    try:\n        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support)\n    except ValueError as exc:'
+NEW_BOUNDS_BLOCK = '    if False:\n        given = f"--delta {delta}" if delta not in (None, "none") else f"the config\'s bounds.delta = {b.delta}"\n        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")\n    try:\n        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support)\n    except ZeroDivisionError as exc:'
+
 # name: (file, old, new, tests to run)
 BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "transition lower bound: wrong support test": (
@@ -29,12 +34,11 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/bounds/causal.py", "other_lo, _ = _clopper_pearson(count_other, n, level)",
         "_, other_lo = _clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
     "finite-sample split over states dropped": (
-        "causalnav/bounds/pipeline.py", "per_state_delta = delta / (2 * S) if finite else None",
-        "per_state_delta = delta if finite else None", BOUNDS_TESTS),
+        "causalnav/bounds/intervals.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
     "Hoeffding level not split over actions": (
         "causalnav/bounds/causal.py", "delta / (2 * joint.shape[0])", "delta / 2", BOUNDS_TESTS),
     "CBC-Q without the projection": (
-        "causalnav/agents/tabular.py", "row[a] = lo if q < lo else (hi if q > hi else q)", "row[a] = q", ["tests/test_agents.py"]),
+        "causalnav/agents/learners.py", "row[a] = lo if q < lo else (hi if q > hi else q)", "row[a] = q", ["tests/test_agents.py"]),
     "tabular env puts the context in info": (
         "causalnav/tabular/env.py", "return s2, float(r), terminated, truncated, {}",
         "return s2, float(r), terminated, truncated, {'context': u}", ["tests/test_env_tabular.py"]),
@@ -44,13 +48,13 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "MuJoCo envs never redraw the context under per_step": (
         "causalnav/sim/envs.py", "if self.task.per_step and self._t > 0:", "if False:", ["tests/test_sim_context.py"]),
     "environment seed depends on the method": (
-        "causalnav/experiments/reproduce.py", "SeedSequence([self.seed, c, self.trial, *tail])",
+        "causalnav/experiments/trials.py", "SeedSequence([self.seed, c, self.trial, *tail])",
         "SeedSequence([self.seed, c, METHODS.index(self.method), self.trial, *tail])", ["tests/test_trials.py"]),
     "episodes-to-band off by one": (
-        "causalnav/experiments/reproduce.py", "return None if last == len(values) - 1 else last + 2",
+        "causalnav/experiments/scoring.py", "return None if last == len(values) - 1 else last + 2",
         "return None if last == len(values) - 1 else last + 1", ["tests/test_reproduce.py::test_episodes_to_band_definition"]),
     "trial fingerprint ignores Q_lo, Q_hi": (
-        "causalnav/experiments/reproduce.py", "model.absorbing, q_lo, q_hi, *extra)", "model.absorbing, *extra)", ["tests/test_trials.py"]),
+        "causalnav/experiments/trials.py", "m.absorbing, self.q_lo, self.q_hi, *env_arrays", "m.absorbing, *env_arrays", ["tests/test_trials.py"]),
     "Theorem 1 slack doubled": (
         "causalnav/bounds/paper.py", "upper = V_hi + (sum_hi_others - v_floor * others) / target_weight",
         "upper = V_hi + 2 * (sum_hi_others - v_floor * others) / target_weight", ["tests/test_bounds_levels.py", "tests/test_value_bounds.py"]),
@@ -66,18 +70,18 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/tabular/dataset.py", "col = {c: header.index(c) for c in header}",
         "col = {c: i for i, c in enumerate(REQUIRED + OPTIONAL)}", ["tests/test_dataset_format.py", "tests/test_dataset_and_config.py"]),
     "simulator bounds stop treating goals as terminal": (
-        "causalnav/sim/run.py", "for g in np.flatnonzero(terminal):", "for g in []:", ["tests/test_sim_context.py"]),
+        "causalnav/experiments/bounds_stage.py", "    terminal = m.absorbing\n", "    terminal = None\n", ["tests/test_sim_context.py"]),
     "simulator bounds ignore the support radius": (
-        "causalnav/sim/run.py", "if M.support_radius is not None:", "if False:", ["tests/test_sim_context.py"]),
+        "causalnav/experiments/bounds_stage.py", "    if b.support_radius is None:\n        return None", "    if True:\n        return None",
+        ["tests/test_sim_context.py"]),
     # The three real bugs of the issue, put back.
     "bounds --delta 1.5 ends in a traceback": (
-        "causalnav/experiments/bounds_cli.py", "    except ValueError as exc:  # e.g. --delta 1.5", "    except ZeroDivisionError as exc:  # e.g. --delta 1.5",
-        ["tests/test_trials.py"]),
+        "causalnav/experiments/datasets.py", OLD_BOUNDS_BLOCK, NEW_BOUNDS_BLOCK, ["tests/test_trials.py"]),
     "load_finished raises on a truncated file": (
-        "causalnav/experiments/reproduce.py", "except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):",
+        "causalnav/experiments/trials.py", "except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):",
         "except (OSError, KeyError, ValueError):", ["tests/test_trials.py"]),
     "trial fingerprint ignores the absorbing states": (
-        "causalnav/experiments/reproduce.py", "model.start, model.absorbing, q_lo", "model.start, q_lo", ["tests/test_trials.py"]),
+        "causalnav/experiments/trials.py", "m.start, m.absorbing, self.q_lo", "m.start, self.q_lo", ["tests/test_trials.py"]),
 }
 
 
