@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 
 # Subcommand name -> module exposing ``register(subparsers)``; each module keeps heavy
 # imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
@@ -17,7 +19,19 @@ SUBCOMMANDS = {
     "datasets": "causalnav.experiments.datasets",  # registers `collect` and `bounds`
     "reproduce": "causalnav.experiments.reproduce",
     "run": "causalnav.experiments.simulate",
+    "sweep": "causalnav.experiments.sweep",
 }
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C, so that the run stops its workers and releases its folder."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    # A second SIGTERM during the clean-up ends the process at once (the workers then
+    # notice their parent is gone and exit by themselves).
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    raise Terminated()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,6 +59,15 @@ def main(argv: list[str] | None = None) -> int:
     errors = user_errors()
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    try:
+        return _run(args, errors)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> int:
     try:
         return int(args.func(args) or 0)
     except errors as exc:
@@ -56,9 +79,10 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except KeyboardInterrupt:
-        print(f"causalnav {args.command}: interrupted; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"causalnav {args.command}: {what}; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
+        return 128 + int(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
 
 
 if __name__ == "__main__":

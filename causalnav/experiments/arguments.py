@@ -44,22 +44,46 @@ def configs_of(args: argparse.Namespace) -> list[str]:
 
 
 def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> None:
-    """The flags ``reproduce`` and ``run`` share: budgets, workers, output folder, seed, rerun, progress."""
+    """The flags ``reproduce`` and ``run`` share: budgets, backend and workers, output folder, seed, rerun, progress."""
     p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
     p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
+    add_backend_arguments(p)
     p.add_argument("--out", type=Path, help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
     p.add_argument("--seed", type=int, help="root seed, a whole number >= 0 (default: the config's seed)")
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """Where the trials run: ``--backend``, ``--address``, ``--workers``."""
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="parallel processes of the local backend, or CPUs of a local Ray instance (default: all cores)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: spawned processes on this machine (default); ray: Ray tasks (pip install 'causalnav[ray]'). "
+                        "Results are identical either way")
+    p.add_argument("--address", metavar="ADDR",
+                   help="with --backend ray: join a running cluster: auto (this machine joined it with `ray start`), its "
+                        "HOST:PORT, or ray://HOST:10001 from a machine outside it; absent: start a local Ray with --workers CPUs")
+
+
+def backend_of(args: argparse.Namespace):
+    """The :class:`~causalnav.experiments.backends.Backend` the flags name.
+
+    Raises:
+        UserError: ``--address`` without ``--backend ray``, or a bad ``--workers``.
+    """
+    from causalnav.experiments.backends import Backend
+
+    return Backend(args.backend, workers=args.workers, address=args.address)
+
+
 def check_learning_arguments(args: argparse.Namespace) -> None:
-    """Reject non-positive budgets and negative seeds with a one-line error."""
+    """Reject non-positive budgets, negative seeds and an inconsistent backend with a one-line error."""
     for flag in ("trials", "episodes", "workers"):
         v = getattr(args, flag)
         if v is not None and v < 1:
             raise UserError(f"--{flag} must be a positive whole number, got {v}")
+    backend_of(args)
     if getattr(args, "seed", None) is not None and args.seed < 0:
         raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
 

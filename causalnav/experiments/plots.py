@@ -1,4 +1,4 @@
-"""Learning-curve figures (the paper's Figs. 4-7) as PNG files; matplotlib is imported here only."""
+"""Figures as PNG files: learning curves (the paper's Figs. 4-7) and sweep plots; matplotlib is imported here only."""
 
 from __future__ import annotations
 
@@ -92,3 +92,116 @@ def plot_comparison(
     plt.close(fig)
     tmp.replace(path)  # appear whole or not at all, like every other result file
     return path
+
+
+def _x_positions(values: list) -> tuple[list[float], list[str] | None, bool]:
+    """Numeric x values as they are (log scale when they span a factor of 20 or more); anything else by position."""
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    if numeric:
+        vs = [float(v) for v in values]
+        log = min(vs) > 0 and max(vs) / min(vs) >= 20
+        return vs, None, log
+    return list(range(len(values))), [str(v) for v in values], False
+
+
+def _draw_intervals(ax, intervals, *, label: str, colour, offset: float = 0.0) -> None:
+    xs, ticks, log = _x_positions([iv.x for iv in intervals])
+    if log:
+        xs = [x * (1 + offset) for x in xs]
+        ax.set_xscale("log")
+    else:
+        span = (max(xs) - min(xs)) if len(xs) > 1 else 1.0
+        xs = [x + offset * span for x in xs]
+    means = [iv.mean for iv in intervals]
+    err = [[iv.mean - iv.lo for iv in intervals], [iv.hi - iv.mean for iv in intervals]]
+    ax.errorbar(xs, means, yerr=err, color=colour, marker="o", ms=4, lw=1.4, capsize=3, label=label)
+    if ticks is not None:
+        ax.set_xticks(range(len(ticks)), ticks, rotation=30, fontsize=7)
+
+
+def _save(fig, path: str | Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+METRIC_LABELS = {
+    "episodes_to_band": "episodes to band\n(never = the budget)",
+    "final_abs_error": r"final $|\hat V(s_0) - V^*(s_0)|$",
+    "final_policy_value": "final greedy policy's\ntrue value at $s_0$",
+}
+
+
+def plot_sweep_metrics(path: str | Path, data: dict, *, axes: list[str], metrics: list[str], title: str) -> Path:
+    """A grid of panels: each metric (rows) against each swept parameter (columns), one line per learner.
+
+    Args:
+        data: learner -> (axis, metric) -> the :class:`~causalnav.experiments.sweep.Interval` at each
+            value of the axis (mean over trials and the other axes' values, with its 95 % interval).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, grid = plt.subplots(len(metrics), len(axes), figsize=(4.2 * len(axes) + 0.8, 2.6 * len(metrics) + 1.2), squeeze=False)
+    n = len(data)
+    for j, (method, panels) in enumerate(data.items()):
+        label, colour = METHOD_STYLE.get(method, (method, None))
+        for r, metric in enumerate(metrics):
+            for c, axis in enumerate(axes):
+                ivs = panels.get((axis, metric), [])
+                if ivs:
+                    _draw_intervals(grid[r][c], ivs, label=label, colour=colour, offset=0.012 * (j - (n - 1) / 2))
+    for r, metric in enumerate(metrics):
+        grid[r][0].set_ylabel(METRIC_LABELS.get(metric, metric), fontsize=8)
+        for c, axis in enumerate(axes):
+            grid[r][c].grid(alpha=0.3)
+            if r == len(metrics) - 1:
+                grid[r][c].set_xlabel(f"{axis} (other parameters pooled)", fontsize=8)
+    handles, labels = grid[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=max(1, len(labels)), fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    return _save(fig, path)
+
+
+def plot_sweep_advantage(path: str | Path, panels: dict, *, axes: list[str], metrics: list[str], base: str, causal: str,
+                         title: str) -> Path:
+    """The causal learner's paired per-trial advantage over its baseline against each swept parameter.
+
+    Args:
+        panels: (axis, metric) -> line label -> the intervals along the axis (a line per value
+            of the other axis when there are two).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, grid = plt.subplots(len(metrics), len(axes), figsize=(4.2 * len(axes) + 0.8, 2.6 * len(metrics) + 1.4), squeeze=False)
+    b_label, c_label = METHOD_STYLE.get(base, (base, None))[0], METHOD_STYLE.get(causal, (causal, None))[0]
+    for r, metric in enumerate(metrics):
+        for c, axis in enumerate(axes):
+            ax = grid[r][c]
+            lines = panels.get((axis, metric), {})
+            cmap = plt.get_cmap("viridis")
+            for j, (label, ivs) in enumerate(lines.items()):
+                if ivs:
+                    colour = cmap(j / max(1, len(lines) - 1) * 0.9) if len(lines) > 1 else "m"
+                    _draw_intervals(ax, ivs, label=label, colour=colour, offset=0.01 * (j - (len(lines) - 1) / 2))
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6, frameon=False)
+            if r == len(metrics) - 1:
+                ax.set_xlabel(axis, fontsize=8)
+        grid[r][0].set_ylabel(f"advantage in\n{METRIC_LABELS.get(metric, metric)}", fontsize=8)
+    fig.suptitle(f"{c_label} vs {b_label}: paired per-trial advantage (> 0: {c_label} better)\n{title}", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    return _save(fig, path)

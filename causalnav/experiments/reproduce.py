@@ -38,6 +38,7 @@ import numpy as np
 from causalnav.agents import QLearningHyper, comparisons
 from causalnav.atomicio import atomic_write_json
 from causalnav.errors import UserError
+from causalnav.experiments.backends import Backend
 from causalnav.experiments.config import LearningConfig, load_run_config
 from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
 from causalnav.experiments.trials import MEASURE, TUNE, TabularEnvFactory, TrialSpec, run_trials, stack_results
@@ -165,7 +166,7 @@ def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[
 
 def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, episodes: int | None = None,
               seed: int | None = None, workers: int = 1, show_progress: bool = True, rerun: bool = False,
-              log: Callable[[str], None] = print) -> dict[str, Any]:
+              log: Callable[[str], None] = print, backend: Backend | None = None) -> dict[str, Any]:
     """Run the whole job into ``out``; returns the summary (also written as ``summary.json``)."""
     from causalnav.configio import to_dict
 
@@ -180,7 +181,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     floor = [s for r in runs if "q" in r.learning.methods
              for s in make_specs(r, ["q"], trials=r.learning.trials, purpose=MEASURE, out=out,
                                  q_start=r.bounds.optimum.Q, folder=NOISE_FLOOR)]
-    results = run_trials(specs + floor, workers=workers, desc="reproduce", show_progress=show_progress)
+    results = run_trials(specs + floor, workers=workers, desc="reproduce", show_progress=show_progress, backend=backend)
     results, floor_results = results[: len(specs)], results[len(specs):]
 
     stacked = stack_results(specs, results)
@@ -262,7 +263,7 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def tune(config_names: list[str], *, out: Path, episodes: int | None, seed: int | None, workers: int,
-         show_progress: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+         show_progress: bool = True, log: Callable[[str], None] = print, backend: Backend | None = None) -> dict[str, Any]:
     """Screen each baseline's grid (``[learning.grid]``) on the baseline alone; write ``tuning.json``.
 
     A grid point's score is the median episodes-to-band of the baseline over
@@ -283,7 +284,7 @@ def tune(config_names: list[str], *, out: Path, episodes: int | None, seed: int 
                 ss = make_specs(r, [method], trials=G.trials, purpose=TUNE, out=None, hyper_override={method: hyper})
                 specs += ss
                 index += [(method, hyper)] * len(ss)
-        results = run_trials(specs, workers=workers, desc=f"tune {r.key}", show_progress=show_progress)
+        results = run_trials(specs, workers=workers, desc=f"tune {r.key}", show_progress=show_progress, backend=backend)
         v_star = float(r.bounds.optimum.V[r.bounds.scenario.start_state])
         rows: dict[str, list[dict[str, Any]]] = {"q": [], "ucb_q": []}
         for (method, hyper), chunk_start in _chunks(index, G.trials):
@@ -328,16 +329,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from causalnav.experiments.arguments import check_learning_arguments, configs_of, run_dir
+    from causalnav.experiments.arguments import backend_of, check_learning_arguments, configs_of, run_dir
+    from causalnav.experiments.runlock import run_lock
 
     check_learning_arguments(args)
     names = configs_of(args)
     for name in names:  # a bad config fails before any run folder is made
         load_run_config(name)
     out = run_dir("tune" if args.tune else "reproduce", args.out)
-    if args.tune:
-        tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)
-    else:
-        reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                  show_progress=not args.no_progress, rerun=args.rerun == "on")
+    with run_lock(out):
+        if args.tune:
+            tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress,
+                 backend=backend_of(args))
+        else:
+            reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                      show_progress=not args.no_progress, rerun=args.rerun == "on", backend=backend_of(args))
     return 0

@@ -1,11 +1,13 @@
 """Scoring learning curves, shared by every job: episodes-to-band, final errors, quantiles over trials, the curves table.
 
-Pure functions of arrays, plus :func:`write_curves_csv` (an atomic file write).
+Pure functions of arrays, plus :func:`write_curves_csv` (an atomic file write). A metric
+of one trial is a row of :data:`TRIAL_METRICS`: ``causalnav sweep`` writes one column per
+row and plots each, so a new per-trial metric needs only its row here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +56,32 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
         # shrinks with the number of trials, unlike a single trial's.
         "mean_curve_episodes_to_band": episodes_to_band(values.mean(axis=0), v_star, band),
     }
+
+
+TrialMetric = Callable[[np.ndarray, np.ndarray, float, float], float | None]
+"""A per-trial metric ``f(values, policy_values, v_star, band)`` of one trial's curves (each shape (E,)); None = never."""
+
+#: The per-trial metrics, by column name; :func:`score_method`'s numbers are their means and quantiles over trials.
+#: Lower is better unless the name is in :data:`HIGHER_IS_BETTER`.
+TRIAL_METRICS: dict[str, TrialMetric] = {
+    "episodes_to_band": lambda v, p, v_star, band: episodes_to_band(v, v_star, band),
+    "final_abs_error": lambda v, p, v_star, band: float(abs(v[-1] - v_star)),
+    "final_policy_value": lambda v, p, v_star, band: float(p[-1]),
+}
+
+#: Per-trial metrics for which a larger value is better (a paired advantage is then causal minus baseline).
+HIGHER_IS_BETTER = frozenset({"final_policy_value"})
+
+
+def trial_metrics(result: Mapping[str, np.ndarray], *, v_star: float, band: float) -> dict[str, float | None]:
+    """Every :data:`TRIAL_METRICS` row of one trial.
+
+    Args:
+        result: a trial's arrays (``values`` and ``policy_values``, shape (E,) each).
+        v_star: ``V*(s0)``. band: the episodes-to-band half-width.
+    """
+    v, p = np.asarray(result["values"]), np.asarray(result["policy_values"])
+    return {name: f(v, p, v_star, band) for name, f in TRIAL_METRICS.items()}
 
 
 def write_curves_csv(path: Path, all_curves: dict[str, dict[str, dict[str, np.ndarray]]], v_star: dict[str, float]) -> None:

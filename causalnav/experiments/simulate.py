@@ -36,6 +36,7 @@ import numpy as np
 from causalnav.atomicio import atomic_save_npz, atomic_write_json
 from causalnav.configio import ConfigError, to_dict
 from causalnav.errors import UserError
+from causalnav.experiments.backends import Backend
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
@@ -186,7 +187,8 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     return bres, coverage, len(recs)
 
 
-def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool) -> tuple[dict[str, dict[str, np.ndarray]], float]:
+def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool,
+          backend: Backend | None = None) -> tuple[dict[str, dict[str, np.ndarray]], float]:
     """Stage 4: the config's learners in ``PointArenaGrid-v0`` (resumable trials).
 
     Returns:
@@ -201,7 +203,7 @@ def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_p
                        q_hi=bres.values.Q_hi, start_state=s0, path=str(out / "trials" / m / f"trial-{k:03d}.npz"))
              for m in L.methods for k in range(L.trials)]
     t = time.perf_counter()
-    results = run_trials(specs, workers=workers, desc="learners in the simulator", show_progress=show_progress)
+    results = run_trials(specs, workers=workers, desc="learners in the simulator", show_progress=show_progress, backend=backend)
     return stack_results(specs, results)[cfg.scenario.name], time.perf_counter() - t
 
 
@@ -294,7 +296,8 @@ def prepare(config: str | Path, *, trials: int | None, episodes: int | None, see
 
 
 def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
-        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print,
+        backend: Backend | None = None) -> dict[str, Any]:
     """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``)."""
     t0 = time.perf_counter()
     name = config_name(config)
@@ -304,7 +307,7 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
     demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
     bres, coverage, records = bound(cfg, world, lifted, demos, out)
-    curves, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress)
+    curves, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend)
     summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena)
     atomic_write_json(out / "summary.json", summary)
     report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log)
@@ -345,7 +348,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from causalnav.experiments.arguments import check_learning_arguments, configs_of, run_dir
+    from causalnav.experiments.arguments import backend_of, check_learning_arguments, configs_of, run_dir
+    from causalnav.experiments.runlock import run_lock
     from causalnav.sim.gl import RenderingUnavailable
     from causalnav.sim.physics import SimulationError
 
@@ -354,8 +358,9 @@ def main(args: argparse.Namespace) -> int:
     prepare(config, trials=args.trials, episodes=args.episodes, seed=args.seed)  # fail before any run folder is made
     out = run_dir(config_name(config), args.out)
     try:
-        run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-            show_progress=not args.no_progress, rerun=args.rerun == "on")
+        with run_lock(out):
+            run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                show_progress=not args.no_progress, rerun=args.rerun == "on", backend=backend_of(args))
     except (SimulationError, RenderingUnavailable) as exc:
         raise UserError(str(exc)) from None
     return 0

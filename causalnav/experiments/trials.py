@@ -5,7 +5,9 @@ environment comes from a picklable factory (:class:`TabularEnvFactory` for the
 tabular MDP, :class:`SimEnvFactory` for the MuJoCo arena), so the same spec runs in
 this process or in a spawned worker. Each finished trial is written atomically with a
 fingerprint of everything that determines it; rerunning with the same output folder
-skips finished trials and recomputes stale, missing or unreadable ones.
+skips finished trials and recomputes stale, missing or unreadable ones. Trials run
+where a :class:`~causalnav.experiments.backends.Backend` says (a local process pool or
+Ray), with identical results.
 
 Randomness: trial ``k`` of learner ``m`` with seed key ``c`` uses the environment seed
 ``SeedSequence([seed, crc32(c), k])`` (shared by the learners, so they are compared on
@@ -32,6 +34,7 @@ import numpy as np
 
 from causalnav.agents import METHODS, QLearningHyper, UCBQHyper, cached_policy_evaluator, make_agent, train
 from causalnav.atomicio import atomic_save_npz
+from causalnav.experiments.backends import Backend, run_tasks
 from causalnav.tabular.model import ContextualMDP, policy_value
 
 #: Purpose tags in the seed sequences: hyperparameters are screened on seeds the
@@ -185,43 +188,52 @@ def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.n
         return None
 
 
+def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str | None = None) -> None:
+    """Write a trial's result atomically to ``spec.path``, with the fingerprint of its inputs."""
+    atomic_save_npz(spec.path, fingerprint=np.array(fingerprint or spec.fingerprint()), **{k: result[k] for k in RESULT_KEYS})
+
+
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
-               trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] = run_trial) -> list[dict[str, np.ndarray]]:
-    """Run trials (skipping finished ones) over ``workers`` spawned processes; results in the order of ``specs``.
+               trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] = run_trial,
+               backend: Backend | None = None) -> list[dict[str, np.ndarray]]:
+    """Run trials (skipping finished ones) where ``backend`` says; results in the order of ``specs``.
+
+    Each trial's file is written by this process as its result arrives (a Ray worker on
+    another machine cannot see ``--out``), so an interrupted run keeps every finished trial.
 
     Args:
         specs: trial specs; one with a ``path`` whose file holds its fingerprint is reused.
-        workers: processes (1: this process).
+        workers: processes (1: this process) when ``backend`` is None (the local backend).
         desc: the progress bar's label.
         trial_fn: a picklable top-level function running one spec.
+        backend: where the trials run (default: the local pool with ``workers`` processes).
     """
     from tqdm import tqdm
 
+    backend = backend or Backend("local", workers=workers)
     results: list[dict[str, np.ndarray] | None] = [None] * len(specs)
-    todo = []
+    todo, prints = [], {}
     for i, spec in enumerate(specs):
-        done = load_finished(spec.path, spec.fingerprint()) if spec.path else None
+        if spec.path:
+            prints[i] = spec.fingerprint()
+        done = load_finished(spec.path, prints[i]) if spec.path else None
         if done is None:
             todo.append(i)
         else:
             results[i] = done
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="trial", disable=not show_progress,
                file=sys.stderr, dynamic_ncols=True)
-    try:
-        if workers <= 1 or len(todo) <= 1:
-            for i in todo:
-                results[i] = trial_fn(specs[i])
-                bar.update()
-        else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            ctx = multiprocessing.get_context("spawn")  # fork is unsafe with threads and absent on some platforms
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
-                futures = {pool.submit(trial_fn, specs[i]): i for i in todo}
-                for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.update()
+    def finished(j: int, res: dict[str, np.ndarray]) -> None:
+        i = todo[j]
+        results[i] = res
+        if specs[i].path:
+            save_trial(specs[i], res, prints[i])
+
+    try:
+        # The workers return results and never write: this process owns the output folder.
+        run_tasks(trial_fn, [dataclasses.replace(specs[i], path=None) for i in todo], backend=backend,
+                  on_result=finished, progress=bar.update)
     finally:
         bar.close()
     return results  # type: ignore[return-value]

@@ -1,0 +1,221 @@
+"""Where tasks run: this process, spawned processes on this machine (``local``), or Ray (``ray``: a local instance or a cluster).
+
+:func:`run_tasks` maps a picklable top-level function over items and hands each result
+to a callback in this process as soon as it arrives (the trial runner writes its files
+there, so a result lives only in the process that owns the output folder, whichever
+machine computed it). Which backend ran a task changes nothing in its result: every
+task carries its own seeds.
+
+Stopping: on Ctrl-C, SIGTERM (turned into an exception by the command line) or any
+error, the tasks not yet started are cancelled and the running ones are stopped at
+once (the pool's processes are terminated, Ray tasks cancelled and a Ray instance
+started here shut down), so nothing outlives the command. Pool workers ignore Ctrl-C
+(the main process decides) and exit by themselves if the main process disappears
+without cleaning up (``kill -9``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from causalnav.errors import UserError
+
+BACKENDS = ("local", "ray")
+
+#: How often a pool worker checks that its parent process is still there (seconds).
+PARENT_POLL_SECONDS = 0.5
+#: How long stopped workers get to exit before they are killed (seconds).
+STOP_GRACE_SECONDS = 2.0
+
+
+@dataclass(frozen=True)
+class Backend:
+    """Where tasks run.
+
+    Attributes:
+        kind: ``local`` (this process for one worker, else a pool of spawned processes) or ``ray``.
+        workers: processes of the local pool, or CPUs of a Ray instance started here.
+        address: for ``ray``: ``auto`` (the cluster this machine joined with ``ray start``),
+            ``HOST:PORT`` (a cluster's GCS address, from a machine that is one of its nodes) or
+            ``ray://HOST:PORT`` (Ray Client, from any machine); None starts a local Ray with ``workers`` CPUs.
+    """
+
+    kind: Literal["local", "ray"] = "local"
+    workers: int = 1
+    address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in BACKENDS:
+            raise UserError(f"--backend {self.kind!r}: choose one of {', '.join(BACKENDS)}")
+        if self.workers < 1:
+            raise UserError(f"--workers must be a positive whole number, got {self.workers}")
+        if self.address is not None and self.kind != "ray":
+            raise UserError("--address joins a Ray cluster; give it with --backend ray")
+
+    def describe(self) -> str:
+        """A short description for logs, e.g. ``ray (local instance, 2 CPUs)``."""
+        if self.kind == "local":
+            return f"local ({self.workers} process{'es' if self.workers > 1 else ''})"
+        return f"ray ({'local instance, ' + str(self.workers) + ' CPUs' if self.address is None else self.address})"
+
+
+def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, backend: Backend,
+              on_result: Callable[[int, Any], None] | None = None, progress: Callable[[], None] | None = None) -> list[Any]:
+    """``[fn(x) for x in items]``, computed where ``backend`` says; results in the order of ``items``.
+
+    Args:
+        fn: a picklable top-level function (it runs in other processes or on other machines).
+        items: its arguments, each picklable.
+        backend: where to run.
+        on_result: called in this process with ``(index, result)`` as each task finishes.
+        progress: called once per finished task (a progress bar's update).
+
+    Raises:
+        UserError: ``ray`` is not installed, or the cluster cannot be reached.
+    """
+    results: list[Any] = [None] * len(items)
+
+    def done(i: int, r: Any) -> None:
+        results[i] = r
+        if on_result is not None:
+            on_result(i, r)
+        if progress is not None:
+            progress()
+
+    if not items:
+        return results
+    if backend.kind == "ray":
+        _ray_map(fn, items, backend, done)
+    elif backend.workers <= 1 or len(items) <= 1:
+        for i, x in enumerate(items):
+            done(i, fn(x))
+    else:
+        _pool_map(fn, items, min(backend.workers, len(items)), done)
+    return results
+
+
+# ---------------------------------------------------------------------------- local pool
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Pool worker set-up: leave Ctrl-C to the main process, and exit if it is gone."""
+    # Ctrl-C reaches the whole process group; the main process then stops the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_without_parent, args=(parent_pid,), daemon=True, name="causalnav-parent-watch").start()
+
+
+def _exit_without_parent(parent_pid: int) -> None:
+    # A main process killed without cleanup (SIGKILL, a crash) leaves its workers to init;
+    # they notice the new parent and exit instead of computing for nobody.
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_SECONDS)
+    os._exit(1)
+
+
+def _pool_map(fn: Callable[[Any], Any], items: Sequence[Any], workers: int, done: Callable[[int, Any], None]) -> None:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("spawn")  # fork is unsafe with threads and absent on some platforms
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
+        for fut in as_completed(futures):
+            done(futures[fut], fut.result())
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Cancel what has not started and stop the running workers now, not after every submitted task."""
+    # ProcessPoolExecutor.shutdown(cancel_futures=True) still waits for the running tasks
+    # and cannot stop them; Python 3.14 adds terminate_workers(). Until then, terminate
+    # the processes it holds (taken before shutdown, which forgets them).
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + STOP_GRACE_SECONDS
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+
+
+# ---------------------------------------------------------------------------- Ray
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--backend ray needs the ray package: pip install 'causalnav[ray]'") from None
+    return ray
+
+
+def _ray_map(fn: Callable[[Any], Any], items: Sequence[Any], backend: Backend, done: Callable[[int, Any], None]) -> None:
+    ray = _import_ray()
+    started = False
+    if not ray.is_initialized():
+        _ray_init(ray, backend)
+        started = True
+    pending: dict[Any, int] = {}
+    try:
+        remote = ray.remote(num_cpus=1)(fn)
+        pending = {remote.remote(x): i for i, x in enumerate(items)}
+        while pending:
+            # A short timeout keeps Ctrl-C responsive and takes every result that is ready.
+            ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0.2, fetch_local=True)
+            for ref in ready:
+                i = pending.pop(ref)
+                try:
+                    value = ray.get(ref)
+                except ray.exceptions.RayTaskError as exc:
+                    raise exc.as_instanceof_cause() from None  # the task's own error, not Ray's wrapper
+                done(i, value)
+    except BaseException:
+        for ref in pending:
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:  # noqa: BLE001  (a task finishing meanwhile cannot be cancelled; nothing to do)
+                pass
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _ray_init(ray: Any, backend: Backend) -> None:
+    import logging
+
+    kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": True}
+    if backend.address is None:
+        # A local instance of our own: no usage-statistics upload from a machine that may have no network.
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        kwargs.update(address="local", num_cpus=backend.workers)  # "local": a new instance even if `ray start` runs here
+    else:
+        kwargs["address"] = backend.address
+    handler = signal.getsignal(signal.SIGTERM)
+    try:
+        ray.init(**kwargs)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise UserError(f"--address {backend.address}: cannot join the Ray cluster ({str(exc).splitlines()[0]}); "
+                        "start it with `ray start --head` and give its address, `auto` on one of its nodes, "
+                        "or ray://HOST:10001 from another machine") from None
+    finally:
+        # ray.init replaces the driver's SIGTERM handler; keep ours (it stops the run cleanly).
+        if threading.current_thread() is threading.main_thread() and handler is not None:
+            signal.signal(signal.SIGTERM, handler)
+    print(f"ray: {'started a local instance with ' + str(backend.workers) + ' CPUs' if backend.address is None else 'joined ' + backend.address}",
+          file=sys.stderr)
