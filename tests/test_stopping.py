@@ -1,0 +1,180 @@
+"""Runs that stop cleanly: SIGTERM leaves no process behind, Ctrl-C stops at once, one run per --out, broken trial files are recomputed.
+
+The signal tests start ``python -m causalnav reproduce`` in its own session with a budget of
+about a minute, wait until its pool of workers is up, signal it and then look in /proc for
+any process it started. They assert what happened (no survivor, the run ended before its
+trials did), never a wall-clock time; the measured exit times are printed (``pytest -s``).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from causalnav.experiments.reproduce import make_specs, prepare
+from causalnav.experiments.runlock import FolderInUse, run_lock
+from causalnav.experiments.trials import MEASURE, load_finished, run_trials
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc (Linux)")
+
+#: 6 trials of 4 learners plus the noise floor, 4000 episodes each: about a minute on 2 busy cores.
+LONG = ["reproduce", "paper-transition", "--trials", "6", "--episodes", "4000", "--workers", "2", "--rerun", "off", "--no-progress"]
+TOTAL_TRIALS = 6 * 5
+
+
+def _processes() -> dict[int, tuple[str, int, str]]:
+    """pid -> (state, parent pid, command line) of every process."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{d}/stat").read_text()
+            cmd = Path(f"/proc/{d}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()  # the command name may contain spaces
+        out[int(d)] = (fields[0], int(fields[1]), cmd)
+    return out
+
+
+def _descendants(pid: int) -> list[int]:
+    procs = _processes()
+    found, frontier = [], [pid]
+    while frontier:
+        p = frontier.pop()
+        kids = [q for q, (_, ppid, _) in procs.items() if ppid == p]
+        found += kids
+        frontier += kids
+    return found
+
+
+def _alive(pids: list[int]) -> list[int]:
+    """The pids still running (a zombie has exited: only its parent's bookkeeping is left)."""
+    procs = _processes()
+    return [p for p in pids if p in procs and procs[p][0] != "Z"]
+
+
+def _start(out: Path) -> tuple[subprocess.Popen, list[int]]:
+    """The long run, in its own session (its own process group, as a shell job is), once its two workers are up."""
+    proc = subprocess.Popen([sys.executable, "-m", "causalnav", *LONG, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline:
+        procs = _processes()
+        workers = [q for q in _descendants(proc.pid) if "spawn_main" in procs.get(q, ("", 0, ""))[2]]
+        if len(workers) >= 2:
+            time.sleep(2.0)  # let the workers import and start their first trials
+            return proc, _descendants(proc.pid)
+        if proc.poll() is not None:
+            raise AssertionError(f"the run ended before its pool started: {proc.communicate()[1]}")
+        time.sleep(0.2)
+    proc.kill()
+    raise AssertionError("the pool did not start within 180 s")
+
+
+def _finished_trials(out: Path) -> int:
+    return len(list((out / "trials").rglob("trial-*.npz")))
+
+
+def _reap(proc: subprocess.Popen, children: list[int]) -> None:
+    # Only if a test failed: never leave our own processes running.
+    for p in _alive([proc.pid, *children]):
+        try:
+            os.kill(p, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def test_sigterm_stops_every_worker_and_releases_the_folder(tmp_path):
+    out = tmp_path / "run"
+    proc, children = _start(out)
+    try:
+        assert len(children) >= 3  # two workers and the resource tracker
+        # A second run on the same folder refuses, naming the first's process.
+        second = subprocess.run([sys.executable, "-m", "causalnav", *LONG, "--out", str(out)], capture_output=True, text=True, timeout=120)
+        assert second.returncode == 2, second.stderr
+        assert "Traceback" not in second.stderr and len(second.stderr.strip().splitlines()) == 1
+        assert f"pid {proc.pid}" in second.stderr and "in use by another run" in second.stderr
+
+        t = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)  # the pipes close only when every process holding them has exited
+        took = time.monotonic() - t
+        assert proc.returncode == 128 + signal.SIGTERM, err
+        assert "terminated" in err and "Traceback" not in err
+        deadline = time.monotonic() + 10
+        while _alive(children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _alive(children) == [], f"processes left behind: {[(p, _processes().get(p)) for p in _alive(children)]}"
+        print(f"\nSIGTERM: exit after {took:.2f} s, {_finished_trials(out)} of {TOTAL_TRIALS} trials written, no process left")
+        assert _finished_trials(out) < TOTAL_TRIALS
+
+        with (out / ".lock").open("a") as fh:  # released: this process can take it
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    finally:
+        _reap(proc, children)
+
+
+def test_ctrl_c_stops_the_run_before_its_submitted_trials_finish(tmp_path):
+    out = tmp_path / "run"
+    proc, children = _start(out)
+    try:
+        t = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C: the whole process group
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - t
+        assert proc.returncode == 128 + signal.SIGINT, err
+        assert "interrupted" in err and "Traceback" not in err  # the workers ignore Ctrl-C: no traceback from them either
+        written = _finished_trials(out)
+        print(f"\nCtrl-C: exit after {took:.2f} s, {written} of {TOTAL_TRIALS} trials written")
+        assert written < TOTAL_TRIALS  # stopped, not drained
+        deadline = time.monotonic() + 10
+        while _alive(children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _alive(children) == []
+    finally:
+        _reap(proc, children)
+
+
+def test_the_lock_names_its_holder_and_is_released_on_exit(tmp_path):
+    with run_lock(tmp_path) as path:
+        assert f"pid {os.getpid()}" in path.read_text()
+        # Another process (flock locks belong to open files, so a child is another holder).
+        code = ("import sys; from causalnav.experiments.runlock import run_lock\n"
+                f"try:\n    run_lock({str(tmp_path)!r}).__enter__()\nexcept Exception as e:\n    print(type(e).__name__, e); sys.exit(3)\n")
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 3 and "FolderInUse" in proc.stdout and f"pid {os.getpid()}" in proc.stdout
+    with run_lock(tmp_path):  # released on exit of the block: taken again
+        pass
+    assert (tmp_path / ".lock").read_text() == ""
+
+
+def test_the_lock_refuses_a_second_holder_in_one_process(tmp_path):
+    with run_lock(tmp_path):
+        with pytest.raises(FolderInUse, match="in use by another run"):
+            with run_lock(tmp_path):
+                pass
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "garbage"])
+def test_a_broken_trial_file_is_recomputed(tmp_path, damage):
+    (run,) = prepare(["paper-reward"], trials=1, episodes=15, seed=None)
+    (spec,) = make_specs(run, ["cbc_q"], trials=1, purpose=MEASURE, out=tmp_path)
+    (first,) = run_trials([spec], workers=1, desc="", show_progress=False)
+    path = Path(spec.path)
+    data = path.read_bytes()
+    path.write_bytes({"truncated": data[: len(data) // 2], "empty": b"", "garbage": b"not a zip file"}[damage])
+    assert load_finished(path, spec.fingerprint()) is None
+    (again,) = run_trials([spec], workers=1, desc="", show_progress=False)
+    for k in first:
+        np.testing.assert_array_equal(first[k], again[k])
+    assert load_finished(path, spec.fingerprint()) is not None  # rewritten whole
