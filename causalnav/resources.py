@@ -29,9 +29,20 @@ def shipped_configs() -> Traversable:
     return _shipped("causalnav._shipped.runs", _CHECKOUT / "runs")
 
 
+#: Shipped files named ``sweep-*.toml`` in ``runs/`` are sweep files (``causalnav sweep``), not run configs.
+SWEEP_PREFIX = "sweep-"
+
+
 def shipped_config_names() -> list[str]:
-    """The names of the shipped configs, sorted (``paper-reward``, ...)."""
-    return sorted(p.name[: -len(".toml")] for p in shipped_configs().iterdir() if p.name.endswith(".toml"))
+    """The names of the shipped run configs, sorted (``paper-reward``, ...)."""
+    return sorted(p.name[: -len(".toml")] for p in shipped_configs().iterdir()
+                  if p.name.endswith(".toml") and not p.name.startswith(SWEEP_PREFIX))
+
+
+def shipped_sweep_names() -> list[str]:
+    """The names of the shipped sweep files, sorted (``sweep-wind-data``, ...)."""
+    return sorted(p.name[: -len(".toml")] for p in shipped_configs().iterdir()
+                  if p.name.endswith(".toml") and p.name.startswith(SWEEP_PREFIX))
 
 
 def mjcf_asset(name: str = "point_robot.xml") -> Traversable:

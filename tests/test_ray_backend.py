@@ -10,18 +10,19 @@ import os
 
 import numpy as np
 import pytest
+from tests_support import TINY
 
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.reproduce import make_specs, prepare, reproduce
 from causalnav.experiments.sweep import sweep
 from causalnav.experiments.trials import MEASURE, run_trials
-from tests_support import TINY
 
 try:
     import ray
 except ImportError:  # pragma: no cover - depends on the environment
     if os.environ.get("CI") == "true":
-        raise ImportError("ray is not installed, and CI must test the Ray backend: install causalnav[ray] (scripts/bootstrap.sh --test does)")
+        raise ImportError("ray is not installed, and CI must test the Ray backend: "
+                          "install causalnav[ray] (scripts/bootstrap.sh --test does)") from None
     pytest.skip("ray is not installed (pip install 'causalnav[ray]')", allow_module_level=True)
 
 

@@ -1,7 +1,7 @@
 """Runs that stop cleanly: SIGTERM leaves no process behind, Ctrl-C stops at once, one run per --out, broken trial files are recomputed.
 
 The signal tests start ``python -m causalnav reproduce`` in its own session with a budget of
-about a minute, wait until its pool of workers is up, signal it and then look in /proc for
+about 40 s, wait until its pool of workers is up, signal it and then look in /proc for
 any process it started. They assert what happened (no survivor, the run ended before its
 trials did), never a wall-clock time; the measured exit times are printed (``pytest -s``).
 """
@@ -25,7 +25,7 @@ from causalnav.experiments.trials import MEASURE, load_finished, run_trials
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc (Linux)")
 
-#: 6 trials of 4 learners plus the noise floor, 4000 episodes each: about a minute on 2 busy cores.
+#: 6 trials of 4 learners plus the noise floor, 4000 episodes each: 37 s to the end on 2 busy cores (measured).
 LONG = ["reproduce", "paper-transition", "--trials", "6", "--episodes", "4000", "--workers", "2", "--rerun", "off", "--no-progress"]
 TOTAL_TRIALS = 6 * 5
 

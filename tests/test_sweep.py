@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_support import TINY
 
 from causalnav.configio import ConfigError
 from causalnav.experiments.backends import Backend
@@ -17,7 +18,7 @@ from causalnav.experiments.reproduce import make_specs, prepare
 from causalnav.experiments.scoring import TRIAL_METRICS, score_method, trial_metrics
 from causalnav.experiments.sweep import load_sweep, mean_interval, paired_advantage, parse_path, set_path, sweep
 from causalnav.experiments.trials import MEASURE, run_trials
-from tests_support import TINY
+
 
 def tiny_sweep(folder: Path, text: str = TINY) -> Path:
     path = folder / "tiny.toml"
@@ -120,7 +121,8 @@ def test_tiny_sweep_writes_the_table_and_plots_and_resumes(tmp_path):
 def test_a_point_equal_to_its_base_config_repeats_reproduce_exactly(tmp_path):
     # Seeds follow the trial runner, not the sweep: the point at the base config's own values
     # gives reproduce's trials number for number.
-    text = 'configs = ["paper-transition"]\nmethods = ["q", "cbc_q"]\ntrials = 2\n[set]\n"learning.episodes" = 25\n[grid]\n"scenario.gamma" = [0.9, 0.8]\n'
+    text = ('configs = ["paper-transition"]\nmethods = ["q", "cbc_q"]\ntrials = 2\n'
+            '[set]\n"learning.episodes" = 25\n[grid]\n"scenario.gamma" = [0.9, 0.8]\n')
     res = sweep(tiny_sweep(tmp_path, text), out=tmp_path / "o", backend=Backend("local", workers=1), show_progress=False, log=lambda m: None)
     (run,) = prepare(["paper-transition"], trials=2, episodes=25, seed=None)
     specs = make_specs(run, ["q", "cbc_q"], trials=2, purpose=MEASURE, out=None)
@@ -150,7 +152,8 @@ def test_the_95_percent_interval_covers_the_mean_about_95_percent_of_the_time():
 
 def test_paired_advantage_pairs_trials_and_signs_by_what_is_better():
     rows = [{"point": "p", "trial": 0, "method": "q", "episodes": 100, "episodes_to_band": 50, "final_policy_value": 1.0},
-             {"point": "p", "trial": 1, "method": "q", "episodes": 100, "episodes_to_band": None, "final_policy_value": 2.0},{"point": "p", "trial": 0, "method": "cbc_q", "episodes": 100, "episodes_to_band": 20, "final_policy_value": 1.5},
+             {"point": "p", "trial": 1, "method": "q", "episodes": 100, "episodes_to_band": None, "final_policy_value": 2.0},
+             {"point": "p", "trial": 0, "method": "cbc_q", "episodes": 100, "episodes_to_band": 20, "final_policy_value": 1.5},
              {"point": "p", "trial": 1, "method": "cbc_q", "episodes": 100, "episodes_to_band": 40, "final_policy_value": 1.0}]
     etb = paired_advantage(rows, "q", "cbc_q", "episodes_to_band")
     assert [r["advantage"] for r in etb] == [30.0, 60.0]  # 'never' counts as the budget of 100

@@ -277,16 +277,35 @@ def _resolve_base(name: str, folder: Path) -> str | Path:
     return name
 
 
+def resolve_sweep_path(name_or_path: str | Path) -> Path:
+    """A sweep file's path as given, or a shipped sweep by name (``sweep-wind-data``).
+
+    Raises:
+        ConfigError: neither exists.
+    """
+    from causalnav.resources import shipped_configs, shipped_sweep_names
+
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    folder = shipped_configs()
+    for cand in (p.name, f"{p.name}.toml"):
+        if cand in (f"{n}.toml" for n in shipped_sweep_names()):
+            return Path(str(folder / cand))
+    raise ConfigError(f"no sweep file {name_or_path!s}; shipped sweeps: {shipped_sweep_names()}")
+
+
 def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
     """Read a sweep file and validate every grid point's config.
 
     Args:
+        path: a sweep file, or a shipped sweep's name.
         trials: overrides the sweep's ``trials``.
 
     Raises:
         ConfigError: naming the sweep file, the point and the config key that is wrong.
     """
-    path = Path(path)
+    path = resolve_sweep_path(path)
     where = path.name
     sc = from_dict(SweepConfig, load_toml(path), where=where)
     if trials is not None:
@@ -766,7 +785,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "learners over seeded trials, on this machine or a Ray cluster. Writes results.csv, results.parquet "
                     "(one row per trial), sweep-*.png and each point's config; rerunning with the same --out resumes.",
     )
-    p.add_argument("sweep_file", metavar="SWEEP", type=Path, help="the sweep file (TOML), e.g. runs/sweep-wind-data.toml")
+    p.add_argument("sweep_file", metavar="SWEEP", help="a sweep file (TOML) or a shipped sweep's name, e.g. sweep-wind-data")
     p.add_argument("--out", type=Path, help="run folder (default: runs/out/<sweep>-<timestamp>/); rerunning with the same folder resumes")
     p.add_argument("--trials", type=int, help="trials per learner and grid point (default: the sweep's trials)")
     add_backend_arguments(p)
