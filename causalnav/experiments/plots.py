@@ -135,6 +135,7 @@ METRIC_LABELS = {
     "episodes_to_band": "episodes to band\n(never = the budget)",
     "final_abs_error": r"final $|\hat V(s_0) - V^*(s_0)|$",
     "final_policy_value": "final greedy policy's\ntrue value at $s_0$",
+    "reached_band": "share of trials\nending in the band",
 }
 
 
@@ -172,13 +173,18 @@ def plot_sweep_metrics(path: str | Path, data: dict, *, axes: list[str], metrics
     return _save(fig, path)
 
 
+#: The line of an advantage panel that pools every other parameter; it is drawn with its 95 % interval.
+POOLED = "all points"
+
+
 def plot_sweep_advantage(path: str | Path, panels: dict, *, axes: list[str], metrics: list[str], base: str, causal: str,
                          title: str) -> Path:
     """The causal learner's paired per-trial advantage over its baseline against each swept parameter.
 
     Args:
-        panels: (axis, metric) -> line label -> the intervals along the axis (a line per value
-            of the other axis when there are two).
+        panels: (axis, metric) -> line label -> the intervals along the axis: :data:`POOLED`
+            (every other parameter pooled, drawn with its interval) and, with two axes, one
+            line per value of the other.
     """
     import matplotlib
 
@@ -190,13 +196,18 @@ def plot_sweep_advantage(path: str | Path, panels: dict, *, axes: list[str], met
     for r, metric in enumerate(metrics):
         for c, axis in enumerate(axes):
             ax = grid[r][c]
-            lines = panels.get((axis, metric), {})
+            lines = dict(panels.get((axis, metric), {}))
+            pooled = lines.pop(POOLED, [])
             cmap = plt.get_cmap("viridis")
             for j, (label, ivs) in enumerate(lines.items()):
+                # The other parameter's values, thin and without intervals: the pooled line carries the uncertainty.
                 if ivs:
-                    colour = cmap(j / max(1, len(lines) - 1) * 0.9) if len(lines) > 1 else "m"
-                    _draw_intervals(ax, ivs, label=label, colour=colour, offset=0.01 * (j - (len(lines) - 1) / 2))
-            ax.axhline(0.0, color="k", lw=0.8)
+                    xs, ticks, log = _x_positions([iv.x for iv in ivs])
+                    ax.plot(xs, [iv.mean for iv in ivs], color=cmap(j / max(1, len(lines) - 1) * 0.9), lw=0.9, alpha=0.7,
+                            marker=".", label=label)
+            if pooled:
+                _draw_intervals(ax, pooled, label="all points (95 % interval)", colour="k")
+            ax.axhline(0.0, color="grey", lw=0.8, ls="--")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=6, frameon=False)
             if r == len(metrics) - 1:

@@ -61,16 +61,18 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
 TrialMetric = Callable[[np.ndarray, np.ndarray, float, float], float | None]
 """A per-trial metric ``f(values, policy_values, v_star, band)`` of one trial's curves (each shape (E,)); None = never."""
 
-#: The per-trial metrics, by column name; :func:`score_method`'s numbers are their means and quantiles over trials.
+#: The per-trial metrics, by column name; :func:`score_method` summarises some of them over trials (means, quantiles).
 #: Lower is better unless the name is in :data:`HIGHER_IS_BETTER`.
 TRIAL_METRICS: dict[str, TrialMetric] = {
     "episodes_to_band": lambda v, p, v_star, band: episodes_to_band(v, v_star, band),
+    # 1 if the trial ends inside the band for good (episodes_to_band is not 'never'); its mean is the share of trials that do.
+    "reached_band": lambda v, p, v_star, band: float(episodes_to_band(v, v_star, band) is not None),
     "final_abs_error": lambda v, p, v_star, band: float(abs(v[-1] - v_star)),
     "final_policy_value": lambda v, p, v_star, band: float(p[-1]),
 }
 
 #: Per-trial metrics for which a larger value is better (a paired advantage is then causal minus baseline).
-HIGHER_IS_BETTER = frozenset({"final_policy_value"})
+HIGHER_IS_BETTER = frozenset({"final_policy_value", "reached_band"})
 
 
 def trial_metrics(result: Mapping[str, np.ndarray], *, v_star: float, band: float) -> dict[str, float | None]:

@@ -64,6 +64,7 @@ from causalnav.configio import ConfigError, from_dict, load_toml, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend, run_tasks
 from causalnav.experiments.config import RunConfig, config_name, load_config_data
+from causalnav.experiments.plots import POOLED
 from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
 from causalnav.experiments.trials import MEASURE, SimEnvFactory, TabularEnvFactory, TrialSpec, run_trials
 from causalnav.tabular.model import ContextualMDP
@@ -721,19 +722,17 @@ def sweep(path: str | Path, *, out: Path, backend: Backend, trials: int | None =
 
 
 def _advantage_panels(sw: Sweep, axes: list[Axis], adv: dict[str, list[dict[str, Any]]]) -> dict[tuple[str, str], dict[str, list[Interval]]]:
-    """Per (axis, metric): one line per value of the other axis (two axes), else one pooled line."""
+    """Per (axis, metric): the pooled line, and one line per value of the other axis when there are two."""
     panels: dict[tuple[str, str], dict[str, list[Interval]]] = {}
     for a in axes:
         others = [b for b in axes if b is not a]
         for k, rows in adv.items():
-            lines: dict[str, list[Interval]] = {}
+            lines: dict[str, list[Interval]] = {POOLED: _intervals_of(rows, a, "advantage")}
             if len(others) == 1:
                 o = others[0]
                 for v in o.values:
                     sel = [r for r in rows if r[o.name] == _cell(v)]
                     lines[f"{o.name} = {v}"] = _intervals_of(sel, a, "advantage")
-            else:
-                lines["all points"] = _intervals_of(rows, a, "advantage")
             panels[(a.name, k)] = lines
     return panels
 
