@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from tests_support import TINY
 
-from causalnav.experiments.backends import Backend
+from causalnav.experiments.backends import Backend, run_tasks
 from causalnav.experiments.reproduce import make_specs, prepare, reproduce
 from causalnav.experiments.sweep import sweep
 from causalnav.experiments.trials import MEASURE, run_trials
@@ -45,6 +45,14 @@ def test_a_sweep_on_ray_equals_the_local_backend_exactly(tmp_path):
     assert local["rows"] == on_ray["rows"]
     assert (tmp_path / "local" / "results.csv").read_bytes() == (tmp_path / "ray" / "results.csv").read_bytes()
     assert len(local["rows"]) == 16
+
+
+def test_results_from_ray_are_this_process_own_arrays():
+    # Large results come back as views of Ray's shared object store, reused once the driver lets
+    # go of them; the runner copies them, so they stay valid (and writable) after Ray is gone.
+    (a, b) = run_tasks(np.ones, [200_000, 3], backend=Backend("ray", workers=2))  # a top-level function the workers can import
+    assert a.flags.writeable and b.flags.writeable
+    np.testing.assert_array_equal(a, np.ones(200_000))
 
 
 def test_trials_on_ray_equal_local_trials_array_for_array():

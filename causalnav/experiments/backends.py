@@ -16,12 +16,14 @@ without cleaning up (``kill -9``).
 
 from __future__ import annotations
 
+import copy
 import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -64,6 +66,26 @@ class Backend:
         if self.kind == "local":
             return f"local ({self.workers} process{'es' if self.workers > 1 else ''})"
         return f"ray ({'local instance, ' + str(self.workers) + ' CPUs' if self.address is None else self.address})"
+
+
+@contextmanager
+def session(backend: Backend) -> Iterator[None]:
+    """Keep one Ray connection (or local instance) open over several :func:`run_tasks` calls; nothing for ``local``.
+
+    A job with several stages (a sweep's points, then its trials) then starts or joins Ray once.
+    """
+    if backend.kind != "ray":
+        yield
+        return
+    ray = _import_ray()
+    if ray.is_initialized():
+        yield
+        return
+    _ray_init(ray, backend)
+    try:
+        yield
+    finally:
+        ray.shutdown()
 
 
 def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, backend: Backend,
@@ -180,7 +202,9 @@ def _ray_map(fn: Callable[[Any], Any], items: Sequence[Any], backend: Backend, d
             for ref in ready:
                 i = pending.pop(ref)
                 try:
-                    value = ray.get(ref)
+                    # A copy: ray.get's arrays may be views of the object store's shared memory,
+                    # which is reused once this driver lets go of the object (or shuts Ray down).
+                    value = copy.deepcopy(ray.get(ref))
                 except ray.exceptions.RayTaskError as exc:
                     raise exc.as_instanceof_cause() from None  # the task's own error, not Ray's wrapper
                 done(i, value)

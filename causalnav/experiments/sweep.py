@@ -62,7 +62,7 @@ import numpy as np
 from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_text
 from causalnav.configio import ConfigError, from_dict, load_toml, to_dict
 from causalnav.errors import UserError
-from causalnav.experiments.backends import Backend, run_tasks
+from causalnav.experiments.backends import Backend, run_tasks, session
 from causalnav.experiments.config import RunConfig, config_name, load_config_data
 from causalnav.experiments.plots import POOLED
 from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
@@ -694,10 +694,11 @@ def sweep(path: str | Path, *, out: Path, backend: Backend, trials: int | None =
         "axes": [{"name": a.name, "values": list(a.values), "keys": {k: list(v) for k, v in a.keys.items()}} for a in sw.axes],
         "set": sw.config.set, "points": [{"id": p.id, "config": p.base, "params": p.params} for p in sw.points]})
     log(f"{sw.name}: {len(sw.points)} points x learners x trials = {sw.n_trials()} trials on {backend.describe()}")
-    points = prepare_points(sw, out, backend=backend, show_progress=show_progress)
-    t_points = time.perf_counter() - t0
-    specs = trial_specs(sw, points, out)
-    results = run_trials(specs, workers=backend.workers, desc="sweep: trials", show_progress=show_progress, backend=backend)
+    with session(backend):  # start or join Ray once for both stages
+        points = prepare_points(sw, out, backend=backend, show_progress=show_progress)
+        t_points = time.perf_counter() - t0
+        specs = trial_specs(sw, points, out)
+        results = run_trials(specs, workers=backend.workers, desc="sweep: trials", show_progress=show_progress, backend=backend)
     cols, rows = tidy_rows(sw, points, specs, results)
     csv_path, pq_path = write_table(out, cols, rows)
     metrics = list(TRIAL_METRICS)
