@@ -159,3 +159,19 @@ def test_paired_advantage_pairs_trials_and_signs_by_what_is_better():
     assert [r["advantage"] for r in etb] == [30.0, 60.0]  # 'never' counts as the budget of 100
     pv = paired_advantage(rows, "q", "cbc_q", "final_policy_value")
     assert [r["advantage"] for r in pv] == [0.5, -1.0]  # higher is better: causal minus baseline
+
+
+def test_a_mujoco_sweep_over_the_storm_force(tmp_path):
+    # Storm gusts under the servo's 10 N limit no longer blow the robot back: the corridor
+    # at [0, 2] becomes calm, so V* rises; each point's bounds contain its own V*.
+    text = ('configs = ["mujoco-wind"]\nmethods = ["q", "cbc_q"]\ntrials = 1\n[set]\n"simulate.mc_rollouts" = 4\n'
+            '"simulate.rerun_episodes" = 0\n"bounds.episodes" = 20\n"learning.episodes" = 3\n'
+            '[grid]\n"mujoco.wind[0].storm_force" = [[15.0, 17.5], [5.0, 7.5]]\n')
+    res = sweep(tiny_sweep(tmp_path, text), out=tmp_path / "o", backend=Backend("local", workers=2), show_progress=False,
+                log=lambda m: None)
+    by = {r["mujoco.wind[0].storm_force"]: r for r in res["rows"] if r["method"] == "q"}
+    strong, weak = by["[15.0, 17.5]"], by["[5.0, 7.5]"]
+    assert weak["V_star"] > strong["V_star"] + 0.5
+    for r in res["rows"]:
+        assert r["value_lo"] - 1e-9 <= r["V_star"] <= r["value_hi"] + 1e-9
+        assert r["records"] > 0
