@@ -27,10 +27,14 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread like Ctrl-C, so that the run stops its workers and releases its folder."""
 
 
+_terminated = threading.Event()  # set on SIGTERM: some libraries (Ray) re-raise a plain KeyboardInterrupt
+
+
 def _on_sigterm(signum, frame) -> None:
     # A second SIGTERM during the clean-up ends the process at once (the workers then
     # notice their parent is gone and exit by themselves).
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _terminated.set()
     raise Terminated()
 
 
@@ -59,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     errors = user_errors()
     parser = build_parser()
     args = parser.parse_args(argv)
+    _terminated.clear()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         return _run(args, errors)
@@ -80,9 +85,10 @@ def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> i
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt as exc:
-        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
-        print(f"causalnav {args.command}: {what}; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
-        return 128 + int(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
+        term = isinstance(exc, Terminated) or _terminated.is_set()
+        print(f"causalnav {args.command}: {'terminated' if term else 'interrupted'}; finished results are kept, rerun with the same "
+              "--out to resume", file=sys.stderr)
+        return 128 + int(signal.SIGTERM if term else signal.SIGINT)
 
 
 if __name__ == "__main__":
