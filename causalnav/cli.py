@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 
 from causalnav.errors import UserError  # re-exported: subcommands raise cli.UserError
 
@@ -20,7 +22,23 @@ SUBCOMMANDS = {
     "reproduce": "causalnav.experiments.reproduce",
     "run": "causalnav.experiments.simulate",
     "datasize": "causalnav.experiments.datasize",
+    "sweep": "causalnav.experiments.sweep",
 }
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C, so that the run stops its workers and releases its folder."""
+
+
+_terminated = threading.Event()  # set on SIGTERM: some libraries (Ray) re-raise a plain KeyboardInterrupt
+
+
+def _on_sigterm(signum, frame) -> None:
+    # A second SIGTERM during the clean-up ends the process at once (the workers then
+    # notice their parent is gone and exit by themselves).
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _terminated.set()
+    raise Terminated()
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -58,6 +76,16 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, or a one-line usage error: a return code, so that main() can be called in-process
         return exc.code if isinstance(exc.code, int) else 2
+    _terminated.clear()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    try:
+        return _run(args, errors)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> int:
     try:
         return int(args.func(args) or 0)
     except errors as exc:
@@ -75,9 +103,11 @@ def main(argv: list[str] | None = None) -> int:
         where = f" {exc.filename}" if exc.filename else ""
         print(f"causalnav {args.command}: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"causalnav {args.command}: interrupted; finished results are kept, rerun with the same --out to resume", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        term = isinstance(exc, Terminated) or _terminated.is_set()
+        print(f"causalnav {args.command}: {'terminated' if term else 'interrupted'}; finished results are kept, rerun with the same "
+              "--out to resume", file=sys.stderr)
+        return 128 + int(signal.SIGTERM if term else signal.SIGINT)
 
 
 def _one_line(exc: BaseException) -> str:

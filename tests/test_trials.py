@@ -156,7 +156,8 @@ def test_finished_trials_are_reused_and_stale_ones_recomputed(tmp_path, monkeypa
     kw = {**_base_inputs(), "model": moved}
     stale = TrialSpec(**kw, path=spec.path)
     run_trials([stale], workers=1, desc="", show_progress=False)
-    assert calls == [stale]
+    # Workers get the spec without its path (this process writes the file): compare the inputs.
+    assert [c.fingerprint() for c in calls] == [stale.fingerprint()] and calls[0].path is None
 
 
 def _dataset(tmp_path):

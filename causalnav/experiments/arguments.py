@@ -44,10 +44,10 @@ def configs_of(args: argparse.Namespace) -> list[str]:
 
 
 def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> None:
-    """The flags ``reproduce`` and ``run`` share: budgets, workers, output folder, seed, rerun, progress."""
+    """The flags ``reproduce`` and ``run`` share: budgets, backend and workers, output folder, seed, rerun, progress."""
     p.add_argument("--trials", type=int, help="trials per method (default: the config's learning.trials)")
     p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes (default: all cores)")
+    add_backend_arguments(p)
     # A plain string, not a Path: Path("") silently becomes the working directory.
     p.add_argument("--out", help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
     p.add_argument("--seed", type=int, help="root seed, a whole number >= 0 (default: the config's seed)")
@@ -55,8 +55,31 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """Where the trials run: ``--backend``, ``--address``, ``--workers``."""
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="parallel processes of the local backend, or CPUs of a local Ray instance (default: all cores)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: spawned processes on this machine (default); ray: Ray tasks (pip install 'causalnav[ray]'). "
+                        "Results are identical either way")
+    p.add_argument("--address", metavar="ADDR",
+                   help="with --backend ray: join a running cluster: auto (this machine joined it with `ray start`), its "
+                        "HOST:PORT, or ray://HOST:10001 from a machine outside it; absent: start a local Ray with --workers CPUs")
+
+
+def backend_of(args: argparse.Namespace):
+    """The :class:`~causalnav.experiments.backends.Backend` the flags name.
+
+    Raises:
+        UserError: ``--address`` without ``--backend ray``, or a bad ``--workers``.
+    """
+    from causalnav.experiments.backends import Backend
+
+    return Backend(args.backend, workers=args.workers, address=args.address)
+
+
 def check_learning_arguments(args: argparse.Namespace) -> None:
-    """Reject non-positive budgets, a negative seed and an unusable ``--out`` with a one-line error, before any work."""
+    """Reject non-positive budgets, a negative seed, an unusable ``--out`` and an inconsistent backend with a one-line error, before any work."""
     from causalnav import argcheck
     from causalnav.experiments.config import MAX_TRIALS
 
@@ -64,6 +87,7 @@ def check_learning_arguments(args: argparse.Namespace) -> None:
         argcheck.positive(getattr(args, flag), f"--{flag}", cap)
     argcheck.seed(args.seed)
     argcheck.out_dir(args.out)
+    backend_of(args)
 
 
 def run_dir(config_name: str, out: str | Path | None = None) -> Path:
