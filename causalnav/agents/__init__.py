@@ -17,7 +17,8 @@ Contract (stable; the MuJoCo grid environment uses it too)::
     Agent: act(s) -> a; update(s, a, r, s2, terminated); value(s) -> V_hat(s);
     greedy_policy() -> (S,) int array; q_table() -> (S, A) array.
 
-    train(env, agent, *, episodes, max_steps, seed, start_state, eval_policy_value=None, progress=None) -> TrainResult
+    train(env, agent, *, episodes, max_steps, seed, start_state, eval_policy_value=None, progress=None,
+          policy_every=None) -> TrainResult
 
         env:               Gymnasium env, Discrete observations (ints) and Discrete(A)
                            actions; terminated=True marks absorbing states (goals)
@@ -27,7 +28,8 @@ Contract (stable; the MuJoCo grid environment uses it too)::
         progress:          optional callback progress(episode_index, V_hat(s0))
 
     TrainResult: values (episodes,), policy_values (episodes,) or None, lengths (episodes,),
-    q_table (S, A).
+    q_table (S, A); with policy_every=k also policies (K, S), the greedy policy after
+    episodes 1, k, 2k, ... and the last, and policy_episodes (K,).
 
 The naive model-based baseline is :func:`naive_baseline` (value iteration on the
 confounded estimates, and the true return of its greedy policy).

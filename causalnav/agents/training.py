@@ -34,12 +34,17 @@ class TrainResult:
             (episodes,), or None when no ``eval_policy_value`` was given.
         lengths: steps taken in each episode, shape (episodes,).
         q_table: the learner's final table, shape (S, A).
+        policies: the greedy policy after every ``policy_every``-th episode (and the
+            first and last), shape (K, S), int8; None when ``policy_every`` was not given.
+        policy_episodes: the 1-based episodes those policies were taken after, shape (K,).
     """
 
     values: np.ndarray
     policy_values: np.ndarray | None
     lengths: np.ndarray
     q_table: np.ndarray
+    policies: np.ndarray | None = None
+    policy_episodes: np.ndarray | None = None
 
 
 def train(
@@ -52,6 +57,7 @@ def train(
     start_state: int,
     eval_policy_value: Callable[[np.ndarray], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
+    policy_every: int | None = None,
 ) -> TrainResult:
     """Run ``agent`` on ``env`` for ``episodes`` episodes of at most ``max_steps`` steps.
 
@@ -68,12 +74,19 @@ def train(
         start_state: the state whose estimate ``V_hat`` is recorded.
         eval_policy_value: maps a greedy policy (S,) to its true value at the start state.
         progress: called as ``progress(episode_index, V_hat)`` after each episode.
+        policy_every: keep the greedy policy after episodes 1, k, 2k, ... and the last
+            (for recordings). Reading the greedy policy draws no random numbers, so the
+            curve is the same with or without it.
 
     Returns:
         A :class:`TrainResult`.
     """
     if episodes < 1 or max_steps < 1:
         raise ValueError("episodes and max_steps must be positive")
+    if policy_every is not None and policy_every < 1:
+        raise ValueError(f"policy_every must be a positive number of episodes, got {policy_every}")
+    kept: list[np.ndarray] = []
+    kept_at: list[int] = []
     values = np.empty(episodes)
     lengths = np.empty(episodes, dtype=np.int64)
     policy_values = np.empty(episodes) if eval_policy_value is not None else None
@@ -95,11 +108,20 @@ def train(
                 break
         lengths[ep] = t
         values[ep] = agent.value(start_state)
-        if policy_values is not None:
-            policy_values[ep] = eval_policy_value(agent.greedy_policy())
+        keep = policy_every is not None and (ep == 0 or (ep + 1) % policy_every == 0 or ep == episodes - 1)
+        if policy_values is not None or keep:
+            greedy = agent.greedy_policy()
+            if policy_values is not None:
+                policy_values[ep] = eval_policy_value(greedy)
+            if keep:
+                kept.append(np.asarray(greedy, dtype=np.int8))
+                kept_at.append(ep + 1)
         if progress is not None:
             progress(ep, float(values[ep]))
-    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table())
+    policies = np.stack(kept) if policy_every is not None else None
+    policy_episodes = np.asarray(kept_at, dtype=np.int64) if policy_every is not None else None
+    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table(),
+                       policies=policies, policy_episodes=policy_episodes)
 
 
 def cached_policy_evaluator(evaluate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], float]:

@@ -58,9 +58,14 @@ COMPARISONS = {"q": ("q", "cbc_q"), "ucb": ("ucb_q", "cb_ucb_q")}
 #: Name of the noise-floor diagnostic (Q-learning started at Q*) in diagnostics.json and trials/.
 NOISE_FLOOR = "q_from_q_star"
 
+#: Greedy policies kept per trial for the recordings (every ``episodes // POLICY_SNAPSHOTS``-th episode).
+POLICY_SNAPSHOTS = 200
+
 # Purpose tags in the seed sequences: the hyperparameter grid is screened on seeds the
 # measurement never uses, so the choice is not fitted to the measured trials' noise.
 _MEASURE, _TUNE = 0, 1
+# The demonstrator episodes drawn for the recordings (shown, never learnt from).
+_RECORDING = zlib.crc32(b"recording")
 
 
 def scenario_key(config_name: str) -> str:
@@ -147,12 +152,23 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
         agent.Q = np.asarray(spec.q_start, dtype=float).tolist()
     evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])
     res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
-                eval_policy_value=evaluate)
-    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths}
+                eval_policy_value=evaluate, policy_every=max(1, spec.episodes // POLICY_SNAPSHOTS))
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths,
+           "policies": res.policies, "policy_episodes": res.policy_episodes}
     if spec.path is not None:
         from causalnav.runio import atomic_save_npz
 
         atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint), **out)
+    return out
+
+
+def stack_trials(results: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """One method's trials stacked: ``values``, ``policy_values``, ``lengths`` (trials, E), and ``policies``
+    (trials, K, S) with ``policy_episodes`` (K,) when every trial kept the same snapshots."""
+    out = {k: np.stack([x[k] for x in results]) for k in ("values", "policy_values", "lengths")}
+    if all("policies" in x for x in results) and len({x["policies"].shape for x in results}) == 1:
+        out["policies"] = np.stack([x["policies"] for x in results])
+        out["policy_episodes"] = results[0]["policy_episodes"]
     return out
 
 
@@ -162,7 +178,8 @@ def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.n
         with np.load(path) as z:
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
-            return {k: z[k] for k in ("values", "policy_values", "lengths")}
+            # policies: only in trials written since the recordings show greedy policies.
+            return {k: z[k] for k in ("values", "policy_values", "lengths", "policies", "policy_episodes") if k in z}
     except (OSError, KeyError, ValueError):
         return None
 
@@ -371,29 +388,27 @@ def write_tables(out: Path, runs: list[ScenarioRun]) -> None:
     atomic_write_json(out / "tables.json", build_tables([r.config for r in runs], [r.bounds for r in runs]))
 
 
-def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[str, dict[str, np.ndarray]]]) -> None:
-    """Log the learning curves to a Rerun recording, if the viz module (another issue) exists."""
+def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[str, dict[str, np.ndarray]]],
+                 live: Any = None) -> None:
+    """One Rerun recording per scenario (see :mod:`causalnav.viz.recording`); ``live``: a
+    :class:`causalnav.viz.recording.LiveViewing` to also serve or stream it."""
     try:
-        from causalnav.viz.recording import record_tabular_run
+        from causalnav.viz.recording import record_tabular_run, tabular_demonstrations
     except ImportError:
         print("causalnav reproduce: --rerun on: causalnav.viz.recording is not available yet; no recording written", file=sys.stderr)
         return
     for r in runs:
         s0 = r.bounds.scenario.start_state
         c = all_curves[r.key]
-        record_tabular_run(
-            out / f"{r.key}.rrd",
-            scenario=r.bounds.scenario,
-            bounds=r.bounds,
-            values={m: v["values"] for m, v in c.items()},
-            policy_values={m: v["policy_values"] for m, v in c.items()},
-            v_star=float(r.bounds.optimum.V[s0]),
-        )
+        demos = tabular_demonstrations(r.bounds.scenario, r.bounds.policy, episode_length=r.learning.max_steps,
+                                       rng=np.random.default_rng([r.config.seed, zlib.crc32(r.key.encode()), _RECORDING]))
+        record_tabular_run(out / f"{r.key}.rrd", scenario=r.bounds.scenario, bounds=r.bounds, curves=c,
+                           v_star=float(r.bounds.optimum.V[s0]), demonstrations=demos, live=live)
 
 
 def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, episodes: int | None = None,
               seed: int | None = None, workers: int = 1, show_progress: bool = True, rerun: bool = False,
-              log: Callable[[str], None] = print) -> dict[str, Any]:
+              log: Callable[[str], None] = print, rerun_live: Any = None) -> dict[str, Any]:
     """Run the whole job into ``out``; returns the summary (also written as ``summary.json``)."""
     from causalnav.configio import to_dict
     from causalnav.experiments.plots import plot_comparison
@@ -418,7 +433,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     for spec, res in zip(specs, results):
         grouped.setdefault((spec.key, spec.method), []).append(res)
     for (key, method), rs in grouped.items():
-        all_curves[key][method] = {k: np.stack([x[k] for x in rs]) for k in ("values", "policy_values", "lengths")}
+        all_curves[key][method] = stack_trials(rs)
 
     summary = {"scenarios": {r.key: scenario_summary(r, all_curves[r.key]) for r in runs}}
     atomic_write_json(out / "summary.json", summary)
@@ -458,7 +473,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
                 title=f"{label}{r.key} scenario ({r.name}), {S['trials']} trials, start {S['start_state']}",
             )
     if rerun:
-        record_rerun(out, runs, all_curves)
+        record_rerun(out, runs, all_curves, live=rerun_live)
     elapsed = time.perf_counter() - t0
     log(format_summary(summary))
     for key, D in diagnostics.items():

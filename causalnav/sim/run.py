@@ -42,6 +42,12 @@ def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
     return h.hexdigest()[:20]
 
 
+def _rec_candidates(M) -> int:
+    """Demonstrator episodes whose physics paths are kept: the recording shows ``rerun_episodes`` of them,
+    chosen to include every context (keeping paths draws no random numbers)."""
+    return 0 if M.rerun_episodes == 0 else max(M.rerun_episodes, 12)
+
+
 @dataclass(frozen=True)
 class SimTrialSpec:
     """One learner trial in the simulator; picklable for a spawned worker."""
@@ -80,9 +86,13 @@ def run_sim_trial(spec: SimTrialSpec) -> dict[str, np.ndarray]:
     agent = make_agent(spec.method, n_states=m.n_states, n_actions=m.n_actions, gamma=m.gamma, hyper=hyper,
                        q_bounds=(spec.q_lo, spec.q_hi), reward_range=m.reward_range, rng=rng)
     evaluate = cached_policy_evaluator(lambda pi: policy_value(m, pi)[s0])
-    res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0, eval_policy_value=evaluate)
+    from causalnav.experiments.reproduce import POLICY_SNAPSHOTS
+
+    res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0, eval_policy_value=evaluate,
+                policy_every=max(1, spec.episodes // POLICY_SNAPSHOTS))
     env.close()
-    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths}
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths,
+           "policies": res.policies, "policy_episodes": res.policy_episodes}
     if spec.path is not None:
         from causalnav.runio import atomic_save_npz
 
@@ -104,13 +114,14 @@ def _bar(desc: str, total: int, show: bool):
 
 
 def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
-        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print,
+        rerun_live: Any = None) -> dict[str, Any]:
     """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``)."""
     from causalnav.cli import UserError
     from causalnav.config import load_run_config
     from causalnav.configio import ConfigError, to_dict
     from causalnav.experiments.pipeline import bounds_from_data
-    from causalnav.experiments.reproduce import COMPARISONS, score_method, write_curves_csv
+    from causalnav.experiments.reproduce import COMPARISONS, score_method, stack_trials, write_curves_csv
     from causalnav.runio import atomic_save_npz, atomic_write_json
     from causalnav.sim.collect import collect_demonstrations
     from causalnav.sim.discretise import bounds_coverage, estimate_lifted_model, lifted_scenario
@@ -178,7 +189,7 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
         t = time.perf_counter()
         bar = _bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1, show_progress)
         collected = collect_demonstrations(task, stepper, policy, episodes=b.episodes, episode_length=b.episode_length, mode=b.collection,
-                                           rng=np.random.default_rng([cfg.seed, _STAGE_DEMO]), record_paths=M.rerun_episodes,
+                                           rng=np.random.default_rng([cfg.seed, _STAGE_DEMO]), record_paths=_rec_candidates(M),
                                            progress=lambda d, n: bar.update())
         bar.close()
         dt = time.perf_counter() - t
@@ -213,7 +224,7 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
     curves: dict[str, dict[str, np.ndarray]] = {}
     for method in L.methods:
         rs = [r for sp, r in zip(specs, results) if sp.method == method]
-        curves[method] = {k: np.stack([x[k] for x in rs]) for k in ("values", "policy_values", "lengths")}
+        curves[method] = stack_trials(rs)
 
     # 5. Summary, curves, plots, recording.
     v_star = float(bres.optimum.V[s0])
@@ -245,11 +256,11 @@ def run(config_name: str, *, out: Path, trials: int | None = None, episodes: int
 
         if collected is None or not collected.paths:
             # Resumed, or independent draws (no episodes): record a few demonstrator episodes afresh.
-            collected = collect_demonstrations(task, stepper, policy, episodes=max(1, M.rerun_episodes), episode_length=b.episode_length,
+            collected = collect_demonstrations(task, stepper, policy, episodes=_rec_candidates(M), episode_length=b.episode_length,
                                                mode="trajectories", rng=np.random.default_rng([cfg.seed, _STAGE_REC]),
-                                               record_paths=M.rerun_episodes)
+                                               record_paths=_rec_candidates(M))
         record_sim_run(out / f"{cfg.scenario.name}.rrd", task=task, physics=physics, collected=collected, bounds=bres,
-                       curves=curves, v_star=v_star, log=log)
+                       curves=curves, v_star=v_star, log=log, live=rerun_live)
     summary["seconds"] = time.perf_counter() - t0
     atomic_write_json(out / "summary.json", summary)
     log(_format(summary))

@@ -133,11 +133,32 @@ def collect(
     Args:
         policy: ``pi(a | s, u)``, shape (U, S, A).
     """
+    return collect_with_contexts(scenario, policy, episodes=episodes, episode_length=episode_length, rng=rng, mode=mode)[0]
+
+
+def collect_with_contexts(
+    scenario: Scenario,
+    policy: np.ndarray,
+    *,
+    episodes: int,
+    episode_length: int,
+    rng: np.random.Generator,
+    mode: Literal["trajectories", "independent"] = "trajectories",
+) -> tuple[Transitions, np.ndarray]:
+    """:func:`collect`, and the hidden context of every record (the same draws from ``rng``).
+
+    The contexts are ground truth for visualisation (recordings colour the demonstrator's
+    paths by them); a dataset never holds them.
+
+    Returns:
+        The records, and the context of each record, shape (N,), int.
+    """
     model = scenario.model
     S, A = model.n_states, model.n_actions
     R_values = model.reward_values
     reward_law = model.reward_probs  # (U, S, A, S, R)
     recs: list[tuple[int, int, int, float, int]] = []
+    ctxs: list[int] = []
     if mode == "independent":
         free = np.flatnonzero(~model.absorbing)
         n = episodes * episode_length
@@ -148,6 +169,7 @@ def collect(
             s2 = rng.choice(S, p=model.P[u, s, a])
             r = R_values[rng.choice(len(R_values), p=reward_law[u, s, a, s2])]
             recs.append((s, a, s2, r, -1))
+            ctxs.append(int(u))
     elif mode == "trajectories":
         for k in range(episodes):
             s = rng.choice(S, p=model.start)
@@ -159,16 +181,18 @@ def collect(
                 s2 = rng.choice(S, p=model.P[u, s, a])
                 r = R_values[rng.choice(len(R_values), p=reward_law[u, s, a, s2])]
                 recs.append((s, a, s2, r, k))
+                ctxs.append(int(u))
                 s = s2
                 if model.absorbing[s]:
                     break
     else:
         raise ValueError(f"collection mode must be 'trajectories' or 'independent', got {mode!r}")
     arr = np.array(recs, dtype=float).reshape(-1, 5)
-    return Transitions(
+    transitions = Transitions(
         state=arr[:, 0].astype(int),
         action=arr[:, 1].astype(int),
         next_state=arr[:, 2].astype(int),
         reward=arr[:, 3],
         episode=arr[:, 4].astype(int),
     )
+    return transitions, np.asarray(ctxs, dtype=np.int64)

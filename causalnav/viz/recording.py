@@ -1,102 +1,709 @@
-"""Rerun recordings (``.rrd``) of runs: the arena, the robot, the hidden context, camera frames, value curves and bounds.
+"""Rerun recordings (``.rrd``) of runs, laid out so that a reviewer can read them the moment they open.
 
-rerun is imported inside the functions only. Entities:
+rerun is imported inside the functions only. The default blueprint opens on the
+``episode`` timeline (the learners' episodes), at its end; every panel has content there:
 
-- ``arena/walls``, ``arena/goals``, ``arena/wind`` (static): the map's geometry, in 2D
-  map coordinates ``(x, row)`` with ``row = height - 1 - y`` (rerun's 2D views point y
-  down; this draws the arena as the ASCII map reads), one unit per cell;
-- ``arena/robot``: the robot's position per physics step on the ``sim_time`` timeline
-  (seconds) and per macro-step on the ``step`` timeline (simulator runs only);
-- ``ground_truth/context``: the hidden context ``u`` per macro-step (ground truth, never
-  given to a learner), with ``ground_truth/context_name`` as text;
-- ``camera``: rendered top-down frames every ``rerun_frame_every`` macro-steps;
-- ``curves/<method>``, ``curves/V_star``: mean ``V_hat(s0)`` over trials per episode (``episode`` timeline);
-- ``bounds/V_lo``, ``bounds/V_hi``, ``bounds/width``: the value bounds as per-cell images (static).
+- *Demonstrator episodes*: the arena (static) and a few of the demonstrator's episodes
+  (static), each step coloured by the hidden context it was taken under, so that the
+  confounding shows: the demonstrator's route depends on a context the data do not hold.
+  In a simulator run the robot also moves along those paths on the ``sim_time``
+  timeline (seconds of simulated time, the demonstrator's episodes one after another).
+- *Top-down camera* (simulator runs): MuJoCo frames of those episodes at
+  :data:`CAMERA_FPS` frames per simulated second on ``sim_time``, JPEG; on the
+  ``episode`` timeline a still of the first episode's last frame.
+- *The hidden context*: a text panel with the contexts, their prior, their colour in the
+  other panels and what they change; ``context/u`` holds it per step on ``sim_time``.
+- *Causal bounds*: per cell the value interval ``[V_lo, V_hi]`` (labels, colour = its
+  width, with a colour bar), and per cell and action the width of ``[Q_lo, Q_hi]``,
+  actions the bounds rule out (``Q_hi(s, a) < max_b Q_lo(s, b)``) dark.
+- *Greedy policies*: per learner, the majority greedy action over trials in every cell
+  as arrows on the ``episode`` timeline (snapshots kept by ``train(policy_every=...)``);
+  an arrow in the learner's colour is an optimal action of ``Q*``, a grey one is not;
+  its length grows with the share of trials that agree.
+- *Curves*: mean ``V_hat(s0)`` over trials per episode for each pair of learners, with
+  ``V*(s0)`` and the value bounds at ``s0``, and the greedy policies' true value. Each
+  panel's y-range is set from the curves' second halves and the reference lines, so an
+  optimistic start (UCB-Q's is about ``r_max / (1 - gamma)``) does not flatten the
+  rest; a panel whose range clips a curve says so in its title.
 
-A default blueprint shows the arena, the camera and the curves.
+Entities: ``arena/**`` (static map, x = cell x, y = row of the ASCII map),
+``demonstrator/<context>`` (static), ``legend/**`` (static), ``bounds/value/**``,
+``bounds/q/**`` (static), ``policy/<method>`` (``episode``), ``curves/<pair>/<line>``,
+``policy_value/<line>`` (``episode``), ``context/about`` (static text), and in simulator
+runs ``arena/robot``, ``camera/replay``, ``context/u``, ``context/log`` (``sim_time``),
+``camera/still`` (static).
+
+Live viewing: :class:`LiveViewing` makes a recording also go to a running viewer
+(connect mode) or to a web viewer this process serves (serve mode) while it is
+written; the file is always written (atomically, on close).
 """
 
 from __future__ import annotations
 
+import atexit
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
 METHOD_COLOURS = {"q": (31, 119, 180), "cbc_q": (191, 0, 191), "ucb_q": (44, 160, 44), "cb_ucb_q": (214, 39, 40)}
+METHOD_NAMES = {"q": "Q-learning", "cbc_q": "CBC-Q", "ucb_q": "UCB-Q", "cb_ucb_q": "CB-UCB-Q"}
+#: Pairs of learners drawn in one curve panel: (baseline, causal variant).
+PAIRS = (("q", "cbc_q"), ("ucb_q", "cb_ucb_q"))
+#: Colours of the hidden contexts u = 0, 1, ... (orange, blue, green, pink; colour-blind safe).
+CONTEXT_COLOURS = ((230, 120, 0), (0, 110, 200), (0, 158, 115), (204, 80, 167))
+#: Camera frames per simulated second in the replay of the demonstrator's episodes.
+CAMERA_FPS = 10.0
+#: Demonstrator episodes shown in a tabular recording.
+TABULAR_DEMO_EPISODES = 24
+_GREY = (160, 160, 160)
+_REF_COLOURS = {"V_star": (0, 0, 0), "V_lo": (120, 120, 120), "V_hi": (120, 120, 120)}
+
+
+def context_colour(u: int) -> tuple[int, int, int]:
+    return CONTEXT_COLOURS[u % len(CONTEXT_COLOURS)]
 
 
 def _map_xy(arena, xy: np.ndarray) -> np.ndarray:
-    """World cells ``(x, y)`` -> map coordinates ``(x, height - 1 - y)``; shape (..., 2)."""
+    """World cells ``(x, y)`` -> view coordinates ``(x + 1.5, height - y + 0.5)``; shape (..., 2).
+
+    rerun's 2D views point y down, so this draws the arena as its ASCII map reads; cell
+    ``(x, y)`` covers the unit square of pixel ``(x + 1, height - y)`` of :func:`_grid_image`,
+    whose outer ring is the border wall.
+    """
     xy = np.asarray(xy, dtype=float)
-    return np.stack([xy[..., 0], (arena.height - 1) - xy[..., 1]], axis=-1)
+    return np.stack([xy[..., 0] + 1.5, arena.height - xy[..., 1] + 0.5], axis=-1)
 
 
-def _blueprint(with_camera: bool):
+_WALL, _FLOOR = (77, 82, 92), (232, 232, 226)
+
+
+def _grid_image(arena, cell_colours: np.ndarray | None = None, *, wind: Sequence[tuple[int, int]] = ()) -> np.ndarray:
+    """The arena as an RGB image of shape (height + 2, width + 2, 3), uint8: walls and border dark,
+    free cells ``cell_colours`` (S, 3) or the floor colour, wind cells light blue."""
+    img = np.empty((arena.height + 2, arena.width + 2, 3), dtype=np.uint8)
+    img[:] = _WALL
+    for s, (x, y) in enumerate(arena.cells):
+        img[arena.height - y, x + 1] = _FLOOR if cell_colours is None else cell_colours[s]
+    for x, y in wind:
+        img[arena.height - y, x + 1] = (170, 205, 255)
+    return img
+
+
+# ---------------------------------------------------------------------------- layout
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One view of the default blueprint.
+
+    Attributes:
+        name: its title, for a reader.
+        kind: ``"spatial2d"``, ``"timeseries"`` or ``"text"``.
+        origin: the view's origin entity.
+        contents: entity queries (None: everything under ``origin``).
+        options: extra keyword arguments of the rerun view (``visual_bounds``, ``axis_y``).
+    """
+
+    name: str
+    kind: str
+    origin: str
+    contents: tuple[str, ...] | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Split:
+    """A container of the default blueprint: ``"h"`` (side by side) or ``"v"`` (stacked), with shares."""
+
+    direction: str
+    children: tuple["Split | Panel", ...]
+    shares: tuple[float, ...]
+
+
+def panel_rects(layout: Split | Panel, rect: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)) -> dict[str, tuple[float, float, float, float]]:
+    """Each panel's rectangle ``(x0, y0, x1, y1)`` as fractions of the viewport, from the shares.
+
+    The viewer keeps the shares up to its separators and title bars, which a caller cropping
+    a screenshot should leave a margin for.
+    """
+    if isinstance(layout, Panel):
+        return {layout.name: rect}
+    x0, y0, x1, y1 = rect
+    total = float(sum(layout.shares))
+    out: dict[str, tuple[float, float, float, float]] = {}
+    pos = 0.0
+    for child, share in zip(layout.children, layout.shares):
+        a, b = pos / total, (pos + share) / total
+        pos += share
+        sub = (x0 + a * (x1 - x0), y0, x0 + b * (x1 - x0), y1) if layout.direction == "h" else (x0, y0 + a * (y1 - y0), x1, y0 + b * (y1 - y0))
+        out.update(panel_rects(child, sub))
+    return out
+
+
+def panels(layout: Split | Panel) -> list[Panel]:
+    if isinstance(layout, Panel):
+        return [layout]
+    return [p for c in layout.children for p in panels(c)]
+
+
+def _rr_view(p: Panel):
     import rerun.blueprint as rrb
 
-    left = rrb.Spatial2DView(origin="/arena", name="arena", contents=["/arena/**"])
-    right = [rrb.TimeSeriesView(origin="/curves", name="value curves V_hat(s0)")]
-    if with_camera:
-        right.insert(0, rrb.Spatial2DView(origin="/camera", name="top-down camera"))
-    right.append(rrb.TimeSeriesView(origin="/ground_truth", name="hidden context (ground truth)"))
-    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(left, rrb.Spatial2DView(origin="/bounds", name="value bounds per cell")), rrb.Vertical(*right)), collapse_panels=True)
+    kw = dict(origin=p.origin, name=p.name, **p.options)
+    if p.contents is not None:
+        kw["contents"] = list(p.contents)
+    return {"spatial2d": rrb.Spatial2DView, "timeseries": rrb.TimeSeriesView, "text": rrb.TextDocumentView}[p.kind](**kw)
+
+
+def _rr_container(node: Split | Panel):
+    import rerun.blueprint as rrb
+
+    if isinstance(node, Panel):
+        return _rr_view(node)
+    kids = [_rr_container(c) for c in node.children]
+    if node.direction == "h":
+        return rrb.Horizontal(*kids, column_shares=list(node.shares))
+    return rrb.Vertical(*kids, row_shares=list(node.shares))
+
+
+def blueprint(layout: Split):
+    """The rerun blueprint of a layout: on the ``episode`` timeline, side panels collapsed."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(_rr_container(layout), rrb.TimePanel(timeline="episode", state="collapsed"), collapse_panels=True)
+
+
+def _arena_bounds(width: int, height: int, *, right: float = 0.0, below: float = 0.0):
+    import rerun.blueprint as rrb
+
+    return rrb.VisualBounds2D(x_range=(-0.1, width + 2.1 + right), y_range=(-0.1, height + 2.1 + below))
+
+
+def recording_layout(*, methods: Sequence[str], width: int, height: int, camera: bool, curve_titles: dict[str, str],
+                     policy_title: str = "True value of each greedy policy (mean over trials)",
+                     curve_axes: dict[str, Any] | None = None, policy_axis: Any = None) -> Split:
+    """The default blueprint's layout (shared by the tabular and the simulator recordings).
+
+    Args:
+        methods: the learners, in order (one greedy-policy panel each).
+        width, height: the arena's size in cells.
+        camera: a top-down camera panel (simulator runs).
+        curve_titles: pair key (``"q_vs_cbc_q"``) -> its panel title; a panel per entry.
+        curve_axes, policy_axis: ``rerun.blueprint.ScalarAxis`` y-ranges of those panels and of the
+            greedy policies' values (None: rerun's automatic range).
+    """
+    arena = ("/arena/floor", "/arena/goals/**", "/arena/wind", "/arena/start")
+    demo = Panel("Demonstrator's paths, by hidden context u", "spatial2d", "/",
+                 contents=arena + ("/demonstrator/**", "/legend/context/**", "/arena/robot"),
+                 options={"visual_bounds": _arena_bounds(width, height, right=3.2)})
+    about = Panel("The hidden context u (never shown to a learner)", "text", "/context/about")
+    col1: list[Split | Panel] = [demo]
+    shares1 = [0.5]
+    if camera:
+        col1.append(Panel("Top-down camera (demonstrator replay on timeline sim_time)", "spatial2d", "/camera"))
+        shares1 = [0.36, 0.3]
+    col1.append(about)
+    shares1.append(1.0 - sum(shares1))
+    vbounds = Panel("Causal value bounds per cell", "spatial2d", "/bounds/value",
+                    options={"visual_bounds": _arena_bounds(width, height, below=1.8)})
+    qbounds = Panel("Causal Q bounds per action", "spatial2d", "/bounds/q",
+                    options={"visual_bounds": _arena_bounds(width, height, below=1.8)})
+    col2 = Split("v", (vbounds, qbounds), (0.5, 0.5))
+    pol = [Panel(f"{METHOD_NAMES.get(m, m)}: greedy policy", "spatial2d", "/", contents=arena + (f"/policy/{m}/**",),
+                 options={"visual_bounds": _arena_bounds(width, height)}) for m in methods]
+    col3 = Split("v", tuple(pol), (1.0,) * len(pol)) if len(pol) > 1 else pol[0]
+    def ts_options(axis) -> dict[str, Any]:
+        import rerun.blueprint as rrb
+
+        return {"plot_legend": rrb.PlotLegend(corner="RightBottom", visible=True), **({"axis_y": axis} if axis is not None else {})}
+
+    curve_panels = [Panel(title, "timeseries", f"/curves/{key}", options=ts_options((curve_axes or {}).get(key)))
+                    for key, title in curve_titles.items()]
+    curve_panels.append(Panel(policy_title, "timeseries", "/policy_value", options=ts_options(policy_axis)))
+    col4 = Split("v", tuple(curve_panels), (1.0,) * len(curve_panels))
+    return Split("h", (Split("v", tuple(col1), tuple(shares1)), col2, col3, col4), (0.26, 0.22, 0.22, 0.30))
+
+
+# ---------------------------------------------------------------------------- live viewing
+
+
+@dataclass(frozen=True)
+class LiveViewing:
+    """Where a recording goes while it is written, besides its file.
+
+    Attributes:
+        serve: host a web viewer on this machine (rerun's ``--serve-web`` proxy, started once
+            per process and stopped when it exits); open the printed address in a browser.
+        connect: the address of a running viewer's proxy, e.g. ``rerun+http://127.0.0.1:9876/proxy``
+            (what ``rerun`` prints when started with no arguments), or a bare port.
+        web_port: the web viewer's HTTP port (serve mode).
+        grpc_port: the proxy's gRPC port (serve mode).
+        bind: the address the served viewer listens on (serve mode; 127.0.0.1: this machine only).
+    """
+
+    serve: bool = False
+    connect: str | None = None
+    web_port: int = 9090
+    grpc_port: int = 9876
+    bind: str = "127.0.0.1"
+
+    def __post_init__(self) -> None:
+        if self.serve and self.connect:
+            raise ValueError("serve and connect are exclusive: serve starts a viewer, connect streams to a running one")
+
+    @classmethod
+    def from_flags(cls, serve: bool = False, connect: str | None = None) -> "LiveViewing | None":
+        """From the ``--rerun-serve`` / ``--rerun-connect ADDR`` flags; None when neither is given."""
+        if not serve and not connect:
+            return None
+        return cls(serve=serve, connect=connect)
+
+    def url(self) -> str:
+        """The gRPC URL the recording streams to."""
+        if self.serve:
+            return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+        c = str(self.connect)
+        return f"rerun+http://127.0.0.1:{int(c)}/proxy" if c.isdigit() else c
+
+
+_SERVED: dict[tuple[int, int], subprocess.Popen] = {}
+
+
+def rerun_cli() -> str:
+    """The ``rerun`` command of the installed rerun-sdk (beside this Python), else the one on PATH."""
+    here = Path(sys.executable).with_name("rerun")
+    found = str(here) if here.is_file() else shutil.which("rerun")
+    if found is None:
+        raise FileNotFoundError("the `rerun` command of rerun-sdk was not found beside this Python nor on PATH; pip install rerun-sdk")
+    return found
+
+
+def _wait_for_port(port: int, timeout: float, proc: subprocess.Popen | None = None) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"the rerun viewer server exited with code {proc.returncode}; is port {port} already in use?")
+        with socket.socket() as s:
+            s.settimeout(0.5)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout:.0f} s")
+
+
+def serve_web_viewer(live: LiveViewing, log: Callable[[str], None] = print) -> str:
+    """Start (once per process and ports) rerun's web-viewer proxy; returns the address to open in a browser."""
+    key = (live.grpc_port, live.web_port)
+    web = f"http://127.0.0.1:{live.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{live.grpc_port}%2Fproxy"
+    if key not in _SERVED or _SERVED[key].poll() is not None:
+        cmd = [rerun_cli(), "--serve-web", "--bind", live.bind, "--port", str(live.grpc_port), "--web-viewer-port", str(live.web_port)]
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _SERVED[key] = proc
+        atexit.register(_stop, proc)
+        _wait_for_port(live.grpc_port, 20.0, proc)
+        _wait_for_port(live.web_port, 20.0, proc)
+        log(f"rerun: web viewer at {web} (served until this command ends)")
+    return web
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+@contextmanager
+def open_recording(path: str | Path, *, recording_id: str, layout: Split, live: LiveViewing | None = None,
+                   application_id: str = "causalnav", log: Callable[[str], None] = print) -> Iterator[Any]:
+    """A rerun ``RecordingStream`` to ``path`` (and to a viewer, per ``live``), with the layout's blueprint.
+
+    The file is written to a temporary name beside ``path`` and moved into place when the
+    block ends without an error (an interrupted run leaves no half-written ``.rrd``).
+
+    Yields:
+        The ``rerun.RecordingStream``.
+    """
+    import rerun as rr
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    sinks: list[Any] = [rr.FileSink(tmp)]
+    if live is not None:
+        if live.serve:
+            serve_web_viewer(live, log)
+        sinks.append(rr.GrpcSink(live.url()))
+    rec.set_sinks(*sinks, default_blueprint=blueprint(layout))
+    ok = False
+    try:
+        yield rec
+        ok = True
+    finally:
+        rec.flush(timeout_sec=30.0)
+        rec.disconnect()
+        if ok:
+            tmp.replace(path)
+        else:
+            tmp.unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------------------- what gets logged
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """Demonstrator episodes with their hidden contexts, for display only.
+
+    Attributes:
+        segments: per episode, per step, the positions the step went through in world cell
+            units ``(x, y)``, shape (n, 2) with n >= 2 (a tabular step: its two cell centres).
+        contexts: per episode, the context of each step, shape (steps,).
+    """
+
+    segments: tuple[tuple[np.ndarray, ...], ...]
+    contexts: tuple[np.ndarray, ...]
+
+
+def tabular_demonstrations(scenario: Any, policy: np.ndarray, *, episode_length: int, rng: np.random.Generator,
+                           episodes: int = TABULAR_DEMO_EPISODES) -> Demonstrations:
+    """A few demonstrator episodes in the tabular model, with the context of every step.
+
+    Args:
+        scenario: a :class:`causalnav.tabular.scenario.Scenario`.
+        policy: the demonstrator's ``pi(a | s, u)``, shape (U, S, A).
+        rng: a generator of its own (these episodes are shown, never learnt from).
+    """
+    from causalnav.tabular.demonstrator import collect_with_contexts
+
+    recs, ctx = collect_with_contexts(scenario, policy, episodes=episodes, episode_length=episode_length, rng=rng)
+    cells = np.array(scenario.arena.cells, dtype=float)
+    segs, ctxs = [], []
+    for k in range(episodes):
+        idx = np.flatnonzero(recs.episode == k)
+        segs.append(tuple(np.stack([cells[recs.state[i]], cells[recs.next_state[i]]]) for i in idx))
+        ctxs.append(ctx[idx])
+    return Demonstrations(segments=tuple(segs), contexts=tuple(ctxs))
 
 
 def _log_arena(rec, arena, goal_cells: dict[str, list[tuple[int, int]]], wind_cells: list[tuple[int, int]]) -> None:
     import rerun as rr
 
-    walls = sorted(arena.walls)
-    border = [(x, y) for x in range(-1, arena.width + 1) for y in (-1, arena.height)] + [(x, y) for x in (-1, arena.width) for y in range(arena.height)]
-    cells = np.array(walls + border, dtype=float).reshape(-1, 2)
-    rec.log("arena/walls", rr.Boxes2D(centers=_map_xy(arena, cells), half_sizes=np.full((len(cells), 2), 0.5), colors=(77, 82, 92)), static=True)
-    free = np.array(arena.cells, dtype=float)
-    rec.log("arena/floor", rr.Boxes2D(centers=_map_xy(arena, free), half_sizes=np.full((len(free), 2), 0.48), colors=(220, 220, 214)), static=True)
+    rec.log("arena/floor", rr.Image(_grid_image(arena, wind=wind_cells), draw_order=-20.0), static=True)
     palette = {"red": (217, 38, 38), "green": (38, 178, 51)}
     for name, cs in goal_cells.items():
         pts = _map_xy(arena, np.array(cs, dtype=float))
-        rec.log(f"arena/goals/{name}", rr.Points2D(pts, radii=0.4, colors=palette.get(name.lower(), (230, 180, 25)), labels=[name] * len(cs)), static=True)
+        rec.log(f"arena/goals/{name}", rr.Points2D(pts, radii=0.38, colors=palette.get(name.lower(), (230, 180, 25)), labels=[name] * len(cs),
+                                                   draw_order=1.0), static=True)
     if wind_cells:
         w = _map_xy(arena, np.array(wind_cells, dtype=float))
-        rec.log("arena/wind", rr.Boxes2D(centers=w, half_sizes=np.full((len(w), 2), 0.45), colors=(77, 153, 255), labels=["wind"] * len(w)), static=True)
+        rec.log("arena/wind", rr.Points2D(w, radii=0.01, colors=(40, 90, 200), labels=["wind"] * len(w), draw_order=1.0), static=True)
 
 
-def _cell_image(arena, values: np.ndarray) -> np.ndarray:
-    """Per-state values -> an RGB image (height, width, 3), rows as the map; walls dark grey."""
+def _log_start(rec, arena) -> None:
+    import rerun as rr
+
+    start = _map_xy(arena, np.array([arena.start], dtype=float))
+    rec.log("arena/start", rr.Points2D(start, radii=0.14, colors=(40, 40, 40), labels=["start"], draw_order=1.0), static=True)
+
+
+def _log_demonstrations(rec, arena, demos: Demonstrations, names: Sequence[str], *, jitter: bool) -> None:
+    """Each step as a line strip coloured by its context, one entity per context (static), and a legend."""
+    import rerun as rr
+
+    strips: dict[int, list[np.ndarray]] = {}
+    for k, (segs, ctx) in enumerate(zip(demos.segments, demos.contexts)):
+        # Tabular episodes overlap cell centre to cell centre; a small offset per episode keeps them apart.
+        off = ((k % 7) - 3) * 0.06 if jitter else 0.0
+        for seg, u in zip(segs, ctx):
+            strips.setdefault(int(u), []).append(_map_xy(arena, seg + off))
+    # The rarer context on top, so that the common one does not hide it.
+    rank = {u: i for i, u in enumerate(sorted(strips, key=lambda u: -len(strips[u])))}
+    for u, ss in sorted(strips.items()):
+        rec.log(f"demonstrator/{_slug(names[u])}", rr.LineStrips2D(ss, radii=0.04, colors=context_colour(u), draw_order=2.0 + rank[u]),
+                static=True)
+    x = arena.width + 2.6
+    for u, name in enumerate(names):
+        n = len(strips.get(u, []))
+        rec.log(f"legend/context/{_slug(name)}/dot", rr.Points2D([[x, 1.0 + 0.9 * u]], radii=0.2, colors=context_colour(u), draw_order=5.0), static=True)
+        rec.log(f"legend/context/{_slug(name)}/label", rr.Points2D([[x + 1.4, 1.0 + 0.9 * u]], radii=0.01, colors=context_colour(u),
+                                                                  labels=[f"{name}: {n} steps"], draw_order=5.0), static=True)
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "_-" else "_" for c in name) or "u"
+
+
+def _viridis(x: np.ndarray) -> np.ndarray:
     import matplotlib
 
-    v = np.asarray(values, dtype=float)
-    lo, hi = float(np.nanmin(v)), float(np.nanmax(v))
-    norm = (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
-    cmap = matplotlib.colormaps["viridis"]
-    img = np.full((arena.height, arena.width, 3), 60, dtype=np.uint8)
-    for s, (x, y) in enumerate(arena.cells):
-        img[arena.height - 1 - y, x] = (np.array(cmap(norm[s])[:3]) * 255).astype(np.uint8)
-    return img
+    return (np.asarray(matplotlib.colormaps["viridis"](np.clip(x, 0.0, 1.0)))[..., :3] * 255).astype(np.uint8)
+
+
+def _colour_bar(rec, entity: str, arena, lo: float, hi: float, title: str) -> None:
+    """A viridis colour bar under the arena, labelled with its two ends and what it measures."""
+    import rerun as rr
+
+    n = 32
+    bar = np.repeat(_viridis(np.linspace(0.0, 1.0, n))[None], 2, axis=0)  # (2, n, 3): one row would be read as greyscale
+    x0, x1, y = 1.0, arena.width + 1.0, arena.height + 2.3
+    rec.log(f"{entity}/colour_bar", rr.Image(bar), static=True)
+    rec.log(f"{entity}/colour_bar", rr.Transform3D(translation=[x0, y, 0.0], scale=[(x1 - x0) / n, 0.225, 1.0]), static=True)
+    rec.log(f"{entity}/colour_bar_labels", rr.Points2D([[x0 - 0.45, y + 0.22], [x1 + 0.45, y + 0.22], [(x0 + x1) / 2, y + 1.0]], radii=0.01,
+                                                      colors=(0, 0, 0), labels=[f"{lo:.1f}", f"{hi:.1f}", title], draw_order=5.0), static=True)
 
 
 def _log_bounds(rec, arena, bounds) -> None:
+    """Value bounds per cell (labels and colour) and Q bounds per action (colour, ruled-out actions dark)."""
     import rerun as rr
 
-    V_lo, V_hi = bounds.values.V_lo, bounds.values.V_hi
-    for name, v in (("V_lo", V_lo), ("V_hi", V_hi), ("width", V_hi - V_lo)):
-        rec.log(f"bounds/{name}", rr.Image(_cell_image(arena, v)), static=True)
-    txt = "\n".join(f"[{x}, {y}]: [{V_lo[s]:.3f}, {V_hi[s]:.3f}]" for s, (x, y) in enumerate(arena.cells))
-    rec.log("bounds/values", rr.TextDocument(txt), static=True)
+    from causalnav.tabular.arena import ACTION_DELTAS
+
+    vals = bounds.values
+    V_lo, V_hi, Q_lo, Q_hi = (np.asarray(a, dtype=float) for a in (vals.V_lo, vals.V_hi, vals.Q_lo, vals.Q_hi))
+    width = V_hi - V_lo
+    top = max(float(width.max()), 1e-9)
+    rec.log("bounds/value/cells", rr.Image(_grid_image(arena, _viridis(width / top)), draw_order=-20.0), static=True)
+    cells = _map_xy(arena, np.array(arena.cells, dtype=float))
+    # Two labels per cell, V_hi above V_lo: rerun draws one line of a label only.
+    for name, dy, v in (("hi", -0.22, V_hi), ("lo", 0.22, V_lo)):
+        rec.log(f"bounds/value/{name}", rr.Points2D(cells + [0.0, dy], radii=0.01, colors=(0, 0, 0), labels=[f"{x:.1f}" for x in v],
+                                                     show_labels=True, draw_order=5.0), static=True)
+    _colour_bar(rec, "bounds/value", arena, 0.0, top, "width V_hi - V_lo; labels V_hi over V_lo")
+
+    # Per action: a 3x3 block per cell, the action's square on the side it moves to.
+    k = 3
+    qw = Q_hi - Q_lo
+    qtop = max(float(qw.max()), 1e-9)
+    ruled_out = Q_hi < Q_lo.max(axis=1, keepdims=True) - 1e-9
+    img = np.repeat(np.repeat(_grid_image(arena), k, axis=0), k, axis=1)
+    colours = _viridis(qw / qtop)
+    colours[ruled_out] = (35, 35, 35)
+    for s, (x, y) in enumerate(arena.cells):
+        r0, c0 = (arena.height - y) * k, (x + 1) * k
+        for a in range(qw.shape[1]):
+            dx, dy = ACTION_DELTAS[a + 1]
+            img[r0 + 1 - dy, c0 + 1 + dx] = colours[s, a]
+    rec.log("bounds/q/cells", rr.Image(img, draw_order=-20.0), static=True)
+    rec.log("bounds/q/cells", rr.Transform3D(scale=[1.0 / k, 1.0 / k, 1.0]), static=True)
+    _colour_bar(rec, "bounds/q", arena, 0.0, qtop, "width Q_hi - Q_lo (dark: ruled out)")
 
 
-def _log_curves(rec, values: dict[str, np.ndarray], v_star: float | None) -> None:
+def _majority(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per snapshot and state, the most common action over trials and the share of trials choosing it.
+
+    Args:
+        policies: shape (trials, K, S).
+
+    Returns:
+        actions (K, S) and shares (K, S).
+    """
+    counts = np.stack([(policies == a).sum(axis=0) for a in range(n_actions)], axis=-1)  # (K, S, A)
+    return counts.argmax(-1), counts.max(-1) / policies.shape[0]
+
+
+def _log_policies(rec, arena, method: str, policies: np.ndarray | None, episodes: np.ndarray | None, q_star: np.ndarray,
+                  skip: np.ndarray) -> None:
+    """The majority greedy action per cell as arrows at each kept episode (``episode`` timeline)."""
     import rerun as rr
 
-    for method, arr in values.items():
-        arr = np.atleast_2d(np.asarray(arr, dtype=float))
-        ep = np.arange(1, arr.shape[1] + 1)
-        rec.log(f"curves/{method}", rr.SeriesLines(colors=METHOD_COLOURS.get(method, (128, 128, 128)), names=method), static=True)
-        rec.send_columns(f"curves/{method}", indexes=[rr.TimeColumn("episode", sequence=ep)], columns=rr.Scalars.columns(scalars=arr.mean(0)))
-        if v_star is not None:
-            rec.send_columns("curves/V_star", indexes=[rr.TimeColumn("episode", sequence=ep)], columns=rr.Scalars.columns(scalars=np.full(len(ep), v_star)))
-    if v_star is not None:
-        rec.log("curves/V_star", rr.SeriesLines(colors=(0, 0, 0), names="V*"), static=True)
+    from causalnav.tabular.arena import ACTION_DELTAS
+
+    if policies is None or episodes is None:
+        mid = np.array([[arena.width / 2 + 1.0, arena.height / 2 + 1.0]])
+        rec.log(f"policy/{method}/missing", rr.Points2D(mid, radii=0.01, labels=["no greedy policies stored (trials from an older run)"]), static=True)
+        return
+    policies = np.asarray(policies)
+    if policies.ndim == 2:
+        policies = policies[None]
+    A = q_star.shape[1]
+    acts, share = _majority(policies, A)
+    optimal = q_star >= q_star.max(axis=1, keepdims=True) - 1e-6
+    cells = _map_xy(arena, np.array(arena.cells, dtype=float))
+    dirs = np.array([(ACTION_DELTAS[a + 1][0], -ACTION_DELTAS[a + 1][1]) for a in range(A)], dtype=float)
+    keep = np.flatnonzero(~skip)
+    colour = np.array(METHOD_COLOURS.get(method, (90, 90, 90)), dtype=np.uint8)
+    for k, ep in enumerate(episodes):
+        a = acts[k, keep]
+        length = 0.25 + 0.35 * share[k, keep]
+        vec = dirs[a] * length[:, None]
+        cols = np.where(optimal[keep, a][:, None], colour, np.array(_GREY, dtype=np.uint8))
+        rec.set_time("episode", sequence=int(ep))
+        rec.log(f"policy/{method}", rr.Arrows2D(origins=cells[keep] - vec / 2, vectors=vec, colors=cols, radii=0.06))
+    rec.reset_time()
+
+
+def readable_range(curves: dict[str, np.ndarray], refs: Sequence[float], *, pad: float = 0.12) -> tuple[float, float, dict[str, tuple[float, float]]]:
+    """A y-range in which the curves' second halves and the reference lines can be read.
+
+    Args:
+        curves: name -> a curve, shape (E,).
+        refs: values to keep in range (``V*``, the bounds at ``s0``).
+
+    Returns:
+        ``(lo, hi, clipped)``, with ``clipped`` the curves leaving the range: name -> (min, max).
+    """
+    parts = [np.asarray(refs, dtype=float)] + [np.asarray(c, dtype=float)[len(c) // 2:] for c in curves.values()]
+    vals = np.concatenate([p[np.isfinite(p)] for p in parts])
+    lo, hi = float(vals.min()), float(vals.max())
+    span = max(hi - lo, 0.25)
+    lo, hi = lo - pad * span, hi + pad * span
+    clipped = {n: (float(np.min(c)), float(np.max(c))) for n, c in curves.items() if np.min(c) < lo or np.max(c) > hi}
+    return lo, hi, clipped
+
+
+def _clipped_name(name: str, lo: float, hi: float, clipped: dict[str, tuple[float, float]]) -> str:
+    """A legend entry that says where its curve leaves the panel's range."""
+    label = METHOD_NAMES.get(name, name)
+    if name not in clipped:
+        return label
+    mn, mx = clipped[name]
+    bits = ([f"up to {mx:.3g}"] if mx > hi else []) + ([f"down to {mn:.3g}"] if mn < lo else [])
+    return f"{label} (clipped: {', '.join(bits)})"
+
+
+def _send_series(rec, entity: str, values: np.ndarray, episodes: np.ndarray, name: str, colour, width: float = 2.0) -> None:
+    import rerun as rr
+
+    rec.log(entity, rr.SeriesLines(colors=colour, names=name, widths=width), static=True)
+    rec.send_columns(entity, indexes=[rr.TimeColumn("episode", sequence=episodes)], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+
+@dataclass(frozen=True)
+class _CurvePanel:
+    key: str
+    title: str
+    lo: float
+    hi: float
+    clipped: dict[str, tuple[float, float]]
+    means: dict[str, np.ndarray]
+
+
+def _plan_curves(curves: dict[str, dict[str, np.ndarray]], v_star: float, v_lo: float, v_hi: float) -> list[_CurvePanel]:
+    """The curve panels: one per pair of learners present (``V_hat(s0)``), then the greedy policies' true values."""
+    out = []
+    trials = np.atleast_2d(next(iter(curves.values()))["values"]).shape[0] if curves else 0
+    for base, causal in PAIRS:
+        ms = [m for m in (base, causal) if m in curves]
+        if not ms:
+            continue
+        mean = {m: np.atleast_2d(np.asarray(curves[m]["values"], dtype=float)).mean(0) for m in ms}
+        lo, hi, clipped = readable_range(mean, [v_star, v_lo, v_hi])
+        title = f"V_hat(s0): {' vs '.join(METHOD_NAMES.get(m, m) for m in ms)}, mean of {trials}" + (" (y clipped)" if clipped else "")
+        out.append(_CurvePanel(f"{base}_vs_{causal}", title, lo, hi, clipped, mean))
+    pv = {m: np.atleast_2d(np.asarray(c["policy_values"], dtype=float)).mean(0) for m, c in curves.items() if c.get("policy_values") is not None}
+    lo, hi, clipped = readable_range(pv, [v_star]) if pv else (v_lo, v_hi, {})
+    title = f"True value of the greedy policies at s0, mean of {trials}" + (" (y clipped)" if clipped else "")
+    out.append(_CurvePanel("policy_value", title, lo, hi, clipped, pv))
+    return out
+
+
+def _log_curves(rec, plan: list[_CurvePanel], v_star: float, v_lo: float, v_hi: float) -> None:
+    for cp in plan:
+        if not cp.means:
+            continue
+        E = len(next(iter(cp.means.values())))
+        root = "policy_value" if cp.key == "policy_value" else f"curves/{cp.key}"
+        for m, mean in cp.means.items():
+            _send_series(rec, f"{root}/{m}", mean, np.arange(1, E + 1), _clipped_name(m, cp.lo, cp.hi, cp.clipped), METHOD_COLOURS.get(m, (90, 90, 90)))
+        refs = [("V_star", v_star, "V*(s0)")] + ([] if cp.key == "policy_value" else [("V_lo", v_lo, "V_lo(s0)"), ("V_hi", v_hi, "V_hi(s0)")])
+        for ref, val, label in refs:
+            _send_series(rec, f"{root}/{ref}", np.full(2, val), np.array([1, E]), label, _REF_COLOURS[ref], width=1.0)
+
+
+def _context_text(names: Sequence[str], prior: Sequence[float], timing: str, effects: list[str], demos: Demonstrations | None,
+                  outcome: Callable[[np.ndarray], str] | None, v_star: float, v_lo: float, v_hi: float) -> str:
+    """The hidden-context panel: a legend of the contexts, what they change, and what the demonstrator did under each."""
+    colour_names = ("orange", "blue", "green", "pink")
+    lines = [f"Drawn **{'once per episode' if timing == 'per_episode' else 'afresh at every step'}**; the demonstrator sees it, "
+             "its data do not record it.", "",
+             "| context | prior | colour |", "| --- | --- | --- |"]
+    lines += [f"| {n} | {p:g} | {colour_names[u % len(colour_names)]} |" for u, (n, p) in enumerate(zip(names, prior))]
+    if effects:
+        lines += ["", "**What it changes**", ""] + [f"- {e}" for e in effects]
+    if demos is not None and outcome is not None:
+        lines += ["", f"**The {len(demos.segments)} demonstrator episodes drawn** (context at the episode's last step: where it ended)", ""]
+        by_u: dict[int, list[str]] = {}
+        for segs, ctx in zip(demos.segments, demos.contexts):
+            if len(ctx):
+                by_u.setdefault(int(ctx[-1]), []).append(outcome(segs[-1][-1]))
+        for u in sorted(by_u):
+            ends = by_u[u]
+            counts = {e: ends.count(e) for e in sorted(set(ends))}
+            lines.append(f"- {names[u]}: " + ", ".join(f"{n} {e}" for e, n in counts.items()))
+    lines += ["", f"**Causal bounds** at s0: [{v_lo:.3f}, {v_hi:.3f}] contain V*(s0) = {v_star:.3f} (the optimum without u). "
+              "CBC-Q and CB-UCB-Q keep their Q-tables inside them; Q-learning and UCB-Q do not use them.", "",
+              "**Greedy policies**: per cell the most common greedy action over trials, on the `episode` timeline (scrub it); "
+              "coloured: optimal under Q*, grey: not; longer: more trials agree."]
+    return "\n".join(lines)
+
+
+def _goal_outcome(arena, goal_cells: dict[str, list[tuple[int, int]]]) -> Callable[[np.ndarray], str]:
+    where = {tuple(c): name for name, cs in goal_cells.items() for c in cs}
+
+    def outcome(xy: np.ndarray) -> str:
+        cell = (int(round(float(xy[0]))), int(round(float(xy[1]))))
+        return f"at {where[cell]}" if cell in where else "at no goal"
+
+    return outcome
+
+
+def _tabular_effects(cfg) -> list[str]:
+    out = []
+    for g in cfg.goals:
+        hp = ", ".join(f"{n}: {p:g}" for n, p in zip(_names(cfg), g.hit_probability))
+        out.append(f"goal {g.name or g.label} pays {g.reward:g} with probability ({hp}), else {g.miss_reward:g}")
+    for sl in cfg.slips:
+        sp = ", ".join(f"{n}: {p:g}" for n, p in zip(_names(cfg), sl.success_probability))
+        out.append(f"at {list(sl.state)} action {sl.action} succeeds with probability ({sp}), else action {sl.failure_action}")
+    return out
+
+
+def _names(cfg) -> tuple[str, ...]:
+    return tuple(cfg.context_names) if cfg.context_names else tuple(f"u={u}" for u in range(cfg.n_contexts))
+
+
+def _curves_from(values, policy_values, curves) -> dict[str, dict[str, np.ndarray]]:
+    if curves is not None:
+        return curves
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for m, v in (values or {}).items():
+        out[m] = {"values": np.atleast_2d(np.asarray(v, dtype=float))}
+        if policy_values is not None and m in policy_values:
+            out[m]["policy_values"] = np.atleast_2d(np.asarray(policy_values[m], dtype=float))
+    return out
+
+
+def _log_learners(rec, arena, bounds, curves, plan: list[_CurvePanel], v_star: float, s0: int, skip: np.ndarray) -> None:
+    _log_curves(rec, plan, v_star, float(bounds.values.V_lo[s0]), float(bounds.values.V_hi[s0]))
+    q_star = np.asarray(bounds.optimum.Q, dtype=float)
+    for m, c in curves.items():
+        _log_policies(rec, arena, m, c.get("policies"), c.get("policy_episodes"), q_star, skip)
+
+
+def _layout_for(arena, curves, bounds, v_star: float, s0: int, *, camera: bool) -> tuple[Split, list[_CurvePanel]]:
+    """The default layout and the curve panels' plan (titles, y-ranges, clipped curves)."""
+    import rerun.blueprint as rrb
+
+    plan = _plan_curves(curves, v_star, float(bounds.values.V_lo[s0]), float(bounds.values.V_hi[s0]))
+    pairs = [cp for cp in plan if cp.key != "policy_value"]
+    pv = plan[-1]
+    layout = recording_layout(methods=list(curves), width=arena.width, height=arena.height, camera=camera,
+                              curve_titles={cp.key: cp.title for cp in pairs}, policy_title=pv.title,
+                              curve_axes={cp.key: rrb.ScalarAxis(range=(cp.lo, cp.hi)) for cp in pairs},
+                              policy_axis=rrb.ScalarAxis(range=(pv.lo, pv.hi)))
+    return layout, plan
 
 
 def record_tabular_run(
@@ -108,44 +715,65 @@ def record_tabular_run(
     policy_values: dict[str, np.ndarray] | None = None,
     v_star: float | None = None,
     curves: dict[str, dict[str, np.ndarray]] | None = None,
+    demonstrations: Demonstrations | None = None,
+    live: LiveViewing | None = None,
     application_id: str = "causalnav",
 ) -> Path:
-    """A tabular run (``causalnav reproduce``) as an ``.rrd``: the arena (static), bounds images, value curves.
+    """A tabular run (``causalnav reproduce``) as an ``.rrd`` (see the module docstring).
 
     Args:
         path: the ``.rrd`` to write.
-        scenario: a :class:`causalnav.tabular.scenario.Scenario` (its arena and goals).
-        bounds: a :class:`causalnav.experiments.pipeline.BoundsResult` (``values.V_lo``/``V_hi`` per state).
+        scenario: a :class:`causalnav.tabular.scenario.Scenario` (its arena, goals, contexts).
+        bounds: a :class:`causalnav.experiments.pipeline.BoundsResult` (value and Q bounds, ``Q*``).
         values: method -> ``V_hat(s0)`` per trial and episode, shape (trials, E).
-        policy_values: method -> the greedy policy's true value, shape (trials, E) (logged as ``policy_value/<method>``).
-        v_star: ``V*(s0)``, drawn as a reference line.
-        curves: alternatively, method -> ``{"values": ..., "policy_values": ...}``.
+        policy_values: method -> the greedy policy's true value, shape (trials, E).
+        v_star: ``V*(s0)``; default: ``bounds.optimum.V[s0]``.
+        curves: instead of ``values``/``policy_values``: method -> ``{"values", "policy_values",
+            "policies" (trials, K, S), "policy_episodes" (K,)}``.
+        demonstrations: demonstrator episodes to draw (:func:`tabular_demonstrations`).
+        live: also stream to a viewer while writing.
     """
+    arena = scenario.arena
+    cfg = scenario.config
+    s0 = scenario.start_state
+    v_star = float(bounds.optimum.V[s0]) if v_star is None else float(v_star)
+    curves = _curves_from(values, policy_values, curves)
+    layout, plan = _layout_for(arena, curves, bounds, v_star, s0, camera=False)
+    goals = {(g.name or g.label): list(arena.labelled(g.label)) for g in cfg.goals}
+    names = _names(cfg)
+    with open_recording(path, recording_id=f"tabular-{cfg.name}", layout=layout, live=live, application_id=application_id) as rec:
+        _log_arena(rec, arena, goals, [tuple(sl.state) for sl in cfg.slips])
+        _log_start(rec, arena)
+        if demonstrations is not None:
+            _log_demonstrations(rec, arena, demonstrations, names, jitter=True)
+        _log_bounds(rec, arena, bounds)
+        _log_learners(rec, arena, bounds, curves, plan, v_star, s0, np.asarray(scenario.model.absorbing))
+        _log_about(rec, names, cfg.context_prior, cfg.context_timing, _tabular_effects(cfg), demonstrations, _goal_outcome(arena, goals),
+                   v_star, bounds, s0)
+    return Path(path)
+
+
+def _log_about(rec, names, prior, timing, effects, demos, outcome, v_star, bounds, s0) -> None:
     import rerun as rr
 
-    if curves is not None:
-        values = values or {m: c["values"] for m, c in curves.items()}
-        policy_values = policy_values or {m: c["policy_values"] for m, c in curves.items() if c.get("policy_values") is not None}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rec = rr.RecordingStream(application_id, recording_id=f"tabular-{scenario.config.name}")
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec.save(tmp, default_blueprint=_blueprint(with_camera=False))
-    arena = scenario.arena
-    goals = {(g.name or g.label): list(arena.labelled(g.label)) for g in scenario.config.goals}
-    _log_arena(rec, arena, goals, [tuple(sl.state) for sl in scenario.config.slips])
-    start = _map_xy(arena, np.array([arena.start], dtype=float))
-    rec.log("arena/start", rr.Points2D(start, radii=0.2, colors=(25, 115, 217), labels=["start"]), static=True)
-    _log_bounds(rec, arena, bounds)
-    _log_curves(rec, values or {}, v_star)
-    for method, arr in (policy_values or {}).items():
-        arr = np.atleast_2d(np.asarray(arr, dtype=float))
-        ep = np.arange(1, arr.shape[1] + 1)
-        rec.send_columns(f"policy_value/{method}", indexes=[rr.TimeColumn("episode", sequence=ep)], columns=rr.Scalars.columns(scalars=arr.mean(0)))
-    rec.flush()
-    rec.disconnect()
-    tmp.replace(path)
-    return path
+    text = _context_text(names, prior, timing, effects, demos, outcome, v_star, float(bounds.values.V_lo[s0]), float(bounds.values.V_hi[s0]))
+    rec.log("context/about", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def _pick_episodes(collected: Any, n: int) -> list[int]:
+    """``n`` recorded episodes (more if needed), chosen first to show every context the recorded ones hold."""
+    eps = sorted(collected.paths)
+    seen = {ep: {int(collected.contexts[k]) for k, _ in collected.paths[ep]} for ep in eps}
+    chosen: list[int] = []
+    covered: set[int] = set()
+    while True:  # greedy set cover of the contexts
+        best = max((ep for ep in eps if ep not in chosen), key=lambda ep: len(seen[ep] - covered), default=None)
+        if best is None or not seen[best] - covered:
+            break
+        chosen.append(best)
+        covered |= seen[best]
+    chosen += [ep for ep in eps if ep not in chosen][: max(0, n - len(chosen))]
+    return sorted(chosen)
 
 
 def record_sim_run(
@@ -158,14 +786,19 @@ def record_sim_run(
     curves: dict[str, dict[str, np.ndarray]],
     v_star: float,
     log: Callable[[str], None] = print,
+    live: LiveViewing | None = None,
 ) -> Path:
-    """A MuJoCo run as an ``.rrd``: the arena, the demonstrator's recorded episodes physics step by physics step,
-    the hidden context, camera frames, the learners' curves and the bounds (see the module docstring).
+    """A MuJoCo run as an ``.rrd`` (see the module docstring): the demonstrator's recorded episodes physics step
+    by physics step with the camera, the hidden context, the bounds, and the learners.
 
     Args:
         task: :class:`causalnav.sim.task.ArenaTask`. physics: the run's :class:`causalnav.sim.physics.Physics`
             (used to render frames; its state is overwritten).
-        collected: :class:`causalnav.sim.collect.Collected` with ``paths`` of the recorded episodes.
+        collected: :class:`causalnav.sim.collect.Collected` with ``paths`` of recorded episodes; the
+            ``mujoco.rerun_episodes`` shown are chosen to include every context.
+        curves: method -> ``{"values", "policy_values", "policies", "policy_episodes"}`` as in
+            :func:`record_tabular_run`.
+        live: also stream to a viewer while writing.
     """
     import rerun as rr
 
@@ -173,52 +806,76 @@ def record_sim_run(
 
     cfg = task.config
     arena = task.arena
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    frames = cfg.rerun_frame_every > 0
+    sc = task.scenario
+    s0 = arena.state_index(arena.start)
+    names = _names(sc)
     renderer = None
-    if frames:
+    if cfg.rerun_frame_every > 0:
         try:
             from causalnav.sim.render import make_renderer
 
             renderer = make_renderer(physics, cfg.render_size)
         except RenderingUnavailable as exc:
             log(f"rerun: no camera frames ({exc})")
-    rec = rr.RecordingStream("causalnav", recording_id=f"sim-{task.scenario.name}")
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec.save(tmp, default_blueprint=_blueprint(with_camera=renderer is not None))
-    _log_arena(rec, arena, task.goals_by_name(), list(task.wind_of))
-    _log_bounds(rec, arena, bounds)
-    _log_curves(rec, {m: c["values"] for m, c in curves.items()}, v_star)
-    names = task.scenario.context_names or tuple(f"u={u}" for u in range(task.n_contexts))
-    dt = physics.model.opt.timestep
-    t_off = 0.0
-    step = 0
-    rec_idx = collected.records
-    for ep in sorted(collected.paths):
-        for i, (k, p) in enumerate(collected.paths[ep]):
-            u = int(collected.contexts[k])
-            start = collected.start[k] / cfg.cell_size
-            traj = np.vstack([start[None], p / cfg.cell_size])
-            times = t_off + dt * np.arange(len(traj))
-            rec.send_columns("arena/robot", indexes=[rr.TimeColumn("sim_time", duration=times)],
-                             columns=rr.Points2D.columns(positions=_map_xy(arena, traj)))
-            rec.set_time("step", sequence=step)
-            rec.set_time("sim_time", duration=float(times[0]))
-            rec.log("arena/robot", rr.Points2D(_map_xy(arena, start[None]), radii=0.2, colors=(25, 115, 217)))
-            rec.log("ground_truth/context", rr.Scalars(float(u)))
-            rec.log("ground_truth/context_name", rr.TextLog(f"episode {ep}, macro-step {i}: {names[u]}; action {int(rec_idx.action[k]) + 1}, reward {float(rec_idx.reward[k]):g}"))
-            if renderer is not None and step % cfg.rerun_frame_every == 0:
-                physics.reset_to(p[-1])
-                physics.set_light(task.light(u))
-                rec.log("camera", rr.Image(renderer.render(physics)).compress(jpeg_quality=80))
-            t_off = float(times[-1]) + dt
-            step += 1
-        t_off += 1.0  # a visible gap between episodes
-    rec.reset_time()
-    if renderer is not None:
-        renderer.close()
-    rec.flush()
-    rec.disconnect()
-    tmp.replace(path)
-    return path
+    layout, plan = _layout_for(arena, curves, bounds, v_star, s0, camera=renderer is not None)
+    shown = _pick_episodes(collected, cfg.rerun_episodes)
+    dt = float(physics.model.opt.timestep)
+    stride = max(1, int(round(1.0 / (CAMERA_FPS * dt))))
+    demos = Demonstrations(
+        segments=tuple(tuple(np.vstack([collected.start[k][None], p]) / cfg.cell_size for k, p in collected.paths[ep]) for ep in shown),
+        contexts=tuple(np.array([int(collected.contexts[k]) for k, _ in collected.paths[ep]]) for ep in shown))
+    goals = task.goals_by_name()
+    try:
+        with open_recording(path, recording_id=f"sim-{sc.name}", layout=layout, live=live) as rec:
+            _log_arena(rec, arena, goals, list(task.wind_of))
+            _log_start(rec, arena)
+            _log_demonstrations(rec, arena, demos, names, jitter=False)
+            _log_bounds(rec, arena, bounds)
+            _log_learners(rec, arena, bounds, curves, plan, v_star, s0, np.array([task.is_goal(s) for s in range(arena.n_states)]))
+            _log_about(rec, names, sc.context_prior, sc.context_timing, _sim_effects(task), demos, _goal_outcome(arena, goals), v_star, bounds, s0)
+            t_off = 0.0
+            still = None
+            for j, ep in enumerate(shown):
+                for i, (k, p) in enumerate(collected.paths[ep]):
+                    u = int(collected.contexts[k])
+                    traj = np.vstack([collected.start[k][None], p])  # metres, (n, 2)
+                    times = t_off + dt * np.arange(len(traj))
+                    rec.send_columns("arena/robot", indexes=[rr.TimeColumn("sim_time", duration=times)],
+                                     columns=rr.Points2D.columns(positions=_map_xy(arena, traj / cfg.cell_size),
+                                                                 colors=np.tile(np.array(context_colour(u), dtype=np.uint8), (len(traj), 1)),
+                                                                 radii=np.full(len(traj), 0.2)))
+                    rec.set_time("sim_time", duration=float(times[0]))
+                    rec.log("context/u", rr.Scalars(float(u)))
+                    rec.log("context/log", rr.TextLog(f"demonstrator episode {ep}, macro-step {i}: {names[u]}; action "
+                                                      f"{int(collected.records.action[k]) + 1}, reward {float(collected.records.reward[k]):g}"))
+                    if renderer is not None:
+                        physics.set_light(task.light(u))
+                        for f in range(0, len(traj), stride):
+                            physics.reset_to(traj[f])
+                            frame = renderer.render(physics)
+                            rec.set_time("sim_time", duration=float(times[f]))
+                            rec.log("camera/replay", rr.Image(frame).compress(jpeg_quality=75))
+                            if j == 0:
+                                still = frame
+                    t_off = float(times[-1]) + dt
+                t_off += 1.0  # a visible gap between episodes
+            rec.reset_time()
+            if still is not None:
+                rec.log("camera/still", rr.Image(still, draw_order=-10.0).compress(jpeg_quality=75), static=True)
+    finally:
+        if renderer is not None:
+            renderer.close()
+    return Path(path)
+
+
+def _sim_effects(task) -> list[str]:
+    names = _names(task.scenario)
+    out = _tabular_effects(task.scenario)
+    out = [e for e in out if e.startswith("goal")]  # the simulator ignores the tabular slips
+    for w in task.config.wind:
+        sp = ", ".join(f"{n}: {p:g}" for n, p in zip(names, w.storm_probability))
+        out.append(f"wind at {list(w.cell)}: storm probability ({sp}); a storm gust ({w.storm_force[0]:g}-{w.storm_force[1]:g} N) "
+                   f"beats the servo and blows the robot {tuple(w.direction)}")
+    if task.config.light_diffuse:
+        out.append("room light per context: " + ", ".join(f"{n}: {tuple(c)}" for n, c in zip(names, task.config.light_diffuse)))
+    return out
