@@ -31,6 +31,11 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     p.add_argument("--out", type=Path, help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
     p.add_argument("--seed", type=int, help="root seed (default: the config's seed)")
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
+    live = p.add_mutually_exclusive_group()
+    live.add_argument("--rerun-serve", action="store_true",
+                      help="also serve the recording to a web viewer on this machine while it is written (prints the address to open)")
+    live.add_argument("--rerun-connect", metavar="ADDR",
+                      help="also stream the recording to a running viewer: its proxy URL (rerun+http://HOST:PORT/proxy) or a local port")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 

@@ -9,9 +9,13 @@ extra=""
 [ "${1:-}" = "--test" ] && extra="[test]"
 
 # Headless rendering: EGL (libegl1 + Mesa's EGL driver) and OSMesa (libosmesa6).
-# MuJoCo's wheels bundle everything else.
+# MuJoCo's wheels bundle everything else. With --test also Debian's Chromium, which the
+# browser test (tests/test_browser.py) drives through playwright: playwright's own browser
+# download is not used (and cannot work offline).
+pkgs=(libegl1 libegl-mesa0 libgl1 libosmesa6 libglib2.0-0)
+[ -n "$extra" ] && pkgs+=(chromium)
 need=()
-for pkg in libegl1 libegl-mesa0 libgl1 libosmesa6 libglib2.0-0; do
+for pkg in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then
@@ -24,7 +28,7 @@ if [ ${#need[@]} -gt 0 ]; then
     sudo apt-get update -qq
     sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
   else
-    echo "bootstrap: missing system libraries for headless rendering: ${need[*]}; install them with your package manager (rendering tests will fail without them)" >&2
+    echo "bootstrap: missing system packages: ${need[*]}; install them with your package manager (rendering and browser tests will fail without them)" >&2
   fi
 fi
 

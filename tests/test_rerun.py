@@ -1,4 +1,5 @@
-"""Rerun recordings read back with rerun's own reader: the entities, their timelines and which are static."""
+"""Rerun recordings read back with rerun's own reader: the entities, their timelines and which are static;
+the pieces of the default view (readable ranges, layout, greedy-policy snapshots)."""
 
 from __future__ import annotations
 
@@ -23,18 +24,90 @@ def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:
 def test_record_tabular_run_reads_back(tmp_path):
     from causalnav.config import load_run_config
     from causalnav.experiments.pipeline import compute_bounds
-    from causalnav.viz.recording import record_tabular_run
+    from causalnav.viz.recording import record_tabular_run, tabular_demonstrations
 
     b = compute_bounds(load_run_config("paper-reward"))
     rng = np.random.default_rng(0)
-    vals = {m: rng.normal(size=(3, 20)) for m in ("q", "cbc_q")}
-    path = record_tabular_run(tmp_path / "reward.rrd", scenario=b.scenario, bounds=b, values=vals, policy_values=vals, v_star=1.0)
+    S = b.scenario.model.n_states
+    curves = {m: {"values": rng.normal(size=(3, 20)), "policy_values": rng.normal(size=(3, 20)),
+                  "policies": rng.integers(0, 4, size=(3, 5, S)), "policy_episodes": np.array([1, 5, 10, 15, 20])} for m in ("q", "cbc_q")}
+    demos = tabular_demonstrations(b.scenario, b.policy, episode_length=30, rng=np.random.default_rng(1), episodes=6)
+    path = record_tabular_run(tmp_path / "reward.rrd", scenario=b.scenario, bounds=b, curves=curves, demonstrations=demos)
     assert path.is_file() and not list(tmp_path.glob(".*.tmp"))
     ents, static, n_blueprints = read_entities(path)
-    assert {"/arena/walls", "/arena/goals/red", "/arena/goals/green", "/bounds/V_lo", "/bounds/V_hi"} <= static
-    assert ents["/curves/q"] >= {"episode"} and ents["/curves/cbc_q"] >= {"episode"} and "/curves/V_star" in ents
-    assert "/policy_value/q" in ents
+    assert {"/arena/floor", "/arena/goals/red", "/arena/goals/green", "/bounds/value/cells", "/bounds/q/cells", "/context/about"} <= static
+    contexts = {u for segs in demos.contexts for u in segs}
+    assert {e for e in static if e.startswith("/demonstrator/")} == {f"/demonstrator/u_{u}" for u in contexts}
+    assert ents["/curves/q_vs_cbc_q/q"] >= {"episode"} and "/curves/q_vs_cbc_q/V_star" in ents
+    assert ents["/policy/cbc_q"] == {"episode"} and "/policy_value/q" in ents
     assert n_blueprints == 1
+
+
+def test_readable_range_clips_an_optimistic_start_and_keeps_the_rest():
+    from causalnav.viz.recording import readable_range
+
+    E = 1000
+    decay = np.exp(-np.arange(E) / 30.0)
+    ucb = -2.0 + 90.0 * decay  # an optimistic start near r_max / (1 - gamma)
+    causal = -2.0 + 0.5 * decay
+    lo, hi, clipped = readable_range({"ucb_q": ucb, "cb_ucb_q": causal}, [-2.2, -3.0, 1.0])
+    assert set(clipped) == {"ucb_q"} and clipped["ucb_q"][1] == pytest.approx(88.0)
+    assert lo < -3.0 and 1.0 < hi < 3.0  # the bounds and both curves' settled parts can be read
+    assert lo <= causal.min() and causal.max() <= hi
+
+
+def test_panel_rects_tile_the_viewport():
+    from causalnav.viz.recording import panel_rects, panels, recording_layout
+
+    for camera in (False, True):
+        layout = recording_layout(methods=["q", "cbc_q", "ucb_q", "cb_ucb_q"], width=5, height=5, camera=camera,
+                                  curve_titles={"q_vs_cbc_q": "a", "ucb_q_vs_cb_ucb_q": "b"})
+        rects = panel_rects(layout)
+        assert len(rects) == len(panels(layout)) == 10 + camera
+        area = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in rects.values())
+        assert area == pytest.approx(1.0)
+        assert all(0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0 for x0, y0, x1, y1 in rects.values())
+
+
+def test_live_viewing_options():
+    from causalnav.viz.recording import LiveViewing
+
+    assert LiveViewing.from_flags(False, None) is None
+    assert LiveViewing.from_flags(False, "9877").url() == "rerun+http://127.0.0.1:9877/proxy"
+    assert LiveViewing.from_flags(True, None).url() == "rerun+http://127.0.0.1:9876/proxy"
+    with pytest.raises(ValueError, match="exclusive"):
+        LiveViewing(serve=True, connect="9876")
+
+
+def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
+    """--rerun-connect: the recording reaches a running rerun server (here `rerun --serve-grpc`, saving what it gets)."""
+    import socket
+    import subprocess
+    import time
+
+    from causalnav.viz.recording import LiveViewing, open_recording, recording_layout, rerun_cli
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    saved = tmp_path / "received.rrd"
+    server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from causalnav.viz.recording import _wait_for_port
+
+        _wait_for_port(port, 30.0, server)
+        layout = recording_layout(methods=["q"], width=3, height=3, camera=False, curve_titles={"q_vs_cbc_q": "a"})
+        with open_recording(tmp_path / "own.rrd", recording_id="live-test", layout=layout, live=LiveViewing(connect=str(port))) as rec:
+            rec.log("context/about", rr.TextDocument("hello"), static=True)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not (saved.is_file() and "/context/about" in read_entities(saved)[0]):
+            time.sleep(0.5)
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+    assert "/context/about" in read_entities(tmp_path / "own.rrd")[0]
+    assert "/context/about" in read_entities(saved)[0]
 
 
 def test_import_viz_does_not_import_rerun_or_mujoco():

@@ -65,10 +65,10 @@ def test_causalnav_run_smoke(tmp_path, name):
         if chunk.is_static:
             static.add(chunk.entity_path)
     n_bp = len(reader.blueprints())
-    assert {"/arena/walls", "/arena/goals/red", "/bounds/V_lo"} <= static
-    assert {"sim_time", "step"} <= ents["/arena/robot"]
-    assert "step" in ents["/ground_truth/context"]
-    assert "/camera" in ents and "/curves/cbc_q" in ents
+    assert {"/arena/floor", "/arena/goals/red", "/bounds/value/cells", "/bounds/q/cells", "/context/about"} <= static
+    assert any(e.startswith("/demonstrator/") for e in static)
+    assert "sim_time" in ents["/arena/robot"] and "sim_time" in ents["/context/u"] and "sim_time" in ents["/camera/replay"]
+    assert "episode" in ents["/curves/q_vs_cbc_q/cbc_q"] and "episode" in ents["/policy/cbc_q"]
     assert n_bp == 1
 
     # Resumable: a rerun with the same --out keeps the finished trials and the dataset.

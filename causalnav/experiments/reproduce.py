@@ -592,6 +592,9 @@ def main(args: argparse.Namespace) -> int:
     if args.tune:
         tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)
     else:
+        from causalnav.viz.recording import LiveViewing
+
         reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                  show_progress=not args.no_progress, rerun=args.rerun == "on")
+                  show_progress=not args.no_progress, rerun=args.rerun == "on",
+                  rerun_live=LiveViewing.from_flags(args.rerun_serve, args.rerun_connect))
     return 0

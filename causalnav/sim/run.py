@@ -406,8 +406,11 @@ def main(args: argparse.Namespace) -> int:
     try:
         from causalnav.sim.physics import SimulationError
 
+        from causalnav.viz.recording import LiveViewing
+
         run(args.config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-            show_progress=not args.no_progress, rerun=args.rerun == "on")
+            show_progress=not args.no_progress, rerun=args.rerun == "on",
+            rerun_live=LiveViewing.from_flags(args.rerun_serve, args.rerun_connect))
     except (SimulationError, RenderingUnavailable) as exc:
         raise UserError(str(exc)) from None
     return 0

@@ -278,7 +278,19 @@ _SERVED: dict[tuple[int, int], subprocess.Popen] = {}
 
 
 def rerun_cli() -> str:
-    """The ``rerun`` command of the installed rerun-sdk (beside this Python), else the one on PATH."""
+    """The ``rerun`` executable of the installed rerun-sdk, else the ``rerun`` beside this Python or on PATH.
+
+    The package's own binary comes first: the ``rerun`` script in a virtual environment is a Python
+    wrapper whose child outlives it when the wrapper alone is stopped.
+    """
+    try:
+        import rerun_cli as _cli
+
+        binary = Path(_cli.__file__).with_name("rerun")
+        if binary.is_file():
+            return str(binary)
+    except ImportError:
+        pass
     here = Path(sys.executable).with_name("rerun")
     found = str(here) if here.is_file() else shutil.which("rerun")
     if found is None:
@@ -690,6 +702,11 @@ def _log_learners(rec, arena, bounds, curves, plan: list[_CurvePanel], v_star: f
     q_star = np.asarray(bounds.optimum.Q, dtype=float)
     for m, c in curves.items():
         _log_policies(rec, arena, m, c.get("policies"), c.get("policy_episodes"), q_star, skip)
+
+
+def layout_for(arena, curves: dict[str, dict[str, np.ndarray]], bounds, v_star: float, s0: int, *, camera: bool) -> Split:
+    """The default blueprint's layout of a recording of these curves and bounds (for screenshots and tests)."""
+    return _layout_for(arena, curves, bounds, v_star, s0, camera=camera)[0]
 
 
 def _layout_for(arena, curves, bounds, v_star: float, s0: int, *, camera: bool) -> tuple[Split, list[_CurvePanel]]:
