@@ -39,7 +39,7 @@ def test_record_tabular_run_reads_back(tmp_path):
     contexts = {u for segs in demos.contexts for u in segs}
     assert {e for e in static if e.startswith("/demonstrator/")} == {f"/demonstrator/u_{u}" for u in contexts}
     assert ents["/curves/q_vs_cbc_q/q"] >= {"episode"} and "/curves/q_vs_cbc_q/V_star" in ents
-    assert ents["/policy/cbc_q"] == {"episode"} and "/policy_value/q" in ents
+    assert "episode" in ents["/policy/cbc_q"] and "/policy/cbc_q" not in static and "/policy_value/q" in ents
     assert n_blueprints == 1
 
 
@@ -63,7 +63,7 @@ def test_panel_rects_tile_the_viewport():
         layout = recording_layout(methods=["q", "cbc_q", "ucb_q", "cb_ucb_q"], width=5, height=5, camera=camera,
                                   curve_titles={"q_vs_cbc_q": "a", "ucb_q_vs_cb_ucb_q": "b"})
         rects = panel_rects(layout)
-        assert len(rects) == len(panels(layout)) == 10 + camera
+        assert len(rects) == len(panels(layout)) == 11 + camera
         area = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in rects.values())
         assert area == pytest.approx(1.0)
         assert all(0.0 <= x0 < x1 <= 1.0 and 0.0 <= y0 < y1 <= 1.0 for x0, y0, x1, y1 in rects.values())
@@ -79,6 +79,7 @@ def test_live_viewing_options():
         LiveViewing(serve=True, connect="9876")
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # what a gRPC server saves while it runs
 def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
     """--rerun-connect: the recording reaches a running rerun server (here `rerun --serve-grpc`, saving what it gets)."""
     import socket

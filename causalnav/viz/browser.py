@@ -153,16 +153,17 @@ def screenshot(rrd: str | Path, png: str | Path, layout: Split, *, timeout: floa
         try:
             page = ctx.pages[0] if ctx.pages else ctx.new_page()
             page.goto(url, wait_until="load", timeout=timeout * 1000)
-            page.wait_for_selector("canvas", state="attached", timeout=timeout * 1000)  # hidden until the viewer starts
+            page.wait_for_selector("canvas.visible", timeout=timeout * 1000)  # hidden until the viewer's wasm has started
             end = time.monotonic() + timeout
             while True:
-                shot = page.screenshot()
+                time.sleep(2.0)
+                # A frame can take long while the software rasterizer compiles the first shaders.
+                shot = page.screenshot(timeout=timeout * 1000)
                 verdict = check_panels(shot, layout)
                 if all(ok for ok, _ in verdict.values()) or time.monotonic() > end:
                     break
-                time.sleep(2.0)
             time.sleep(settle)  # the last panels drawn may still be fading in
-            shot = page.screenshot()
+            shot = page.screenshot(timeout=timeout * 1000)
             Path(png).write_bytes(shot)
             return check_panels(shot, layout)
         finally:

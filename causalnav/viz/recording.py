@@ -181,6 +181,12 @@ def blueprint(layout: Split):
     return rrb.Blueprint(_rr_container(layout), rrb.TimePanel(timeline="episode", state="collapsed"), collapse_panels=True)
 
 
+def _image_bounds(size: int):
+    import rerun.blueprint as rrb
+
+    return rrb.VisualBounds2D(x_range=(0.0, float(size)), y_range=(0.0, float(size)))
+
+
 def _arena_bounds(width: int, height: int, *, right: float = 0.0, below: float = 0.0):
     import rerun.blueprint as rrb
 
@@ -189,13 +195,13 @@ def _arena_bounds(width: int, height: int, *, right: float = 0.0, below: float =
 
 def recording_layout(*, methods: Sequence[str], width: int, height: int, camera: bool, curve_titles: dict[str, str],
                      policy_title: str = "True value of each greedy policy (mean over trials)",
-                     curve_axes: dict[str, Any] | None = None, policy_axis: Any = None) -> Split:
+                     curve_axes: dict[str, Any] | None = None, policy_axis: Any = None, camera_size: int = 256) -> Split:
     """The default blueprint's layout (shared by the tabular and the simulator recordings).
 
     Args:
         methods: the learners, in order (one greedy-policy panel each).
         width, height: the arena's size in cells.
-        camera: a top-down camera panel (simulator runs).
+        camera: a top-down camera panel (simulator runs), of ``camera_size`` pixel frames.
         curve_titles: pair key (``"q_vs_cbc_q"``) -> its panel title; a panel per entry.
         curve_axes, policy_axis: ``rerun.blueprint.ScalarAxis`` y-ranges of those panels and of the
             greedy policies' values (None: rerun's automatic range).
@@ -208,7 +214,8 @@ def recording_layout(*, methods: Sequence[str], width: int, height: int, camera:
     col1: list[Split | Panel] = [demo]
     shares1 = [0.5]
     if camera:
-        col1.append(Panel("Top-down camera (demonstrator replay on timeline sim_time)", "spatial2d", "/camera"))
+        col1.append(Panel("Top-down camera (replay: timeline sim_time)", "spatial2d", "/camera",
+                          options={"visual_bounds": _image_bounds(camera_size)}))
         shares1 = [0.36, 0.3]
     col1.append(about)
     shares1.append(1.0 - sum(shares1))
@@ -476,6 +483,18 @@ def _colour_bar(rec, entity: str, arena, lo: float, hi: float, title: str) -> No
                                                       colors=(0, 0, 0), labels=[f"{lo:.1f}", f"{hi:.1f}", title], draw_order=5.0), static=True)
 
 
+_VACUOUS = (240, 170, 200)
+
+
+def _colour_top(width: np.ndarray, vacuous: float) -> float:
+    informative = width[width < vacuous]
+    return max(float(informative.max()) if informative.size else float(width.max()), 1e-9)
+
+
+def _vacuous_note(width: np.ndarray, vacuous: float) -> str:
+    return "; pink: vacuous" if np.any(width >= vacuous) else ""
+
+
 def _log_bounds(rec, arena, bounds) -> None:
     """Value bounds per cell (labels and colour) and Q bounds per action (colour, ruled-out actions dark)."""
     import rerun as rr
@@ -484,23 +503,31 @@ def _log_bounds(rec, arena, bounds) -> None:
 
     vals = bounds.values
     V_lo, V_hi, Q_lo, Q_hi = (np.asarray(a, dtype=float) for a in (vals.V_lo, vals.V_hi, vals.Q_lo, vals.Q_hi))
+    model = bounds.scenario.model
+    r_min, r_max = model.reward_range
+    # An interval as wide as the rewards allow says nothing (a cell the data never reached); colouring it
+    # on the same scale would turn every informative cell dark.
+    vacuous_width = 0.99 * (r_max - r_min) / (1.0 - model.gamma)
     width = V_hi - V_lo
-    top = max(float(width.max()), 1e-9)
-    rec.log("bounds/value/cells", rr.Image(_grid_image(arena, _viridis(width / top)), draw_order=-20.0), static=True)
+    top = _colour_top(width, vacuous_width)
+    colours = _viridis(width / top)
+    colours[width >= vacuous_width] = _VACUOUS
+    rec.log("bounds/value/cells", rr.Image(_grid_image(arena, colours), draw_order=-20.0), static=True)
     cells = _map_xy(arena, np.array(arena.cells, dtype=float))
     # Two labels per cell, V_hi above V_lo: rerun draws one line of a label only.
     for name, dy, v in (("hi", -0.22, V_hi), ("lo", 0.22, V_lo)):
         rec.log(f"bounds/value/{name}", rr.Points2D(cells + [0.0, dy], radii=0.01, colors=(0, 0, 0), labels=[f"{x:.1f}" for x in v],
                                                      show_labels=True, draw_order=5.0), static=True)
-    _colour_bar(rec, "bounds/value", arena, 0.0, top, "width V_hi - V_lo; labels V_hi over V_lo")
+    _colour_bar(rec, "bounds/value", arena, 0.0, top, "width V_hi - V_lo; labels V_hi over V_lo" + _vacuous_note(width, vacuous_width))
 
     # Per action: a 3x3 block per cell, the action's square on the side it moves to.
     k = 3
     qw = Q_hi - Q_lo
-    qtop = max(float(qw.max()), 1e-9)
+    qtop = _colour_top(qw, vacuous_width)
     ruled_out = Q_hi < Q_lo.max(axis=1, keepdims=True) - 1e-9
     img = np.repeat(np.repeat(_grid_image(arena), k, axis=0), k, axis=1)
     colours = _viridis(qw / qtop)
+    colours[qw >= vacuous_width] = _VACUOUS
     colours[ruled_out] = (35, 35, 35)
     for s, (x, y) in enumerate(arena.cells):
         r0, c0 = (arena.height - y) * k, (x + 1) * k
@@ -509,7 +536,7 @@ def _log_bounds(rec, arena, bounds) -> None:
             img[r0 + 1 - dy, c0 + 1 + dx] = colours[s, a]
     rec.log("bounds/q/cells", rr.Image(img, draw_order=-20.0), static=True)
     rec.log("bounds/q/cells", rr.Transform3D(scale=[1.0 / k, 1.0 / k, 1.0]), static=True)
-    _colour_bar(rec, "bounds/q", arena, 0.0, qtop, "width Q_hi - Q_lo (dark: ruled out)")
+    _colour_bar(rec, "bounds/q", arena, 0.0, qtop, "width Q_hi - Q_lo; dark: ruled out" + _vacuous_note(qw, vacuous_width))
 
 
 def _majority(policies: np.ndarray, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -556,8 +583,13 @@ def _log_policies(rec, arena, method: str, policies: np.ndarray | None, episodes
     rec.reset_time()
 
 
-def readable_range(curves: dict[str, np.ndarray], refs: Sequence[float], *, pad: float = 0.12) -> tuple[float, float, dict[str, tuple[float, float]]]:
-    """A y-range in which the curves' second halves and the reference lines can be read.
+def readable_range(curves: dict[str, np.ndarray], refs: Sequence[float], *, pad: float = 0.12,
+                   reach: float = 0.5) -> tuple[float, float, dict[str, tuple[float, float]]]:
+    """A y-range in which the reference lines and the curves' settled parts can be read.
+
+    The range holds ``refs``, and the second half of each curve where it lies within
+    ``reach`` times the refs' span of them; a curve still far off (an optimistic start that
+    has not come down) is clipped rather than flattening the others.
 
     Args:
         curves: name -> a curve, shape (E,).
@@ -566,8 +598,16 @@ def readable_range(curves: dict[str, np.ndarray], refs: Sequence[float], *, pad:
     Returns:
         ``(lo, hi, clipped)``, with ``clipped`` the curves leaving the range: name -> (min, max).
     """
-    parts = [np.asarray(refs, dtype=float)] + [np.asarray(c, dtype=float)[len(c) // 2:] for c in curves.values()]
-    vals = np.concatenate([p[np.isfinite(p)] for p in parts])
+    r = np.asarray(refs, dtype=float)
+    r = r[np.isfinite(r)]
+    tails = [np.asarray(c, dtype=float)[len(c) // 2:] for c in curves.values()]
+    tails = [t[np.isfinite(t)] for t in tails]
+    if r.size:
+        span = max(float(r.max() - r.min()), 0.25)
+        near = [t[(t >= r.min() - reach * span) & (t <= r.max() + reach * span)] for t in tails]
+        vals = np.concatenate([r, *near])
+    else:
+        vals = np.concatenate(tails)
     lo, hi = float(vals.min()), float(vals.max())
     span = max(hi - lo, 0.25)
     lo, hi = lo - pad * span, hi + pad * span
@@ -615,7 +655,8 @@ def _plan_curves(curves: dict[str, dict[str, np.ndarray]], v_star: float, v_lo: 
         title = f"V_hat(s0): {' vs '.join(METHOD_NAMES.get(m, m) for m in ms)}, mean of {trials}" + (" (y clipped)" if clipped else "")
         out.append(_CurvePanel(f"{base}_vs_{causal}", title, lo, hi, clipped, mean))
     pv = {m: np.atleast_2d(np.asarray(c["policy_values"], dtype=float)).mean(0) for m, c in curves.items() if c.get("policy_values") is not None}
-    lo, hi, clipped = readable_range(pv, [v_star]) if pv else (v_lo, v_hi, {})
+    # No policy is worth more than V*; V_lo(s0) frames the low side (the value the bounds guarantee is reachable).
+    lo, hi, clipped = readable_range(pv, [v_lo, v_star]) if pv else (v_lo, v_hi, {})
     title = f"True value of the greedy policies at s0, mean of {trials}" + (" (y clipped)" if clipped else "")
     out.append(_CurvePanel("policy_value", title, lo, hi, clipped, pv))
     return out
@@ -709,7 +750,7 @@ def layout_for(arena, curves: dict[str, dict[str, np.ndarray]], bounds, v_star: 
     return _layout_for(arena, curves, bounds, v_star, s0, camera=camera)[0]
 
 
-def _layout_for(arena, curves, bounds, v_star: float, s0: int, *, camera: bool) -> tuple[Split, list[_CurvePanel]]:
+def _layout_for(arena, curves, bounds, v_star: float, s0: int, *, camera: bool, camera_size: int = 256) -> tuple[Split, list[_CurvePanel]]:
     """The default layout and the curve panels' plan (titles, y-ranges, clipped curves)."""
     import rerun.blueprint as rrb
 
@@ -719,7 +760,7 @@ def _layout_for(arena, curves, bounds, v_star: float, s0: int, *, camera: bool) 
     layout = recording_layout(methods=list(curves), width=arena.width, height=arena.height, camera=camera,
                               curve_titles={cp.key: cp.title for cp in pairs}, policy_title=pv.title,
                               curve_axes={cp.key: rrb.ScalarAxis(range=(cp.lo, cp.hi)) for cp in pairs},
-                              policy_axis=rrb.ScalarAxis(range=(pv.lo, pv.hi)))
+                              policy_axis=rrb.ScalarAxis(range=(pv.lo, pv.hi)), camera_size=camera_size)
     return layout, plan
 
 
@@ -834,7 +875,7 @@ def record_sim_run(
             renderer = make_renderer(physics, cfg.render_size)
         except RenderingUnavailable as exc:
             log(f"rerun: no camera frames ({exc})")
-    layout, plan = _layout_for(arena, curves, bounds, v_star, s0, camera=renderer is not None)
+    layout, plan = _layout_for(arena, curves, bounds, v_star, s0, camera=renderer is not None, camera_size=cfg.render_size)
     shown = _pick_episodes(collected, cfg.rerun_episodes)
     dt = float(physics.model.opt.timestep)
     stride = max(1, int(round(1.0 / (CAMERA_FPS * dt))))
@@ -891,8 +932,8 @@ def _sim_effects(task) -> list[str]:
     out = [e for e in out if e.startswith("goal")]  # the simulator ignores the tabular slips
     for w in task.config.wind:
         sp = ", ".join(f"{n}: {p:g}" for n, p in zip(names, w.storm_probability))
-        out.append(f"wind at {list(w.cell)}: storm probability ({sp}); a storm gust ({w.storm_force[0]:g}-{w.storm_force[1]:g} N) "
-                   f"beats the servo and blows the robot {tuple(w.direction)}")
+        way = {(0.0, -1.0): "down", (0.0, 1.0): "up", (1.0, 0.0): "right", (-1.0, 0.0): "left"}.get(tuple(map(float, w.direction)), str(tuple(w.direction)))
+        out.append(f"wind at {list(w.cell)}: storm probability ({sp}); a storm blows the robot {way} a cell")
     if task.config.light_diffuse:
         out.append("room light per context: " + ", ".join(f"{n}: {tuple(c)}" for n, c in zip(names, task.config.light_diffuse)))
     return out
