@@ -230,7 +230,13 @@ def recording_layout(*, methods: Sequence[str], width: int, height: int, camera:
     def ts_options(axis) -> dict[str, Any]:
         import rerun.blueprint as rrb
 
-        return {"plot_legend": rrb.PlotLegend(corner="RightBottom", visible=True), **({"axis_y": axis} if axis is not None else {})}
+        import rerun as rr
+
+        # Every episode in view: rerun's default x-range follows the time cursor over a window,
+        # which at the end of a long run shows only the last episodes.
+        whole = rrb.TimeAxis(view_range=rr.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()))
+        return {"plot_legend": rrb.PlotLegend(corner="RightBottom", visible=True), "axis_x": whole,
+                **({"axis_y": axis} if axis is not None else {})}
 
     curve_panels = [Panel(title, "timeseries", f"/curves/{key}", options=ts_options((curve_axes or {}).get(key)))
                     for key, title in curve_titles.items()]
