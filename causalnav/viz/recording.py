@@ -918,18 +918,30 @@ def record_sim_run(
                             physics.reset_to(traj[f])
                             frame = renderer.render(physics)
                             rec.set_time("sim_time", duration=float(times[f]))
-                            rec.log("camera/replay", rr.Image(frame).compress(jpeg_quality=75))
+                            rec.log("camera/replay", _jpeg(frame, draw_order=0.0))
                             if j == 0:
                                 still = frame
                     t_off = float(times[-1]) + dt
                 t_off += 1.0  # a visible gap between episodes
             rec.reset_time()
             if still is not None:
-                rec.log("camera/still", rr.Image(still, draw_order=-10.0).compress(jpeg_quality=75), static=True)
+                rec.log("camera/still", _jpeg(still, draw_order=-20.0), static=True)  # under the replay's frames
     finally:
         if renderer is not None:
             renderer.close()
     return Path(path)
+
+
+def _jpeg(frame: np.ndarray, *, draw_order: float, quality: int = 75):
+    """An RGB frame (H, W, 3) as a JPEG ``rerun.EncodedImage`` with an explicit draw order (images share one by default)."""
+    import io
+
+    import rerun as rr
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(frame)).save(buf, format="JPEG", quality=quality)
+    return rr.EncodedImage(contents=buf.getvalue(), media_type="image/jpeg", draw_order=draw_order)
 
 
 def _sim_effects(task) -> list[str]:
