@@ -111,6 +111,32 @@ def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
     assert "/context/about" in read_entities(saved)[0]
 
 
+def test_serve_mode_hosts_a_web_viewer_and_writes_the_file(tmp_path):
+    """--rerun-serve: a web viewer answers on its port while the recording is written, and the file is complete."""
+    import socket
+    import urllib.request
+
+    from causalnav.viz.recording import LiveViewing, open_recording, recording_layout, stop_serving
+
+    ports = []
+    for _ in range(2):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            ports.append(s.getsockname()[1])
+    live = LiveViewing(serve=True, grpc_port=ports[0], web_port=ports[1])
+    layout = recording_layout(methods=["q"], width=3, height=3, camera=False, curve_titles={"q_vs_cbc_q": "a"})
+    printed = []
+    try:
+        with open_recording(tmp_path / "served.rrd", recording_id="serve-test", layout=layout, live=live, log=printed.append) as rec:
+            rec.log("context/about", rr.TextDocument("hello"), static=True)
+            with urllib.request.urlopen(f"http://127.0.0.1:{ports[1]}/", timeout=30) as resp:
+                assert resp.status == 200
+    finally:
+        stop_serving()
+    assert any(f"127.0.0.1:{ports[1]}" in line for line in printed)
+    assert "/context/about" in read_entities(tmp_path / "served.rrd")[0]
+
+
 def test_import_viz_does_not_import_rerun_or_mujoco():
     import subprocess
     import sys

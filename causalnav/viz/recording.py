@@ -1,41 +1,43 @@
 """Rerun recordings (``.rrd``) of runs, laid out so that a reviewer can read them the moment they open.
 
 rerun is imported inside the functions only. The default blueprint opens on the
-``episode`` timeline (the learners' episodes), at its end; every panel has content there:
+``episode`` timeline (the learners' episodes), at its end; every panel has content there
+(rerun queries every view on the one active timeline, so what is not on ``episode`` is
+static or sits under a static still):
 
-- *Demonstrator episodes*: the arena (static) and a few of the demonstrator's episodes
-  (static), each step coloured by the hidden context it was taken under, so that the
-  confounding shows: the demonstrator's route depends on a context the data do not hold.
-  In a simulator run the robot also moves along those paths on the ``sim_time``
-  timeline (seconds of simulated time, the demonstrator's episodes one after another).
+- *Demonstrator's paths*: the arena and a few of the demonstrator's episodes (static),
+  each step coloured by the hidden context it was taken under, so that the confounding
+  shows: the route depends on a context the data do not hold. In a simulator run the
+  robot also moves along those paths on the ``sim_time`` timeline (simulated seconds, the
+  episodes one after another, each chosen so that every context appears).
 - *Top-down camera* (simulator runs): MuJoCo frames of those episodes at
-  :data:`CAMERA_FPS` frames per simulated second on ``sim_time``, JPEG; on the
-  ``episode`` timeline a still of the first episode's last frame.
-- *The hidden context*: a text panel with the contexts, their prior, their colour in the
-  other panels and what they change; ``context/u`` holds it per step on ``sim_time``.
-- *Causal bounds*: per cell the value interval ``[V_lo, V_hi]`` (labels, colour = its
-  width, with a colour bar), and per cell and action the width of ``[Q_lo, Q_hi]``,
-  actions the bounds rule out (``Q_hi(s, a) < max_b Q_lo(s, b)``) dark.
-- *Greedy policies*: per learner, the majority greedy action over trials in every cell
-  as arrows on the ``episode`` timeline (snapshots kept by ``train(policy_every=...)``);
-  an arrow in the learner's colour is an optimal action of ``Q*``, a grey one is not;
-  its length grows with the share of trials that agree.
+  :data:`CAMERA_FPS` frames per simulated second on ``sim_time`` (JPEG), over a static
+  still of the first episode's last frame.
+- *The hidden context*: a text panel: the contexts, their prior and colour, what they
+  change, where the drawn episodes ended under each; ``context/u`` and ``context/log``
+  hold it per macro-step on ``sim_time``.
+- *Causal bounds*: per cell ``V_hi`` over ``V_lo`` as labels, coloured by the width, with
+  a colour bar; per cell and action the width of ``[Q_lo, Q_hi]``, actions the bounds rule
+  out (``Q_hi(s, a) < max_b Q_lo(s, b)``) dark, vacuous intervals (a cell the data never
+  reached) pink, off the colour scale.
+- *Greedy policies*: per learner, the majority greedy action over trials in every cell as
+  arrows on ``episode`` (snapshots kept by ``train(policy_every=...)``); coloured: an
+  optimal action under ``Q*``, grey: not; longer: more trials agree.
 - *Curves*: mean ``V_hat(s0)`` over trials per episode for each pair of learners, with
-  ``V*(s0)`` and the value bounds at ``s0``, and the greedy policies' true value. Each
-  panel's y-range is set from the curves' second halves and the reference lines, so an
-  optimistic start (UCB-Q's is about ``r_max / (1 - gamma)``) does not flatten the
-  rest; a panel whose range clips a curve says so in its title.
+  ``V*(s0)`` and the value bounds at ``s0``, and the greedy policies' true values. Each
+  panel's y-range holds the reference lines and the curves' settled parts (see
+  :func:`readable_range`), so an optimistic start (UCB-Q's is about ``r_max / (1 - gamma)``)
+  does not flatten the rest; a clipped curve says so in the panel title and its legend.
 
-Entities: ``arena/**`` (static map, x = cell x, y = row of the ASCII map),
-``demonstrator/<context>`` (static), ``legend/**`` (static), ``bounds/value/**``,
-``bounds/q/**`` (static), ``policy/<method>`` (``episode``), ``curves/<pair>/<line>``,
-``policy_value/<line>`` (``episode``), ``context/about`` (static text), and in simulator
-runs ``arena/robot``, ``camera/replay``, ``context/u``, ``context/log`` (``sim_time``),
-``camera/still`` (static).
+Entities: ``arena/floor`` (image), ``arena/goals/<name>``, ``arena/start``, ``arena/wind``,
+``demonstrator/<context>``, ``legend/context/**``, ``bounds/value/**``, ``bounds/q/**``,
+``context/about`` (all static); ``policy/<method>``, ``curves/<pair>/<line>``,
+``policy_value/<line>`` (``episode``); in simulator runs ``arena/robot``, ``camera/replay``,
+``context/u``, ``context/log`` (``sim_time``) and ``camera/still`` (static).
 
 Live viewing: :class:`LiveViewing` makes a recording also go to a running viewer
-(connect mode) or to a web viewer this process serves (serve mode) while it is
-written; the file is always written (atomically, on close).
+(connect mode) or to a web viewer this process serves (serve mode) while it is written;
+the file is always written (atomically, when the recording closes).
 """
 
 from __future__ import annotations
@@ -337,6 +339,12 @@ def serve_web_viewer(live: LiveViewing, log: Callable[[str], None] = print) -> s
         _wait_for_port(live.web_port, 20.0, proc)
         log(f"rerun: web viewer at {web} (served until this command ends)")
     return web
+
+
+def stop_serving() -> None:
+    """Stop the web viewers :func:`serve_web_viewer` started (otherwise they stop when this process exits)."""
+    while _SERVED:
+        _stop(_SERVED.popitem()[1])
 
 
 def _stop(proc: subprocess.Popen) -> None:
