@@ -28,6 +28,7 @@ import argparse
 import dataclasses
 import itertools
 import time
+import zlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,9 @@ DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 PAPER_FIGURES = {("reward", "cbc_q"): 4, ("reward", "cb_ucb_q"): 5, ("transition", "cbc_q"): 6, ("transition", "cb_ucb_q"): 7}
 NAIVE_LINES_BESIDE = "q"
 """Comparisons against this baseline draw the naive model's lines, as the paper's Figs. 4 and 6 do."""
+
+#: Seed tag of the demonstrator episodes drawn for the recordings (shown, never learnt from).
+RECORDING = zlib.crc32(b"recording")
 
 #: Name of the noise-floor diagnostic (Q-learning started at Q*) in diagnostics.json and trials/.
 NOISE_FLOOR = "q_from_q_star"
@@ -147,27 +151,28 @@ def write_tables(out: Path, runs: list[ScenarioRun]) -> None:
     atomic_write_json(out / "tables.json", build_tables([r.config for r in runs], [r.bounds for r in runs]))
 
 
-def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[str, dict[str, np.ndarray]]]) -> None:
-    """Log each scenario's bounds and learning curves to a Rerun recording ``<key>.rrd``."""
-    from causalnav.experiments.recording import record_tabular_run
+def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[str, dict[str, np.ndarray]]],
+                 live: Any = None) -> None:
+    """One Rerun recording per scenario, ``<key>.rrd`` (see :mod:`causalnav.experiments.recording`); ``live``: a
+    :class:`causalnav.experiments.recording.LiveViewing` to also serve or stream it."""
+    from causalnav.experiments.recording import record_tabular_run, tabular_demonstrations
 
     for r in runs:
         s0 = r.bounds.scenario.start_state
-        c = all_curves[r.key]
-        record_tabular_run(
-            out / f"{r.key}.rrd",
-            scenario=r.bounds.scenario,
-            bounds=r.bounds,
-            values={m: v["values"] for m, v in c.items()},
-            policy_values={m: v["policy_values"] for m, v in c.items()},
-            v_star=float(r.bounds.optimum.V[s0]),
-        )
+        demos = tabular_demonstrations(r.bounds.scenario, r.bounds.policy, episode_length=r.learning.max_steps,
+                                       rng=np.random.default_rng([r.config.seed, zlib.crc32(r.key.encode()), RECORDING]))
+        record_tabular_run(out / f"{r.key}.rrd", scenario=r.bounds.scenario, bounds=r.bounds, curves=all_curves[r.key],
+                           v_star=float(r.bounds.optimum.V[s0]), demonstrations=demos, live=live)
 
 
 def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, episodes: int | None = None,
               seed: int | None = None, workers: int = 1, show_progress: bool = True, rerun: bool = False,
-              log: Callable[[str], None] = print, backend: Backend | None = None) -> dict[str, Any]:
-    """Run the whole job into ``out``; returns the summary (also written as ``summary.json``)."""
+              log: Callable[[str], None] = print, backend: Backend | None = None, rerun_live: Any = None) -> dict[str, Any]:
+    """Run the whole job into ``out``; returns the summary (also written as ``summary.json``).
+
+    Args:
+        rerun_live: a :class:`causalnav.experiments.recording.LiveViewing` to also serve or stream the recordings.
+    """
     from causalnav.configio import to_dict
 
     t0 = time.perf_counter()
@@ -210,7 +215,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
         plot_comparisons(out, r.key, S, all_curves[r.key], figure_numbers=PAPER_FIGURES,
                          title=f"{r.key} scenario ({r.name}), {S['trials']} trials, start {S['start_state']}")
     if rerun:
-        record_rerun(out, runs, all_curves)
+        record_rerun(out, runs, all_curves, live=rerun_live)
     elapsed = time.perf_counter() - t0
     log(format_summary(summary))
     for key, D in diagnostics.items():
@@ -342,6 +347,9 @@ def main(args: argparse.Namespace) -> int:
             tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress,
                  backend=backend_of(args))
         else:
+            from causalnav.experiments.recording import LiveViewing
+
             reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                      show_progress=not args.no_progress, rerun=args.rerun == "on", backend=backend_of(args))
+                      show_progress=not args.no_progress, rerun=args.rerun == "on", backend=backend_of(args),
+                      rerun_live=LiveViewing.from_flags(args.rerun_serve, args.rerun_connect))
     return 0

@@ -48,6 +48,12 @@ from causalnav.tabular.observational import empirical_joints
 _STAGE_MC, _STAGE_DEMO, _STAGE_REC = 1, 2, 3
 
 
+def recording_candidates(cfg: RunConfig) -> int:
+    """Demonstrator episodes whose physics paths are kept: the recording shows ``simulate.rerun_episodes`` of them,
+    chosen to include every context (keeping paths draws no random numbers)."""
+    return 0 if cfg.simulate.rerun_episodes == 0 else max(cfg.simulate.rerun_episodes, 12)
+
+
 def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
     h = hashlib.sha256(json.dumps(to_dict(obj), sort_keys=True, default=str).encode())
     for a in arrays:
@@ -140,7 +146,7 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     b = cfg.bounds
     data_keys = {k: getattr(b, k) for k in ("collection", "episodes", "episode_length")}
     fp = _fingerprint({"fp": lifted.fingerprint, "demo": cfg.demonstrator, "data": data_keys,
-                       "record_paths": cfg.simulate.rerun_episodes}, policy)
+                       "record_paths": recording_candidates(cfg)}, policy)
     ds_path, meta_path = out / "dataset.csv", out / "dataset.json"
     try:
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
@@ -152,7 +158,7 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     bar = _bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1, show_progress)
     collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
                                        mode=b.collection, rng=np.random.default_rng([cfg.seed, _STAGE_DEMO]),
-                                       record_paths=cfg.simulate.rerun_episodes, progress=lambda d, n: bar.update())
+                                       record_paths=recording_candidates(cfg), progress=lambda d, n: bar.update())
     bar.close()
     dt = time.perf_counter() - t
     write_dataset(ds_path, collected.records, world.task.arena)
@@ -260,7 +266,7 @@ def score(cfg: RunConfig, name: str, lifted: Lifted, demos: Demonstrations, bres
 
 
 def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsResult, summary: dict[str, Any],
-           curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None]) -> None:
+           curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None], live: Any = None) -> None:
     """Stage 5b: ``curves.csv``, the comparison plots and the Rerun recording."""
     from causalnav.experiments.reproduce import plot_comparisons
 
@@ -277,11 +283,12 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
     if collected is None or not collected.paths:
         # Resumed, or independent draws (no episodes): record a few demonstrator episodes afresh.
         b = cfg.bounds
-        collected = collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, cfg.simulate.rerun_episodes),
+        collected = collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, recording_candidates(cfg)),
                                            episode_length=b.episode_length, mode="trajectories",
-                                           rng=np.random.default_rng([cfg.seed, _STAGE_REC]), record_paths=cfg.simulate.rerun_episodes)
+                                           rng=np.random.default_rng([cfg.seed, _STAGE_REC]), record_paths=recording_candidates(cfg))
     record_sim_run(out / f"{key}.rrd", task=world.task, physics=world.physics, collected=collected, bounds=bres, curves=curves,
-                   v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, log=log)
+                   v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, episodes_shown=cfg.simulate.rerun_episodes,
+                   log=log, live=live)
 
 
 def prepare(config: str | Path, *, trials: int | None, episodes: int | None, seed: int | None) -> RunConfig:
@@ -305,8 +312,12 @@ def prepare(config: str | Path, *, trials: int | None, episodes: int | None, see
 
 def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
         workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print,
-        backend: Backend | None = None) -> dict[str, Any]:
-    """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``)."""
+        backend: Backend | None = None, rerun_live: Any = None) -> dict[str, Any]:
+    """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``).
+
+    Args:
+        rerun_live: a :class:`causalnav.experiments.recording.LiveViewing` to also serve or stream the recording.
+    """
     t0 = time.perf_counter()
     name = config_name(config)
     cfg = prepare(config, trials=trials, episodes=episodes, seed=seed)
@@ -318,7 +329,7 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     curves, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend)
     summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena)
     atomic_write_json(out / "summary.json", summary)
-    report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log)
+    report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log, live=rerun_live)
     summary["seconds"] = time.perf_counter() - t0
     atomic_write_json(out / "summary.json", summary)
     log(format_run(summary))
@@ -367,8 +378,11 @@ def main(args: argparse.Namespace) -> int:
     out = run_dir(config_name(config), args.out)
     try:
         with run_lock(out):
+            from causalnav.experiments.recording import LiveViewing
+
             run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                show_progress=not args.no_progress, rerun=args.rerun == "on", backend=backend_of(args))
+                show_progress=not args.no_progress, rerun=args.rerun == "on", backend=backend_of(args),
+                rerun_live=LiveViewing.from_flags(args.rerun_serve, args.rerun_connect))
     except (SimulationError, RenderingUnavailable) as exc:
         raise UserError(str(exc)) from None
     return 0

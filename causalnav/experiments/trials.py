@@ -44,8 +44,12 @@ MEASURE, TUNE = 0, 1
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
 FINGERPRINT_VERSION = 2
 
-#: The arrays a trial returns and writes.
+#: The arrays a trial returns and writes (``policies``, ``policy_episodes``: the thinned greedy policies for recordings).
 RESULT_KEYS = ("values", "policy_values", "lengths")
+SNAPSHOT_KEYS = ("policies", "policy_episodes")
+
+#: Greedy policies kept per trial for the recordings (every ``episodes // POLICY_SNAPSHOTS``-th episode).
+POLICY_SNAPSHOTS = 200
 
 
 class EnvFactory(Protocol):
@@ -168,10 +172,11 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])
     try:
         res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
-                    eval_policy_value=evaluate)
+                    eval_policy_value=evaluate, policy_every=max(1, spec.episodes // POLICY_SNAPSHOTS))
     finally:
         env.close()
-    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths}
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths,
+           "policies": res.policies, "policy_episodes": res.policy_episodes}
     if spec.path is not None:
         atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
     return out
@@ -187,7 +192,10 @@ def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, 
         with np.load(path) as z:
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
-            return {k: z[k] for k in keys}
+            out = {k: z[k] for k in keys}
+            if keys == RESULT_KEYS:  # the recordings' greedy-policy snapshots, when the trial kept them
+                out.update({k: z[k] for k in SNAPSHOT_KEYS if k in z})
+            return out
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         # A file cut short by a crash or a full disk is not a result: recompute it.
         return None
@@ -195,7 +203,8 @@ def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, 
 
 def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str | None = None) -> None:
     """Write a trial's result atomically to ``spec.path``, with the fingerprint of its inputs."""
-    atomic_save_npz(spec.path, fingerprint=np.array(fingerprint or spec.fingerprint()), **{k: result[k] for k in RESULT_KEYS})
+    arrays = {k: result[k] for k in (*RESULT_KEYS, *SNAPSHOT_KEYS) if result.get(k) is not None}
+    atomic_save_npz(spec.path, fingerprint=np.array(fingerprint or spec.fingerprint()), **arrays)
 
 
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
@@ -257,5 +266,16 @@ def stack_results(specs: list[TrialSpec], results: list[dict[str, np.ndarray]]) 
         grouped.setdefault((spec.key, spec.method), []).append(res)
     out: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     for (key, method), rs in grouped.items():
-        out.setdefault(key, {})[method] = {k: np.stack([x[k] for x in rs]) for k in RESULT_KEYS}
+        out.setdefault(key, {})[method] = stack_trials(rs)
+    return out
+
+
+def stack_trials(results: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """One learner's trials stacked: ``values``, ``policy_values``, ``lengths`` (trials, E), and ``policies``
+    (trials, K, S) with ``policy_episodes`` (K,) when every trial kept the same snapshots."""
+    out = {k: np.stack([x[k] for x in results]) for k in RESULT_KEYS}
+    snaps = [x.get("policies") for x in results]
+    if all(p is not None for p in snaps) and len({p.shape for p in snaps}) == 1:
+        out["policies"] = np.stack(snaps)
+        out["policy_episodes"] = results[0]["policy_episodes"]
     return out
