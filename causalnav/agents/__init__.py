@@ -17,7 +17,7 @@ Contract (stable; the MuJoCo grid environment uses it too)::
     Agent: act(s) -> a; update(s, a, r, s2, terminated); value(s) -> V_hat(s);
     greedy_policy() -> (S,) int array; q_table() -> (S, A) array.
 
-    train(env, agent, *, episodes, max_steps, seed, start_state, eval_policy_value=None, progress=None) -> TrainResult
+    train(env, agent, *, episodes, max_steps, seed, start_state, eval_policy_value=None, progress=None, gamma=None) -> TrainResult
 
         env:               Gymnasium env, Discrete observations (ints) and Discrete(A)
                            actions; terminated=True marks absorbing states (goals)
@@ -25,9 +25,10 @@ Contract (stable; the MuJoCo grid environment uses it too)::
         start_state:       the state s0 whose V_hat(s0) is recorded after every episode
         eval_policy_value: optional, greedy policy (S,) -> its true value at s0
         progress:          optional callback progress(episode_index, V_hat(s0))
+        gamma:             discount of the recorded returns (default: agent.gamma)
 
     TrainResult: values (episodes,), policy_values (episodes,) or None, lengths (episodes,),
-    q_table (S, A).
+    q_table (S, A), returns (episodes,): the discounted return collected in each episode.
 
 Adding a learner: one class plus one row of :data:`causalnav.agents.registry.LEARNERS`.
 The naive model-based baseline is :func:`causalnav.bounds.naive_baseline` (value

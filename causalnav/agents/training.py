@@ -1,4 +1,4 @@
-"""The training loop: one learner, one environment, one seed; returns the learning curve."""
+"""The training loop: one learner, one environment, one seed; returns the learning curve and the returns collected."""
 
 from __future__ import annotations
 
@@ -35,12 +35,17 @@ class TrainResult:
             (episodes,), or None when no ``eval_policy_value`` was given.
         lengths: steps taken in each episode, shape (episodes,).
         q_table: the learner's final table, shape (S, A).
+        returns: the discounted return the learner collected in each episode,
+            ``G_k = sum_t gamma**t r_t`` over the episode's steps ``t = 0, 1, ...``
+            (truncated episodes end their sum at the time limit), shape (episodes,).
+            Online regret is ``sum_k (V*(s0) - G_k)`` when every episode starts at s0.
     """
 
     values: np.ndarray
     policy_values: np.ndarray | None
     lengths: np.ndarray
     q_table: np.ndarray
+    returns: np.ndarray
 
 
 def train(
@@ -53,6 +58,7 @@ def train(
     start_state: int,
     eval_policy_value: Callable[[np.ndarray], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
+    gamma: float | None = None,
 ) -> TrainResult:
     """Run ``agent`` on ``env`` for ``episodes`` episodes of at most ``max_steps`` steps.
 
@@ -69,12 +75,24 @@ def train(
         start_state: the state whose estimate ``V_hat`` is recorded.
         eval_policy_value: maps a greedy policy (S,) to its true value at the start state.
         progress: called as ``progress(episode_index, V_hat)`` after each episode.
+        gamma: the discount of the recorded returns; None: the agent's own ``gamma``.
 
     Returns:
         A :class:`TrainResult`.
+
+    Raises:
+        ValueError: non-positive budgets, or no discount (neither ``gamma`` nor ``agent.gamma``) in [0, 1].
     """
     if episodes < 1 or max_steps < 1:
         raise ValueError("episodes and max_steps must be positive")
+    if gamma is None:
+        gamma = getattr(agent, "gamma", None)
+        if gamma is None:
+            raise ValueError(f"agent {type(agent).__name__} has no gamma attribute; pass train(..., gamma=...) for its returns")
+    gamma = float(gamma)
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+    returns = np.empty(episodes)
     values = np.empty(episodes)
     lengths = np.empty(episodes, dtype=np.int64)
     policy_values = np.empty(episodes) if eval_policy_value is not None else None
@@ -85,22 +103,29 @@ def train(
             obs, _ = reset()
         s = int(obs)
         t = 0
+        # Bookkeeping only: the return draws nothing and feeds nothing back, so the curves
+        # are those of a loop that does not record it.
+        g, disc = 0.0, 1.0
         while t < max_steps:
             a = act(s)
             obs, r, terminated, truncated, _ = step(a)
             s2 = int(obs)
-            update(s, a, float(r), s2, bool(terminated))
+            r = float(r)
+            update(s, a, r, s2, bool(terminated))
+            g += disc * r
+            disc *= gamma
             s = s2
             t += 1
             if terminated or truncated:
                 break
         lengths[ep] = t
+        returns[ep] = g
         values[ep] = agent.value(start_state)
         if policy_values is not None:
             policy_values[ep] = eval_policy_value(agent.greedy_policy())
         if progress is not None:
             progress(ep, float(values[ep]))
-    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table())
+    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table(), returns=returns)
 
 
 def cached_policy_evaluator(evaluate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], float]:

@@ -39,7 +39,8 @@ from causalnav.agents import QLearningHyper, comparisons
 from causalnav.atomicio import atomic_write_json
 from causalnav.errors import UserError
 from causalnav.experiments.config import LearningConfig, load_run_config
-from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
+from causalnav.experiments.scoring import (format_comparisons, format_methods, scenario_comparisons, score_method,
+                                           write_curves_csv)
 from causalnav.experiments.trials import MEASURE, TUNE, TabularEnvFactory, TrialSpec, run_trials, stack_results
 
 DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
@@ -135,7 +136,9 @@ def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]])
         "band": L.band,
         "trials": L.trials,
         "episodes": L.episodes,
-        "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band) for m, c in curves.items()},
+        "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band, returns=c.get("returns"))
+                    for m, c in curves.items()},
+        "comparisons": scenario_comparisons(curves, v_star, seed=run.config.seed, key=run.key),
     }
 
 
@@ -195,7 +198,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
             S = summary["scenarios"][key]
             vals = np.stack([x["values"] for x in rs])
             pols = np.stack([x["policy_values"] for x in rs])
-            diagnostics[key] = {NOISE_FLOOR: score_method(vals, pols, S["V_star"], S["band"])}
+            diagnostics[key] = {NOISE_FLOOR: score_method(vals, pols, S["V_star"], S["band"], returns=np.stack([x["returns"] for x in rs]))}
     atomic_write_json(out / "diagnostics.json", {
         "note": f"{NOISE_FLOOR}: Q-learning with the config's hyperparameters, started at the exact Q* on the "
                 "same seeds as the measured Q-learning trials. It has no initial bias to remove, so its "
@@ -255,6 +258,7 @@ def format_summary(summary: dict[str, Any]) -> str:
                      f"{S['naive_policy_return']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
                      f"{S['trials']} trials x {S['episodes']} episodes")
         lines += format_methods(S["methods"])
+        lines += format_comparisons(S.get("comparisons", []))
     return "\n".join(lines)
 
 

@@ -1,10 +1,22 @@
-"""Scoring learning curves, shared by every job: episodes-to-band, final errors, quantiles over trials, the curves table.
+"""Scoring learning curves, shared by every job: episodes-to-band, regret, optimal-policy times, paired comparisons, the curves table.
 
 Pure functions of arrays, plus :func:`write_curves_csv` (an atomic file write).
+
+Definitions (``V*`` is ``V*(s0)``; episodes ``k = 1..E``; every episode starts at s0):
+
+- greedy-policy regret: ``sum_k (V* - V^{pi_k}(s0))``, ``pi_k`` the greedy policy after
+  episode ``k``, evaluated exactly in the model;
+- online regret: ``sum_k (V* - G_k)``, ``G_k`` the discounted return the learner collected
+  in episode ``k`` (a noisy, unbiased-up-to-truncation sample of its behaviour policy's value);
+- the greedy policy is *optimal* after episode ``k`` when
+  ``V^{pi_k}(s0) >= V* - OPTIMAL_RTOL * |V*| - OPTIMAL_ATOL`` (optimal from the start state,
+  which is all a learner's return depends on); ``episodes_to_optimal_policy`` is the 1-based
+  first episode after which it is optimal at every later episode end (None: not optimal at the end).
 """
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -12,6 +24,15 @@ from typing import Any
 import numpy as np
 
 from causalnav.atomicio import atomic_write_text
+
+#: Relative tolerance of "the greedy policy is optimal" (see the module docstring).
+OPTIMAL_RTOL = 1e-6
+#: Absolute tolerance added to it, so that ``V* = 0`` still has a tolerance above round-off.
+OPTIMAL_ATOL = 1e-9
+#: Bootstrap resamples of a paired comparison.
+BOOTSTRAP_RESAMPLES = 4000
+#: The metrics a comparison can be made on: name -> (per-trial total, summary key).
+REGRET_METRICS = ("greedy_regret", "online_regret")
 
 
 def episodes_to_band(values: np.ndarray, v_star: float, band: float) -> int | None:
@@ -39,13 +60,79 @@ def quantile_or_none(xs: Iterable[int | None], q: float) -> float | None:
     return float(vals[lo] + (vals[hi] - vals[lo]) * (pos - lo))
 
 
-def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, band: float) -> dict[str, Any]:
-    """``episodes_to_band`` quantiles, ``final_abs_error`` and ``final_policy_value`` over trials.
+def cumulative_regret(achieved: np.ndarray, v_star: float) -> np.ndarray:
+    """``sum_{j <= k} (v_star - achieved_j)`` for every ``k``, along the last axis.
+
+    Args:
+        achieved: per-episode values, shape (..., E): the greedy policy's true value at s0
+            (greedy-policy regret) or the discounted return collected (online regret).
+
+    Returns:
+        The cumulative regret, same shape as ``achieved``.
+    """
+    return np.cumsum(v_star - np.asarray(achieved, dtype=float), axis=-1)
+
+
+def policy_is_optimal(policy_values: np.ndarray, v_star: float) -> np.ndarray:
+    """Whether each greedy policy is optimal at s0 (within ``OPTIMAL_RTOL`` of ``V*``; see the module docstring).
+
+    Args:
+        policy_values: true values ``V^{pi_k}(s0)``, any shape.
+
+    Returns:
+        A boolean array of the same shape.
+    """
+    return np.asarray(policy_values, dtype=float) >= v_star - OPTIMAL_RTOL * abs(v_star) - OPTIMAL_ATOL
+
+
+def episodes_to_optimal_policy(policy_values: np.ndarray, v_star: float) -> int | None:
+    """1-based first episode after which the greedy policy is optimal to the end; None if the last one is not.
+
+    Args:
+        policy_values: ``V^{pi_k}(s0)`` after each episode, shape (E,).
+    """
+    bad = np.flatnonzero(~policy_is_optimal(policy_values, v_star))
+    if bad.size == 0:
+        return 1
+    last = int(bad[-1])
+    return None if last == len(policy_values) - 1 else last + 2
+
+
+def quartiles(xs: Iterable[float | int | None]) -> dict[str, float | None]:
+    """``{median, q25, q75, mean}`` over trials; None counts as 'never' (larger than everything; the mean is then None)."""
+    xs = list(xs)
+    never = any(x is None for x in xs) or not xs
+    return {"median": quantile_or_none(xs, 0.5), "q25": quantile_or_none(xs, 0.25), "q75": quantile_or_none(xs, 0.75),
+            "mean": None if never else float(np.mean([float(x) for x in xs]))}
+
+
+def trial_totals(curves: dict[str, np.ndarray], v_star: float) -> dict[str, np.ndarray]:
+    """Per trial, the total greedy-policy regret and (if ``returns`` were recorded) the total online regret, shape (trials,)."""
+    out = {"greedy_regret": np.sum(v_star - np.asarray(curves["policy_values"], dtype=float), axis=-1)}
+    if curves.get("returns") is not None:
+        out["online_regret"] = np.sum(v_star - np.asarray(curves["returns"], dtype=float), axis=-1)
+    return out
+
+
+def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, band: float, *,
+                 returns: np.ndarray | None = None) -> dict[str, Any]:
+    """One method's scores over trials.
+
+    ``episodes_to_band`` quantiles, ``final_abs_error``, ``final_policy_value``,
+    ``mean_curve_episodes_to_band``; ``regret`` (``greedy`` and, given ``returns``,
+    ``online``: :func:`quartiles` of the per-trial totals), ``episodes_to_optimal_policy``
+    (:func:`quartiles`) and ``final_policy_optimal`` (the fraction of trials whose last
+    greedy policy is optimal).
 
     Args:
         values, policy_values: shape (trials, E).
+        returns: the discounted returns collected, shape (trials, E), or None.
     """
     etb = [episodes_to_band(v, v_star, band) for v in values]
+    totals = trial_totals({"policy_values": policy_values, "returns": returns}, v_star)
+    regret = {"greedy": quartiles(totals["greedy_regret"].tolist())}
+    if "online_regret" in totals:
+        regret["online"] = quartiles(totals["online_regret"].tolist())
     return {
         "episodes_to_band": {"median": quantile_or_none(etb, 0.5), "q25": quantile_or_none(etb, 0.25), "q75": quantile_or_none(etb, 0.75)},
         "final_abs_error": float(np.mean(np.abs(values[:, -1] - v_star))),
@@ -53,35 +140,214 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
         # What the paper's figures show: the curve averaged over trials, whose noise
         # shrinks with the number of trials, unlike a single trial's.
         "mean_curve_episodes_to_band": episodes_to_band(values.mean(axis=0), v_star, band),
+        "regret": regret,
+        "episodes_to_optimal_policy": quartiles(episodes_to_optimal_policy(p, v_star) for p in policy_values),
+        "final_policy_optimal": float(np.mean(policy_is_optimal(policy_values[:, -1], v_star))),
     }
 
 
+# ---------------------------------------------------------------------------- paired comparisons
+
+
+def paired_bootstrap_ratio(numerator: np.ndarray, denominator: np.ndarray, *, rng: np.random.Generator,
+                           statistic: str = "mean", resamples: int = BOOTSTRAP_RESAMPLES) -> tuple[float | None, tuple[float, float] | None]:
+    """The ratio ``stat(numerator) / stat(denominator)`` and its paired percentile-bootstrap 95 % interval.
+
+    Trial ``i`` of both samples shares its environment seed, so the trials are resampled
+    together (the same indices for both): the interval reflects the paired design, not
+    two independent samples.
+
+    Args:
+        numerator, denominator: one number per trial, shape (trials,), paired by index.
+        rng: the generator of the resampling (explicitly seeded by the caller).
+        statistic: ``"mean"`` or ``"median"``.
+        resamples: bootstrap resamples.
+
+    Returns:
+        ``(ratio, (lo, hi))``; the ratio is None when the denominator's statistic is not
+        positive, the interval is None with fewer than 2 trials or when more than 2.5 % of
+        the resamples have a non-positive denominator.
+
+    Raises:
+        ValueError: samples of different lengths or an unknown statistic.
+    """
+    num, den = np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    if num.shape != den.shape or num.ndim != 1:
+        raise ValueError(f"paired samples must be two 1-d arrays of one length, got shapes {num.shape} and {den.shape}")
+    if statistic not in ("mean", "median"):
+        raise ValueError(f"statistic must be 'mean' or 'median', got {statistic!r}")
+    stat = np.mean if statistic == "mean" else np.median
+    d = float(stat(den))
+    ratio = float(stat(num)) / d if d > 0 else None
+    n = num.size
+    if ratio is None or n < 2:
+        return ratio, None
+    idx = rng.integers(0, n, size=(resamples, n))
+    dn = stat(den[idx], axis=1)
+    ok = dn > 0
+    if ok.mean() < 0.975:
+        return ratio, None
+    r = stat(num[idx], axis=1)[ok] / dn[ok]
+    lo, hi = np.quantile(r, [0.025, 0.975])
+    return ratio, (float(lo), float(hi))
+
+
+def reading(ci95: tuple[float, float] | None) -> str:
+    """What a ratio's interval says: the causal learner lower, higher, or not resolved (the interval contains 1)."""
+    if ci95 is None:
+        return "not resolved (no interval: fewer than 2 trials or a baseline without regret)"
+    lo, hi = ci95
+    if hi < 1.0:
+        return "lower (ci95 below 1)"
+    if lo > 1.0:
+        return "higher (ci95 above 1)"
+    return "not resolved (ci95 contains 1: the trial-to-trial noise exceeds the effect)"
+
+
+def comparison_rng(seed: int, key: str, method: str, baseline: str, metric: str) -> np.random.Generator:
+    """The bootstrap generator of one comparison: its own stream, whatever other comparisons are made."""
+    words = [zlib.crc32(x.encode()) for x in (key, method, baseline, metric)]
+    return np.random.default_rng(np.random.SeedSequence([int(seed), 0xB007, *words]))
+
+
+def compare(method: str, baseline: str, metric: str, totals: dict[str, dict[str, np.ndarray]], *, seed: int, key: str,
+            kind: str = "causal_vs_baseline", ratio_of: str = "mean") -> dict[str, Any]:
+    """One row of a scenario's ``comparisons``: ``method``'s metric over ``baseline``'s, paired over trials.
+
+    Args:
+        totals: per method, :func:`trial_totals`.
+        seed, key: root seed and scenario key, seeding the bootstrap (:func:`comparison_rng`).
+        kind: ``"causal_vs_baseline"`` or ``"best_causal_vs_best_blind"``.
+        ratio_of: ``"mean"`` or ``"median"`` over trials.
+    """
+    ratio, ci = paired_bootstrap_ratio(totals[method][metric], totals[baseline][metric], statistic=ratio_of,
+                                       rng=comparison_rng(seed, key, method, baseline, metric))
+    return {"kind": kind, "method": method, "baseline": baseline, "metric": metric, "ratio": ratio, "ratio_of": ratio_of,
+            "ci95": None if ci is None else list(ci), "reading": reading(ci)}
+
+
+def comparisons_table(curves: dict[str, dict[str, np.ndarray]], v_star: float, *, pairs: list[tuple[str, str]],
+                      causal: Iterable[str], blind: Iterable[str], seed: int, key: str) -> list[dict[str, Any]]:
+    """A scenario's ``comparisons``: every (baseline, causal) pair on greedy-policy and online regret, then the best
+    causal learner against the best context-blind one on greedy-policy regret (best: the smallest mean over trials).
+
+    The best of each group is picked on the same trials the interval is computed from (the
+    bootstrap does not redo the pick), so that row's interval is somewhat optimistic.
+
+    Args:
+        curves: per method, ``policy_values`` and ``returns`` of shape (trials, E).
+        pairs: ``(baseline, causal)`` pairs (the registry's :func:`causalnav.agents.comparisons`).
+        causal, blind: the learners that use the causal bounds and those that do not.
+    """
+    totals = {m: trial_totals(c, v_star) for m, c in curves.items()}
+    rows = []
+    for base, m in pairs:
+        if base not in totals or m not in totals:
+            continue
+        for metric in REGRET_METRICS:
+            if metric in totals[m] and metric in totals[base]:
+                rows.append(compare(m, base, metric, totals, seed=seed, key=key))
+    mean_greedy = {m: float(t["greedy_regret"].mean()) for m, t in totals.items()}
+    best_c = min((m for m in causal if m in totals), key=mean_greedy.__getitem__, default=None)
+    best_b = min((m for m in blind if m in totals), key=mean_greedy.__getitem__, default=None)
+    if best_c is not None and best_b is not None:
+        rows.append(compare(best_c, best_b, "greedy_regret", totals, seed=seed, key=key, kind="best_causal_vs_best_blind"))
+    return rows
+
+
+def mean_band(arr: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over trials and its ``level`` confidence band (Student t, trials independent), along axis 0.
+
+    Args:
+        arr: shape (trials, E).
+
+    Returns:
+        ``(mean, lo, hi)``, each shape (E,); with one trial the band is the mean itself.
+    """
+    arr = np.asarray(arr, dtype=float)
+    mean = arr.mean(0)
+    n = arr.shape[0]
+    if n < 2:
+        return mean, mean.copy(), mean.copy()
+    from scipy.stats import t
+
+    half = float(t.ppf(0.5 + level / 2, n - 1)) * arr.std(0, ddof=1) / np.sqrt(n)
+    return mean, mean - half, mean + half
+
+
+#: The columns of ``curves.csv``; the regret columns come last, so older readers see the same leading columns.
+CURVE_COLUMNS = ("scenario", "method", "episode", "v_hat_mean", "v_hat_std", "v_hat_q25", "v_hat_q75", "abs_error_mean",
+                 "policy_value_mean", "policy_value_std", "policy_value_q25", "policy_value_q75",
+                 "greedy_regret_cum_mean", "greedy_regret_cum_lo95", "greedy_regret_cum_hi95",
+                 "online_regret_cum_mean", "online_regret_cum_lo95", "online_regret_cum_hi95",
+                 "return_mean", "policy_optimal_fraction")
+
+
 def write_curves_csv(path: Path, all_curves: dict[str, dict[str, dict[str, np.ndarray]]], v_star: dict[str, float]) -> None:
-    """Per scenario, method and episode: mean, std, quartiles of ``V_hat(s0)``, the mean ``|V_hat(s0) - V*(s0)|``,
-    and mean, std, quartiles of the greedy policy's true value at s0."""
-    cols = ["scenario", "method", "episode", "v_hat_mean", "v_hat_std", "v_hat_q25", "v_hat_q75", "abs_error_mean",
-            "policy_value_mean", "policy_value_std", "policy_value_q25", "policy_value_q75"]
-    lines = [",".join(cols)]
+    """Per scenario, method and episode (:data:`CURVE_COLUMNS`): mean, std, quartiles of ``V_hat(s0)``, the mean
+    ``|V_hat(s0) - V*(s0)|``; mean, std, quartiles of the greedy policy's true value at s0; the cumulative
+    greedy-policy and online regret (mean over trials and its 95 % t band, :func:`mean_band`); the mean
+    discounted return collected; and the fraction of trials whose greedy policy is optimal."""
+    lines = [",".join(CURVE_COLUMNS)]
     for key, by_method in all_curves.items():
+        vs = v_star[key]
         for method, c in by_method.items():
             stats = []
-            err = np.abs(c["values"] - v_star[key]).mean(0)
+            err = np.abs(c["values"] - vs).mean(0)
             for arr in (c["values"], c["policy_values"]):
                 q25, q75 = np.quantile(arr, [0.25, 0.75], axis=0)
                 stats += [arr.mean(0), arr.std(0), q25, q75]
             stats.insert(4, err)
+            stats += list(mean_band(cumulative_regret(c["policy_values"], vs)))
+            returns = c.get("returns")
+            nan = np.full(c["values"].shape[1], np.nan)
+            stats += list(mean_band(cumulative_regret(returns, vs))) if returns is not None else [nan, nan, nan]
+            stats.append(returns.mean(0) if returns is not None else nan)
+            stats.append(policy_is_optimal(c["policy_values"], vs).mean(0))
             table = np.column_stack(stats)
             for e, row in enumerate(table, start=1):
                 lines.append(f"{key},{method},{e}," + ",".join(f"{x:.6g}" for x in row))
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
+def scenario_comparisons(curves: dict[str, dict[str, np.ndarray]], v_star: float, *, seed: int, key: str) -> list[dict[str, Any]]:
+    """:func:`comparisons_table` for the learners of the registry among ``curves``: each causal learner with its
+    registry baseline, and the best causal (uses the bounds) against the best context-blind learner."""
+    from causalnav.agents import comparisons, learner
+
+    methods = list(curves)
+    causal = [m for m in methods if learner(m).needs_bounds]
+    blind = [m for m in methods if not learner(m).needs_bounds]
+    return comparisons_table(curves, v_star, pairs=comparisons(methods), causal=causal, blind=blind, seed=seed, key=key)
+
+
 def format_methods(methods: dict[str, dict[str, Any]]) -> list[str]:
-    """The per-method rows of a summary, with their header (shared with ``causalnav run``)."""
+    """The per-method rows of a summary, with their headers (shared with ``causalnav run``): today's metrics, then regret."""
     f = lambda x: "never" if x is None else f"{x:.0f}"  # noqa: E731
-    lines = [f"  {'method':<9} {'to band (q25 / median / q75)':>30} {'mean curve to band':>19} {'final |err|':>12} {'final policy value':>19}"]
+    lines = [f"  {'method':<12} {'to band (q25 / median / q75)':>30} {'mean curve to band':>19} {'final |err|':>12} {'final policy value':>19}"]
     for m, M in methods.items():
         e = M["episodes_to_band"]
-        lines.append(f"  {m:<9} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {f(M.get('mean_curve_episodes_to_band')):>19} "
+        lines.append(f"  {m:<12} {f(e['q25']) + ' / ' + f(e['median']) + ' / ' + f(e['q75']):>30} {f(M.get('mean_curve_episodes_to_band')):>19} "
                      f"{M['final_abs_error']:>12.4f} {M['final_policy_value']:>19.4f}")
+    if not all("regret" in M for M in methods.values()):
+        return lines
+    q = lambda Q: f"{f(Q['median'])} [{f(Q['q25'])}, {f(Q['q75'])}] {f(Q['mean'])}"  # noqa: E731
+    lines.append(f"  {'method':<12} {'greedy regret med [q25, q75] mean':>36} {'online regret med [q25, q75] mean':>36} "
+                 f"{'to optimal policy med [q25, q75] mean':>40} {'final optimal':>14}")
+    for m, M in methods.items():
+        R = M["regret"]
+        online = q(R["online"]) if "online" in R else "-"
+        lines.append(f"  {m:<12} {q(R['greedy']):>36} {online:>36} {q(M['episodes_to_optimal_policy']):>40} "
+                     f"{M['final_policy_optimal']:>14.0%}")
     return lines
+
+
+def format_comparisons(rows: list[dict[str, Any]]) -> list[str]:
+    """A scenario's ``comparisons``, one line each: ratio of means (or medians) with its paired bootstrap 95 % interval."""
+    out = []
+    for c in rows:
+        ci = "no interval" if c["ci95"] is None else f"ci95 [{c['ci95'][0]:.3f}, {c['ci95'][1]:.3f}]"
+        ratio = "undefined" if c["ratio"] is None else f"{c['ratio']:.3f}"
+        tag = "best causal / best blind" if c["kind"] == "best_causal_vs_best_blind" else "causal / baseline"
+        out.append(f"  {tag}: {c['method']} / {c['baseline']} {c['metric']} (ratio of {c['ratio_of']}s) = {ratio}, {ci}: {c['reading']}")
+    return out

@@ -39,10 +39,10 @@ from causalnav.tabular.model import ContextualMDP, policy_value
 MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
-FINGERPRINT_VERSION = 2
+FINGERPRINT_VERSION = 3  # 3: trial files gain ``returns`` (the discounted return collected per episode)
 
 #: The arrays a trial returns and writes.
-RESULT_KEYS = ("values", "policy_values", "lengths")
+RESULT_KEYS = ("values", "policy_values", "lengths", "returns")
 
 
 class EnvFactory(Protocol):
@@ -153,7 +153,8 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     """Train one learner for one trial; write the result atomically if ``spec.path`` is set.
 
     Returns:
-        ``values`` (E,), ``policy_values`` (E,), ``lengths`` (E,).
+        ``values`` (E,), ``policy_values`` (E,), ``lengths`` (E,), and ``returns`` (E,), the
+        discounted return (the model's ``gamma``) the learner collected in each episode.
     """
     model, s0 = spec.model, spec.start_state
     env = spec.env()
@@ -165,10 +166,10 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])
     try:
         res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
-                    eval_policy_value=evaluate)
+                    eval_policy_value=evaluate, gamma=model.gamma)
     finally:
         env.close()
-    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths}
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths, "returns": res.returns}
     if spec.path is not None:
         atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
     return out
