@@ -1,7 +1,8 @@
 """Typed configuration: TOML files and command-line overrides fill frozen dataclasses, with errors that name the key.
 
 Any frozen dataclass whose fields carry type hints can be loaded; nested dataclasses
-become TOML tables, ``tuple[X, ...]`` of dataclasses become arrays of tables.
+become TOML tables, ``tuple[X, ...]`` of dataclasses become arrays of tables, and
+``dict[str, X]`` a table of named ``X`` (keys chosen by the user, e.g. learner names).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ def _describe(tp: Any) -> str:
         return " or ".join(_describe(a) for a in get_args(tp))
     if origin is tuple:
         return f"a list of {_describe(get_args(tp)[0])}"
+    if origin is dict:
+        return f"a table of {_describe(get_args(tp)[1])}"
     if tp is type(None):
         return "absent"
     if dataclasses.is_dataclass(tp):
@@ -67,6 +70,13 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
         if len(args) != len(value):
             raise ConfigError(f"{where}: expected {len(args)} entries, got {len(value)}")
         return tuple(_convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict:
+        key_type, value_type = get_args(tp)
+        if key_type is not str:
+            raise TypeError(f"unsupported config type {tp!r} at {where}: table keys are strings")
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a table, got {value!r}")
+        return {k: _convert(value_type, v, f"{where}.{k}") for k, v in value.items()}
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a table, got {value!r}")
@@ -122,6 +132,8 @@ def to_dict(obj: Any) -> Any:
         return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_dict(v) for k, v in obj.items()}
     return obj
 
 

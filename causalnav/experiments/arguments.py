@@ -52,6 +52,9 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     p.add_argument("--seed", type=int, help="root seed, a whole number >= 0 (default: the config's seed)")
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--hyper", choices=("each-tuned", "baseline", "both"), type=str,
+                   help="the causal learners' hyperparameters: each its own tuned values, its baseline's, or both "
+                        "(two summary blocks) (default: the config's learning.hyper)")
 
 
 def check_learning_arguments(args: argparse.Namespace) -> None:
@@ -62,6 +65,8 @@ def check_learning_arguments(args: argparse.Namespace) -> None:
             raise UserError(f"--{flag} must be a positive whole number, got {v}")
     if getattr(args, "seed", None) is not None and args.seed < 0:
         raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
+    if getattr(args, "hyper", None) is not None:
+        args.hyper = args.hyper.replace("-", "_")  # the flag's spelling -> the config's
 
 
 def run_dir(config_name: str, out: str | Path | None = None) -> Path:

@@ -11,7 +11,7 @@ Shipped configs are read from the package (:mod:`causalnav.resources`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -29,30 +29,48 @@ MAX_TRIALS = 100_000
 
 @dataclass(frozen=True)
 class GridConfig:
-    """The small grid on which each baseline's hyperparameters were chosen (``causalnav reproduce --tune``).
+    """The grid on which every learner's hyperparameters are chosen (``causalnav reproduce --tune``, ``causalnav run --tune``).
 
-    Every combination is run for the baseline alone (Q-learning, UCB-Q); the combination with
-    the smallest median episodes-to-band (ties: smaller final error) wins, and the causal
-    variant is then given the same values.
+    Each learner of ``learning.methods`` is screened on its family's grid (the ``q`` axes
+    for Q-learning and its causal variants, the ``ucb`` axes for UCB-Q and its), the same
+    grid and budget for a baseline and its causal variants, on tuning seeds disjoint from the
+    measured ones. A point's score is the mean greedy-policy regret over ``trials`` tuning
+    trials; the smallest wins. A winner on an edge of an axis extends that axis by one value
+    (geometrically for log axes, by the last step for linear ones, never past the
+    hyperparameter's admissible range), up to ``max_extensions`` times, until it is interior.
     """
 
-    q_epsilon: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3)
-    """Candidate ``q.epsilon`` values."""
+    q_epsilon: tuple[float, ...] = (0.02, 0.05, 0.1, 0.2)
+    """Candidate ``epsilon`` values (log axis, admissible (0, 1])."""
     q_lr_exponent: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0)
-    """Candidate ``q.lr_exponent`` values."""
-    ucb_bonus_scale: tuple[float, ...] = (0.0003, 0.001, 0.003, 0.01)
-    """Candidate ``ucb.bonus_scale`` values."""
+    """Candidate ``lr_exponent`` values (linear axis, admissible (0.5, 1])."""
+    ucb_bonus_scale: tuple[float, ...] = (0.00003, 0.0001, 0.0003, 0.001, 0.003)
+    """Candidate ``bonus_scale`` values (log axis, admissible [0, inf): 0 is plain optimism, no bonus)."""
     ucb_horizon: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0)
-    """Candidate ``ucb.horizon`` values (H)."""
-    trials: int = 12
-    """Trials per grid point, on seeds the measurement does not use (episodes-to-band is noisy: 6 trials mis-ranked points)."""
+    """Candidate ``horizon`` values H (log axis, admissible [1, inf))."""
+    trials: int = 10
+    """Tuning trials per grid point (the regret of one trial varies by a factor of 2 or more between seeds)."""
+    episodes: int | None = None
+    """Episodes per tuning trial; absent: ``learning.episodes`` (the budget the reported regret is measured over)."""
+    max_extensions: int = 3
+    """How many times an axis may be extended past an edge winner."""
 
     def __post_init__(self) -> None:
         for name in ("q_epsilon", "q_lr_exponent", "ucb_bonus_scale", "ucb_horizon"):
             if not getattr(self, name):
                 raise ValueError(f"grid.{name} must list at least one value")
+            if len(set(getattr(self, name))) != len(getattr(self, name)):
+                raise ValueError(f"grid.{name} lists a value twice")
         if self.trials < 1:
             raise ValueError("grid.trials must be positive")
+        if self.episodes is not None and self.episodes < 1:
+            raise ValueError("grid.episodes must be positive (or absent: learning.episodes)")
+        if self.max_extensions < 0:
+            raise ValueError("grid.max_extensions must be >= 0")
+
+
+#: What a run gives the causal learners: each its own tuned values, its baseline's, or both (two summary blocks).
+HyperSetting = Literal["each_tuned", "baseline", "both"]
 
 
 @dataclass(frozen=True)
@@ -70,13 +88,21 @@ class LearningConfig:
     methods: tuple[str, ...] = ("q", "cbc_q", "ucb_q", "cb_ucb_q")
     """Which learners to run: names of the registry (:data:`causalnav.agents.registry.LEARNERS`); the paper's four by default."""
     q: QLearningHyper = field(default_factory=QLearningHyper)
-    """Q-learning / CBC-Q hyperparameters."""
+    """The Q-learning family's hyperparameters (Q-learning's own; its causal variants' unless ``tuned`` names them)."""
     ucb: UCBQHyper = field(default_factory=UCBQHyper)
-    """UCB-Q / CB-UCB-Q hyperparameters."""
+    """The UCB-Q family's hyperparameters (UCB-Q's own; its causal variants' unless ``tuned`` names them)."""
+    tuned: dict[str, dict[str, float | bool]] = field(default_factory=dict)
+    """Per learner, its own tuned values (``[learning.tuned.cbc_q]``, ...); a key it leaves out
+    is the family table's (``q`` or ``ucb``). A learner not named here uses the family table."""
+    hyper: HyperSetting = "both"
+    """``each_tuned``: every learner with its own values (``tuned``, else the family table);
+    ``baseline``: every causal learner with its registry baseline's values; ``both``: each tuned,
+    and a second summary block (``with_baseline_hyper``) for the causal learners whose values
+    differ from their baseline's."""
     grid: GridConfig = field(default_factory=GridConfig)
-    """Where ``q`` and ``ucb`` were chosen from (evidence, rerun with ``causalnav reproduce --tune``)."""
+    """Where the values were chosen from (evidence, rerun with ``causalnav reproduce --tune``)."""
     tuning_note: str = ""
-    """How the shipped ``q`` and ``ucb`` values were chosen, in words."""
+    """How the shipped values were chosen, in words."""
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -96,10 +122,51 @@ class LearningConfig:
             learner(m)  # an unknown name is an error naming the registered ones
         if len(set(self.methods)) != len(self.methods):
             raise ValueError("methods lists a learner twice")
+        for m in self.tuned:
+            try:
+                learner(m)
+            except ValueError as exc:
+                raise ValueError(f"tuned.{m}: {exc}") from None
+            try:
+                self.hyper_for(m)
+            except ConfigError as exc:  # re-raised as a plain error so that the loader prefixes the file and table
+                raise ValueError(str(exc)) from None
 
     def hyper_for(self, method: str) -> QLearningHyper | UCBQHyper:
-        """The hyperparameters of ``method``: the ``[learning]`` table its registry row names."""
-        return getattr(self, learner(method).hyper_field)
+        """``method``'s own hyperparameters: the family table its registry row names, updated by ``tuned[method]``.
+
+        Raises:
+            ConfigError: a ``tuned`` table with a key its learner does not take, or a bad value.
+        """
+        spec = learner(method)
+        family = getattr(self, spec.hyper_field)
+        own = self.tuned.get(method)
+        if not own:
+            return family
+        return from_dict(spec.hyper_type, {**asdict(family), **own}, where=f"tuned.{method}")
+
+    def baseline_hyper_for(self, method: str) -> QLearningHyper | UCBQHyper:
+        """The values ``method`` runs with under ``hyper = "baseline"``: its registry baseline's own (a baseline: its own)."""
+        base = learner(method).baseline
+        return self.hyper_for(method if base is None else base)
+
+    @property
+    def primary_setting(self) -> str:
+        """The setting of the main summary block: ``baseline`` under ``hyper = "baseline"``, else ``each_tuned``."""
+        return "baseline" if self.hyper == "baseline" else "each_tuned"
+
+    def rerun_with_baseline_values(self) -> tuple[str, ...]:
+        """Under ``hyper = "both"``: the causal learners of ``methods`` whose own values differ from their baseline's
+        (run a second time, with the baseline's); otherwise none."""
+        if self.hyper != "both":
+            return ()
+        return tuple(m for m in self.methods if learner(m).baseline is not None and self.hyper_for(m) != self.baseline_hyper_for(m))
+
+    def hyper_in(self, method: str, setting: str) -> QLearningHyper | UCBQHyper:
+        """``method``'s values under ``setting`` (``each_tuned`` or ``baseline``)."""
+        if setting not in ("each_tuned", "baseline"):
+            raise ValueError(f"setting must be 'each_tuned' or 'baseline', got {setting!r}")
+        return self.hyper_for(method) if setting == "each_tuned" else self.baseline_hyper_for(method)
 
 
 @dataclass(frozen=True)

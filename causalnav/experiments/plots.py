@@ -1,10 +1,12 @@
-"""Learning-curve figures (the paper's Figs. 4-7) as PNG files; matplotlib is imported here only."""
+"""Learning-curve figures (the paper's Figs. 4-7, with the regret beside them) as PNG files; matplotlib is imported here only."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+
+from causalnav.experiments.scoring import cumulative_regret, mean_band, policy_is_optimal
 
 #: Colours as in the paper: the baseline blue, the causal variant magenta; reference lines black, red, green.
 METHOD_STYLE = {
@@ -13,82 +15,163 @@ METHOD_STYLE = {
     "ucb_q": ("UCB-Q", "tab:blue"),
     "cb_ucb_q": ("CB-UCB-Q (Alg. 3)", "m"),
 }
+#: Colours of further learners in one figure, in order (the registry may grow).
+EXTRA_COLOURS = ("tab:orange", "tab:green", "tab:brown", "tab:olive", "tab:cyan")
 LINE_STYLE = {
     "naive model value": ("k", "--"),
     "naive policy, true return": ("tab:red", "-"),
     "V* (true model)": ("tab:green", "--"),
 }
+#: Log-spaced episode bins of the "greedy policy optimal" panel.
+OPTIMAL_BINS = 48
+
+
+def _log_bins(episodes: int, n_bins: int = OPTIMAL_BINS) -> np.ndarray:
+    """Bin edges ``1 = e_0 < e_1 < ... = episodes + 1``, roughly geometric (the first bins hold one episode each)."""
+    edges = np.unique(np.round(np.geomspace(1, episodes + 1, n_bins + 1)).astype(int))
+    edges[0], edges[-1] = 1, episodes + 1
+    return np.unique(edges)
+
+
+def binned_fraction(flags: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """The fraction of true entries of ``flags`` (trials, E) in each episode bin ``[e_i, e_{i+1})`` (1-based episodes), shape (bins,)."""
+    return np.array([flags[:, a - 1:b - 1].mean() for a, b in zip(edges[:-1], edges[1:])])
+
+
+def _styles(methods: list[str]) -> dict[str, tuple[str, str]]:
+    out, extra = {}, iter(EXTRA_COLOURS)
+    for m in methods:
+        out[m] = METHOD_STYLE.get(m) or (m, next(extra, "grey"))
+    return out
 
 
 def plot_comparison(
     path: str | Path,
     curves: dict[str, dict[str, np.ndarray]],
     *,
+    v_star: float,
     lines: dict[str, float],
     band: tuple[float, float] | None = None,
     value_bounds: tuple[float, float] | None = None,
     title: str = "",
+    dashed: dict[str, tuple[str, dict[str, np.ndarray]]] | None = None,
 ) -> Path:
-    """Two panels against episodes (log scale): the learner's ``V_hat(s0)`` and its greedy policy's true value.
+    """Four panels against episodes: the paper's two (left) and the regret (right).
 
-    Each method is drawn as the mean over trials with the 10-90 % range of the trials
-    shaded; ``lines`` are horizontal references (naive value, naive policy return, V*).
+    (a) the learner's ``V_hat(s0)`` (log episodes; mean over trials, 10-90 % of trials
+    shaded); (b) the fraction of (trial, episode) pairs whose greedy policy is optimal at
+    s0, per log-spaced bin of episodes (the paper's per-episode true value flickers between
+    optimal and not from one episode to the next, which draws as a solid block); (c) the
+    cumulative greedy-policy regret and (d) the cumulative online regret (mean over
+    trials, 95 % t band of the mean). Where a mean curve leaves panel (a)'s axes (the
+    optimistic start of UCB-Q), the panel says so.
 
     Args:
         path: output PNG.
-        curves: method -> ``{"values": (trials, E), "policy_values": (trials, E)}``.
-        lines: label -> value at the start state.
-        band: ``(V* - band, V* + band)``, drawn lightly in the top panel.
-        value_bounds: the causal bounds ``[V_lo(s0), V_hi(s0)]``, drawn as dotted lines in the top panel.
+        curves: method -> ``{"values", "policy_values", "returns"}``, each (trials, E).
+        v_star: ``V*(s0)``, the regret's reference.
+        lines: label -> value at the start state, horizontal references in panel (a).
+        band: ``(V* - band, V* + band)``, drawn lightly in panel (a).
+        value_bounds: the causal bounds ``[V_lo(s0), V_hi(s0)]``, dotted in panel (a).
         title: figure title.
+        dashed: further curves drawn dashed in the regret panels only, as
+            ``name -> (label, curves)`` (a causal learner with its baseline's hyperparameters).
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_v, ax_p) = plt.subplots(2, 1, figsize=(8.5, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    fig, axes = plt.subplots(2, 2, figsize=(14, 8.6), gridspec_kw={"height_ratios": [3, 2]})
+    (ax_v, ax_g), (ax_p, ax_o) = axes
+    style = _styles(list(curves) + list(dashed or {}))
+    E = next(iter(curves.values()))["values"].shape[1]
+    episodes = np.arange(1, E + 1)
+
+    # (a) the value estimate, as in the paper.
     refs = list(lines.values()) + (list(value_bounds) if value_bounds else [])
-    means = []
+    means = {m: c["values"].mean(0) for m, c in curves.items()}
     for method, c in curves.items():
-        label, colour = METHOD_STYLE.get(method, (method, None))
-        for ax, arr, tag in ((ax_v, c["values"], ""), (ax_p, c["policy_values"], "_")):
-            episodes = np.arange(1, arr.shape[1] + 1)
-            p10, p90 = np.quantile(arr, [0.1, 0.9], axis=0)
-            ax.plot(episodes, arr.mean(0), color=colour, lw=1.6, label=f"{tag}{label}: mean over trials")
-            ax.fill_between(episodes, p10, p90, color=colour, alpha=0.18, lw=0, label=f"{tag}{label}: 10-90 % of trials")
-        means.append(c["values"].mean(0))
-    for ax, tag in ((ax_v, ""), (ax_p, "_")):
-        for label, value in lines.items():
-            colour, ls = LINE_STYLE.get(label, ("grey", ":"))
-            ax.axhline(value, color=colour, ls=ls, lw=1.3, label=f"{tag}{label} = {value:.3f}")
-        ax.grid(alpha=0.3, which="both")
-        ax.set_xscale("log")
+        label, colour = style[method]
+        p10, p90 = np.quantile(c["values"], [0.1, 0.9], axis=0)
+        ax_v.plot(episodes, means[method], color=colour, lw=1.6, label=label)
+        ax_v.fill_between(episodes, p10, p90, color=colour, alpha=0.18, lw=0)
+    for label, value in lines.items():
+        colour, ls = LINE_STYLE.get(label, ("grey", ":"))
+        ax_v.axhline(value, color=colour, ls=ls, lw=1.3, label=f"{label} = {value:.3f}")
     if band is not None:
         ax_v.axhspan(*band, color="tab:green", alpha=0.10, lw=0, label=f"band V* +/- {(band[1] - band[0]) / 2:g}")
     if value_bounds is not None:
         for v in value_bounds:
             ax_v.axhline(v, color="grey", ls=":", lw=1.2)
         ax_v.plot([], [], color="grey", ls=":", label=f"causal bounds on V*(s0): [{value_bounds[0]:.2f}, {value_bounds[1]:.2f}]")
-    # Optimistic learners start near r_max / (1 - gamma): show where the means spend most
-    # of the run, not their first episodes, so the reference lines stay readable.
-    m = np.concatenate(means)
+    # Optimistic learners start near r_max / (1 - gamma): the axes show where the means spend
+    # most of the run, and the panel names every curve that leaves them and until when.
+    m = np.concatenate(list(means.values()))
     lo = min(min(refs), float(np.quantile(m, 0.02))) - 0.3
     hi = max(max(refs), float(np.quantile(m, 0.9))) + 0.3
     ax_v.set_ylim(lo, hi)
-    all_pol = np.concatenate([c["policy_values"].ravel() for c in curves.values()])
-    ax_p.set_ylim(min(min(lines.values()) - 0.5, float(np.quantile(all_pol, 0.02)) - 0.3), max(lines.values()) + 0.5)
+    notes = []
+    for method, mc in means.items():
+        out = np.flatnonzero((mc > hi) | (mc < lo))
+        if out.size:
+            where = "above" if mc[out[0]] > hi else "below"
+            notes.append(f"{style[method][0]}: mean {where} the axes in episodes {out[0] + 1}-{out[-1] + 1} "
+                         f"(starts at {mc[0]:.3g})")
+    if notes:
+        ax_v.text(0.99, 0.97, "clipped: " + "\n".join(notes), transform=ax_v.transAxes, ha="right", va="top", fontsize=7.5,
+                  bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.9))
     ax_v.set_ylabel(r"value estimate $\hat V(s_0)$")
-    ax_p.set_ylabel("true value of the greedy policy at $s_0$")
-    ax_p.set_xlabel("episode (log scale)")
-    ax_v.set_title(title, fontsize=10)
+    ax_v.set_title(r"(a) $\hat V(s_0)$: mean over trials, 10-90 % of trials shaded", fontsize=9)
+
+    # (b) how often the greedy policy is optimal, per log-spaced bin of episodes.
+    edges = _log_bins(E)
+    for method, c in curves.items():
+        label, colour = style[method]
+        ax_p.stairs(binned_fraction(policy_is_optimal(c["policy_values"], v_star), edges), edges, color=colour, lw=1.8,
+                    baseline=None, label=label)
+    ax_p.set_ylim(-0.03, 1.03)
+    ax_p.set_ylabel("greedy policy optimal\n(fraction of trials x episodes)")
+    ax_p.set_title(f"(b) greedy policy optimal at $s_0$ ($V^{{\\pi_k}}(s_0) \\geq V^* - 10^{{-6}}|V^*|$), "
+                   f"per log-spaced bin of episodes", fontsize=9)
+
+    # (c), (d) cumulative regret, mean and 95 % band of the mean.
+    n_trials = next(iter(curves.values()))["values"].shape[0]
+    for ax, key, name in ((ax_g, "policy_values", "greedy-policy"), (ax_o, "returns", "online")):
+        drawn = [(m, c, "-") for m, c in curves.items()] + [(m, c, "--") for m, (_, c) in (dashed or {}).items()]
+        for method, c, ls in drawn:
+            if c.get(key) is None:
+                continue
+            label = style[method][0] if ls == "-" else dashed[method][0]
+            colour = style[method][1]
+            mean, lo95, hi95 = mean_band(cumulative_regret(c[key], v_star))
+            ax.plot(episodes, mean, color=colour, lw=1.6, ls=ls, label=label)
+            ax.fill_between(episodes, lo95, hi95, color=colour, alpha=0.15 if ls == "-" else 0.08, lw=0)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_ylabel(f"cumulative {name} regret")
+    ax_g.set_title(r"(c) greedy-policy regret $\sum_{j \leq k} (V^* - V^{\pi_j}(s_0))$: mean, 95 % band of the mean"
+                   f" ({n_trials} trials)", fontsize=9)
+    ax_o.set_title(r"(d) online regret $\sum_{j \leq k} (V^* - G_j)$, $G_j$ the discounted return collected: mean, 95 % band",
+                   fontsize=9)
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3, which="both")
+        ax.set_xscale("log")
+        ax.set_xlim(0.9, E * 1.1)
+    for ax in (ax_p, ax_o):
+        ax.set_xlabel("episode (log scale)")
+    fig.suptitle(title, fontsize=11)
     handles, labels = ax_v.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.13, 1, 1))
+    h2, l2 = ax_g.get_legend_handles_labels()
+    for h, lab in zip(h2, l2):
+        if lab not in labels:
+            handles.append(h)
+            labels.append(lab)
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8.5, frameon=False)
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=100)
     plt.close(fig)
     tmp.replace(path)  # appear whole or not at all, like every other result file
     return path

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -35,13 +34,14 @@ from typing import Any
 
 import numpy as np
 
-from causalnav.agents import QLearningHyper, comparisons
+from causalnav.agents import comparisons, learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.errors import UserError
 from causalnav.experiments.config import LearningConfig, load_run_config
-from causalnav.experiments.scoring import (format_comparisons, format_methods, scenario_comparisons, score_method,
+from causalnav.experiments.scoring import (format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method,
                                            write_curves_csv)
-from causalnav.experiments.trials import MEASURE, TUNE, TabularEnvFactory, TrialSpec, run_trials, stack_results
+from causalnav.experiments.trials import (BASELINE_VALUES_SUFFIX, MEASURE, TabularEnvFactory, TrialSpec, run_trials,
+                                          stack_results)
 
 DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 
@@ -80,28 +80,34 @@ class ScenarioRun:
 
 def make_specs(run: ScenarioRun, methods: Iterable[str], *, trials: int, purpose: int, out: Path | None,
                hyper_override: dict[str, Any] | None = None, q_start: np.ndarray | None = None,
-               folder: str | None = None) -> list[TrialSpec]:
+               folder: str | None = None, setting: str | None = None) -> list[TrialSpec]:
     """The trial specs of one scenario (``out`` None: results are returned, not written).
 
-    ``q_start`` and ``folder`` serve the noise-floor diagnostic: Q-learning on the same
-    seeds as its measured trials, started at a given table, written under ``folder``.
+    ``setting`` (``each_tuned`` or ``baseline``; default the config's main setting) picks
+    each learner's values (:meth:`LearningConfig.hyper_in`); under ``baseline`` a causal
+    learner's trials go to ``<method>@baseline-values``. ``q_start`` and ``folder`` serve
+    the noise-floor diagnostic: Q-learning on the same seeds as its measured trials,
+    started at a given table, written under ``folder``.
     """
     b, L = run.bounds, run.learning
     model, s0 = b.scenario.model, b.scenario.start_state
     env = TabularEnvFactory(model, L.max_steps)
+    setting = setting or L.primary_setting
     specs = []
     for method in methods:
-        hyper = (hyper_override or {}).get(method) or L.hyper_for(method)
+        hyper = (hyper_override or {}).get(method) or L.hyper_in(method, setting)
+        tail = BASELINE_VALUES_SUFFIX if setting == "baseline" and learner(method).baseline is not None else ""
         for k in range(trials):
-            path = None if out is None else str(out / "trials" / run.key / (folder or method) / f"trial-{k:03d}.npz")
+            path = None if out is None else str(out / "trials" / run.key / (folder or method + tail) / f"trial-{k:03d}.npz")
             specs.append(TrialSpec(key=run.key, method=method, trial=k, seed=run.config.seed, purpose=purpose, episodes=L.episodes,
                                    max_steps=L.max_steps, hyper=hyper, model=model, env=env, q_lo=b.values.Q_lo,
                                    q_hi=b.values.Q_hi, start_state=s0, path=path, q_start=q_start))
     return specs
 
 
-def prepare(config_names: list[str], *, trials: int | None, episodes: int | None, seed: int | None) -> list[ScenarioRun]:
-    """Load each config, apply the command-line overrides, and compute its bounds."""
+def prepare(config_names: list[str], *, trials: int | None, episodes: int | None, seed: int | None,
+            hyper: str | None = None) -> list[ScenarioRun]:
+    """Load each config, apply the command-line overrides (``hyper``: ``learning.hyper``), and compute its bounds."""
     from causalnav.experiments.bounds_stage import compute_bounds
 
     runs, keys = [], set()
@@ -109,7 +115,7 @@ def prepare(config_names: list[str], *, trials: int | None, episodes: int | None
         cfg = load_run_config(name)
         L = cfg.learning
         try:
-            L = dataclasses.replace(L, **{k: v for k, v in (("trials", trials), ("episodes", episodes)) if v is not None})
+            L = dataclasses.replace(L, **{k: v for k, v in (("trials", trials), ("episodes", episodes), ("hyper", hyper)) if v is not None})
         except ValueError as exc:
             raise UserError(str(exc)) from None
         cfg = dataclasses.replace(cfg, learning=L, seed=cfg.seed if seed is None else seed)
@@ -122,12 +128,18 @@ def prepare(config_names: list[str], *, trials: int | None, episodes: int | None
     return runs
 
 
-def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]]) -> dict[str, Any]:
-    """The ``S`` object of ``summary.json`` for one scenario."""
+def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]],
+                     rerun: dict[str, dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
+    """The ``S`` object of ``summary.json`` for one scenario.
+
+    Args:
+        curves: per method, the main block's curves.
+        rerun: under ``hyper = "both"``, the causal learners rerun with their baseline's values.
+    """
     b, L = run.bounds, run.learning
     s0 = b.scenario.start_state
     v_star = float(b.optimum.V[s0])
-    return {
+    S = {
         "start_state": b.scenario.cell(s0),
         "V_star": v_star,
         "naive_value": float(b.naive.V[s0]),
@@ -139,7 +151,9 @@ def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]])
         "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band, returns=c.get("returns"))
                     for m, c in curves.items()},
         "comparisons": scenario_comparisons(curves, v_star, seed=run.config.seed, key=run.key),
+        **hyper_blocks(L, curves, rerun, v_star, seed=run.config.seed, key=run.key),
     }
+    return S
 
 
 def write_tables(out: Path, runs: list[ScenarioRun]) -> None:
@@ -168,12 +182,15 @@ def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[
 
 def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, episodes: int | None = None,
               seed: int | None = None, workers: int = 1, show_progress: bool = True, rerun: bool = False,
-              log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Run the whole job into ``out``; returns the summary (also written as ``summary.json``)."""
+              hyper: str | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the whole job into ``out``; returns the summary (also written as ``summary.json``).
+
+    ``hyper`` overrides every config's ``learning.hyper`` (``each_tuned``, ``baseline`` or ``both``).
+    """
     from causalnav.configio import to_dict
 
     t0 = time.perf_counter()
-    runs = prepare(config_names, trials=trials, episodes=episodes, seed=seed)
+    runs = prepare(config_names, trials=trials, episodes=episodes, seed=seed, hyper=hyper)
     for r in runs:
         atomic_write_json(out / f"config-{r.key}.json", {"config_name": r.name, **to_dict(r.config)})
     specs = [s for r in runs for s in make_specs(r, r.learning.methods, trials=r.learning.trials, purpose=MEASURE, out=out)]
@@ -183,13 +200,19 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     floor = [s for r in runs if "q" in r.learning.methods
              for s in make_specs(r, ["q"], trials=r.learning.trials, purpose=MEASURE, out=out,
                                  q_start=r.bounds.optimum.Q, folder=NOISE_FLOOR)]
-    results = run_trials(specs + floor, workers=workers, desc="reproduce", show_progress=show_progress)
-    results, floor_results = results[: len(specs)], results[len(specs):]
+    # hyper = "both": the causal learners whose own values differ from their baseline's, again with the baseline's.
+    again = [s for r in runs for s in make_specs(r, r.learning.rerun_with_baseline_values(), trials=r.learning.trials,
+                                                  purpose=MEASURE, out=out, setting="baseline")]
+    results = run_trials(specs + floor + again, workers=workers, desc="reproduce", show_progress=show_progress)
+    results, floor_results, again_results = (results[: len(specs)], results[len(specs):len(specs) + len(floor)],
+                                             results[len(specs) + len(floor):])
 
     stacked = stack_results(specs, results)
     all_curves: dict[str, dict[str, dict[str, np.ndarray]]] = {r.key: stacked.get(r.key, {}) for r in runs}
+    stacked_again = stack_results(again, again_results)
+    rerun_curves = {r.key: stacked_again.get(r.key, {}) for r in runs}
 
-    summary = {"scenarios": {r.key: scenario_summary(r, all_curves[r.key]) for r in runs}}
+    summary = {"scenarios": {r.key: scenario_summary(r, all_curves[r.key], rerun_curves[r.key]) for r in runs}}
     atomic_write_json(out / "summary.json", summary)
     diagnostics: dict[str, Any] = {}
     for key in all_curves:
@@ -209,7 +232,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
 
     for r in runs:
         S = summary["scenarios"][r.key]
-        plot_comparisons(out, r.key, S, all_curves[r.key], figure_numbers=PAPER_FIGURES,
+        plot_comparisons(out, r.key, S, all_curves[r.key], figure_numbers=PAPER_FIGURES, rerun=rerun_curves[r.key],
                          title=f"{r.key} scenario ({r.name}), {S['trials']} trials, start {S['start_state']}")
     if rerun:
         record_rerun(out, runs, all_curves)
@@ -224,15 +247,17 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
 
 
 def plot_comparisons(out: Path, key: str, S: dict[str, Any], curves: dict[str, dict[str, np.ndarray]], *,
-                     figure_numbers: dict[tuple[str, str], int], title: str) -> None:
+                     figure_numbers: dict[tuple[str, str], int], title: str,
+                     rerun: dict[str, dict[str, np.ndarray]] | None = None) -> None:
     """One figure per (baseline, causal learner) pair of the registry among the curves (shared with ``causalnav run``).
 
     Args:
         S: the scenario's summary (``V_star``, ``band``, ``value_bounds``, naive values).
-        curves: per method, ``values`` and ``policy_values`` of shape (trials, E).
+        curves: per method, ``values``, ``policy_values`` and ``returns`` of shape (trials, E).
         figure_numbers: (key, causal learner) -> the paper's figure number, for file names and titles.
+        rerun: causal learners rerun with their baseline's values, drawn dashed in the regret panels.
     """
-    from causalnav.experiments.plots import plot_comparison
+    from causalnav.experiments.plots import METHOD_STYLE, plot_comparison
 
     for base, causal in comparisons(list(curves)):
         fig = figure_numbers.get((key, causal))
@@ -243,6 +268,9 @@ def plot_comparisons(out: Path, key: str, S: dict[str, Any], curves: dict[str, d
         plot_comparison(
             out / name,
             {m: curves[m] for m in (base, causal) if m in curves},
+            v_star=S["V_star"],
+            dashed={causal: (f"{METHOD_STYLE.get(causal, (causal,))[0]} with {METHOD_STYLE.get(base, (base,))[0]}'s values",
+                             rerun[causal])} if rerun and causal in rerun else None,
             lines=lines,
             band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
             value_bounds=tuple(S["value_bounds"]),
@@ -257,59 +285,44 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"{key}: V*(s0) = {S['V_star']:.4f}, naive value {S['naive_value']:.4f}, naive policy return "
                      f"{S['naive_policy_return']:.4f}, value bounds [{S['value_bounds'][0]:.4f}, {S['value_bounds'][1]:.4f}], "
                      f"{S['trials']} trials x {S['episodes']} episodes")
-        lines += format_methods(S["methods"])
-        lines += format_comparisons(S.get("comparisons", []))
+        lines += format_hyper_blocks(S)
     return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------- the grid
 
 
+def tune_target_of(run: ScenarioRun) -> Any:
+    """The tuning target of a tabular scenario: its model, bounds and environment (:class:`~causalnav.experiments.tuning.TuneTarget`)."""
+    from causalnav.experiments.tuning import TuneTarget
+
+    b, L = run.bounds, run.learning
+    s0 = b.scenario.start_state
+    return TuneTarget(key=run.key, seed=run.config.seed, learning=L, model=b.scenario.model, start_state=s0,
+                      v_star=float(b.optimum.V[s0]), q_lo=b.values.Q_lo, q_hi=b.values.Q_hi,
+                      env=TabularEnvFactory(b.scenario.model, L.max_steps), max_steps=L.max_steps,
+                      env_note="the tabular scenario (TabularArena-v0), as measured")
+
+
 def tune(config_names: list[str], *, out: Path, episodes: int | None, seed: int | None, workers: int,
          show_progress: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Screen each baseline's grid (``[learning.grid]``) on the baseline alone; write ``tuning.json``.
+    """Screen every learner of each config on its family's grid (:mod:`causalnav.experiments.tuning`); write ``tuning.json``.
 
-    A grid point's score is the median episodes-to-band of the baseline over
-    ``grid.trials`` tuning trials (never = worse than any number), ties broken by the
-    final absolute error. Tuning seeds are disjoint from the measurement's.
+    A grid point's score is the learner's mean greedy-policy regret over ``grid.trials``
+    tuning trials of ``grid.episodes`` (default ``learning.episodes``; ``--episodes``
+    overrides both) episodes, on seeds disjoint from the measurement's; edge winners extend
+    their axis. Also writes ``tuning-<scenario>.toml``, the winners as config tables.
     """
-    runs = prepare(config_names, trials=None, episodes=episodes, seed=seed)
-    report: dict[str, Any] = {}
+    from causalnav.experiments.tuning import tune_target, write_tuning
+
+    runs = prepare(config_names, trials=None, episodes=None, seed=seed)
+    report = {}
     for r in runs:
-        G = r.learning.grid
-        grids = {
-            "q": [QLearningHyper(epsilon=e, lr_exponent=w, q_init=r.learning.q.q_init) for e, w in itertools.product(G.q_epsilon, G.q_lr_exponent)],
-            "ucb_q": [dataclasses.replace(r.learning.ucb, bonus_scale=c, horizon=h) for c, h in itertools.product(G.ucb_bonus_scale, G.ucb_horizon)],
-        }
-        specs, index = [], []
-        for method, hypers in grids.items():
-            for hyper in hypers:
-                ss = make_specs(r, [method], trials=G.trials, purpose=TUNE, out=None, hyper_override={method: hyper})
-                specs += ss
-                index += [(method, hyper)] * len(ss)
-        results = run_trials(specs, workers=workers, desc=f"tune {r.key}", show_progress=show_progress)
-        v_star = float(r.bounds.optimum.V[r.bounds.scenario.start_state])
-        rows: dict[str, list[dict[str, Any]]] = {"q": [], "ucb_q": []}
-        for (method, hyper), chunk_start in _chunks(index, G.trials):
-            vals = np.stack([results[chunk_start + i]["values"] for i in range(G.trials)])
-            pols = np.stack([results[chunk_start + i]["policy_values"] for i in range(G.trials)])
-            sc = score_method(vals, pols, v_star, r.learning.band)
-            rows[method].append({"hyper": dataclasses.asdict(hyper), **sc})
-        best = {}
-        for method, rs in rows.items():
-            rs.sort(key=lambda x: (np.inf if x["episodes_to_band"]["median"] is None else x["episodes_to_band"]["median"], x["final_abs_error"]))
-            best[method] = rs[0]["hyper"]
-            log(f"{r.key} {method}: best {rs[0]['hyper']} -> median episodes to band {rs[0]['episodes_to_band']['median']}, "
-                f"final |err| {rs[0]['final_abs_error']:.4f}")
-        report[r.key] = {"episodes": r.learning.episodes, "trials": G.trials, "band": r.learning.band, "best": best, "grid": rows}
-    atomic_write_json(out / "tuning.json", report)
-    log(f"wrote {out / 'tuning.json'}")
+        report[r.key] = tune_target(tune_target_of(r), out=out, workers=workers, episodes=episodes,
+                                    show_progress=show_progress, log=log)
+        write_tuning(out, report, {x.key: x.learning for x in runs if x.key in report}, log=lambda _: None)
+    write_tuning(out, report, {x.key: x.learning for x in runs}, log=log)
     return report
-
-
-def _chunks(index: list[tuple[str, Any]], size: int) -> Iterable[tuple[tuple[str, Any], int]]:
-    for start in range(0, len(index), size):
-        yield index[start], start
 
 
 # ---------------------------------------------------------------------------- CLI
@@ -327,7 +340,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_config_argument(p, multiple=True, default=DEFAULT_CONFIGS)
     add_learning_arguments(p, out_default="runs/out/reproduce-<timestamp>/")
-    p.add_argument("--tune", action="store_true", help="screen the baselines' hyperparameter grid instead (writes tuning.json)")
+    p.add_argument("--tune", action="store_true",
+                   help="screen every learner's hyperparameter grid instead, by mean greedy-policy regret on tuning seeds "
+                        "(writes tuning.json and the winners as config tables)")
     p.set_defaults(func=main)
 
 
@@ -343,5 +358,5 @@ def main(args: argparse.Namespace) -> int:
         tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)
     else:
         reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                  show_progress=not args.no_progress, rerun=args.rerun == "on")
+                  show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper)
     return 0

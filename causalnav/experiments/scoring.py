@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import zlib
 from collections.abc import Iterable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from causalnav.atomicio import atomic_write_text
+from causalnav.experiments.config import LearningConfig
 
 #: Relative tolerance of "the greedy policy is optimal" (see the module docstring).
 OPTIMAL_RTOL = 1e-6
@@ -319,6 +321,68 @@ def scenario_comparisons(curves: dict[str, dict[str, np.ndarray]], v_star: float
     causal = [m for m in methods if learner(m).needs_bounds]
     blind = [m for m in methods if not learner(m).needs_bounds]
     return comparisons_table(curves, v_star, pairs=comparisons(methods), causal=causal, blind=blind, seed=seed, key=key)
+
+
+def baseline_values_block(curves: dict[str, dict[str, np.ndarray]], rerun: dict[str, dict[str, np.ndarray]], v_star: float,
+                          band: float, *, causal: Iterable[str], hyper: dict[str, dict[str, Any]], seed: int, key: str) -> dict[str, Any]:
+    """The summary block ``with_baseline_hyper``: every causal learner with its registry baseline's values.
+
+    Args:
+        curves: the main block's curves (each learner with its own values).
+        rerun: the curves of the causal learners rerun with their baseline's values; a causal
+            learner absent here has the same values in both settings, and its main curves are used.
+        causal: the causal learners (with a registry baseline) among ``curves``.
+        hyper: per causal learner, the values of this block.
+
+    Returns:
+        ``{"hyper", "methods" (the causal learners' scores), "same_values_as_each_tuned", "comparisons"}``, the
+        comparisons on the main block's curves with every causal learner's replaced.
+    """
+    swapped = {m: (rerun.get(m, c) if m in set(causal) else c) for m, c in curves.items()}
+    causal = [m for m in curves if m in set(causal)]
+    return {
+        "hyper": {m: hyper[m] for m in causal},
+        "methods": {m: score_method(swapped[m]["values"], swapped[m]["policy_values"], v_star, band, returns=swapped[m].get("returns"))
+                    for m in causal},
+        "same_values_as_each_tuned": [m for m in causal if m not in rerun],
+        "comparisons": scenario_comparisons(swapped, v_star, seed=seed, key=key),
+    }
+
+
+def hyper_blocks(L: LearningConfig, curves: dict[str, dict[str, np.ndarray]], rerun: dict[str, dict[str, np.ndarray]] | None,
+                 v_star: float, *, seed: int, key: str) -> dict[str, Any]:
+    """``hyper_setting``, ``hyper`` (every learner's values in the main block) and, under ``hyper = "both"``,
+    ``with_baseline_hyper`` (shared with ``causalnav run``)."""
+    from causalnav.agents import learner
+
+    main = L.primary_setting
+    out: dict[str, Any] = {"hyper_setting": main, "hyper": {m: asdict(L.hyper_in(m, main)) for m in curves}}
+    if L.hyper == "both":
+        causal = [m for m in curves if learner(m).baseline is not None]
+        out["with_baseline_hyper"] = baseline_values_block(
+            curves, rerun or {}, v_star, L.band, causal=causal,
+            hyper={m: asdict(L.baseline_hyper_for(m)) for m in causal}, seed=seed, key=key)
+    return out
+
+
+def format_hyper_blocks(S: dict[str, Any]) -> list[str]:
+    """The per-method tables and comparisons of a scenario's summary, with the ``with_baseline_hyper`` block if present."""
+    lines = [f"  [{S.get('hyper_setting', 'each_tuned')}: "
+             + ("every learner with its own tuned values]" if S.get("hyper_setting", "each_tuned") == "each_tuned"
+                else "every causal learner with its baseline's values]")]
+    lines += format_methods(S["methods"])
+    lines += format_comparisons(S.get("comparisons", []))
+    B = S.get("with_baseline_hyper")
+    if B:
+        same = B["same_values_as_each_tuned"]
+        lines.append("  [baseline values: every causal learner with its baseline's values"
+                     + (f"; {', '.join(same)} already had them" if same else "") + "]")
+        if set(same) >= set(B["methods"]):
+            lines[-1] = lines[-1][:-1] + ": the block above]"
+        else:
+            lines += format_methods(B["methods"])
+            lines += format_comparisons(B["comparisons"])
+    return lines
 
 
 def format_methods(methods: dict[str, dict[str, Any]]) -> list[str]:

@@ -38,8 +38,9 @@ from causalnav.configio import ConfigError, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
-from causalnav.experiments.scoring import format_methods, score_method, write_curves_csv
-from causalnav.experiments.trials import MEASURE, SimEnvFactory, TrialSpec, run_trials, stack_results
+from causalnav.agents import learner
+from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
+from causalnav.experiments.trials import BASELINE_VALUES_SUFFIX, MEASURE, SimEnvFactory, TrialSpec, run_trials, stack_results
 from causalnav.tabular.dataset import load_dataset, write_dataset
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
@@ -186,23 +187,36 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     return bres, coverage, len(recs)
 
 
-def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool) -> tuple[dict[str, dict[str, np.ndarray]], float]:
+def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int,
+          show_progress: bool) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, np.ndarray]], float]:
     """Stage 4: the config's learners in ``PointArenaGrid-v0`` (resumable trials).
 
+    Each learner runs with its values under ``learning.hyper``'s main setting; under
+    ``hyper = "both"`` the causal learners whose values differ from their baseline's run
+    again with the baseline's (``trials/<method>@baseline-values/``), on the same seeds.
+
     Returns:
-        per method the stacked curves (trials, E), and the seconds it took.
+        per method the stacked curves (trials, E), the same for the reruns, and the seconds it took.
     """
     L = cfg.learning
     model, s0 = bres.scenario.model, bres.scenario.start_state
     max_steps = min(L.max_steps, cfg.mujoco.max_steps)
     env = SimEnvFactory(cfg.scenario, cfg.mujoco)
-    specs = [TrialSpec(key=cfg.scenario.name, method=m, trial=k, seed=cfg.seed, purpose=MEASURE, episodes=L.episodes,
-                       max_steps=max_steps, hyper=L.hyper_for(m), model=model, env=env, q_lo=bres.values.Q_lo,
-                       q_hi=bres.values.Q_hi, start_state=s0, path=str(out / "trials" / m / f"trial-{k:03d}.npz"))
-             for m in L.methods for k in range(L.trials)]
+
+    def specs_of(methods, setting: str) -> list[TrialSpec]:
+        folder = lambda m: m + (BASELINE_VALUES_SUFFIX if setting == "baseline" and learner(m).baseline is not None else "")  # noqa: E731
+        return [TrialSpec(key=cfg.scenario.name, method=m, trial=k, seed=cfg.seed, purpose=MEASURE, episodes=L.episodes,
+                          max_steps=max_steps, hyper=L.hyper_in(m, setting), model=model, env=env, q_lo=bres.values.Q_lo,
+                          q_hi=bres.values.Q_hi, start_state=s0, path=str(out / "trials" / folder(m) / f"trial-{k:03d}.npz"))
+                for m in methods for k in range(L.trials)]
+
+    specs = specs_of(L.methods, L.primary_setting)
+    again = specs_of(L.rerun_with_baseline_values(), "baseline")
     t = time.perf_counter()
-    results = run_trials(specs, workers=workers, desc="learners in the simulator", show_progress=show_progress)
-    return stack_results(specs, results)[cfg.scenario.name], time.perf_counter() - t
+    results = run_trials(specs + again, workers=workers, desc="learners in the simulator", show_progress=show_progress)
+    main = stack_results(specs, results[: len(specs)])[cfg.scenario.name]
+    rerun = stack_results(again, results[len(specs):]).get(cfg.scenario.name, {})
+    return main, rerun, time.perf_counter() - t
 
 
 def _paper_comparison(cfg: RunConfig, arena, model) -> list[dict[str, Any]]:
@@ -220,8 +234,10 @@ def _paper_comparison(cfg: RunConfig, arena, model) -> list[dict[str, Any]]:
 
 
 def score(cfg: RunConfig, name: str, lifted: Lifted, demos: Demonstrations, bres: BoundsResult, coverage: dict[str, Any],
-          records: int, curves: dict[str, dict[str, np.ndarray]], learn_seconds: float, arena) -> dict[str, Any]:
-    """Stage 5a: the run's summary (``summary.json``)."""
+          records: int, curves: dict[str, dict[str, np.ndarray]], learn_seconds: float, arena,
+          rerun: dict[str, dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
+    """Stage 5a: the run's summary (``summary.json``); ``rerun``: the causal learners with their baseline's values."""
+
     L, b = cfg.learning, cfg.bounds
     s0 = bres.scenario.start_state
     v_star = float(bres.optimum.V[s0])
@@ -237,7 +253,10 @@ def score(cfg: RunConfig, name: str, lifted: Lifted, demos: Demonstrations, bres
         "trials": L.trials,
         "episodes": L.episodes,
         "max_steps": min(L.max_steps, cfg.mujoco.max_steps),
-        "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band) for m, c in curves.items()},
+        "methods": {m: score_method(c["values"], c["policy_values"], v_star, L.band, returns=c.get("returns"))
+                    for m, c in curves.items()},
+        "comparisons": scenario_comparisons(curves, v_star, seed=cfg.seed, key=cfg.scenario.name),
+        **hyper_blocks(L, curves, rerun, v_star, seed=cfg.seed, key=cfg.scenario.name),
         "bounds_coverage": coverage,
         "bounds": {"delta": b.delta, "method": b.method, "support": b.support, "collection": b.collection, "records": int(records),
                    "behaviour_floor": b.behaviour_floor},
@@ -250,13 +269,14 @@ def score(cfg: RunConfig, name: str, lifted: Lifted, demos: Demonstrations, bres
 
 
 def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsResult, summary: dict[str, Any],
-           curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None]) -> None:
+           curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None],
+           baseline_values: dict[str, dict[str, np.ndarray]] | None = None) -> None:
     """Stage 5b: ``curves.csv``, the comparison plots and the Rerun recording."""
     from causalnav.experiments.reproduce import plot_comparisons
 
     key = cfg.scenario.name
     write_curves_csv(out / "curves.csv", {key: curves}, {key: summary["V_star"]})
-    plot_comparisons(out, key, summary, curves, figure_numbers={},
+    plot_comparisons(out, key, summary, curves, figure_numbers={}, rerun=baseline_values,
                      title=f"{key} (MuJoCo), {summary['trials']} trials, start {summary['start_state']}")
     if not rerun:
         return
@@ -274,7 +294,8 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
                    v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, log=log)
 
 
-def prepare(config: str | Path, *, trials: int | None, episodes: int | None, seed: int | None) -> RunConfig:
+def prepare(config: str | Path, *, trials: int | None, episodes: int | None, seed: int | None,
+            hyper: str | None = None) -> RunConfig:
     """Load a simulator config and apply the command-line overrides.
 
     Raises:
@@ -287,27 +308,29 @@ def prepare(config: str | Path, *, trials: int | None, episodes: int | None, see
     if cfg.bounds.data != "sampled":
         raise ConfigError(f"{name}: bounds.data must be 'sampled' for `causalnav run` (the demonstrator's data come from the simulator)")
     try:
-        L = dataclasses.replace(cfg.learning, **{k: v for k, v in (("trials", trials), ("episodes", episodes)) if v is not None})
+        L = dataclasses.replace(cfg.learning, **{k: v for k, v in (("trials", trials), ("episodes", episodes), ("hyper", hyper))
+                                                 if v is not None})
     except ValueError as exc:
         raise UserError(str(exc)) from None
     return dataclasses.replace(cfg, learning=L, seed=cfg.seed if seed is None else seed)
 
 
 def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
-        workers: int = 1, show_progress: bool = True, rerun: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+        workers: int = 1, show_progress: bool = True, rerun: bool = True, hyper: str | None = None,
+        log: Callable[[str], None] = print) -> dict[str, Any]:
     """The whole MuJoCo job into ``out``; returns the summary (also ``summary.json``)."""
     t0 = time.perf_counter()
     name = config_name(config)
-    cfg = prepare(config, trials=trials, episodes=episodes, seed=seed)
+    cfg = prepare(config, trials=trials, episodes=episodes, seed=seed, hyper=hyper)
     world = SimWorld.build(cfg, name)
     atomic_write_json(out / "config.json", {"config_name": name, **to_dict(cfg)})
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
     demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
     bres, coverage, records = bound(cfg, world, lifted, demos, out)
-    curves, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress)
-    summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena)
+    curves, again, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress)
+    summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena, rerun=again)
     atomic_write_json(out / "summary.json", summary)
-    report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log)
+    report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log, baseline_values=again)
     summary["seconds"] = time.perf_counter() - t0
     atomic_write_json(out / "summary.json", summary)
     log(format_run(summary))
@@ -324,7 +347,7 @@ def format_run(S: dict[str, Any]) -> str:
         f"  bounds coverage: {c['covered']} / {c['pairs']} (s, a) pairs at delta = {S['bounds']['delta']}; "
         f"calm landing rate {S['lifted_model']['calm_landing_rate']:.4f}; off-centre {S['lifted_model']['off_centre_rate']:.4f} (MC), "
         f"{S['demonstrator']['off_centre_rate']:.4f} (demonstrator)",
-        *format_methods(S["methods"]),
+        *format_hyper_blocks(S),
     ]
     return "\n".join(lines)
 

@@ -41,6 +41,9 @@ MEASURE, TUNE = 0, 1
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
 FINGERPRINT_VERSION = 3  # 3: trial files gain ``returns`` (the discounted return collected per episode)
 
+#: Folder suffix of a causal learner's trials run with its baseline's values (``learning.hyper`` ``baseline`` or ``both``).
+BASELINE_VALUES_SUFFIX = "@baseline-values"
+
 #: The arrays a trial returns and writes.
 RESULT_KEYS = ("values", "policy_values", "lengths", "returns")
 
@@ -175,33 +178,36 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     return out
 
 
-def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.ndarray] | None:
-    """A finished trial's arrays, or None if missing, unreadable (truncated, empty, not a zip) or computed from other inputs."""
+def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, ...] = RESULT_KEYS) -> dict[str, np.ndarray] | None:
+    """A finished trial's arrays ``keys``, or None if missing, unreadable (truncated, empty, not a zip), lacking a key
+    or computed from other inputs."""
     try:
         with np.load(path) as z:
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
-            return {k: z[k] for k in RESULT_KEYS}
+            return {k: z[k] for k in keys}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
 
 
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
-               trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] = run_trial) -> list[dict[str, np.ndarray]]:
+               trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] = run_trial,
+               keys: tuple[str, ...] = RESULT_KEYS) -> list[dict[str, np.ndarray]]:
     """Run trials (skipping finished ones) over ``workers`` spawned processes; results in the order of ``specs``.
 
     Args:
         specs: trial specs; one with a ``path`` whose file holds its fingerprint is reused.
         workers: processes (1: this process).
         desc: the progress bar's label.
-        trial_fn: a picklable top-level function running one spec.
+        trial_fn: a picklable function running one spec (top-level, or a ``functools.partial`` of one).
+        keys: the arrays ``trial_fn`` writes, read back from a finished trial's file.
     """
     from tqdm import tqdm
 
     results: list[dict[str, np.ndarray] | None] = [None] * len(specs)
     todo = []
     for i, spec in enumerate(specs):
-        done = load_finished(spec.path, spec.fingerprint()) if spec.path else None
+        done = load_finished(spec.path, spec.fingerprint(), keys) if spec.path else None
         if done is None:
             todo.append(i)
         else:
