@@ -34,14 +34,15 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
     assert set(summary) == {"scenarios"} and set(summary["scenarios"]) == {"reward", "transition"}
     for S in summary["scenarios"].values():
         assert set(S) == {"start_state", "V_star", "naive_value", "naive_policy_return", "value_bounds", "band", "trials",
-                          "episodes", "methods"}
+                          "episodes", "methods", "comparisons", "hyper_setting", "hyper", "with_baseline_hyper"}
         assert S["start_state"] == [2, 0] and S["band"] == 0.1 and S["trials"] == 2 and S["episodes"] == 25
         lo, hi = S["value_bounds"]
         assert lo <= S["V_star"] <= hi
         assert S["naive_policy_return"] < S["V_star"]
         assert set(S["methods"]) == set(METHODS)
         for M in S["methods"].values():
-            assert set(M) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band"}
+            assert set(M) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band",
+                              "regret", "episodes_to_optimal_policy", "final_policy_optimal"}
             assert set(M["episodes_to_band"]) == {"median", "q25", "q75"}
             assert M["final_policy_value"] <= S["V_star"] + 1e-9  # no context-blind policy beats V* (per-step / exact case)
     for fig in ("fig4-reward-q-vs-cbc_q", "fig5-reward-ucb_q-vs-cb_ucb_q", "fig6-transition-q-vs-cbc_q",
@@ -51,17 +52,21 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
     with (out / "curves.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 4 * 25
-    assert {"v_hat_mean", "abs_error_mean", "policy_value_mean"} <= set(rows[0])
+    assert {"v_hat_mean", "abs_error_mean", "policy_value_mean", "greedy_regret_cum_mean", "online_regret_cum_mean",
+            "policy_optimal_fraction"} <= set(rows[0])
     diag = json.loads((out / "diagnostics.json").read_text())
     assert set(diag["scenarios"]) == {"reward", "transition"}
-    assert set(diag["scenarios"]["reward"]["q_from_q_star"]) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band"}
+    assert {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band",
+            "regret"} <= set(diag["scenarios"]["reward"]["q_from_q_star"])
     tables = json.loads((out / "tables.json").read_text())
     assert tables["table1"] and tables["table2"]
     for key in ("reward", "transition"):
         cfg = json.loads((out / f"config-{key}.json").read_text())
         assert cfg["learning"]["trials"] == 2 and cfg["learning"]["episodes"] == 25
     trial_files = sorted((out / "trials").rglob("trial-*.npz"))
-    assert len(trial_files) == 2 * 5 * 2  # four learners and the noise-floor diagnostic
+    reruns = sum(len(load_run_config(c).learning.rerun_with_baseline_values()) for c in ("paper-reward", "paper-transition"))
+    # Four learners, the noise-floor diagnostic, and the causal learners rerun with their baseline's values.
+    assert len(trial_files) == 2 * (2 * 5 + reruns)
     stamps = {p: p.stat().st_mtime_ns for p in trial_files}
 
     again = _cli("reproduce", "--trials", "2", "--episodes", "25", "--workers", "1", "--out", str(out), "--no-progress")
@@ -148,7 +153,7 @@ def test_scenario_keys():
     assert scenario_key("my-arena") == "my-arena"
 
 
-def test_tune_screens_each_baseline_and_reports_the_best(tmp_path):
+def test_tune_screens_every_learner_on_its_familys_grid(tmp_path):
     from causalnav.experiments.reproduce import tune
 
     text = (shipped_configs() / "paper-transition.toml").read_text()
@@ -159,7 +164,12 @@ def test_tune_screens_each_baseline_and_reports_the_best(tmp_path):
     report = tune([str(path)], out=tmp_path, episodes=20, seed=None, workers=1, show_progress=False, log=lambda _: None)
     saved = json.loads((tmp_path / "tuning.json").read_text())
     assert saved == json.loads(json.dumps(report))
-    R = saved["transition"]
-    assert len(R["grid"]["q"]) == 2 and len(R["grid"]["ucb_q"]) == 1
-    assert R["best"]["q"] in [row["hyper"] for row in R["grid"]["q"]]
-    assert R["best"]["q"] == R["grid"]["q"][0]["hyper"]  # rows are sorted best first
+    R = saved["transition"]["methods"]
+    assert set(R) == set(METHODS)  # the causal learners are tuned too, not given the baseline's values
+    for m in ("q", "cbc_q"):
+        # Same grid, same budget: the epsilon axis may have been extended past an edge winner, never shrunk.
+        assert {0.1, 0.3} <= set(R[m]["axes"]["epsilon"]) and R[m]["axes"]["lr_exponent"] == [0.8]
+        assert R[m]["winner"] == R[m]["points"][0]["hyper"]  # points are sorted best first
+    assert R["q"]["axes"] == R["cbc_q"]["axes"] or R["q"]["extensions"] != R["cbc_q"]["extensions"]
+    for m in ("ucb_q", "cb_ucb_q"):
+        assert len(R[m]["points"]) == 1 and not R[m]["winner_on_edge"]  # a one-point grid has no edge

@@ -132,8 +132,8 @@ def plot_comparison(
                     baseline=None, label=label)
     ax_p.set_ylim(-0.03, 1.03)
     ax_p.set_ylabel("greedy policy optimal\n(fraction of trials x episodes)")
-    ax_p.set_title(f"(b) greedy policy optimal at $s_0$ ($V^{{\\pi_k}}(s_0) \\geq V^* - 10^{{-6}}|V^*|$), "
-                   f"per log-spaced bin of episodes", fontsize=9)
+    ax_p.set_title("(b) greedy policy optimal at $s_0$ ($V^{\\pi_k}(s_0) \\geq V^* - 10^{-6}|V^*|$), "
+                   "per log-spaced bin of episodes", fontsize=9)
 
     # (c), (d) cumulative regret, mean and 95 % band of the mean.
     n_trials = next(iter(curves.values()))["values"].shape[0]

@@ -38,10 +38,8 @@ from causalnav.agents import comparisons, learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.errors import UserError
 from causalnav.experiments.config import LearningConfig, load_run_config
-from causalnav.experiments.scoring import (format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method,
-                                           write_curves_csv)
-from causalnav.experiments.trials import (BASELINE_VALUES_SUFFIX, MEASURE, TabularEnvFactory, TrialSpec, run_trials,
-                                          stack_results)
+from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
+from causalnav.experiments.trials import BASELINE_VALUES_SUFFIX, MEASURE, TabularEnvFactory, TrialSpec, run_trials, stack_results
 
 DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 

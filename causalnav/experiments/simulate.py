@@ -33,12 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from causalnav.agents import learner
 from causalnav.atomicio import atomic_save_npz, atomic_write_json
 from causalnav.configio import ConfigError, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
-from causalnav.agents import learner
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
 from causalnav.experiments.trials import BASELINE_VALUES_SUFFIX, MEASURE, SimEnvFactory, TrialSpec, run_trials, stack_results
 from causalnav.tabular.dataset import load_dataset, write_dataset
@@ -338,6 +338,38 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     return summary
 
 
+def tune(config: str | Path, *, out: Path, episodes: int | None = None, seed: int | None = None, workers: int = 1,
+         show_progress: bool = True, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Screen every learner's grid on a tabular stand-in for the simulator; write ``tuning.json`` and ``tuning-<name>.toml``.
+
+    Stages 1-3 run (or resume) as in :func:`run`; the tuning trials then run in the tabular
+    environment over the Monte Carlo lifted model (about ten times faster than the
+    simulator, whose grid-level dynamics it estimates), with the bounds from the simulator's
+    data, the config's ``max_steps`` and the tuning seeds. The winners are the stand-in's:
+    the simulator's own dynamics differ from the lifted model by its Monte Carlo error.
+    """
+    from causalnav.experiments.trials import TabularEnvFactory
+    from causalnav.experiments.tuning import TuneTarget, tune_target, write_tuning
+
+    name = config_name(config)
+    cfg = prepare(config, trials=None, episodes=None, seed=seed)
+    world = SimWorld.build(cfg, name)
+    lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
+    demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
+    bres, _, _ = bound(cfg, world, lifted, demos, out)
+    L = cfg.learning
+    model, s0 = bres.scenario.model, bres.scenario.start_state
+    max_steps = min(L.max_steps, cfg.mujoco.max_steps)
+    target = TuneTarget(key=cfg.scenario.name, seed=cfg.seed, learning=L, model=model, start_state=s0,
+                        v_star=float(bres.optimum.V[s0]), q_lo=bres.values.Q_lo, q_hi=bres.values.Q_hi,
+                        env=TabularEnvFactory(model, max_steps), max_steps=max_steps,
+                        env_note=f"tabular stand-in for the simulator: the Monte Carlo lifted model "
+                                 f"({cfg.simulate.mc_rollouts} rollouts per (u, s, a)), bounds from the simulator's data")
+    report = {cfg.scenario.name: tune_target(target, out=out, workers=workers, episodes=episodes, show_progress=show_progress, log=log)}
+    write_tuning(out, report, {cfg.scenario.name: L}, log=log)
+    return report
+
+
 def format_run(S: dict[str, Any]) -> str:
     """A readable table of a simulator run's summary."""
     c = S["bounds_coverage"]
@@ -364,6 +396,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_config_argument(p, multiple=False)
     add_learning_arguments(p, out_default="runs/out/<config>-<timestamp>/")
+    p.add_argument("--tune", action="store_true",
+                   help="screen every learner's hyperparameter grid instead, on a tabular stand-in for the simulator (the "
+                        "Monte Carlo lifted model, with the bounds from the simulator's data); writes tuning.json")
     p.set_defaults(func=main)
 
 
@@ -377,8 +412,11 @@ def main(args: argparse.Namespace) -> int:
     prepare(config, trials=args.trials, episodes=args.episodes, seed=args.seed)  # fail before any run folder is made
     out = run_dir(config_name(config), args.out)
     try:
-        run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-            show_progress=not args.no_progress, rerun=args.rerun == "on")
+        if args.tune:
+            tune(config, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)
+        else:
+            run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper)
     except (SimulationError, RenderingUnavailable) as exc:
         raise UserError(str(exc)) from None
     return 0

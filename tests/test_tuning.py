@@ -1,0 +1,161 @@
+"""Fair tuning: the grid screen finds a known interior optimum by extending edges, flags edge winners, and the configs carry per-learner values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from causalnav.agents import QLearningHyper, UCBQHyper
+from causalnav.configio import ConfigError
+from causalnav.experiments.config import GridConfig, LearningConfig, load_run_config
+from causalnav.experiments.tuning import FAMILY_AXES, extend_axis, grid_builders, screen
+
+EPS, LR = FAMILY_AXES["q"]
+BONUS, H = FAMILY_AXES["ucb"]
+
+
+def _synthetic(score_of):
+    """An ``evaluate`` for :func:`screen` whose score is a known function of the hyperparameters, counting calls."""
+    calls = []
+
+    def evaluate(batch):
+        out = {}
+        for m, items in batch.items():
+            calls.append((m, len(items)))
+            out[m] = [{"score": float(score_of(m, h)), "score_stderr": 0.01, "greedy_regret": {"median": 0.0}} for _, h in items]
+        return out
+
+    return evaluate, calls
+
+
+def _ucb_score(m, h):
+    # A bowl in log(bonus) and log(H), lowest at bonus 1e-5, H = 10: below the shipped grid's smallest bonus.
+    return (math.log10(h.bonus_scale) + 5.0) ** 2 + (math.log10(h.horizon) - 1.0) ** 2
+
+
+def test_screen_extends_an_edge_until_the_known_optimum_is_interior():
+    learning = LearningConfig(methods=("ucb_q", "cb_ucb_q"),
+                              grid=GridConfig(ucb_bonus_scale=(0.0003, 0.001, 0.003), ucb_horizon=(2.0, 5.0, 10.0, 20.0)))
+    evaluate, calls = _synthetic(_ucb_score)
+    report = screen(evaluate, grid_builders(learning, learning.methods), max_extensions=4, log=lambda _: None)
+    for m in ("ucb_q", "cb_ucb_q"):
+        R = report[m]
+        assert R["winner_values"]["bonus_scale"] == pytest.approx(1e-5, rel=0.2)
+        assert R["winner_values"]["horizon"] == 10.0
+        assert not R["winner_on_edge"] and R["edges"] == {}
+        assert min(R["axes"]["bonus_scale"]) < R["winner_values"]["bonus_scale"]  # extended past the optimum
+        assert R["extensions"]["bonus_scale"] >= 2 and R["extensions"]["horizon"] == 0
+        scores = [p["score"] for p in R["points"]]
+        assert scores == sorted(scores) and R["winner_score"] == scores[0]
+        # Every point of the final grid was scored once.
+        assert len(R["points"]) == len(R["axes"]["bonus_scale"]) * len(R["axes"]["horizon"])
+    # Both learners ran on the same grid with the same budget, in lockstep rounds.
+    assert [n for m, n in calls if m == "ucb_q"] == [n for m, n in calls if m == "cb_ucb_q"]
+
+
+def test_screen_flags_an_edge_winner():
+    learning = LearningConfig(methods=("ucb_q",), grid=GridConfig(ucb_bonus_scale=(0.0003, 0.001, 0.003), ucb_horizon=(5.0, 10.0, 20.0)))
+    evaluate, _ = _synthetic(_ucb_score)
+    R = screen(evaluate, grid_builders(learning, learning.methods), max_extensions=0, log=lambda _: None)["ucb_q"]
+    assert R["winner_values"] == {"bonus_scale": 0.0003, "horizon": 10.0}
+    assert R["winner_on_edge"] and R["edges"] == {"bonus_scale": "low"}
+    assert R["extensions_exhausted"] == ["bonus_scale"] and R["at_admissible_bound"] == []
+
+
+def test_an_edge_at_the_admissible_bound_is_flagged_as_such():
+    # Score falls with lr_exponent: the optimum is omega = 1, the bound of (0.5, 1].
+    learning = LearningConfig(methods=("q",), grid=GridConfig(q_epsilon=(0.05, 0.1, 0.2), q_lr_exponent=(0.7, 0.8, 0.9, 1.0)))
+    evaluate, _ = _synthetic(lambda m, h: -h.lr_exponent + (math.log10(h.epsilon) + 1.0) ** 2)
+    R = screen(evaluate, grid_builders(learning, learning.methods), max_extensions=3, log=lambda _: None)["q"]
+    assert R["winner_values"] == {"epsilon": 0.1, "lr_exponent": 1.0}
+    assert R["winner_on_edge"] and R["at_admissible_bound"] == ["lr_exponent"]
+    assert R["extensions"]["lr_exponent"] == 0
+
+
+def test_extend_axis_rules():
+    assert extend_axis(BONUS, [0.0003, 0.001], "low") == pytest.approx(9e-5)  # geometric on a log axis
+    assert extend_axis(H, [10.0, 20.0], "high") == 40.0
+    assert extend_axis(LR, [0.6, 0.7], "low") == 0.55  # 0.5 is excluded: halfway to the open bound
+    assert extend_axis(LR, [0.9, 1.0], "high") is None  # 1 is the closed bound
+    assert extend_axis(EPS, [0.5, 0.8], "high") == 1.0  # past the closed bound: the bound itself
+    assert extend_axis(BONUS, [0.0, 1e-5], "low") is None  # 0, no bonus, is the end of the axis
+    assert extend_axis(H, [2.0, 5.0], "low") == 1.0
+    assert extend_axis(H, [5.0], "low") is None  # a one-value axis is fixed, not tuned
+
+
+def test_grid_values_outside_the_admissible_range_are_refused():
+    learning = LearningConfig(methods=("q",), grid=GridConfig(q_epsilon=(0.0, 0.1)))
+    with pytest.raises(ValueError, match="q_epsilon"):
+        grid_builders(learning, learning.methods)
+
+
+def test_tuned_tables_fall_back_to_the_family_and_feed_the_baseline_setting():
+    L = LearningConfig(q=QLearningHyper(epsilon=0.05, lr_exponent=0.7, q_init=1.0), ucb=UCBQHyper(bonus_scale=0.0003, horizon=10.0),
+                       tuned={"cbc_q": {"epsilon": 0.2}, "cb_ucb_q": {"bonus_scale": 0.001}})
+    assert L.hyper_for("cbc_q") == QLearningHyper(epsilon=0.2, lr_exponent=0.7, q_init=1.0)
+    assert L.hyper_for("q") == L.q and L.baseline_hyper_for("cbc_q") == L.q
+    assert L.hyper_for("cb_ucb_q") == UCBQHyper(bonus_scale=0.001, horizon=10.0)
+    assert L.baseline_hyper_for("cb_ucb_q") == L.ucb
+    assert L.rerun_with_baseline_values() == ("cbc_q", "cb_ucb_q")
+    assert L.hyper_in("cbc_q", "baseline") == L.q and L.primary_setting == "each_tuned"
+    same = LearningConfig(tuned={"cbc_q": {"epsilon": 0.1}})  # the default family value: nothing to rerun
+    assert same.rerun_with_baseline_values() == ()
+    assert LearningConfig(hyper="baseline", tuned={"cbc_q": {"epsilon": 0.2}}).primary_setting == "baseline"
+    assert LearningConfig(hyper="each_tuned", tuned={"cbc_q": {"epsilon": 0.2}}).rerun_with_baseline_values() == ()
+
+
+def test_a_bad_tuned_table_names_the_learner_and_key(tmp_path):
+    for body, named in (("[learning.tuned.cbc_q]\nbonus_scale = 0.1\n", "tuned.cbc_q: unknown key 'bonus_scale'"),
+                        ("[learning.tuned.nope]\nepsilon = 0.1\n", "tuned.nope: unknown learner"),
+                        ("[learning.tuned.cbc_q]\nepsilon = 2.0\n", "epsilon must lie in")):
+        p = tmp_path / "bad.toml"
+        p.write_text('extends = "paper-reward"\n' + body)
+        with pytest.raises(ConfigError, match=named):
+            load_run_config(p)
+
+
+def test_the_shipped_paper_configs_carry_both_settings():
+    for name in ("paper-reward", "paper-transition"):
+        L = load_run_config(name).learning
+        assert L.hyper == "both"
+        for m in L.methods:
+            L.hyper_for(m), L.baseline_hyper_for(m)  # every learner resolves in both settings
+
+
+def test_tuning_trials_are_on_seeds_disjoint_from_the_measured():
+    from causalnav.experiments.reproduce import make_specs, prepare
+    from causalnav.experiments.trials import MEASURE, TUNE
+
+    (run,) = prepare(["paper-reward"], trials=3, episodes=5, seed=None)
+    measured = {s.seeds()[0] for s in make_specs(run, ["q"], trials=3, purpose=MEASURE, out=None)}
+    tuning = {s.seeds()[0] for s in make_specs(run, ["q"], trials=3, purpose=TUNE, out=None)}
+    assert measured.isdisjoint(tuning) and len(tuning) == 3
+
+
+def test_reproduce_tune_writes_every_point_and_the_winners(tmp_path):
+    from causalnav.experiments.reproduce import tune
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text('extends = "paper-transition"\n[learning]\nmethods = ["q", "cbc_q"]\nepisodes = 30\n'
+                   "[learning.grid]\nq_epsilon = [0.1, 0.2]\nq_lr_exponent = [0.8]\ntrials = 2\nmax_extensions = 1\n")
+    report = tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
+    entry = report["transition"]
+    assert entry["episodes"] == 30 and entry["trials"] == 2
+    for m in ("q", "cbc_q"):
+        R = entry["methods"][m]
+        assert R["winner"]["lr_exponent"] == 0.8 and "lr_exponent" not in R["edges"]  # a fixed axis has no edge
+        assert {tuple(sorted(p["values"].items())) for p in R["points"]} >= {(("epsilon", 0.1), ("lr_exponent", 0.8)),
+                                                                               (("epsilon", 0.2), ("lr_exponent", 0.8))}
+        assert all(np.isfinite(p["score"]) and p["score"] >= 0 for p in R["points"])
+    toml = (tmp_path / "t" / "tuning-transition.toml").read_text()
+    assert "[learning.q]" in toml and "[learning.tuned.cbc_q]" in toml
+    # The winners' tables load as a config.
+    cfg2 = tmp_path / "tuned.toml"
+    cfg2.write_text(f'extends = "{cfg}"\n' + toml)
+    L = load_run_config(cfg2).learning
+    assert L.hyper_for("cbc_q").epsilon == entry["methods"]["cbc_q"]["winner"]["epsilon"]
+    # Resumable: a second call reads the finished tuning trials back and gives the same report.
+    again = tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
+    assert again == report
