@@ -44,7 +44,8 @@ def test_causalnav_run_smoke(tmp_path, name):
     for m, M in S["methods"].items():  # the scores are those of the trial files
         (f,) = sorted((out / "trials" / m).glob("trial-*.npz"))
         with np.load(f) as z:
-            assert M == json.loads(json.dumps(score_method(z["values"][None], z["policy_values"][None], S["V_star"], S["band"])))
+            assert M == json.loads(json.dumps(score_method(z["values"][None], z["policy_values"][None], S["V_star"], S["band"],
+                                                           returns=z["returns"][None])))
     cov = S["bounds_coverage"]
     # The bounds claim all pairs at once (with probability >= 1 - delta): every non-goal pair is covered.
     from causalnav.experiments.config import load_run_config

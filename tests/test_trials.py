@@ -116,7 +116,7 @@ def test_environment_seed_is_shared_by_the_methods_and_differs_between_trials(mo
     def fake_train(env, agent, *, seed, episodes, **kw):
         seen[agent.name] = seed
         return SimpleNamespace(values=np.zeros(episodes), policy_values=np.zeros(episodes), lengths=np.zeros(episodes, int),
-                               policies=None, policy_episodes=None)
+                               returns=np.zeros(episodes), policies=None, policy_episodes=None)
 
     monkeypatch.setattr(trials_module, "train", fake_train)
     for spec in specs.values():

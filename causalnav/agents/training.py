@@ -1,4 +1,4 @@
-"""The training loop: one learner, one environment, one seed; returns the learning curve."""
+"""The training loop: one learner, one environment, one seed; returns the learning curve and the returns collected."""
 
 from __future__ import annotations
 
@@ -35,6 +35,10 @@ class TrainResult:
             (episodes,), or None when no ``eval_policy_value`` was given.
         lengths: steps taken in each episode, shape (episodes,).
         q_table: the learner's final table, shape (S, A).
+        returns: the discounted return the learner collected in each episode,
+            ``G_k = sum_t gamma**t r_t`` over the episode's steps ``t = 0, 1, ...``
+            (truncated episodes end their sum at the time limit), shape (episodes,).
+            Online regret is ``sum_k (V*(s0) - G_k)`` when every episode starts at s0.
         policies: the greedy policy after every ``policy_every``-th episode (and the
             first and last), shape (K, S), int8; None when ``policy_every`` was not given.
         policy_episodes: the 1-based episodes those policies were taken after, shape (K,).
@@ -44,6 +48,7 @@ class TrainResult:
     policy_values: np.ndarray | None
     lengths: np.ndarray
     q_table: np.ndarray
+    returns: np.ndarray
     policies: np.ndarray | None = None
     policy_episodes: np.ndarray | None = None
 
@@ -58,6 +63,7 @@ def train(
     start_state: int,
     eval_policy_value: Callable[[np.ndarray], float] | None = None,
     progress: Callable[[int, float], None] | None = None,
+    gamma: float | None = None,
     policy_every: int | None = None,
 ) -> TrainResult:
     """Run ``agent`` on ``env`` for ``episodes`` episodes of at most ``max_steps`` steps.
@@ -75,19 +81,31 @@ def train(
         start_state: the state whose estimate ``V_hat`` is recorded.
         eval_policy_value: maps a greedy policy (S,) to its true value at the start state.
         progress: called as ``progress(episode_index, V_hat)`` after each episode.
+        gamma: the discount of the recorded returns; None: the agent's own ``gamma``.
         policy_every: keep the greedy policy after episodes 1, k, 2k, ... and the last
             (for recordings). Reading the greedy policy draws no random numbers, so the
             curve is the same with or without it.
 
     Returns:
         A :class:`TrainResult`.
+
+    Raises:
+        ValueError: non-positive budgets, or no discount (neither ``gamma`` nor ``agent.gamma``) in [0, 1].
     """
     if episodes < 1 or max_steps < 1:
         raise ValueError("episodes and max_steps must be positive")
+    if gamma is None:
+        gamma = getattr(agent, "gamma", None)
+        if gamma is None:
+            raise ValueError(f"agent {type(agent).__name__} has no gamma attribute; pass train(..., gamma=...) for its returns")
+    gamma = float(gamma)
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
     if policy_every is not None and policy_every < 1:
         raise ValueError(f"policy_every must be a positive number of episodes, got {policy_every}")
     kept: list[np.ndarray] = []
     kept_at: list[int] = []
+    returns = np.empty(episodes)
     values = np.empty(episodes)
     lengths = np.empty(episodes, dtype=np.int64)
     policy_values = np.empty(episodes) if eval_policy_value is not None else None
@@ -98,16 +116,23 @@ def train(
             obs, _ = reset()
         s = int(obs)
         t = 0
+        # Bookkeeping only: the return draws nothing and feeds nothing back, so the curves
+        # are those of a loop that does not record it.
+        g, disc = 0.0, 1.0
         while t < max_steps:
             a = act(s)
             obs, r, terminated, truncated, _ = step(a)
             s2 = int(obs)
-            update(s, a, float(r), s2, bool(terminated))
+            r = float(r)
+            update(s, a, r, s2, bool(terminated))
+            g += disc * r
+            disc *= gamma
             s = s2
             t += 1
             if terminated or truncated:
                 break
         lengths[ep] = t
+        returns[ep] = g
         values[ep] = agent.value(start_state)
         keep = policy_every is not None and (ep == 0 or (ep + 1) % policy_every == 0 or ep == episodes - 1)
         if policy_values is not None or keep:
@@ -121,7 +146,7 @@ def train(
             progress(ep, float(values[ep]))
     policies = np.stack(kept) if policy_every is not None else None
     policy_episodes = np.asarray(kept_at, dtype=np.int64) if policy_every is not None else None
-    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table(),
+    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table(), returns=returns,
                        policies=policies, policy_episodes=policy_episodes)
 
 

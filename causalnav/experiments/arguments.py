@@ -58,6 +58,9 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     live.add_argument("--rerun-connect", metavar="ADDR",
                       help="also stream the recording to a running viewer: its proxy URL (rerun+http://HOST:PORT/proxy) or a local port")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--hyper", choices=("each-tuned", "baseline", "both"), type=str,
+                   help="the causal learners' hyperparameters: each its own tuned values, its baseline's, or both "
+                        "(two summary blocks) (default: the config's learning.hyper)")
 
 
 def add_backend_arguments(p: argparse.ArgumentParser) -> None:
@@ -93,6 +96,8 @@ def check_learning_arguments(args: argparse.Namespace) -> None:
     argcheck.seed(args.seed)
     argcheck.out_dir(args.out)
     backend_of(args)
+    if getattr(args, "hyper", None) is not None:
+        args.hyper = args.hyper.replace("-", "_")  # the flag's spelling -> the config's
 
 
 def run_dir(config_name: str, out: str | Path | None = None) -> Path:

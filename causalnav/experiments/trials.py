@@ -42,10 +42,13 @@ from causalnav.tabular.model import ContextualMDP, policy_value
 MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
-FINGERPRINT_VERSION = 2
+FINGERPRINT_VERSION = 3  # 3: trial files gain ``returns`` (the discounted return collected per episode) and policy snapshots
+
+#: Folder suffix of a causal learner's trials run with its baseline's values (``learning.hyper`` ``baseline`` or ``both``).
+BASELINE_VALUES_SUFFIX = "@baseline-values"
 
 #: The arrays a trial returns and writes (``policies``, ``policy_episodes``: the thinned greedy policies for recordings).
-RESULT_KEYS = ("values", "policy_values", "lengths")
+RESULT_KEYS = ("values", "policy_values", "lengths", "returns")
 SNAPSHOT_KEYS = ("policies", "policy_episodes")
 
 #: Greedy policies kept per trial for the recordings (every ``episodes // POLICY_SNAPSHOTS``-th episode).
@@ -172,10 +175,10 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])
     try:
         res = train(env, agent, episodes=spec.episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
-                    eval_policy_value=evaluate, policy_every=max(1, spec.episodes // POLICY_SNAPSHOTS))
+                    eval_policy_value=evaluate, gamma=model.gamma, policy_every=max(1, spec.episodes // POLICY_SNAPSHOTS))
     finally:
         env.close()
-    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths,
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths, "returns": res.returns,
            "policies": res.policies, "policy_episodes": res.policy_episodes}
     if spec.path is not None:
         atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
@@ -201,15 +204,16 @@ def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, 
         return None
 
 
-def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str | None = None) -> None:
-    """Write a trial's result atomically to ``spec.path``, with the fingerprint of its inputs."""
-    arrays = {k: result[k] for k in (*RESULT_KEYS, *SNAPSHOT_KEYS) if result.get(k) is not None}
+def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str | None = None,
+               keys: tuple[str, ...] = RESULT_KEYS) -> None:
+    """Write a trial's result arrays ``keys`` (and its policy snapshots) atomically to ``spec.path``, with the fingerprint of its inputs."""
+    arrays = {k: result[k] for k in (*keys, *SNAPSHOT_KEYS) if result.get(k) is not None}
     atomic_save_npz(spec.path, fingerprint=np.array(fingerprint or spec.fingerprint()), **arrays)
 
 
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
                trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] | None = None,
-               backend: Backend | None = None) -> list[dict[str, np.ndarray]]:
+               backend: Backend | None = None, keys: tuple[str, ...] = RESULT_KEYS) -> list[dict[str, np.ndarray]]:
     """Run trials (skipping finished ones) where ``backend`` says; results in the order of ``specs``.
 
     Each trial's file is written by this process as its result arrives (a Ray worker on
@@ -219,8 +223,10 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
         specs: trial specs; one with a ``path`` whose file holds its fingerprint is reused.
         workers: processes (1: this process) when ``backend`` is None (the local backend).
         desc: the progress bar's label.
-        trial_fn: a picklable top-level function running one spec (default :func:`run_trial`).
+        trial_fn: a picklable function running one spec (top-level, or a ``functools.partial`` of one;
+            default :func:`run_trial`).
         backend: where the trials run (default: the local pool with ``workers`` processes).
+        keys: the arrays ``trial_fn`` returns, written to and read back from a trial's file.
     """
     from tqdm import tqdm
 
@@ -231,7 +237,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
     for i, spec in enumerate(specs):
         if spec.path:
             prints[i] = spec.fingerprint()
-        done = load_finished(spec.path, prints[i]) if spec.path else None
+        done = load_finished(spec.path, prints[i], keys) if spec.path else None
         if done is None:
             todo.append(i)
         else:
@@ -248,7 +254,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
         i = todo[j]
         results[i] = res
         if specs[i].path:
-            save_trial(specs[i], res, prints[i])
+            save_trial(specs[i], res, prints[i], keys)
 
     try:
         # The workers return results and never write: this process owns the output folder.
