@@ -4,13 +4,13 @@ Contract (stable; the MuJoCo grid environment uses it too)::
 
     make_agent(name, *, n_states, n_actions, gamma, hyper, q_bounds=None, reward_range, rng) -> Agent
 
-        name:         a row of the registry LEARNERS ("q", "cbc_q", "ucb_q", "cb_ucb_q", ...)
+        name:         a row of the registry LEARNERS ("q", "cbc_q", "ucb_q", "cb_ucb_q", "cbe_q", ...)
         n_states:     S, size of the Discrete observation space
         n_actions:    A, size of the Discrete action space (4 in the arenas)
         gamma:        discount factor in (0, 1)
-        hyper:        the row's hyper_type (QLearningHyper for "q"/"cbc_q", UCBQHyper for "ucb_q"/"cb_ucb_q")
-        q_bounds:     (Q_lo, Q_hi), two float arrays of shape (S, A); required by the
-                      causal variants "cbc_q" and "cb_ucb_q", ignored by the baselines
+        hyper:        the row's hyper_type (QLearningHyper for the Q-learning family, UCBQHyper for UCB-Q's)
+        q_bounds:     (Q_lo, Q_hi), two float arrays of shape (S, A); required by every
+                      learner that uses the causal bounds, ignored by the baselines
         reward_range: (r_min, r_max) of the rewards (UCB-Q's optimistic start and bonus scale)
         rng:          numpy.random.Generator, the agent's only source of randomness
 
@@ -27,13 +27,23 @@ Contract (stable; the MuJoCo grid environment uses it too)::
         progress:          optional callback progress(episode_index, V_hat(s0))
 
     TrainResult: values (episodes,), policy_values (episodes,) or None, lengths (episodes,),
-    q_table (S, A).
+    q_table (S, A), contradictions (the bounds the learner's data contradicted, with episodes).
 
 Adding a learner: one class plus one row of :data:`causalnav.agents.registry.LEARNERS`.
 The naive model-based baseline is :func:`causalnav.bounds.naive_baseline` (value
 iteration on the confounded estimates, and the true return of its greedy policy).
 """
 
+from causalnav.agents.bound_check import BoundMonitor, Contradiction, contradictions_array, contradictions_records
+from causalnav.agents.bound_learners import (
+    BOUCBQLearning,
+    CBCEQLearning,
+    CBECBUCBQLearning,
+    CBEQLearning,
+    CBEUCBQLearning,
+    SHUCBQLearning,
+    eliminated_mask,
+)
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.learners import CBCQLearning, CBUCBQLearning, QLearning, UCBQLearning
 from causalnav.agents.registry import LEARNERS, METHODS, LearnerSpec, comparisons, learner, make_agent
@@ -54,6 +64,17 @@ __all__ = [
     "CBCQLearning",
     "UCBQLearning",
     "CBUCBQLearning",
+    "CBEQLearning",
+    "CBCEQLearning",
+    "CBEUCBQLearning",
+    "BOUCBQLearning",
+    "CBECBUCBQLearning",
+    "SHUCBQLearning",
+    "eliminated_mask",
+    "BoundMonitor",
+    "Contradiction",
+    "contradictions_array",
+    "contradictions_records",
     "QLearningHyper",
     "UCBQHyper",
 ]

@@ -1,4 +1,4 @@
-"""The four tabular learners: Q-learning, CBC-Q (paper Alg. 2), discounted UCB-Q (Dong et al. 2019) and CB-UCB-Q (paper Alg. 3).
+"""The paper's four tabular learners: Q-learning, CBC-Q (paper Alg. 2), discounted UCB-Q (Dong et al. 2019) and CB-UCB-Q (paper Alg. 3).
 
 Tables are plain Python lists (one list of A floats per state): a learner touches
 one (s, a) per step, and list indexing costs a fraction of a numpy scalar access,
@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from causalnav.agents.bound_check import BoundMonitor, Contradiction
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 
 _BLOCK = 4096  # uniforms drawn from the generator at a time
@@ -55,6 +56,14 @@ def _check_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_acti
         s, a = np.argwhere(lo > hi + 1e-9)[0]
         raise ValueError(f"q_bounds cross at state {s}, action {a}: Q_lo = {lo[s, a]} > Q_hi = {hi[s, a]}")
     return lo, hi
+
+
+def make_monitor(hyper: QLearningHyper | UCBQHyper, lo: list[list[float]], hi: list[list[float]], gamma: float,
+                 reward_range: tuple[float, float] | None) -> BoundMonitor | None:
+    """The bound test of a causal learner over its bound tables ``lo``, ``hi`` (widened in place), or None if off."""
+    if not hyper.bound_check or reward_range is None:
+        return None
+    return BoundMonitor(lo, hi, gamma=gamma, reward_range=reward_range, delta=hyper.bound_check_delta)
 
 
 class QLearning:
@@ -126,28 +135,48 @@ class CBCQLearning(QLearning):
     The table starts at the projection of ``q_init``, so every entry (and so every
     bootstrap target) lies in the bounds from the first step on.
 
+    With ``hyper.bound_check`` (the default) the bounds are tested against the learner's
+    own TD targets and widened where the data contradict them
+    (:mod:`causalnav.agents.bound_check`); a run in which no test fires is the paper's
+    Algorithm 2 exactly. ``hyper.probe`` > 0 adds uniformly random actions.
+
     Args:
         q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A), from the demonstrator's data.
+        reward_range: ``(r_min, r_max)``; the bound test needs it (None: no test).
     """
 
     name = "cbc_q"
 
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
-                 q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
+                 q_bounds: tuple[np.ndarray, np.ndarray], reward_range: tuple[float, float] | None = None) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, rng=rng)
         lo, hi = _check_bounds(q_bounds, n_states, n_actions)
         self.lo: list[list[float]] = lo.tolist()
         self.hi: list[list[float]] = hi.tolist()
         self.Q = np.clip(np.array(self.Q), lo, hi).tolist()
+        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
+        self._probe = float(hyper.probe)
+
+    def act(self, s: int) -> int:
+        if self._probe and self._u.next() < self._probe:
+            return int(self._u.next() * self.n_actions)
+        return super().act(s)
 
     def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
         n = self.N[s][a] + 1
         self.N[s][a] = n
         alpha = n ** -self._omega
         row = self.Q[s]
-        q = row[a] + alpha * (self._target(r, s2, terminated) - row[a])
+        w = 0.0 if terminated else max(self.Q[s2])
+        q = row[a] + alpha * ((r if terminated else r + self.gamma * w) - row[a])
         lo, hi = self.lo[s][a], self.hi[s][a]
         row[a] = lo if q < lo else (hi if q > hi else q)
+        if self._monitor is not None:
+            self._monitor.observe(s, a, r, s2, w, terminated)  # a widened bound is read by the next clip
+
+    def contradictions(self) -> tuple[Contradiction, ...]:
+        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
+        return () if self._monitor is None else self._monitor.contradictions()
 
 
 class UCBQLearning:
@@ -253,8 +282,13 @@ class CBUCBQLearning(UCBQLearning):
     (the paper's ``Q_U``) also starts at ``min(r_max / (1 - gamma), Q_hi)``, so it never
     exceeds the causal upper bound.
 
+    With ``hyper.bound_check`` (the default) the bounds are tested against the learner's
+    own TD targets and widened where the data contradict them
+    (:mod:`causalnav.agents.bound_check`); a run in which no test fires is the paper's
+    Algorithm 3 exactly. ``hyper.probe`` > 0 adds uniformly random actions.
+
     Args:
-        q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A); only ``Q_hi`` is used.
+        q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A); the update uses ``Q_hi``, the bound test both.
     """
 
     name = "cb_ucb_q"
@@ -262,11 +296,20 @@ class CBUCBQLearning(UCBQLearning):
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
                  rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
-        _, hi = _check_bounds(q_bounds, n_states, n_actions)
+        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
+        self.lo: list[list[float]] = lo.tolist()
         self.hi: list[list[float]] = hi.tolist()
         self.Q_hat = np.minimum(np.array(self.Q_hat), hi).tolist()
+        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
+        self._probe = float(hyper.probe)
+
+    def act(self, s: int) -> int:
+        if self._probe and self._u.next() < self._probe:
+            return int(self._u.next() * self.n_actions)
+        return super().act(s)
 
     def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        w = 0.0 if terminated else max(self.Q_hat[s2])  # the bootstrap value the step below uses
         super().update(s, a, r, s2, terminated)
         row = self.Q_hat[s]
         hi = self.hi[s][a]
@@ -274,3 +317,9 @@ class CBUCBQLearning(UCBQLearning):
             row[a] = hi
             if not self._running_minimum:
                 self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it
+        if self._monitor is not None:
+            self._monitor.observe(s, a, r, s2, w, terminated)
+
+    def contradictions(self) -> tuple[Contradiction, ...]:
+        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
+        return () if self._monitor is None else self._monitor.contradictions()

@@ -17,6 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from causalnav.agents.bound_learners import (
+    BOUCBQLearning,
+    CBCEQLearning,
+    CBECBUCBQLearning,
+    CBEQLearning,
+    CBEUCBQLearning,
+    SHUCBQLearning,
+)
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.learners import CBCQLearning, CBUCBQLearning, QLearning, UCBQLearning
 from causalnav.agents.training import Agent
@@ -57,6 +65,13 @@ LEARNERS: dict[str, LearnerSpec] = {
         LearnerSpec("cbc_q", CBCQLearning, QLearningHyper, "q", "q", "CBC-Q"),
         LearnerSpec("ucb_q", UCBQLearning, UCBQHyper, "ucb", None, "UCB-Q"),
         LearnerSpec("cb_ucb_q", CBUCBQLearning, UCBQHyper, "ucb", "ucb_q", "CB-UCB-Q"),
+        # Issue 9, section 3: the same bounds, used beyond clipping (causalnav.agents.bound_learners).
+        LearnerSpec("cbe_q", CBEQLearning, QLearningHyper, "q", "q", "CBE-Q"),
+        LearnerSpec("cbe_ucb_q", CBEUCBQLearning, UCBQHyper, "ucb", "ucb_q", "CBE-UCB-Q"),
+        LearnerSpec("bo_ucb_q", BOUCBQLearning, UCBQHyper, "ucb", "ucb_q", "BO-UCB-Q"),
+        LearnerSpec("sh_ucb_q", SHUCBQLearning, UCBQHyper, "ucb", "ucb_q", "SH-UCB-Q"),
+        LearnerSpec("cbce_q", CBCEQLearning, QLearningHyper, "q", "q", "CBC-Q + elim."),
+        LearnerSpec("cbe_cb_ucb_q", CBECBUCBQLearning, UCBQHyper, "ucb", "ucb_q", "CB-UCB-Q + elim."),
     )
 }
 

@@ -8,6 +8,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from causalnav.agents.bound_check import Contradiction, stamp_episodes
+
 
 class Agent(Protocol):
     """What :func:`train` needs from a learner (all four tabular learners provide it)."""
@@ -35,12 +37,16 @@ class TrainResult:
             (episodes,), or None when no ``eval_policy_value`` was given.
         lengths: steps taken in each episode, shape (episodes,).
         q_table: the learner's final table, shape (S, A).
+        contradictions: the bounds the learner's own data contradicted (learners with a
+            ``contradictions()`` method, see :mod:`causalnav.agents.bound_check`), each with
+            the episode it was found in; empty for the others.
     """
 
     values: np.ndarray
     policy_values: np.ndarray | None
     lengths: np.ndarray
     q_table: np.ndarray
+    contradictions: tuple[Contradiction, ...] = ()
 
 
 def train(
@@ -100,7 +106,9 @@ def train(
             policy_values[ep] = eval_policy_value(agent.greedy_policy())
         if progress is not None:
             progress(ep, float(values[ep]))
-    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table())
+    found = agent.contradictions() if hasattr(agent, "contradictions") else ()
+    return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table(),
+                       contradictions=stamp_episodes(found, lengths))
 
 
 def cached_policy_evaluator(evaluate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], float]:

@@ -30,7 +30,16 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from causalnav.agents import METHODS, QLearningHyper, UCBQHyper, cached_policy_evaluator, make_agent, train
+from causalnav.agents import (
+    METHODS,
+    QLearningHyper,
+    UCBQHyper,
+    cached_policy_evaluator,
+    contradictions_array,
+    contradictions_records,
+    make_agent,
+    train,
+)
 from causalnav.atomicio import atomic_save_npz
 from causalnav.tabular.model import ContextualMDP, policy_value
 
@@ -39,10 +48,15 @@ from causalnav.tabular.model import ContextualMDP, policy_value
 MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
-FINGERPRINT_VERSION = 2
+FINGERPRINT_VERSION = 3
 
 #: The arrays a trial returns and writes.
 RESULT_KEYS = ("values", "policy_values", "lengths")
+
+#: The bounds a causal learner's own data contradicted: int array (k, 4) of state, action,
+#: side (0: below Q_lo, 1: above Q_hi), 1-based episode (causalnav.agents.bound_check).
+#: Written and read beside RESULT_KEYS, not stacked (its length differs between trials).
+CONTRADICTIONS = "contradictions"
 
 
 class EnvFactory(Protocol):
@@ -153,7 +167,7 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     """Train one learner for one trial; write the result atomically if ``spec.path`` is set.
 
     Returns:
-        ``values`` (E,), ``policy_values`` (E,), ``lengths`` (E,).
+        ``values`` (E,), ``policy_values`` (E,), ``lengths`` (E,), ``contradictions`` (k, 4).
     """
     model, s0 = spec.model, spec.start_state
     env = spec.env()
@@ -168,7 +182,8 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
                     eval_policy_value=evaluate)
     finally:
         env.close()
-    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths}
+    out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths,
+           CONTRADICTIONS: contradictions_array(res.contradictions)}
     if spec.path is not None:
         atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
     return out
@@ -180,7 +195,7 @@ def load_finished(path: str | Path, expected_fingerprint: str) -> dict[str, np.n
         with np.load(path) as z:
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
-            return {k: z[k] for k in RESULT_KEYS}
+            return {k: z[k] for k in (*RESULT_KEYS, CONTRADICTIONS)}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
 
@@ -225,6 +240,21 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
     finally:
         bar.close()
     return results  # type: ignore[return-value]
+
+
+def contradicted_pairs(specs: list[TrialSpec], results: list[dict[str, np.ndarray]], *,
+                       cell: Callable[[int], Any] | None = None) -> dict[str, dict[str, list[list[dict[str, Any]]]]]:
+    """The contradicted bounds in plain data: ``{key: {method: [per trial: [{state, action, side, episode}, ...]]}}``.
+
+    Args:
+        specs, results: as given to and returned by :func:`run_trials`.
+        cell: optional map from a state index to a readable name (e.g. ``scenario.cell``).
+    """
+    out: dict[str, dict[str, list[list[dict[str, Any]]]]] = {}
+    for spec, res in zip(specs, results):
+        found = res.get(CONTRADICTIONS, np.zeros((0, 4), dtype=np.int64))
+        out.setdefault(spec.key, {}).setdefault(spec.method, []).append(contradictions_records(found, cell=cell))
+    return out
 
 
 def stack_results(specs: list[TrialSpec], results: list[dict[str, np.ndarray]]) -> dict[str, dict[str, dict[str, np.ndarray]]]:

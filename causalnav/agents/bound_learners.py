@@ -1,0 +1,385 @@
+"""Learners that use the causal bounds beyond the paper's clipping: action elimination, optimism from the bounds, shaping by them, and sound combinations.
+
+Every learner here takes ``q_bounds = (Q_lo, Q_hi)`` (shape (S, A) each) and keeps its
+baseline's guarantee whenever ``Q_lo <= Q* <= Q_hi``:
+
+- Action elimination (after Even-Dar, Mannor & Mansour, JMLR 2006, with the
+  demonstrator's bounds in place of learned ones): ``a`` is out at ``s`` when
+  ``Q_hi(s, a) < max_b Q_lo(s, b)``. Then ``Q*(s, a) <= Q_hi(s, a) < Q_lo(s, b) <= V*(s)``:
+  ``a`` is strictly suboptimal, so the MDP restricted to the surviving actions has the
+  same optimal values and keeps every optimal action. The learner runs on that reduced
+  MDP: an eliminated action is never explored, chosen, bootstrapped from or reported.
+  All four matter: a learner that only stops *choosing* eliminated actions still reads
+  their never-updated entries in ``max_a' Q(s', a')`` and in its greedy policy, and is
+  trapped as soon as its estimate of the optimal action falls below them (measured: a
+  CB-UCB-Q that eliminated in ``act`` only looped forever in 9 of 10 reward-scenario
+  trials; its optimal action at [4, 3] had fallen to -0.39 after two missed goals,
+  below its own ``Q_lo`` of 1.94, while the eliminated action's untouched entry held
+  1.13 and propped up the self-loops at 0.02).
+- Optimism from the bounds (:class:`BOUCBQLearning`): UCB-Q started at ``Q_hi``, its
+  per-visit bonus never larger than the width ``Q_hi - Q_lo`` (a pair the bounds pin
+  down needs no exploration bonus), its estimates held in ``[Q_lo, Q_hi]``.
+- Shaping by the bounds (:class:`SHUCBQLearning`): Q-UCB with the potential-based
+  shaping ``F(s, s') = gamma V_hi(s') - V_hi(s)`` of Li, Zhang & Bareinboim (ICML 2025),
+  in their "clip with bound" mode.
+
+Each also runs the bound test of :mod:`causalnav.agents.bound_check` (``hyper.bound_check``,
+on by default): a bound the learner's own TD targets contradict is widened to the
+trivial bound, which can bring an eliminated action back.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from causalnav.agents.bound_check import Contradiction
+from causalnav.agents.hyper import QLearningHyper, UCBQHyper
+from causalnav.agents.learners import QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, make_monitor
+
+_TIE = 1e-9  # an action is eliminated only when its upper bound is below the best lower bound by more than rounding
+
+
+def surviving_actions(lo: list[float], hi: list[float]) -> list[int]:
+    """The actions not eliminated at one state: ``[a : Q_hi(s, a) >= max_b Q_lo(s, b)]``, ascending; never empty.
+
+    Args:
+        lo, hi: ``Q_lo(s, .)`` and ``Q_hi(s, .)``, length A.
+    """
+    best = max(lo)
+    return [a for a in range(len(hi)) if hi[a] >= best - _TIE]
+
+
+def eliminated_mask(q_lo: np.ndarray, q_hi: np.ndarray) -> np.ndarray:
+    """Shape (S, A) bool: True where ``Q_hi(s, a) < max_b Q_lo(s, b)`` (the pairs an eliminating learner never takes)."""
+    q_lo, q_hi = np.asarray(q_lo, dtype=float), np.asarray(q_hi, dtype=float)
+    return q_hi < q_lo.max(axis=1, keepdims=True) - _TIE
+
+
+class CBEQLearning(QLearning):
+    """Q-learning with causal action elimination (CBE-Q).
+
+    Epsilon-greedy over the surviving actions ``A(s) = {a : Q_hi(s, a) >= max_b Q_lo(s, b)}``,
+    and the Q-learning step with the bootstrap over them::
+
+        Q(s, a) <- (1 - alpha_n) Q(s, a) + alpha_n (r + gamma * max_{a' in A(s')} Q(s', a'))
+
+    Where nothing is eliminated this is Q-learning step for step (same random draws).
+    Guarantee: Q-learning on the reduced MDP, which has the optimal values and actions of
+    the full one when the bounds contain ``Q*``; every surviving pair is still explored
+    infinitely often, so the greedy policy converges to an optimal one (Watkins & Dayan 1992).
+
+    Args:
+        q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A).
+        reward_range: ``(r_min, r_max)``; the bound test needs it (None: no test).
+    """
+
+    name = "cbe_q"
+    project = False
+    """Also project every update onto ``[Q_lo, Q_hi]`` (CBC-Q's clipping)."""
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
+                 q_bounds: tuple[np.ndarray, np.ndarray], reward_range: tuple[float, float] | None = None) -> None:
+        super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, rng=rng)
+        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
+        self.lo: list[list[float]] = lo.tolist()
+        self.hi: list[list[float]] = hi.tolist()
+        if self.project:
+            self.Q = np.clip(np.array(self.Q), lo, hi).tolist()
+        self.keep: list[list[int]] = [surviving_actions(self.lo[s], self.hi[s]) for s in range(n_states)]
+        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
+        self._probe = float(hyper.probe)
+
+    def _best(self, s: int) -> float:
+        row, keep = self.Q[s], self.keep[s]
+        return max(row) if len(keep) == self.n_actions else max([row[b] for b in keep])
+
+    def act(self, s: int) -> int:
+        """Epsilon-greedy over the surviving actions at ``s`` (``hyper.probe``: sometimes any action)."""
+        nxt = self._u.next
+        if self._probe and nxt() < self._probe:
+            return int(nxt() * self.n_actions)
+        keep = self.keep[s]
+        if nxt() < self._eps:
+            return keep[int(nxt() * len(keep))]
+        row = self.Q[s]
+        if len(keep) == self.n_actions:
+            return _argmax_random_tie(row, nxt())
+        return keep[_argmax_random_tie([row[b] for b in keep], nxt())]
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        n = self.N[s][a] + 1
+        self.N[s][a] = n
+        alpha = n ** -self._omega
+        row = self.Q[s]
+        w = 0.0 if terminated else self._best(s2)
+        q = row[a] + alpha * ((r if terminated else r + self.gamma * w) - row[a])
+        if self.project:
+            lo, hi = self.lo[s][a], self.hi[s][a]
+            q = lo if q < lo else (hi if q > hi else q)
+        row[a] = q
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            self.keep[s] = surviving_actions(self.lo[s], self.hi[s])  # a widened bound may bring actions back
+
+    def value(self, s: int) -> float:
+        """``V_hat(s) = max_{a in A(s)} Q(s, a)``."""
+        return self._best(s)
+
+    def greedy_policy(self) -> np.ndarray:
+        """Greedy actions among the survivors, shape (S,), ties to the lowest index."""
+        return np.array([max(keep, key=row.__getitem__) for row, keep in zip(self.Q, self.keep)], dtype=np.int64)
+
+    def contradictions(self) -> tuple[Contradiction, ...]:
+        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
+        return () if self._monitor is None else self._monitor.contradictions()
+
+
+class CBCEQLearning(CBEQLearning):
+    """CBC-Q with causal action elimination: CBE-Q whose updates are also projected onto ``[Q_lo, Q_hi]``.
+
+    The two uses compose soundly: the projection onto a box that contains ``Q*`` is
+    non-expansive towards ``Q*``, and on the reduced MDP every surviving estimate stays
+    at or above its ``Q_lo``, so ``max_{a in A(s)} Q(s, a) >= V_lo(s)``.
+    """
+
+    name = "cbce_q"
+    project = True
+
+
+class _BoundedUCBQ(UCBQLearning):
+    """UCB-Q (paper form by default, see :class:`UCBQLearning`) with the uses of the bounds its subclasses switch on.
+
+    The step, with ``A(s)`` the surviving actions (all of them unless ``eliminate``)::
+
+        b = b_k                       (min(b_k, Q_hi(s, a) - Q_lo(s, a)) if width_bonus)
+        q = (1 - alpha_k) Q(s, a) + alpha_k (r + b + gamma * max_{a' in A(s')} Q_hat(s', a'))
+        q <- min(q, Q_hi(s, a))       if cap
+        q <- max(q, Q_lo(s, a))       if floor
+        Q(s, a) <- q;  Q_hat(s, a) <- q  (or min(Q_hat, q) with hyper.running_minimum)
+
+    Acting is greedy on ``Q_hat`` over ``A(s)``. An action brought back by a widened bound
+    that was never tried restarts at the learner's optimistic start value.
+    """
+
+    eliminate = False
+    cap = False
+    floor = False
+    width_bonus = False
+    start_at_q_hi = False
+    """Start at ``Q_hi`` (else at ``r_max / (1 - gamma)``, capped at ``Q_hi`` if ``cap``)."""
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
+                 rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
+        super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
+        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
+        self.lo: list[list[float]] = lo.tolist()
+        self.hi: list[list[float]] = hi.tolist()
+        self._q0 = float(reward_range[1]) / (1.0 - gamma)
+        everything = list(range(n_actions))
+        self.keep: list[list[int]] = [surviving_actions(self.lo[s], self.hi[s]) if self.eliminate else everything
+                                      for s in range(n_states)]
+        self.Q = [[self._start(s, a) for a in range(n_actions)] for s in range(n_states)]
+        self.Q_hat = [list(row) for row in self.Q]
+        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
+        self._probe = float(hyper.probe)
+
+    def _start(self, s: int, a: int) -> float:
+        q = self.hi[s][a] if self.start_at_q_hi else (min(self._q0, self.hi[s][a]) if self.cap else self._q0)
+        return max(q, self.lo[s][a]) if self.floor else q
+
+    def _best(self, s: int) -> float:
+        row, keep = self.Q_hat[s], self.keep[s]
+        return max(row) if len(keep) == self.n_actions else max([row[b] for b in keep])
+
+    def act(self, s: int) -> int:
+        """Greedy on ``Q_hat`` over the surviving actions at ``s`` (``hyper.probe``: sometimes any action)."""
+        nxt = self._u.next
+        if self._probe and nxt() < self._probe:
+            return int(nxt() * self.n_actions)
+        row, keep = self.Q_hat[s], self.keep[s]
+        if len(keep) == self.n_actions:
+            return _argmax_random_tie(row, nxt())
+        return keep[_argmax_random_tie([row[b] for b in keep], nxt())]
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        k = self.N[s][a] + 1
+        self.N[s][a] = k
+        H = self.horizon
+        alpha = (H + 1.0) / (H + k)
+        w = 0.0 if terminated else self._best(s2)
+        b = self.bonus(k)
+        lo, hi = self.lo[s][a], self.hi[s][a]
+        if self.width_bonus and b > hi - lo:
+            b = hi - lo
+        q = (1.0 - alpha) * self.Q[s][a] + alpha * (r + b + self.gamma * w)
+        if self.cap and q > hi:
+            q = hi
+        if self.floor and q < lo:
+            q = lo
+        self.Q[s][a] = q
+        row = self.Q_hat[s]
+        if q < row[a] or not self._running_minimum:
+            row[a] = q
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            self._widened(s)
+
+    def _widened(self, s: int) -> None:
+        if not self.eliminate:
+            return
+        before = set(self.keep[s])
+        self.keep[s] = surviving_actions(self.lo[s], self.hi[s])
+        for a in self.keep[s]:
+            if a not in before and self.N[s][a] == 0:
+                self.Q[s][a] = self.Q_hat[s][a] = self._start(s, a)  # untried: as optimistic as any untried action
+
+    def value(self, s: int) -> float:
+        """``V_hat(s) = max_{a in A(s)} Q_hat(s, a)``."""
+        return self._best(s)
+
+    def greedy_policy(self) -> np.ndarray:
+        """Greedy actions on ``Q_hat`` among the survivors, shape (S,), ties to the lowest index."""
+        return np.array([max(keep, key=row.__getitem__) for row, keep in zip(self.Q_hat, self.keep)], dtype=np.int64)
+
+    def contradictions(self) -> tuple[Contradiction, ...]:
+        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
+        return () if self._monitor is None else self._monitor.contradictions()
+
+
+class CBEUCBQLearning(_BoundedUCBQ):
+    """UCB-Q with causal action elimination (CBE-UCB-Q): UCB-Q on the MDP reduced to the surviving actions.
+
+    Greedy on ``Q_hat`` over ``A(s) = {a : Q_hi(s, a) >= max_b Q_lo(s, b)}``, bootstrapping
+    from ``max_{a' in A(s')} Q_hat(s', a')``; nothing else changes (start at
+    ``r_max / (1 - gamma)``, Dong et al.'s bonus). Guarantee: UCB-Q's, on the reduced MDP,
+    whose optimal values and actions are those of the full one when the bounds contain ``Q*``.
+    """
+
+    name = "cbe_ucb_q"
+    eliminate = True
+
+
+class BOUCBQLearning(_BoundedUCBQ):
+    """UCB-Q whose optimism comes from the bounds (BO-UCB-Q).
+
+    ``Q_hat`` starts at ``Q_hi`` instead of ``r_max / (1 - gamma)``; the bonus at a visit is
+    ``min(b_k, Q_hi(s, a) - Q_lo(s, a))``; every update is projected onto ``[Q_lo, Q_hi]``.
+    When the bounds contain ``Q*`` the start is optimistic, the projection moves an
+    estimate only towards ``Q*`` (it cannot push an estimate that is above ``Q*`` below it,
+    nor one below ``Q_lo`` further from it), and a pair whose bounds coincide is left at
+    its known value instead of being explored.
+    """
+
+    name = "bo_ucb_q"
+    cap = True
+    floor = True
+    width_bonus = True
+    start_at_q_hi = True
+
+
+class CBECBUCBQLearning(_BoundedUCBQ):
+    """CB-UCB-Q with causal action elimination, made sound.
+
+    CB-UCB-Q (start at ``min(r_max / (1 - gamma), Q_hi)``, estimates capped at ``Q_hi``)
+    run on the MDP reduced to the surviving actions: eliminated actions are out of the
+    behaviour, of the bootstrap ``max``, of ``V_hat`` and of the greedy policy, and every
+    estimate is also held at or above its ``Q_lo``, so that ``max_{a in A(s)} Q_hat(s, a)
+    >= V_lo(s)``, the value the elimination rule compares against. The naive combination
+    (eliminating only in ``act``) is trapped; see the module docstring.
+    """
+
+    name = "cbe_cb_ucb_q"
+    eliminate = True
+    cap = True
+    floor = True
+
+
+class SHUCBQLearning(UCBQLearning):
+    """Q-UCB with potential-based reward shaping by ``V_hi`` (SH-UCB-Q), after Li, Zhang & Bareinboim (ICML 2025).
+
+    Their Q-UCB (CausalAILab/Causal-RL, ``reward_shaping/q_ucb.py``) learns on the shaped
+    reward ``r + Phi(s') - Phi(s)`` with ``Phi = V_hi`` (the causal upper value bound) from a
+    zero table, and in their "clip with bound" mode bounds the bootstrap value by the
+    upper bound and scales the bonus by the largest potential instead of the horizon.
+    This is the discounted version on :class:`UCBQLearning`'s step (Ng, Harada & Russell
+    1999 shaping)::
+
+        Phi(s)     = V_hi(s) = max_a Q_hi(s, a)      (fixed at the start; Phi(terminal) = 0)
+        F          = gamma * Phi(s') - Phi(s)        (-Phi(s) on a terminal step)
+        V'(s')     = min(max_a Q'(s', a), V_hi(s') - Phi(s'))    (0 if s' is terminal)
+        Q'(s, a) <- (1 - alpha_k) Q'(s, a) + alpha_k (r + F + b'_k + gamma * V'(s'))
+        b'_k       = c * spread * sqrt(H * iota(k) / k),  spread = max_{s, a} (V_hi(s) - Q_lo(s, a))
+
+    from ``Q' = 0``. Shaped optimal values are ``Q*(s, a) - V_hi(s)``, which lie in
+    ``[Q_lo(s, a) - V_hi(s), 0]`` when the bounds contain ``Q*``: the zero start is
+    optimistic and ``spread`` is the range of the shaped values, in the role that
+    ``(r_max - r_min) / (1 - gamma)`` plays in UCB-Q's bonus. Shaping leaves the optimal
+    policies unchanged for any potential, and with ``Q' = Q - Phi`` this learner is
+    UCB-Q started at ``Q(s, a) = V_hi(s)`` with its bootstrap value capped at ``V_hi``
+    (Wiewiora 2003): optimism at the level of the state's bound rather than the pair's.
+    ``V_hat``, ``q_table`` and the bound test are in unshaped terms (``Q' + Phi``).
+
+    Args:
+        q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A).
+    """
+
+    name = "sh_ucb_q"
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
+                 rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
+        super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
+        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
+        self.lo: list[list[float]] = lo.tolist()
+        self.hi: list[list[float]] = hi.tolist()
+        self.phi: list[float] = hi.max(axis=1).tolist()
+        spread = max(0.0, float((hi.max(axis=1, keepdims=True) - lo).max()))
+        self._bonus_coef = hyper.bonus_scale * spread * math.sqrt(self.horizon)
+        self.Q = [[0.0] * n_actions for _ in range(n_states)]
+        self.Q_hat = [[0.0] * n_actions for _ in range(n_states)]
+        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
+        # The cap's V_hi: the monitor's, which a widened bound raises; the potential stays fixed.
+        self._vhi: list[float] = self._monitor.vhi if self._monitor is not None else list(self.phi)
+        self._probe = float(hyper.probe)
+
+    def act(self, s: int) -> int:
+        """Greedy on the shaped ``Q_hat`` (the same actions as on ``Q_hat + Phi``)."""
+        if self._probe and self._u.next() < self._probe:
+            return int(self._u.next() * self.n_actions)
+        return super().act(s)
+
+    def _shaped_value(self, s: int) -> float:
+        m = max(self.Q_hat[s])
+        cap = self._vhi[s] - self.phi[s]
+        return cap if m > cap else m
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        k = self.N[s][a] + 1
+        self.N[s][a] = k
+        H = self.horizon
+        alpha = (H + 1.0) / (H + k)
+        phi = self.phi
+        if terminated:
+            v2 = 0.0
+            shaped = r - phi[s]
+        else:
+            v2 = self._shaped_value(s2)
+            shaped = r + self.gamma * phi[s2] - phi[s]
+        q = (1.0 - alpha) * self.Q[s][a] + alpha * (shaped + self.bonus(k) + self.gamma * v2)
+        self.Q[s][a] = q
+        row = self.Q_hat[s]
+        if q < row[a] or not self._running_minimum:
+            row[a] = q
+        if self._monitor is not None:
+            self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated)
+
+    def value(self, s: int) -> float:
+        """``V_hat(s) = min(max_a Q'(s, a), V_hi(s) - Phi(s)) + Phi(s)``, in unshaped terms."""
+        return self._shaped_value(s) + self.phi[s]
+
+    def q_table(self) -> np.ndarray:
+        """``Q' + Phi``, the unshaped estimate, shape (S, A)."""
+        return np.array(self.Q_hat) + np.array(self.phi)[:, None]
+
+    def contradictions(self) -> tuple[Contradiction, ...]:
+        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
+        return () if self._monitor is None else self._monitor.contradictions()
