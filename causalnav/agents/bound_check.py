@@ -47,8 +47,9 @@ arrives; only exploration (epsilon-greedy, or the learners' ``probe`` option) ca
 refute it.
 
 When it fires, the contradicted side is widened to the trivial bound
-(``r_min / (1 - gamma)`` or ``r_max / (1 - gamma)``), which every value satisfies, and
-the contradiction is recorded. The monitor never touches the learner's table or random
+(``r_min / (1 - gamma)`` or ``r_max / (1 - gamma)``), which every value satisfies, the
+contradiction is recorded, and the learner moves its estimate of the pair to the mean
+target if the wrong bound held it on the other side (:meth:`BoundMonitor.restart`). The monitor never touches the learner's table or random
 stream: while it does not fire, a learner's curve is exactly what it was without it.
 """
 
@@ -192,6 +193,16 @@ class BoundMonitor:
     def contradictions(self) -> tuple[Contradiction, ...]:
         """Every contradiction found so far, in the order found."""
         return tuple(self.found)
+
+    def restart(self, q: float) -> float:
+        """The estimate a learner continues from after the last test fired, given its current one ``q``.
+
+        The contradicted bound held the estimate on the wrong side of the data (a
+        too-low cap kept it low, a too-high floor kept it high); the estimate moves to the
+        pair's mean target, the learner's own evidence, if that is further out.
+        """
+        c = self.found[-1]
+        return max(q, c.mean_target) if c.side == "upper" else min(q, c.mean_target)
 
 
 def stamp_episodes(found: tuple[Contradiction, ...], lengths: np.ndarray) -> tuple[Contradiction, ...]:

@@ -120,6 +120,7 @@ class CBEQLearning(QLearning):
             q = lo if q < lo else (hi if q > hi else q)
         row[a] = q
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            row[a] = self._monitor.restart(q)
             self.keep[s] = surviving_actions(self.lo[s], self.hi[s])  # a widened bound may bring actions back
 
     def value(self, s: int) -> float:
@@ -222,6 +223,7 @@ class _BoundedUCBQ(UCBQLearning):
         if q < row[a] or not self._running_minimum:
             row[a] = q
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            self.Q[s][a] = row[a] = self._monitor.restart(row[a])
             self._widened(s)
 
     def _widened(self, s: int) -> None:
@@ -308,12 +310,13 @@ class SHUCBQLearning(UCBQLearning):
         F          = gamma * Phi(s') - Phi(s)        (-Phi(s) on a terminal step)
         V'(s')     = min(max_a Q'(s', a), V_hi(s') - Phi(s'))    (0 if s' is terminal)
         Q'(s, a) <- (1 - alpha_k) Q'(s, a) + alpha_k (r + F + b'_k + gamma * V'(s'))
-        b'_k       = c * spread * sqrt(H * iota(k) / k),  spread = max_{s, a} (V_hi(s) - Q_lo(s, a))
+        b'_k       = c * spread * sqrt(H * iota(k) / k),  spread = max(0, max_s V_hi) - min(0, min_s V_lo)
 
     from ``Q' = 0``. Shaped optimal values are ``Q*(s, a) - V_hi(s)``, which lie in
-    ``[Q_lo(s, a) - V_hi(s), 0]`` when the bounds contain ``Q*``: the zero start is
-    optimistic and ``spread`` is the range of the shaped values, in the role that
-    ``(r_max - r_min) / (1 - gamma)`` plays in UCB-Q's bonus. Shaping leaves the optimal
+    ``[Q_lo(s, a) - V_hi(s), 0]`` when the bounds contain ``Q*``, so the zero start is
+    optimistic. ``spread`` is the range of values the bounds allow (terminal states
+    count 0), in the role that the a-priori range ``(r_max - r_min) / (1 - gamma)``
+    plays in UCB-Q's bonus, as Li et al. put the largest potential where Q-UCB has the horizon. Shaping leaves the optimal
     policies unchanged for any potential, and with ``Q' = Q - Phi`` this learner is
     UCB-Q started at ``Q(s, a) = V_hi(s)`` with its bootstrap value capped at ``V_hi``
     (Wiewiora 2003): optimism at the level of the state's bound rather than the pair's.
@@ -332,7 +335,9 @@ class SHUCBQLearning(UCBQLearning):
         self.lo: list[list[float]] = lo.tolist()
         self.hi: list[list[float]] = hi.tolist()
         self.phi: list[float] = hi.max(axis=1).tolist()
-        spread = max(0.0, float((hi.max(axis=1, keepdims=True) - lo).max()))
+        # Li et al. scale the bonus by the largest potential in place of the horizon: the
+        # values' range that the bounds imply, where UCB-Q uses the a-priori span / (1 - gamma).
+        spread = max(0.0, float(hi.max(axis=1).max())) - min(0.0, float(lo.max(axis=1).min()))
         self._bonus_coef = hyper.bonus_scale * spread * math.sqrt(self.horizon)
         self.Q = [[0.0] * n_actions for _ in range(n_states)]
         self.Q_hat = [[0.0] * n_actions for _ in range(n_states)]
@@ -369,8 +374,8 @@ class SHUCBQLearning(UCBQLearning):
         row = self.Q_hat[s]
         if q < row[a] or not self._running_minimum:
             row[a] = q
-        if self._monitor is not None:
-            self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated)
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated):
+            self.Q[s][a] = row[a] = self._monitor.restart(row[a] + phi[s]) - phi[s]
 
     def value(self, s: int) -> float:
         """``V_hat(s) = min(max_a Q'(s, a), V_hi(s) - Phi(s)) + Phi(s)``, in unshaped terms."""

@@ -171,8 +171,8 @@ class CBCQLearning(QLearning):
         q = row[a] + alpha * ((r if terminated else r + self.gamma * w) - row[a])
         lo, hi = self.lo[s][a], self.hi[s][a]
         row[a] = lo if q < lo else (hi if q > hi else q)
-        if self._monitor is not None:
-            self._monitor.observe(s, a, r, s2, w, terminated)  # a widened bound is read by the next clip
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            row[a] = self._monitor.restart(row[a])  # the widened bound is read by the next clip
 
     def contradictions(self) -> tuple[Contradiction, ...]:
         """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
@@ -317,8 +317,10 @@ class CBUCBQLearning(UCBQLearning):
             row[a] = hi
             if not self._running_minimum:
                 self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it
-        if self._monitor is not None:
-            self._monitor.observe(s, a, r, s2, w, terminated)
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            row[a] = self._monitor.restart(row[a])
+            if not self._running_minimum:
+                self.Q[s][a] = row[a]
 
     def contradictions(self) -> tuple[Contradiction, ...]:
         """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
