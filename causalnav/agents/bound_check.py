@@ -1,56 +1,60 @@
-"""Wrong bounds: a test of the causal bounds against the learner's own TD targets, and what a learner does when it fires.
+"""Wrong bounds: a test of the causal bounds against the learner's own experience, and what a learner does when it fires.
 
 The causal bounds are valid when the demonstrator's data describe the learner's world.
 A false prior, a dataset from another arena or a behaviour floor set too high gives
-bounds that exclude ``Q*``; a learner that clips, caps, eliminates or shapes by them is
-then trapped. :class:`BoundMonitor` detects, from the learner's own experience, the
-pairs whose bounds the data contradict, and widens them to the trivial bounds.
+bounds that exclude ``Q*``; a learner that clips, caps, eliminates or shapes by them can
+then be trapped. :class:`BoundMonitor` detects, from the transitions the learner itself
+sees, the pairs whose bounds the data contradict, and widens them to the trivial bounds.
 
-The test. At its ``i``-th visit of ``(s, a)`` a learner forms the TD target::
+The test. At its ``i``-th visit of ``(s, a)`` the learner sees ``(r_i, s'_i)``. With
+``V_lo(s) = max_a Q_lo(s, a)`` and ``V_hi(s) = max_a Q_hi(s, a)`` (0 at a terminal
+``s'``), the two TD targets bootstrapped from the bounds::
 
-    T_i = r_i + gamma * W_i(s'_i)     (T_i = r_i when s'_i is terminal)
+    Y_i = r_i + gamma * V_hi(s'_i)        Z_i = r_i + gamma * V_lo(s'_i)
 
-where ``W_i`` is the learner's own bootstrap value, clipped into ``[V_lo(s'), V_hi(s')]``
-(``V_lo = max_a Q_lo``, ``V_hi = max_a Q_hi``). The causal bounds come from interval
-value iteration over reward and transition intervals (:mod:`causalnav.bounds.value`), so
-``Q_lo(s, a) = r_lo + gamma min_p p . V_lo`` and ``Q_hi(s, a) = r_hi + gamma max_p p . V_hi``.
-When those intervals contain the learner's (context-marginal) model, the hypothesis H0,
-every ``W`` between ``V_lo`` and ``V_hi`` gives::
+have, when the bounds contain ``Q*`` (the hypothesis H0) and ``(r_i, s'_i)`` is drawn
+from the learner's model given the past, ``E[Y_i | past] >= r(s, a) + gamma E V*(s') =
+Q*(s, a) >= Q_lo(s, a)`` and likewise ``E[Z_i | past] <= Q_hi(s, a)``. So
+``sum_i (Q_lo - Y_i)`` and ``sum_i (Z_i - Q_hi)`` are supermartingales with increments in
+intervals of known length ``R`` (the reward span plus ``gamma`` times the spread of
+``V_hi``, resp. ``V_lo``, terminal states counting as 0), and by the Azuma-Hoeffding
+inequality, after ``n`` visits::
 
-    Q_lo(s, a) <= E[T_i | past] <= Q_hi(s, a)
-
-so ``sum_i (T_i - Q_hi)`` is a supermartingale and ``sum_i (T_i - Q_lo)`` a submartingale,
-with increments in an interval of known length ``R`` (the reward span plus ``gamma``
-times the spread of the value bounds, terminal states counting as 0). By the
-Azuma-Hoeffding inequality, after ``n`` visits::
-
-    P(mean(T) - Q_hi >= rad) <= exp(-2 n rad^2 / R^2)
+    P(mean(Y) <= Q_lo - rad) <= exp(-2 n rad^2 / R^2)      (the same for mean(Z) >= Q_hi + rad)
 
 The test runs at visit counts growing geometrically (``first``, then each about
 ``growth`` times the last); the ``j``-th test of a pair and side uses
-``delta_j = delta / (2 S A (j + 1)(j + 2))``, so under H0 the probability that any
-test of any pair ever fires is at most ``delta`` (a union bound: the ``delta_j`` sum to
-``delta / (2 S A)`` per pair and side). A fired test says: the mean target is below
-``Q_lo(s, a)`` ("lower": the lower bound promised more than the world gives) or above
-``Q_hi(s, a)`` ("upper").
+``delta_j = delta / (2 S A (j + 1)(j + 2))``, so under H0 the probability that any test
+of any pair ever fires is at most ``delta`` (a union bound: the ``delta_j`` sum to
+``delta / (2 S A)`` per pair and side). A fired test says: the world gives less at
+``(s, a)`` than ``Q_lo(s, a)`` promised ("lower"), or more than ``Q_hi(s, a)`` allowed
+("upper"), unless the bound of a successor is wrong in the same direction (which its own
+test then reports). Widened bounds only move ``Y`` up and ``Z`` down, so the statistics
+use the current bounds and the ranges of the original ones.
 
-What it needs: the per-visit outcomes of a pair drawn from the learner's model given the
-past (true under per-step contexts, and in the paper's reward scenario, where the history
-before a goal says nothing of the context); the bounds being interval-value-iteration
-bounds (Bellman-consistent), not arbitrary intervals around ``Q*``: an interval that is
-tighter than its successors' bounds imply can be flagged although it contains ``Q*``.
-Widening such a pair costs information, not correctness.
+Why these targets and not the learner's own bootstrap ``r + gamma max_a' Q(s', a')``:
+its mean lies in ``[Q_lo, Q_hi]`` only when the bounds are also Bellman-consistent
+(interval value iteration over valid model intervals) and the learner's values stay
+inside them; once one pair's bounds are wrong, its valid predecessors then fail the test
+too (measured: 17-19 such collateral widenings in the reward scenario, which then cost
+more than the wrong bound). ``Y`` and ``Z`` need only that the bounds contain ``Q*``, and
+they blame the pair whose bound is wrong.
 
-What it cannot see: a pair the learner never takes. A too-low upper bound on the optimal
-action repels an optimistic (UCB) learner and an eliminating one, so no data on it ever
-arrives; only exploration (epsilon-greedy, or the learners' ``probe`` option) can
-refute it.
+What it needs: each visit's outcome drawn from the learner's (context-marginal) model
+given the past: true under per-step contexts, and in the paper's reward scenario, where
+the history before a goal says nothing of the context; not in general under one context
+per episode (a latent MDP).
+
+What it cannot see: a pair the learner never takes. A too-low upper bound on the
+optimal action repels a greedy (UCB) learner and an eliminating one, so no data on it
+arrive; only exploration (epsilon-greedy, or the learners' ``probe`` option) can refute it.
 
 When it fires, the contradicted side is widened to the trivial bound
 (``r_min / (1 - gamma)`` or ``r_max / (1 - gamma)``), which every value satisfies, the
-contradiction is recorded, and the learner moves its estimate of the pair to the mean
-target if the wrong bound held it on the other side (:meth:`BoundMonitor.restart`). The monitor never touches the learner's table or random
-stream: while it does not fire, a learner's curve is exactly what it was without it.
+contradiction is recorded, and after a too-low upper bound the learner moves its
+estimate of the pair up to the pair's mean ``Z`` (:meth:`BoundMonitor.restart`). The
+monitor never touches the learner's table or random stream: while it does not fire, a
+learner's curve is exactly what it was without it.
 """
 
 from __future__ import annotations
@@ -73,7 +77,7 @@ class Contradiction:
         side: ``"lower"`` (the targets' mean lies below ``Q_lo``) or ``"upper"`` (above ``Q_hi``).
         step: the learner's update count (1-based) at which the test fired.
         visits: visits of the pair at that test.
-        mean_target: the mean TD target over those visits.
+        mean_target: the mean of the tested target over those visits (``Y`` for "lower", ``Z`` for "upper").
         bound: the bound the mean contradicts (before widening).
         radius: the test's confidence radius; ``|mean_target - bound| > radius``.
         episode: 1-based episode in which it fired (filled in by :func:`causalnav.agents.train`; None before).
@@ -111,8 +115,8 @@ class BoundMonitor:
         growth: ratio between successive test points.
     """
 
-    __slots__ = ("lo", "hi", "vlo", "vhi", "gamma", "n", "total", "next_check", "tests", "alive", "found",
-                 "steps", "_range", "_log_base", "_trivial", "_w_min", "_w_max", "_growth", "_A")
+    __slots__ = ("lo", "hi", "vlo", "vhi", "gamma", "n", "sum_y", "sum_z", "next_check", "tests", "alive", "found",
+                 "steps", "_range_y", "_range_z", "_log_base", "_trivial", "_growth", "_A")
 
     def __init__(self, lo: list[list[float]], hi: list[list[float]], *, gamma: float, reward_range: tuple[float, float],
                  delta: float = 0.01, first: int = 8, growth: float = 1.25) -> None:
@@ -125,16 +129,17 @@ class BoundMonitor:
         self.vlo = [max(row) for row in lo]
         self.vhi = [max(row) for row in hi]
         r_min, r_max = (float(x) for x in reward_range)
-        # W is clipped into this a-priori range (terminal successors count 0), so R is fixed before any data.
-        self._w_min = min(0.0, min(self.vlo))
-        self._w_max = max(0.0, max(self.vhi))
-        self._range = (r_max - r_min) + self.gamma * (self._w_max - self._w_min)
+        span = r_max - r_min
+        # Ranges of Y and Z under the original bounds (terminal successors count 0), fixed before any data.
+        self._range_y = span + self.gamma * (max(0.0, max(self.vhi)) - min(0.0, min(self.vhi)))
+        self._range_z = span + self.gamma * (max(0.0, max(self.vlo)) - min(0.0, min(self.vlo)))
         self._trivial = (r_min / (1.0 - gamma), r_max / (1.0 - gamma))
         self._log_base = math.log(2.0 * S * A / delta)
         self._growth = float(growth)
         self._A = A
         self.n = [0] * (S * A)
-        self.total = [0.0] * (S * A)
+        self.sum_y = [0.0] * (S * A)
+        self.sum_z = [0.0] * (S * A)
         self.next_check = [int(first)] * (S * A)
         self.tests = [0] * (S * A)
         # alive[i]: sides still tested at pair i (bit LOWER, bit UPPER).
@@ -142,22 +147,18 @@ class BoundMonitor:
         self.found: list[Contradiction] = []
         self.steps = 0
 
-    def target(self, r: float, s2: int, w: float, terminated: bool) -> float:
-        """``r + gamma * clip(w, V_lo(s2), V_hi(s2))`` (``r`` if terminal), the tested target."""
-        if terminated:
-            return r
-        lo, hi = self.vlo[s2], self.vhi[s2]
-        w = lo if w < lo else (hi if w > hi else w)
-        w = self._w_min if w < self._w_min else (self._w_max if w > self._w_max else w)
-        return r + self.gamma * w
-
-    def observe(self, s: int, a: int, r: float, s2: int, w: float, terminated: bool) -> bool:
-        """Record one visit of ``(s, a)`` (``w``: the learner's bootstrap value at ``s2``); True if a bound was widened."""
+    def observe(self, s: int, a: int, r: float, s2: int, terminated: bool) -> bool:
+        """Record one visit of ``(s, a)`` with reward ``r`` and next state ``s2``; True if a bound was widened."""
         self.steps += 1
         i = s * self._A + a
         n = self.n[i] + 1
         self.n[i] = n
-        self.total[i] += self.target(r, s2, w, terminated)
+        if terminated:
+            self.sum_y[i] += r
+            self.sum_z[i] += r
+        else:
+            self.sum_y[i] += r + self.gamma * self.vhi[s2]
+            self.sum_z[i] += r + self.gamma * self.vlo[s2]
         if n < self.next_check[i]:
             return False
         return self._test(s, a, i, n)
@@ -169,15 +170,18 @@ class BoundMonitor:
         alive = self.alive[i]
         if not alive:
             return False
-        radius = self._range * math.sqrt((self._log_base + math.log((j + 1) * (j + 2))) / (2.0 * n))
-        mean = self.total[i] / n
+        scale = math.sqrt((self._log_base + math.log((j + 1) * (j + 2))) / (2.0 * n))
         fired = False
-        if alive & (1 << LOWER) and mean < self.lo[s][a] - radius:
-            self._widen(s, a, i, LOWER, n, mean, radius)
-            fired = True
-        if alive & (1 << UPPER) and mean > self.hi[s][a] + radius:
-            self._widen(s, a, i, UPPER, n, mean, radius)
-            fired = True
+        if alive & (1 << LOWER):
+            mean, radius = self.sum_y[i] / n, self._range_y * scale
+            if mean < self.lo[s][a] - radius:
+                self._widen(s, a, i, LOWER, n, mean, radius)
+                fired = True
+        if alive & (1 << UPPER):
+            mean, radius = self.sum_z[i] / n, self._range_z * scale
+            if mean > self.hi[s][a] + radius:
+                self._widen(s, a, i, UPPER, n, mean, radius)
+                fired = True
         return fired
 
     def _widen(self, s: int, a: int, i: int, side: int, n: int, mean: float, radius: float) -> None:
@@ -197,12 +201,12 @@ class BoundMonitor:
     def restart(self, q: float) -> float:
         """The estimate a learner continues from after the last test fired, given its current one ``q``.
 
-        The contradicted bound held the estimate on the wrong side of the data (a
-        too-low cap kept it low, a too-high floor kept it high); the estimate moves to the
-        pair's mean target, the learner's own evidence, if that is further out.
+        A too-low upper bound held the estimate below the data: it moves up to the pair's
+        mean ``Z`` (a lower estimate of ``Q*(s, a)`` by the successors' lower bounds). After
+        a lower-side fire the estimate is left to its own updates.
         """
         c = self.found[-1]
-        return max(q, c.mean_target) if c.side == "upper" else min(q, c.mean_target)
+        return max(q, c.mean_target) if c.side == "upper" else q
 
 
 def stamp_episodes(found: tuple[Contradiction, ...], lengths: np.ndarray) -> tuple[Contradiction, ...]:

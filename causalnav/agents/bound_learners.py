@@ -24,7 +24,7 @@ baseline's guarantee whenever ``Q_lo <= Q* <= Q_hi``:
   in their "clip with bound" mode.
 
 Each also runs the bound test of :mod:`causalnav.agents.bound_check` (``hyper.bound_check``,
-on by default): a bound the learner's own TD targets contradict is widened to the
+on by default): a bound the learner's own transitions contradict is widened to the
 trivial bound, which can bring an eliminated action back.
 """
 
@@ -61,14 +61,26 @@ class CBEQLearning(QLearning):
     """Q-learning with causal action elimination (CBE-Q).
 
     Epsilon-greedy over the surviving actions ``A(s) = {a : Q_hi(s, a) >= max_b Q_lo(s, b)}``,
-    and the Q-learning step with the bootstrap over them::
+    the Q-learning step with the bootstrap over them, and each surviving estimate held at
+    or above its own lower bound::
 
-        Q(s, a) <- (1 - alpha_n) Q(s, a) + alpha_n (r + gamma * max_{a' in A(s')} Q(s', a'))
+        Q(s, a) <- max(Q_lo(s, a), (1 - alpha_n) Q(s, a) + alpha_n (r + gamma * max_{a' in A(s')} Q(s', a')))
 
-    Where nothing is eliminated this is Q-learning step for step (same random draws).
+    The floor is elimination's premise held by the learner's own estimates: ``a`` is out
+    because ``Q_hi(s, a) < Q_lo(s, b) <= Q*(s, b)``, so the learner must not value ``b``
+    below ``Q_lo(s, b)`` either. Without it, a wrong ``Q_lo`` that eliminates the optimal
+    action repels the learner: the state's estimate sinks, the state is no longer
+    visited, and the data that would refute the bound never come (measured in the
+    paper's reward scenario: trapped in both trials tried; with the floor the lure holds
+    until the bound test refutes it). A floor on the state's value instead of on each
+    pair is not enough: it props up self-loops above the noisy estimate of the action
+    that realises ``V_lo`` (measured: a UCB learner bumping into a wall for ever).
+
     Guarantee: Q-learning on the reduced MDP, which has the optimal values and actions of
-    the full one when the bounds contain ``Q*``; every surviving pair is still explored
-    infinitely often, so the greedy policy converges to an optimal one (Watkins & Dayan 1992).
+    the full one when the bounds contain ``Q*``; the projection onto ``[Q_lo, inf)``, a set
+    that contains ``Q*``, moves no estimate away from it; every surviving pair is still
+    explored infinitely often, so the greedy policy converges to an optimal one
+    (Watkins & Dayan 1992).
 
     Args:
         q_bounds: ``(Q_lo, Q_hi)``, each shape (S, A).
@@ -76,8 +88,8 @@ class CBEQLearning(QLearning):
     """
 
     name = "cbe_q"
-    project = False
-    """Also project every update onto ``[Q_lo, Q_hi]`` (CBC-Q's clipping)."""
+    cap = False
+    """Also cap every update at ``Q_hi`` (CBC-Q's clipping, both sides)."""
 
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
                  q_bounds: tuple[np.ndarray, np.ndarray], reward_range: tuple[float, float] | None = None) -> None:
@@ -85,8 +97,7 @@ class CBEQLearning(QLearning):
         lo, hi = _check_bounds(q_bounds, n_states, n_actions)
         self.lo: list[list[float]] = lo.tolist()
         self.hi: list[list[float]] = hi.tolist()
-        if self.project:
-            self.Q = np.clip(np.array(self.Q), lo, hi).tolist()
+        self.Q = np.clip(np.array(self.Q), lo, hi if self.cap else None).tolist()
         self.keep: list[list[int]] = [surviving_actions(self.lo[s], self.hi[s]) for s in range(n_states)]
         self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
         self._probe = float(hyper.probe)
@@ -115,12 +126,12 @@ class CBEQLearning(QLearning):
         row = self.Q[s]
         w = 0.0 if terminated else self._best(s2)
         q = row[a] + alpha * ((r if terminated else r + self.gamma * w) - row[a])
-        if self.project:
-            lo, hi = self.lo[s][a], self.hi[s][a]
-            q = lo if q < lo else (hi if q > hi else q)
-        row[a] = q
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
-            row[a] = self._monitor.restart(q)
+        lo, hi = self.lo[s][a], self.hi[s][a]
+        if self.cap and q > hi:
+            q = hi
+        row[a] = lo if q < lo else q
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
+            row[a] = self._monitor.restart(row[a])
             self.keep[s] = surviving_actions(self.lo[s], self.hi[s])  # a widened bound may bring actions back
 
     def value(self, s: int) -> float:
@@ -137,15 +148,14 @@ class CBEQLearning(QLearning):
 
 
 class CBCEQLearning(CBEQLearning):
-    """CBC-Q with causal action elimination: CBE-Q whose updates are also projected onto ``[Q_lo, Q_hi]``.
+    """CBC-Q with causal action elimination: CBE-Q whose updates are also capped at ``Q_hi`` (CBC-Q's projection onto the box).
 
-    The two uses compose soundly: the projection onto a box that contains ``Q*`` is
-    non-expansive towards ``Q*``, and on the reduced MDP every surviving estimate stays
-    at or above its ``Q_lo``, so ``max_{a in A(s)} Q(s, a) >= V_lo(s)``.
+    The projection onto a box that contains ``Q*`` moves no estimate away from ``Q*``; on
+    the reduced MDP the surviving estimates then lie in ``[Q_lo, Q_hi]``.
     """
 
     name = "cbce_q"
-    project = True
+    cap = True
 
 
 class _BoundedUCBQ(UCBQLearning):
@@ -222,7 +232,7 @@ class _BoundedUCBQ(UCBQLearning):
         row = self.Q_hat[s]
         if q < row[a] or not self._running_minimum:
             row[a] = q
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
             self.Q[s][a] = row[a] = self._monitor.restart(row[a])
             self._widened(s)
 
@@ -252,13 +262,16 @@ class CBEUCBQLearning(_BoundedUCBQ):
     """UCB-Q with causal action elimination (CBE-UCB-Q): UCB-Q on the MDP reduced to the surviving actions.
 
     Greedy on ``Q_hat`` over ``A(s) = {a : Q_hi(s, a) >= max_b Q_lo(s, b)}``, bootstrapping
-    from ``max_{a' in A(s')} Q_hat(s', a')``; nothing else changes (start at
-    ``r_max / (1 - gamma)``, Dong et al.'s bonus). Guarantee: UCB-Q's, on the reduced MDP,
-    whose optimal values and actions are those of the full one when the bounds contain ``Q*``.
+    from ``max_{a' in A(s')} Q_hat(s', a')``, every estimate held at or above its ``Q_lo``
+    (elimination's premise held by the learner's own estimates, see :class:`CBEQLearning`);
+    nothing else changes (start at ``r_max / (1 - gamma)``, Dong et al.'s bonus).
+    Guarantee: UCB-Q's, on the reduced MDP, whose optimal values and actions are those of
+    the full one when the bounds contain ``Q*``; a floor below ``Q*`` cannot undo optimism.
     """
 
     name = "cbe_ucb_q"
     eliminate = True
+    floor = True
 
 
 class BOUCBQLearning(_BoundedUCBQ):
@@ -286,8 +299,8 @@ class CBECBUCBQLearning(_BoundedUCBQ):
     run on the MDP reduced to the surviving actions: eliminated actions are out of the
     behaviour, of the bootstrap ``max``, of ``V_hat`` and of the greedy policy, and every
     estimate is also held at or above its ``Q_lo``, so that ``max_{a in A(s)} Q_hat(s, a)
-    >= V_lo(s)``, the value the elimination rule compares against. The naive combination
-    (eliminating only in ``act``) is trapped; see the module docstring.
+    >= V_lo(s)``, the value the elimination rule compares against: CBE-UCB-Q with CB-UCB-Q's cap.
+    The naive combination (eliminating only in ``act``) is trapped; see the module docstring.
     """
 
     name = "cbe_cb_ucb_q"
@@ -374,7 +387,7 @@ class SHUCBQLearning(UCBQLearning):
         row = self.Q_hat[s]
         if q < row[a] or not self._running_minimum:
             row[a] = q
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
             self.Q[s][a] = row[a] = self._monitor.restart(row[a] + phi[s]) - phi[s]
 
     def value(self, s: int) -> float:

@@ -17,7 +17,7 @@ class QLearningHyper:
     q_init: float = 0.0
     """Initial value of every Q(s, a). CBC-Q starts from its projection onto [Q_lo(s, a), Q_hi(s, a)]."""
     bound_check: bool = True
-    """Learners that use the causal bounds: test the bounds against the learner's own TD targets (an
+    """Learners that use the causal bounds: test the bounds against the learner's own transitions (an
     Azuma-Hoeffding test, :mod:`causalnav.agents.bound_check`) and widen the ones the data contradict.
     A run in which no test fires is exactly the run without the test."""
     bound_check_delta: float = 0.01
@@ -57,7 +57,7 @@ class UCBQHyper:
     True: Dong et al.'s form, acting on and bootstrapping from the running minimum ``Q_hat``,
     which with noisy payouts ends below ``Q*`` unless the bonus dominates the noise."""
     bound_check: bool = True
-    """Learners that use the causal bounds: test the bounds against the learner's own TD targets (an
+    """Learners that use the causal bounds: test the bounds against the learner's own transitions (an
     Azuma-Hoeffding test, :mod:`causalnav.agents.bound_check`) and widen the ones the data contradict.
     A run in which no test fires is exactly the run without the test."""
     bound_check_delta: float = 0.01

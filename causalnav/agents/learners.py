@@ -136,7 +136,7 @@ class CBCQLearning(QLearning):
     bootstrap target) lies in the bounds from the first step on.
 
     With ``hyper.bound_check`` (the default) the bounds are tested against the learner's
-    own TD targets and widened where the data contradict them
+    own transitions and widened where the data contradict them
     (:mod:`causalnav.agents.bound_check`); a run in which no test fires is the paper's
     Algorithm 2 exactly. ``hyper.probe`` > 0 adds uniformly random actions.
 
@@ -167,11 +167,10 @@ class CBCQLearning(QLearning):
         self.N[s][a] = n
         alpha = n ** -self._omega
         row = self.Q[s]
-        w = 0.0 if terminated else max(self.Q[s2])
-        q = row[a] + alpha * ((r if terminated else r + self.gamma * w) - row[a])
+        q = row[a] + alpha * (self._target(r, s2, terminated) - row[a])
         lo, hi = self.lo[s][a], self.hi[s][a]
         row[a] = lo if q < lo else (hi if q > hi else q)
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
             row[a] = self._monitor.restart(row[a])  # the widened bound is read by the next clip
 
     def contradictions(self) -> tuple[Contradiction, ...]:
@@ -283,7 +282,7 @@ class CBUCBQLearning(UCBQLearning):
     exceeds the causal upper bound.
 
     With ``hyper.bound_check`` (the default) the bounds are tested against the learner's
-    own TD targets and widened where the data contradict them
+    own transitions and widened where the data contradict them
     (:mod:`causalnav.agents.bound_check`); a run in which no test fires is the paper's
     Algorithm 3 exactly. ``hyper.probe`` > 0 adds uniformly random actions.
 
@@ -309,7 +308,6 @@ class CBUCBQLearning(UCBQLearning):
         return super().act(s)
 
     def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
-        w = 0.0 if terminated else max(self.Q_hat[s2])  # the bootstrap value the step below uses
         super().update(s, a, r, s2, terminated)
         row = self.Q_hat[s]
         hi = self.hi[s][a]
@@ -317,7 +315,7 @@ class CBUCBQLearning(UCBQLearning):
             row[a] = hi
             if not self._running_minimum:
                 self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
             row[a] = self._monitor.restart(row[a])
             if not self._running_minimum:
                 self.Q[s][a] = row[a]
