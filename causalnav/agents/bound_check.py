@@ -6,39 +6,44 @@ bounds that exclude ``Q*``; a learner that clips, caps, eliminates or shapes by 
 then be trapped. :class:`BoundMonitor` detects, from the transitions the learner itself
 sees, the pairs whose bounds the data contradict, and widens them to the trivial bounds.
 
-The test. At its ``i``-th visit of ``(s, a)`` the learner sees ``(r_i, s'_i)``. With
-``V_lo(s) = max_a Q_lo(s, a)`` and ``V_hi(s) = max_a Q_hi(s, a)`` (0 at a terminal
-``s'``), the two TD targets bootstrapped from the bounds::
+The test. At its ``i``-th visit of ``(s, a)`` the learner sees ``(r_i, s'_i)`` and
+bootstraps from its own value ``w_i`` at ``s'_i``. With ``V_lo(s) = max_a Q_lo(s, a)``
+and ``V_hi(s) = max_a Q_hi(s, a)`` (every value 0 at a terminal ``s'``), three targets::
 
-    Y_i = r_i + gamma * V_hi(s'_i)        Z_i = r_i + gamma * V_lo(s'_i)
+    Y_i = r_i + gamma * V_hi(s'_i)                          (bootstrapped from the upper bounds)
+    Z_i = r_i + gamma * V_lo(s'_i)                          (bootstrapped from the lower bounds)
+    T_i = r_i + gamma * clip(w_i, V_lo(s'_i), V_hi(s'_i))   (the learner's own, held in the value bounds)
 
-have, when the bounds contain ``Q*`` (the hypothesis H0) and ``(r_i, s'_i)`` is drawn
-from the learner's model given the past, ``E[Y_i | past] >= r(s, a) + gamma E V*(s') =
-Q*(s, a) >= Q_lo(s, a)`` and likewise ``E[Z_i | past] <= Q_hi(s, a)``. So
-``sum_i (Q_lo - Y_i)`` and ``sum_i (Z_i - Q_hi)`` are supermartingales with increments in
-intervals of known length ``R`` (the reward span plus ``gamma`` times the spread of
-``V_hi``, resp. ``V_lo``, terminal states counting as 0), and by the Azuma-Hoeffding
-inequality, after ``n`` visits::
+When the bounds contain ``Q*`` and ``(r_i, s'_i)`` is drawn from the learner's model given
+the past, ``E[Y_i | past] >= r(s, a) + gamma E V*(s') = Q*(s, a) >= Q_lo(s, a)`` and
+``E[Z_i | past] <= Q_hi(s, a)``. When moreover the bounds are interval-value-iteration
+bounds over reward and transition intervals that contain the learner's model (the causal
+bounds, :mod:`causalnav.bounds.value`: ``Q_lo = r_lo + gamma min_p p . V_lo``,
+``Q_hi = r_hi + gamma max_p p . V_hi``), any ``w`` between ``V_lo`` and ``V_hi`` gives
+``Q_lo(s, a) <= E[T_i | past] <= Q_hi(s, a)``. Call both together H0. Under H0,
+``sum_i (Q_lo - Y_i)``, ``sum_i (Z_i - Q_hi)``, ``sum_i (Q_lo - T_i)`` and
+``sum_i (T_i - Q_hi)`` are supermartingales with increments in intervals of known length
+``R`` (the reward span plus ``gamma`` times the spread of the value bounds, terminal
+states counting as 0), and by the Azuma-Hoeffding inequality, after ``n`` visits::
 
-    P(mean(Y) <= Q_lo - rad) <= exp(-2 n rad^2 / R^2)      (the same for mean(Z) >= Q_hi + rad)
+    P(mean(Y) <= Q_lo - rad) <= exp(-2 n rad^2 / R^2)        (likewise for the other three)
 
-The test runs at visit counts growing geometrically (``first``, then each about
-``growth`` times the last); the ``j``-th test of a pair and side uses
-``delta_j = delta / (2 S A (j + 1)(j + 2))``, so under H0 the probability that any test
+The tests run at visit counts growing geometrically (``first``, then each about
+``growth`` times the last); at the ``j``-th test point of a pair each of the four uses
+``delta_j = delta / (4 S A (j + 1)(j + 2))``, so under H0 the probability that any test
 of any pair ever fires is at most ``delta`` (a union bound: the ``delta_j`` sum to
-``delta / (2 S A)`` per pair and side). A fired test says: the world gives less at
-``(s, a)`` than ``Q_lo(s, a)`` promised ("lower"), or more than ``Q_hi(s, a)`` allowed
-("upper"), unless the bound of a successor is wrong in the same direction (which its own
-test then reports). Widened bounds only move ``Y`` up and ``Z`` down, so the statistics
-use the current bounds and the ranges of the original ones.
+``delta / (4 S A)`` per pair and statistic; before the first fire every statistic uses
+the original bounds). A fired test says: the world gives less at ``(s, a)`` than
+``Q_lo(s, a)`` promised ("lower"), or more than ``Q_hi(s, a)`` allowed ("upper").
 
-Why these targets and not the learner's own bootstrap ``r + gamma max_a' Q(s', a')``:
-its mean lies in ``[Q_lo, Q_hi]`` only when the bounds are also Bellman-consistent
-(interval value iteration over valid model intervals) and the learner's values stay
-inside them; once one pair's bounds are wrong, its valid predecessors then fail the test
-too (measured: 17-19 such collateral widenings in the reward scenario, which then cost
-more than the wrong bound). ``Y`` and ``Z`` need only that the bounds contain ``Q*``, and
-they blame the pair whose bound is wrong.
+Why both kinds. ``Y`` and ``Z`` need only that the bounds contain ``Q*`` and blame the
+pair whose bound is wrong (unless a successor's bound is wrong in the same direction),
+but a loose successor bound hides a wrong bound on a self-loop: a floor held up by its
+own value (measured with the demonstrator's data drawn under the swapped context prior
+in the reward scenario: a floor on bumping into a wall kept the learner bumping).
+``T`` catches that (the loop's value is the floor itself), but once one pair's bounds
+are wrong it can also flag a valid predecessor whose bound no longer agrees with the
+wrong one downstream: widening it costs information, never correctness.
 
 What it needs: each visit's outcome drawn from the learner's (context-marginal) model
 given the past: true under per-step contexts, and in the paper's reward scenario, where
@@ -49,10 +54,10 @@ What it cannot see: a pair the learner never takes. A too-low upper bound on the
 optimal action repels a greedy (UCB) learner and an eliminating one, so no data on it
 arrive; only exploration (epsilon-greedy, or the learners' ``probe`` option) can refute it.
 
-When it fires, the contradicted side is widened to the trivial bound
+When it fires, the contradicted side (with ``scope = "all"``: every bound) is widened to the trivial bound
 (``r_min / (1 - gamma)`` or ``r_max / (1 - gamma)``), which every value satisfies, the
 contradiction is recorded, and after a too-low upper bound the learner moves its
-estimate of the pair up to the pair's mean ``Z`` (:meth:`BoundMonitor.restart`). The
+estimate of the pair up to the mean of the target that fired (:meth:`BoundMonitor.restart`). The
 monitor never touches the learner's table or random stream: while it does not fire, a
 learner's curve is exactly what it was without it.
 """
@@ -77,7 +82,8 @@ class Contradiction:
         side: ``"lower"`` (the targets' mean lies below ``Q_lo``) or ``"upper"`` (above ``Q_hi``).
         step: the learner's update count (1-based) at which the test fired.
         visits: visits of the pair at that test.
-        mean_target: the mean of the tested target over those visits (``Y`` for "lower", ``Z`` for "upper").
+        statistic: the target whose mean fired: ``"Y"``, ``"Z"`` (bootstrapped from the bounds) or ``"T"`` (from the learner's values).
+        mean_target: its mean over those visits.
         bound: the bound the mean contradicts (before widening).
         radius: the test's confidence radius; ``|mean_target - bound| > radius``.
         episode: 1-based episode in which it fired (filled in by :func:`causalnav.agents.train`; None before).
@@ -88,6 +94,7 @@ class Contradiction:
     side: str
     step: int
     visits: int
+    statistic: str
     mean_target: float
     bound: float
     radius: float
@@ -96,7 +103,8 @@ class Contradiction:
     def as_record(self) -> dict:
         """Plain data (for JSON): every field."""
         return {"state": self.state, "action": self.action, "side": self.side, "episode": self.episode, "step": self.step,
-                "visits": self.visits, "mean_target": self.mean_target, "bound": self.bound, "radius": self.radius}
+                "visits": self.visits, "statistic": self.statistic, "mean_target": self.mean_target, "bound": self.bound,
+                "radius": self.radius}
 
 
 class BoundMonitor:
@@ -113,13 +121,21 @@ class BoundMonitor:
         delta: the probability, under valid bounds, that any test ever fires.
         first: visits of a pair before its first test.
         growth: ratio between successive test points.
+        scope: what a fired test widens: ``"pair"``, the contradicted side of that pair;
+            ``"all"``, every bound of every pair (the bounds come from one source, and the
+            data have refuted it: the learner continues as its context-blind baseline).
+
+    Attributes:
+        changed: the states whose bounds the last fired test widened.
     """
 
-    __slots__ = ("lo", "hi", "vlo", "vhi", "gamma", "n", "sum_y", "sum_z", "next_check", "tests", "alive", "found",
-                 "steps", "_range_y", "_range_z", "_log_base", "_trivial", "_growth", "_A")
+    __slots__ = ("lo", "hi", "vlo", "vhi", "gamma", "n", "sum_y", "sum_z", "sum_t", "next_check", "tests", "alive", "found",
+                 "steps", "changed", "scope", "_range_y", "_range_z", "_range_t", "_w_min", "_w_max", "_log_base", "_trivial", "_growth", "_A")
 
     def __init__(self, lo: list[list[float]], hi: list[list[float]], *, gamma: float, reward_range: tuple[float, float],
-                 delta: float = 0.01, first: int = 8, growth: float = 1.25) -> None:
+                 delta: float = 0.01, first: int = 8, growth: float = 1.25, scope: str = "pair") -> None:
+        if scope not in ("pair", "all"):
+            raise ValueError(f"the bound test's scope must be 'pair' or 'all', got {scope!r}")
         if not 0.0 < delta < 1.0:
             raise ValueError(f"the bound test's delta must lie in (0, 1), got {delta}")
         if first < 1 or not growth > 1.0:
@@ -133,22 +149,31 @@ class BoundMonitor:
         # Ranges of Y and Z under the original bounds (terminal successors count 0), fixed before any data.
         self._range_y = span + self.gamma * (max(0.0, max(self.vhi)) - min(0.0, min(self.vhi)))
         self._range_z = span + self.gamma * (max(0.0, max(self.vlo)) - min(0.0, min(self.vlo)))
+        self._w_min, self._w_max = min(0.0, min(self.vlo)), max(0.0, max(self.vhi))
+        self._range_t = span + self.gamma * (self._w_max - self._w_min)
         self._trivial = (r_min / (1.0 - gamma), r_max / (1.0 - gamma))
-        self._log_base = math.log(2.0 * S * A / delta)
+        self._log_base = math.log(4.0 * S * A / delta)  # two sides, two statistics per side
         self._growth = float(growth)
         self._A = A
         self.n = [0] * (S * A)
         self.sum_y = [0.0] * (S * A)
         self.sum_z = [0.0] * (S * A)
+        self.sum_t = [0.0] * (S * A)
         self.next_check = [int(first)] * (S * A)
         self.tests = [0] * (S * A)
         # alive[i]: sides still tested at pair i (bit LOWER, bit UPPER).
         self.alive = [3] * (S * A)
         self.found: list[Contradiction] = []
         self.steps = 0
+        self.changed: list[int] = []
+        self.scope = scope
 
-    def observe(self, s: int, a: int, r: float, s2: int, terminated: bool) -> bool:
-        """Record one visit of ``(s, a)`` with reward ``r`` and next state ``s2``; True if a bound was widened."""
+    def observe(self, s: int, a: int, r: float, s2: int, w: float, terminated: bool) -> bool:
+        """Record one visit of ``(s, a)``: reward ``r``, next state ``s2``, the learner's bootstrap value ``w`` at ``s2``.
+
+        Returns:
+            True if a bound was widened.
+        """
         self.steps += 1
         i = s * self._A + a
         n = self.n[i] + 1
@@ -156,9 +181,15 @@ class BoundMonitor:
         if terminated:
             self.sum_y[i] += r
             self.sum_z[i] += r
+            self.sum_t[i] += r
         else:
-            self.sum_y[i] += r + self.gamma * self.vhi[s2]
-            self.sum_z[i] += r + self.gamma * self.vlo[s2]
+            g = self.gamma
+            lo, hi = self.vlo[s2], self.vhi[s2]
+            self.sum_y[i] += r + g * hi
+            self.sum_z[i] += r + g * lo
+            w = lo if w < lo else (hi if w > hi else w)
+            w = self._w_min if w < self._w_min else (self._w_max if w > self._w_max else w)
+            self.sum_t[i] += r + g * w
         if n < self.next_check[i]:
             return False
         return self._test(s, a, i, n)
@@ -172,27 +203,46 @@ class BoundMonitor:
             return False
         scale = math.sqrt((self._log_base + math.log((j + 1) * (j + 2))) / (2.0 * n))
         fired = False
+        mean_t, radius_t = self.sum_t[i] / n, self._range_t * scale
         if alive & (1 << LOWER):
+            lo = self.lo[s][a]
             mean, radius = self.sum_y[i] / n, self._range_y * scale
-            if mean < self.lo[s][a] - radius:
-                self._widen(s, a, i, LOWER, n, mean, radius)
+            if mean < lo - radius:
+                self._widen(s, a, i, LOWER, n, "Y", mean, radius)
+                fired = True
+            elif mean_t < lo - radius_t:
+                self._widen(s, a, i, LOWER, n, "T", mean_t, radius_t)
                 fired = True
         if alive & (1 << UPPER):
+            hi = self.hi[s][a]
             mean, radius = self.sum_z[i] / n, self._range_z * scale
-            if mean > self.hi[s][a] + radius:
-                self._widen(s, a, i, UPPER, n, mean, radius)
+            if mean > hi + radius:
+                self._widen(s, a, i, UPPER, n, "Z", mean, radius)
+                fired = True
+            elif mean_t > hi + radius_t:
+                self._widen(s, a, i, UPPER, n, "T", mean_t, radius_t)
                 fired = True
         return fired
 
-    def _widen(self, s: int, a: int, i: int, side: int, n: int, mean: float, radius: float) -> None:
+    def _widen(self, s: int, a: int, i: int, side: int, n: int, statistic: str, mean: float, radius: float) -> None:
         table = self.lo if side == LOWER else self.hi
-        self.found.append(Contradiction(state=s, action=a, side=SIDES[side], step=self.steps, visits=n, mean_target=mean,
-                                        bound=table[s][a], radius=radius))
+        self.found.append(Contradiction(state=s, action=a, side=SIDES[side], step=self.steps, visits=n, statistic=statistic,
+                                        mean_target=mean, bound=table[s][a], radius=radius))
         # The trivial bound holds for every value; min / max keep a wildly wrong bound from moving inwards.
-        table[s][a] = min(table[s][a], self._trivial[LOWER]) if side == LOWER else max(table[s][a], self._trivial[UPPER])
+        t_lo, t_hi = self._trivial
+        if self.scope == "all":
+            for x, (lo_row, hi_row) in enumerate(zip(self.lo, self.hi)):
+                lo_row[:] = [min(v, t_lo) for v in lo_row]
+                hi_row[:] = [max(v, t_hi) for v in hi_row]
+                self.vlo[x], self.vhi[x] = max(lo_row), max(hi_row)
+            self.alive = [0] * len(self.alive)
+            self.changed = list(range(len(self.lo)))
+            return
+        table[s][a] = min(table[s][a], t_lo) if side == LOWER else max(table[s][a], t_hi)
         self.alive[i] &= ~(1 << side)
         self.vlo[s] = max(self.lo[s])
         self.vhi[s] = max(self.hi[s])
+        self.changed = [s]
 
     def contradictions(self) -> tuple[Contradiction, ...]:
         """Every contradiction found so far, in the order found."""
@@ -201,9 +251,9 @@ class BoundMonitor:
     def restart(self, q: float) -> float:
         """The estimate a learner continues from after the last test fired, given its current one ``q``.
 
-        A too-low upper bound held the estimate below the data: it moves up to the pair's
-        mean ``Z`` (a lower estimate of ``Q*(s, a)`` by the successors' lower bounds). After
-        a lower-side fire the estimate is left to its own updates.
+        A too-low upper bound held the estimate below the data: it moves up to the mean of
+        the target that fired. After a lower-side fire the estimate is left to its own
+        updates (such a fire can be collateral, see the module docstring).
         """
         c = self.found[-1]
         return max(q, c.mean_target) if c.side == "upper" else q

@@ -130,9 +130,10 @@ class CBEQLearning(QLearning):
         if self.cap and q > hi:
             q = hi
         row[a] = lo if q < lo else q
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
             row[a] = self._monitor.restart(row[a])
-            self.keep[s] = surviving_actions(self.lo[s], self.hi[s])  # a widened bound may bring actions back
+            for x in self._monitor.changed:  # a widened bound may bring actions back
+                self.keep[x] = surviving_actions(self.lo[x], self.hi[x])
 
     def value(self, s: int) -> float:
         """``V_hat(s) = max_{a in A(s)} Q(s, a)``."""
@@ -232,9 +233,10 @@ class _BoundedUCBQ(UCBQLearning):
         row = self.Q_hat[s]
         if q < row[a] or not self._running_minimum:
             row[a] = q
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
             self.Q[s][a] = row[a] = self._monitor.restart(row[a])
-            self._widened(s)
+            for x in self._monitor.changed:
+                self._widened(x)
 
     def _widened(self, s: int) -> None:
         if not self.eliminate:
@@ -387,7 +389,7 @@ class SHUCBQLearning(UCBQLearning):
         row = self.Q_hat[s]
         if q < row[a] or not self._running_minimum:
             row[a] = q
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated):
             self.Q[s][a] = row[a] = self._monitor.restart(row[a] + phi[s]) - phi[s]
 
     def value(self, s: int) -> float:

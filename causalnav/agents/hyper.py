@@ -22,6 +22,9 @@ class QLearningHyper:
     A run in which no test fires is exactly the run without the test."""
     bound_check_delta: float = 0.01
     """The probability, under valid bounds, that the bound test ever fires in a run (union bound over pairs, sides and test points)."""
+    bound_check_scope: str = "pair"
+    """What a fired bound test widens: "pair" (the contradicted bound) or "all" (every bound: one refuted bound
+    refutes their common source, and the learner continues as its context-blind baseline)."""
     probe: float = 0.0
     """Learners that use the causal bounds: the probability, at each step, of a uniformly random action among
     all actions, eliminated ones included, so that a too-low upper bound on an action the learner avoids
@@ -38,6 +41,8 @@ class QLearningHyper:
             raise ValueError(f"bound_check_delta must lie in (0, 1), got {self.bound_check_delta}")
         if not 0.0 <= self.probe <= 1.0:
             raise ValueError(f"probe must lie in [0, 1], got {self.probe}")
+        if self.bound_check_scope not in ("pair", "all"):
+            raise ValueError(f"bound_check_scope must be 'pair' or 'all', got {self.bound_check_scope!r}")
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,9 @@ class UCBQHyper:
     A run in which no test fires is exactly the run without the test."""
     bound_check_delta: float = 0.01
     """The probability, under valid bounds, that the bound test ever fires in a run (union bound over pairs, sides and test points)."""
+    bound_check_scope: str = "pair"
+    """What a fired bound test widens: "pair" (the contradicted bound) or "all" (every bound: one refuted bound
+    refutes their common source, and the learner continues as its context-blind baseline)."""
     probe: float = 0.0
     """Learners that use the causal bounds: the probability, at each step, of a uniformly random action among
     all actions, eliminated ones included, so that a too-low upper bound on an action the learner avoids
@@ -80,6 +88,8 @@ class UCBQHyper:
             raise ValueError(f"bound_check_delta must lie in (0, 1), got {self.bound_check_delta}")
         if not 0.0 <= self.probe <= 1.0:
             raise ValueError(f"probe must lie in [0, 1], got {self.probe}")
+        if self.bound_check_scope not in ("pair", "all"):
+            raise ValueError(f"bound_check_scope must be 'pair' or 'all', got {self.bound_check_scope!r}")
 
     def effective_horizon(self, gamma: float) -> float:
         """H: ``horizon`` if given, else ``ln(1 / ((1 - gamma) * horizon_tolerance)) / ln(1 / gamma)`` (at least 1)."""

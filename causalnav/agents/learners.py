@@ -63,7 +63,8 @@ def make_monitor(hyper: QLearningHyper | UCBQHyper, lo: list[list[float]], hi: l
     """The bound test of a causal learner over its bound tables ``lo``, ``hi`` (widened in place), or None if off."""
     if not hyper.bound_check or reward_range is None:
         return None
-    return BoundMonitor(lo, hi, gamma=gamma, reward_range=reward_range, delta=hyper.bound_check_delta)
+    return BoundMonitor(lo, hi, gamma=gamma, reward_range=reward_range, delta=hyper.bound_check_delta,
+                        scope=hyper.bound_check_scope)
 
 
 class QLearning:
@@ -167,10 +168,11 @@ class CBCQLearning(QLearning):
         self.N[s][a] = n
         alpha = n ** -self._omega
         row = self.Q[s]
+        w = 0.0 if terminated else max(self.Q[s2])  # the bootstrap value of the step below, for the bound test
         q = row[a] + alpha * (self._target(r, s2, terminated) - row[a])
         lo, hi = self.lo[s][a], self.hi[s][a]
         row[a] = lo if q < lo else (hi if q > hi else q)
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
             row[a] = self._monitor.restart(row[a])  # the widened bound is read by the next clip
 
     def contradictions(self) -> tuple[Contradiction, ...]:
@@ -308,6 +310,7 @@ class CBUCBQLearning(UCBQLearning):
         return super().act(s)
 
     def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        w = 0.0 if terminated else max(self.Q_hat[s2])  # the bootstrap value of the step below, for the bound test
         super().update(s, a, r, s2, terminated)
         row = self.Q_hat[s]
         hi = self.hi[s][a]
@@ -315,7 +318,7 @@ class CBUCBQLearning(UCBQLearning):
             row[a] = hi
             if not self._running_minimum:
                 self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it
-        if self._monitor is not None and self._monitor.observe(s, a, r, s2, terminated):
+        if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
             row[a] = self._monitor.restart(row[a])
             if not self._running_minimum:
                 self.Q[s][a] = row[a]

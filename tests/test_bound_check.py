@@ -1,0 +1,191 @@
+"""When the bounds are wrong: the bound test's confidence and power, silence under valid bounds, identical paper curves, and a deliberately wrong prior."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from bound_problems import problems
+
+from causalnav.agents import LEARNERS, BoundMonitor, Contradiction, cached_policy_evaluator, make_agent, train
+from causalnav.agents.bound_check import contradictions_array, contradictions_records, stamp_episodes
+from causalnav.tabular.env import TabularArenaEnv
+from causalnav.tabular.model import learner_optimum, policy_value
+
+CAUSAL = tuple(m for m, spec in LEARNERS.items() if spec.needs_bounds)
+
+
+def _one_pair_monitor(q_lo: float, q_hi: float, *, delta: float, reward_range=(0.0, 1.0)) -> BoundMonitor:
+    return BoundMonitor([[q_lo]], [[q_hi]], gamma=0.9, reward_range=reward_range, delta=delta)
+
+
+def test_the_test_fires_under_valid_bounds_less_often_than_its_delta():
+    # The worst case allowed by H0: the pair's mean sits exactly on both bounds (a terminal
+    # step with a Bernoulli reward of mean Q_lo = Q_hi).
+    rng = np.random.default_rng(0)
+    delta, runs, visits = 0.2, 300, 2000
+    fired = 0
+    for _ in range(runs):
+        mon = _one_pair_monitor(0.5, 0.5, delta=delta)
+        rewards = (rng.random(visits) < 0.5).astype(float)
+        fired += any(mon.observe(0, 0, float(r), 0, 0.0, True) for r in rewards)
+    assert fired / runs <= delta
+
+
+def test_the_test_finds_a_violation_within_the_visits_its_radius_predicts():
+    # Mean 0.7 against Q_hi = 0.4: the radius R sqrt(log(1 / delta_j) / 2n), with R = 1 here,
+    # drops below 0.3 after about log(4 / delta * (j+1)(j+2)) / (2 * 0.3**2) visits.
+    rng = np.random.default_rng(1)
+    mon = _one_pair_monitor(0.0, 0.4, delta=0.01)
+    for k in range(5000):
+        if mon.observe(0, 0, float(rng.random() < 0.7), 0, 0.0, True):
+            break
+    (c,) = mon.contradictions()
+    assert (c.state, c.action, c.side, c.bound) == (0, 0, "upper", 0.4)
+    assert c.mean_target - c.bound > c.radius
+    predicted = math.log(4 / 0.01 * 40 * 41) / (2 * 0.25**2)  # a generous gap (0.25 of the 0.3) and test index
+    assert c.visits <= 1.25 * predicted
+    assert mon.hi[0][0] == 1.0 / (1 - 0.9)  # widened to the trivial bound r_max / (1 - gamma)
+
+
+@pytest.mark.parametrize("name", CAUSAL)
+def test_valid_causal_bounds_are_never_contradicted(name):
+    for seed, model, lo, hi in problems(6):
+        hyper = LEARNERS[name].hyper_type(**({"epsilon": 0.2, "lr_exponent": 0.7} if LEARNERS[name].hyper_field == "q"
+                                             else {"bonus_scale": 0.005, "horizon": 5.0}))
+        agent = make_agent(name, n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma, hyper=hyper,
+                           q_bounds=(lo, hi), reward_range=model.reward_range, rng=np.random.default_rng(seed))
+        res = train(TabularArenaEnv(model, max_episode_steps=30), agent, episodes=1500, max_steps=30, seed=seed, start_state=0)
+        assert res.contradictions == (), (seed, res.contradictions)
+
+
+def _paper_run(name: str, episodes: int):
+    from causalnav.experiments.reproduce import prepare
+
+    (run,) = prepare([name], trials=1, episodes=episodes, seed=None)
+    return run
+
+
+def _train_on(run, method: str, q_lo, q_hi, *, episodes: int, **hyper_changes):
+    from causalnav.experiments.reproduce import make_specs
+    from causalnav.experiments.trials import MEASURE
+
+    (spec,) = make_specs(run, [method], trials=1, purpose=MEASURE, out=None)
+    b = run.bounds
+    model, s0 = b.scenario.model, b.scenario.start_state
+    env_seed, rng = spec.seeds()
+    agent = make_agent(method, n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma,
+                       hyper=dataclasses.replace(spec.hyper, **hyper_changes), q_bounds=(q_lo, q_hi),
+                       reward_range=model.reward_range, rng=rng)
+    evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])
+    return train(spec.env(), agent, episodes=episodes, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
+                 eval_policy_value=evaluate)
+
+
+@pytest.mark.parametrize("scenario", ["paper-reward", "paper-transition"])
+def test_the_paper_learners_curves_are_unchanged_by_a_test_that_never_fires(scenario):
+    run = _paper_run(scenario, 1500)
+    b = run.bounds
+    for method in ("cbc_q", "cb_ucb_q"):
+        on = _train_on(run, method, b.values.Q_lo, b.values.Q_hi, episodes=1500)
+        off = _train_on(run, method, b.values.Q_lo, b.values.Q_hi, episodes=1500, bound_check=False)
+        assert on.contradictions == ()
+        np.testing.assert_array_equal(on.values, off.values)
+        np.testing.assert_array_equal(on.policy_values, off.policy_values)
+        np.testing.assert_array_equal(on.lengths, off.lengths)
+
+
+def _wrong_prior(run, kind: str):
+    """The reward scenario's bounds, shifted at [4, 3] (on the optimal path) so that they exclude Q* there.
+
+    "promise": the worst action, 'down', gets [V* + 1, V* + 2]: every learner that clips from
+    below or eliminates is lured to it (its lower bound also eliminates the optimal 'up').
+    "warning": the optimal 'up' into the goal gets an interval 7 below the runner-up's value.
+    """
+    b = run.bounds
+    s = b.scenario.state([4, 3])
+    Q, V = b.optimum.Q, b.optimum.V
+    lo, hi = b.values.Q_lo.copy(), b.values.Q_hi.copy()
+    if kind == "promise":
+        a = int(np.argmin(Q[s]))
+        lo[s, a], hi[s, a] = V[s] + 1.0, V[s] + 2.0
+        return lo, hi, (s, a, "lower")
+    a = int(np.argmax(Q[s]))
+    width = hi[s, a] - lo[s, a]
+    hi[s, a] = np.sort(Q[s])[-2] - 7.0
+    lo[s, a] = hi[s, a] - width
+    return lo, hi, (s, a, "upper")
+
+
+# The learners whose behaviour the false promise reaches: those that hold estimates at Q_lo or eliminate by it.
+# CB-UCB-Q and SH-UCB-Q read only the upper bounds, try the promised action once (optimism) and move on.
+USES_Q_LO = tuple(m for m in CAUSAL if m not in ("cb_ucb_q", "sh_ucb_q"))
+
+
+@pytest.mark.parametrize("name", CAUSAL)
+def test_a_false_promise_on_the_optimal_path_is_found_and_the_learner_ends_optimal(name):
+    run = _paper_run("paper-reward", 3000)
+    lo, hi, pair = _wrong_prior(run, "promise")
+    assert lo[pair[0], pair[1]] > run.bounds.optimum.Q[pair[0], pair[1]]  # the shifted bounds exclude Q*
+    res = _train_on(run, name, lo, hi, episodes=3000)
+    assert res.policy_values[-1] == pytest.approx(run.bounds.optimum.V[run.bounds.scenario.start_state], abs=1e-6)
+    found = {(c.state, c.action, c.side): c for c in res.contradictions}
+    if name in USES_Q_LO:
+        assert pair in found and 1 <= found[pair].episode <= 3000
+    assert all(c.side == "lower" for c in res.contradictions)  # nothing valid was blamed in the other direction
+
+
+# A too-low cap on the optimal action repels the learner; only exploration reaches it. CBC-Q
+# explores by epsilon-greedy, SH-UCB-Q's optimism is per state (V_hi), the others need the probe.
+# CB-UCB-Q also avoids the route to [4, 3] and is not rescued by a 5% probe within the budget.
+REPELLED = {"cbc_q": 0.0, "sh_ucb_q": 0.0, "cbe_q": 0.05, "cbce_q": 0.05, "cbe_ucb_q": 0.05, "bo_ucb_q": 0.05,
+            "cbe_cb_ucb_q": 0.05}
+
+
+@pytest.mark.parametrize("name", sorted(REPELLED))
+def test_a_false_warning_on_the_optimal_action_is_found_by_exploration(name):
+    run = _paper_run("paper-reward", 3000)
+    lo, hi, pair = _wrong_prior(run, "warning")
+    assert hi[pair[0], pair[1]] < run.bounds.optimum.Q[pair[0], pair[1]]
+    res = _train_on(run, name, lo, hi, episodes=3000, probe=REPELLED[name])
+    assert res.policy_values[-1] == pytest.approx(run.bounds.optimum.V[run.bounds.scenario.start_state], abs=1e-6)
+    assert pair in {(c.state, c.action, c.side) for c in res.contradictions}
+
+
+def test_scope_all_drops_every_bound_at_the_first_contradiction():
+    run = _paper_run("paper-reward", 1000)
+    lo, hi, pair = _wrong_prior(run, "promise")
+    res = _train_on(run, "cbce_q", lo, hi, episodes=200, bound_check_scope="all")
+    (c,) = res.contradictions  # after the first, nothing is left to test
+    assert (c.state, c.action, c.side) == pair
+
+
+def test_contradictions_reach_the_trial_file_as_plain_data(tmp_path):
+    from causalnav.experiments.reproduce import make_specs
+    from causalnav.experiments.trials import CONTRADICTIONS, MEASURE, contradicted_pairs, load_finished, run_trial
+
+    run = _paper_run("paper-reward", 300)
+    lo, hi, pair = _wrong_prior(run, "promise")
+    (spec,) = make_specs(run, ["cbce_q"], trials=1, purpose=MEASURE, out=None)
+    spec = dataclasses.replace(spec, q_lo=lo, q_hi=hi, path=str(tmp_path / "trial-000.npz"))
+    out = run_trial(spec)
+    back = load_finished(spec.path, spec.fingerprint())
+    np.testing.assert_array_equal(back[CONTRADICTIONS], out[CONTRADICTIONS])
+    records = contradicted_pairs([spec], [back], cell=run.bounds.scenario.cell)["reward"]["cbce_q"][0]
+    assert json.loads(json.dumps(records)) == records
+    assert {"state": [4, 3], "action": pair[1], "side": "lower"}.items() <= records[0].items()
+    assert 1 <= records[0]["episode"] <= 300
+
+
+def test_episodes_are_stamped_from_the_step_counts():
+    found = tuple(Contradiction(state=0, action=1, side="upper", step=k, visits=1, statistic="Z", mean_target=0.0, bound=0.0,
+                                radius=0.0) for k in (1, 3, 4, 10))
+    stamped = stamp_episodes(found, np.array([3, 1, 6]))
+    assert [c.episode for c in stamped] == [1, 1, 2, 3]
+    arr = contradictions_array(stamped)
+    assert arr.shape == (4, 4) and arr[:, 3].tolist() == [1, 1, 2, 3]
+    assert contradictions_records(arr)[0] == {"state": 0, "action": 1, "side": "upper", "episode": 1}
+    assert contradictions_array(()).shape == (0, 4)
