@@ -155,12 +155,36 @@ def test_a_false_warning_on_the_optimal_action_is_found_by_exploration(name):
     assert pair in {(c.state, c.action, c.side) for c in res.contradictions}
 
 
-def test_scope_all_drops_every_bound_at_the_first_contradiction():
-    run = _paper_run("paper-reward", 1000)
+@pytest.mark.parametrize("scope", ["all", "pair"])
+def test_a_contradiction_drops_every_bound_or_only_its_own(scope):
+    from causalnav.experiments.reproduce import make_specs
+    from causalnav.experiments.trials import MEASURE
+
+    run = _paper_run("paper-reward", 300)
     lo, hi, pair = _wrong_prior(run, "promise")
-    res = _train_on(run, "cbce_q", lo, hi, episodes=200, bound_check_scope="all")
-    (c,) = res.contradictions  # after the first, nothing is left to test
-    assert (c.state, c.action, c.side) == pair
+    (spec,) = make_specs(run, ["cbce_q"], trials=1, purpose=MEASURE, out=None)
+    model = run.bounds.scenario.model
+    env_seed, rng = spec.seeds()
+    agent = make_agent("cbce_q", n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma,
+                       hyper=dataclasses.replace(spec.hyper, bound_check_scope=scope), q_bounds=(lo, hi),
+                       reward_range=model.reward_range, rng=rng)
+    res = train(spec.env(), agent, episodes=300, max_steps=spec.max_steps, seed=env_seed, start_state=run.bounds.scenario.start_state)
+    assert (res.contradictions[0].state, res.contradictions[0].action, res.contradictions[0].side) == pair
+    trivial_lo = model.reward_range[0] / (1 - model.gamma)
+    now_lo, now_hi = np.array(agent.lo), np.array(agent.hi)
+    s, a, _ = pair
+    assert now_lo[s, a] == trivial_lo
+    untouched = np.ones_like(lo, dtype=bool)
+    untouched[s, a] = False
+    if scope == "all":  # the learner continues as Q-learning (every bound trivial) ...
+        assert (now_lo == trivial_lo).all() and (now_hi == model.reward_range[1] / (1 - model.gamma)).all()
+        assert (agent.greedy_policy() >= 0).all() and all(len(k) == model.n_actions for k in agent.keep)
+    else:  # ... or keeps every bound the data did not contradict
+        found = {(c.state, c.action) for c in res.contradictions}
+        for x, y in found:
+            untouched[x, y] = False
+        np.testing.assert_array_equal(now_lo[untouched], lo[untouched])
+        np.testing.assert_array_equal(now_hi, hi)
 
 
 def test_contradictions_reach_the_trial_file_as_plain_data(tmp_path):

@@ -121,19 +121,23 @@ class BoundMonitor:
         delta: the probability, under valid bounds, that any test ever fires.
         first: visits of a pair before its first test.
         growth: ratio between successive test points.
-        scope: what a fired test widens: ``"pair"``, the contradicted side of that pair;
-            ``"all"``, every bound of every pair (the bounds come from one source, and the
-            data have refuted it: the learner continues as its context-blind baseline).
+        scope: what a fired test widens in the learner's tables: ``"pair"``, the
+            contradicted side of that pair; ``"all"``, every bound of every pair (the bounds
+            come from one source, and the data have refuted it: the learner continues as
+            its context-blind baseline). Either way the tests go on against the original
+            bounds, each pair and side until it is contradicted, so every contradiction is
+            reported.
 
     Attributes:
-        changed: the states whose bounds the last fired test widened.
+        vlo, vhi: ``max_a`` of the learner's (possibly widened) tables, shape (S,) as lists.
+        changed: the states whose bounds in the learner's tables the last fired test widened.
     """
 
-    __slots__ = ("lo", "hi", "vlo", "vhi", "gamma", "n", "sum_y", "sum_z", "sum_t", "next_check", "tests", "alive", "found",
-                 "steps", "changed", "scope", "_range_y", "_range_z", "_range_t", "_w_min", "_w_max", "_log_base", "_trivial", "_growth", "_A")
+    __slots__ = ("lo", "hi", "vlo", "vhi", "_lo", "_hi", "_vlo", "_vhi", "gamma", "n", "sum_y", "sum_z", "sum_t", "next_check", "tests", "alive", "found",
+                 "steps", "changed", "scope", "_dropped", "_range_y", "_range_z", "_range_t", "_w_min", "_w_max", "_log_base", "_trivial", "_growth", "_A")
 
     def __init__(self, lo: list[list[float]], hi: list[list[float]], *, gamma: float, reward_range: tuple[float, float],
-                 delta: float = 0.01, first: int = 8, growth: float = 1.25, scope: str = "pair") -> None:
+                 delta: float = 0.01, first: int = 8, growth: float = 1.25, scope: str = "all") -> None:
         if scope not in ("pair", "all"):
             raise ValueError(f"the bound test's scope must be 'pair' or 'all', got {scope!r}")
         if not 0.0 < delta < 1.0:
@@ -144,12 +148,15 @@ class BoundMonitor:
         self.lo, self.hi, self.gamma = lo, hi, float(gamma)
         self.vlo = [max(row) for row in lo]
         self.vhi = [max(row) for row in hi]
+        # The tested bounds: the original ones, each pair and side widened once contradicted.
+        self._lo, self._hi = [list(row) for row in lo], [list(row) for row in hi]
+        self._vlo, self._vhi = list(self.vlo), list(self.vhi)
         r_min, r_max = (float(x) for x in reward_range)
         span = r_max - r_min
         # Ranges of Y and Z under the original bounds (terminal successors count 0), fixed before any data.
-        self._range_y = span + self.gamma * (max(0.0, max(self.vhi)) - min(0.0, min(self.vhi)))
-        self._range_z = span + self.gamma * (max(0.0, max(self.vlo)) - min(0.0, min(self.vlo)))
-        self._w_min, self._w_max = min(0.0, min(self.vlo)), max(0.0, max(self.vhi))
+        self._range_y = span + self.gamma * (max(0.0, max(self._vhi)) - min(0.0, min(self._vhi)))
+        self._range_z = span + self.gamma * (max(0.0, max(self._vlo)) - min(0.0, min(self._vlo)))
+        self._w_min, self._w_max = min(0.0, min(self._vlo)), max(0.0, max(self._vhi))
         self._range_t = span + self.gamma * (self._w_max - self._w_min)
         self._trivial = (r_min / (1.0 - gamma), r_max / (1.0 - gamma))
         self._log_base = math.log(4.0 * S * A / delta)  # two sides, two statistics per side
@@ -167,6 +174,7 @@ class BoundMonitor:
         self.steps = 0
         self.changed: list[int] = []
         self.scope = scope
+        self._dropped = False
 
     def observe(self, s: int, a: int, r: float, s2: int, w: float, terminated: bool) -> bool:
         """Record one visit of ``(s, a)``: reward ``r``, next state ``s2``, the learner's bootstrap value ``w`` at ``s2``.
@@ -184,7 +192,7 @@ class BoundMonitor:
             self.sum_t[i] += r
         else:
             g = self.gamma
-            lo, hi = self.vlo[s2], self.vhi[s2]
+            lo, hi = self._vlo[s2], self._vhi[s2]
             self.sum_y[i] += r + g * hi
             self.sum_z[i] += r + g * lo
             w = lo if w < lo else (hi if w > hi else w)
@@ -205,7 +213,7 @@ class BoundMonitor:
         fired = False
         mean_t, radius_t = self.sum_t[i] / n, self._range_t * scale
         if alive & (1 << LOWER):
-            lo = self.lo[s][a]
+            lo = self._lo[s][a]
             mean, radius = self.sum_y[i] / n, self._range_y * scale
             if mean < lo - radius:
                 self._widen(s, a, i, LOWER, n, "Y", mean, radius)
@@ -214,7 +222,7 @@ class BoundMonitor:
                 self._widen(s, a, i, LOWER, n, "T", mean_t, radius_t)
                 fired = True
         if alive & (1 << UPPER):
-            hi = self.hi[s][a]
+            hi = self._hi[s][a]
             mean, radius = self.sum_z[i] / n, self._range_z * scale
             if mean > hi + radius:
                 self._widen(s, a, i, UPPER, n, "Z", mean, radius)
@@ -225,23 +233,28 @@ class BoundMonitor:
         return fired
 
     def _widen(self, s: int, a: int, i: int, side: int, n: int, statistic: str, mean: float, radius: float) -> None:
-        table = self.lo if side == LOWER else self.hi
+        tested = self._lo if side == LOWER else self._hi
         self.found.append(Contradiction(state=s, action=a, side=SIDES[side], step=self.steps, visits=n, statistic=statistic,
-                                        mean_target=mean, bound=table[s][a], radius=radius))
+                                        mean_target=mean, bound=tested[s][a], radius=radius))
         # The trivial bound holds for every value; min / max keep a wildly wrong bound from moving inwards.
         t_lo, t_hi = self._trivial
+        tested[s][a] = min(tested[s][a], t_lo) if side == LOWER else max(tested[s][a], t_hi)
+        self.alive[i] &= ~(1 << side)
+        self._vlo[s], self._vhi[s] = max(self._lo[s]), max(self._hi[s])
         if self.scope == "all":
+            if self._dropped:
+                self.changed = []  # the learner's tables were dropped at the first contradiction
+                return
+            self._dropped = True
             for x, (lo_row, hi_row) in enumerate(zip(self.lo, self.hi)):
                 lo_row[:] = [min(v, t_lo) for v in lo_row]
                 hi_row[:] = [max(v, t_hi) for v in hi_row]
                 self.vlo[x], self.vhi[x] = max(lo_row), max(hi_row)
-            self.alive = [0] * len(self.alive)
             self.changed = list(range(len(self.lo)))
             return
+        table = self.lo if side == LOWER else self.hi
         table[s][a] = min(table[s][a], t_lo) if side == LOWER else max(table[s][a], t_hi)
-        self.alive[i] &= ~(1 << side)
-        self.vlo[s] = max(self.lo[s])
-        self.vhi[s] = max(self.hi[s])
+        self.vlo[s], self.vhi[s] = max(self.lo[s]), max(self.hi[s])
         self.changed = [s]
 
     def contradictions(self) -> tuple[Contradiction, ...]:

@@ -15,7 +15,11 @@ baseline's guarantee whenever ``Q_lo <= Q* <= Q_hi``:
   CB-UCB-Q that eliminated in ``act`` only looped forever in 9 of 10 reward-scenario
   trials; its optimal action at [4, 3] had fallen to -0.39 after two missed goals,
   below its own ``Q_lo`` of 1.94, while the eliminated action's untouched entry held
-  1.13 and propped up the self-loops at 0.02).
+  1.13 and propped up the self-loops at 0.02). And the lower bounds that eliminate must
+  bound the learner's own estimates too: every surviving estimate is held at or above
+  its ``Q_lo``. That alone already defuses the trap above (the survivors then dominate
+  every eliminated entry), and it keeps a wrong ``Q_lo`` from repelling the learner
+  from the data that would refute it (see :class:`CBEQLearning`).
 - Optimism from the bounds (:class:`BOUCBQLearning`): UCB-Q started at ``Q_hi``, its
   per-visit bonus never larger than the width ``Q_hi - Q_lo`` (a pair the bounds pin
   down needs no exploration bonus), its estimates held in ``[Q_lo, Q_hi]``.

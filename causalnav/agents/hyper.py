@@ -22,9 +22,11 @@ class QLearningHyper:
     A run in which no test fires is exactly the run without the test."""
     bound_check_delta: float = 0.01
     """The probability, under valid bounds, that the bound test ever fires in a run (union bound over pairs, sides and test points)."""
-    bound_check_scope: str = "pair"
-    """What a fired bound test widens: "pair" (the contradicted bound) or "all" (every bound: one refuted bound
-    refutes their common source, and the learner continues as its context-blind baseline)."""
+    bound_check_scope: str = "all"
+    """What a fired bound test widens: "all" (every bound: one refuted bound refutes their common source, and the
+    learner continues as its context-blind baseline; the tests go on, so every contradicted pair is still reported)
+    or "pair" (only the contradicted bound). With the demonstrator's data drawn under the wrong context prior,
+    "pair" left four of eight learners trapped after 10,000 episodes and "all" none (benchmarks/bench_wrong_bounds.py)."""
     probe: float = 0.0
     """Learners that use the causal bounds: the probability, at each step, of a uniformly random action among
     all actions, eliminated ones included, so that a too-low upper bound on an action the learner avoids
@@ -67,9 +69,11 @@ class UCBQHyper:
     A run in which no test fires is exactly the run without the test."""
     bound_check_delta: float = 0.01
     """The probability, under valid bounds, that the bound test ever fires in a run (union bound over pairs, sides and test points)."""
-    bound_check_scope: str = "pair"
-    """What a fired bound test widens: "pair" (the contradicted bound) or "all" (every bound: one refuted bound
-    refutes their common source, and the learner continues as its context-blind baseline)."""
+    bound_check_scope: str = "all"
+    """What a fired bound test widens: "all" (every bound: one refuted bound refutes their common source, and the
+    learner continues as its context-blind baseline; the tests go on, so every contradicted pair is still reported)
+    or "pair" (only the contradicted bound). With the demonstrator's data drawn under the wrong context prior,
+    "pair" left four of eight learners trapped after 10,000 episodes and "all" none (benchmarks/bench_wrong_bounds.py)."""
     probe: float = 0.0
     """Learners that use the causal bounds: the probability, at each step, of a uniformly random action among
     all actions, eliminated ones included, so that a too-low upper bound on an action the learner avoids
