@@ -38,7 +38,7 @@ GOAL = GoalSpec(label="R", reward=1.0, hit_probability=(0.5, 0.5))
         (lambda: LearningConfig(max_steps=0), r"max_steps must be positive, got 0"),
         (lambda: LearningConfig(band=0.0), r"band must be a finite positive number, got 0.0"),
         (lambda: LearningConfig(methods=()), r"^methods must name at least one learner$"),
-        (lambda: LearningConfig(methods=("q", "sarsa")), r"unknown learner 'sarsa'; choose from \['q', 'cbc_q', 'ucb_q', 'cb_ucb_q'\]"),
+        (lambda: LearningConfig(methods=("q", "sarsa")), r"unknown learner 'sarsa'; choose from \['q', 'cbc_q', 'ucb_q', 'cb_ucb_q', "),
         (lambda: LearningConfig(methods=("q", "q")), r"^methods lists a learner twice$"),
         (lambda: DemonstratorConfig(epsilon=-0.1), r"demonstrator.epsilon must lie in \[0, 1\], got -0.1"),
         (lambda: DemonstratorConfig(default=5), r"demonstrator.default must be an action 1-4 or 'value_iteration', got 5"),

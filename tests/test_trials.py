@@ -24,7 +24,10 @@ SPEC_INPUTS = [f.name for f in dataclasses.fields(TrialSpec) if f.name != "path"
 def _base_inputs(model: ContextualMDP | None = None, method: str = "q") -> dict:
     model = model or chain_mdp(stochastic_reward=True)
     Q = learner_optimum(model).Q
-    hyper = QLearningHyper(epsilon=0.2, lr_exponent=0.7) if method in ("q", "cbc_q") else UCBQHyper(bonus_scale=0.001, horizon=5.0)
+    from causalnav.agents import learner
+
+    kind = learner(method).hyper_type
+    hyper = QLearningHyper(epsilon=0.2, lr_exponent=0.7) if kind is QLearningHyper else kind(bonus_scale=0.001, horizon=5.0)
     return dict(key="chain", method=method, trial=3, seed=11, purpose=_MEASURE, episodes=40, max_steps=20, hyper=hyper,
                 model=model, env=TabularEnvFactory(model, 20), q_lo=Q - 1.0, q_hi=Q + 1.0, start_state=0, q_start=None)
 
@@ -116,7 +119,7 @@ def test_environment_seed_is_shared_by_the_methods_and_differs_between_trials(mo
     def fake_train(env, agent, *, seed, episodes, **kw):
         seen[agent.name] = seed
         return SimpleNamespace(values=np.zeros(episodes), policy_values=np.zeros(episodes), lengths=np.zeros(episodes, int),
-                               returns=np.zeros(episodes), policies=None, policy_episodes=None)
+                               returns=np.zeros(episodes), policies=None, policy_episodes=None, contradictions=())
 
     monkeypatch.setattr(trials_module, "train", fake_train)
     for spec in specs.values():

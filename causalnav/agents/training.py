@@ -8,6 +8,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from causalnav.agents.bound_check import Contradiction, stamp_episodes
+
 
 class Agent(Protocol):
     """What :func:`train` needs from a learner (all four tabular learners provide it)."""
@@ -42,6 +44,9 @@ class TrainResult:
         policies: the greedy policy after every ``policy_every``-th episode (and the
             first and last), shape (K, S), int8; None when ``policy_every`` was not given.
         policy_episodes: the 1-based episodes those policies were taken after, shape (K,).
+        contradictions: the bounds the learner's own data contradicted (learners with a
+            ``contradictions()`` method, see :mod:`causalnav.agents.bound_check`), each with
+            the episode it was found in; empty for the others.
     """
 
     values: np.ndarray
@@ -51,6 +56,7 @@ class TrainResult:
     returns: np.ndarray
     policies: np.ndarray | None = None
     policy_episodes: np.ndarray | None = None
+    contradictions: tuple[Contradiction, ...] = ()
 
 
 def train(
@@ -146,8 +152,9 @@ def train(
             progress(ep, float(values[ep]))
     policies = np.stack(kept) if policy_every is not None else None
     policy_episodes = np.asarray(kept_at, dtype=np.int64) if policy_every is not None else None
+    found = agent.contradictions() if hasattr(agent, "contradictions") else ()
     return TrainResult(values=values, policy_values=policy_values, lengths=lengths, q_table=agent.q_table(), returns=returns,
-                       policies=policies, policy_episodes=policy_episodes)
+                       policies=policies, policy_episodes=policy_episodes, contradictions=stamp_episodes(found, lengths))
 
 
 def cached_policy_evaluator(evaluate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], float]:

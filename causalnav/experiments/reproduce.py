@@ -41,7 +41,15 @@ from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.config import LearningConfig, load_run_config
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
-from causalnav.experiments.trials import BASELINE_VALUES_SUFFIX, MEASURE, TabularEnvFactory, TrialSpec, run_trials, stack_results
+from causalnav.experiments.trials import (
+    BASELINE_VALUES_SUFFIX,
+    MEASURE,
+    TabularEnvFactory,
+    TrialSpec,
+    contradicted_pairs,
+    run_trials,
+    stack_results,
+)
 
 DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 
@@ -215,6 +223,16 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     rerun_curves = {r.key: stacked_again.get(r.key, {}) for r in runs}
 
     summary = {"scenarios": {r.key: scenario_summary(r, all_curves[r.key], rerun_curves[r.key]) for r in runs}}
+    # Bounds a learner's own experience contradicted (with a stated confidence; causalnav.agents.bound_check):
+    # per method, per trial, the pairs it stopped trusting and the episode it did.
+    contradicted = contradicted_pairs(specs, results)
+    for r in runs:
+        found = {m: per_trial for m, per_trial in contradicted.get(r.key, {}).items() if any(per_trial)}
+        summary["scenarios"][r.key]["contradicted_bounds"] = {
+            m: [[{**c, "state": r.bounds.scenario.cell(c["state"])} for c in trial] for trial in per_trial] for m, per_trial in found.items()}
+        for m, per_trial in found.items():
+            log(f"{r.key} {m}: {sum(map(len, per_trial))} causal bound(s) contradicted by the learner's own data, in "
+                f"{sum(1 for t in per_trial if t)} of {len(per_trial)} trials (dropped; see summary.json contradicted_bounds)")
     atomic_write_json(out / "summary.json", summary)
     diagnostics: dict[str, Any] = {}
     for key in all_curves:

@@ -41,7 +41,16 @@ from causalnav.experiments.backends import Backend
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
-from causalnav.experiments.trials import BASELINE_VALUES_SUFFIX, MEASURE, SimEnvFactory, TrialSpec, load_finished, run_trials, stack_results
+from causalnav.experiments.trials import (
+    BASELINE_VALUES_SUFFIX,
+    MEASURE,
+    SimEnvFactory,
+    TrialSpec,
+    contradicted_pairs,
+    load_finished,
+    run_trials,
+    stack_results,
+)
 from causalnav.tabular.dataset import load_dataset, write_dataset
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
@@ -211,7 +220,8 @@ def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int,
     again with the baseline's (``trials/<method>@baseline-values/``), on the same seeds.
 
     Returns:
-        per method the stacked curves (trials, E), the same for the reruns, and the seconds it took.
+        per method the stacked curves (trials, E), the same for the reruns, the bounds each learner's data
+        contradicted (per method, per trial; :func:`causalnav.experiments.trials.contradicted_pairs`), and the seconds it took.
     """
     L = cfg.learning
     model, s0 = bres.scenario.model, bres.scenario.start_state
@@ -230,8 +240,10 @@ def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int,
     t = time.perf_counter()
     results = run_trials(specs + again, workers=workers, desc="learners in the simulator", show_progress=show_progress, backend=backend)
     main = stack_results(specs, results[: len(specs)])[cfg.scenario.name]
+    found = contradicted_pairs(specs, results[: len(specs)], cell=bres.scenario.cell).get(cfg.scenario.name, {})
+    contradicted = {m: per_trial for m, per_trial in found.items() if any(per_trial)}  # plain data, for summary.json
     rerun = stack_results(again, results[len(specs):]).get(cfg.scenario.name, {})
-    return main, rerun, time.perf_counter() - t
+    return main, rerun, contradicted, time.perf_counter() - t
 
 
 def _paper_comparison(cfg: RunConfig, arena, model) -> list[dict[str, Any]]:
@@ -347,8 +359,10 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
     demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
     bres, coverage, records = bound(cfg, world, lifted, demos, out)
-    curves, again, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend)
+    curves, again, contradicted, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend)
     summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena, rerun=again)
+    # Bounds a learner's own experience contradicted (causalnav.agents.bound_check): per method, per trial.
+    summary["contradicted_bounds"] = contradicted
     atomic_write_json(out / "summary.json", summary)
     report(cfg, world, demos, bres, summary, curves, out, rerun=rerun, log=log, live=rerun_live, baseline_values=again)
     summary["seconds"] = time.perf_counter() - t0

@@ -32,7 +32,16 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from causalnav.agents import METHODS, QLearningHyper, UCBQHyper, cached_policy_evaluator, make_agent, train
+from causalnav.agents import (
+    METHODS,
+    QLearningHyper,
+    UCBQHyper,
+    cached_policy_evaluator,
+    contradictions_array,
+    contradictions_records,
+    make_agent,
+    train,
+)
 from causalnav.atomicio import atomic_save_npz
 from causalnav.experiments.backends import Backend, run_tasks
 from causalnav.tabular.model import ContextualMDP, policy_value
@@ -42,7 +51,7 @@ from causalnav.tabular.model import ContextualMDP, policy_value
 MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
-FINGERPRINT_VERSION = 3  # 3: trial files gain ``returns`` (the discounted return collected per episode) and policy snapshots
+FINGERPRINT_VERSION = 4  # 3: trial files gain ``returns`` and policy snapshots; 4: the contradicted bounds
 
 #: Folder suffix of a causal learner's trials run with its baseline's values (``learning.hyper`` ``baseline`` or ``both``).
 BASELINE_VALUES_SUFFIX = "@baseline-values"
@@ -53,6 +62,11 @@ SNAPSHOT_KEYS = ("policies", "policy_episodes")
 
 #: Greedy policies kept per trial for the recordings (every ``episodes // POLICY_SNAPSHOTS``-th episode).
 POLICY_SNAPSHOTS = 200
+
+#: The bounds a causal learner's own data contradicted: int array (k, 4) of state, action,
+#: side (0: below Q_lo, 1: above Q_hi), 1-based episode (causalnav.agents.bound_check).
+#: Written and read beside RESULT_KEYS, not stacked (its length differs between trials).
+CONTRADICTIONS = "contradictions"
 
 
 class EnvFactory(Protocol):
@@ -163,7 +177,7 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     """Train one learner for one trial; write the result atomically if ``spec.path`` is set.
 
     Returns:
-        ``values`` (E,), ``policy_values`` (E,), ``lengths`` (E,).
+        ``values`` (E,), ``policy_values`` (E,), ``lengths`` (E,), ``contradictions`` (k, 4).
     """
     model, s0 = spec.model, spec.start_state
     env = spec.env()
@@ -179,7 +193,7 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     finally:
         env.close()
     out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths, "returns": res.returns,
-           "policies": res.policies, "policy_episodes": res.policy_episodes}
+           "policies": res.policies, "policy_episodes": res.policy_episodes, CONTRADICTIONS: contradictions_array(res.contradictions)}
     if spec.path is not None:
         atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
     return out
@@ -196,8 +210,8 @@ def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, 
             if str(z["fingerprint"]) != expected_fingerprint:
                 return None
             out = {k: z[k] for k in keys}
-            if keys == RESULT_KEYS:  # the recordings' greedy-policy snapshots, when the trial kept them
-                out.update({k: z[k] for k in SNAPSHOT_KEYS if k in z})
+            if keys == RESULT_KEYS:  # the recordings' greedy-policy snapshots and the contradicted bounds, when kept
+                out.update({k: z[k] for k in (*SNAPSHOT_KEYS, CONTRADICTIONS) if k in z})
             return out
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         # A file cut short by a crash or a full disk is not a result: recompute it.
@@ -207,7 +221,7 @@ def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, 
 def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str | None = None,
                keys: tuple[str, ...] = RESULT_KEYS) -> None:
     """Write a trial's result arrays ``keys`` (and its policy snapshots) atomically to ``spec.path``, with the fingerprint of its inputs."""
-    arrays = {k: result[k] for k in (*keys, *SNAPSHOT_KEYS) if result.get(k) is not None}
+    arrays = {k: result[k] for k in (*keys, *SNAPSHOT_KEYS, CONTRADICTIONS) if result.get(k) is not None}
     atomic_save_npz(spec.path, fingerprint=np.array(fingerprint or spec.fingerprint()), **arrays)
 
 
@@ -263,6 +277,21 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
     finally:
         bar.close()
     return results  # type: ignore[return-value]
+
+
+def contradicted_pairs(specs: list[TrialSpec], results: list[dict[str, np.ndarray]], *,
+                       cell: Callable[[int], Any] | None = None) -> dict[str, dict[str, list[list[dict[str, Any]]]]]:
+    """The contradicted bounds in plain data: ``{key: {method: [per trial: [{state, action, side, episode}, ...]]}}``.
+
+    Args:
+        specs, results: as given to and returned by :func:`run_trials`.
+        cell: optional map from a state index to a readable name (e.g. ``scenario.cell``).
+    """
+    out: dict[str, dict[str, list[list[dict[str, Any]]]]] = {}
+    for spec, res in zip(specs, results):
+        found = res.get(CONTRADICTIONS, np.zeros((0, 4), dtype=np.int64))
+        out.setdefault(spec.key, {}).setdefault(spec.method, []).append(contradictions_records(found, cell=cell))
+    return out
 
 
 def stack_results(specs: list[TrialSpec], results: list[dict[str, np.ndarray]]) -> dict[str, dict[str, dict[str, np.ndarray]]]:
