@@ -94,6 +94,7 @@ def test_the_training_loop_counts_its_steps():
 
     class Always:
         name = "fixed"
+        gamma = 0.9  # the discount of the returns train records
 
         def __init__(self, a):
             self.a, self.updates = a, []
