@@ -3,15 +3,26 @@
 1. The closed form against the paper's response-function LP (cvxpy + HiGHS) on the same
    inputs: the paper's two scenarios and random instances, as a time ratio, with the
    largest disagreement between the two.
-2. All-pairs causal bounds plus interval value iteration on a generated 100x100 arena
-   (10,000 cells, 4 actions, 2 contexts), in seconds, on successor lists (a dense kernel
-   would take 3.2 GB).
+2. All-pairs causal bounds plus interval value iteration on a generated arena (100x100:
+   8,809 free cells, 4 actions, 2 contexts, gamma 0.95), on successor lists (a dense
+   kernel would take 5 GB). Every option is timed in one run, with its ratio to today's
+   implementation (the per-state loop of closed-form bounds; plain interval value
+   iteration) and its largest difference from today's results (must be <= 1e-8):
 
-Run: ``python benchmarks/bench_bounds.py``
+   - bounds: the per-state loop (old) against :mod:`causalnav.bounds.batched`;
+   - IVI: plain sweeps (old), cached-vertex sweeps, Gauss-Seidel over colour classes,
+     policy iteration with a sparse LU, and with BiCGSTAB.
+3. ``--large N``: the same on an N x N arena (1000: about 880,000 free cells), the fast
+   path only (``--large-options`` adds the other options, ``--large-reference`` the old
+   sweeps, which take tens of minutes), with the process's peak resident memory.
+
+Run: ``python benchmarks/bench_bounds.py [--skip-lp] [--size 100] [--large 1000]``
 """
 
 from __future__ import annotations
 
+import argparse
+import resource
 import sys
 import time
 from pathlib import Path
@@ -21,15 +32,18 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from causalnav.bounds import interval_value_iteration, reward_bounds, transition_bounds  # noqa: E402
-from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds  # noqa: E402
+from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all  # noqa: E402
 from causalnav.bounds.value import SuccessorIntervals  # noqa: E402
-from causalnav.config import load_run_config  # noqa: E402
-from causalnav.experiments.pipeline import compute_bounds  # noqa: E402
-from causalnav.tabular.arena import parse_map  # noqa: E402
-from causalnav.tabular.observational import exact_joints  # noqa: E402
+
+EQUAL_TOL = 1e-8
 
 
 def closed_form_vs_lp() -> None:
+    from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds
+    from causalnav.config import load_run_config
+    from causalnav.experiments.pipeline import compute_bounds
+    from causalnav.tabular.observational import exact_joints
+
     instances = []
     for name in ("paper-reward", "paper-transition"):
         res = compute_bounds(load_run_config(name))
@@ -61,29 +75,52 @@ def closed_form_vs_lp() -> None:
     print(f"  ratio LP / closed form: {t_lp / t_cf:,.0f}x; largest disagreement {gap:.2e}")
 
 
-def generated_arena(size: int, rng: np.random.Generator) -> str:
+# ---------------------------------------------------------------------------- the generated arena
+
+
+def generated_grid(size: int, rng: np.random.Generator) -> np.ndarray:
+    """The arena's ASCII characters, shape (size, size), first row the top: 12% random walls, two open corridors."""
     grid = np.where(rng.random((size, size)) < 0.12, "#", ".")
     grid[size // 2, :] = "."  # keep a corridor so most of the arena is connected
     grid[:, size // 2] = "."
     grid[-1, 0] = "S"
     grid[0, -1] = "G"
     grid[0, 0] = "R"
-    return "\n".join("".join(row) for row in grid)
+    return grid
 
 
-def big_arena(size: int = 100) -> None:
-    rng = np.random.default_rng(1)
-    t0 = time.perf_counter()
-    arena = parse_map(generated_arena(size, rng))
-    S, A, U = arena.n_states, 4, 2
-    goals = {arena.state_index(c) for lab in ("G", "R") for c in arena.labelled(lab)}
-    # Local successor lists: the cell itself and its four neighbours (a blocked move stays).
-    succ = np.zeros((S, A, 5), dtype=np.int64)
-    for s, cell in enumerate(arena.cells):
-        for a in range(A):
-            succ[s, a] = [arena.state_index(arena.move(cell, b)) for b in (1, 2, 3, 4)] + [s]
+def arena_problem(size: int, seed: int = 1) -> dict:
+    """The generated arena's observational joints on successor lists, built with array operations.
+
+    Cell order and every random draw are those of the original benchmark (``parse_map`` order:
+    by ``(y, x)``, bottom row first), so size 100 is the instance the issue measured.
+
+    Returns:
+        dict with ``succ`` (S, A, 5) (up, right, down, left, stay: a blocked move stays),
+        ``tj`` (S, A, 5) ``P(a, succ_k | s)``, ``rj`` (S, A, 3) ``P(a, r | s)``, ``values`` (3,).
+    """
+    rng = np.random.default_rng(seed)
+    grid = generated_grid(size, rng)
+    free = (grid != "#")[::-1]  # free[y, x], y = 0 the bottom row
+    H, W = free.shape
+    index = np.full((H, W), -1, dtype=np.int64)
+    ys, xs = np.nonzero(free)  # row-major: sorted by (y, x)
+    S, A, U = len(ys), 4, 2
+    index[ys, xs] = np.arange(S)
+    own = np.arange(S)
+    moves = []
+    for dx, dy in ((0, 1), (1, 0), (0, -1), (-1, 0)):  # paper actions 1-4
+        tx, ty = xs + dx, ys + dy
+        inside = (tx >= 0) & (tx < W) & (ty >= 0) & (ty < H)
+        target = np.where(inside, index[np.clip(ty, 0, H - 1), np.clip(tx, 0, W - 1)], -1)
+        moves.append(np.where(target >= 0, target, own))
+    local = np.stack(moves + [own], axis=1)  # (S, 5)
+    succ = np.broadcast_to(local[:, None, :], (S, A, 5)).copy()
+    goal_mask = np.zeros(S, dtype=bool)
+    for ch in ("G", "R"):
+        gy, gx = np.nonzero((grid == ch)[::-1])
+        goal_mask[index[gy, gx]] = True
     windy = rng.random(S) < 0.2
-    # Per-context success of the intended move in windy cells; failures drift to a random neighbour.
     success = np.where(windy[None, :], rng.uniform(0.05, 0.95, (U, S)), 1.0)
     local_p = np.zeros((U, S, A, 5))
     for a in range(A):
@@ -93,29 +130,31 @@ def big_arena(size: int = 100) -> None:
     values = np.array([-1.0, 0.0, 10.0])
     reward_law = np.zeros((U, S, A, 3))
     reward_law[..., 0] = 1.0
-    goal_idx = np.array(sorted(goals))
-    reward_law[:, goal_idx] = [0.0, 1.0, 0.0]
+    reward_law[:, goal_mask] = [0.0, 1.0, 0.0]
     pay = rng.uniform(0, 1, (U,))
-    for s, cell in enumerate(arena.cells):
-        for a in range(A):
-            if int(succ[s, a, a]) in goals and s not in goals:
-                reward_law[:, s, a] = np.stack([1 - pay, np.zeros(U), pay], axis=-1)
+    enters = goal_mask[local[:, :4]] & ~goal_mask[:, None]  # (S, A): the intended move enters a goal
+    law = np.stack([1 - pay, np.zeros(U), pay], axis=-1)  # (U, 3)
+    reward_law[:, enters] = law[:, None, :]
     pi = rng.dirichlet(np.ones(A), size=(U, S)) * 0.8 + 0.05
     w = rho[:, None, None] * pi
     rj = np.einsum("usa,usaj->saj", w, reward_law)
-    tj_local = np.einsum("usa,usak->sak", w, local_p)
-    t_model = time.perf_counter() - t0
+    tj = np.einsum("usa,usak->sak", w, local_p)
+    return {"succ": succ, "tj": tj, "rj": rj, "values": values, "size": size}
 
-    t0 = time.perf_counter()
+
+def pairs_per_state(p: dict):
+    """Today's implementation: one ``reward_bounds`` / ``transition_bounds`` call per state."""
+    succ, tj, rj, values = p["succ"], p["tj"], p["rj"], p["values"]
+    S, A, K = succ.shape
     r_lo = np.empty((S, A))
     r_hi = np.empty((S, A))
-    p_lo = np.empty((S, A, 5))
-    p_hi = np.empty((S, A, 5))
+    p_lo = np.empty((S, A, K))
+    p_hi = np.empty((S, A, K))
     for s in range(S):
         # Merge duplicate successors (a blocked move stays) into one outcome per distinct state.
         distinct, inverse = np.unique(succ[s], return_inverse=True)
         joint = np.zeros((A, distinct.size))
-        np.add.at(joint, (np.repeat(np.arange(A), 5), inverse.ravel()), tj_local[s].ravel())
+        np.add.at(joint, (np.repeat(np.arange(A), K), inverse.ravel()), tj[s].ravel())
         lo, hi = transition_bounds(joint, support="observed")
         p_lo[s] = lo[np.arange(A)[:, None], inverse]
         p_hi[s] = hi[np.arange(A)[:, None], inverse]
@@ -127,19 +166,107 @@ def big_arena(size: int = 100) -> None:
         p_lo[s] *= first
         p_hi[s] *= first
         r_lo[s], r_hi[s] = reward_bounds(rj[s], values, support="observed")
-    t_pairs = time.perf_counter() - t0
+    return r_lo, r_hi, SuccessorIntervals(succ, p_lo, p_hi)
 
+
+def pairs_batched(p: dict):
+    """All states at once (:mod:`causalnav.bounds.batched`); duplicates merged onto their first slot."""
+    succ, tj, rj, values = p["succ"], p["tj"], p["rj"], p["values"]
+    local = succ[:, 0, :]  # every action lists the same successors here
+    # first[s, k]: slot k holds the first occurrence of its state; inverse[s, k]: that first slot.
+    inverse = (local[:, :, None] == local[:, None, :]).argmax(axis=2)
+    first = inverse == np.arange(local.shape[1])
+    onehot = (inverse[:, :, None] == np.arange(local.shape[1])).astype(float)  # (S, K, K)
+    merged = np.einsum("sak,skj->saj", tj, onehot)
+    p_lo, p_hi = transition_bounds_all(merged, valid=first, support="observed")
+    r_lo, r_hi = reward_bounds_all(rj, values, support="observed")
+    return r_lo, r_hi, SuccessorIntervals(succ, p_lo, p_hi)
+
+
+def _gap(a, b) -> float:
+    return max(float(np.abs(x - y).max()) for x, y in zip(a, b))
+
+
+def _timed(fn):
     t0 = time.perf_counter()
-    kernel = SuccessorIntervals(succ, p_lo, p_hi)
-    vb = interval_value_iteration(r_lo, r_hi, kernel, kernel, 0.95)
-    t_ivi = time.perf_counter() - t0
-    print(f"generated {size}x{size} arena: {S} free cells, {S * A} state-action pairs, 2 contexts")
-    print(f"  building local observational joints: {t_model:6.2f} s")
-    print(f"  all-pairs causal bounds (closed form): {t_pairs:6.2f} s")
-    print(f"  interval value iteration (gamma 0.95, {vb.iterations} sweeps): {t_ivi:6.2f} s")
-    print(f"  bounds + IVI: {t_pairs + t_ivi:6.2f} s; kernel memory {(succ.nbytes + p_lo.nbytes + p_hi.nbytes) / 1e6:.1f} MB (dense would be {S * A * S * 8 * 2 / 1e9:.1f} GB)")
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+IVI_OPTIONS = {
+    "cached vertex sweeps (re-sort every 10th)": dict(method="cached_vertex"),
+    "Gauss-Seidel over colour classes": dict(method="gauss_seidel"),
+    "policy iteration, sparse LU (spsolve)": dict(method="policy_iteration", solver="direct"),
+    "policy iteration, BiCGSTAB": dict(method="policy_iteration", solver="iterative"),
+}
+
+
+def arena_bench(size: int, *, gamma: float, old: bool, options: bool) -> bool:
+    """Time every option on one generated arena; True if every result equals today's to 1e-8."""
+    t_build, prob = _timed(lambda: arena_problem(size))
+    S, A, K = prob["succ"].shape
+    print(f"generated {size}x{size} arena: {S:,} free cells, {S * A:,} state-action pairs, 2 contexts, gamma {gamma}")
+    print(f"  building local observational joints (arrays): {t_build:7.2f} s")
+    ok = True
+
+    t_new, new = _timed(lambda: pairs_batched(prob))
+    if old:
+        t_old, ref_pairs = _timed(lambda: pairs_per_state(prob))
+        gap = _gap((new[0], new[1], new[2].lo, new[2].hi), (ref_pairs[0], ref_pairs[1], ref_pairs[2].lo, ref_pairs[2].hi))
+        ok &= gap <= EQUAL_TOL
+        print(f"  all-pairs bounds, per-state loop (old):     {t_old:7.3f} s")
+        print(f"  all-pairs bounds, batched:                  {t_new:7.3f} s   {t_old / t_new:6.1f}x faster   max |diff| {gap:.1e}")
+    else:
+        print(f"  all-pairs bounds, batched:                  {t_new:7.3f} s")
+    r_lo, r_hi, kernel = new
+
+    t_pi, fast = _timed(lambda: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma))
+    ref = None
+    t_ref = None
+    if old:
+        t_ref, ref = _timed(lambda: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, method="value_iteration"))
+        print(f"  IVI, plain sweeps (old):                    {t_ref:7.3f} s   ({ref.iterations} sweeps)")
+    runs = {"policy iteration (default, solver auto)": (t_pi, fast)}
+    if options:
+        for name, kw in IVI_OPTIONS.items():
+            runs[name] = _timed(lambda kw=kw: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, **kw))
+    base = ref if ref is not None else fast
+    for name, (t, vb) in runs.items():
+        gap = _gap((vb.V_lo, vb.V_hi, vb.Q_lo, vb.Q_hi), (base.V_lo, base.V_hi, base.Q_lo, base.Q_hi))
+        ok &= gap <= EQUAL_TOL
+        ratio = f"{t_ref / t:6.1f}x faster" if t_ref else ""
+        vs = "old" if ref is not None else "default"
+        print(f"  IVI, {name:<38} {t:7.3f} s   {ratio:>13}   ({vb.iterations} steps)   max |diff| vs {vs} {gap:.1e}")
+    total = t_new + t_pi
+    line = f"  bounds + IVI, fast path: {total:7.3f} s"
+    if old:
+        line += f" (old: {t_old + t_ref:.2f} s, {(t_old + t_ref) / total:.1f}x)"
+    print(line + f"; kernel memory {(kernel.succ.nbytes + kernel.lo.nbytes + kernel.hi.nbytes) / 1e6:,.0f} MB "
+          f"(dense would be {S * A * S * 8 * 2 / 1e9:,.0f} GB)")
+    print(f"  equal to {'today' if old else 'the default'} within {EQUAL_TOL:g}: {'yes' if ok else 'NO'}")
+    return ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--skip-lp", action="store_true", help="skip the closed form vs LP comparison")
+    ap.add_argument("--size", type=int, default=100, help="edge of the arena compared against today's implementation (0: skip)")
+    ap.add_argument("--gamma", type=float, default=0.95)
+    ap.add_argument("--large", type=int, default=0, help="edge of a large arena to time (1000: 10^6 cells); 0: none")
+    ap.add_argument("--large-options", action="store_true", help="also time every IVI option on the large arena")
+    ap.add_argument("--large-reference", action="store_true", help="also run today's implementation on the large arena (slow)")
+    args = ap.parse_args(argv)
+    ok = True
+    if not args.skip_lp:
+        closed_form_vs_lp()
+    if args.size:
+        ok &= arena_bench(args.size, gamma=args.gamma, old=True, options=True)
+    if args.large:
+        ok &= arena_bench(args.large, gamma=args.gamma, old=args.large_reference, options=args.large_options)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kilobytes on Linux
+    print(f"peak resident memory of this process: {peak:.2f} GB")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
-    closed_form_vs_lp()
-    big_arena()
+    sys.exit(main())

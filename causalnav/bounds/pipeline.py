@@ -57,6 +57,18 @@ def model_intervals(
     p_lo = np.empty((S, A, S))
     p_hi = np.empty((S, A, S))
     values = data.reward_values
+    if method == "closed_form":
+        # All visited states at once (causalnav.bounds.batched: the same numbers as the per-state functions).
+        from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+
+        v = np.flatnonzero(visited)
+        n = data.counts[v].astype(int) if data.counts is not None else None
+        r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support=sup, n=n, delta=per_state_delta)
+        p_lo[v], p_hi[v] = transition_bounds_all(data.transition_joint[v], support=sup, n=n, delta=per_state_delta)
+        u = np.flatnonzero(~visited)
+        r_lo[u], r_hi[u] = values.min(), values.max()
+        p_lo[u], p_hi[u] = 0.0, 1.0
+        return ModelIntervals(r_lo, r_hi, p_lo, p_hi)
     for s in range(S):
         if not visited[s]:
             r_lo[s], r_hi[s] = values.min(), values.max()

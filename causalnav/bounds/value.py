@@ -21,6 +21,7 @@ take 3.2 GB, its successor lists a few MB.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -135,6 +136,9 @@ def extreme_expectation(values: np.ndarray, kernel: SuccessorIntervals, *, maxim
     return (kernel.lo * v).sum(-1) + (extra * v_sorted).sum(-1)
 
 
+IVIMethod = Literal["policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"]
+
+
 def interval_value_iteration(
     r_lo: np.ndarray,
     r_hi: np.ndarray,
@@ -144,8 +148,13 @@ def interval_value_iteration(
     *,
     tol: float = 1e-10,
     max_iter: int = 100_000,
+    method: IVIMethod = "policy_iteration",
+    solver: Literal["auto", "direct", "iterative"] = "auto",
 ) -> ValueBounds:
     """Bounds ``[V_lo, V_hi]`` on ``V*`` and ``[Q_lo, Q_hi]`` on ``Q*`` over the interval MDP.
+
+    Every method computes the same fixed point to within ``tol``; they differ in speed
+    (see :mod:`causalnav.bounds.solvers` and ``benchmarks/bench_bounds.py``).
 
     Args:
         r_lo, r_hi: shape (S, A), reward intervals.
@@ -153,9 +162,19 @@ def interval_value_iteration(
             both the same :class:`SuccessorIntervals` (pass it twice).
         gamma: discount in (0, 1).
         tol: sup-norm accuracy of the returned values.
+        max_iter: cap on sweeps (or on policy-iteration steps).
+        method: ``"policy_iteration"`` (default: sparse linear solves, then one polishing
+            sweep), ``"value_iteration"`` (the plain sweeps, the reference),
+            ``"cached_vertex"`` (sweeps that re-sort the successors every 10th sweep) or
+            ``"gauss_seidel"`` (sweeps over colour classes of the successor graph).
+        solver: policy iteration's linear solver: sparse LU (``"direct"``), BiCGSTAB
+            (``"iterative"``), or by size (``"auto"``).
+
+    Returns:
+        :class:`ValueBounds`; ``iterations`` counts sweeps plus linear solves.
 
     Raises:
-        ValueError: shapes disagree, ``r_lo > r_hi``, or an empty interval simplex.
+        ValueError: shapes disagree, ``r_lo > r_hi``, an empty interval simplex, or an unknown method.
     """
     r_lo = np.asarray(r_lo, dtype=float)
     r_hi = np.asarray(r_hi, dtype=float)
@@ -166,10 +185,39 @@ def interval_value_iteration(
         raise ValueError(f"reward interval at state {s}, action index {a} is empty: {r_lo[s, a]} > {r_hi[s, a]}")
     if not 0.0 < gamma < 1.0:
         raise ValueError(f"gamma must lie in (0, 1), got {gamma}")
+    if method not in ("policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"):
+        raise ValueError(f"method must be 'policy_iteration', 'value_iteration', 'cached_vertex' or 'gauss_seidel', got {method!r}")
     kernel = as_successor_intervals(p_lo, p_hi, n_actions=r_lo.shape[1])
     if kernel.shape != r_lo.shape:
         raise ValueError(f"kernel covers {kernel.shape} state-action pairs but rewards have shape {r_lo.shape}")
     check_feasible(kernel)
+    if method == "value_iteration":
+        return reference_value_iteration(r_lo, r_hi, kernel, gamma, tol=tol, max_iter=max_iter)
+    from causalnav.bounds import solvers
+
+    flat = solvers.FlatKernel.from_intervals(kernel)
+    threshold = tol * (1.0 - gamma) / max(gamma, 1e-12)
+    sides = []
+    for r, maximize in ((r_hi, True), (r_lo, False)):
+        if method == "policy_iteration":
+            # Choices change only for gains above threshold / 2, so the polishing sweep below
+            # usually sees a change under the reference's threshold and stops at once.
+            res = solvers.policy_iteration(r, flat, gamma, maximize=maximize, eps=threshold / 2, max_iter=max_iter, solver=solver)
+        elif method == "cached_vertex":
+            res = solvers.cached_vertex_sweeps(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
+        else:
+            res = solvers.gauss_seidel(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
+        Q, sweeps = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter)
+        sides.append((Q, res.solves + res.sweeps + sweeps))
+    (Q_hi, n_hi), (Q_lo, n_lo) = sides
+    return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=max(n_hi, n_lo))
+
+
+def reference_value_iteration(
+    r_lo: np.ndarray, r_hi: np.ndarray, kernel: SuccessorIntervals, gamma: float, *, tol: float = 1e-10, max_iter: int = 100_000
+) -> ValueBounds:
+    """Plain interval value iteration on checked inputs: both sides swept together until the change is below
+    ``tol (1 - gamma) / gamma`` (the reference every faster method is tested against)."""
     S = r_lo.shape[0]
     V_lo = np.zeros(S)
     V_hi = np.zeros(S)

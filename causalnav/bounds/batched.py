@@ -1,0 +1,188 @@
+"""The closed-form causal bounds of :mod:`causalnav.bounds.causal` for many states at once.
+
+:func:`reward_bounds_all` and :func:`transition_bounds_all` return, row for row, what
+:func:`~causalnav.bounds.causal.reward_bounds` and
+:func:`~causalnav.bounds.causal.transition_bounds` return for each state (the tests check
+this on random inputs), in a few array operations instead of a Python loop over states.
+
+A state's outcomes may be listed on padded successor lists: ``joint[s, a, k]`` is the
+mass of outcome ``k`` of state ``s`` and ``valid[s, k]`` says which of the ``K`` slots are
+outcomes of that state (the rest is padding). A dense problem is the case ``K = S`` with
+every slot valid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from causalnav.bounds.causal import _TOL, _clopper_pearson, _hoeffding
+
+
+def _check_joints(joint: np.ndarray, name: str, valid: np.ndarray | None) -> np.ndarray:
+    joint = np.asarray(joint, dtype=float)
+    if joint.ndim != 3:
+        raise ValueError(f"{name} must have shape (S, A, Y), got {joint.shape}")
+    if not np.isfinite(joint).all() or (joint < -_TOL).any():
+        s = int(np.argwhere(~np.isfinite(joint) | (joint < -_TOL))[0, 0])
+        raise ValueError(f"{name} at state {s} must be finite and non-negative")
+    if valid is not None and (np.abs(joint) > _TOL)[~np.broadcast_to(valid[:, None, :], joint.shape)].any():
+        s = int(np.argwhere((np.abs(joint) > _TOL) & ~valid[:, None, :])[0, 0])
+        raise ValueError(f"{name} at state {s} puts mass on a padding slot (valid is false there)")
+    total = joint.sum(axis=(1, 2))
+    bad = np.abs(total - 1.0) > 1e-6
+    if bad.any():
+        s = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name} at state {s} must sum to one over actions and outcomes (it sums to {total[s]:.6g})")
+    return np.clip(joint, 0.0, None)
+
+
+def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> np.ndarray:
+    """Boolean masks of allowed outcomes, shape (S, A, Y), as :func:`causal.resolve_support` state by state."""
+    S, A, Y = joint.shape
+    alphabet = np.ones((S, 1, Y), dtype=bool) if valid is None else valid[:, None, :]
+    if support is None:
+        return np.broadcast_to(alphabet, (S, A, Y)).copy()
+    if isinstance(support, str):
+        if support != "observed":
+            raise ValueError(f"support must be None, 'observed' or a boolean mask, got {support!r}")
+        mask = (joint > _TOL) & alphabet
+        unseen = ~mask.any(axis=2)
+        mask = np.where(unseen[:, :, None], alphabet, mask)
+        return mask
+    mask = np.asarray(support, dtype=bool)
+    if mask.shape in ((Y,), (A, Y), (S, A, Y)):
+        mask = np.broadcast_to(mask, (S, A, Y)).copy()
+    elif mask.shape == (S, Y):
+        mask = np.broadcast_to(mask[:, None, :], (S, A, Y)).copy()
+    else:
+        raise ValueError(f"support mask must have shape ({Y},), ({A}, {Y}), ({S}, {Y}) or ({S}, {A}, {Y}), got {mask.shape}")
+    empty = ~mask.any(axis=2)
+    if empty.any():
+        s, a = np.argwhere(empty)[0]
+        raise ValueError(f"support mask allows no outcome at state {s} for action index {a}")
+    return mask
+
+
+def _check_outside(joint: np.ndarray, mask: np.ndarray, name: str) -> None:
+    outside = (joint > 1e-9) & ~mask
+    if outside.any():
+        s, a, y = np.argwhere(outside)[0]
+        raise ValueError(f"{name} at state {s}: outcome {y} has observed mass {joint[s, a, y]:.3g} under action index {a} but the support excludes it")
+
+
+def _per_state(n, S: int) -> np.ndarray | None:
+    if n is None:
+        return None
+    n = np.broadcast_to(np.asarray(n), (S,)).astype(np.int64)
+    return n
+
+
+def reward_bounds_all(
+    joint: np.ndarray,
+    values: np.ndarray,
+    *,
+    support=None,
+    n: np.ndarray | int | None = None,
+    delta: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`causalnav.bounds.causal.reward_bounds` at every state.
+
+    Args:
+        joint: shape (S, A, R), ``joint[s] = P(A = a, r = values[j] | s)``.
+        values: shape (R,), the reward alphabet (shared by every state).
+        support: ``None``, ``"observed"`` or a boolean mask of shape (R,), (A, R) or (S, A, R).
+        n: records per state, shape (S,) or one number; needed with ``delta``.
+        delta: per-state failure probability (each state's bounds hold together with
+            probability at least ``1 - delta``, as in ``reward_bounds``).
+
+    Returns:
+        ``(lo, hi)``, each shape (S, A).
+    """
+    joint = _check_joints(joint, "reward joint", None)
+    values = np.asarray(values, dtype=float)
+    S, A, R = joint.shape
+    if values.shape != (R,):
+        raise ValueError(f"values must have shape ({R},), got {values.shape}")
+    mask = _resolve_supports(joint, support, None)
+    _check_outside(joint, mask, "reward joint")
+    v_min = np.where(mask, values, np.inf).min(axis=2)
+    v_max = np.where(mask, values, -np.inf).max(axis=2)
+    p_a = joint.sum(axis=2)
+    mean = joint @ values
+    lo = mean + (1.0 - p_a) * v_min
+    hi = mean + (1.0 - p_a) * v_max
+    if delta is not None:
+        if n is None:
+            raise ValueError("finite-sample bounds need the sample count n together with delta")
+        if not 0.0 < delta < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        counts = _per_state(n, S)
+        seen = counts > 0
+        radius = _hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
+        lo = np.where(seen[:, None], lo - radius, v_min)
+        hi = np.where(seen[:, None], hi + radius, v_max)
+    lo = np.clip(lo, v_min, v_max)
+    hi = np.clip(hi, v_min, v_max)
+    return lo, np.maximum(hi, lo)
+
+
+def transition_bounds_all(
+    joint: np.ndarray,
+    *,
+    valid: np.ndarray | None = None,
+    support=None,
+    n: np.ndarray | int | None = None,
+    delta: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`causalnav.bounds.causal.transition_bounds` at every state.
+
+    Args:
+        joint: shape (S, A, K), ``joint[s, a, k] = P(A = a, S' = outcome k of s | s)``.
+        valid: shape (S, K), which slots are outcomes of each state (default: all); padding
+            slots get ``lo = hi = 0`` and do not count as outcomes (for the ``None``
+            support, the fallback of ``"observed"``, and the finite-sample union bound).
+        support: ``None``, ``"observed"`` or a boolean mask of shape (K,), (A, K), (S, K) or (S, A, K).
+        n, delta: as in :func:`reward_bounds_all`.
+
+    Returns:
+        ``(lo, hi)``, each shape (S, A, K); outside the support (and on padding) both are 0.
+    """
+    if valid is not None:
+        valid = np.asarray(valid, dtype=bool)
+    joint = _check_joints(joint, "transition joint", valid)
+    S, A, K = joint.shape
+    if valid is not None and valid.shape != (S, K):
+        raise ValueError(f"valid must have shape ({S}, {K}), got {valid.shape}")
+    mask = _resolve_supports(joint, support, valid)
+    if valid is not None:
+        mask &= valid[:, None, :]
+    _check_outside(joint, mask, "transition joint")
+    single = (mask.sum(axis=2) == 1)[:, :, None] & mask
+    p_a = joint.sum(axis=2, keepdims=True)
+    if delta is None:
+        lo = joint + (1.0 - p_a) * single
+        hi = joint + (1.0 - p_a) * mask
+    else:
+        if n is None:
+            raise ValueError("finite-sample bounds need the sample count n together with delta")
+        if not 0.0 < delta < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        counts = _per_state(n, S)
+        seen = counts > 0
+        n_endpoints = 2 * mask.sum(axis=(1, 2))
+        level = (delta / np.maximum(n_endpoints, 1))[:, None, None]
+        nn = np.maximum(counts, 1)[:, None, None]
+        count_ak = np.rint(joint * nn)
+        count_other = np.rint((p_a - joint) * nn)
+        lo_mass, _ = _clopper_pearson(count_ak, nn, level)
+        other_lo, _ = _clopper_pearson(count_other, nn, level)
+        lo = np.where(single, 1.0, lo_mass)
+        hi = np.where(mask, 1.0 - other_lo, 0.0)
+        lo = np.where(seen[:, None, None], lo, single.astype(float))
+        hi = np.where(seen[:, None, None], hi, mask.astype(float))
+    lo = np.where(mask, np.clip(lo, 0.0, 1.0), 0.0)
+    hi = np.where(mask, np.clip(hi, 0.0, 1.0), 0.0)
+    return lo, np.maximum(hi, lo)
+
+
+__all__ = ["reward_bounds_all", "transition_bounds_all"]

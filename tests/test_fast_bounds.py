@@ -1,0 +1,259 @@
+"""The fast paths of the bounds equal the reference ones: batched closed forms, and every interval value iteration method."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from causalnav.bounds import interval_value_iteration, model_intervals, reward_bounds, transition_bounds
+from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+from causalnav.bounds.solvers import FlatKernel, VertexMatrix, colour_classes, vertex_rows
+from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals, extreme_expectation
+from causalnav.tabular.model import value_iteration
+from causalnav.tabular.observational import empirical_joints, exact_joints
+from conftest import random_confounding_policy, random_contextual_mdp
+
+METHODS = ("policy_iteration", "cached_vertex", "gauss_seidel")
+
+
+def random_interval_mdp(rng: np.random.Generator, S: int, A: int, K: int, *, ties: bool = False):
+    """Random feasible successor intervals on padded lists (some rows pinned, some wide, some padding),
+    with rewards that may tie (integer-valued) so that successor orders tie too."""
+    succ = np.stack([np.stack([rng.choice(S, size=K, replace=False) for _ in range(A)]) for _ in range(S)])
+    lo = np.zeros((S, A, K))
+    hi = np.zeros((S, A, K))
+    for s in range(S):
+        for a in range(A):
+            k = int(rng.integers(1, K + 1))
+            kind = rng.integers(3)
+            centre = rng.dirichlet(np.ones(k))
+            if kind == 0:  # pinned: lo = hi
+                lo[s, a, :k] = hi[s, a, :k] = centre
+            elif kind == 1:  # a box around a distribution
+                lo[s, a, :k] = np.clip(centre - rng.random(k) * 0.4, 0, 1)
+                hi[s, a, :k] = np.clip(centre + rng.random(k) * 0.4, 0, 1)
+            else:  # vacuous on the listed successors
+                hi[s, a, :k] = 1.0
+    if ties:
+        r_lo = rng.integers(-2, 3, (S, A)).astype(float)
+        r_hi = r_lo + rng.integers(0, 2, (S, A))
+    else:
+        r_lo = rng.uniform(-1, 1, (S, A))
+        r_hi = r_lo + rng.uniform(0, 1, (S, A))
+    return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)
+
+
+def _assert_same(a, b, tol=1e-8):
+    for name in ("V_lo", "V_hi", "Q_lo", "Q_hi"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=tol, rtol=0, err_msg=name)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), S=st.integers(1, 30), A=st.integers(1, 4), K=st.integers(1, 5),
+       gamma=st.sampled_from([0.5, 0.9, 0.95, 0.99]), ties=st.booleans())
+def test_every_method_equals_plain_value_iteration(seed, S, A, K, gamma, ties):
+    rng = np.random.default_rng(seed)
+    K = min(K, S)
+    r_lo, r_hi, kernel = random_interval_mdp(rng, S, A, K, ties=ties)
+    ref = interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, method="value_iteration")
+    for method in METHODS:
+        _assert_same(interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, method=method), ref)
+    _assert_same(interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, solver="iterative"), ref)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("method", METHODS + ("value_iteration",))
+def test_every_method_matches_brute_force_over_vertex_models(seed, method):
+    """V_hi (V_lo) is the largest (smallest) V* over the finitely many vertex models of the interval set."""
+    rng = np.random.default_rng(seed)
+    S, A, K = 3, 2, 3
+    r_lo, r_hi, kernel = random_interval_mdp(rng, S, A, K)
+    vb = interval_value_iteration(r_lo, r_hi, kernel, kernel, 0.8, method=method)
+    dense_lo = np.zeros((S, A, S))
+    dense_hi = np.zeros((S, A, S))
+    for s, a in itertools.product(range(S), range(A)):
+        np.add.at(dense_lo[s, a], kernel.succ[s, a], kernel.lo[s, a])
+        np.add.at(dense_hi[s, a], kernel.succ[s, a], kernel.hi[s, a])
+
+    def vertices(lo, hi):
+        idx = np.flatnonzero(hi > 0)
+        out = []
+        for perm in itertools.permutations(idx):
+            p, slack = lo.copy(), 1 - lo.sum()
+            for i in perm:
+                add = min(hi[i] - lo[i], slack)
+                p[i] += add
+                slack -= add
+            out.append(p)
+        return out
+
+    pairs = list(itertools.product(range(S), range(A)))
+    best_hi, best_lo = np.full(S, -np.inf), np.full(S, np.inf)
+    for choice in itertools.product(*[vertices(dense_lo[s, a], dense_hi[s, a]) for s, a in pairs]):
+        P = np.zeros((S, A, S))
+        for (s, a), p in zip(pairs, choice):
+            P[s, a] = p
+        best_hi = np.maximum(best_hi, value_iteration(P, r_hi, 0.8).V)
+        best_lo = np.minimum(best_lo, value_iteration(P, r_lo, 0.8).V)
+    np.testing.assert_allclose(vb.V_hi, best_hi, atol=1e-8)
+    np.testing.assert_allclose(vb.V_lo, best_lo, atol=1e-8)
+
+
+def test_dense_sparse_and_listed_kernels_give_one_answer(rng):
+    S, A, K = 12, 3, 4
+    r_lo, r_hi, kernel = random_interval_mdp(rng, S, A, K)
+    dense_lo = np.zeros((S, A, S))
+    dense_hi = np.zeros((S, A, S))
+    for s, a in itertools.product(range(S), range(A)):
+        dense_lo[s, a, kernel.succ[s, a]] = kernel.lo[s, a]
+        dense_hi[s, a, kernel.succ[s, a]] = kernel.hi[s, a]
+    ref = interval_value_iteration(r_lo, r_hi, kernel, kernel, 0.9, method="value_iteration")
+    for method in METHODS:
+        _assert_same(interval_value_iteration(r_lo, r_hi, dense_lo, dense_hi, 0.9, method=method), ref)
+        _assert_same(interval_value_iteration(r_lo, r_hi, sp.csr_matrix(dense_lo.reshape(S * A, S)),
+                                              sp.csr_matrix(dense_hi.reshape(S * A, S)), 0.9, method=method), ref)
+
+
+def test_vertex_rows_and_the_vertex_matrix_equal_the_sorted_greedy_step(rng):
+    """The pairwise vertex (no sort) and the cached sparse model give the sorted greedy step's expectation,
+    also with ties and with a successor listed twice in a row."""
+    S, A, K = 9, 3, 4
+    _, _, kernel = random_interval_mdp(rng, S, A, K)
+    succ = kernel.succ.copy()
+    succ[0, 0, 1] = succ[0, 0, 0]  # listed twice: the two slots' masses add up
+    kernel = SuccessorIntervals(succ, kernel.lo, kernel.hi)
+    flat = FlatKernel.from_intervals(kernel)
+    for V in (rng.normal(size=S), np.round(rng.normal(size=S))):  # the second has ties
+        for maximize in (True, False):
+            w = vertex_rows(V, flat, np.arange(S * A), maximize=maximize)
+            np.testing.assert_allclose(w.sum(1), 1.0, atol=1e-12)
+            assert (w >= flat.lo - 1e-12).all() and (w <= flat.lo + flat.room + 1e-12).all()
+            ref = extreme_expectation(V, kernel, maximize=maximize).ravel()
+            np.testing.assert_allclose((w * V[flat.succ]).sum(1), ref, atol=1e-12)
+            op = VertexMatrix(flat, maximize=maximize)
+            op.refresh(V)
+            np.testing.assert_allclose(op.P @ V, ref, atol=1e-12)
+
+
+def test_colour_classes_partition_the_states_and_are_independent(rng):
+    _, _, kernel = random_interval_mdp(rng, 40, 2, 3)
+    flat = FlatKernel.from_intervals(kernel)
+    classes = colour_classes(flat)
+    assert sorted(np.concatenate(classes).tolist()) == list(range(40))
+    colour = np.empty(40, dtype=int)
+    for c, members in enumerate(classes):
+        colour[members] = c
+    for s in range(40):
+        listed = set(kernel.succ[s][(kernel.hi[s] > 0)].tolist()) - {s}
+        assert all(colour[t] != colour[s] for t in listed)
+
+
+def _random_joints(rng, S, A, Y, *, zeros=True):
+    joint = rng.dirichlet(np.ones(A * Y), size=S).reshape(S, A, Y)
+    if zeros:
+        joint *= rng.random((S, A, Y)) > 0.4
+        joint[joint.sum((1, 2)) == 0, 0, 0] = 1.0
+        joint /= joint.sum((1, 2), keepdims=True)
+    return joint
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), S=st.integers(1, 8), A=st.integers(1, 4), Y=st.integers(1, 5),
+       support=st.sampled_from([None, "observed", "mask"]), finite=st.booleans())
+def test_batched_closed_forms_equal_the_per_state_ones(seed, S, A, Y, support, finite):
+    rng = np.random.default_rng(seed)
+    joint = _random_joints(rng, S, A, Y)
+    values = np.sort(rng.choice(np.arange(-5, 11), size=Y, replace=False)).astype(float)
+    if support == "mask":
+        sup = (joint > 0) | (rng.random((A, Y)) > 0.5)[None]
+        sup[~sup.any(2)] = True
+        per_state = [sup[s] for s in range(S)]
+    else:
+        sup, per_state = support, [support] * S
+    n = rng.integers(0, 50, S) if finite else None
+    delta = 0.1 if finite else None
+    r_lo, r_hi = reward_bounds_all(joint, values, support=sup, n=n, delta=delta)
+    p_lo, p_hi = transition_bounds_all(joint, support=sup, n=n, delta=delta)
+    for s in range(S):
+        ns = int(n[s]) if finite else None
+        lo, hi = reward_bounds(joint[s], values, support=per_state[s], n=ns, delta=delta)
+        np.testing.assert_allclose(r_lo[s], lo, atol=1e-12)
+        np.testing.assert_allclose(r_hi[s], hi, atol=1e-12)
+        lo, hi = transition_bounds(joint[s], support=per_state[s], n=ns, delta=delta)
+        np.testing.assert_allclose(p_lo[s], lo, atol=1e-12)
+        np.testing.assert_allclose(p_hi[s], hi, atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from([None, "observed"]), finite=st.booleans())
+def test_padded_transition_bounds_equal_the_bounds_on_each_states_own_outcomes(seed, support, finite):
+    """With ``valid`` masking padding slots, a state's bounds are those of its own outcome alphabet."""
+    rng = np.random.default_rng(seed)
+    S, A, K = 6, 3, 5
+    valid = rng.random((S, K)) > 0.3
+    valid[:, 0] = True
+    joint = _random_joints(rng, S, A, K) * valid[:, None, :]
+    joint /= joint.sum((1, 2), keepdims=True)
+    n = rng.integers(0, 40, S) if finite else None
+    delta = 0.05 if finite else None
+    p_lo, p_hi = transition_bounds_all(joint, valid=valid, support=support, n=n, delta=delta)
+    assert (p_lo[~np.broadcast_to(valid[:, None, :], p_lo.shape)] == 0).all()
+    assert (p_hi[~np.broadcast_to(valid[:, None, :], p_hi.shape)] == 0).all()
+    for s in range(S):
+        own = valid[s]
+        lo, hi = transition_bounds(joint[s][:, own], support=support, n=int(n[s]) if finite else None, delta=delta)
+        np.testing.assert_allclose(p_lo[s][:, own], lo, atol=1e-12)
+        np.testing.assert_allclose(p_hi[s][:, own], hi, atol=1e-12)
+
+
+def test_batched_bounds_name_the_bad_state():
+    joint = np.zeros((3, 2, 2))
+    joint[:, 0, 0] = 1.0
+    joint[1, 0, 0] = 0.5
+    with pytest.raises(ValueError, match="at state 1 must sum to one"):
+        transition_bounds_all(joint)
+    with pytest.raises(ValueError, match="padding slot"):
+        transition_bounds_all(np.eye(2)[None, :1, :].repeat(2, 0), valid=np.array([[True, True], [False, True]]))
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from(["observed", "global"]), sampled=st.booleans())
+def test_model_intervals_closed_form_equals_the_per_state_loop(seed, support, sampled):
+    rng = np.random.default_rng(seed)
+    model = random_contextual_mdp(rng, S=6, A=3, U=2, R=3)
+    pi = random_confounding_policy(rng, 2, 6, 3)
+    if sampled:
+        N = 80
+        s = rng.integers(0, 5, N)  # state 5 stays unvisited
+        a = rng.integers(0, 3, N)
+        s2 = rng.integers(0, 6, N)
+        r = rng.choice(model.reward_values, N)
+        data = empirical_joints(s, a, s2, r, n_states=6, n_actions=3, reward_values=model.reward_values)
+        delta = 0.1
+    else:
+        data, delta = exact_joints(model, pi), None
+    iv = model_intervals(data, support=support, delta=delta)
+    sup = None if support == "global" else "observed"
+    per_state_delta = delta / (2 * 6) if delta is not None else None
+    for st_ in range(6):
+        if data.counts is not None and data.counts[st_] == 0:
+            assert (iv.p_hi[st_] == 1).all() and (iv.p_lo[st_] == 0).all()
+            continue
+        n = int(data.counts[st_]) if data.counts is not None else None
+        lo, hi = reward_bounds(data.reward_joint[st_], data.reward_values, support=sup, n=n, delta=per_state_delta)
+        np.testing.assert_allclose(iv.r_lo[st_], lo, atol=1e-12)
+        np.testing.assert_allclose(iv.r_hi[st_], hi, atol=1e-12)
+        lo, hi = transition_bounds(data.transition_joint[st_], support=sup, n=n, delta=per_state_delta)
+        np.testing.assert_allclose(iv.p_lo[st_], lo, atol=1e-12)
+        np.testing.assert_allclose(iv.p_hi[st_], hi, atol=1e-12)
+
+
+def test_unknown_method_is_named():
+    kernel = as_successor_intervals(np.ones((1, 1, 1)), np.ones((1, 1, 1)))
+    with pytest.raises(ValueError, match="method must be"):
+        interval_value_iteration(np.zeros((1, 1)), np.zeros((1, 1)), kernel, kernel, 0.9, method="magic")
