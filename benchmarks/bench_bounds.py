@@ -10,8 +10,9 @@
    iteration) and its largest difference from today's results (must be <= 1e-8):
 
    - bounds: the per-state loop (old) against :mod:`causalnav.bounds.batched`;
-   - IVI: plain sweeps (old), cached-vertex sweeps, Gauss-Seidel over colour classes,
-     policy iteration with a sparse LU, and with BiCGSTAB.
+   - IVI: plain sweeps (old), the default (``method="auto"``: policy iteration up to 20,000
+     states, cached-vertex sweeps above), cached-vertex sweeps, Gauss-Seidel over colour
+     classes, policy iteration with a sparse LU, and with BiCGSTAB.
 3. ``--large N``: the same on an N x N arena (1000: about 880,000 free cells), the fast
    path only (``--large-options`` adds the other options, ``--large-reference`` the old
    sweeps, which take tens of minutes), with the process's peak resident memory.
@@ -194,9 +195,9 @@ def _timed(fn):
 
 
 IVI_OPTIONS = {
-    "cached vertex sweeps (re-sort every 10th)": dict(method="cached_vertex"),
-    "Gauss-Seidel over colour classes": dict(method="gauss_seidel"),
-    "policy iteration, sparse LU (spsolve)": dict(method="policy_iteration", solver="direct"),
+    "cached-vertex sweeps": dict(method="cached_vertex"),
+    "Gauss-Seidel, colour classes": dict(method="gauss_seidel"),
+    "policy iteration, sparse LU": dict(method="policy_iteration", solver="direct"),
     "policy iteration, BiCGSTAB": dict(method="policy_iteration", solver="iterative"),
 }
 
@@ -214,10 +215,10 @@ def arena_bench(size: int, *, gamma: float, old: bool, options: bool) -> bool:
         t_old, ref_pairs = _timed(lambda: pairs_per_state(prob))
         gap = _gap((new[0], new[1], new[2].lo, new[2].hi), (ref_pairs[0], ref_pairs[1], ref_pairs[2].lo, ref_pairs[2].hi))
         ok &= gap <= EQUAL_TOL
-        print(f"  all-pairs bounds, per-state loop (old):     {t_old:7.3f} s")
-        print(f"  all-pairs bounds, batched:                  {t_new:7.3f} s   {t_old / t_new:6.1f}x faster   max |diff| {gap:.1e}")
+        print(f"  all-pairs bounds, per-state loop (old)  {t_old:8.3f} s")
+        print(f"  all-pairs bounds, batched               {t_new:8.3f} s   {t_old / t_new:6.1f}x faster   max |diff| {gap:.1e}")
     else:
-        print(f"  all-pairs bounds, batched:                  {t_new:7.3f} s")
+        print(f"  all-pairs bounds, batched               {t_new:8.3f} s")
     r_lo, r_hi, kernel = new
 
     t_pi, fast = _timed(lambda: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma))
@@ -225,8 +226,8 @@ def arena_bench(size: int, *, gamma: float, old: bool, options: bool) -> bool:
     t_ref = None
     if old:
         t_ref, ref = _timed(lambda: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, method="value_iteration"))
-        print(f"  IVI, plain sweeps (old):                    {t_ref:7.3f} s   ({ref.iterations} sweeps)")
-    runs = {"policy iteration (default, solver auto)": (t_pi, fast)}
+        print(f"  IVI, plain sweeps (old)              {t_ref:8.3f} s   ({ref.iterations} sweeps)")
+    runs = {"default (method auto)": (t_pi, fast)}
     if options:
         for name, kw in IVI_OPTIONS.items():
             runs[name] = _timed(lambda kw=kw: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma, **kw))
@@ -236,7 +237,7 @@ def arena_bench(size: int, *, gamma: float, old: bool, options: bool) -> bool:
         ok &= gap <= EQUAL_TOL
         ratio = f"{t_ref / t:6.1f}x faster" if t_ref else ""
         vs = "old" if ref is not None else "default"
-        print(f"  IVI, {name:<38} {t:7.3f} s   {ratio:>13}   ({vb.iterations} steps)   max |diff| vs {vs} {gap:.1e}")
+        print(f"  IVI, {name:<30} {t:8.3f} s   {ratio:>13}   ({vb.iterations} steps)   max |diff| vs {vs} {gap:.1e}")
     total = t_new + t_pi
     line = f"  bounds + IVI, fast path: {total:7.3f} s"
     if old:

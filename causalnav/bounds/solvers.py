@@ -56,6 +56,17 @@ DIRECT_SOLVER_MAX_STATES = 150_000
 #: of the value scale ``max |r| / (1 - gamma)``.
 SWITCH_FRACTION = 1e-6
 
+#: Linear solves after which policy iteration hands back to the sweeps: each solve moves new
+#: information only one state further into a region whose policy is still wrong, so many
+#: solves mean that the arena is wider than the sweeps' horizon at the switch.
+MAX_SOLVES = 8
+
+#: ``method="auto"`` of :func:`causalnav.bounds.value.interval_value_iteration` uses policy
+#: iteration up to this many states and cached-vertex sweeps above (measured on generated
+#: arenas in ``benchmarks/bench_bounds.py``: 7x faster than the sweeps at 8,809 states, 4x
+#: slower at 79,000).
+AUTO_POLICY_ITERATION_MAX_STATES = 20_000
+
 
 @dataclass(frozen=True)
 class FlatKernel:
@@ -157,15 +168,19 @@ class VertexMatrix:
         self._active_pos = pos[on_active]
         self._shared = len(np.unique(self._active_pos)) < len(self._active_pos)
 
-    def refresh(self, V: np.ndarray) -> None:
-        """Re-sort the active rows at ``V``."""
-        if len(self.k.active):
-            w = vertex_rows(V, self.k, self.k.active, maximize=self.maximize)[self._active_keep]
-            if self._shared:  # a successor listed twice in a row: its slots add up
-                self.P.data[self._active_pos] = 0.0
-                np.add.at(self.P.data, self._active_pos, w)
-            else:
-                self.P.data[self._active_pos] = w
+    def refresh(self, V: np.ndarray) -> bool:
+        """Re-sort the active rows at ``V``; returns whether any vertex changed."""
+        if not len(self.k.active):
+            return False
+        w = vertex_rows(V, self.k, self.k.active, maximize=self.maximize)[self._active_keep]
+        if self._shared:  # a successor listed twice in a row: its slots add up
+            old = self.P.data.copy()
+            self.P.data[self._active_pos] = 0.0
+            np.add.at(self.P.data, self._active_pos, w)
+            return not np.array_equal(old, self.P.data)
+        changed = not np.array_equal(self.P.data[self._active_pos], w)
+        self.P.data[self._active_pos] = w
+        return changed
 
     def q(self, V: np.ndarray, r: np.ndarray, gamma: float) -> np.ndarray:
         """``r + gamma * P V``, shape (S, A)."""
@@ -195,8 +210,13 @@ def _sup(x: np.ndarray) -> float:
     return max(float(x.max()), -float(x.min())) if x.size else 0.0
 
 
-def _solve(P_pi: sp.csr_matrix, r_pi: np.ndarray, gamma: float, solver: Solver, x0: np.ndarray) -> np.ndarray:
-    """``(I - gamma P_pi) V = r_pi``: sparse LU, or BiCGSTAB from ``x0`` with Jacobi preconditioning."""
+def _solve(P_pi: sp.csr_matrix, r_pi: np.ndarray, gamma: float, solver: Solver, x0: np.ndarray, target: float) -> np.ndarray:
+    """``(I - gamma P_pi) V = r_pi``: sparse LU, or BiCGSTAB from ``x0`` (Jacobi-preconditioned) with iterative
+    refinement until the sup-norm residual is at most ``target``.
+
+    Policy iteration compares one-step gains with the residual's size, so the residual,
+    not only the error, must be small.
+    """
     S = P_pi.shape[0]
     M = (sp.identity(S, format="csr") - gamma * P_pi).tocsr()
     if solver == "auto":
@@ -205,16 +225,23 @@ def _solve(P_pi: sp.csr_matrix, r_pi: np.ndarray, gamma: float, solver: Solver, 
         return spla.spsolve(M.tocsc(), r_pi)
     diag = M.diagonal()
     pre = spla.LinearOperator((S, S), matvec=lambda x: x / diag)
-    scale = max(1.0, float(np.abs(r_pi).max()) / (1.0 - gamma))
-    x, info = spla.bicgstab(M, r_pi, x0=x0, rtol=0.0, atol=1e-13 * scale * np.sqrt(S), maxiter=20_000, M=pre)
-    if info != 0 or not np.isfinite(x).all():
-        # The Neumann series (sweeps of the fixed policy) always converges, at rate gamma.
-        x = x0.copy()
-        for _ in range(1_000_000):
-            nxt = r_pi + gamma * (P_pi @ x)
-            if np.abs(nxt - x).max() <= 1e-14 * scale:
-                return nxt
-            x = nxt
+    x = x0.copy()
+    for _ in range(8):
+        res = r_pi - M @ x
+        size = _sup(res)
+        if size <= target:
+            return x
+        # Each pass solves for the correction to a relative accuracy of 1e-6 of the current residual.
+        d, _ = spla.bicgstab(M, res, rtol=1e-6, atol=0.0, maxiter=5_000, M=pre)
+        if not np.isfinite(d).all():
+            break
+        x += d
+    # Rounding floor reached (or BiCGSTAB broke down): sweeps of the fixed policy always converge, at rate gamma.
+    for _ in range(100_000):
+        nxt = r_pi + gamma * (P_pi @ x)
+        if _sup(nxt - x) <= target:
+            return nxt
+        x = nxt
     return x
 
 
@@ -238,10 +265,12 @@ def cached_vertex_sweeps(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize
     op = op or VertexMatrix(k, maximize=maximize)
     V = np.zeros(k.n_states) if V0 is None else V0.copy()
     res = SideResult(V)
+    every = refresh
     while res.sweeps < max_iter:
-        op.refresh(V)
+        # Sort less often while the order stays put (it settles long before the values do).
+        every = min(every * 2, 16 * refresh) if not op.refresh(V) else refresh
         res.refreshes += 1
-        for j in range(refresh):
+        for j in range(every):
             new = _max_over_actions(op.q(V, r, gamma))
             res.sweeps += 1
             change = _sup(new - V)
@@ -255,7 +284,7 @@ def cached_vertex_sweeps(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize
 
 
 def policy_iteration(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bool, eps: float, max_iter: int = 10_000,
-                     solver: Solver = "auto", warm_start: bool = True) -> SideResult:
+                     solver: Solver = "auto", warm_start: bool = True, max_solves: int = MAX_SOLVES) -> SideResult:
     """One side by policy iteration (see the module docstring).
 
     Args:
@@ -265,6 +294,7 @@ def policy_iteration(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bo
             residual is at most about ``eps``.
         solver: ``"direct"`` (sparse LU), ``"iterative"`` (BiCGSTAB) or ``"auto"`` (by size).
         warm_start: first sweep until the change is below ``SWITCH_FRACTION`` of the value scale.
+        max_solves: after this many linear solves, finish with cached-vertex sweeps instead.
     """
     S, A = r.shape
     op = VertexMatrix(k, maximize=maximize)
@@ -282,7 +312,7 @@ def policy_iteration(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bo
     for _ in range(max_iter):
         if maximize:
             # Howard: evaluate (a, the current vertices), re-sort, improve where it gains > eps.
-            V = _solve(op.P[states * A + a], r[states, a], gamma, solver, V)
+            V = _solve(op.P[states * A + a], r[states, a], gamma, solver, V, eps / 4)
             res.solves += 1
             op.refresh(V)
             res.refreshes += 1
@@ -291,13 +321,13 @@ def policy_iteration(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bo
             # Hoffman-Karp: nature's best response to a (a minimising MDP), then improve a.
             inner_gain = np.inf
             for _ in range(max_iter):
-                V = _solve(op.P[states * A + a], r[states, a], gamma, solver, V)
+                V = _solve(op.P[states * A + a], r[states, a], gamma, solver, V, eps / 4)
                 res.solves += 1
                 op.refresh(V)
                 res.refreshes += 1
                 Q = op.q(V, r, gamma)
                 g = float((V - Q[states, a]).max())
-                if g <= eps or _in_noise(g, inner_gain, eps):
+                if g <= eps or _in_noise(g, inner_gain, eps) or res.solves >= max_solves:
                     break
                 inner_gain = g
         a_new = _argmax_over_actions(Q)
@@ -305,6 +335,12 @@ def policy_iteration(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bo
         better = gain > eps
         g = float(gain.max())
         if not better.any() or _in_noise(g, last_gain, eps):
+            break
+        if res.solves >= max_solves:
+            more = cached_vertex_sweeps(r, k, gamma, maximize=maximize, stop=2 * eps, V0=V, op=op, max_iter=max_iter)
+            res.sweeps += more.sweeps
+            res.refreshes += more.refreshes
+            V = more.V
             break
         last_gain = g
         a = np.where(better, a_new, a)

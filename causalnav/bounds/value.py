@@ -136,7 +136,7 @@ def extreme_expectation(values: np.ndarray, kernel: SuccessorIntervals, *, maxim
     return (kernel.lo * v).sum(-1) + (extra * v_sorted).sum(-1)
 
 
-IVIMethod = Literal["policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"]
+IVIMethod = Literal["auto", "policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"]
 
 
 def interval_value_iteration(
@@ -148,7 +148,7 @@ def interval_value_iteration(
     *,
     tol: float = 1e-10,
     max_iter: int = 100_000,
-    method: IVIMethod = "policy_iteration",
+    method: IVIMethod = "auto",
     solver: Literal["auto", "direct", "iterative"] = "auto",
 ) -> ValueBounds:
     """Bounds ``[V_lo, V_hi]`` on ``V*`` and ``[Q_lo, Q_hi]`` on ``Q*`` over the interval MDP.
@@ -163,10 +163,14 @@ def interval_value_iteration(
         gamma: discount in (0, 1).
         tol: sup-norm accuracy of the returned values.
         max_iter: cap on sweeps (or on policy-iteration steps).
-        method: ``"policy_iteration"`` (default: sparse linear solves, then one polishing
-            sweep), ``"value_iteration"`` (the plain sweeps, the reference),
-            ``"cached_vertex"`` (sweeps that re-sort the successors every 10th sweep) or
-            ``"gauss_seidel"`` (sweeps over colour classes of the successor graph).
+        method: ``"policy_iteration"`` (cached-vertex sweeps, then sparse linear solves),
+            ``"value_iteration"`` (the plain sweeps, the reference), ``"cached_vertex"``
+            (sweeps that re-sort the successors only now and then), ``"gauss_seidel"``
+            (cached-vertex sweeps over colour classes of the successor graph), or ``"auto"``
+            (the default): policy iteration up to
+            :data:`causalnav.bounds.solvers.AUTO_POLICY_ITERATION_MAX_STATES` states, cached-vertex
+            sweeps above (where values a few hundred states apart cannot matter at ``tol``
+            and policy iteration would need about one solve per state of distance).
         solver: policy iteration's linear solver: sparse LU (``"direct"``), BiCGSTAB
             (``"iterative"``), or by size (``"auto"``).
 
@@ -185,8 +189,8 @@ def interval_value_iteration(
         raise ValueError(f"reward interval at state {s}, action index {a} is empty: {r_lo[s, a]} > {r_hi[s, a]}")
     if not 0.0 < gamma < 1.0:
         raise ValueError(f"gamma must lie in (0, 1), got {gamma}")
-    if method not in ("policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"):
-        raise ValueError(f"method must be 'policy_iteration', 'value_iteration', 'cached_vertex' or 'gauss_seidel', got {method!r}")
+    if method not in ("auto", "policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"):
+        raise ValueError(f"method must be 'auto', 'policy_iteration', 'value_iteration', 'cached_vertex' or 'gauss_seidel', got {method!r}")
     kernel = as_successor_intervals(p_lo, p_hi, n_actions=r_lo.shape[1])
     if kernel.shape != r_lo.shape:
         raise ValueError(f"kernel covers {kernel.shape} state-action pairs but rewards have shape {r_lo.shape}")
@@ -195,6 +199,8 @@ def interval_value_iteration(
         return reference_value_iteration(r_lo, r_hi, kernel, gamma, tol=tol, max_iter=max_iter)
     from causalnav.bounds import solvers
 
+    if method == "auto":
+        method = "policy_iteration" if r_lo.shape[0] <= solvers.AUTO_POLICY_ITERATION_MAX_STATES else "cached_vertex"
     flat = solvers.FlatKernel.from_intervals(kernel)
     threshold = tol * (1.0 - gamma) / max(gamma, 1e-12)
     sides = []
