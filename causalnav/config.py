@@ -86,6 +86,18 @@ class RunConfig:
     seed: int = 0
     """Root seed; every generator in a run is derived from it."""
 
+    def __post_init__(self) -> None:
+        # Wind cells given by map label (a generated maze's context cells) become cells.
+        if self.mujoco is not None and any(isinstance(w.cell, str) for w in self.mujoco.wind):
+            from dataclasses import replace
+
+            from causalnav.tabular.scenario import _labelled_cell
+
+            arena = self.scenario.arena()
+            wind = tuple(replace(w, cell=_labelled_cell(arena, w.cell, "mujoco.wind")) if isinstance(w.cell, str) else w
+                         for w in self.mujoco.wind)
+            object.__setattr__(self, "mujoco", replace(self.mujoco, wind=wind))
+
 
 def resolve_config_path(name_or_path: str | Path) -> Path:
     """A path as given, or a shipped config by name (``paper-reward`` -> ``runs/paper-reward.toml``)."""

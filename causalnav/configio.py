@@ -57,6 +57,9 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
                 errors.append(str(exc))
         if len(errors) == 1:
             raise ConfigError(errors[0])  # an optional table or value: its own error names the bad key
+        tables = [o for o in get_args(tp) if dataclasses.is_dataclass(o)]
+        if isinstance(value, dict) and len(tables) == 1:
+            return _convert(tables[0], value, where)  # a table for the one table option: its own error names the bad key
         raise ConfigError(f"{where}: expected {_describe(tp)}, got {value!r}")
     if origin is tuple:
         args = get_args(tp)

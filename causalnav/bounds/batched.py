@@ -186,3 +186,68 @@ def transition_bounds_all(
 
 
 __all__ = ["reward_bounds_all", "transition_bounds_all"]
+
+
+def successor_intervals(data, *, support: str = "observed", delta: float | None = None):
+    """All-pairs closed-form intervals of observational data whose transition joint is sparse (S * A, S).
+
+    Each state's outcome alphabet is the set of next states seen at it (under any action),
+    so the intervals come on successor lists and no (S, A, S) array is made. The numbers
+    are those of :func:`causalnav.bounds.model_intervals` on the dense joint.
+
+    Args:
+        data: :class:`~causalnav.tabular.observational.ObservationalData` with a sparse
+            ``transition_joint``.
+        support: ``"observed"`` only: under ``"global"`` every state is an outcome everywhere.
+        delta: as in ``model_intervals`` (each state gets ``delta / (2 S)``).
+
+    Returns:
+        ``(r_lo, r_hi, kernel)``: shape (S, A) each, and a
+        :class:`~causalnav.bounds.value.SuccessorIntervals`.
+
+    Raises:
+        ValueError: ``support="global"``, a state without records, or an action never seen
+            at a state (their intervals would be vacuous over every state: use dense data).
+    """
+    import scipy.sparse as sp
+
+    from causalnav.bounds.value import SuccessorIntervals
+
+    if support != "observed":
+        raise ValueError("support = 'global' makes every state an outcome of every move; with a sparse (large-arena) "
+                         "joint use support = 'observed'")
+    S, A, _ = data.reward_joint.shape
+    tj = sp.coo_matrix(data.transition_joint)
+    finite = delta is not None and data.counts is not None
+    if data.counts is not None and (data.counts <= 0).any():
+        s = int(np.flatnonzero(data.counts <= 0)[0])
+        raise ValueError(f"state {s} has no records, so its transition bounds are vacuous over all {S} states; "
+                         "with a sparse joint every state needs data (use bounds.data = 'exact' or more independent draws)")
+    unseen = data.action_probs() <= 0
+    if unseen.any():
+        s, a = np.argwhere(unseen)[0]
+        raise ValueError(f"action index {a} was never taken at state {s}, so its transition bounds are vacuous over all "
+                         f"{S} states; with a sparse joint every (state, action) needs data")
+    keep = tj.data > 0
+    row, col, val = tj.row[keep].astype(np.int64), tj.col[keep].astype(np.int64), tj.data[keep]
+    state, action = row // A, row % A
+    # Each state's alphabet: its distinct next states, sorted, padded with the state itself.
+    pair = np.unique(state * S + col)
+    p_state, p_col = pair // S, pair % S
+    size = np.bincount(p_state, minlength=S)
+    K = max(int(size.max()), 1)
+    first = np.concatenate([[0], np.cumsum(size)[:-1]])
+    slot_of_pair = np.arange(len(pair)) - first[p_state]
+    alphabet = np.repeat(np.arange(S)[:, None], K, axis=1)
+    alphabet[p_state, slot_of_pair] = p_col
+    valid = np.zeros((S, K), dtype=bool)
+    valid[p_state, slot_of_pair] = True
+    slot = slot_of_pair[np.searchsorted(pair, state * S + col)]
+    joint = np.zeros((S, A, K))
+    np.add.at(joint, (state, action, slot), val)
+    n = data.counts.astype(int) if data.counts is not None else None
+    per_state_delta = delta / (2 * S) if finite else None
+    r_lo, r_hi = reward_bounds_all(data.reward_joint, data.reward_values, support="observed", n=n, delta=per_state_delta)
+    lo, hi = transition_bounds_all(joint, valid=valid, support="observed", n=n, delta=per_state_delta)
+    succ = np.ascontiguousarray(np.broadcast_to(alphabet[:, None, :], (S, A, K)))
+    return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)

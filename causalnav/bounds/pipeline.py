@@ -19,7 +19,8 @@ class ModelIntervals:
     """Interval model: every MDP with ``r`` and ``P`` inside these is consistent with the data.
 
     Attributes:
-        r_lo, r_hi: shape (S, A). p_lo, p_hi: shape (S, A, S).
+        r_lo, r_hi: shape (S, A). p_lo, p_hi: shape (S, A, S); for a sparse joint both are the
+            same :class:`~causalnav.bounds.value.SuccessorIntervals`.
     """
 
     r_lo: np.ndarray
@@ -48,6 +49,14 @@ def model_intervals(
             before the data are seen). Ignored for exact joints.
     """
     S, A, _ = data.reward_joint.shape
+    if method == "lp" and not isinstance(data.transition_joint, np.ndarray):
+        raise ValueError("the paper's LP needs a dense transition joint; use method = 'closed_form' on a large arena")
+    if method == "closed_form" and not isinstance(data.transition_joint, np.ndarray):
+        # A sparse (large-arena) joint: intervals on successor lists, one object for p_lo and p_hi.
+        from causalnav.bounds.batched import successor_intervals
+
+        r_lo, r_hi, kernel = successor_intervals(data, support=support, delta=delta)
+        return ModelIntervals(r_lo, r_hi, kernel, kernel)
     sup = None if support == "global" else "observed"
     finite = delta is not None and data.counts is not None
     visited = data.counts > 0 if data.counts is not None else np.ones(S, dtype=bool)

@@ -125,7 +125,8 @@ def fingerprint(*, key: str, method: str, trial: int, seed: int, purpose: int, e
                 start_state=start_state, version=1)
     h.update(json.dumps(meta, sort_keys=True).encode())
     extra = () if q_start is None else (np.asarray(q_start),)
-    for arr in (model.P, model.reward_values, model.reward_probs, model.rho, model.start, q_lo, q_hi, *extra):
+    kernel = (model.P,) if isinstance(model, ContextualMDP) else (model.succ, model.probs)  # dense, or successor lists
+    for arr in (*kernel, model.reward_values, model.reward_probs, model.rho, model.start, q_lo, q_hi, *extra):
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     return h.hexdigest()[:20]
 

@@ -12,8 +12,9 @@ from typing import Literal
 
 @dataclass(frozen=True)
 class WindCell:
-    cell: tuple[int, int]
-    """The cell ``[x, y]`` where gusts blow."""
+    cell: tuple[int, int] | str
+    """The cell ``[x, y]`` where gusts blow, or the map label of that one cell (``"1"``: a generated
+    maze's first hidden-context cell; resolved against the scenario's map on load)."""
     direction: tuple[float, float] = (0.0, -1.0)
     """Direction of the gust force in the plane (normalised on use); ``[0, -1]`` blows down."""
     storm_probability: tuple[float, ...] = (0.5, 0.5)
@@ -25,13 +26,14 @@ class WindCell:
     """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
 
     def __post_init__(self) -> None:
+        at = repr(self.cell) if isinstance(self.cell, str) else list(self.cell)
         if not all(0.0 <= p <= 1.0 for p in self.storm_probability):
-            raise ValueError(f"mujoco.wind at {list(self.cell)}: storm_probability entries must lie in [0, 1]")
+            raise ValueError(f"mujoco.wind at {at}: storm_probability entries must lie in [0, 1]")
         for name, (lo, hi) in (("calm_force", self.calm_force), ("storm_force", self.storm_force)):
             if not 0.0 <= lo <= hi:
-                raise ValueError(f"mujoco.wind at {list(self.cell)}: {name} must be [lo, hi] with 0 <= lo <= hi")
+                raise ValueError(f"mujoco.wind at {at}: {name} must be [lo, hi] with 0 <= lo <= hi")
         if self.direction[0] == 0.0 and self.direction[1] == 0.0:
-            raise ValueError(f"mujoco.wind at {list(self.cell)}: direction must not be zero")
+            raise ValueError(f"mujoco.wind at {at}: direction must not be zero")
 
 
 @dataclass(frozen=True)

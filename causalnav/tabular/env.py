@@ -41,6 +41,38 @@ def _sample(cum: tuple[float, ...], support: tuple[int, ...], u: float) -> int:
     return support[-1]
 
 
+def _successor_tables(model, rv: list[float]):
+    """The sampling tables of a :class:`~causalnav.tabular.sparse.SparseContextualMDP`, equal to the dense
+    model's: successors in increasing state order, repeated successors merged."""
+    U, S, A, K = model.probs.shape
+    nxt, rew = [], []
+    for u in range(U):
+        nu, ru = [], []
+        for s in range(S):
+            ns, rs = [], []
+            for a in range(A):
+                mass: dict[int, float] = {}
+                law: dict[int, np.ndarray] = {}
+                for k in range(K):
+                    p = float(model.probs[u, s, a, k])
+                    if p > 0:
+                        s2 = int(model.succ[s, a, k])
+                        mass[s2] = mass.get(s2, 0.0) + p
+                        law[s2] = model.reward_probs[u, s, a, k]
+                dist = np.zeros(len(mass))
+                order = sorted(mass)
+                dist[:] = [mass[s2] for s2 in order]
+                cum = np.cumsum(dist)
+                cum[-1] = 1.0
+                ns.append((tuple(float(c) for c in cum), tuple(order)))
+                rs.append({s2: tuple((c, rv[j]) for c, j in zip(*_cumulative(law[s2]))) for s2 in order})
+            nu.append(ns)
+            ru.append(rs)
+        nxt.append(nu)
+        rew.append(ru)
+    return nxt, rew
+
+
 class TabularArenaEnv(gym.Env):
     """A :class:`ContextualMDP` as a Gymnasium environment, with the context hidden.
 
@@ -91,13 +123,16 @@ class TabularArenaEnv(gym.Env):
         self._per_step = model.timing == "per_step"
         # Kernels as nested tuples of (cumulative probabilities, outcomes): sampling a step
         # is then a couple of Python comparisons instead of numpy calls.
-        self._next = [[[_cumulative(model.P[u, s, a]) for a in range(A)] for s in range(S)] for u in range(U)]
         rv = model.reward_values.tolist()
-        self._reward = [
-            [[{s2: tuple((c, rv[j]) for c, j in zip(*_cumulative(model.reward_probs[u, s, a, s2])))
-               for s2 in np.flatnonzero(model.P[u, s, a] > 0).tolist()} for a in range(A)] for s in range(S)]
-            for u in range(U)
-        ]
+        if isinstance(model, ContextualMDP):
+            self._next = [[[_cumulative(model.P[u, s, a]) for a in range(A)] for s in range(S)] for u in range(U)]
+            self._reward = [
+                [[{s2: tuple((c, rv[j]) for c, j in zip(*_cumulative(model.reward_probs[u, s, a, s2])))
+                   for s2 in np.flatnonzero(model.P[u, s, a] > 0).tolist()} for a in range(A)] for s in range(S)]
+                for u in range(U)
+            ]
+        else:
+            self._next, self._reward = _successor_tables(model, rv)
         self._rho = _cumulative(model.rho)
         self._start = _cumulative(model.start)
         self._absorbing = model.absorbing.tolist()

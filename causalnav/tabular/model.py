@@ -131,8 +131,14 @@ class Solution:
 def value_iteration(P: np.ndarray, r: np.ndarray, gamma: float, *, tol: float = 1e-12, max_iter: int = 100_000) -> Solution:
     """Optimal ``V``, ``Q`` of the MDP ``(P (S, A, S), r (S, A), gamma)`` to ``tol`` in sup norm.
 
-    Ties in the greedy policy go to the lowest action index.
+    Ties in the greedy policy go to the lowest action index. A scipy.sparse ``P`` of shape
+    (S * A, S) (row ``s * A + a``) is solved by sparse policy iteration instead
+    (:func:`causalnav.tabular.sparse.solve_mdp`, the same values to ``tol``).
     """
+    if not isinstance(P, np.ndarray):
+        from causalnav.tabular.sparse import solve_mdp
+
+        return solve_mdp(P, r, gamma, tol=tol, max_iter=max_iter)
     V = np.zeros(P.shape[0])
     for _ in range(max_iter):
         Q = r + gamma * P @ V
@@ -153,10 +159,20 @@ def policy_evaluation(P: np.ndarray, r: np.ndarray, gamma: float, policy: np.nda
         policy: shape (S,) of action indices, or (S, A) of action probabilities.
     """
     S, A = r.shape
+    if not isinstance(P, np.ndarray) or S > _DENSE_SOLVE_MAX_STATES:
+        # Sparse LU: a move reaches a few cells, and a dense solve of a few hundred states
+        # costs far more (and with a threaded BLAS on a busy machine, 100x more).
+        from causalnav.tabular.sparse import policy_evaluation_sparse
+
+        return policy_evaluation_sparse(P, r, gamma, policy)
     pi = np.eye(A)[policy] if policy.ndim == 1 else policy
     P_pi = np.einsum("sa,sat->st", pi, P)
     r_pi = np.einsum("sa,sa->s", pi, r)
     return np.linalg.solve(np.eye(S) - gamma * P_pi, r_pi)
+
+
+#: Policy evaluation uses a sparse LU above this many states.
+_DENSE_SOLVE_MAX_STATES = 100
 
 
 def learner_optimum(model: ContextualMDP) -> Solution:
@@ -169,7 +185,7 @@ def learner_optimum(model: ContextualMDP) -> Solution:
     this is the value of the marginal model, not of any memoryless learner
     (see :func:`policy_value`).
     """
-    P_bar, r_bar = model.marginal()
+    P_bar, r_bar = model.marginal()  # sparse (S * A, S) for a SparseContextualMDP
     return value_iteration(P_bar, r_bar, model.gamma)
 
 
@@ -183,4 +199,5 @@ def policy_value(model: ContextualMDP, policy: np.ndarray) -> np.ndarray:
         P_bar, r_bar = model.marginal()
         return policy_evaluation(P_bar, r_bar, model.gamma, policy)
     r_u = model.expected_reward()
-    return sum(model.rho[u] * policy_evaluation(model.P[u], r_u[u], model.gamma, policy) for u in range(model.n_contexts))
+    kernels = [model.context_mdp(u)[0] for u in range(model.n_contexts)] if not isinstance(model, ContextualMDP) else model.P
+    return sum(model.rho[u] * policy_evaluation(kernels[u], r_u[u], model.gamma, policy) for u in range(model.n_contexts))

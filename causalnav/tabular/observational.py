@@ -15,7 +15,8 @@ class ObservationalData:
 
     Attributes:
         reward_joint: shape (S, A, R), ``P(A=a, r=values[j] | s)``; rows of unseen states are 0.
-        transition_joint: shape (S, A, S), ``P(A=a, S'=k | s)``.
+        transition_joint: shape (S, A, S), ``P(A=a, S'=k | s)``; or, for large arenas, a
+            scipy.sparse matrix of shape (S * A, S) with row ``s * A + a``.
         reward_values: shape (R,), the reward alphabet.
         counts: shape (S,), samples per state (``None`` for exact joints).
     """
@@ -31,6 +32,8 @@ class ObservationalData:
 
     def action_probs(self) -> np.ndarray:
         """``P(A=a | s)``, shape (S, A)."""
+        if not isinstance(self.transition_joint, np.ndarray):
+            return np.asarray(self.transition_joint.sum(axis=1)).reshape(self.reward_joint.shape[:2])
         return self.transition_joint.sum(-1)
 
 
@@ -46,7 +49,10 @@ def exact_joints(model: ContextualMDP, policy: np.ndarray) -> ObservationalData:
     """
     w = model.rho[:, None, None] * policy  # (U, S, A) = P(u) pi(a|s,u)
     reward_joint = np.einsum("usa,usaj->saj", w, model.reward_distribution())
-    transition_joint = np.einsum("usa,usat->sat", w, model.P)
+    if not isinstance(model, ContextualMDP):  # successor lists: a sparse joint
+        transition_joint = model.kernel_matrix(np.einsum("usa,usak->sak", w, model.probs))
+    else:
+        transition_joint = np.einsum("usa,usat->sat", w, model.P)
     return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
 
 
