@@ -34,6 +34,11 @@ def _cumulative(probs: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
     return tuple(float(c) for c in cum), tuple(int(k) for k in support)
 
 
+def _one_or_all(outcomes: tuple[tuple[float, float], ...]):
+    """A reward law as the hot path reads it: the value itself if there is one, else the (cumulative, value) pairs."""
+    return float(outcomes[0][1]) if len(outcomes) == 1 else outcomes
+
+
 def _sample(cum: tuple[float, ...], support: tuple[int, ...], u: float) -> int:
     for c, k in zip(cum, support):
         if u < c:
@@ -45,27 +50,30 @@ def _successor_tables(model, rv: list[float]):
     """The sampling tables of a :class:`~causalnav.tabular.sparse.SparseContextualMDP`, equal to the dense
     model's: successors in increasing state order, repeated successors merged."""
     U, S, A, K = model.probs.shape
+    succ = model.succ.tolist()
+    probs = model.probs.tolist()
+    laws = model.reward_probs
     nxt, rew = [], []
     for u in range(U):
         nu, ru = [], []
+        pu = probs[u]
         for s in range(S):
             ns, rs = [], []
             for a in range(A):
                 mass: dict[int, float] = {}
-                law: dict[int, np.ndarray] = {}
-                for k in range(K):
-                    p = float(model.probs[u, s, a, k])
+                slot: dict[int, int] = {}
+                for k, (s2, p) in enumerate(zip(succ[s][a], pu[s][a])):
                     if p > 0:
-                        s2 = int(model.succ[s, a, k])
                         mass[s2] = mass.get(s2, 0.0) + p
-                        law[s2] = model.reward_probs[u, s, a, k]
-                dist = np.zeros(len(mass))
+                        slot[s2] = k
                 order = sorted(mass)
-                dist[:] = [mass[s2] for s2 in order]
-                cum = np.cumsum(dist)
+                acc, cum = 0.0, []
+                for s2 in order:
+                    acc += mass[s2]
+                    cum.append(acc)
                 cum[-1] = 1.0
-                ns.append((tuple(float(c) for c in cum), tuple(order)))
-                rs.append({s2: tuple((c, rv[j]) for c, j in zip(*_cumulative(law[s2]))) for s2 in order})
+                ns.append((tuple(cum), tuple(order)))
+                rs.append({s2: tuple((c, rv[j]) for c, j in zip(*_cumulative(laws[u, s, a, slot[s2]]))) for s2 in order})
             nu.append(ns)
             ru.append(rs)
         nxt.append(nu)
@@ -133,9 +141,15 @@ class TabularArenaEnv(gym.Env):
             ]
         else:
             self._next, self._reward = _successor_tables(model, rv)
+        # One entry per (u, s, a) for the hot path: (cumulative, successors, rewards), the reward of
+        # successor k either a float (one value) or its (cumulative, value) pairs.
+        self._table = [[[(cum, sup, tuple(_one_or_all(self._reward[u][s][a][s2]) for s2 in sup))
+                         for a, (cum, sup) in enumerate(row)] for s, row in enumerate(self._next[u])] for u in range(U)]
         self._rho = _cumulative(model.rho)
+        self._rho_cum = self._rho[0] if len(self._rho[1]) > 1 else None
         self._start = _cumulative(model.start)
         self._absorbing = model.absorbing.tolist()
+        self._n_actions = int(A)
         self._buf: list[float] = []
         self._i = 0
         self._state = 0
@@ -172,30 +186,55 @@ class TabularArenaEnv(gym.Env):
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         a = int(action)
-        if not 0 <= a < self.action_space.n:
-            raise ValueError(f"action must be in 0..{self.action_space.n - 1}, got {action!r}")
-        u, s = self._context, self._state
-        cum, sup = self._next[u][s][a]
-        s2 = sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
-        outcomes = self._reward[u][s][a][s2]
-        if len(outcomes) == 1:
-            r = outcomes[0][1]
-        else:
-            x = self._uniform()
-            r = outcomes[-1][1]
-            for c, v in outcomes:
+        if a < 0 or a >= self._n_actions:
+            raise ValueError(f"action must be in 0..{self._n_actions - 1}, got {action!r}")
+        # The hot path: the draws of _uniform / _sample inlined, in the same order (next state,
+        # then reward, then the next context), so a seed gives the same episodes as before.
+        cum, sup, rewards = self._table[self._context][self._state][a]
+        buf, i = self._buf, self._i
+        k = 0
+        if len(sup) > 1:
+            if i >= len(buf):
+                buf = self._buf = self.np_random.random(_BLOCK).tolist()
+                i = 0
+            x = buf[i]
+            i += 1
+            last = len(cum) - 1
+            while k < last and x >= cum[k]:
+                k += 1
+        s2 = sup[k]
+        r = rewards[k]
+        if r.__class__ is not float:
+            if i >= len(buf):
+                buf = self._buf = self.np_random.random(_BLOCK).tolist()
+                i = 0
+            x = buf[i]
+            i += 1
+            pairs = r
+            r = pairs[-1][1]
+            for c, v in pairs:
                 if x < c:
                     r = v
                     break
         self._state = s2
-        self._t += 1
-        if self._per_step:
-            self._context = self._draw_context()
-        terminated = bool(self._absorbing[s2])
-        truncated = not terminated and self._t >= self.max_episode_steps
+        t = self._t = self._t + 1
+        rho = self._rho_cum
+        if self._per_step and rho is not None:
+            if i >= len(buf):
+                buf = self._buf = self.np_random.random(_BLOCK).tolist()
+                i = 0
+            x = buf[i]
+            i += 1
+            u, last = 0, len(rho) - 1
+            while u < last and x >= rho[u]:
+                u += 1
+            self._context = self._rho[1][u]
+        self._i = i
+        terminated = self._absorbing[s2]
+        truncated = not terminated and t >= self.max_episode_steps
         if terminated or truncated:
             self._ready = False
-        return s2, float(r), terminated, truncated, {}
+        return s2, r, terminated, truncated, {}
 
     def hidden_context(self) -> int:
         """The context that governs the next step. Ground truth for the context-aware demonstrator only; a learner must not call it."""
