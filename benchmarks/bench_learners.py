@@ -139,21 +139,32 @@ class FrozenLakeStyleEnv:
         return int(s), r, t, False, {"prob": p}
 
 
-def _rate(env, actions: np.ndarray, seconds: float, max_steps: int) -> float:
-    n, t0, k, t = 0, time.perf_counter(), 0, 0
+def _burst(env, actions: np.ndarray, n: int, max_steps: int) -> float:
+    """Seconds for ``n`` random steps (resets included)."""
     step, reset = env.step, env.reset
     reset()
-    while True:
-        for _ in range(2000):
-            _, _, term, trunc, _ = step(int(actions[k]))
-            k = (k + 1) % len(actions)
-            t += 1
-            if term or trunc or t >= max_steps:
-                reset()
-                t = 0
-        n += 2000
-        if time.perf_counter() - t0 >= seconds:
-            return n / (time.perf_counter() - t0)
+    t = 0
+    t0 = time.perf_counter()
+    for k in range(n):
+        _, _, term, trunc, _ = step(int(actions[k]))
+        t += 1
+        if term or trunc or t >= max_steps:
+            reset()
+            t = 0
+    return time.perf_counter() - t0
+
+
+def _rates(envs: dict, actions: np.ndarray, seconds: float, max_steps: int, n: int = 50_000) -> dict[str, float]:
+    """Steps per second of each environment: bursts of ``n`` steps taken in turn until ``seconds`` each, best burst kept
+    (on a shared machine the best burst is the least disturbed one)."""
+    best = {name: np.inf for name in envs}
+    spent = {name: 0.0 for name in envs}
+    while min(spent.values()) < seconds:
+        for name, env in envs.items():
+            dt = _burst(env, actions, n, max_steps)
+            best[name] = min(best[name], dt)
+            spent[name] += dt
+    return {name: n / dt for name, dt in best.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -185,10 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     t_env = time.perf_counter() - t0
     env.reset(seed=0)
     table = frozenlake_table(model)
-    actions = np.random.default_rng(0).integers(0, model.n_actions, size=1_000_003)
-
-    def ours():
-        return env.step
+    actions = np.random.default_rng(0).integers(0, model.n_actions, size=50_000)
 
     class Ours:
         def reset(self):
@@ -196,17 +204,15 @@ def main(argv: list[str] | None = None) -> int:
 
         step = staticmethod(env.step)
 
-    rates = {
-        "TabularArenaEnv": _rate(Ours(), actions, args.seconds, max_steps),
-        "minimal dict lookup": _rate(MinimalEnv(table, model.rho, s0, 0), actions, args.seconds, max_steps),
-        "FrozenLake-style step": _rate(FrozenLakeStyleEnv(table, model.rho, s0, 0), actions, args.seconds, max_steps),
-    }
-    print(f"environment steps per second (random actions, resets included; TabularArenaEnv built in {t_env:.2f} s):")
+    rates = _rates({"TabularArenaEnv": Ours(), "minimal dict lookup": MinimalEnv(table, model.rho, s0, 0),
+                    "FrozenLake-style step": FrozenLakeStyleEnv(table, model.rho, s0, 0)}, actions, args.seconds, max_steps)
+    print(f"environment steps per second (random actions, resets included, best of interleaved 50,000-step bursts; "
+          f"TabularArenaEnv built in {t_env:.2f} s):")
     for name, r in rates.items():
         print(f"  {name:<24} {r:12,.0f} steps/s   {1e9 / r:8.0f} ns/step")
     ratio = rates["minimal dict lookup"] / rates["TabularArenaEnv"]
     print(f"  cost per step, TabularArenaEnv / minimal: {ratio:.2f}x (target <= 1.5); "
-          f"FrozenLake-style / TabularArenaEnv: {rates['FrozenLake-style step'] and rates['TabularArenaEnv'] / rates['FrozenLake-style step']:.2f}x")
+          f"FrozenLake-style / TabularArenaEnv: {rates['TabularArenaEnv'] / rates['FrozenLake-style step']:.2f}x")
 
     # 2. Learners through train().
     L = cfg.learning

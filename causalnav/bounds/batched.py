@@ -18,6 +18,20 @@ import numpy as np
 from causalnav.bounds.causal import _TOL, _clopper_pearson, _hoeffding
 
 
+def _fold(op, x: np.ndarray) -> np.ndarray:
+    """``op.reduce(x, axis=-1)`` slice by slice: numpy reduces a short last axis slowly (several times here)."""
+    if x.shape[-1] > 16:
+        return op.reduce(x, axis=-1)
+    out = x[..., 0].copy()
+    for j in range(1, x.shape[-1]):
+        op(out, x[..., j], out=out)
+    return out
+
+
+def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def _check_joints(joint: np.ndarray, name: str, valid: np.ndarray | None) -> np.ndarray:
     joint = np.asarray(joint, dtype=float)
     if joint.ndim != 3:
@@ -28,12 +42,12 @@ def _check_joints(joint: np.ndarray, name: str, valid: np.ndarray | None) -> np.
     if valid is not None and (np.abs(joint) > _TOL)[~np.broadcast_to(valid[:, None, :], joint.shape)].any():
         s = int(np.argwhere((np.abs(joint) > _TOL) & ~valid[:, None, :])[0, 0])
         raise ValueError(f"{name} at state {s} puts mass on a padding slot (valid is false there)")
-    total = joint.sum(axis=(1, 2))
+    total = _fold(np.add, _fold(np.add, joint))
     bad = np.abs(total - 1.0) > 1e-6
     if bad.any():
         s = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{name} at state {s} must sum to one over actions and outcomes (it sums to {total[s]:.6g})")
-    return np.clip(joint, 0.0, None)
+    return np.maximum(joint, 0.0)
 
 
 def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> np.ndarray:
@@ -46,7 +60,7 @@ def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> n
         if support != "observed":
             raise ValueError(f"support must be None, 'observed' or a boolean mask, got {support!r}")
         mask = (joint > _TOL) & alphabet
-        unseen = ~mask.any(axis=2)
+        unseen = ~_fold(np.logical_or, mask)
         mask = np.where(unseen[:, :, None], alphabet, mask)
         return mask
     mask = np.asarray(support, dtype=bool)
@@ -56,7 +70,7 @@ def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> n
         mask = np.broadcast_to(mask[:, None, :], (S, A, Y)).copy()
     else:
         raise ValueError(f"support mask must have shape ({Y},), ({A}, {Y}), ({S}, {Y}) or ({S}, {A}, {Y}), got {mask.shape}")
-    empty = ~mask.any(axis=2)
+    empty = ~_fold(np.logical_or, mask)
     if empty.any():
         s, a = np.argwhere(empty)[0]
         raise ValueError(f"support mask allows no outcome at state {s} for action index {a}")
@@ -105,9 +119,9 @@ def reward_bounds_all(
         raise ValueError(f"values must have shape ({R},), got {values.shape}")
     mask = _resolve_supports(joint, support, None)
     _check_outside(joint, mask, "reward joint")
-    v_min = np.where(mask, values, np.inf).min(axis=2)
-    v_max = np.where(mask, values, -np.inf).max(axis=2)
-    p_a = joint.sum(axis=2)
+    v_min = _fold(np.minimum, np.where(mask, values, np.inf))
+    v_max = _fold(np.maximum, np.where(mask, values, -np.inf))
+    p_a = _fold(np.add, joint)
     mean = joint @ values
     lo = mean + (1.0 - p_a) * v_min
     hi = mean + (1.0 - p_a) * v_max
@@ -121,8 +135,8 @@ def reward_bounds_all(
         radius = _hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
         lo = np.where(seen[:, None], lo - radius, v_min)
         hi = np.where(seen[:, None], hi + radius, v_max)
-    lo = np.clip(lo, v_min, v_max)
-    hi = np.clip(hi, v_min, v_max)
+    lo = _clip(lo, v_min, v_max)
+    hi = _clip(hi, v_min, v_max)
     return lo, np.maximum(hi, lo)
 
 
@@ -157,8 +171,8 @@ def transition_bounds_all(
     if valid is not None:
         mask &= valid[:, None, :]
     _check_outside(joint, mask, "transition joint")
-    single = (mask.sum(axis=2) == 1)[:, :, None] & mask
-    p_a = joint.sum(axis=2, keepdims=True)
+    single = (_fold(np.add, mask.astype(np.int8)) == 1)[:, :, None] & mask
+    p_a = _fold(np.add, joint)[:, :, None]
     if delta is None:
         lo = joint + (1.0 - p_a) * single
         hi = joint + (1.0 - p_a) * mask
@@ -169,7 +183,7 @@ def transition_bounds_all(
             raise ValueError(f"delta must lie in (0, 1), got {delta}")
         counts = _per_state(n, S)
         seen = counts > 0
-        n_endpoints = 2 * mask.sum(axis=(1, 2))
+        n_endpoints = 2 * _fold(np.add, _fold(np.add, mask.astype(np.int64)))
         level = (delta / np.maximum(n_endpoints, 1))[:, None, None]
         nn = np.maximum(counts, 1)[:, None, None]
         count_ak = np.rint(joint * nn)
@@ -180,8 +194,8 @@ def transition_bounds_all(
         hi = np.where(mask, 1.0 - other_lo, 0.0)
         lo = np.where(seen[:, None, None], lo, single.astype(float))
         hi = np.where(seen[:, None, None], hi, mask.astype(float))
-    lo = np.where(mask, np.clip(lo, 0.0, 1.0), 0.0)
-    hi = np.where(mask, np.clip(hi, 0.0, 1.0), 0.0)
+    lo = np.where(mask, _clip(lo, 0.0, 1.0), 0.0)
+    hi = np.where(mask, _clip(hi, 0.0, 1.0), 0.0)
     return lo, np.maximum(hi, lo)
 
 

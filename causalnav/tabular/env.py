@@ -147,6 +147,7 @@ class TabularArenaEnv(gym.Env):
                          for a, (cum, sup) in enumerate(row)] for s, row in enumerate(self._next[u])] for u in range(U)]
         self._rho = _cumulative(model.rho)
         self._rho_cum = self._rho[0] if len(self._rho[1]) > 1 else None
+        self._redraw = self._per_step and self._rho_cum is not None  # a context draw after every step
         self._start = _cumulative(model.start)
         self._absorbing = model.absorbing.tolist()
         self._n_actions = int(A)
@@ -218,8 +219,8 @@ class TabularArenaEnv(gym.Env):
                     break
         self._state = s2
         t = self._t = self._t + 1
-        rho = self._rho_cum
-        if self._per_step and rho is not None:
+        if self._redraw:
+            rho = self._rho_cum
             if i >= len(buf):
                 buf = self._buf = self.np_random.random(_BLOCK).tolist()
                 i = 0

@@ -1,0 +1,164 @@
+"""Generated mazes: deterministic per seed, connected, with goals, start and context cells where the docs put them;
+the successor-list model of a large arena is the dense model; the shipped maze configs load and build."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from causalnav.config import load_run_config
+from causalnav.configio import ConfigError, from_dict
+from causalnav.experiments.pipeline import bounds_from_data, compute_bounds
+from causalnav.tabular.arena import parse_map
+from causalnav.tabular.demonstrator import demonstrator_policy
+from causalnav.tabular.maze import MazeError, MazeMap, generate_maze
+from causalnav.tabular.observational import exact_joints
+from causalnav.tabular.scenario import ScenarioConfig, build_model
+from causalnav.tabular.sparse import SparseContextualMDP, solve_mdp
+from causalnav.tabular.model import policy_value, value_iteration
+
+
+def _reachable(arena, source):
+    seen = {source}
+    queue = deque([source])
+    while queue:
+        c = queue.popleft()
+        for a in (1, 2, 3, 4):
+            n = arena.move(c, a)
+            if n not in seen:
+                seen.add(n)
+                queue.append(n)
+    return seen
+
+
+@settings(max_examples=25, deadline=None)
+@given(W=st.integers(7, 31), H=st.integers(7, 31), seed=st.integers(0, 10_000), braid=st.sampled_from([0.0, 0.3, 1.0]))
+def test_maze_is_deterministic_connected_and_places_what_it_promises(W, H, seed, braid):
+    spec = MazeMap(generator="maze", size=(W, H), seed=seed, braid=braid, goals=("R", "G"), context_cells=2)
+    try:
+        maze = generate_maze(spec)
+    except MazeError:
+        return  # a small maze may lack dead ends or climbs: it must say so, not build something else
+    assert generate_maze(spec).text == maze.text  # same seed, same maze
+    arena = parse_map(maze.text)
+    assert (arena.width, arena.height) == (W, H)
+    assert set(arena.cells) == _reachable(arena, arena.start)  # one connected maze
+    assert arena.start == maze.start and arena.start[1] == 0
+    free = set(arena.cells)
+    for label, cell in maze.goals.items():
+        assert arena.labelled(label) == (cell,)
+        assert cell[1] >= H // 2
+        if braid == 0.0:  # a perfect maze: goals sit at dead ends
+            assert sum((cell[0] + dx, cell[1] + dy) in free for dx, dy in ((0, 1), (1, 0), (0, -1), (-1, 0))) == 1
+    for k, cell in enumerate(maze.context_cells):
+        assert arena.labelled(str(k + 1)) == (cell,)
+        route = maze.routes[list(maze.goals)[k]]
+        i = route.index(cell)  # on its goal's shortest route, and the route climbs from it
+        assert route[i + 1] == (cell[0], cell[1] + 1)
+
+
+def test_another_seed_gives_another_maze():
+    a = generate_maze(MazeMap(generator="maze", size=(21, 21), seed=1))
+    b = generate_maze(MazeMap(generator="maze", size=(21, 21), seed=2))
+    assert a.text != b.text
+
+
+def test_bad_maze_specs_name_the_field():
+    with pytest.raises(ValueError, match="size must be at least"):
+        MazeMap(generator="maze", size=(3, 20))
+    with pytest.raises(ValueError, match="context_cells must lie in 0..2"):
+        MazeMap(generator="maze", size=(20, 20), context_cells=3)
+    with pytest.raises(ValueError, match="not a label"):
+        MazeMap(generator="maze", size=(20, 20), goals=("S",))
+    with pytest.raises(MazeError, match="fewer than the 5 goals"):
+        generate_maze(MazeMap(generator="maze", size=(5, 5), goals=tuple("ABCDE"), context_cells=0))
+
+
+def _scenario(**overrides) -> dict:
+    data = {
+        "name": "m", "gamma": 0.95, "context_prior": [0.5, 0.5],
+        "map": {"generator": "maze", "size": [15, 15], "seed": 3, "goals": ["R", "G"], "context_cells": 2},
+        "goals": [{"label": "R", "reward": 10.0, "hit_probability": [1.0, 1.0]}, {"label": "G", "reward": 5.0, "hit_probability": [1.0, 1.0]}],
+        "slips": [{"state": "1", "action": 1, "success_probability": [0.9, 0.1], "failure_action": 3}],
+    }
+    data.update(overrides)
+    return data
+
+
+def test_a_maze_table_becomes_an_ascii_map_and_labels_become_cells():
+    sc = from_dict(ScenarioConfig, _scenario())
+    maze = generate_maze(sc.map_source)
+    assert sc.map == maze.text and isinstance(sc.map_source, MazeMap)
+    assert sc.slips[0].state == maze.context_cells[0]
+    # The resolved config is plain data: it loads again as it is.
+    from causalnav.configio import to_dict
+
+    again = from_dict(ScenarioConfig, to_dict(sc))
+    assert again == sc
+
+
+def test_bad_maze_tables_and_labels_are_named():
+    bad = _scenario(map={"generator": "maze", "size": [15, 15], "sed": 3})
+    with pytest.raises(ConfigError, match="unknown key 'sed'"):
+        from_dict(ScenarioConfig, bad)
+    with pytest.raises(ConfigError, match="slip at '7'"):
+        from_dict(ScenarioConfig, _scenario(slips=[{"state": "7", "action": 1, "success_probability": [0.9, 0.1], "failure_action": 3}]))
+
+
+@pytest.mark.parametrize("name", ["maze-20", "mujoco-maze-20", "maze-100"])
+def test_shipped_maze_configs_load(name):
+    cfg = load_run_config(name)
+    arena = cfg.scenario.arena()
+    assert (arena.width, arena.height) == tuple(cfg.scenario.map_source.size)
+    for sl in cfg.scenario.slips:
+        assert arena.is_free(sl.state)
+    if cfg.mujoco is not None:
+        assert [tuple(w.cell) for w in cfg.mujoco.wind] == [sl.state for sl in cfg.scenario.slips]
+
+
+def test_successor_list_model_is_the_dense_model_and_gives_the_same_bounds():
+    cfg = load_run_config("maze-20")
+    dense = build_model(cfg.scenario)
+    listed = build_model(cfg.scenario, sparse=True)
+    assert isinstance(listed.model, SparseContextualMDP)
+    d = listed.model.dense()
+    np.testing.assert_array_equal(d.P, dense.model.P)
+    np.testing.assert_array_equal(d.reward_probs, dense.model.reward_probs)
+    policy = demonstrator_policy(dense, cfg.demonstrator)
+    a = bounds_from_data(cfg, dense, policy, exact_joints(dense.model, policy))
+    b = bounds_from_data(cfg, listed, policy, exact_joints(listed.model, policy))
+    for name in ("V_lo", "V_hi", "Q_lo", "Q_hi"):
+        np.testing.assert_allclose(getattr(b.values, name), getattr(a.values, name), atol=1e-8)
+    np.testing.assert_allclose(b.optimum.V, a.optimum.V, atol=1e-8)
+    np.testing.assert_allclose(b.naive.V, a.naive.V, atol=1e-8)
+    np.testing.assert_allclose(b.naive_policy_return, a.naive_policy_return, atol=1e-8)
+    pi = a.optimum.policy
+    np.testing.assert_allclose(policy_value(listed.model, pi), policy_value(dense.model, pi), atol=1e-8)
+
+
+def test_sparse_mdp_solver_matches_value_iteration(rng):
+    S, A = 30, 3
+    P = np.zeros((S, A, S))
+    for s in range(S):
+        for a in range(A):
+            succ = rng.choice(S, size=2, replace=False)
+            P[s, a, succ] = rng.dirichlet(np.ones(2))
+    r = rng.normal(size=(S, A))
+    ref = value_iteration(P, r, 0.95)
+    import scipy.sparse as sp
+
+    got = solve_mdp(sp.csr_matrix(P.reshape(S * A, S)), r, 0.95)
+    np.testing.assert_allclose(got.V, ref.V, atol=1e-9)
+    np.testing.assert_allclose(got.Q, ref.Q, atol=1e-9)
+
+
+def test_large_maze_builds_a_sparse_model_whose_bounds_contain_v_star():
+    res = compute_bounds(load_run_config("maze-100"))
+    assert isinstance(res.scenario.model, SparseContextualMDP)
+    assert res.scenario.model.n_states > 5000
+    assert np.all(res.values.V_lo <= res.optimum.V + 1e-7) and np.all(res.optimum.V <= res.values.V_hi + 1e-7)
+    assert np.all(res.values.Q_lo <= res.optimum.Q + 1e-7) and np.all(res.optimum.Q <= res.values.Q_hi + 1e-7)
