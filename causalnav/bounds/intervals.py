@@ -130,6 +130,15 @@ def model_intervals(
     if method not in ("closed_form", "lp"):
         raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
     S, A, _ = data.reward_joint.shape
+    if not isinstance(data.transition_joint, np.ndarray):
+        # A sparse (large-arena) joint: intervals on successor lists, one object for p_lo and p_hi
+        # (causalnav.bounds.batched; every state needs records, so goals are their own self-loops).
+        if method == "lp" or transition_support is not None or behaviour_floor:
+            raise ValueError("a sparse (large-arena) joint takes method = 'closed_form' without a support mask or behaviour floor")
+        from causalnav.bounds.batched import successor_intervals
+
+        r_lo, r_hi, kernel = successor_intervals(data, support=support, delta=delta)
+        return ModelIntervals(r_lo, r_hi, kernel, kernel)
     finite = delta is not None and data.counts is not None
     if method == "lp" and finite:
         raise ValueError("the paper's LP gives plug-in bounds only; use method = 'closed_form' with delta")
@@ -151,6 +160,23 @@ def model_intervals(
     r_hi = np.empty((S, A))
     p_lo = np.empty((S, A, S))
     p_hi = np.empty((S, A, S))
+    if method == "closed_form" and transition_support is None and not behaviour_floor:
+        # All visited states at once (causalnav.bounds.batched: the same numbers as the per-state functions).
+        from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+
+        v = np.flatnonzero(visited & ~terminal)
+        n = data.counts[v].astype(int) if data.counts is not None else None
+        if v.size:
+            r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support=sup, n=n, delta=level)
+            p_lo[v], p_hi[v] = transition_bounds_all(data.transition_joint[v], support=sup, n=n, delta=level)
+        u = np.flatnonzero(~visited & ~terminal)
+        r_lo[u], r_hi[u] = values.min(), values.max()
+        p_lo[u], p_hi[u] = (0.0 if S > 1 else 1.0), 1.0
+        for g in np.flatnonzero(terminal):
+            r_lo[g] = r_hi[g] = 0.0
+            p_lo[g] = p_hi[g] = 0.0
+            p_lo[g, :, g] = p_hi[g, :, g] = 1.0
+        return ModelIntervals(r_lo, r_hi, p_lo, p_hi)
     for s in range(S):
         if terminal[s]:
             r_lo[s] = r_hi[s] = 0.0

@@ -243,6 +243,16 @@ class RunConfig:
     """Root seed; every generator in a run is derived from it (a whole number >= 0)."""
 
     def __post_init__(self) -> None:
+        # Wind cells given by map label (a generated maze's context cells) become cells.
+        if self.mujoco is not None and any(isinstance(w.cell, str) for w in self.mujoco.wind):
+            from dataclasses import replace
+
+            from causalnav.tabular.scenario import _labelled_cell
+
+            arena = self.scenario.arena()
+            wind = tuple(replace(w, cell=_labelled_cell(arena, w.cell, "mujoco.wind")) if isinstance(w.cell, str) else w
+                         for w in self.mujoco.wind)
+            object.__setattr__(self, "mujoco", replace(self.mujoco, wind=wind))
         if self.seed < 0:
             raise ValueError(f"seed must be a whole number >= 0 (numpy seeds are non-negative), got {self.seed}")
         arena = self.scenario.arena()  # the scenario validated its own map already

@@ -69,6 +69,11 @@ POLICY_SNAPSHOTS = 200
 CONTRADICTIONS = "contradictions"
 
 
+def _kernel_arrays(model) -> tuple[np.ndarray, ...]:
+    """The transition kernel's arrays: dense ``P``, or a sparse model's successor lists and probabilities."""
+    return (model.P,) if isinstance(model, ContextualMDP) else (model.succ, model.probs)
+
+
 class EnvFactory(Protocol):
     """A picklable callable building a fresh Gymnasium environment, with the data that identify it."""
 
@@ -92,7 +97,7 @@ class TabularEnvFactory:
     def identity(self) -> tuple[dict[str, Any], tuple[np.ndarray, ...]]:
         m = self.model
         return ({"env": "tabular", "timing": m.timing, "gamma": m.gamma, "max_steps": self.max_steps},
-                (m.P, m.reward_values, m.reward_probs, m.rho, m.start, m.absorbing))
+                (*_kernel_arrays(m), m.reward_values, m.reward_probs, m.rho, m.start, m.absorbing))
 
 
 @dataclass(frozen=True)
@@ -166,7 +171,8 @@ class TrialSpec:
                     env=env_meta, q_start=self.q_start is not None, version=FINGERPRINT_VERSION)
         h = hashlib.sha256(json.dumps(meta, sort_keys=True, default=str).encode())
         extra = () if self.q_start is None else (np.asarray(self.q_start),)
-        for arr in (m.P, m.reward_values, m.reward_probs, m.rho, m.start, m.absorbing, self.q_lo, self.q_hi, *env_arrays, *extra):
+        for arr in (*_kernel_arrays(m), m.reward_values, m.reward_probs, m.rho, m.start, m.absorbing, self.q_lo, self.q_hi,
+                    *env_arrays, *extra):
             a = np.asarray(arr)
             h.update(str(a.shape).encode())
             h.update(np.ascontiguousarray(a, dtype=float).tobytes())

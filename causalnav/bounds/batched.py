@@ -1,0 +1,267 @@
+"""The closed-form causal bounds of :mod:`causalnav.bounds.causal` for many states at once.
+
+:func:`reward_bounds_all` and :func:`transition_bounds_all` return, row for row, what
+:func:`~causalnav.bounds.causal.reward_bounds` and
+:func:`~causalnav.bounds.causal.transition_bounds` return for each state (the tests check
+this on random inputs), in a few array operations instead of a Python loop over states.
+
+A state's outcomes may be listed on padded successor lists: ``joint[s, a, k]`` is the
+mass of outcome ``k`` of state ``s`` and ``valid[s, k]`` says which of the ``K`` slots are
+outcomes of that state (the rest is padding). A dense problem is the case ``K = S`` with
+every slot valid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from causalnav.bounds.causal import _TOL, _clopper_pearson, _hoeffding
+
+
+def _fold(op, x: np.ndarray) -> np.ndarray:
+    """``op.reduce(x, axis=-1)`` slice by slice: numpy reduces a short last axis slowly (several times here)."""
+    if x.shape[-1] > 16:
+        return op.reduce(x, axis=-1)
+    out = x[..., 0].copy()
+    for j in range(1, x.shape[-1]):
+        op(out, x[..., j], out=out)
+    return out
+
+
+def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
+    return np.minimum(np.maximum(x, lo), hi)
+
+
+def _check_joints(joint: np.ndarray, name: str, valid: np.ndarray | None) -> np.ndarray:
+    joint = np.asarray(joint, dtype=float)
+    if joint.ndim != 3:
+        raise ValueError(f"{name} must have shape (S, A, Y), got {joint.shape}")
+    if not np.isfinite(joint).all() or (joint < -_TOL).any():
+        s = int(np.argwhere(~np.isfinite(joint) | (joint < -_TOL))[0, 0])
+        raise ValueError(f"{name} at state {s} must be finite and non-negative")
+    if valid is not None and (np.abs(joint) > _TOL)[~np.broadcast_to(valid[:, None, :], joint.shape)].any():
+        s = int(np.argwhere((np.abs(joint) > _TOL) & ~valid[:, None, :])[0, 0])
+        raise ValueError(f"{name} at state {s} puts mass on a padding slot (valid is false there)")
+    total = _fold(np.add, _fold(np.add, joint))
+    bad = np.abs(total - 1.0) > 1e-6
+    if bad.any():
+        s = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name} at state {s} must sum to one over actions and outcomes (it sums to {total[s]:.6g})")
+    return np.maximum(joint, 0.0)
+
+
+def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> np.ndarray:
+    """Boolean masks of allowed outcomes, shape (S, A, Y), as :func:`causal.resolve_support` state by state."""
+    S, A, Y = joint.shape
+    alphabet = np.ones((S, 1, Y), dtype=bool) if valid is None else valid[:, None, :]
+    if support is None:
+        return np.broadcast_to(alphabet, (S, A, Y)).copy()
+    if isinstance(support, str):
+        if support != "observed":
+            raise ValueError(f"support must be None, 'observed' or a boolean mask, got {support!r}")
+        mask = (joint > _TOL) & alphabet
+        unseen = ~_fold(np.logical_or, mask)
+        mask = np.where(unseen[:, :, None], alphabet, mask)
+        return mask
+    mask = np.asarray(support, dtype=bool)
+    if mask.shape in ((Y,), (A, Y), (S, A, Y)):
+        mask = np.broadcast_to(mask, (S, A, Y)).copy()
+    elif mask.shape == (S, Y):
+        mask = np.broadcast_to(mask[:, None, :], (S, A, Y)).copy()
+    else:
+        raise ValueError(f"support mask must have shape ({Y},), ({A}, {Y}), ({S}, {Y}) or ({S}, {A}, {Y}), got {mask.shape}")
+    empty = ~_fold(np.logical_or, mask)
+    if empty.any():
+        s, a = np.argwhere(empty)[0]
+        raise ValueError(f"support mask allows no outcome at state {s} for action index {a}")
+    return mask
+
+
+def _check_outside(joint: np.ndarray, mask: np.ndarray, name: str) -> None:
+    outside = (joint > 1e-9) & ~mask
+    if outside.any():
+        s, a, y = np.argwhere(outside)[0]
+        raise ValueError(f"{name} at state {s}: outcome {y} has observed mass {joint[s, a, y]:.3g} under action index {a} but the support excludes it")
+
+
+def _per_state(n, S: int) -> np.ndarray | None:
+    if n is None:
+        return None
+    n = np.broadcast_to(np.asarray(n), (S,)).astype(np.int64)
+    return n
+
+
+def reward_bounds_all(
+    joint: np.ndarray,
+    values: np.ndarray,
+    *,
+    support=None,
+    n: np.ndarray | int | None = None,
+    delta: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`causalnav.bounds.causal.reward_bounds` at every state.
+
+    Args:
+        joint: shape (S, A, R), ``joint[s] = P(A = a, r = values[j] | s)``.
+        values: shape (R,), the reward alphabet (shared by every state).
+        support: ``None``, ``"observed"`` or a boolean mask of shape (R,), (A, R) or (S, A, R).
+        n: records per state, shape (S,) or one number; needed with ``delta``.
+        delta: per-state failure probability (each state's bounds hold together with
+            probability at least ``1 - delta``, as in ``reward_bounds``).
+
+    Returns:
+        ``(lo, hi)``, each shape (S, A).
+    """
+    joint = _check_joints(joint, "reward joint", None)
+    values = np.asarray(values, dtype=float)
+    S, A, R = joint.shape
+    if values.shape != (R,):
+        raise ValueError(f"values must have shape ({R},), got {values.shape}")
+    mask = _resolve_supports(joint, support, None)
+    _check_outside(joint, mask, "reward joint")
+    v_min = _fold(np.minimum, np.where(mask, values, np.inf))
+    v_max = _fold(np.maximum, np.where(mask, values, -np.inf))
+    p_a = _fold(np.add, joint)
+    mean = joint @ values
+    lo = mean + (1.0 - p_a) * v_min
+    hi = mean + (1.0 - p_a) * v_max
+    if delta is not None:
+        if n is None:
+            raise ValueError("finite-sample bounds need the sample count n together with delta")
+        if not 0.0 < delta < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        counts = _per_state(n, S)
+        seen = counts > 0
+        radius = _hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
+        lo = np.where(seen[:, None], lo - radius, v_min)
+        hi = np.where(seen[:, None], hi + radius, v_max)
+    lo = _clip(lo, v_min, v_max)
+    hi = _clip(hi, v_min, v_max)
+    return lo, np.maximum(hi, lo)
+
+
+def transition_bounds_all(
+    joint: np.ndarray,
+    *,
+    valid: np.ndarray | None = None,
+    support=None,
+    n: np.ndarray | int | None = None,
+    delta: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`causalnav.bounds.causal.transition_bounds` at every state.
+
+    Args:
+        joint: shape (S, A, K), ``joint[s, a, k] = P(A = a, S' = outcome k of s | s)``.
+        valid: shape (S, K), which slots are outcomes of each state (default: all); padding
+            slots get ``lo = hi = 0`` and do not count as outcomes (for the ``None``
+            support, the fallback of ``"observed"``, and the finite-sample union bound).
+        support: ``None``, ``"observed"`` or a boolean mask of shape (K,), (A, K), (S, K) or (S, A, K).
+        n, delta: as in :func:`reward_bounds_all`.
+
+    Returns:
+        ``(lo, hi)``, each shape (S, A, K); outside the support (and on padding) both are 0.
+    """
+    if valid is not None:
+        valid = np.asarray(valid, dtype=bool)
+    joint = _check_joints(joint, "transition joint", valid)
+    S, A, K = joint.shape
+    if valid is not None and valid.shape != (S, K):
+        raise ValueError(f"valid must have shape ({S}, {K}), got {valid.shape}")
+    mask = _resolve_supports(joint, support, valid)
+    if valid is not None:
+        mask &= valid[:, None, :]
+    _check_outside(joint, mask, "transition joint")
+    single = (_fold(np.add, mask.astype(np.int8)) == 1)[:, :, None] & mask
+    p_a = _fold(np.add, joint)[:, :, None]
+    if delta is None:
+        lo = joint + (1.0 - p_a) * single
+        hi = joint + (1.0 - p_a) * mask
+    else:
+        if n is None:
+            raise ValueError("finite-sample bounds need the sample count n together with delta")
+        if not 0.0 < delta < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        counts = _per_state(n, S)
+        seen = counts > 0
+        n_endpoints = 2 * _fold(np.add, _fold(np.add, mask.astype(np.int64)))
+        level = (delta / np.maximum(n_endpoints, 1))[:, None, None]
+        nn = np.maximum(counts, 1)[:, None, None]
+        count_ak = np.rint(joint * nn)
+        count_other = np.rint((p_a - joint) * nn)
+        lo_mass, _ = _clopper_pearson(count_ak, nn, level)
+        other_lo, _ = _clopper_pearson(count_other, nn, level)
+        lo = np.where(single, 1.0, lo_mass)
+        hi = np.where(mask, 1.0 - other_lo, 0.0)
+        lo = np.where(seen[:, None, None], lo, single.astype(float))
+        hi = np.where(seen[:, None, None], hi, mask.astype(float))
+    lo = np.where(mask, _clip(lo, 0.0, 1.0), 0.0)
+    hi = np.where(mask, _clip(hi, 0.0, 1.0), 0.0)
+    return lo, np.maximum(hi, lo)
+
+
+__all__ = ["reward_bounds_all", "transition_bounds_all"]
+
+
+def successor_intervals(data, *, support: str = "observed", delta: float | None = None):
+    """All-pairs closed-form intervals of observational data whose transition joint is sparse (S * A, S).
+
+    Each state's outcome alphabet is the set of next states seen at it (under any action),
+    so the intervals come on successor lists and no (S, A, S) array is made. The numbers
+    are those of :func:`causalnav.bounds.model_intervals` on the dense joint.
+
+    Args:
+        data: :class:`~causalnav.tabular.observational.ObservationalData` with a sparse
+            ``transition_joint``.
+        support: ``"observed"`` only: under ``"global"`` every state is an outcome everywhere.
+        delta: as in ``model_intervals`` (each state gets ``delta / (2 S)``).
+
+    Returns:
+        ``(r_lo, r_hi, kernel)``: shape (S, A) each, and a
+        :class:`~causalnav.bounds.value.SuccessorIntervals`.
+
+    Raises:
+        ValueError: ``support="global"``, a state without records, or an action never seen
+            at a state (their intervals would be vacuous over every state: use dense data).
+    """
+    import scipy.sparse as sp
+
+    from causalnav.bounds.value import SuccessorIntervals
+
+    if support != "observed":
+        raise ValueError("support = 'global' makes every state an outcome of every move; with a sparse (large-arena) "
+                         "joint use support = 'observed'")
+    S, A, _ = data.reward_joint.shape
+    tj = sp.coo_matrix(data.transition_joint)
+    finite = delta is not None and data.counts is not None
+    if data.counts is not None and (data.counts <= 0).any():
+        s = int(np.flatnonzero(data.counts <= 0)[0])
+        raise ValueError(f"state {s} has no records, so its transition bounds are vacuous over all {S} states; "
+                         "with a sparse joint every state needs data (use bounds.data = 'exact' or more independent draws)")
+    unseen = data.action_probs() <= 0
+    if unseen.any():
+        s, a = np.argwhere(unseen)[0]
+        raise ValueError(f"action index {a} was never taken at state {s}, so its transition bounds are vacuous over all "
+                         f"{S} states; with a sparse joint every (state, action) needs data")
+    keep = tj.data > 0
+    row, col, val = tj.row[keep].astype(np.int64), tj.col[keep].astype(np.int64), tj.data[keep]
+    state, action = row // A, row % A
+    # Each state's alphabet: its distinct next states, sorted, padded with the state itself.
+    pair = np.unique(state * S + col)
+    p_state, p_col = pair // S, pair % S
+    size = np.bincount(p_state, minlength=S)
+    K = max(int(size.max()), 1)
+    first = np.concatenate([[0], np.cumsum(size)[:-1]])
+    slot_of_pair = np.arange(len(pair)) - first[p_state]
+    alphabet = np.repeat(np.arange(S)[:, None], K, axis=1)
+    alphabet[p_state, slot_of_pair] = p_col
+    valid = np.zeros((S, K), dtype=bool)
+    valid[p_state, slot_of_pair] = True
+    slot = slot_of_pair[np.searchsorted(pair, state * S + col)]
+    joint = np.zeros((S, A, K))
+    np.add.at(joint, (state, action, slot), val)
+    n = data.counts.astype(int) if data.counts is not None else None
+    per_state_delta = delta / (2 * S) if finite else None
+    r_lo, r_hi = reward_bounds_all(data.reward_joint, data.reward_values, support="observed", n=n, delta=per_state_delta)
+    lo, hi = transition_bounds_all(joint, valid=valid, support="observed", n=n, delta=per_state_delta)
+    succ = np.ascontiguousarray(np.broadcast_to(alphabet[:, None, :], (S, A, K)))
+    return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)
