@@ -1,6 +1,6 @@
 """Benchmark of the MuJoCo testbed (not part of the tests): environment overhead and batched data collection.
 
-    python benchmarks/bench_sim.py [--config mujoco-wind] [--seconds 5]
+    python benchmarks/bench_sim.py [--config mujoco-wind] [--seconds 5]    (mujoco-maze-20: the generated 20x20 maze)
 
 1. Physics steps per second of ``causalnav/PointArenaGrid-v0`` (random macro-actions,
    resets included) against raw ``mujoco.mj_step`` on the same compiled model, as the
@@ -35,9 +35,10 @@ def _timed(fn, seconds: float) -> tuple[int, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="mujoco-wind")
+    ap.add_argument("--config", default="mujoco-wind", help="a run config with a [mujoco] table, e.g. mujoco-maze-20")
     ap.add_argument("--seconds", type=float, default=5.0, help="wall-clock per measurement")
     ap.add_argument("--episodes", type=int, default=1000, help="demonstrator episodes for the collection benchmark")
+    ap.add_argument("--overhead-only", action="store_true", help="measure the environment's overhead only (skip 2 and 3)")
     args = ap.parse_args(argv)
 
     import gymnasium as gym
@@ -54,6 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     cfg = env.cfg
     per_macro = cfg.move_steps + cfg.settle_steps
     print(f"config {args.config}: timestep {cfg.timestep} s, {per_macro} physics steps per macro-step, {os.cpu_count()} cores, mujoco {mujoco.__version__}")
+    from causalnav.sim.physics import merged_wall_boxes
+
+    arena = env.arena
+    print(f"arena {arena.width}x{arena.height}: {arena.n_states} free cells, {len(arena.walls)} wall cells merged into "
+          f"{len(merged_wall_boxes(arena))} boxes; model: {env.physics.model.ngeom} geoms, {env.physics.model.nbody} bodies")
 
     # 1. Environment against raw physics on the same model.
     m, d = env.physics.model, env.physics.data
@@ -73,9 +79,12 @@ def main(argv: list[str] | None = None) -> int:
     actions = rng.integers(0, 4, size=1_000_000)
     k = [0]
 
+    contacts: list[int] = []
+
     def env_step() -> int:
         _, _, term, trunc, _ = env.step(int(actions[k[0] % len(actions)]))
         k[0] += 1
+        contacts.append(int(d.ncon))
         if term or trunc:
             env.reset()
         return per_macro
@@ -93,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"PointArenaGrid-v0 (random moves): {env_rate:12,.0f} physics steps/s ({env_rate / per_macro:,.0f} macro-steps/s)")
     print(f"overhead ratio raw(nstep) / env:  {raw_c_rate / env_rate:.3f}  (target <= 1.5)")
     print(f"ratio raw(per call) / env:        {raw_py_rate / env_rate:.3f}")
+    print(f"contacts at the end of a macro-step: mean {np.mean(contacts):.2f}, max {max(contacts)} (robot-floor and robot-wall only)")
+
+    if args.overhead_only:
+        return 0
 
     # 2. Demonstrator data collection: batched through mujoco.rollout vs one environment.
     from causalnav.config import load_run_config

@@ -16,6 +16,11 @@ up to its ``hi``.
 Kernels may be dense arrays (S, A, S), ``scipy.sparse`` matrices of shape (S * A, S)
 (row ``s * A + a``), or :class:`SuccessorIntervals`; a 100x100 arena's dense kernel would
 take 3.2 GB, its successor lists a few MB.
+
+:func:`interval_value_iteration` solves these equations by policy iteration with sparse
+linear solves, or by sweeps that re-sort only the few rows whose vertex can move
+(:mod:`causalnav.bounds.solvers`); :func:`reference_value_iteration` is the plain sweeps,
+against which the tests and ``benchmarks/bench_bounds.py`` check them.
 """
 
 from __future__ import annotations
