@@ -78,31 +78,67 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 4, size=1_000_000)
     k = [0]
+    deltas = np.array([[0, 1], [1, 0], [0, -1], [-1, 0]], dtype=float) * cfg.cell_size
+    cs = cfg.cell_size
 
-    contacts: list[int] = []
+    def raw_macro() -> int:
+        # The environment's physics without the environment: a random neighbour's centre as the
+        # servo target for the move phase, then the nearest centre for the settle phase.
+        a = int(actions[k[0] % len(actions)])
+        k[0] += 1
+        d.ctrl[0] = round(float(d.qpos[0]) / cs) * cs + deltas[a, 0]
+        d.ctrl[1] = round(float(d.qpos[1]) / cs) * cs + deltas[a, 1]
+        mujoco.mj_step(m, d, nstep=cfg.move_steps)
+        d.ctrl[0] = round(float(d.qpos[0]) / cs) * cs
+        d.ctrl[1] = round(float(d.qpos[1]) / cs) * cs
+        if cfg.settle_steps:
+            mujoco.mj_step(m, d, nstep=cfg.settle_steps)
+        return per_macro
 
     def env_step() -> int:
         _, _, term, trunc, _ = env.step(int(actions[k[0] % len(actions)]))
         k[0] += 1
-        contacts.append(int(d.ncon))
         if term or trunc:
             env.reset()
         return per_macro
 
-    env.reset(seed=0)
-    n_c, t_c = _timed(raw_c, args.seconds)
-    env.reset(seed=0)
-    d.ctrl[:2] = [2.0, 1.0]
-    n_p, t_p = _timed(raw_py, args.seconds)
-    env.reset(seed=0)
-    n_e, t_e = _timed(env_step, args.seconds)
-    raw_c_rate, raw_py_rate, env_rate = n_c / t_c, n_p / t_p, n_e / t_e
+    def prepare_raw():
+        env.reset(seed=0)
+        d.ctrl[:2] = [2.0, 1.0]
+
+    # Bursts of each measurement in turn, best burst kept: on a shared machine the least disturbed one.
+    runs = {"raw_c": (raw_c, prepare_raw), "raw_py": (raw_py, prepare_raw), "raw_macro": (raw_macro, lambda: env.reset(seed=0)),
+            "env": (env_step, lambda: env.reset(seed=0))}
+    best = {name: 0.0 for name in runs}
+    spent = {name: 0.0 for name in runs}
+    burst = min(1.0, args.seconds / 4)
+    while min(spent.values()) < args.seconds:
+        for name, (fn, prep) in runs.items():
+            prep()
+            n, t = _timed(fn, burst)
+            best[name] = max(best[name], n / t)
+            spent[name] += t
+    raw_c_rate, raw_py_rate, raw_macro_rate, env_rate = best["raw_c"], best["raw_py"], best["raw_macro"], best["env"]
+    print(f"(best of interleaved {burst:.1f} s bursts, {args.seconds:g} s each)")
     print(f"raw mj_step(nstep={per_macro}):     {raw_c_rate:12,.0f} physics steps/s")
     print(f"raw mj_step, one call per step:   {raw_py_rate:12,.0f} physics steps/s")
+    print(f"raw macro-steps (random moves):   {raw_macro_rate:12,.0f} physics steps/s (the env's physics, no env)")
     print(f"PointArenaGrid-v0 (random moves): {env_rate:12,.0f} physics steps/s ({env_rate / per_macro:,.0f} macro-steps/s)")
     print(f"overhead ratio raw(nstep) / env:  {raw_c_rate / env_rate:.3f}  (target <= 1.5)")
     print(f"ratio raw(per call) / env:        {raw_py_rate / env_rate:.3f}")
-    print(f"contacts at the end of a macro-step: mean {np.mean(contacts):.2f}, max {max(contacts)} (robot-floor and robot-wall only)")
+    print(f"ratio raw macro-steps / env:      {raw_macro_rate / env_rate:.3f}")
+
+    # Contacts per physics step over random macro-steps (one step at a time, through the recording hook).
+    ncon: list[int] = []
+    probe = gym.make("causalnav/PointArenaGrid-v0", config=args.config, on_physics_step=lambda ph: ncon.append(int(ph.data.ncon))).unwrapped
+    probe.reset(seed=1)
+    for a in rng.integers(0, 4, size=300):
+        _, _, term, trunc, _ = probe.step(int(a))
+        if term or trunc:
+            probe.reset()
+    ncon_arr = np.array(ncon)
+    print(f"contacts per physics step over 300 random macro-steps: mean {ncon_arr.mean():.2f}, max {ncon_arr.max()}, "
+          f"{(ncon_arr > 0).mean():.1%} of steps with any")
 
     if args.overhead_only:
         return 0
