@@ -253,6 +253,8 @@ class SideResult:
     sweeps: int = 0
     refreshes: int = 0
     solves: int = 0
+    op: "VertexMatrix | None" = None
+    """The side's cached model, for the polish to reuse."""
 
 
 def cached_vertex_sweeps(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bool, stop: float, refresh: int = 20,
@@ -264,7 +266,7 @@ def cached_vertex_sweeps(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize
     """
     op = op or VertexMatrix(k, maximize=maximize)
     V = np.zeros(k.n_states) if V0 is None else V0.copy()
-    res = SideResult(V)
+    res = SideResult(V, op=op)
     every = refresh
     while res.sweeps < max_iter:
         # Sort less often while the order stays put (it settles long before the values do).
@@ -303,6 +305,7 @@ def policy_iteration(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bo
         res = cached_vertex_sweeps(r, k, gamma, maximize=maximize, stop=max(SWITCH_FRACTION * scale, eps), op=op, max_iter=max_iter)
     else:
         res = SideResult(np.zeros(S))
+    res.op = op
     V = res.V
     states = np.arange(S)
     op.refresh(V)
@@ -388,7 +391,7 @@ def gauss_seidel(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bool, 
         rows = (c[:, None] * A + np.arange(A)[None, :]).ravel()
         blocks.append((c, rows))
     V = np.zeros(S)
-    res = SideResult(V)
+    res = SideResult(V, op=op)
     while res.sweeps < max_iter:
         op.refresh(V)
         res.refreshes += 1
@@ -409,13 +412,13 @@ def gauss_seidel(r: np.ndarray, k: FlatKernel, gamma: float, *, maximize: bool, 
 
 
 def polish(r: np.ndarray, k: FlatKernel, gamma: float, V: np.ndarray, *, maximize: bool, threshold: float,
-           max_iter: int = 100_000) -> tuple[np.ndarray, int]:
+           max_iter: int = 100_000, op: VertexMatrix | None = None) -> tuple[np.ndarray, int]:
     """The reference's sweeps and stopping test from ``V`` (fresh vertices every sweep), then its final backup.
 
     Returns:
         ``(Q, sweeps)``: ``Q`` shape (S, A), the backup of the last sweep's values.
     """
-    op = VertexMatrix(k, maximize=maximize)
+    op = op or VertexMatrix(k, maximize=maximize)
     for it in range(1, max_iter + 1):
         op.refresh(V)
         new = _max_over_actions(op.q(V, r, gamma))

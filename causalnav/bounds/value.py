@@ -218,7 +218,7 @@ def interval_value_iteration(
             res = solvers.cached_vertex_sweeps(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
         else:
             res = solvers.gauss_seidel(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
-        Q, sweeps = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter)
+        Q, sweeps = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter, op=res.op)
         sides.append((Q, res.solves + res.sweeps + sweeps))
     (Q_hi, n_hi), (Q_lo, n_lo) = sides
     return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=max(n_hi, n_lo))
