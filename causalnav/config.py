@@ -91,10 +91,10 @@ class RunConfig:
         if self.mujoco is not None and any(isinstance(w.cell, str) for w in self.mujoco.wind):
             from dataclasses import replace
 
-            from causalnav.tabular.scenario import _labelled_cell
+            from causalnav.tabular.scenario import labelled_cell
 
             arena = self.scenario.arena()
-            wind = tuple(replace(w, cell=_labelled_cell(arena, w.cell, "mujoco.wind")) if isinstance(w.cell, str) else w
+            wind = tuple(replace(w, cell=labelled_cell(arena, w.cell, "mujoco.wind")) if isinstance(w.cell, str) else w
                          for w in self.mujoco.wind)
             object.__setattr__(self, "mujoco", replace(self.mujoco, wind=wind))
 

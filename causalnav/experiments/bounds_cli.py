@@ -41,11 +41,17 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
 
     P_hat, r_hat = naive_model(result.data)
     pairs = []
+    listed = not isinstance(iv.p_hi, np.ndarray)  # successor lists (a large arena)
     for s in range(sc.model.n_states):
         if sc.model.absorbing[s]:
             continue
         for a in range(sc.model.n_actions):
-            succ = np.flatnonzero(iv.p_hi[s, a] > 0)
+            if listed:
+                on = iv.p_hi.hi[s, a] > 0
+                succ, lo_k, hi_k = iv.p_hi.succ[s, a][on], iv.p_hi.lo[s, a][on], iv.p_hi.hi[s, a][on]
+            else:
+                succ = np.flatnonzero(iv.p_hi[s, a] > 0)
+                lo_k, hi_k = iv.p_lo[s, a, succ], iv.p_hi[s, a, succ]
             pairs.append(
                 {
                     "state": sc.cell(s),
@@ -55,8 +61,8 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
                     "naive_reward": float(r_hat[s, a]),
                     "Q": [float(result.values.Q_lo[s, a]), float(result.values.Q_hi[s, a])],
                     "transitions": [
-                        {"next_state": sc.cell(k), "bounds": [float(iv.p_lo[s, a, k]), float(iv.p_hi[s, a, k])], "naive": float(P_hat[s, a, k])}
-                        for k in succ
+                        {"next_state": sc.cell(k), "bounds": [float(lo), float(hi)], "naive": _naive_p(P_hat, s, a, k)}
+                        for k, lo, hi in zip(succ, lo_k, hi_k)
                     ]
                     if len(succ) <= 8
                     else "vacuous (no data at this state)",
@@ -71,6 +77,14 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
         "naive_value": float(result.naive.V[s0]),
         "pairs": pairs,
     }
+
+
+def _naive_p(P_hat, s: int, a: int, k: int) -> float:
+    """``P_hat(k | s, a)`` from a dense (S, A, S) or sparse (S * A, S) naive kernel."""
+    if isinstance(P_hat, np.ndarray):
+        return float(P_hat[s, a, k])
+    n_actions = P_hat.shape[0] // P_hat.shape[1]
+    return float(P_hat[s * n_actions + a, k])
 
 
 def run_bounds(args: argparse.Namespace) -> int:

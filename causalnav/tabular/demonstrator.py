@@ -134,6 +134,9 @@ def collect(
         policy: ``pi(a | s, u)``, shape (U, S, A).
     """
     model = scenario.model
+    if not hasattr(model, "P"):
+        raise ValueError(f"sampled demonstrator data are not implemented for a successor-list (large) model of "
+                         f"{model.n_states} states; use bounds.data = 'exact'")
     S, A = model.n_states, model.n_actions
     R_values = model.reward_values
     reward_law = model.reward_probs  # (U, S, A, S, R)

@@ -65,6 +65,7 @@ def empirical_joints(
     n_states: int,
     n_actions: int,
     reward_values: np.ndarray | None = None,
+    sparse: bool | None = None,
 ) -> ObservationalData:
     """Plug-in joints from context-free records, with the sample count per state.
 
@@ -72,6 +73,8 @@ def empirical_joints(
         state, action, next_state: 0-based indices, shape (N,).
         reward: shape (N,).
         reward_values: the alphabet; defaults to the distinct rewards seen.
+        sparse: return the transition joint as a sparse (S * A, S) matrix; ``None``: above
+            2,000 states (a dense one would take gigabytes).
 
     Raises:
         ValueError: a reward not in ``reward_values``, or an index out of range.
@@ -89,9 +92,15 @@ def empirical_joints(
     counts = np.bincount(state, minlength=n_states).astype(float)
     rj = np.zeros((n_states, n_actions, len(values)))
     np.add.at(rj, (state, action, j_clip), 1.0)
+    denom = np.maximum(counts, 1.0)[:, None, None]
+    if sparse or (sparse is None and n_states > 2000):
+        import scipy.sparse as sp
+
+        rows = np.asarray(state) * n_actions + np.asarray(action)
+        tj = sp.csr_matrix((1.0 / denom.ravel()[state], (rows, next_state)), shape=(n_states * n_actions, n_states))
+        return ObservationalData(rj / denom, tj, values, counts.astype(int))
     tj = np.zeros((n_states, n_actions, n_states))
     np.add.at(tj, (state, action, next_state), 1.0)
-    denom = np.maximum(counts, 1.0)[:, None, None]
     return ObservationalData(rj / denom, tj / denom, values, counts.astype(int))
 
 

@@ -82,7 +82,7 @@ class ScenarioConfig:
             object.__setattr__(self, "map", generate_maze(self.map).text)
         if any(isinstance(sl.state, str) for sl in self.slips):
             arena = parse_map(self.map)
-            object.__setattr__(self, "slips", tuple(replace(sl, state=_labelled_cell(arena, sl.state, "slip")) if isinstance(sl.state, str) else sl
+            object.__setattr__(self, "slips", tuple(replace(sl, state=labelled_cell(arena, sl.state, "slip")) if isinstance(sl.state, str) else sl
                                                     for sl in self.slips))
         U = len(self.context_prior)
         if U < 1 or abs(sum(self.context_prior) - 1.0) > 1e-9 or min(self.context_prior) < 0:
@@ -110,7 +110,7 @@ class ScenarioConfig:
         return parse_map(self.map)
 
 
-def _labelled_cell(arena: Arena, label: str, what: str) -> tuple[int, int]:
+def labelled_cell(arena: Arena, label: str, what: str) -> tuple[int, int]:
     """The one cell carrying ``label``; raises ``ValueError`` if the map has none or several."""
     try:
         cells = arena.labelled(label)
