@@ -162,3 +162,21 @@ def test_large_maze_builds_a_sparse_model_whose_bounds_contain_v_star():
     assert res.scenario.model.n_states > 5000
     assert np.all(res.values.V_lo <= res.optimum.V + 1e-7) and np.all(res.optimum.V <= res.values.V_hi + 1e-7)
     assert np.all(res.values.Q_lo <= res.optimum.Q + 1e-7) and np.all(res.optimum.Q <= res.values.Q_hi + 1e-7)
+
+
+@pytest.mark.parametrize("config", ["maze-20", "maze-100"])
+def test_reproduce_runs_on_a_shipped_maze(tmp_path, config):
+    """The CLI end to end on a maze with a tiny budget: the summary reads back and V* lies in the value bounds."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "causalnav.cli", "reproduce", "--config", config, "--trials", "1", "--episodes", "2",
+                           "--workers", "1", "--rerun", "off", "--no-progress", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    S = json.loads((out / "summary.json").read_text())["scenarios"][config]
+    lo, hi = S["value_bounds"]
+    assert lo <= S["V_star"] <= hi
+    assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}
