@@ -16,6 +16,11 @@ up to its ``hi``.
 Kernels may be dense arrays (S, A, S), ``scipy.sparse`` matrices of shape (S * A, S)
 (row ``s * A + a``), or :class:`SuccessorIntervals`; a 100x100 arena's dense kernel would
 take 3.2 GB, its successor lists a few MB.
+
+:func:`interval_value_iteration` solves these equations by policy iteration with sparse
+linear solves, or by sweeps that re-sort only the few rows whose vertex can move
+(:mod:`causalnav.bounds.solvers`); :func:`reference_value_iteration` is the plain sweeps,
+against which the tests and ``benchmarks/bench_bounds.py`` check them.
 """
 
 from __future__ import annotations
@@ -213,7 +218,7 @@ def interval_value_iteration(
             res = solvers.cached_vertex_sweeps(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
         else:
             res = solvers.gauss_seidel(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
-        Q, sweeps = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter)
+        Q, sweeps = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter, op=res.op)
         sides.append((Q, res.solves + res.sweeps + sweeps))
     (Q_hi, n_hi), (Q_lo, n_lo) = sides
     return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=max(n_hi, n_lo))

@@ -185,6 +185,9 @@ def collect_with_contexts(
     a dataset's records; a Minari dataset keeps them in ``infos``). Modes and arguments as in :func:`collect`.
     """
     model = scenario.model
+    if not hasattr(model, "P"):
+        raise ValueError(f"sampled demonstrator data are not implemented for a successor-list (large) model of "
+                         f"{model.n_states} states; use bounds.data = 'exact'")
     S, A = model.n_states, model.n_actions
     R_values = model.reward_values
     if not hasattr(model, "P"):

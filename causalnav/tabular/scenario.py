@@ -132,7 +132,7 @@ class ScenarioConfig:
             object.__setattr__(self, "map", generate_maze(self.map).text)
         if any(isinstance(sl.state, str) for sl in self.slips):
             arena = parse_map(self.map)
-            object.__setattr__(self, "slips", tuple(replace(sl, state=_labelled_cell(arena, sl.state, "slip")) if isinstance(sl.state, str) else sl
+            object.__setattr__(self, "slips", tuple(replace(sl, state=labelled_cell(arena, sl.state, "slip")) if isinstance(sl.state, str) else sl
                                                     for sl in self.slips))
         if not _NAME_RE.fullmatch(self.name):
             raise ValueError(f"name {self.name!r} is used in file names: give letters, digits, '.', '_' or '-' (not starting with '.' or '-')")
@@ -210,7 +210,7 @@ class ScenarioConfig:
         return parse_map(self.map)
 
 
-def _labelled_cell(arena: Arena, label: str, what: str) -> tuple[int, int]:
+def labelled_cell(arena: Arena, label: str, what: str) -> tuple[int, int]:
     """The one cell carrying ``label``; raises ``ValueError`` if the map has none or several."""
     try:
         cells = arena.labelled(label)
