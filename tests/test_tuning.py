@@ -78,6 +78,7 @@ def test_extend_axis_rules():
     assert extend_axis(BONUS, [0.0003, 0.001], "low") == pytest.approx(9e-5)  # geometric on a log axis
     assert extend_axis(H, [10.0, 20.0], "high") == 40.0
     assert extend_axis(LR, [0.6, 0.7], "low") == 0.55  # 0.5 is excluded: halfway to the open bound
+    assert extend_axis(LR, [0.5125, 0.525], "low") is None  # within 2.5 % of the range from the open bound: at the bound
     assert extend_axis(LR, [0.9, 1.0], "high") is None  # 1 is the closed bound
     assert extend_axis(EPS, [0.5, 0.8], "high") == 1.0  # past the closed bound: the bound itself
     assert extend_axis(BONUS, [0.0, 1e-5], "low") is None  # 0, no bonus, is the end of the axis

@@ -36,6 +36,9 @@ from causalnav.experiments.config import GridConfig, LearningConfig
 from causalnav.experiments.scoring import episodes_to_optimal_policy, policy_is_optimal, quartiles
 from causalnav.experiments.trials import TUNE, EnvFactory, TrialSpec, run_trial, run_trials
 
+#: An edge this close to an open bound (as a fraction of the admissible range's width) counts as at the bound.
+OPEN_BOUND_RESOLUTION = 0.025
+
 #: What a tuning trial keeps (scalars; a grid has hundreds of trials, their curves are not kept).
 TUNING_KEYS = ("greedy_regret", "online_regret", "episodes_to_optimal", "final_optimal", "final_value_error")
 
@@ -91,7 +94,8 @@ def extend_axis(axis: Axis, values: Sequence[float], side: Literal["low", "high"
     A log axis continues the ratio of its two outermost values, a linear one their step.
     A candidate outside the admissible range is replaced by the bound itself when the
     bound is closed, or by the midpoint between the edge and an open bound. None: fewer
-    than two values (the axis is fixed, not tuned), or the edge is already the closed bound.
+    than two values (the axis is fixed, not tuned), the edge is already the closed bound,
+    or it lies within ``OPEN_BOUND_RESOLUTION`` of the range's width from an open bound.
     """
     v = sorted(values)
     if len(v) < 2:
@@ -104,10 +108,10 @@ def extend_axis(axis: Axis, values: Sequence[float], side: Literal["low", "high"
     cand = _tidy(cand)  # before the range check: 0.55 - 0.05 is 0.5000000000000001, inside (0.5, 1] by round-off only
     bound, closed = (axis.lo, axis.lo_closed) if side == "low" else (axis.hi, axis.hi_closed)
     if not axis.admissible(cand):
-        if e == bound:
+        if e == bound or not math.isfinite(bound):
             return None
-        if not math.isfinite(bound):
-            return None
+        if not closed and abs(e - bound) <= OPEN_BOUND_RESOLUTION * (axis.hi - axis.lo):
+            return None  # as close to an open bound as is worth resolving: halving the gap forever would not end
         cand = bound if closed else (e + bound) / 2
     cand = _tidy(cand)
     if cand in v or not axis.admissible(cand):
@@ -257,6 +261,7 @@ def screen(evaluate: Callable[[dict[str, list[tuple[dict[str, float], Any]]]], d
         exhausted = [a.name for a in axes if a.name in win["edges"] and a.name not in stuck]
         best = win["point"]
         se = best.get("score_stderr")
+        near = [p for p in st["points"] if p is not best and se is not None and p["score"] <= best["score"] + 2 * se]
         report[m] = {
             "axes": st["axes"],
             "winner": best["hyper"],
@@ -270,8 +275,10 @@ def screen(evaluate: Callable[[dict[str, list[tuple[dict[str, float], Any]]]], d
             "extensions_exhausted": exhausted,
             "extensions": st["ext"],
             # Points the tuning trials cannot tell from the winner (within two standard errors of its mean).
-            "within_2se_of_winner": [p["values"] for p in st["points"] if p is not best and se is not None
-                                     and p["score"] <= best["score"] + 2 * se],
+            "within_2se_of_winner": [p["values"] for p in near],
+            # Among the points the tuning cannot tell apart, the one that costs least while learning (for the
+            # reader: the winner is chosen on greedy-policy regret alone, the metric reported).
+            "least_online_regret_within_2se": min([best, *near], key=lambda p: p.get("online_regret", {}).get("mean") or 0.0)["values"],
             "points": sorted(st["points"], key=lambda p: p["score"]),
         }
     return report
