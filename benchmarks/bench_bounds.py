@@ -41,8 +41,8 @@ EQUAL_TOL = 1e-8
 
 def closed_form_vs_lp() -> None:
     from causalnav.bounds.lp import lp_reward_bounds, lp_transition_bounds
-    from causalnav.experiments.config import load_run_config
     from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.config import load_run_config
     from causalnav.tabular.observational import exact_joints
 
     instances = []

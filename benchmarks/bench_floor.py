@@ -15,8 +15,8 @@ import numpy as np
 
 from causalnav.bounds import reward_bounds, transition_bounds
 from causalnav.bounds.floor import type_lp_reward_bounds, type_lp_transition_bounds
-from causalnav.experiments.config import load_run_config
 from causalnav.experiments.bounds_stage import compute_bounds
+from causalnav.experiments.config import load_run_config
 
 
 def main() -> None:

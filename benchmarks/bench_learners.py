@@ -176,8 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from causalnav.agents import cached_policy_evaluator, make_agent, train
-    from causalnav.experiments.config import load_run_config
     from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.config import load_run_config
     from causalnav.tabular.env import TabularArenaEnv
     from causalnav.tabular.model import policy_value
 

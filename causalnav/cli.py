@@ -62,7 +62,6 @@ def build_parser() -> argparse.ArgumentParser:
 def user_errors() -> tuple[type[BaseException], ...]:
     """The exception classes reported as one line (exit code 2) rather than a traceback."""
     from causalnav.configio import ConfigError
-    from causalnav.errors import UserError
     from causalnav.sim.gl import RenderingUnavailable  # no MuJoCo import
     from causalnav.tabular.dataset import DatasetError
 

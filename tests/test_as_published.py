@@ -10,9 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from causalnav.experiments.config import load_run_config
 from causalnav.configio import to_dict
 from causalnav.experiments.bounds_stage import compute_bounds
+from causalnav.experiments.config import load_run_config
 from causalnav.tabular.demonstrator import check_rules_against_value_iteration, with_contexts_swapped
 from causalnav.tabular.scenario import build_model
 

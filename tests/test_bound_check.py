@@ -13,7 +13,7 @@ from bound_problems import problems
 from causalnav.agents import LEARNERS, BoundMonitor, Contradiction, cached_policy_evaluator, make_agent, train
 from causalnav.agents.bound_check import contradictions_array, contradictions_records, stamp_episodes
 from causalnav.tabular.env import TabularArenaEnv
-from causalnav.tabular.model import learner_optimum, policy_value
+from causalnav.tabular.model import policy_value
 
 CAUSAL = tuple(m for m, spec in LEARNERS.items() if spec.needs_bounds)
 

@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import random_confounding_policy, random_contextual_mdp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -21,10 +22,9 @@ from causalnav.bounds.floor import (
     type_lp_reward_bounds,
     type_lp_transition_bounds,
 )
-from causalnav.experiments.config import load_run_config
 from causalnav.configio import ConfigError
+from causalnav.experiments.config import load_run_config
 from causalnav.tabular.observational import empirical_joints, exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 TOL = 1e-9
 

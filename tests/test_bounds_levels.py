@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_confounding_policy, random_contextual_mdp
 from scipy import stats
 
 from causalnav.bounds import interval_value_iteration, model_intervals, naive_model, paper_value_bounds, theorem1_bounds
 from causalnav.tabular.model import ContextualMDP, value_iteration
 from causalnav.tabular.observational import empirical_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 
 def sample_records(model: ContextualMDP, pi: np.ndarray, n_per_state: np.ndarray, rng: np.random.Generator):

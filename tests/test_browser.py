@@ -23,10 +23,10 @@ def _require(ok: bool, why: str) -> None:
 @pytest.fixture(scope="module")
 def small_recording(tmp_path_factory):
     """A tabular recording of two short trials per learner on the paper's reward scenario, and its layout."""
+    from causalnav.experiments.recording import layout_for, record_tabular_run, tabular_demonstrations
     from causalnav.experiments.reproduce import make_specs, prepare
     from causalnav.experiments.trials import MEASURE as _MEASURE
     from causalnav.experiments.trials import run_trials, stack_trials
-    from causalnav.experiments.recording import layout_for, record_tabular_run, tabular_demonstrations
 
     r = prepare(["paper-reward"], trials=2, episodes=200, seed=None)[0]
     specs = make_specs(r, r.learning.methods, trials=2, purpose=_MEASURE, out=None)

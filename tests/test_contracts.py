@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from causalnav.agents import QLearningHyper, UCBQHyper, make_agent, train
-from causalnav.experiments.config import GridConfig, LearningConfig
 from causalnav.bounds import reward_bounds, transition_bounds
 from causalnav.bounds.lp import InfeasiblePriorError, lp_reward_bounds
+from causalnav.experiments.config import GridConfig, LearningConfig
 from causalnav.tabular.arena import parse_map
 from causalnav.tabular.demonstrator import DemonstratorConfig, DemonstratorRule
 from causalnav.tabular.env import TabularArenaEnv
@@ -43,7 +43,8 @@ GOAL = GoalSpec(label="R", reward=1.0, hit_probability=(0.5, 0.5))
         (lambda: DemonstratorConfig(epsilon=-0.1), r"demonstrator.epsilon must lie in \[0, 1\], got -0.1"),
         (lambda: DemonstratorConfig(default=5), r"demonstrator.default must be an action 1-4 or 'value_iteration', got 5"),
         (lambda: DemonstratorConfig(rules=(DemonstratorRule(state=(1, 1), actions=(1, 0)),)), r"demonstrator rule at \[1, 1\]: actions are numbered 1-4"),
-        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.6), goals=()), r"context_prior must be a probability vector \(entries in \[0, 1\] summing to 1\), got \[0.5, 0.6\]"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.6), goals=()),
+         r"context_prior must be a probability vector \(entries in \[0, 1\] summing to 1\), got \[0.5, 0.6\]"),
         (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GoalSpec("R", 1.0, (0.5,)),)),
          r"goal 'R': hit_probability has 1 entries but there are 2 contexts"),
         (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GoalSpec("R", 1.0, (0.5, 1.5)),)),

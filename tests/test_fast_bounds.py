@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from conftest import random_confounding_policy, random_contextual_mdp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -16,7 +17,6 @@ from causalnav.bounds.solvers import FlatKernel, VertexMatrix, colour_classes, v
 from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals, extreme_expectation
 from causalnav.tabular.model import value_iteration
 from causalnav.tabular.observational import empirical_joints, exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 METHODS = ("policy_iteration", "cached_vertex", "gauss_seidel")
 

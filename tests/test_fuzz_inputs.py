@@ -10,9 +10,9 @@ from __future__ import annotations
 import gzip
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -445,8 +445,8 @@ def _minari_cases() -> list[Case]:
         def make(tmp: Path) -> Path:
             import gymnasium as gym
 
-            from causalnav.sim.minari_io import Episode, cell_observation_space, write_minari
             from causalnav.experiments.config import load_run_config
+            from causalnav.sim.minari_io import Episode, cell_observation_space, write_minari
             from causalnav.tabular.scenario import build_model
 
             arena = build_model(load_run_config("paper-reward").scenario).arena

@@ -6,10 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_agents import chain_mdp
 
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.model import ContextualMDP, policy_value
-from test_agents import chain_mdp
 
 
 def retry_mdp(timing: str) -> ContextualMDP:

@@ -14,11 +14,10 @@ import pytest
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import load_run_config
 from causalnav.experiments.reproduce import make_specs, prepare, scenario_key
-from causalnav.experiments.scoring import episodes_to_band, quantile_or_none
+from causalnav.experiments.scoring import episodes_to_band, quantile_or_none, score_method
 from causalnav.experiments.trials import MEASURE as _MEASURE
 from causalnav.experiments.trials import load_finished, run_trials
 from causalnav.resources import shipped_configs
-from causalnav.experiments.scoring import score_method
 from causalnav.tabular.model import learner_optimum
 from causalnav.tabular.scenario import build_model
 

@@ -22,8 +22,8 @@ def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:
 
 
 def test_record_tabular_run_reads_back(tmp_path):
-    from causalnav.experiments.config import load_run_config
     from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.config import load_run_config
     from causalnav.experiments.recording import record_tabular_run, tabular_demonstrations
 
     b = compute_bounds(load_run_config("paper-reward"))

@@ -10,12 +10,12 @@ import gymnasium as gym
 import mujoco  # noqa: F401  (a hard dependency: a broken install must fail here, not skip)
 import numpy as np
 import pytest
+from test_bounds_levels import _cp_lower
 
 import causalnav  # noqa: F401  (registers the environments)
 from causalnav.experiments.config import load_run_config
 from causalnav.sim.task import ArenaTask
 from causalnav.tabular.arena import parse_map
-from test_bounds_levels import _cp_lower
 
 ENVS = ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"]
 
@@ -116,10 +116,10 @@ def test_context_is_held_for_the_episode_under_per_episode_timing(env_id):
 def wind_bounds():
     """The simulator's bounds stage on tabular demonstrator data of the wind config (per-step contexts, trajectories)."""
     from causalnav.experiments.bounds_stage import bounds_from_data
-    from causalnav.tabular.support import support_mask
     from causalnav.tabular.demonstrator import collect, demonstrator_policy
     from causalnav.tabular.observational import empirical_joints
     from causalnav.tabular.scenario import build_model
+    from causalnav.tabular.support import support_mask
 
     cfg = load_run_config("mujoco-wind")
     sc = build_model(cfg.scenario)

@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from test_agents import chain_mdp
 
 from causalnav.agents import METHODS, QLearningHyper, UCBQHyper
 from causalnav.experiments import trials as trials_module
@@ -16,7 +17,6 @@ from causalnav.experiments.trials import MEASURE as _MEASURE
 from causalnav.experiments.trials import TUNE as _TUNE
 from causalnav.experiments.trials import TabularEnvFactory, TrialSpec, load_finished, run_trial, run_trials
 from causalnav.tabular.model import ContextualMDP, learner_optimum
-from test_agents import chain_mdp
 
 SPEC_INPUTS = [f.name for f in dataclasses.fields(TrialSpec) if f.name != "path"]
 

@@ -93,7 +93,7 @@ class FlatKernel:
     n_actions: int
 
     @classmethod
-    def from_intervals(cls, kernel) -> "FlatKernel":
+    def from_intervals(cls, kernel) -> FlatKernel:
         S, A, K = kernel.succ.shape
         index_type = np.int32 if S < 2**31 - 1 else np.int64
         succ = np.ascontiguousarray(kernel.succ.reshape(S * A, K), dtype=index_type)
@@ -253,7 +253,7 @@ class SideResult:
     sweeps: int = 0
     refreshes: int = 0
     solves: int = 0
-    op: "VertexMatrix | None" = None
+    op: VertexMatrix | None = None
     """The side's cached model, for the polish to reuse."""
 
 

@@ -180,7 +180,9 @@ def run_bounds(args: argparse.Namespace) -> int:
                   f"(prior {c['prior']}); the context-aware plug-in estimate lies inside the bounds at {c['pairs_inside']} of {c['pairs_checked']} pairs")
         print(f"{'state':<9}{'action':<8}{'n':>7}  {'E[r | do(a)]':<22}{'naive':>8}  {'Q*':<22}")
         for p in report["pairs"]:
-            print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  [{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]    {p['naive_reward']:8.3f}  [{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]")
+            reward = f"[{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]"
+            q = f"[{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]"
+            print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  {reward}    {p['naive_reward']:8.3f}  {q}")
     return 0
 
 

@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
-from causalnav.experiments.config import RunConfig, load_run_config
 from causalnav.configio import ConfigError
-from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data, observational_data
+from causalnav.experiments.bounds_stage import bounds_from_data, observational_data
+from causalnav.experiments.config import RunConfig, load_run_config
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import ObservationalData
 from causalnav.tabular.scenario import Scenario, build_model
@@ -82,8 +82,8 @@ def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) 
     The run is a one-trial, one-episode ``causalnav run`` into ``work``: it builds (or reuses)
     the Monte Carlo lifted model and the demonstrator's dataset exactly as a full run does.
     """
-    from causalnav.sim.discretise import lifted_scenario
     from causalnav.experiments.simulate import run
+    from causalnav.sim.discretise import lifted_scenario
     from causalnav.sim.task import ArenaTask
     from causalnav.tabular.dataset import load_dataset
     from causalnav.tabular.observational import empirical_joints

@@ -48,10 +48,11 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +127,7 @@ class Split:
     """A container of the default blueprint: ``"h"`` (side by side) or ``"v"`` (stacked), with shares."""
 
     direction: str
-    children: tuple["Split | Panel", ...]
+    children: tuple[Split | Panel, ...]
     shares: tuple[float, ...]
 
 
@@ -230,9 +231,8 @@ def recording_layout(*, methods: Sequence[str], width: int, height: int, camera:
                  options={"visual_bounds": _arena_bounds(width, height)}) for m in methods]
     col3 = Split("v", tuple(pol), (1.0,) * len(pol)) if len(pol) > 1 else pol[0]
     def ts_options(axis) -> dict[str, Any]:
-        import rerun.blueprint as rrb
-
         import rerun as rr
+        import rerun.blueprint as rrb
 
         # Every episode in view: rerun's default x-range follows the time cursor over a window,
         # which at the end of a long run shows only the last episodes.
@@ -275,7 +275,7 @@ class LiveViewing:
             raise ValueError("serve and connect are exclusive: serve starts a viewer, connect streams to a running one")
 
     @classmethod
-    def from_flags(cls, serve: bool = False, connect: str | None = None) -> "LiveViewing | None":
+    def from_flags(cls, serve: bool = False, connect: str | None = None) -> LiveViewing | None:
         """From the ``--rerun-serve`` / ``--rerun-connect ADDR`` flags; None when neither is given."""
         if not serve and not connect:
             return None

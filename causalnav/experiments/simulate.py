@@ -185,9 +185,8 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     Returns:
         the bounds, the coverage report, and the number of records.
     """
-    from causalnav.sim.discretise import bounds_coverage
-
     from causalnav.experiments.dataset_io import declarations
+    from causalnav.sim.discretise import bounds_coverage
     from causalnav.tabular.support import check_support
 
     model = lifted.scenario.model

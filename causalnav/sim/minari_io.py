@@ -57,9 +57,9 @@ def _minari(for_what: str):
     try:
         import minari  # noqa: F401
         from minari.data_collector.episode_buffer import EpisodeBuffer
+        from minari.dataset._storages import hdf5_storage  # noqa: F401  (h5py and pillow)
         from minari.dataset.minari_dataset import MinariDataset
         from minari.dataset.minari_storage import MinariStorage
-        from minari.dataset._storages import hdf5_storage  # noqa: F401  (h5py and pillow)
     except ImportError as exc:
         raise MinariNotInstalled(f"{for_what} needs the minari package ({exc.name or exc} is missing): {INSTALL_HINT}") from None
     return minari, EpisodeBuffer, MinariDataset, MinariStorage
@@ -189,7 +189,6 @@ def write_minari(
     """
     minari, EpisodeBuffer, _, MinariStorage = _minari("writing a Minari dataset")
     import gymnasium as gym
-
     from minari.dataset.minari_dataset import parse_dataset_id
 
     parse_dataset_id(dataset_id)  # ValueError on a malformed id, before any file is made

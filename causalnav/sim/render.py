@@ -28,7 +28,9 @@ class TopDownRenderer:
         try:
             self._r = mujoco.Renderer(physics.model, height=size, width=size)
         except Exception as exc:  # MuJoCo raises several types for GL failures
-            raise RenderingUnavailable(f"could not create an OpenGL context for rendering ({type(exc).__name__}: {exc}); unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or install one (apt-get install libegl1 libosmesa6)") from exc
+            raise RenderingUnavailable(
+                f"could not create an OpenGL context for rendering ({type(exc).__name__}: {exc}); unset MUJOCO_GL to let "
+                "causalnav pick EGL or OSMesa, or install one (apt-get install libegl1 libosmesa6)") from exc
         _LIVE.add(self)
 
     def render(self, physics: Physics) -> np.ndarray:
