@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from causalnav.bounds import interval_value_iteration, model_intervals, naive_model, paper_value_bounds, theorem1_bounds
+from causalnav.bounds import interval_value_iteration, model_intervals, naive_model, paper_value_bounds, theorem1_bounds, transition_bounds
 from causalnav.tabular.model import ContextualMDP, value_iteration
 from causalnav.tabular.observational import empirical_joints
 from conftest import random_confounding_policy, random_contextual_mdp
@@ -198,3 +198,14 @@ def test_the_lp_is_reachable_from_the_package_on_first_use():
     assert B.InfeasiblePriorError is lp.InfeasiblePriorError
     with pytest.raises(AttributeError):
         B.no_such_bound  # noqa: B018
+
+
+def test_an_outcome_seen_once_gets_its_clopper_pearson_lower_bound():
+    """k = 1 is the smallest count with a positive lower bound: P_p(X >= 1) = 1 - (1 - p)^n = level."""
+    n, delta = 40, 0.2
+    joint = np.array([[1, 29, 0], [0, 0, 10]], dtype=float) / n
+    lo, hi = transition_bounds(joint, support=np.ones((2, 3), dtype=bool), n=n, delta=delta)
+    level = delta / 12
+    assert lo[0, 0] == pytest.approx(1 - (1 - level) ** (1 / n), rel=1e-9)
+    assert lo[0, 0] == pytest.approx(_cp_lower(1, n, level), abs=1e-12)
+    assert lo[0, 2] == 0 and hi[0, 2] == pytest.approx(1 - _cp_lower(30, n, level), abs=1e-12)

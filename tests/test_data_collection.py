@@ -70,6 +70,21 @@ def test_collect_rejects_an_unknown_mode(transition):
         collect(sc, pi, episodes=1, episode_length=1, rng=np.random.default_rng(0), mode="random")
 
 
+def test_unvisited_states_get_the_prior_as_their_context_mix(transition):
+    """Under one context per episode a state's records mix the contexts by their visits; a state the
+    demonstrator never reaches (here: goals, where episodes stop) gets the prior."""
+    from causalnav.tabular.observational import demonstrator_context_weights
+
+    sc, pi = transition
+    m = replace(sc.model, timing="per_episode")
+    w = demonstrator_context_weights(m, pi, 30)
+    assert w.shape == (m.n_states, m.n_contexts)
+    np.testing.assert_allclose(w.sum(1), 1.0)
+    for g in np.flatnonzero(m.absorbing):
+        np.testing.assert_allclose(w[g], m.rho)
+    assert np.abs(w[sc.state((0, 2))] - m.rho).max() > 0.05  # the demonstrator's choices skew the mix there
+
+
 def test_trajectory_joints_keep_the_alphabet(transition):
     sc, pi = transition
     tj = trajectory_joints(sc.model, pi, 30)
@@ -88,6 +103,8 @@ def test_empirical_joints_use_the_given_alphabet_and_count_as_integers():
     assert d.counts.dtype.kind == "i"
     np.testing.assert_allclose(d.reward_joint[0], [[0.5, 0, 0, 0], [0, 0, 0, 0.5]])
     assert (d.reward_joint[2] == 0).all()
+    as_ints = empirical_joints(s, a, s2, r, n_states=3, n_actions=2, reward_values=[-1, 0, 2, 5])
+    assert as_ints.reward_values.dtype.kind == "f"
     inferred = empirical_joints(s, a, s2, r, n_states=3, n_actions=2)
     np.testing.assert_array_equal(inferred.reward_values, [-1.0, 5.0])
 

@@ -98,11 +98,19 @@ def test_a_repeated_column_is_refused(tmp_path, scenario, header):
         ("0,0,1,0,1,abc", r"line 2: field 'reward' is 'abc', not a number"),
         ("0,0,1,0,1,inf", r"line 2: field 'reward' is 'inf'; rewards must be finite"),
         ("0,0,1,nan,1,-1", r"line 2: field 'next_x' is 'nan', not a whole number"),
+        ("0,0,1,0,x,-1", r"line 2: field 'next_y' is 'x', not a whole number"),
+        ("0,1.2,1,0,1,-1", r"line 2: field 'y' is '1.2', not a whole number"),
     ],
 )
 def test_a_bad_field_is_named_with_its_line(tmp_path, scenario, row, message):
     (tmp_path / "e.csv").write_text("x,y,action,next_x,next_y,reward\n" + row + "\n")
     with pytest.raises(DatasetError, match=message):
+        load_dataset(tmp_path / "e.csv", scenario.arena)
+
+
+def test_a_bad_episode_field_is_named(tmp_path, scenario):
+    (tmp_path / "e.csv").write_text("x,y,action,next_x,next_y,reward,episode\n0,0,1,0,1,-1,first\n")
+    with pytest.raises(DatasetError, match=r"line 2: field 'episode' is 'first', not a whole number"):
         load_dataset(tmp_path / "e.csv", scenario.arena)
 
 

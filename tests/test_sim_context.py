@@ -193,12 +193,12 @@ def test_a_diagonal_jump_is_lifted_through_the_cell_entered_first_along_x():
     from causalnav.sim.discretise import lift_path
 
     arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
-    path = np.array([[1.0, 1.0], [2.0, 2.0], [1.0, 1.0], [1.1, 1.0]])
-    rec = lift_path(arena, 1.0, path, np.array([-0.25, -0.5, -0.125]))
+    path = np.array([[1.0, 1.0], [2.0, 2.0], [1.0, 1.0], [1.1, 1.0], [2.0, 1.0]])
+    rec = lift_path(arena, 1.0, path, np.array([-0.25, -0.5, -0.125, -1.0]))
     got = [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)]
-    assert got == [((1, 1), 2, (2, 1)), ((2, 1), 1, (2, 2)), ((2, 2), 4, (1, 2)), ((1, 2), 3, (1, 1))]
+    assert got == [((1, 1), 2, (2, 1)), ((2, 1), 1, (2, 2)), ((2, 2), 4, (1, 2)), ((1, 2), 3, (1, 1)), ((1, 1), 2, (2, 1))]
     # The reward gathered since the cell was entered goes with the first record of a jump; the rest carry 0.
-    np.testing.assert_allclose(rec.reward, [-0.25, 0.0, -0.5, 0.0])
+    np.testing.assert_allclose(rec.reward, [-0.25, 0.0, -0.5, 0.0, -1.125])
     assert rec.state.dtype.kind == rec.action.dtype.kind == "i" and (rec.episode == -1).all()
     # A jump whose x-first corner is a wall ([1, 3]) has no record: no move into or out of a wall exists.
     corner = lift_path(arena, 1.0, np.array([[0.0, 3.0], [1.0, 4.0], [2.0, 4.0]]), np.array([-1.0, -1.0]))
@@ -212,8 +212,9 @@ def test_macro_steps_lift_to_records_with_integer_fields():
     arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
     start = np.array([[2.0, 0.0], [2.0, 1.02]])
     end = np.array([[2.0, 1.0], [1.97, 2.1]])
-    recs = lift_macro_steps(arena, 1.0, start, np.array([0.0, 0.0]), end, np.array([-1.0, -1.0]))
+    recs = lift_macro_steps(arena, 1.0, start, np.array([0.0, 0.0]), end, np.array([-1.0, 10.0]))
     assert recs.action.dtype.kind == "i" and recs.action.tolist() == [0, 0]
+    assert recs.reward.tolist() == [-1.0, 10.0]
     np.testing.assert_array_equal(recs.episode, [-1, -1])
     with_ep = lift_macro_steps(arena, 1.0, start, np.array([0, 0]), end, np.array([-1.0, -1.0]), episode=np.array([4.0, 4.0]))
     assert with_ep.episode.tolist() == [4, 4] and with_ep.episode.dtype.kind == "i"
@@ -238,10 +239,12 @@ class _GridStepper:
         return np.array(out, dtype=float) * self.cs, None, None
 
 
-def test_lifted_model_estimates_the_stepper_it_is_given():
+@pytest.mark.parametrize("cell_size", [1.0, 0.5])
+def test_lifted_model_estimates_the_stepper_it_is_given(cell_size):
     from causalnav.sim.discretise import estimate_lifted_model
 
     cfg = load_run_config("mujoco-wind")
+    cfg = dataclasses.replace(cfg, mujoco=dataclasses.replace(cfg.mujoco, cell_size=cell_size))
     task = ArenaTask.build(cfg.scenario, cfg.mujoco)
     arena, cs = task.arena, cfg.mujoco.cell_size
     rollouts = 300
@@ -251,7 +254,7 @@ def test_lifted_model_estimates_the_stepper_it_is_given():
     m = lm.model
     assert done == [(1, 2), (2, 2)]
     assert lm.calm_landing_rate == 1.0 and lm.off_centre_rate == 0.0
-    assert m.absorbing.dtype == bool and lm.rollouts == rollouts
+    assert m.absorbing.dtype == bool and lm.rollouts == rollouts and lm.scenario.config is cfg.scenario
     np.testing.assert_allclose(m.P.sum(-1), 1.0)
     windy = {tuple(w.cell): w for w in cfg.mujoco.wind}
     for s, cell in enumerate(arena.cells):
@@ -307,3 +310,17 @@ def test_bounds_coverage_counts_and_names_the_uncovered_pairs():
     cov = bounds_coverage(m, ModelIntervals(iv.r_lo, r_hi, p_lo, iv.p_hi), sc.arena)
     assert cov["pairs"] == live and cov["covered"] == live - 2
     assert cov["uncovered"] == [[0, 2, 1], [0, 2, 4]]
+
+
+@pytest.mark.parametrize("cell_size", [1.0, 0.5])
+def test_positions_map_to_the_cell_whose_centre_is_nearest(cell_size):
+    from causalnav.sim.discretise import cells_of, states_of
+
+    arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
+    pos = np.array([[0.0, 0.0], [0.4, 0.45], [3.6, 2.2], [4.0, 4.0]]) * cell_size
+    np.testing.assert_array_equal(cells_of(pos, cell_size), [[0, 0], [0, 0], [4, 2], [4, 4]])
+    np.testing.assert_array_equal(states_of(arena, pos, cell_size), [arena.state_index(c) for c in [(0, 0), (0, 0), (4, 2), (4, 4)]])
+    assert states_of(arena, pos[:1], cell_size).tolist() == [0]
+    for outside in ([5.0, 2.0], [-1.0, 2.0], [2.0, 5.0], [2.0, -1.0]):
+        with pytest.raises(ValueError, match="left the arena"):
+            states_of(arena, np.array([outside]) * cell_size, cell_size)
