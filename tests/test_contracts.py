@@ -148,3 +148,20 @@ def test_bound_errors_name_the_joint_at_fault():
         transition_bounds(np.array([[0.0, 0.0], [0.3, 0.7]]), support=np.array([[False, False], [True, True]]))
     with pytest.raises(InfeasiblePriorError, match=r"state \[3, 1\], action 1: prior on P\(r \| do\(a\)\) must have shape \(2,\), got \(3,\)"):
         lp_reward_bounds(np.array([[0.3, 0.2], [0.1, 0.4]]), np.array([0.0, 1.0]), priors={0: np.ones(3) / 3}, state=[3, 1])
+
+
+def test_interval_value_iteration_names_what_is_wrong():
+    from causalnav.bounds import interval_value_iteration
+
+    P = np.zeros((2, 1, 2))
+    P[:, 0, 0] = 1.0
+    r = np.zeros((2, 1))
+    with pytest.raises(ValueError, match=r"reward interval at state 1, action index 0 is empty: 1.0 > 0.5"):
+        interval_value_iteration(np.array([[0.0], [1.0]]), np.array([[0.0], [0.5]]), P, P, 0.9)
+    for gamma in (0.0, 1.0, 1.5):
+        with pytest.raises(ValueError, match=rf"gamma must lie in \(0, 1\), got {gamma}"):
+            interval_value_iteration(r, r, P, P, gamma)
+    with pytest.raises(ValueError, match=r"r_lo and r_hi must both have shape \(S, A\)"):
+        interval_value_iteration(r, r[0], P, P, 0.9)
+    with pytest.raises(ValueError, match=r"kernel covers \(2, 1\) state-action pairs but rewards have shape \(3, 1\)"):
+        interval_value_iteration(np.zeros((3, 1)), np.zeros((3, 1)), P, P, 0.9)
