@@ -165,3 +165,41 @@ def test_interval_value_iteration_names_what_is_wrong():
         interval_value_iteration(r, r[0], P, P, 0.9)
     with pytest.raises(ValueError, match=r"kernel covers \(2, 1\) state-action pairs but rewards have shape \(3, 1\)"):
         interval_value_iteration(np.zeros((3, 1)), np.zeros((3, 1)), P, P, 0.9)
+
+
+def test_lookups_and_the_environment_name_what_is_wrong():
+    from dataclasses import replace
+
+    from causalnav.config import load_run_config
+    from causalnav.tabular.demonstrator import chosen_actions
+
+    arena = parse_map("#..\n.#S")
+    with pytest.raises(KeyError, match=r"cell \[1, 0\] is not a free cell of this 3x2 arena"):
+        arena.state_index((1, 0))
+    cfg = load_run_config("paper-transition")
+    sc = build_model(cfg.scenario)
+    bad = replace(cfg.demonstrator, rules=(DemonstratorRule(state=(2, 3), actions=(1, 1)),))
+    with pytest.raises(ValueError, match=r"demonstrator rule: cell \[2, 3\] is not a free cell"):
+        chosen_actions(sc, bad)
+    env = TabularArenaEnv(model=sc.model)
+    with pytest.raises(RuntimeError, match=r"^call reset\(\) before step\(\)$"):
+        env.step(0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be in 0..3, got 4"):
+        env.step(4)
+
+
+def test_reset_draws_the_start_state_from_the_start_distribution():
+    from dataclasses import replace
+
+    from causalnav.config import load_run_config
+
+    model = build_model(load_run_config("paper-transition").scenario).model
+    start = np.zeros(model.n_states)
+    start[[0, 1]] = [0.25, 0.75]
+    env = TabularArenaEnv(model=replace(model, start=start))
+    env.reset(seed=0)
+    n = 2000
+    firsts = np.array([env.reset()[0] for _ in range(n)])
+    assert set(firsts.tolist()) == {0, 1}
+    assert abs(firsts.mean() - 0.75) <= 5 * np.sqrt(0.75 * 0.25 / n)
