@@ -173,7 +173,7 @@ def test_interval_value_iteration_names_what_is_wrong():
 def test_lookups_and_the_environment_name_what_is_wrong():
     from dataclasses import replace
 
-    from causalnav.config import load_run_config
+    from causalnav.experiments.config import load_run_config
     from causalnav.tabular.demonstrator import chosen_actions
 
     arena = parse_map("#..\n.#S")
@@ -195,7 +195,7 @@ def test_lookups_and_the_environment_name_what_is_wrong():
 def test_reset_draws_the_start_state_from_the_start_distribution():
     from dataclasses import replace
 
-    from causalnav.config import load_run_config
+    from causalnav.experiments.config import load_run_config
 
     model = build_model(load_run_config("paper-transition").scenario).model
     start = np.zeros(model.n_states)
