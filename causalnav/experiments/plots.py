@@ -149,9 +149,9 @@ def plot_comparison(
             ax.fill_between(episodes, lo95, hi95, color=colour, alpha=0.15 if ls == "-" else 0.08, lw=0)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_ylabel(f"cumulative {name} regret")
-    ax_g.set_title(r"(c) greedy-policy regret $\sum_{j \leq k} (V^* - V^{\pi_j}(s_0))$: mean, 95 % band of the mean"
+    ax_g.set_title(r"(c) greedy-policy regret $\sum_{j \leq k} (V^* - V^{\pi_j}(s_0))$: mean, 95 % t band of the mean"
                    f" ({n_trials} trials)", fontsize=9)
-    ax_o.set_title(r"(d) online regret $\sum_{j \leq k} (V^* - G_j)$, $G_j$ the discounted return collected: mean, 95 % band",
+    ax_o.set_title(r"(d) online regret $\sum_{j \leq k} (V^* - G_j)$, $G_j$ the discounted return collected: mean, 95 % t band",
                    fontsize=9)
     for ax in axes.ravel():
         ax.grid(alpha=0.3, which="both")
