@@ -105,6 +105,10 @@ def test_sigterm_stops_every_worker_and_releases_the_folder(tmp_path):
         assert "Traceback" not in second.stderr and len(second.stderr.strip().splitlines()) == 1
         assert f"pid {proc.pid}" in second.stderr and "in use by another run" in second.stderr
 
+        # Signal the run in its steady state (waiting on its workers' results), as a user's kill would find it.
+        steady = time.monotonic() + 60
+        while _finished_trials(out) < 1 and time.monotonic() < steady:
+            time.sleep(0.05)
         t = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)  # the pipes close only when every process holding them has exited
