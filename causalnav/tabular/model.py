@@ -132,8 +132,8 @@ def value_iteration(P: np.ndarray, r: np.ndarray, gamma: float, *, tol: float = 
     """Optimal ``V``, ``Q`` of the MDP ``(P (S, A, S), r (S, A), gamma)`` to ``tol`` in sup norm.
 
     Ties in the greedy policy go to the lowest action index. A scipy.sparse ``P`` of shape
-    (S * A, S) (row ``s * A + a``) is solved by sparse policy iteration instead
-    (:func:`causalnav.tabular.sparse.solve_mdp`, the same values to ``tol``).
+    (S * A, S) (row ``s * A + a``) is solved by sweeps and sparse policy iteration instead
+    (:func:`causalnav.tabular.sparse.solve_mdp`, which meets the same stopping rule).
     """
     if not isinstance(P, np.ndarray):
         from causalnav.tabular.sparse import solve_mdp
