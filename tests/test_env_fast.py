@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_contextual_mdp
 from gymnasium.utils import seeding
 
 from causalnav.config import load_run_config
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.scenario import build_model
-from conftest import random_contextual_mdp
 
 
 class OriginalStep:

@@ -7,16 +7,30 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from conftest import random_confounding_policy, random_contextual_mdp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from causalnav.bounds import interval_value_iteration, model_intervals, reward_bounds, transition_bounds
+from causalnav.bounds import (
+    interval_value_iteration,
+    model_intervals,
+    reward_bounds,
+    transition_bounds,
+)
 from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
-from causalnav.bounds.solvers import FlatKernel, VertexMatrix, colour_classes, vertex_rows
-from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals, extreme_expectation
+from causalnav.bounds.solvers import (
+    FlatKernel,
+    VertexMatrix,
+    colour_classes,
+    vertex_rows,
+)
+from causalnav.bounds.value import (
+    SuccessorIntervals,
+    as_successor_intervals,
+    extreme_expectation,
+)
 from causalnav.tabular.model import value_iteration
 from causalnav.tabular.observational import empirical_joints, exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 METHODS = ("policy_iteration", "cached_vertex", "gauss_seidel")
 

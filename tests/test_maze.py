@@ -16,10 +16,10 @@ from causalnav.experiments.pipeline import bounds_from_data, compute_bounds
 from causalnav.tabular.arena import parse_map
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.maze import MazeError, MazeMap, generate_maze
+from causalnav.tabular.model import policy_value, value_iteration
 from causalnav.tabular.observational import exact_joints
 from causalnav.tabular.scenario import ScenarioConfig, build_model
 from causalnav.tabular.sparse import SparseContextualMDP, solve_mdp
-from causalnav.tabular.model import policy_value, value_iteration
 
 
 def _reachable(arena, source):
