@@ -62,9 +62,9 @@ SWITCH_FRACTION = 1e-6
 MAX_SOLVES = 8
 
 #: ``method="auto"`` of :func:`causalnav.bounds.value.interval_value_iteration` uses policy
-#: iteration up to this many states and cached-vertex sweeps above (measured on generated
-#: arenas in ``benchmarks/bench_bounds.py``: 7x faster than the sweeps at 8,809 states, 4x
-#: slower at 79,000).
+#: iteration up to this many states and cached-vertex sweeps above (measured on the generated
+#: arenas of ``benchmarks/bench_bounds.py``: 1.5x faster than the sweeps at 8,809 states, 1.8x
+#: slower at 79,288, where it needs its 8 solves and then the sweeps anyway).
 AUTO_POLICY_ITERATION_MAX_STATES = 20_000
 
 
