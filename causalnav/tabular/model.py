@@ -19,6 +19,26 @@ ContextTiming = Literal["per_episode", "per_step"]
 _PROB_TOL = 1e-9
 
 
+def check_model_fields(model, *, n_contexts: int, n_states: int) -> None:
+    """The checks every contextual MDP shares, dense or on successor lists: ``rho``, ``start``, ``gamma``,
+    ``reward_values`` and ``timing``.
+
+    Raises:
+        ValueError: naming the field that is wrong.
+    """
+    U, S = n_contexts, n_states
+    if model.rho.shape != (U,) or not np.isclose(model.rho.sum(), 1.0) or (model.rho < 0).any():
+        raise ValueError(f"rho must be a distribution over {U} contexts, got {model.rho}")
+    if model.start.shape != (S,) or not np.isclose(model.start.sum(), 1.0):
+        raise ValueError("start must be a distribution over states")
+    if not 0.0 < model.gamma < 1.0:
+        raise ValueError(f"gamma must lie in (0, 1), got {model.gamma}")
+    if np.any(np.diff(model.reward_values) <= 0):
+        raise ValueError("reward_values must be strictly increasing")
+    if model.timing not in ("per_episode", "per_step"):
+        raise ValueError(f"timing must be 'per_episode' or 'per_step', got {model.timing!r}")
+
+
 @dataclass(frozen=True)
 class ContextualMDP:
     """A finite contextual MDP with rewards on a finite set of values.
@@ -60,16 +80,7 @@ class ContextualMDP:
         sums = self.reward_probs.sum(-1)
         if not np.allclose(sums[reachable], 1.0, atol=1e-8):
             raise ValueError("reward_probs must sum to one over reward values wherever P > 0")
-        if self.rho.shape != (U,) or not np.isclose(self.rho.sum(), 1.0) or (self.rho < 0).any():
-            raise ValueError(f"rho must be a distribution over {U} contexts, got {self.rho}")
-        if self.start.shape != (S,) or not np.isclose(self.start.sum(), 1.0):
-            raise ValueError("start must be a distribution over states")
-        if not 0.0 < self.gamma < 1.0:
-            raise ValueError(f"gamma must lie in (0, 1), got {self.gamma}")
-        if np.any(np.diff(self.reward_values) <= 0):
-            raise ValueError("reward_values must be strictly increasing")
-        if self.timing not in ("per_episode", "per_step"):
-            raise ValueError(f"timing must be 'per_episode' or 'per_step', got {self.timing!r}")
+        check_model_fields(self, n_contexts=U, n_states=S)
 
     @property
     def n_contexts(self) -> int:

@@ -263,25 +263,11 @@ def build_model(config: ScenarioConfig, *, timing: str | None = None, sparse: bo
     if sparse or (sparse is None and arena.n_states > DENSE_MAX_STATES):
         return _build_sparse(config, arena, timing)
     U, S, A = config.n_contexts, arena.n_states, N_ACTIONS
-    goal_of: dict[int, GoalSpec] = {}
-    for g in config.goals:
-        for cell in arena.labelled(g.label):
-            goal_of[arena.state_index(cell)] = g
+    goal_of, slip_of = _slips_and_goals(config, arena)
     terminal = {arena.state_index(c) for c in config.terminal}
     values = sorted({config.step_reward, 0.0} | {g.reward for g in config.goals} | {g.miss_reward for g in config.goals})
     vidx = {v: j for j, v in enumerate(values)}
     R = len(values)
-
-    slip_of: dict[tuple[int, int], SlipSpec] = {}
-    for sl in config.slips:
-        try:
-            s = arena.state_index(sl.state)
-        except KeyError as exc:
-            raise ValueError(f"slip: {exc.args[0]}") from None
-        key = (s, sl.action - 1)
-        if key in slip_of:
-            raise ValueError(f"two slips are given for state {list(sl.state)}, action {sl.action}")
-        slip_of[key] = sl
 
     P = np.zeros((U, S, A, S))
     reward_probs = np.zeros((U, S, A, S, R))
@@ -327,7 +313,8 @@ def build_model(config: ScenarioConfig, *, timing: str | None = None, sparse: bo
     return Scenario(config=config, arena=arena, model=model, goal_states=tuple(sorted(goal_of)))
 
 
-def _slips_and_goals(config: ScenarioConfig, arena: Arena):
+def _slips_and_goals(config: ScenarioConfig, arena: Arena) -> tuple[dict[int, GoalSpec], dict[tuple[int, int], SlipSpec]]:
+    """The goal at each goal state, and the slip of each ``(state, 0-based action)``; shared by both model builders."""
     goal_of: dict[int, GoalSpec] = {}
     for g in config.goals:
         for cell in arena.labelled(g.label):

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from causalnav.tabular.model import ContextTiming, ContextualMDP, Solution
+from causalnav.tabular.model import ContextTiming, ContextualMDP, Solution, check_model_fields
 
 _PROB_TOL = 1e-9
 
@@ -61,16 +61,7 @@ class SparseContextualMDP:
         reachable = self.probs > 0
         if not np.allclose(self.reward_probs.sum(-1)[reachable], 1.0, atol=1e-8):
             raise ValueError("reward_probs must sum to one over reward values wherever P > 0")
-        if self.rho.shape != (U,) or not np.isclose(self.rho.sum(), 1.0) or (self.rho < 0).any():
-            raise ValueError(f"rho must be a distribution over {U} contexts, got {self.rho}")
-        if self.start.shape != (S,) or not np.isclose(self.start.sum(), 1.0):
-            raise ValueError("start must be a distribution over states")
-        if not 0.0 < self.gamma < 1.0:
-            raise ValueError(f"gamma must lie in (0, 1), got {self.gamma}")
-        if np.any(np.diff(self.reward_values) <= 0):
-            raise ValueError("reward_values must be strictly increasing")
-        if self.timing not in ("per_episode", "per_step"):
-            raise ValueError(f"timing must be 'per_episode' or 'per_step', got {self.timing!r}")
+        check_model_fields(self, n_contexts=U, n_states=S)
 
     @property
     def n_contexts(self) -> int:
