@@ -92,9 +92,9 @@ def learner(name: str) -> LearnerSpec:
 
 
 def comparisons(methods: tuple[str, ...] | list[str]) -> list[tuple[str, str]]:
-    """``(baseline, causal)`` pairs among ``methods``, in registry order: each causal learner with its baseline."""
+    """``(baseline, causal)`` pairs among ``methods``, in registry order: each causal learner run with its baseline run too."""
     chosen = set(methods)
-    return [(s.baseline, s.name) for s in LEARNERS.values() if s.baseline is not None and (s.name in chosen or s.baseline in chosen)]
+    return [(s.baseline, s.name) for s in LEARNERS.values() if s.baseline is not None and s.name in chosen and s.baseline in chosen]
 
 
 def make_agent(
