@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from conftest import random_confounding_policy, random_contextual_mdp
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from causalnav.bounds import (
@@ -205,6 +205,7 @@ def test_batched_closed_forms_equal_the_per_state_ones(seed, S, A, Y, support, f
 
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from([None, "observed"]), finite=st.booleans())
+@example(seed=604585, support=None, finite=False)  # a state emptied by the padding mask (found by hypothesis)
 def test_padded_transition_bounds_equal_the_bounds_on_each_states_own_outcomes(seed, support, finite):
     """With ``valid`` masking padding slots, a state's bounds are those of its own outcome alphabet."""
     rng = np.random.default_rng(seed)
@@ -212,6 +213,8 @@ def test_padded_transition_bounds_equal_the_bounds_on_each_states_own_outcomes(s
     valid = rng.random((S, K)) > 0.3
     valid[:, 0] = True
     joint = _random_joints(rng, S, A, K) * valid[:, None, :]
+    # Masking can empty a state whose mass sat only on padding slots; slot 0 is always valid.
+    joint[joint.sum((1, 2)) == 0, 0, 0] = 1.0
     joint /= joint.sum((1, 2), keepdims=True)
     n = rng.integers(0, 40, S) if finite else None
     delta = 0.05 if finite else None
