@@ -248,16 +248,23 @@ def test_comparisons_table_pairs_and_best_rows():
     c = {"q": curves(1.0), "cbc_q": curves(0.5), "ucb_q": curves(3.0), "cb_ucb_q": curves(0.4)}
     rows = comparisons_table(c, v_star, pairs=[("q", "cbc_q"), ("ucb_q", "cb_ucb_q")], causal=["cbc_q", "cb_ucb_q"],
                              blind=["q", "ucb_q"], seed=0, key="k")
-    pairs = [(r["method"], r["baseline"], r["metric"]) for r in rows if r["kind"] == "causal_vs_baseline"]
-    assert pairs == [("cbc_q", "q", "greedy_regret"), ("cbc_q", "q", "online_regret"),
-                     ("cb_ucb_q", "ucb_q", "greedy_regret"), ("cb_ucb_q", "ucb_q", "online_regret")]
-    (best,) = [r for r in rows if r["kind"] == "best_causal_vs_best_blind"]
-    totals = {m: trial_totals(x, v_star)["greedy_regret"].mean() for m, x in c.items()}
-    assert best["method"] == min(("cbc_q", "cb_ucb_q"), key=totals.get)
-    assert best["baseline"] == min(("q", "ucb_q"), key=totals.get)
-    assert best["ratio"] == pytest.approx(totals[best["method"]] / totals[best["baseline"]])
+    pairs = [(r["method"], r["baseline"], r["metric"], r["ratio_of"]) for r in rows if r["kind"] == "causal_vs_baseline"]
+    assert pairs == [("cbc_q", "q", "greedy_regret", "mean"), ("cbc_q", "q", "greedy_regret", "median"), ("cbc_q", "q", "online_regret", "mean"),
+                     ("cb_ucb_q", "ucb_q", "greedy_regret", "mean"), ("cb_ucb_q", "ucb_q", "greedy_regret", "median"),
+                     ("cb_ucb_q", "ucb_q", "online_regret", "mean")]
+    best_mean, best_median = [r for r in rows if r["kind"] == "best_causal_vs_best_blind"]
+    greedy = {m: trial_totals(x, v_star)["greedy_regret"] for m, x in c.items()}
+    totals = {m: g.mean() for m, g in greedy.items()}
+    for best in (best_mean, best_median):
+        assert best["method"] == min(("cbc_q", "cb_ucb_q"), key=totals.get)
+        assert best["baseline"] == min(("q", "ucb_q"), key=totals.get)
+    assert best_mean["ratio_of"] == "mean" and best_median["ratio_of"] == "median"
+    assert best_mean["ratio"] == pytest.approx(totals[best_mean["method"]] / totals[best_mean["baseline"]])
+    assert best_median["ratio"] == pytest.approx(np.median(greedy[best_median["method"]]) / np.median(greedy[best_median["baseline"]]))
     for r in rows:
-        assert r["ratio_of"] == "mean" and set(r) == {"kind", "method", "baseline", "metric", "ratio", "ratio_of", "ci95", "reading"}
+        assert set(r) == {"kind", "method", "baseline", "metric", "ratio", "ratio_of", "ci95", "reading"}
+        if r["ratio_of"] == "median":
+            assert r["metric"] == "greedy_regret"
 
 
 # ---------------------------------------------------------------------------- the summary of a tiny run
@@ -285,7 +292,7 @@ def test_summary_has_the_regret_keys_on_a_tiny_run(tmp_path):
     kinds = [(c["kind"], c["method"], c["baseline"], c["metric"]) for c in S["comparisons"]]
     assert ("causal_vs_baseline", "cbc_q", "q", "greedy_regret") in kinds
     assert ("causal_vs_baseline", "cb_ucb_q", "ucb_q", "online_regret") in kinds
-    assert sum(k[0] == "best_causal_vs_best_blind" for k in kinds) == 1
+    assert sum(k[0] == "best_causal_vs_best_blind" for k in kinds) == 2  # ratio of means and of medians
     for c in S["comparisons"]:
         if c["ci95"] is not None:
             assert c["ci95"][0] <= c["ratio"] <= c["ci95"][1]

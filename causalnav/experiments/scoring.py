@@ -264,6 +264,8 @@ def comparisons_table(curves: dict[str, dict[str, np.ndarray]], v_star: float, *
                       causal: Iterable[str], blind: Iterable[str], seed: int, key: str) -> list[dict[str, Any]]:
     """A scenario's ``comparisons``: every (baseline, causal) pair on greedy-policy and online regret, then the best
     causal learner against the best context-blind one on greedy-policy regret (best: the smallest mean over trials).
+    Ratios are of means; greedy-policy regret also gets a row with the ratio of medians (a rare trial
+    whose greedy policy stalls for thousands of episodes can dominate a mean of 50).
 
     The best of each group is picked on the same trials the interval is computed from (the
     bootstrap does not redo the pick), so that row's interval is somewhat optimistic.
@@ -281,11 +283,16 @@ def comparisons_table(curves: dict[str, dict[str, np.ndarray]], v_star: float, *
         for metric in REGRET_METRICS:
             if metric in totals[m] and metric in totals[base]:
                 rows.append(compare(m, base, metric, totals, seed=seed, key=key))
+                if metric == "greedy_regret":
+                    # Beside the mean, which one stalled trial can dominate, the median's ratio.
+                    rows.append(compare(m, base, metric, totals, seed=seed, key=key, ratio_of="median"))
     mean_greedy = {m: float(t["greedy_regret"].mean()) for m, t in totals.items()}
     best_c = min((m for m in causal if m in totals), key=mean_greedy.__getitem__, default=None)
     best_b = min((m for m in blind if m in totals), key=mean_greedy.__getitem__, default=None)
     if best_c is not None and best_b is not None:
-        rows.append(compare(best_c, best_b, "greedy_regret", totals, seed=seed, key=key, kind="best_causal_vs_best_blind"))
+        for ratio_of in ("mean", "median"):
+            rows.append(compare(best_c, best_b, "greedy_regret", totals, seed=seed, key=key, kind="best_causal_vs_best_blind",
+                                ratio_of=ratio_of))
     return rows
 
 

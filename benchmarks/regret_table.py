@@ -1,0 +1,93 @@
+"""Markdown tables of greedy-policy regret from run folders of ``causalnav reproduce`` or ``causalnav run``.
+
+Reads only each folder's ``summary.json`` (nothing is recomputed), so the figures quoted in the
+README and in closing notes come from the runs themselves. Per scenario and hyperparameter
+setting (each learner with its own tuned values; each causal learner with its baseline's):
+every learner's greedy-policy regret (mean, median, quartiles), online regret (mean), the
+episodes until its greedy policy is optimal for good (median) and the share of trials that end
+optimal; then every comparison with its paired bootstrap 95% interval and reading.
+
+Usage::
+
+    causalnav reproduce --trials 50 --out runs/out/r50
+    causalnav run mujoco-wind --trials 50 --out runs/out/w50
+    python benchmarks/regret_table.py runs/out/r50 runs/out/w50 [--metric greedy_regret]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any]]:
+    """``{scenario: block}``: reproduce writes ``scenarios``; run writes one block at the top level."""
+    if "scenarios" in summary:
+        return summary["scenarios"]
+    return {summary.get("config", folder.name): summary}
+
+
+def _fmt(x: Any, digits: int = 0) -> str:
+    if x is None or (isinstance(x, str) and x == "never"):
+        return "never"
+    if isinstance(x, str):
+        return x
+    return f"{x:,.{digits}f}"
+
+
+def method_rows(methods: dict[str, Any]) -> list[str]:
+    rows = ["| learner | greedy regret mean | median [q25, q75] | online regret mean | optimal from (median) | final optimal |",
+            "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for name, m in methods.items():
+        g, o, t = m["regret"]["greedy"], m["regret"]["online"], m["episodes_to_optimal_policy"]
+        rows.append(f"| {name} | {_fmt(g['mean'])} | {_fmt(g['median'])} [{_fmt(g['q25'])}, {_fmt(g['q75'])}] | {_fmt(o['mean'])} "
+                    f"| {_fmt(t['median'])} | {100 * m['final_policy_optimal']:.0f}% |")
+    return rows
+
+
+def comparison_rows(rows_in: list[dict[str, Any]], metric: str) -> list[str]:
+    rows = ["| comparison | ratio of | ratio | paired 95% interval | reading |", "| --- | --- | ---: | --- | --- |"]
+    for c in rows_in:
+        if c["metric"] != metric:
+            continue
+        label = f"{c['method']} / {c['baseline']}" + (" (best causal / best blind)" if c["kind"] != "causal_vs_baseline" else "")
+        lo, hi = c["ci95"]
+        rows.append(f"| {label} | {c['ratio_of']}s | {c['ratio']:.2f} | [{lo:.2f}, {hi:.2f}] | {c['reading']} |")
+    return rows
+
+
+def report(folder: Path, metric: str) -> list[str]:
+    path = folder / "summary.json"
+    if not path.is_file():
+        raise SystemExit(f"regret_table: {folder} has no summary.json; give the folder of a finished reproduce or run")
+    summary = json.loads(path.read_text())
+    out: list[str] = []
+    for key, S in _scenarios(summary, folder).items():
+        out += [f"### {key}: V*(s0) = {S['V_star']:.4f}, {S['trials']} trials x {S['episodes']} episodes", "",
+                "Each learner with its own tuned values:", ""]
+        out += method_rows(S["methods"]) + [""] + comparison_rows(S.get("comparisons", []), metric) + [""]
+        B = S.get("with_baseline_hyper")
+        if B and not B.get("same_values_as_each_tuned", False):
+            out += ["Each causal learner with its baseline's values:", ""]
+            out += method_rows(B["methods"]) + [""] + comparison_rows(B.get("comparisons", []), metric) + [""]
+        contradicted = S.get("contradicted_bounds")
+        if contradicted:
+            out += [f"Contradicted bounds: {json.dumps(contradicted)[:300]}", ""]
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("folders", nargs="+", type=Path, help="run folders holding a summary.json")
+    p.add_argument("--metric", default="greedy_regret", choices=["greedy_regret", "online_regret"], help="the comparisons' metric")
+    args = p.parse_args(argv)
+    for folder in args.folders:
+        print("\n".join(report(folder, args.metric)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
