@@ -12,6 +12,7 @@ Usage::
     causalnav reproduce --trials 50 --out runs/out/r50
     causalnav run mujoco-wind --trials 50 --out runs/out/w50
     python benchmarks/regret_table.py runs/out/r50 runs/out/w50 [--metric greedy_regret]
+    python benchmarks/regret_table.py --compact runs/out/r50 runs/out/w50   # one row per scenario and setting
 """
 
 from __future__ import annotations
@@ -79,11 +80,48 @@ def report(folder: Path, metric: str) -> list[str]:
     return out
 
 
+def _ratio_cell(rows: list[dict[str, Any]], method: str | None, baseline: str | None, kind: str, ratio_of: str) -> str:
+    for c in rows:
+        if (c["kind"] == kind and c["metric"] == "greedy_regret" and c["ratio_of"] == ratio_of
+                and (method is None or (c["method"], c["baseline"]) == (method, baseline))):
+            if c["ci95"] is None:
+                return f"{c['ratio']:.2f} (no interval)"
+            lo, hi = c["ci95"]
+            mark = "" if hi < 1 or lo > 1 else " n.r."
+            who = f"{c['method']} / {c['baseline']}: " if method is None else ""
+            return f"{who}{c['ratio']:.2f} [{lo:.2f}, {hi:.2f}]{mark}"
+    return ""
+
+
+def compact(folders: list[Path], ratio_of: str) -> list[str]:
+    """One row per scenario and setting: the greedy-policy regret ratios of the paper's pairs and of best causal / best blind."""
+    out = ["| run folder: scenario | setting | trials | CBC-Q / Q | CB-UCB-Q / UCB-Q | best causal / best blind | lowest final-optimal share |",
+           "| --- | --- | ---: | --- | --- | --- | ---: |"]
+    for folder in folders:
+        summary = json.loads((folder / "summary.json").read_text())
+        for key, S in _scenarios(summary, folder).items():
+            blocks = [("each tuned", S["methods"], S.get("comparisons", []))]
+            B = S.get("with_baseline_hyper")
+            if B and not B.get("same_values_as_each_tuned", False):
+                blocks.append(("baseline's values", {**S["methods"], **B["methods"]}, B.get("comparisons", [])))
+            for setting, methods, rows in blocks:
+                worst = min(m["final_policy_optimal"] for m in methods.values())
+                out.append(f"| {folder.name}: {key} | {setting} | {S['trials']} | {_ratio_cell(rows, 'cbc_q', 'q', 'causal_vs_baseline', ratio_of)} "
+                           f"| {_ratio_cell(rows, 'cb_ucb_q', 'ucb_q', 'causal_vs_baseline', ratio_of)} "
+                           f"| {_ratio_cell(rows, None, None, 'best_causal_vs_best_blind', ratio_of)} | {100 * worst:.0f}% |")
+    return out + ["", f"(ratios of {ratio_of}s of greedy-policy regret, paired bootstrap 95% intervals over trials; n.r.: not resolved, the interval contains 1)"]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folders", nargs="+", type=Path, help="run folders holding a summary.json")
     p.add_argument("--metric", default="greedy_regret", choices=["greedy_regret", "online_regret"], help="the comparisons' metric")
+    p.add_argument("--compact", action="store_true", help="one row per scenario and setting instead of the full tables")
+    p.add_argument("--ratio-of", default="mean", choices=["mean", "median"], help="with --compact: which ratio to show")
     args = p.parse_args(argv)
+    if args.compact:
+        print("\n".join(compact(args.folders, args.ratio_of)))
+        return 0
     for folder in args.folders:
         print("\n".join(report(folder, args.metric)))
     return 0
