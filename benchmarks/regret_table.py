@@ -13,6 +13,7 @@ Usage::
     causalnav run mujoco-wind --trials 50 --out runs/out/w50
     python benchmarks/regret_table.py runs/out/r50 runs/out/w50 [--metric greedy_regret]
     python benchmarks/regret_table.py --compact runs/out/r50 runs/out/w50   # one row per scenario and setting
+    python benchmarks/regret_table.py --wide runs/out/r50 runs/out/w50      # one row per learner
 """
 
 from __future__ import annotations
@@ -112,13 +113,43 @@ def compact(folders: list[Path], ratio_of: str) -> list[str]:
     return out + ["", f"(ratios of {ratio_of}s of greedy-policy regret, paired bootstrap 95% intervals over trials; n.r.: not resolved, the interval contains 1)"]
 
 
+def wide(folders: list[Path]) -> list[str]:
+    """One row per learner, one column per scenario and setting: mean / median greedy-policy regret (share of trials ending optimal)."""
+    columns: list[tuple[str, dict[str, Any]]] = []
+    for folder in folders:
+        summary = json.loads((folder / "summary.json").read_text())
+        for key, S in _scenarios(summary, folder).items():
+            columns.append((f"{key}, each tuned", S["methods"]))
+            B = S.get("with_baseline_hyper")
+            if B and not B.get("same_values_as_each_tuned", False):
+                columns.append((f"{key}, baseline's values", {**S["methods"], **B["methods"]}))
+    learners = list(dict.fromkeys(m for _, methods in columns for m in methods))
+    out = ["| learner | " + " | ".join(c for c, _ in columns) + " |", "| --- |" + " ---: |" * len(columns)]
+    for name in learners:
+        cells = []
+        for _, methods in columns:
+            m = methods.get(name)
+            if m is None:
+                cells.append("")
+                continue
+            g = m["regret"]["greedy"]
+            share = "" if m["final_policy_optimal"] == 1.0 else f" ({100 * m['final_policy_optimal']:.0f}% optimal)"
+            cells.append(f"{_fmt(g['mean'])} / {_fmt(g['median'])}{share}")
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return out + ["", "(greedy-policy regret, mean / median over trials; every trial's final greedy policy optimal unless a share is given)"]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folders", nargs="+", type=Path, help="run folders holding a summary.json")
     p.add_argument("--metric", default="greedy_regret", choices=["greedy_regret", "online_regret"], help="the comparisons' metric")
     p.add_argument("--compact", action="store_true", help="one row per scenario and setting instead of the full tables")
+    p.add_argument("--wide", action="store_true", help="one row per learner, one column per scenario and setting")
     p.add_argument("--ratio-of", default="mean", choices=["mean", "median"], help="with --compact: which ratio to show")
     args = p.parse_args(argv)
+    if args.wide:
+        print("\n".join(wide(args.folders)))
+        return 0
     if args.compact:
         print("\n".join(compact(args.folders, args.ratio_of)))
         return 0
