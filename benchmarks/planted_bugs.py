@@ -37,6 +37,10 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/bounds/intervals.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
     "Hoeffding level not split over actions": (
         "causalnav/bounds/causal.py", "delta / (2 * joint.shape[0])", "delta / 2", BOUNDS_TESTS),
+    # The pipeline's reward bounds are batched over states since issue 10: the same bug there.
+    "Hoeffding level not split over actions (batched pipeline)": (
+        "causalnav/bounds/batched.py", "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
+        "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
     "CBC-Q without the projection": (
         "causalnav/agents/learners.py", "row[a] = lo if q < lo else (hi if q > hi else q)", "row[a] = q", ["tests/test_agents.py"]),
     "tabular env puts the context in info": (

@@ -3,12 +3,22 @@ Theorem 1 against a hand-derived value, and the naive model on pairs it has neve
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
 from scipy import stats
 
-from causalnav.bounds import interval_value_iteration, model_intervals, naive_model, paper_value_bounds, theorem1_bounds, transition_bounds
+from causalnav.bounds import (
+    interval_value_iteration,
+    model_intervals,
+    naive_model,
+    paper_value_bounds,
+    reward_bounds,
+    theorem1_bounds,
+    transition_bounds,
+)
 from causalnav.tabular.model import ContextualMDP, value_iteration
 from causalnav.tabular.observational import empirical_joints
 
@@ -32,11 +42,29 @@ def _cp_lower(k: int, n: int, level: float) -> float:
     return brentq(lambda p: stats.binom.sf(k - 1, n, p) - level, 1e-15, 1 - 1e-15, xtol=1e-14)
 
 
+def _per_state_intervals(data, support: str, delta: float):
+    """The public one-state functions at every state, each given its state's share ``delta / (2 S)``."""
+    S = data.reward_joint.shape[0]
+    sup = None if support == "global" else "observed"
+
+    def joint(j: np.ndarray, n: int) -> np.ndarray:  # an unvisited state has no joint; with n = 0 any joint gives the vacuous box
+        return j if n > 0 else np.full_like(j, 1.0 / j.size)
+
+    n = [int(c) for c in data.counts]
+    r = [reward_bounds(joint(data.reward_joint[s], n[s]), data.reward_values, support=sup, n=n[s], delta=delta / (2 * S)) for s in range(S)]
+    p = [transition_bounds(joint(data.transition_joint[s], n[s]), support=sup, n=n[s], delta=delta / (2 * S)) for s in range(S)]
+    return SimpleNamespace(r_lo=np.stack([x[0] for x in r]), r_hi=np.stack([x[1] for x in r]),
+                           p_lo=np.stack([x[0] for x in p]), p_hi=np.stack([x[1] for x in p]))
+
+
+@pytest.mark.parametrize("path", ["pipeline", "per_state"])
 @pytest.mark.parametrize("support", ["global", "observed"])
-def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support):
+def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support, path):
     """Every endpoint at every state holds at its own level: ``delta / (2 S)`` per state and bound kind, split
     over the state's endpoints (2 per action for rewards, 2 per allowed (a, s') for transitions); each endpoint
-    recomputed here from the records alone (Hoeffding's radius, Clopper-Pearson by its defining tail identity)."""
+    recomputed here from the records alone (Hoeffding's radius, Clopper-Pearson by its defining tail identity).
+    Both through the pipeline (``model_intervals``, batched over states) and through the public one-state
+    functions (``reward_bounds``, ``transition_bounds``) given the state's share of ``delta``."""
     rng = np.random.default_rng(21)
     model = random_contextual_mdp(rng, S=4, A=3, U=2, R=3)
     pi = random_confounding_policy(rng, 2, 4, 3)
@@ -46,7 +74,7 @@ def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support):
     values = model.reward_values
     data = empirical_joints(s, a, s2, r, n_states=S, n_actions=A, reward_values=values)
     delta = 0.1
-    iv = model_intervals(data, support=support, delta=delta)
+    iv = model_intervals(data, support=support, delta=delta) if path == "pipeline" else _per_state_intervals(data, support, delta)
     checked_r = checked_p = 0
     for st in range(S):
         n = n_per_state[st]
