@@ -44,8 +44,8 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "CBC-Q without the projection": (
         "causalnav/agents/learners.py", "row[a] = lo if q < lo else (hi if q > hi else q)", "row[a] = q", ["tests/test_agents.py"]),
     "tabular env puts the context in info": (
-        "causalnav/tabular/env.py", "return s2, float(r), terminated, truncated, {}",
-        "return s2, float(r), terminated, truncated, {'context': u}", ["tests/test_env_tabular.py"]),
+        "causalnav/tabular/env.py", "return s2, r, terminated, truncated, {}",
+        "return s2, r, terminated, truncated, {'context': self._context}", ["tests/test_env_tabular.py"]),
     "PointArena-v0 returns the context from reset": (
         "causalnav/sim/envs.py", "        self._draw_context()\n        return self._obs(), {}",
         "        self._draw_context()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
@@ -58,7 +58,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/experiments/scoring.py", "return None if last == len(values) - 1 else last + 2",
         "return None if last == len(values) - 1 else last + 1", ["tests/test_reproduce.py::test_episodes_to_band_definition"]),
     "trial fingerprint ignores Q_lo, Q_hi": (
-        "causalnav/experiments/trials.py", "m.absorbing, self.q_lo, self.q_hi, *env_arrays", "m.absorbing, *env_arrays", ["tests/test_trials.py"]),
+        "causalnav/experiments/trials.py", "m.absorbing, self.q_lo, self.q_hi,", "m.absorbing,", ["tests/test_trials.py"]),
     "Theorem 1 slack doubled": (
         "causalnav/bounds/paper.py", "upper = V_hi + (sum_hi_others - v_floor * others) / target_weight",
         "upper = V_hi + 2 * (sum_hi_others - v_floor * others) / target_weight", ["tests/test_bounds_levels.py", "tests/test_value_bounds.py"]),
