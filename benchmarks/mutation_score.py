@@ -3,10 +3,9 @@
 Used by ``benchmarks/mutation.sh``; not part of the test run.
 
 The core: every function of ``causalnav/bounds``, ``causalnav/agents``, ``causalnav/tabular``
-and ``causalnav/sim/discretise.py``, and the trial runner of
-``causalnav/experiments/reproduce.py`` (``TrialSpec.seeds``, ``fingerprint``, ``run_trial``,
-``load_finished``, ``run_trials``); mutmut mutates the rest of ``reproduce.py`` too, but it
-is not scored.
+and ``causalnav/sim/discretise.py``, and the trial runner ``causalnav/experiments/trials.py``
+(seeds, fingerprint, resume, atomic files, backends); mutmut also mutates
+``causalnav/experiments/scoring.py`` (see pyproject's ``[tool.mutmut]``), which is not scored.
 
 The sample: the core's mutants sorted by name (module, function, mutant number as an
 integer), then every ``k``-th one starting with the first. The same rule before and after
@@ -38,10 +37,8 @@ MUTANTS = ROOT / "mutants"
 EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.txt"
 
 CORE_MODULES = ("causalnav.bounds.", "causalnav.agents.", "causalnav.tabular.", "causalnav.sim.discretise.")
-TRIAL_RUNNER = tuple(
-    f"causalnav.experiments.reproduce.{f}__mutmut_"
-    for f in ("xǁTrialSpecǁseeds", "x_fingerprint", "x_run_trial", "x_load_finished", "x_run_trials")
-)
+# The trial runner moved out of reproduce.py into its own module (issue 7).
+TRIAL_RUNNER = ("causalnav.experiments.trials.",)
 
 KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9}  # killed, pytest internal error, timeouts, crashes
 SURVIVED = {0, 5, 33}  # survived, no tests
