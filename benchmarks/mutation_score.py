@@ -8,7 +8,8 @@ and ``causalnav/sim/discretise.py``, and the trial runner ``causalnav/experiment
 ``causalnav/experiments/scoring.py`` (see pyproject's ``[tool.mutmut]``), which is not scored.
 
 The sample: the core's mutants sorted by name (module, function, mutant number as an
-integer), then every ``k``-th one starting with the first. The same rule before and after
+integer), then every ``k``-th one starting with the first; the trial runner's mutants are
+sampled the same way on their own. The same rule before and after
 a change of tests gives comparable samples; a change of the code renumbers the mutants of
 the functions it touches.
 
@@ -67,7 +68,12 @@ def load_results() -> dict[str, int | None]:
 
 
 def sample(names, every: int) -> list[str]:
-    return sorted(names, key=_key)[::every]
+    """Every ``every``-th mutant by name, the trial runner's drawn apart: so that adding it to the
+    core (it moved to its own module) left the sample of the other modules as it was."""
+    names = list(names)
+    runner = [n for n in names if n.startswith(TRIAL_RUNNER)]
+    rest = [n for n in names if not n.startswith(TRIAL_RUNNER)]
+    return sorted(rest, key=_key)[::every] + sorted(runner, key=_key)[::every]
 
 
 def load_equivalent() -> dict[str, str]:
