@@ -4,12 +4,14 @@ lines ignored (line numbers still physical), and a repeated column refused."""
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 
 import numpy as np
 import pytest
 
 from causalnav.experiments.config import load_run_config
+from causalnav.tabular import dataset as dataset_module
 from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.scenario import build_model
@@ -118,3 +120,130 @@ def test_an_unknown_column_lists_the_allowed_ones(tmp_path, scenario):
     (tmp_path / "u.csv").write_text("x,y,action,next_x,next_y,reward,wind\n0,0,1,0,1,-1,1\n")
     with pytest.raises(DatasetError, match=r"columns are x, y, action, next_x, next_y, reward and optionally episode, t"):
         load_dataset(tmp_path / "u.csv", scenario.arena)
+
+
+FULL_HEADER = "x,y,action,next_x,next_y,reward,episode,t,terminated,truncated\n"
+# Every spelling of a flag, x = 0, state 0 and action 1 (up): all well-formed.
+FULL_ROWS = [
+    "0,0,1,0,1,-1,0,0,false,0",
+    "0,1,2,1,1,-1,0,1,FALSE,0",
+    "1,1,4,0,1,-1,0,2,0,False",
+    "0,1,1,0,2,-1,0,3,0,0",
+    "0,2,1,0,3,-1,0,4,0,0",
+    "0,3,1,0,4,10,0,5,True,0",
+    "0,0,3,0,0,-1,1,0,0,1",
+    "0,0,4,0,0,-1,1,1,0,true",
+]
+
+
+def _full_file(tmp_path):
+    path = tmp_path / "full.csv"
+    path.write_text(FULL_HEADER + "\n".join(FULL_ROWS) + "\n")
+    return path
+
+
+def _expected_full(arena):
+    fields = [r.split(",") for r in FULL_ROWS]
+    flag = lambda v: v.lower() in ("1", "true")  # noqa: E731
+    return {
+        "state": [arena.state_index((int(f[0]), int(f[1]))) for f in fields],
+        "action": [int(f[2]) - 1 for f in fields],
+        "next_state": [arena.state_index((int(f[3]), int(f[4]))) for f in fields],
+        "reward": [float(f[5]) for f in fields],
+        "episode": [int(f[6]) for f in fields],
+        "terminated": [flag(f[8]) for f in fields],
+        "truncated": [flag(f[9]) for f in fields],
+    }
+
+
+def _check_full(back, arena):
+    for f, want in _expected_full(arena).items():
+        np.testing.assert_array_equal(getattr(back, f), want, err_msg=f)
+    assert back.terminated.dtype == bool and back.truncated.dtype == bool
+    assert all(getattr(back, f).dtype.kind == "i" for f in ("state", "action", "next_state", "episode"))
+
+
+def test_a_well_formed_file_never_needs_the_row_by_row_reader(tmp_path, scenario, monkeypatch):
+    """The whole-column reader takes every well-formed file (all columns, any flag spelling, cell [0, 0], action 1);
+    the slow row-by-row reader is only there to name a bad field."""
+    def slow(*args, **kwargs):
+        raise AssertionError("a well-formed file fell back to the row-by-row reader")
+    monkeypatch.setattr(dataset_module, "_parse_slow", slow)
+    back = load_dataset(_full_file(tmp_path), scenario.arena, terminal=scenario.model.absorbing)
+    _check_full(back, scenario.arena)
+
+
+def test_the_row_by_row_reader_reads_the_same_records(tmp_path, scenario, monkeypatch):
+    path = _full_file(tmp_path)
+    fast = load_dataset(path, scenario.arena, terminal=scenario.model.absorbing)
+    monkeypatch.setattr(dataset_module, "_parse_fast", lambda *args, **kwargs: None)
+    slow = load_dataset(path, scenario.arena, terminal=scenario.model.absorbing)
+    _check_full(fast, scenario.arena)
+    _check_full(slow, scenario.arena)
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("x,y,action,next_x,next_y,reward\na,0,1,0,1,-1\n", r"line 2: field 'x' is 'a', not a whole number"),
+        ("x,y,action,next_x,next_y,reward,t\n0,0,1,0,1,-1,-1\n", r"line 2: field 't' is '-1'; steps are numbered from 0"),
+        ("x,y,action,next_x,next_y,reward,t\n0,0,1,0,1,-1,0\n0,1,1,0,2,-1,x\n", r"line 3: field 't' is 'x', not a whole number"),
+        ("x,y,action,next_x,next_y,reward,truncated\n0,0,1,0,1,-1,maybe\n", r"line 2: field 'truncated' is 'maybe'; write 0 or 1"),
+        ("x,y,action,next_x,next_y,reward,terminated\n0,0,1,0,1,-1,yes\n", r"line 2: field 'terminated' is 'yes'; write 0 or 1"),
+    ],
+)
+def test_a_bad_optional_or_x_field_is_named_with_its_line(tmp_path, scenario, text, message):
+    (tmp_path / "o.csv").write_text(text)
+    with pytest.raises(DatasetError, match=message):
+        load_dataset(tmp_path / "o.csv", scenario.arena)
+
+
+def test_a_utf16_file_is_named_as_such(tmp_path, scenario):
+    (tmp_path / "w.csv").write_bytes("x,y,action,next_x,next_y,reward\n0,0,1,0,1,-1\n".encode("utf-16"))
+    with pytest.raises(DatasetError, match=r"w\.csv: the file is UTF-16 or UTF-32; save it as UTF-8"):
+        load_dataset(tmp_path / "w.csv", scenario.arena)
+
+
+def test_a_comment_in_another_encoding_is_skipped_and_lines_still_count(tmp_path, scenario):
+    body = b"# caf\xe9 log, exported in Latin-1\n\nx,y,action,next_x,next_y,reward\n0,0,1,0,1,-1\n0,1,2,1,1,-1\n"
+    (tmp_path / "l.csv").write_bytes(body)
+    back = load_dataset(tmp_path / "l.csv", scenario.arena)
+    a = scenario.arena
+    assert back.state.tolist() == [a.state_index((0, 0)), a.state_index((0, 1))]
+    assert back.next_state.tolist() == [a.state_index((0, 1)), a.state_index((1, 1))]
+    assert back.action.tolist() == [0, 1]
+    (tmp_path / "m.csv").write_bytes(body + b"0,0,7,0,1,-1\n")
+    with pytest.raises(DatasetError, match=r"line 6: field 'action' is 7"):
+        load_dataset(tmp_path / "m.csv", scenario.arena)
+    (tmp_path / "n.csv").write_bytes(body + b"0,0,1,0,1,\xff\n")
+    with pytest.raises(DatasetError, match=r"line 6: byte 0xff is not UTF-8"):
+        load_dataset(tmp_path / "n.csv", scenario.arena)
+
+
+def test_a_gzipped_file_over_the_size_limit_is_refused(tmp_path, scenario, monkeypatch):
+    text = b"x,y,action,next_x,next_y,reward\n0,0,1,0,1,-1\n0,1,2,1,1,-1\n"
+    (tmp_path / "g.csv.gz").write_bytes(gzip.compress(text))
+    monkeypatch.setattr(dataset_module, "MAX_GZIP_BYTES", len(text))
+    assert len(load_dataset(tmp_path / "g.csv.gz", scenario.arena)) == 2
+    monkeypatch.setattr(dataset_module, "MAX_GZIP_BYTES", len(text) - 1)
+    with pytest.raises(DatasetError, match=rf"decompresses to more than {len(text) - 1} bytes"):
+        load_dataset(tmp_path / "g.csv.gz", scenario.arena)
+
+
+TERM_HEADER = "x,y,action,next_x,next_y,reward,terminated\n"
+
+
+@pytest.mark.parametrize(
+    "rows,declared,message",
+    [
+        (["0,3,1,0,4,10,0"], True, r"line 2: the record enters \[0, 4\], a terminal state of the config, but says terminated = 0"),
+        (["0,3,1,0,4,10,1", "0,3,1,0,4,10,0"], False, r"line 3: the record enters \[0, 4\], a state .*line 2 marks terminated, but says terminated = 0"),
+        (["0,4,3,0,3,-1,0"], True, r"line 2: the record starts in \[0, 4\], a terminal state of the config \(a goal or scenario\.terminal\)"),
+        (["0,3,1,0,4,10,1", "0,4,3,0,3,-1,0"], False, r"line 3: the record starts in \[0, 4\], marked terminated by .*line 2"),
+    ],
+)
+def test_a_terminated_column_is_checked_against_the_terminal_cells(tmp_path, scenario, rows, declared, message):
+    (tmp_path / "t.csv").write_text(TERM_HEADER + "\n".join(rows) + "\n")
+    terminal = scenario.model.absorbing if declared else None
+    with pytest.raises(DatasetError, match=message):
+        load_dataset(tmp_path / "t.csv", scenario.arena, terminal=terminal)

@@ -75,3 +75,21 @@ def test_a_declared_terminal_cell_is_absorbing_and_checked(tmp_path):
     (tmp_path / "d.csv").write_text("x,y,action,next_x,next_y,reward\n1,0,1,1,1,-1\n1,1,1,1,2,-1\n")
     with pytest.raises(DatasetError, match=r"line 3: the record starts in \[1, 1\]"):
         load_dataset(tmp_path / "d.csv", sc.arena, reward_values=sc.model.reward_values, terminal=sc.model.absorbing)
+
+
+def test_a_record_outside_the_declared_support_is_named_with_the_declared_radius(tmp_path):
+    """Through the dataset loader: the line, the pair, and the radius declared at the record's cell."""
+    (tmp_path / "s.csv").write_text("x,y,action,next_x,next_y,reward\n0,0,1,0,1,-1\n0,0,2,2,0,-1\n")
+    radius = np.ones(ARENA.n_states, dtype=int)
+    radius[ARENA.state_index((1, 1))] = 3  # elsewhere, so only the record's own cell's radius may be named
+    with pytest.raises(DatasetError, match=r"line 3: transition \[0, 0\] --right--> \[2, 0\] leaves the declared support "
+                                           r"\(declared radius 1 at \[0, 0\]\): the next cell is 2 moves away"):
+        load_dataset(tmp_path / "s.csv", ARENA, support=support_mask(ARENA, radius), support_radius=radius)
+
+
+def test_terminated_flags_given_as_zeros_and_ones_mark_the_same_states_as_booleans():
+    next_state = np.array([3, 5, 7])
+    as_bool = terminal_states(ARENA.n_states, None, next_state, np.array([False, True, True]))
+    as_int = terminal_states(ARENA.n_states, None, next_state, np.array([0, 1, 1]))
+    assert set(np.flatnonzero(as_bool)) == {5, 7}
+    np.testing.assert_array_equal(as_int, as_bool)
