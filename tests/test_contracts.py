@@ -61,6 +61,19 @@ GOAL = GoalSpec(label="R", reward=1.0, hit_probability=(0.5, 0.5))
         (lambda: parse_map("..S\n.?."), r"map row 2, column 2: unknown character '\?'"),
         (lambda: parse_map("...\n..."), r"exactly one start cell 'S', found 0"),
         (lambda: parse_map("\n  \n"), r"the map is empty"),
+        (lambda: parse_map(""), r"the map is empty: give one line per row, '#' for walls, '\.' for free cells, 'S' for the start"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=()),
+         r"goals is empty: give at least one \[\[scenario.goals\]\] table"),
+        (lambda: ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL, GoalSpec("G", 1.0, (0.5, 0.5)), GoalSpec("G", 2.0, (0.5, 0.5)))),
+         r"two goals share the label 'G': give each goal its own map letter"),
+        (lambda: ScenarioConfig(name="s", map="R..\n.?.\n.S.", gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,)),
+         r"^map: map row 2, column 2: unknown character '\?'"),
+        (lambda: ScenarioConfig(name="s", map="R#.\n...\n.S.", gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,), slips=(SlipSpec((1, 2), 1, (0.5, 0.5), 3),)),
+         r"slip at \[1, 2\]: not a free cell of the 3x3 map \(a wall or outside\)"),
+        (lambda: ScenarioConfig(name="s", map="R" + "." * 39 + "\n" + ("." * 40 + "\n") * 38 + "S" + "." * 39, gamma=0.9,
+                                context_prior=(0.5, 0.5), goals=(GOAL,)),
+         r"the map has 1600 free cells: the dense tabular model would hold 6.14e\+07 reward entries"),
+        (lambda: DemonstratorConfig(epsilon=1.5), r"demonstrator.epsilon must lie in \[0, 1\], got 1.5"),
         (lambda: parse_map(MAP).labelled("G"), r"the map has no cell labelled 'G'; labels present: \['R'\]"),
     ],
 )
@@ -206,3 +219,23 @@ def test_reset_draws_the_start_state_from_the_start_distribution():
     firsts = np.array([env.reset()[0] for _ in range(n)])
     assert set(firsts.tolist()) == {0, 1}
     assert abs(firsts.mean() - 0.75) <= 5 * np.sqrt(0.75 * 0.25 / n)
+
+
+def test_a_generated_maze_keeps_its_source_and_a_labelled_slip_becomes_its_cell():
+    from causalnav.tabular.maze import MazeMap, generate_maze
+
+    source = MazeMap(generator="maze", size=(9, 9), seed=1)
+    goals = (GoalSpec("R", 1.0, (0.5, 0.5)), GoalSpec("G", 2.0, (0.5, 0.5)))
+    cfg = ScenarioConfig(name="maze", map=source, gamma=0.9, context_prior=(0.5, 0.5), goals=goals,
+                         slips=(SlipSpec("1", 1, (0.5, 0.5), 3),))
+    assert cfg.map_source == source and cfg.map == generate_maze(source).text
+    (cell,) = parse_map(cfg.map).labelled("1")
+    assert tuple(cfg.slips[0].state) == tuple(cell)
+
+
+def test_the_timing_override_reaches_both_model_builders():
+    cfg = ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), goals=(GOAL,))
+    assert cfg.context_timing == "per_episode"
+    for sparse in (False, True):
+        assert build_model(cfg, timing="per_step", sparse=sparse).model.timing == "per_step"
+        assert build_model(cfg, sparse=sparse).model.timing == "per_episode"
