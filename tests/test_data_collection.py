@@ -149,3 +149,30 @@ def test_environment_timing_override_and_bad_arguments_named():
     env = TabularArenaEnv(model=model, render_mode="ansi")
     env.reset(seed=0)
     assert env.render() == f"t=0 state={env._state}\n"
+
+
+def test_sparse_empirical_joints_equal_the_dense_ones():
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(3)
+    s, a, s2 = rng.integers(0, 4, 40), rng.integers(0, 2, 40), rng.integers(0, 4, 40)
+    r = rng.choice([-1.0, 5.0], 40)
+    values = np.array([-1.0, 0.0, 5.0])
+    dense = empirical_joints(s, a, s2, r, n_states=5, n_actions=2, reward_values=values, sparse=False)
+    sparse = empirical_joints(s, a, s2, r, n_states=5, n_actions=2, reward_values=values, sparse=True)
+    assert sp.issparse(sparse.transition_joint) and sparse.transition_joint.shape == (10, 5)
+    np.testing.assert_allclose(sparse.transition_joint.toarray().reshape(5, 2, 5), dense.transition_joint)
+    np.testing.assert_array_equal(sparse.reward_values, values)
+    np.testing.assert_allclose(sparse.reward_joint, dense.reward_joint)
+    np.testing.assert_array_equal(sparse.counts, dense.counts)
+
+
+def test_swapping_the_contexts_reverses_only_the_rule_at_that_cell():
+    from causalnav.tabular.demonstrator import with_contexts_swapped
+
+    demo = load_run_config("paper-transition").demonstrator
+    (first, second) = demo.rules
+    swapped = with_contexts_swapped(demo, first.state)
+    assert swapped.rules[0].state == first.state and swapped.rules[0].actions == tuple(reversed(first.actions))
+    assert swapped.rules[1] == second
+    assert with_contexts_swapped(demo, (2, 2)) is None

@@ -59,6 +59,8 @@ def test_layouts_reproduce_the_printed_policies_under_value_iteration():
     mismatches = check_rules_against_value_iteration(build_model(reward.scenario), reward.demonstrator)
     # Only the printed 'up' at [1, 4] under u = 1, a bump into the border; it leaves P(a = 4 | [1, 4]) unchanged.
     assert [(m.state, m.context, m.configured) for m in mismatches] == [([1, 4], 1, 1)]
+    # With no tolerance an action attaining the maximum still counts as optimal.
+    assert check_rules_against_value_iteration(build_model(trans.scenario), trans.demonstrator, tol=0.0) == []
 
 
 def test_lp_method_gives_the_same_tables(tables):
