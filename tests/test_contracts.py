@@ -239,3 +239,11 @@ def test_the_timing_override_reaches_both_model_builders():
     for sparse in (False, True):
         assert build_model(cfg, timing="per_step", sparse=sparse).model.timing == "per_step"
         assert build_model(cfg, sparse=sparse).model.timing == "per_episode"
+
+
+def test_rewards_typed_as_whole_numbers_give_a_float_alphabet():
+    cfg = ScenarioConfig(name="s", map=MAP, gamma=0.9, context_prior=(0.5, 0.5), step_reward=0,
+                         goals=(GoalSpec("R", 2, (0.5, 0.5), miss_reward=-1),))
+    for sparse in (False, True):
+        values = build_model(cfg, sparse=sparse).model.reward_values
+        assert values.dtype == np.float64 and values.tolist() == [-1.0, 0.0, 2.0]

@@ -220,6 +220,7 @@ def test_macro_steps_lift_to_records_with_integer_fields():
     assert with_ep.episode.tolist() == [4, 4] and with_ep.episode.dtype.kind == "i"
     empty = lift_macro_steps(arena, 1.0, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
     assert len(empty) == 0 and empty.state.dtype.kind == "i"
+    assert all(len(getattr(empty, f)) == 0 for f in ("state", "action", "next_state", "reward", "episode"))
 
 
 class _GridStepper:
@@ -324,3 +325,67 @@ def test_positions_map_to_the_cell_whose_centre_is_nearest(cell_size):
     for outside in ([5.0, 2.0], [-1.0, 2.0], [2.0, 5.0], [2.0, -1.0]):
         with pytest.raises(ValueError, match="left the arena"):
             states_of(arena, np.array([outside]) * cell_size, cell_size)
+
+
+def test_a_bound_equal_to_the_truth_covers_it():
+    from causalnav.bounds import ModelIntervals
+    from causalnav.sim.discretise import bounds_coverage
+    from causalnav.tabular.scenario import build_model
+
+    sc = build_model(load_run_config("paper-transition").scenario)
+    P_bar, r_bar = sc.model.marginal()
+    live = int((~sc.model.absorbing).sum()) * sc.model.n_actions
+    tight = ModelIntervals(r_bar.copy(), r_bar.copy(), P_bar.copy(), P_bar.copy())
+    assert bounds_coverage(sc.model, tight, sc.arena, tol=0.0) == {"pairs": live, "covered": live, "uncovered": []}
+    assert bounds_coverage(sc.model, tight, sc.arena)["covered"] == live
+
+
+def test_off_centre_means_strictly_further_than_the_tolerance():
+    from causalnav.sim.discretise import off_centre_rate
+
+    ends = np.array([[0.25, 0.0], [2.0, 1.5], [3.0, 3.0], [1.0, 0.5]])  # offsets 0.25, 0.5, 0, 0.5
+    assert off_centre_rate(ends, 1.0, 0.25) == 0.5
+    assert off_centre_rate(ends, 1.0, 0.5) == 0.0
+    assert off_centre_rate(np.zeros((0, 2)), 1.0, 0.25) == 0.0
+
+
+def test_a_position_outside_the_arena_is_named_even_after_one_in_state_zero():
+    from causalnav.sim.discretise import states_of
+
+    arena = parse_map("R...G\n.###.\n.....\n.....\n..S..")
+    assert arena.state_index((0, 0)) == 0
+    with pytest.raises(ValueError, match=r"position \[5\.0, 2\.0\] lies in no free cell \(cell \[5, 2\]\)"):
+        states_of(arena, np.array([[0.0, 0.0], [5.0, 2.0]]), 1.0)
+
+
+class _OffCentreStepper(_GridStepper):
+    """The grid stepper, but every macro-step ends a little off its cell's centre (within the cell)."""
+
+    def step(self, start, vel, target, breeze, gust):
+        end, _, _ = super().step(start, vel, target, breeze, gust)
+        return end + 0.2 * self.cs, None, None
+
+
+def test_the_off_centre_rate_counts_every_context():
+    from causalnav.sim.discretise import estimate_lifted_model
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    assert 0.2 * np.sqrt(2) * cfg.mujoco.cell_size > cfg.mujoco.centre_tolerance
+    lm = estimate_lifted_model(task, _OffCentreStepper(task.arena, cfg.mujoco.cell_size, 10.0), rollouts=3, rng=np.random.default_rng(0))
+    assert task.n_contexts == 2 and lm.off_centre_rate == 1.0
+
+
+def test_the_lifted_model_has_the_same_float_prior_as_the_tabular_one():
+    from causalnav.sim.discretise import lifted_scenario
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config("mujoco-wind")
+    scen = dataclasses.replace(cfg.scenario, context_prior=(0, 1))  # typed as whole numbers
+    task = ArenaTask.build(scen, cfg.mujoco)
+    S = task.arena.n_states
+    counts = np.zeros((2, S, 4, S))
+    counts[:, np.arange(S), :, np.arange(S)] = 1.0  # every move stays put
+    lifted = lifted_scenario(task, counts).model
+    assert lifted.rho.dtype == build_model(scen).model.rho.dtype == np.float64
+    np.testing.assert_array_equal(lifted.rho, [0.0, 1.0])
