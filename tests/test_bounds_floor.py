@@ -4,6 +4,7 @@ confounded problems and on sampled data, exact at f = 0, point-identified at P(a
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -16,8 +17,10 @@ from causalnav.bounds.causal import resolve_support
 from causalnav.bounds.floor import (
     InfeasibleFloorError,
     _TypeLP,
+    check_behaviour_floor,
     floor_reward_bounds,
     floor_transition_bounds,
+    interventional_box,
     joint_box,
     type_lp_reward_bounds,
     type_lp_transition_bounds,
@@ -365,3 +368,110 @@ def test_the_sensitivity_sweep_writes_a_curve_that_reads_back(tmp_path):
     assert widths[0] > widths[1] > widths[2]
     assert all(float(r["V_lo"]) - 1e-8 <= float(r["V_star"]) <= float(r["V_hi"]) + 1e-8 for r in rows[:3])
     assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+# --- edges of the tolerances and the error reports --------------------------------------------
+
+
+def test_a_floor_within_rounding_of_one_over_a_is_accepted_as_one_over_a():
+    assert check_behaviour_floor(0.25 + 1e-12, 4) == 0.25
+    assert check_behaviour_floor(1 / 3, 3) == 1 / 3
+    with pytest.raises(ValueError, match=r"behaviour_floor must lie in \[0, 1/A\]"):
+        check_behaviour_floor(0.25 + 1e-9, 4)
+
+
+def test_bounds_stay_in_the_actions_own_range_at_the_edge_of_the_ceiling_tolerance():
+    """P(a0) a hair above the ceiling c = 1 - (A - 1) f (inside the tolerance): a0's bounds stay at its only
+    outcome, not above it, even though another action sees a larger outcome."""
+    f, eps = 0.25, 4e-10
+    reward_joint = np.array([[eps, 0.75 + eps, 0.0], [0.0, 0.0, 0.25 - 2 * eps]])
+    support = np.array([[True, True, False], [False, False, True]])
+    lo, hi = reward_bounds(reward_joint, np.array([0.5, 1.0, 2.0]), support=support, behaviour_floor=f)
+    assert lo[0] <= 1.0 and hi[0] <= 1.0 and lo[0] == pytest.approx(1.0)
+    assert 2.0 <= lo[1] <= hi[1] <= 2.0
+    joint = np.array([[0.75 + eps, 0.0], [0.0, 0.25 - eps]])
+    plo, phi = transition_bounds(joint, support="observed", behaviour_floor=f)
+    assert np.all(plo <= 1.0) and np.all(phi <= 1.0) and np.all(plo >= 0.0)
+    np.testing.assert_allclose(plo, np.eye(2), atol=1e-8)
+    np.testing.assert_allclose(phi, np.eye(2), atol=1e-8)
+
+
+def test_a_contradicted_exact_floor_is_said_to_be_contradicted_in_the_data():
+    joint = np.array([[0.05, 0.15], [0.3, 0.1], [0.2, 0.2]])
+    with pytest.raises(InfeasibleFloorError, match=r"below the behaviour floor 0.25 in the data; the data admit a floor of at most 0.2\b") as err:
+        reward_bounds(joint, np.array([0.0, 1.0]), behaviour_floor=0.25)
+    assert (err.value.p_action, err.value.floor) == (pytest.approx(0.2), 0.25)
+
+
+def test_a_box_over_the_ceiling_is_reported_with_the_plug_in_frequency_and_the_floor():
+    """Called on a box without ``finite``, the ceiling error names the plug-in P(a | s) and no confidence bound."""
+    mask = np.ones((3, 2), dtype=bool)
+    plug_in = np.array([[0.9, 0.0], [0.05, 0.0], [0.05, 0.0]])
+    L, U = plug_in - 0.02 * mask, plug_in + 0.1 * mask
+    with pytest.raises(InfeasibleFloorError, match=r"action index 0: .*P\(a \| s\) = 0.9, above 1 - \(A - 1\) f = 0.8, ") as err:
+        interventional_box(np.clip(L, 0, None), U, mask, 0.1, plug_in=plug_in)
+    assert "confidence" not in str(err.value) and "in the data" in str(err.value)
+    assert (err.value.action, err.value.p_action, err.value.floor) == (0, pytest.approx(0.9), 0.1)
+
+
+def test_the_advised_floor_is_the_largest_the_confidence_box_admits():
+    """From 200 records with P(a0) = 0.9 the ceiling binds: the error names the plug-in frequency, and the floor
+    it advises is admitted while a slightly larger one is refused."""
+    joint = np.array([[0.9, 0.0], [0.05, 0.0], [0.05, 0.0]])
+    values = np.array([0.0, 1.0])
+    with pytest.raises(InfeasibleFloorError, match=r"P\(a \| s\) = 0.9 \(lower confidence bound [\d.]+\), above .*beyond sampling error") as err:
+        reward_bounds(joint, values, n=200, delta=0.05, behaviour_floor=0.1)
+    assert err.value.p_action == pytest.approx(0.9) and err.value.floor == 0.1
+    advised = float(re.search(r"at most ([\d.e-]+);", str(err.value)).group(1))
+    assert 0.0 < advised < 0.1
+    reward_bounds(joint, values, n=200, delta=0.05, behaviour_floor=advised * (1 - 1e-3))
+    with pytest.raises(InfeasibleFloorError):
+        reward_bounds(joint, values, n=200, delta=0.05, behaviour_floor=advised * 1.01)
+
+
+def test_finite_sample_contradictions_are_beyond_sampling_error_for_transitions_and_the_lp():
+    joint = np.array([[0.01, 0.01], [0.38, 0.2], [0.2, 0.2]])  # P(a0) = 0.02 from 2000 records
+    with pytest.raises(InfeasibleFloorError, match="below the behaviour floor 0.1 beyond sampling error") as err:
+        transition_bounds(joint, n=2000, delta=0.05, behaviour_floor=0.1)
+    assert err.value.p_action == pytest.approx(0.02)
+    box = joint_box(joint, np.ones(joint.shape, dtype=bool), n=2000, delta=0.05)
+    with pytest.raises(InfeasibleFloorError, match=r"P\(a \| s\) = 0.02 \(upper confidence bound .*beyond sampling error") as err:
+        type_lp_reward_bounds(joint, np.array([0.0, 1.0]), behaviour_floor=0.1, box=box)
+    assert err.value.p_action == pytest.approx(0.02)
+    with pytest.raises(InfeasibleFloorError, match=r"P\(a \| s\) = 0.02 \(upper confidence bound .*beyond sampling error") as err:
+        type_lp_transition_bounds(joint, behaviour_floor=0.1, box=box, state=3)
+    assert (err.value.state, err.value.p_action) == (3, pytest.approx(0.02))
+
+
+def test_the_type_lp_names_the_state_when_no_demonstrator_fits_the_box():
+    """Every action's share fits its floor, but the box's lower ends sum past one: the LP is infeasible."""
+    L = np.full((2, 2), 0.3)
+    joint = np.full((2, 2), 0.25)
+    for f in (0.0, 0.2):
+        with pytest.raises(InfeasibleFloorError, match=r"^state 7: no demonstrator obeying the behaviour floor fits the data") as err:
+            type_lp_transition_bounds(joint, behaviour_floor=f, box=(L, L + 0.05), state=7)
+        assert err.value.state == 7
+        with pytest.raises(InfeasibleFloorError, match=r"^this state: no demonstrator") as err:
+            type_lp_reward_bounds(joint, np.array([0.0, 1.0]), behaviour_floor=f, box=(L, L + 0.05))
+        assert err.value.state is None
+
+
+def test_the_type_lp_names_the_joint_it_refuses():
+    with pytest.raises(ValueError, match=r"^transition joint must sum to one"):
+        type_lp_transition_bounds(np.full((2, 2), 0.3))
+    with pytest.raises(ValueError, match=r"^reward joint must be finite and non-negative"):
+        type_lp_reward_bounds(np.array([[1.2, -0.2]]), np.array([0.0, 1.0]))
+
+
+def test_finite_sample_floor_bounds_on_an_observed_support_with_gaps_contain_the_box_lp():
+    joint = np.array([[0.3, 0.0, 0.1], [0.0, 0.25, 0.05], [0.1, 0.2, 0.0]])
+    values = np.array([0.0, 0.5, 1.0])
+    mask = resolve_support(joint, "observed")
+    L, U = joint_box(joint, mask, n=500, delta=0.05)
+    assert L.dtype == float and U.dtype == float
+    assert np.all(L[~mask] == 0) and np.all(U[~mask] == 0) and np.all(L <= joint) and np.all(joint <= U)
+    lo, hi = reward_bounds(joint, values, support="observed", n=500, delta=0.05, behaviour_floor=0.1)
+    lp_lo, lp_hi = type_lp_reward_bounds(joint, values, support=mask, behaviour_floor=0.1, box=(L, U))
+    assert np.all(lo <= lp_lo + 1e-7) and np.all(lp_hi <= hi + 1e-7)
+    plo, phi = transition_bounds(joint, support="observed", n=500, delta=0.05, behaviour_floor=0.1)
+    assert np.all(plo[~mask] == 0) and np.all(phi[~mask] == 0) and np.all(plo <= phi)
