@@ -274,3 +274,57 @@ def test_unknown_method_is_named():
     kernel = as_successor_intervals(np.ones((1, 1, 1)), np.ones((1, 1, 1)))
     with pytest.raises(ValueError, match="method must be"):
         interval_value_iteration(np.zeros((1, 1)), np.zeros((1, 1)), kernel, kernel, 0.9, method="magic")
+
+
+def test_batched_bounds_name_the_bad_state_and_the_offence():
+    joint = np.zeros((3, 2, 2))
+    joint[:, 0, 0] = 1.0
+    bad = joint.copy()
+    bad[1, 0, 0], bad[1, 1, 1] = 1.2, -0.2
+    with pytest.raises(ValueError, match=r"^reward joint at state 1 must be finite and non-negative"):
+        reward_bounds_all(bad, np.array([0.0, 1.0]))
+    bad = joint.copy()
+    bad[2, 1, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^transition joint at state 2 must be finite and non-negative"):
+        transition_bounds_all(bad)
+    # State 0 also has a padding slot, but only state 1 puts mass on one.
+    with pytest.raises(ValueError, match=r"^transition joint at state 1 puts mass on a padding slot"):
+        transition_bounds_all(np.array([[[0.0, 1.0]], [[1.0, 0.0]]]), valid=np.array([[False, True], [False, True]]))
+    with pytest.raises(ValueError, match=r"^reward joint at state 0: outcome 1 has observed mass 0.5 under action index 1 but the support excludes it"):
+        reward_bounds_all(np.array([[[0.5, 0.0], [0.0, 0.5]]]), np.array([0.0, 1.0]), support=np.array([True, False]))
+    with pytest.raises(ValueError, match=r"^transition joint at state 0: outcome 1 has observed mass 0.5"):
+        transition_bounds_all(np.array([[[0.5, 0.0], [0.0, 0.5]]]), support=np.array([True, False]))
+    with pytest.raises(ValueError, match=r"^support must be None, 'observed' or a boolean mask, got 'seen'"):
+        transition_bounds_all(joint, support="seen")
+    with pytest.raises(ValueError, match=r"^values must have shape \(2,\), got \(3,\)"):
+        reward_bounds_all(joint, np.zeros(3))
+    with pytest.raises(ValueError, match=r"^delta must lie in \(0, 1\), got 1.5"):
+        transition_bounds_all(joint, n=10, delta=1.5)
+
+
+def test_batched_bounds_take_a_per_state_support_mask():
+    """A support of shape (S, K) (S different from A) is each state's own mask, for every action."""
+    rng = np.random.default_rng(3)
+    S, A, K = 4, 2, 4
+    sup = rng.random((S, K)) > 0.4
+    sup[:, 0] = True
+    joint = _random_joints(rng, S, A, K) * sup[:, None, :]
+    joint[joint.sum((1, 2)) == 0, 0, 0] = 1.0
+    joint /= joint.sum((1, 2), keepdims=True)
+    p_lo, p_hi = transition_bounds_all(joint, support=sup)
+    for s in range(S):
+        lo, hi = transition_bounds(joint[s], support=sup[s])
+        np.testing.assert_allclose(p_lo[s], lo, atol=1e-12)
+        np.testing.assert_allclose(p_hi[s], hi, atol=1e-12)
+
+
+def test_batched_transition_bounds_on_a_long_outcome_list_equal_the_per_state_ones():
+    """257 allowed outcomes (more than a small integer type counts): no action has a single outcome."""
+    rng = np.random.default_rng(2)
+    S, A, K = 2, 2, 257
+    joint = _random_joints(rng, S, A, K, zeros=False)
+    p_lo, p_hi = transition_bounds_all(joint)
+    for s in range(S):
+        lo, hi = transition_bounds(joint[s])
+        np.testing.assert_allclose(p_lo[s], lo, atol=1e-12)
+        np.testing.assert_allclose(p_hi[s], hi, atol=1e-12)
