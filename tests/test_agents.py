@@ -237,3 +237,58 @@ def test_q_hyper_validation(bad):
 def test_ucb_hyper_validation(bad):
     with pytest.raises(ValueError):
         UCBQHyper(**bad)
+
+
+def test_make_agent_names_the_hyperparameter_kind_it_was_given():
+    kw = dict(n_states=4, n_actions=4, gamma=0.9, reward_range=(-1.0, 4.0), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"^learner 'ucb_q' takes UCBQHyper, got QLearningHyper$"):
+        make_agent("ucb_q", hyper=Q_HYPER, **kw)
+
+
+def test_comparisons_pair_only_learners_chosen_together_with_their_baseline():
+    from causalnav.agents.registry import comparisons
+
+    assert comparisons(["q", "cbc_q", "cb_ucb_q"]) == [("q", "cbc_q")]
+    assert comparisons(["cbc_q", "ucb_q"]) == []
+    assert comparisons(["ucb_q", "cb_ucb_q", "q"]) == [("ucb_q", "cb_ucb_q")]
+
+
+def test_the_first_q_learning_step_replaces_the_initial_value_by_the_target():
+    """alpha_n = n ** -omega: the first visit has alpha = 1, the second alpha = 2 ** -omega."""
+    agent = make_agent("q", n_states=2, n_actions=2, gamma=0.9, hyper=Q_HYPER, reward_range=(-1.0, 4.0),
+                       rng=np.random.default_rng(0))
+    agent.Q[1] = [2.0, 3.0]
+    agent.update(0, 1, 1.0, 1, False)
+    assert agent.N[0][1] == 1 and agent.Q[0][1] == pytest.approx(1.0 + 0.9 * 3.0)
+    agent.update(0, 1, 0.0, 1, True)
+    assert agent.N[0][1] == 2 and agent.Q[0][1] == pytest.approx(3.7 + 2 ** -0.7 * (0.0 - 3.7))
+
+
+def _cb_ucb_on_one_terminal_pair(reward: float, *, running_minimum: bool, steps: int = 3000):
+    """CB-UCB-Q fed ``steps`` terminal steps of (0, 0) with a fixed reward; Q(0, 0) bounded by [0.2, 0.5], state 1's bounds high."""
+    hyper = UCBQHyper(bonus_scale=0.0005, horizon=5.0, running_minimum=running_minimum)
+    lo, hi = np.array([[0.2, 0.2], [5.0, 5.0]]), np.array([[0.5, 0.5], [6.0, 6.0]])
+    agent = make_agent("cb_ucb_q", n_states=2, n_actions=2, gamma=0.9, hyper=hyper, q_bounds=(lo, hi), reward_range=(0.0, 1.0),
+                       rng=np.random.default_rng(0))
+    for _ in range(steps):
+        agent.update(0, 0, reward, 1, True)
+    return agent
+
+
+@pytest.mark.parametrize("running_minimum", [False, True])
+def test_cb_ucb_q_bound_test_reads_terminal_steps_as_terminal(running_minimum):
+    """Reward 0.3 on a terminal step lies in [0.2, 0.5]: never a contradiction, whatever the bounds after it."""
+    agent = _cb_ucb_on_one_terminal_pair(0.3, running_minimum=running_minimum)
+    assert agent.contradictions() == ()
+    assert agent.Q_hat[0][0] <= 0.5 and agent.hi[0][0] == 0.5
+
+
+@pytest.mark.parametrize("running_minimum", [False, True])
+def test_cb_ucb_q_reports_a_contradicted_upper_bound_and_keeps_learning(running_minimum):
+    agent = _cb_ucb_on_one_terminal_pair(0.9, running_minimum=running_minimum)
+    (c,) = agent.contradictions()
+    assert (c.state, c.action, c.side) == (0, 0, "upper")
+    assert agent.hi[0][0] >= 1.0 / (1 - 0.9)  # widened to the trivial bound
+    q = agent.q_table()
+    assert q.dtype == float and np.all(np.isfinite(q))
+    assert agent.Q_hat[0][0] == pytest.approx(0.9, abs=0.05)  # the cap is gone: it tracks the reward
