@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
 
 from causalnav.bounds import model_intervals, reward_bounds, transition_bounds
@@ -74,3 +75,8 @@ def test_no_samples_give_the_vacuous_bounds():
     plo, phi = transition_bounds(np.array([[0.5, 0.5], [0.0, 0.0]]), n=0, delta=0.1)
     np.testing.assert_allclose(plo, 0)
     np.testing.assert_allclose(phi, 1)
+
+
+def test_delta_without_n_is_refused_with_the_reason():
+    with pytest.raises(ValueError, match=r"^finite-sample bounds need the sample count n together with delta$"):
+        reward_bounds(np.array([[0.5, 0.5]]), np.array([0.0, 1.0]), delta=0.1)

@@ -109,3 +109,15 @@ def test_extends_cycle_and_bad_override_are_named(tmp_path):
     (tmp_path / "c.toml").write_text('extends = "paper-reward"\n[bounds]\nsuport = "global"\n')
     with pytest.raises(ConfigError, match="unknown key 'suport'"):
         load_run_config(tmp_path / "c.toml")
+
+
+def test_bounds_config_refuses_bad_values_naming_the_key():
+    from causalnav.bounds.config import MAX_RECORDS, BoundsConfig
+
+    with pytest.raises(ValueError, match=r"^bounds.support_radius needs bounds.method = 'closed_form'$"):
+        BoundsConfig(method="lp", support_radius=2)
+    with pytest.raises(ValueError, match=r"^bounds.theorem1_target_weight must be positive$"):
+        BoundsConfig(theorem1_target_weight=0.0)
+    with pytest.raises(ValueError, match=r"^bounds.episodes x bounds.episode_length = .* records, over the limit"):
+        BoundsConfig(episodes=MAX_RECORDS // 2, episode_length=3)
+    assert BoundsConfig(episodes=MAX_RECORDS // 2, episode_length=2).episodes == MAX_RECORDS // 2
