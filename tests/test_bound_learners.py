@@ -247,3 +247,66 @@ def test_every_new_learner_runs_through_a_config_and_the_trial_runner():
     v_star = float(run.bounds.optimum.V[run.bounds.scenario.start_state])
     for spec, res in zip(specs, results):
         assert res["policy_values"].shape == (30,) and (res["policy_values"] <= v_star + 1e-9).all(), spec.method
+
+
+def _make(name, lo, hi, hyper, seed=0):
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    return make_agent(name, n_states=lo.shape[0], n_actions=lo.shape[1], gamma=0.9, hyper=hyper, q_bounds=(lo, hi),
+                      reward_range=(0.0, 1.0), rng=np.random.default_rng(seed))
+
+
+def test_cbce_q_starts_inside_the_box():
+    lo, hi = [[0.0, -2.0, 1.0]], [[0.5, 3.0, 2.0]]
+    agent = _make("cbce_q", lo, hi, QLearningHyper(epsilon=0.2, lr_exponent=0.7, q_init=2.5))
+    np.testing.assert_array_equal(agent.q_table(), [[0.5, 2.5, 2.0]])
+    agent = _make("cbe_q", lo, hi, QLearningHyper(epsilon=0.2, lr_exponent=0.7, q_init=-1.0))
+    np.testing.assert_array_equal(agent.q_table(), [[0.0, -1.0, 1.0]])  # CBE-Q: only the floor
+
+
+def test_cbe_q_value_and_bootstrap_ignore_an_eliminated_action():
+    """Action 1 (Q_hi 0.5 < Q_lo 1 of action 0) keeps its high start, but V_hat and the bootstrap skip it."""
+    agent = _make("cbe_q", [[1.0, 0.0], [0.0, 0.0]], [[2.0, 0.5], [10.0, 10.0]],
+                  QLearningHyper(epsilon=0.2, lr_exponent=0.7, q_init=5.0, bound_check=False))
+    assert agent.keep[0] == [0]
+    agent.update(0, 0, 1.5, 1, True)  # alpha = 1: Q(0, 0) = 1.5
+    assert agent.Q[0][1] == 5.0 and agent.value(0) == 1.5
+    agent.update(1, 0, 0.0, 0, False)
+    assert agent.Q[1][0] == pytest.approx(0.9 * 1.5)
+
+
+def test_cbe_q_explores_every_surviving_action_and_no_other():
+    agent = _make("cbe_q", [[1.0, 0.0, 0.0, 0.0]], [[2.0, 0.5, 1.5, 3.0]], QLearningHyper(epsilon=1.0, lr_exponent=0.7))
+    assert agent.keep[0] == [0, 2, 3]
+    assert {agent.act(0) for _ in range(300)} == {0, 2, 3}
+
+
+@pytest.mark.parametrize("name", ["cbe_ucb_q", "cbe_cb_ucb_q"])
+def test_the_probe_tries_every_action_eliminated_or_not(name):
+    agent = _make(name, [[1.0, 0.0, 0.0]], [[2.0, 0.5, 1.5]], UCBQHyper(bonus_scale=0.005, horizon=5.0, probe=1.0))
+    assert agent.keep[0] == [0, 2]
+    assert {agent.act(0) for _ in range(300)} == {0, 1, 2}
+
+
+def test_an_untried_action_brought_back_by_a_widened_bound_restarts_optimistic():
+    """CB-UCB-Q + elim.: action 1 (capped at Q_hi = -5) is eliminated; the data refute Q_lo(0, 0) = 0.8, every bound is
+    dropped, and the untried action 1 restarts at r_max / (1 - gamma), above the tried action, so it is taken next."""
+    agent = _make("cbe_cb_ucb_q", [[0.8, -6.0]], [[0.9, -5.0]], UCBQHyper(bonus_scale=0.005, horizon=5.0))
+    assert agent.keep[0] == [0] and agent.Q_hat[0][1] == -5.0
+    for _ in range(2000):
+        agent.update(0, 0, 0.1, 0, True)
+        if agent.contradictions():
+            break
+    assert agent.contradictions() and agent.keep[0] == [0, 1] and agent.N[0][1] == 0
+    assert agent.Q_hat[0][1] == agent.Q[0][1] == pytest.approx(1.0 / (1 - 0.9))
+    assert agent.act(0) == 1
+
+
+def test_sh_ucb_q_bonus_is_the_documented_one():
+    """b'_k = c * spread * sqrt(H * iota(k) / k), spread = max(0, max_s V_hi) - min(0, min_s V_lo)."""
+    lo, hi = np.array([[-1.0, 0.5], [0.2, 0.3]]), np.array([[2.0, 1.0], [0.4, 3.0]])
+    c, H, delta = 0.01, 5.0, 0.05
+    agent = _make("sh_ucb_q", lo, hi, UCBQHyper(bonus_scale=c, horizon=H, delta=delta))
+    spread = 3.0 - 0.0
+    for k in (1, 2, 10):
+        iota = np.log(2 * 2 * (k + 1) * (k + 2) / delta)
+        assert agent.bonus(k) == pytest.approx(c * spread * np.sqrt(H * iota / k))
