@@ -237,3 +237,37 @@ def test_an_outcome_seen_once_gets_its_clopper_pearson_lower_bound():
     assert lo[0, 0] == pytest.approx(1 - (1 - level) ** (1 / n), rel=1e-9)
     assert lo[0, 0] == pytest.approx(_cp_lower(1, n, level), abs=1e-12)
     assert lo[0, 2] == 0 and hi[0, 2] == pytest.approx(1 - _cp_lower(30, n, level), abs=1e-12)
+
+
+def test_unobserved_pairs_of_exact_joints_are_the_pairs_never_played_off_the_terminals():
+    from causalnav.bounds import unobserved_pairs
+    from causalnav.tabular.observational import exact_joints
+
+    rng = np.random.default_rng(6)
+    model = random_contextual_mdp(rng, S=4, A=3, U=2, R=3)
+    pi = random_confounding_policy(rng, 2, 4, 3, floor=0.1)
+    pi[:, 1, 2], pi[:, 2, 0] = 0.0, 0.0
+    pi /= pi.sum(-1, keepdims=True)
+    data = exact_joints(model, pi)
+    want = np.zeros((4, 3), dtype=bool)
+    want[1, 2] = want[2, 0] = True
+    np.testing.assert_array_equal(unobserved_pairs(data), want)
+    terminal = np.array([False, False, True, False])
+    want[2, 0] = False
+    np.testing.assert_array_equal(unobserved_pairs(data, terminal), want)
+    np.testing.assert_array_equal(unobserved_pairs(data, terminal.astype(int)), want)  # 0/1 flags read as a mask
+
+
+def test_global_transition_support_is_every_reachable_state_for_every_action():
+    from causalnav.bounds import transition_support_mask
+    from causalnav.tabular.observational import exact_joints
+
+    rng = np.random.default_rng(7)
+    model = random_contextual_mdp(rng, S=4, A=3, U=2, R=3)
+    data = exact_joints(model, random_confounding_policy(rng, 2, 4, 3, floor=0.1))
+    reachable = rng.random((4, 4)) > 0.5
+    reachable |= data.transition_joint.sum(1) > 0
+    mask = transition_support_mask(data, support="global", reachable=reachable)
+    assert mask.shape == (4, 3, 4)
+    for a in range(3):
+        np.testing.assert_array_equal(mask[:, a, :], reachable)
