@@ -101,8 +101,15 @@ def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
         layout = recording_layout(methods=["q"], width=3, height=3, camera=False, curve_titles={"q_vs_cbc_q": "a"})
         with open_recording(tmp_path / "own.rrd", recording_id="live-test", layout=layout, live=LiveViewing(connect=str(port))) as rec:
             rec.log("context/about", rr.TextDocument("hello"), static=True)
+        def received() -> bool:
+            # The server writes its file as data arrive: until the recording's store is in it, the reader refuses it.
+            try:
+                return saved.is_file() and "/context/about" in read_entities(saved)[0]
+            except ValueError:
+                return False
+
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not (saved.is_file() and "/context/about" in read_entities(saved)[0]):
+        while time.monotonic() < deadline and not received():
             time.sleep(0.5)
     finally:
         server.terminate()
