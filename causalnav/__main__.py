@@ -1,7 +1,5 @@
 """``python -m causalnav``: the command line."""
 
-import sys
+from causalnav.cli import entry
 
-from causalnav.cli import main
-
-sys.exit(main())
+entry()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -107,6 +108,25 @@ def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> i
         print(f"causalnav {args.command}: {'terminated' if term else 'interrupted'}; finished results are kept, rerun with the same "
               "--out to resume", file=sys.stderr)
         return 128 + int(signal.SIGTERM if term else signal.SIGINT)
+
+
+def entry() -> None:
+    """The ``causalnav`` program (console script and ``python -m causalnav``): :func:`main`, then exit.
+
+    After Ctrl-C or SIGTERM the run has already stopped its workers and kept its finished
+    results; the interpreter's own shutdown can then still block on a process pool's feeder
+    thread writing to a worker that is gone (seen once, in a fresh-clone CI run under load), so
+    an interrupted run leaves at once, its output flushed.
+    """
+    code = main()
+    if code in (128 + int(signal.SIGINT), 128 + int(signal.SIGTERM)):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe or stream: nothing left to say
+                pass
+        os._exit(code)
+    sys.exit(code)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -25,8 +25,11 @@ from causalnav.experiments.trials import MEASURE, load_finished, run_trials
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc (Linux)")
 
-#: 6 trials of 4 learners plus the noise floor, 4000 episodes each: 37 s to the end on 2 busy cores (measured).
-LONG = ["reproduce", "paper-transition", "--trials", "6", "--episodes", "4000", "--workers", "2", "--rerun", "off", "--no-progress"]
+#: 6 trials of 4 learners plus the noise floor, 60,000 episodes each: long enough that a signal sent once the first trial is
+#: written finds most of them unfinished, even on a quiet machine (4,000 episodes let all 30 finish first). Each learner
+#: with its own values only (--hyper each-tuned): the shipped "both" would add 2 x 6 trials that TOTAL_TRIALS does not count.
+LONG = ["reproduce", "paper-transition", "--trials", "6", "--episodes", "60000", "--workers", "2", "--rerun", "off", "--no-progress",
+        "--hyper", "each-tuned"]
 TOTAL_TRIALS = 6 * 5
 
 
