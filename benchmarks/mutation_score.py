@@ -21,7 +21,7 @@ reason) are reported apart and left out of the denominator.
 Usage::
 
     python benchmarks/mutation_score.py sample --every 10 [--pending | --survivors]   # names, one per line
-    python benchmarks/mutation_score.py score --every 10 [--json out.json]
+    python benchmarks/mutation_score.py score --every 10 [--json out.json] [--recheck OTHER_CHECKOUT ...]
 """
 
 from __future__ import annotations
@@ -54,10 +54,10 @@ def _key(name: str) -> tuple[str, int]:
     return stem, int(num)
 
 
-def load_results() -> dict[str, int | None]:
+def load_results(mutants: Path = MUTANTS) -> dict[str, int | None]:
     """Mutant name -> mutmut exit code (None: not run), over the core."""
     out: dict[str, int | None] = {}
-    for meta in MUTANTS.rglob("*.py.meta"):
+    for meta in mutants.rglob("*.py.meta"):
         data = json.loads(meta.read_text())
         for name, code in data["exit_code_by_key"].items():
             if is_core(name):
@@ -98,8 +98,23 @@ def module_of(name: str) -> str:
     return re.sub(r"\.x(ǁ[^ǁ]+ǁ|_).*$", "", stem)
 
 
-def score(every: int) -> dict:
+def merged_results(rechecks: list[Path]) -> dict[str, int | None]:
+    """This checkout's verdicts, each replaced by that of a later recheck folder that ran the mutant.
+
+    A recheck is a fresh mutmut run (its own ``mutants/`` and call statistics) of the mutants
+    without a kill, after tests were added: a test added can only kill more, and a fresh run
+    also sees tests that the first run's statistics do not know.
+    """
     results = load_results()
+    for folder in rechecks:
+        for name, code in load_results(folder / "mutants" if (folder / "mutants").is_dir() else folder).items():
+            if code is not None and name in results:
+                results[name] = code
+    return results
+
+
+def score(every: int, rechecks: list[Path] | None = None) -> dict:
+    results = merged_results(rechecks or [])
     picked = sample(results, every)
     equivalent = load_equivalent()
     per_module: dict[str, Counter] = defaultdict(Counter)
@@ -144,6 +159,8 @@ def main() -> int:
     p.add_argument("--json", type=Path, help="also write the score report as JSON")
     p.add_argument("--pending", action="store_true", help="sample: only the mutants without a verdict yet")
     p.add_argument("--survivors", action="store_true", help="sample: only the mutants that survived (to retest after adding tests)")
+    p.add_argument("--recheck", type=Path, action="append", default=[],
+                   help="score: a checkout (or its mutants/) of a fresh mutmut run of some sampled mutants; its verdicts replace these (repeatable)")
     args = p.parse_args()
     if args.every < 1:
         p.error("--every must be a positive whole number")
@@ -155,7 +172,7 @@ def main() -> int:
                  and (not args.survivors or (results[n] is not None and results[n] not in KILLED and n not in equivalent))]
         print("\n".join(names))
         return 0
-    rep = score(args.every)
+    rep = score(args.every, args.recheck)
     if args.json:
         args.json.write_text(json.dumps(rep, indent=2) + "\n")
     print(f"core mutants: {rep['core_mutants']}; sampled every {rep['every']}: {rep['sampled']}")
