@@ -102,10 +102,11 @@ def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
         with open_recording(tmp_path / "own.rrd", recording_id="live-test", layout=layout, live=LiveViewing(connect=str(port))) as rec:
             rec.log("context/about", rr.TextDocument("hello"), static=True)
         def received() -> bool:
-            # The server writes its file as data arrive: until the recording's store is in it, the reader refuses it.
+            # The server writes its file as data arrive: until the recording's store is in it the reader refuses it
+            # (ValueError), and a frame still being written cannot be decoded (RuntimeError).
             try:
                 return saved.is_file() and "/context/about" in read_entities(saved)[0]
-            except ValueError:
+            except (ValueError, RuntimeError):
                 return False
 
         deadline = time.monotonic() + 30
