@@ -280,6 +280,17 @@ def stamp_episodes(found: tuple[Contradiction, ...], lengths: np.ndarray) -> tup
     return tuple(replace(c, episode=int(np.searchsorted(ends, c.step, side="left")) + 1) for c in found)
 
 
+
+class ChecksItsBounds:
+    """Base of the learners that may test their own bounds: ``self._monitor`` is a :class:`BoundMonitor`, or None without the test."""
+
+    _monitor: BoundMonitor | None
+
+    def contradictions(self) -> tuple[Contradiction, ...]:
+        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
+        return () if self._monitor is None else self._monitor.contradictions()
+
+
 def contradictions_array(found: tuple[Contradiction, ...]) -> np.ndarray:
     """The contradictions as an int array of shape (k, 4): state, action, side (0 lower, 1 upper), episode (1-based)."""
     rows = [(c.state, c.action, SIDES.index(c.side), -1 if c.episode is None else c.episode) for c in found]

@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from causalnav.agents.bound_check import Contradiction
+from causalnav.agents.bound_check import ChecksItsBounds
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.learners import QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, make_monitor
 
@@ -61,7 +61,7 @@ def eliminated_mask(q_lo: np.ndarray, q_hi: np.ndarray) -> np.ndarray:
     return q_hi < q_lo.max(axis=1, keepdims=True) - _TIE
 
 
-class CBEQLearning(QLearning):
+class CBEQLearning(ChecksItsBounds, QLearning):
     """Q-learning with causal action elimination (CBE-Q).
 
     Epsilon-greedy over the surviving actions ``A(s) = {a : Q_hi(s, a) >= max_b Q_lo(s, b)}``,
@@ -147,10 +147,6 @@ class CBEQLearning(QLearning):
         """Greedy actions among the survivors, shape (S,), ties to the lowest index."""
         return np.array([max(keep, key=row.__getitem__) for row, keep in zip(self.Q, self.keep)], dtype=np.int64)
 
-    def contradictions(self) -> tuple[Contradiction, ...]:
-        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
-        return () if self._monitor is None else self._monitor.contradictions()
-
 
 class CBCEQLearning(CBEQLearning):
     """CBC-Q with causal action elimination: CBE-Q whose updates are also capped at ``Q_hi`` (CBC-Q's projection onto the box).
@@ -163,7 +159,7 @@ class CBCEQLearning(CBEQLearning):
     cap = True
 
 
-class _BoundedUCBQ(UCBQLearning):
+class _BoundedUCBQ(ChecksItsBounds, UCBQLearning):
     """UCB-Q (paper form by default, see :class:`UCBQLearning`) with the uses of the bounds its subclasses switch on.
 
     The step, with ``A(s)`` the surviving actions (all of them unless ``eliminate``)::
@@ -259,10 +255,6 @@ class _BoundedUCBQ(UCBQLearning):
         """Greedy actions on ``Q_hat`` among the survivors, shape (S,), ties to the lowest index."""
         return np.array([max(keep, key=row.__getitem__) for row, keep in zip(self.Q_hat, self.keep)], dtype=np.int64)
 
-    def contradictions(self) -> tuple[Contradiction, ...]:
-        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
-        return () if self._monitor is None else self._monitor.contradictions()
-
 
 class CBEUCBQLearning(_BoundedUCBQ):
     """UCB-Q with causal action elimination (CBE-UCB-Q): UCB-Q on the MDP reduced to the surviving actions.
@@ -315,7 +307,7 @@ class CBECBUCBQLearning(_BoundedUCBQ):
     floor = True
 
 
-class SHUCBQLearning(UCBQLearning):
+class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
     """Q-UCB with potential-based reward shaping by ``V_hi`` (SH-UCB-Q), after Li, Zhang & Bareinboim (ICML 2025).
 
     Their Q-UCB (CausalAILab/Causal-RL, ``reward_shaping/q_ucb.py``) learns on the shaped
@@ -403,7 +395,3 @@ class SHUCBQLearning(UCBQLearning):
     def q_table(self) -> np.ndarray:
         """``Q' + Phi``, the unshaped estimate, shape (S, A)."""
         return np.array(self.Q_hat) + np.array(self.phi)[:, None]
-
-    def contradictions(self) -> tuple[Contradiction, ...]:
-        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
-        return () if self._monitor is None else self._monitor.contradictions()

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from causalnav.agents.bound_check import BoundMonitor, Contradiction
+from causalnav.agents.bound_check import BoundMonitor, ChecksItsBounds
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 
 _BLOCK = 4096  # uniforms drawn from the generator at a time
@@ -126,7 +126,7 @@ class QLearning:
         return np.array([row.index(max(row)) for row in self.Q], dtype=np.int64)
 
 
-class CBCQLearning(QLearning):
+class CBCQLearning(ChecksItsBounds, QLearning):
     """Causal-bound-constrained Q-learning (the paper's Algorithm 2, Eq. (Qlearning_Constrained)).
 
     The Q-learning step followed by the projection::
@@ -174,10 +174,6 @@ class CBCQLearning(QLearning):
         row[a] = lo if q < lo else (hi if q > hi else q)
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
             row[a] = self._monitor.restart(row[a])  # the widened bound is read by the next clip
-
-    def contradictions(self) -> tuple[Contradiction, ...]:
-        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
-        return () if self._monitor is None else self._monitor.contradictions()
 
 
 class UCBQLearning:
@@ -276,7 +272,7 @@ class UCBQLearning:
         return np.array([row.index(max(row)) for row in self.Q_hat], dtype=np.int64)
 
 
-class CBUCBQLearning(UCBQLearning):
+class CBUCBQLearning(ChecksItsBounds, UCBQLearning):
     """Causal-bound-aided UCB-Q (the paper's Algorithm 3, Eq. (UCBQ_constraint)).
 
     The UCB-Q step followed by ``Q_hat(s, a) <- min(Q_hat(s, a), Q_hi(s, a))``; ``Q_hat``
@@ -322,7 +318,3 @@ class CBUCBQLearning(UCBQLearning):
             row[a] = self._monitor.restart(row[a])
             if not self._running_minimum:
                 self.Q[s][a] = row[a]
-
-    def contradictions(self) -> tuple[Contradiction, ...]:
-        """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""
-        return () if self._monitor is None else self._monitor.contradictions()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from causalnav.bounds.causal import _TOL, _clopper_pearson, _hoeffding
+from causalnav.bounds.causal import _TOL, _check_finite_sample, _clopper_pearson, _hoeffding
 
 
 def _fold(op, x: np.ndarray) -> np.ndarray:
@@ -126,10 +126,7 @@ def reward_bounds_all(
     lo = mean + (1.0 - p_a) * v_min
     hi = mean + (1.0 - p_a) * v_max
     if delta is not None:
-        if n is None:
-            raise ValueError("finite-sample bounds need the sample count n together with delta")
-        if not 0.0 < delta < 1.0:
-            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        _check_finite_sample(n, delta)
         counts = _per_state(n, S)
         seen = counts > 0
         radius = _hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
@@ -177,10 +174,7 @@ def transition_bounds_all(
         lo = joint + (1.0 - p_a) * single
         hi = joint + (1.0 - p_a) * mask
     else:
-        if n is None:
-            raise ValueError("finite-sample bounds need the sample count n together with delta")
-        if not 0.0 < delta < 1.0:
-            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        _check_finite_sample(n, delta)
         counts = _per_state(n, S)
         seen = counts > 0
         n_endpoints = 2 * _fold(np.add, _fold(np.add, mask.astype(np.int64)))

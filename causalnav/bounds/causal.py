@@ -97,6 +97,14 @@ def _check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> No
         raise ValueError(f"{name}: outcome {y} has observed mass {joint[a, y]:.3g} under action index {a} but the support excludes it")
 
 
+def _check_finite_sample(n, delta: float) -> None:
+    """The arguments of finite-sample bounds: a sample count must come with ``delta``, and ``delta`` lies in (0, 1)."""
+    if n is None:
+        raise ValueError("finite-sample bounds need the sample count n together with delta")
+    if not 0.0 < delta < 1.0:
+        raise ValueError(f"delta must lie in (0, 1), got {delta}")
+
+
 def _hoeffding(n: int, width: np.ndarray, level: float) -> np.ndarray:
     return width * np.sqrt(np.log(1.0 / level) / (2.0 * n))
 
@@ -144,10 +152,7 @@ def reward_bounds(
     lo = joint @ values + (1.0 - p_a) * v_min
     hi = joint @ values + (1.0 - p_a) * v_max
     if delta is not None:
-        if n is None:
-            raise ValueError("finite-sample bounds need the sample count n together with delta")
-        if not 0.0 < delta < 1.0:
-            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        _check_finite_sample(n, delta)
         if n <= 0:
             lo, hi = v_min.copy(), v_max.copy()
         else:
@@ -200,10 +205,7 @@ def transition_bounds(
         lo = joint + (1.0 - p_a) * (single[:, None] & mask)
         hi = joint + (1.0 - p_a) * mask
     else:
-        if n is None:
-            raise ValueError("finite-sample bounds need the sample count n together with delta")
-        if not 0.0 < delta < 1.0:
-            raise ValueError(f"delta must lie in (0, 1), got {delta}")
+        _check_finite_sample(n, delta)
         if n <= 0:
             lo = (single[:, None] & mask).astype(float)
             hi = mask.astype(float)

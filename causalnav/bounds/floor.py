@@ -139,10 +139,9 @@ def joint_box(
     if delta is None:
         box = np.where(mask, joint, 0.0)
         return box, box.copy()
-    if n is None:
-        raise ValueError("finite-sample bounds need the sample count n together with delta")
-    if not 0.0 < delta < 1.0:
-        raise ValueError(f"delta must lie in (0, 1), got {delta}")
+    from causalnav.bounds.causal import _check_finite_sample
+
+    _check_finite_sample(n, delta)
     if n <= 0:
         return np.zeros(mask.shape), mask.astype(float)
     level = delta / (2 * max(int(mask.sum()), 1))
