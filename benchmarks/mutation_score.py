@@ -107,7 +107,10 @@ def merged_results(rechecks: list[Path]) -> dict[str, int | None]:
     """
     results = load_results()
     for folder in rechecks:
-        for name, code in load_results(folder / "mutants" if (folder / "mutants").is_dir() else folder).items():
+        where = folder / "mutants" if (folder / "mutants").is_dir() else folder
+        if not any(where.rglob("*.py.meta")):
+            sys.exit(f"mutation_score: --recheck {folder}: no mutmut results there (give a checkout where mutmut ran, or its mutants/)")
+        for name, code in load_results(where).items():
             if code is not None and name in results:
                 results[name] = code
     return results

@@ -62,10 +62,7 @@ def comparison_rows(rows_in: list[dict[str, Any]], metric: str) -> list[str]:
 
 
 def report(folder: Path, metric: str) -> list[str]:
-    path = folder / "summary.json"
-    if not path.is_file():
-        raise SystemExit(f"regret_table: {folder} has no summary.json; give the folder of a finished reproduce or run")
-    summary = json.loads(path.read_text())
+    summary = json.loads((folder / "summary.json").read_text())  # checked by _readable
     out: list[str] = []
     for key, S in _scenarios(summary, folder).items():
         out += [f"### {key}: V*(s0) = {S['V_star']:.4f}, {S['trials']} trials x {S['episodes']} episodes", "",
@@ -139,6 +136,23 @@ def wide(folders: list[Path]) -> list[str]:
     return out + ["", "(greedy-policy regret, mean / median over trials; every trial's final greedy policy optimal unless a share is given)"]
 
 
+def _readable(folders: list[Path]) -> None:
+    """Refuse, in one line, a folder whose summary.json is missing, not JSON, or not a run's summary."""
+    for folder in folders:
+        path = folder / "summary.json"
+        if not path.is_file():
+            raise SystemExit(f"regret_table: {folder} has no summary.json; give the folder of a finished reproduce or run")
+        try:
+            for S in _scenarios(json.loads(path.read_text()), folder).values():
+                for key in ("V_star", "trials", "episodes", "methods"):
+                    S[key]
+        except json.JSONDecodeError as exc:
+            raise SystemExit(f"regret_table: {path} is not JSON ({exc.msg} at line {exc.lineno}); is the run finished?") from None
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise SystemExit(f"regret_table: {path} is not the summary of a reproduce or run (no {exc}); "
+                             "rerun it with this causalnav") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folders", nargs="+", type=Path, help="run folders holding a summary.json")
@@ -147,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wide", action="store_true", help="one row per learner, one column per scenario and setting")
     p.add_argument("--ratio-of", default="mean", choices=["mean", "median"], help="with --compact: which ratio to show")
     args = p.parse_args(argv)
+    _readable(args.folders)
     if args.wide:
         print("\n".join(wide(args.folders)))
         return 0
