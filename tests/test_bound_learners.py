@@ -62,6 +62,27 @@ def test_q_family_greedy_policy_ends_optimal_on_random_confounded_mdps(name):
         assert policy_value(model, agent.greedy_policy())[0] == pytest.approx(opt.V[0], abs=1e-6), seed
 
 
+@pytest.mark.parametrize("name", ["cbc_q", *Q_FAMILY])
+def test_a_pessimistic_start_reports_the_max_min_policy_first_and_still_ends_optimal(name):
+    # q_init at the most pessimistic value the rewards allow: the projection puts the table at Q_lo, so
+    # the learner's first greedy policy is the bounds' max-min policy (worth >= V_lo), and learning from
+    # there must still reach an optimal policy, whether or not the max-min policy is optimal already.
+    from causalnav.bounds import max_min_policy
+
+    not_optimal_at_first = 0
+    for seed, model, lo, hi in problems(8, floor=0.1):  # a floor of 0.25 leaves the max-min policy optimal in all 8
+        opt = learner_optimum(model)
+        hyper = QLearningHyper(epsilon=0.2, lr_exponent=0.7, q_init=float(model.reward_range[0]) / (1.0 - model.gamma))
+        agent = _agent(name, model, lo, hi, seed, hyper=hyper)
+        first = agent.greedy_policy()
+        np.testing.assert_array_equal(first, max_min_policy(lo))
+        assert policy_value(model, first)[0] >= lo.max(axis=1)[0] - 1e-9
+        not_optimal_at_first += policy_value(model, first)[0] < opt.V[0] - 1e-6
+        train(TabularArenaEnv(model, max_episode_steps=30), agent, episodes=2000, max_steps=30, seed=seed, start_state=0)
+        assert policy_value(model, agent.greedy_policy())[0] == pytest.approx(opt.V[0], abs=1e-6), seed
+    assert not_optimal_at_first >= 2  # the property is exercised where learning has something to fix
+
+
 def _valid_random_bounds(Q: np.ndarray, rng: np.random.Generator, width: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
     """Intervals around Q* of random widths (some so narrow that actions are eliminated)."""
     return Q - width * rng.random(Q.shape) ** 2, Q + width * rng.random(Q.shape) ** 2

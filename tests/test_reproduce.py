@@ -36,11 +36,13 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
     assert set(summary) == {"scenarios"} and set(summary["scenarios"]) == {"reward", "transition"}
     for S in summary["scenarios"].values():
         assert set(S) == {"start_state", "V_star", "naive_value", "naive_policy_return", "value_bounds", "band", "trials",
-                          "episodes", "methods", "comparisons", "hyper_setting", "hyper", "with_baseline_hyper", "contradicted_bounds"}
+                          "episodes", "methods", "comparisons", "hyper_setting", "hyper", "with_baseline_hyper", "contradicted_bounds",
+                          "max_min_policy_return"}
         assert S["contradicted_bounds"] == {}  # valid bounds: no learner's data contradict them
         assert S["start_state"] == [2, 0] and S["band"] == 0.1 and S["trials"] == 2 and S["episodes"] == 25
         lo, hi = S["value_bounds"]
         assert lo <= S["V_star"] <= hi
+        assert lo - 1e-9 <= S["max_min_policy_return"] <= S["V_star"] + 1e-9  # the robust-MDP guarantee
         assert S["naive_policy_return"] < S["V_star"]
         assert set(S["methods"]) == set(METHODS)
         for M in S["methods"].values():

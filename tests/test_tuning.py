@@ -12,7 +12,7 @@ from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig, load_run_config
 from causalnav.experiments.tuning import FAMILY_AXES, extend_axis, grid_builders, screen
 
-EPS, LR = FAMILY_AXES["q"]
+EPS, LR, Q_INIT = FAMILY_AXES["q"]
 BONUS, H = FAMILY_AXES["ucb"]
 
 
@@ -140,7 +140,7 @@ def test_reproduce_tune_writes_every_point_and_the_winners(tmp_path):
 
     cfg = tmp_path / "tiny.toml"
     cfg.write_text('extends = "paper-transition"\n[learning]\nmethods = ["q", "cbc_q"]\nepisodes = 30\n'
-                   "[learning.grid]\nq_epsilon = [0.1, 0.2]\nq_lr_exponent = [0.8]\ntrials = 2\nmax_extensions = 1\n")
+                   "[learning.grid]\nq_epsilon = [0.1, 0.2]\nq_lr_exponent = [0.8]\nq_q_init = []\ntrials = 2\nmax_extensions = 1\n")
     report = tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
     entry = report["transition"]
     assert entry["episodes"] == 30 and entry["trials"] == 2
@@ -160,3 +160,38 @@ def test_reproduce_tune_writes_every_point_and_the_winners(tmp_path):
     # Resumable: a second call reads the finished tuning trials back and gives the same report.
     again = tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
     assert again == report
+
+
+def test_the_start_axis_is_bounded_by_the_a_priori_value_range_and_untuned_when_empty():
+    # A bowl whose optimum, q_init = -20, lies past the most pessimistic start the rewards allow (-10):
+    # the screen must stop at that closed bound and say so, not extend into starts that mean nothing.
+    learning = LearningConfig(methods=("q", "cbc_q"), q=QLearningHyper(q_init=3.0),
+                              grid=GridConfig(q_epsilon=(0.1,), q_lr_exponent=(0.8,), q_q_init=(-10.0, 0.0, 10.0)))
+    evaluate, _ = _synthetic(lambda m, h: (h.q_init + 20.0) ** 2)
+    grids = grid_builders(learning, learning.methods, value_range=(-10.0, 100.0))
+    R = screen(evaluate, grids, max_extensions=3, log=lambda _: None)
+    for m in ("q", "cbc_q"):
+        assert R[m]["winner_values"]["q_init"] == -10.0
+        assert R[m]["at_admissible_bound"] == ["q_init"] and R[m]["extensions"]["q_init"] == 0
+    # Optimistic optimum: the high edge extends by the axis's step, and never past r_max / (1 - gamma).
+    evaluate, _ = _synthetic(lambda m, h: (h.q_init - 25.0) ** 2)
+    R = screen(evaluate, grid_builders(learning, ("q",), value_range=(-10.0, 100.0)), max_extensions=5, log=lambda _: None)["q"]
+    assert R["winner_values"]["q_init"] in (20.0, 30.0) and not R["winner_on_edge"]
+    assert extend_axis(grids["q"][0][2], [90.0, 95.0], "high") == 100.0
+    # A start outside the range is refused with the range in the message.
+    bad = LearningConfig(methods=("q",), grid=GridConfig(q_q_init=(-50.0, 0.0)))
+    with pytest.raises(ValueError, match=r"grid.q_q_init: -50.0 is outside the admissible range of q_init, \[-10, 100\]"):
+        grid_builders(bad, bad.methods, value_range=(-10.0, 100.0))
+    # Empty (the default): no q_init axis, and every point keeps the learner's own start.
+    plain = LearningConfig(methods=("q",), q=QLearningHyper(q_init=3.0), grid=GridConfig(q_epsilon=(0.1, 0.2), q_lr_exponent=(0.8,)))
+    axes, vals, build = grid_builders(plain, plain.methods, value_range=(-10.0, 100.0))["q"]
+    assert [a.name for a in axes] == ["epsilon", "lr_exponent"]
+    assert build({"epsilon": 0.2, "lr_exponent": 0.8}).q_init == 3.0
+    with pytest.raises(ValueError, match="q_q_init lists a value twice"):
+        GridConfig(q_q_init=(0.0, 0.0))
+
+
+def test_the_shipped_grids_tune_the_start_within_the_value_range():
+    for name in ("paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting"):
+        G = load_run_config(name).learning.grid
+        assert min(G.q_q_init) == -10.0 and 0.0 in G.q_q_init  # the most pessimistic start and the paper's

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from causalnav.bounds import appendix_b_q_bounds, interval_value_iteration, model_intervals, theorem1_bounds
-from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals, extreme_expectation
-from causalnav.tabular.model import value_iteration
+from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals, extreme_expectation, max_min_policy
+from causalnav.tabular.model import policy_value, value_iteration
 from causalnav.tabular.observational import exact_joints
 
 
@@ -155,3 +155,43 @@ def test_extreme_expectation_respects_lower_bounds():
     # max: keep 0.5 on state 0, give the remaining 0.4 to state 2 (up to 0.2) then state 1.
     assert extreme_expectation(v, kernel, maximize=True)[0, 0] == pytest.approx(0.2 * 2 + 0.3 * 1)
     assert extreme_expectation(v, kernel, maximize=False)[0, 0] == pytest.approx(0.9 * 0 + 0.1 * 2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from(["observed", "global"]))
+def test_the_max_min_policy_is_worth_at_least_v_lo_in_the_true_model(seed, support):
+    # The robust-MDP guarantee that makes a start at Q_lo safe: the greedy policy of the lower
+    # bounds, evaluated in the (context-marginal) truth the learner faces, never falls below V_lo.
+    rng = np.random.default_rng(seed)
+    model = random_contextual_mdp(rng, S=5, A=3, U=2, R=3)
+    pi = random_confounding_policy(rng, 2, 5, 3)
+    iv = model_intervals(exact_joints(model, pi), support=support)
+    vb = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, model.gamma)
+    pi_lo = max_min_policy(vb.Q_lo)
+    np.testing.assert_array_equal(pi_lo, vb.Q_lo.argmax(axis=1))
+    V = policy_value(model, pi_lo)
+    assert np.all(V >= vb.V_lo - 1e-7)
+    assert np.all(V <= value_iteration(*model.marginal(), model.gamma).V + 1e-7)
+
+
+def test_the_max_min_policy_guarantee_holds_for_every_model_inside_the_intervals(rng):
+    S, A, g = 6, 3, 0.9
+    r_lo, r_hi, p_lo, p_hi = _random_intervals(rng, S, A)
+    vb = interval_value_iteration(r_lo, r_hi, p_lo, p_hi, g)
+    pi = max_min_policy(vb.Q_lo)
+    rows = np.arange(S)
+    worst_gap = np.inf
+    for _ in range(50):
+        P = np.zeros((S, A, S))
+        for s in range(S):
+            for a in range(A):
+                verts = _vertices(p_lo[s, a], p_hi[s, a])
+                w = rng.dirichlet(np.ones(len(verts)))
+                P[s, a] = sum(wi * v for wi, v in zip(w, verts))
+        r = r_lo + rng.random((S, A)) * (r_hi - r_lo)
+        P_pi, r_pi = P[rows, pi], r[rows, pi]
+        V = np.linalg.solve(np.eye(S) - g * P_pi, r_pi)
+        worst_gap = min(worst_gap, float((V - vb.V_lo).min()))
+    assert worst_gap >= -1e-8
+    with pytest.raises(ValueError, match="shape"):
+        max_min_policy(np.zeros(3))

@@ -9,7 +9,7 @@ from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.intervals import ModelIntervals, model_intervals, per_state_level, transition_support_mask, unobserved_pairs
 from causalnav.bounds.naive import NaiveBaseline, naive_baseline, naive_model
 from causalnav.bounds.paper import PaperValueBounds, appendix_b_q_bounds, paper_value_bounds, theorem1_bounds
-from causalnav.bounds.value import SuccessorIntervals, ValueBounds, interval_value_iteration
+from causalnav.bounds.value import SuccessorIntervals, ValueBounds, interval_value_iteration, max_min_policy
 
 
 def __getattr__(name):
@@ -26,6 +26,7 @@ __all__ = [
     "transition_bounds",
     "BoundsConfig",
     "interval_value_iteration",
+    "max_min_policy",
     "ValueBounds",
     "SuccessorIntervals",
     "ModelIntervals",

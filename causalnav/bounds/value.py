@@ -66,6 +66,29 @@ class ValueBounds:
     iterations: int = 0
 
 
+def max_min_policy(Q_lo: np.ndarray) -> np.ndarray:
+    """The bounds' max-min (robust) policy ``pi_lo(s) = argmax_a Q_lo(s, a)``, ties to the lowest index.
+
+    Its true value is at least ``V_lo`` in every MDP whose rewards and transitions lie in
+    the intervals (the robust-MDP guarantee, Iyengar 2005; Nilim & El Ghaoui 2005): with
+    ``D = V^pi_M - V_lo``, ``V_lo(s) = r_lo(s, pi(s)) + gamma min_p p . V_lo`` gives
+    ``D >= gamma P_M D``, hence ``D >= 0``. A learner started at ``Q_lo`` reports this
+    policy before its first step; when the data come from a good demonstrator it is often
+    optimal already (all four shipped scenarios), and when it is not, the guarantee says
+    by how much at most: ``V*(s) - V_lo(s)``.
+
+    Args:
+        Q_lo: shape (S, A), the lower Q bounds of :func:`interval_value_iteration`.
+
+    Returns:
+        shape (S,) int64, action indices.
+    """
+    Q_lo = np.asarray(Q_lo, dtype=float)
+    if Q_lo.ndim != 2:
+        raise ValueError(f"Q_lo must have shape (S, A), got {Q_lo.shape}")
+    return np.argmax(Q_lo, axis=1).astype(np.int64)
+
+
 def as_successor_intervals(p_lo, p_hi, n_actions: int | None = None) -> SuccessorIntervals:
     """Convert dense (S, A, S), sparse (S * A, S) or :class:`SuccessorIntervals` kernels to successor lists.
 

@@ -18,6 +18,7 @@ from causalnav.bounds import (
     NaiveBaseline,
     ValueBounds,
     interval_value_iteration,
+    max_min_policy,
     model_intervals,
     naive_baseline,
     transition_support_mask,
@@ -27,7 +28,7 @@ from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import RunConfig
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
-from causalnav.tabular.model import Solution, learner_optimum
+from causalnav.tabular.model import Solution, learner_optimum, policy_value
 from causalnav.tabular.observational import ObservationalData, empirical_joints, exact_joints
 from causalnav.tabular.scenario import Scenario, build_model
 from causalnav.tabular.support import support_mask
@@ -61,6 +62,11 @@ class BoundsResult:
     def naive_policy_return(self) -> np.ndarray:
         """True value of the naive greedy policy, shape (S,)."""
         return self.naive.true_return
+
+    @property
+    def max_min_policy_return(self) -> np.ndarray:
+        """True value of the bounds' max-min policy ``argmax_a Q_lo`` (:func:`causalnav.bounds.max_min_policy`), shape (S,)."""
+        return policy_value(self.scenario.model, max_min_policy(self.values.Q_lo))
 
 
 def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, rng: np.random.Generator) -> ObservationalData:

@@ -48,6 +48,10 @@ class GridConfig:
     """Candidate ``epsilon`` values (log axis, admissible (0, 1])."""
     q_lr_exponent: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0)
     """Candidate ``lr_exponent`` values (linear axis, admissible (0.5, 1])."""
+    q_q_init: tuple[float, ...] = ()
+    """Candidate ``q_init`` values, the start of the Q-learning family's tables (linear axis, admissible
+    ``[r_min, r_max] / (1 - gamma)``). CBC-Q and CBE-Q start at its projection onto their bounds, so a start
+    at or below every ``Q_lo`` is ``Q_lo`` itself. Empty (the default): not tuned, each learner's own ``q_init``."""
     ucb_bonus_scale: tuple[float, ...] = (0.00003, 0.0001, 0.0003, 0.001, 0.003)
     """Candidate ``bonus_scale`` values (log axis, admissible [0, inf): 0 is plain optimism, no bonus)."""
     ucb_horizon: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0)
@@ -65,6 +69,10 @@ class GridConfig:
                 raise ValueError(f"grid.{name} must list at least one value")
             if len(set(getattr(self, name))) != len(getattr(self, name)):
                 raise ValueError(f"grid.{name} lists a value twice")
+        if len(set(self.q_q_init)) != len(self.q_q_init):
+            raise ValueError("grid.q_q_init lists a value twice")
+        if not all(math.isfinite(x) for x in self.q_q_init):
+            raise ValueError("grid.q_q_init must list finite values")
         if not 1 <= self.trials <= MAX_TRIALS:
             raise ValueError(f"grid.trials must be a positive whole number up to {MAX_TRIALS}, got {self.trials}")
         if self.episodes is not None and self.episodes < 1:

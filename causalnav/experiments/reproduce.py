@@ -156,6 +156,8 @@ def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]],
         "naive_value": float(b.naive.V[s0]),
         "naive_policy_return": float(b.naive_policy_return[s0]),
         "value_bounds": [float(b.values.V_lo[s0]), float(b.values.V_hi[s0])],
+        # The bounds' max-min policy argmax_a Q_lo, what a learner started at Q_lo reports first: true value >= V_lo.
+        "max_min_policy_return": float(b.max_min_policy_return[s0]),
         "band": L.band,
         "trials": L.trials,
         "episodes": L.episodes,

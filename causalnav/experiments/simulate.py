@@ -275,6 +275,8 @@ def score(cfg: RunConfig, name: str, lifted: Lifted, demos: Demonstrations, bres
         "naive_value": float(bres.naive.V[s0]),
         "naive_policy_return": float(bres.naive_policy_return[s0]),
         "value_bounds": [float(bres.values.V_lo[s0]), float(bres.values.V_hi[s0])],
+        # The bounds' max-min policy argmax_a Q_lo, what a learner started at Q_lo reports first: true value >= V_lo.
+        "max_min_policy_return": float(bres.max_min_policy_return[s0]),
         "band": L.band,
         "trials": L.trials,
         "episodes": L.episodes,

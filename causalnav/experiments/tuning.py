@@ -64,8 +64,11 @@ class Axis:
 
 #: The tuned axes of each hyperparameter family (a registry row's ``hyper_field``).
 FAMILY_AXES: dict[str, tuple[Axis, ...]] = {
+    # q_init's admissible range is the a-priori range of values, [r_min, r_max] / (1 - gamma), set per
+    # scenario by grid_builders; an empty grid.q_q_init leaves it untuned (each learner's own q_init).
     "q": (Axis("epsilon", "q_epsilon", "log", 0.0, 1.0, False, True),
-          Axis("lr_exponent", "q_lr_exponent", "linear", 0.5, 1.0, False, True)),
+          Axis("lr_exponent", "q_lr_exponent", "linear", 0.5, 1.0, False, True),
+          Axis("q_init", "q_q_init", "linear", -math.inf, math.inf, True, True)),
     "ucb": (Axis("bonus_scale", "ucb_bonus_scale", "log", 0.0, math.inf, True, False),
             Axis("horizon", "ucb_horizon", "log", 1.0, math.inf, True, False)),
 }
@@ -288,24 +291,34 @@ def _with_values(base: Any, values: dict[str, float]) -> Any:
     return dataclasses.replace(base, **values)
 
 
-def grid_builders(learning: LearningConfig, methods: Sequence[str]) -> dict[str, tuple[tuple[Axis, ...], dict[str, list[float]], Callable]]:
+def grid_builders(learning: LearningConfig, methods: Sequence[str], *,
+                  value_range: tuple[float, float] | None = None) -> dict[str, tuple[tuple[Axis, ...], dict[str, list[float]], Callable]]:
     """Per method: its family's axes, the grid's starting values, and a builder from axis values to hyperparameters.
 
     Every key the grid does not vary is the learner's own configured value (``hyper_for``: e.g.
-    ``q_init``, ``delta``, ``running_minimum``), so a causal learner and its baseline differ
-    only where their shipped values do outside the grid.
+    ``q_init`` when ``grid.q_q_init`` is empty, ``delta``, ``running_minimum``), so a causal
+    learner and its baseline differ only where their shipped values do outside the grid.
+
+    Args:
+        value_range: ``(r_min, r_max) / (1 - gamma)``, the a-priori range of values: the
+            admissible range of the ``q_init`` axis (a start outside it is no more pessimistic
+            or optimistic than its end). None: the axis is unbounded.
     """
     G: GridConfig = learning.grid
     out = {}
     for m in methods:
         spec = learner(m)
-        axes = family_axes(spec.hyper_field)
+        axes = tuple(a for a in family_axes(spec.hyper_field) if getattr(G, a.grid_field))
+        if value_range is not None:
+            axes = tuple(dataclasses.replace(a, lo=float(value_range[0]), hi=float(value_range[1])) if a.name == "q_init" else a
+                         for a in axes)
         base = learning.hyper_for(m)
         vals = {a.name: list(getattr(G, a.grid_field)) for a in axes}
         for a in axes:
             for x in vals[a.name]:
                 if not a.admissible(x):
-                    raise ValueError(f"grid.{a.grid_field}: {x} is outside the admissible range of {a.name}")
+                    span = f"{'[' if a.lo_closed else '('}{a.lo:g}, {a.hi:g}{']' if a.hi_closed else ')'}"
+                    raise ValueError(f"grid.{a.grid_field}: {x} is outside the admissible range of {a.name}, {span}")
         out[m] = (axes, vals, partial(_with_values, base))
     return out
 
@@ -319,7 +332,8 @@ def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | 
     """
     L, G = target.learning, target.learning.grid
     E = episodes or G.episodes or L.episodes
-    grids = grid_builders(L, L.methods)
+    r_min, r_max = target.model.reward_range
+    grids = grid_builders(L, L.methods, value_range=(r_min / (1.0 - target.model.gamma), r_max / (1.0 - target.model.gamma)))
 
     def evaluate(batch: dict[str, list[tuple[dict[str, float], Any]]]) -> dict[str, list[dict[str, Any]]]:
         specs, index = [], []
