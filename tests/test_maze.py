@@ -180,3 +180,13 @@ def test_reproduce_runs_on_a_shipped_maze(tmp_path, config):
     lo, hi = S["value_bounds"]
     assert lo <= S["V_star"] <= hi
     assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}
+
+
+def test_sampling_records_from_a_successor_list_model_is_refused_with_what_to_do():
+    from causalnav.tabular.demonstrator import collect
+
+    cfg = load_run_config("maze-20")
+    listed = build_model(cfg.scenario, sparse=True)
+    policy = demonstrator_policy(build_model(cfg.scenario), cfg.demonstrator)
+    with pytest.raises(ValueError, match=r"successor-list \(sparse\) one.*use bounds.data = 'exact'"):
+        collect(listed, policy, episodes=2, episode_length=3, rng=np.random.default_rng(0))

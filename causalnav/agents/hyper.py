@@ -44,7 +44,9 @@ class QLearningHyper(BoundUseOptions):
     lr_exponent: float = 0.8
     """omega in the learning rate ``alpha_n = 1 / n**omega`` at the n-th visit of (s, a); in (0.5, 1] for convergence."""
     q_init: float = 0.0
-    """Initial value of every Q(s, a). CBC-Q starts from its projection onto [Q_lo(s, a), Q_hi(s, a)]."""
+    """Initial value of every Q(s, a). CBC-Q starts from its projection onto [Q_lo(s, a), Q_hi(s, a)] (CBE-Q onto
+    [Q_lo(s, a), inf)): a start at or below every Q_lo, such as r_min / (1 - gamma), is Q_lo itself, and the
+    learner's first greedy policy is then the bounds' max-min policy (causalnav.bounds.max_min_policy)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.epsilon <= 1.0:

@@ -134,7 +134,10 @@ class CBCQLearning(ChecksItsBounds, QLearning):
         Q(s, a) <- clip((1 - alpha_n) Q(s, a) + alpha_n (r + gamma * max_a' Q(s', a')), Q_lo(s, a), Q_hi(s, a))
 
     The table starts at the projection of ``q_init``, so every entry (and so every
-    bootstrap target) lies in the bounds from the first step on.
+    bootstrap target) lies in the bounds from the first step on. The most pessimistic
+    start, ``q_init = r_min / (1 - gamma)`` (tuned by ``grid.q_q_init``), is ``Q_lo``: the
+    first greedy policy is then the bounds' max-min policy, whose true value is at least
+    ``V_lo`` (:func:`causalnav.bounds.max_min_policy`), and learning moves on from there.
 
     With ``hyper.bound_check`` (the default) the bounds are tested against the learner's
     own transitions and widened where the data contradict them

@@ -186,16 +186,11 @@ def collect_with_contexts(
     """
     model = scenario.model
     if not hasattr(model, "P"):
-        raise ValueError(f"sampled demonstrator data are not implemented for a successor-list (large) model of "
-                         f"{model.n_states} states; use bounds.data = 'exact'")
+        raise ValueError(f"the arena has {model.n_states} free cells, so its model is the successor-list (sparse) one, and "
+                         "sampling demonstrator records from it is not supported yet: use bounds.data = 'exact' (the exact "
+                         "observational distribution) or a map of at most 2000 free cells")
     S, A = model.n_states, model.n_actions
     R_values = model.reward_values
-    if not hasattr(model, "P"):
-        from causalnav.errors import UserError
-
-        raise UserError(f"the arena has {model.n_states} free cells, so its model is the successor-list (sparse) one, and "
-                        "sampling demonstrator records from it is not supported yet: use bounds.data = 'exact' (the exact "
-                        "observational distribution) or a map of at most 2000 free cells")
     reward_law = model.reward_probs  # (U, S, A, S, R)
     recs: list[tuple[int, int, int, float, int, int, int]] = []  # (s, a, s', r, episode, truncated, u)
     if mode == "independent":
