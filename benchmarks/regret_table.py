@@ -32,12 +32,17 @@ def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any
     return {summary.get("config", folder.name): summary}
 
 
+def _num(x: float, digits: int) -> str:
+    # Rounded first, then + 0.0: a regret of -1e-13 (floating-point noise on an optimal policy) prints as 0, not -0.
+    return f"{round(float(x), digits) + 0.0:,.{digits}f}"
+
+
 def _fmt(x: Any, digits: int = 0) -> str:
     if x is None or (isinstance(x, str) and x == "never"):
         return "never"
     if isinstance(x, str):
         return x
-    return f"{x:,.{digits}f}"
+    return _num(x, digits)
 
 
 def method_rows(methods: dict[str, Any]) -> list[str]:
@@ -57,7 +62,7 @@ def comparison_rows(rows_in: list[dict[str, Any]], metric: str) -> list[str]:
             continue
         label = f"{c['method']} / {c['baseline']}" + (" (best causal / best blind)" if c["kind"] != "causal_vs_baseline" else "")
         lo, hi = c["ci95"]
-        rows.append(f"| {label} | {c['ratio_of']}s | {c['ratio']:.2f} | [{lo:.2f}, {hi:.2f}] | {c['reading']} |")
+        rows.append(f"| {label} | {c['ratio_of']}s | {_num(c['ratio'], 2)} | [{_num(lo, 2)}, {_num(hi, 2)}] | {c['reading']} |")
     return rows
 
 
@@ -83,11 +88,11 @@ def _ratio_cell(rows: list[dict[str, Any]], method: str | None, baseline: str | 
         if (c["kind"] == kind and c["metric"] == "greedy_regret" and c["ratio_of"] == ratio_of
                 and (method is None or (c["method"], c["baseline"]) == (method, baseline))):
             if c["ci95"] is None:
-                return f"{c['ratio']:.2f} (no interval)"
+                return f"{_num(c['ratio'], 2)} (no interval)"
             lo, hi = c["ci95"]
             mark = "" if hi < 1 or lo > 1 else " n.r."
             who = f"{c['method']} / {c['baseline']}: " if method is None else ""
-            return f"{who}{c['ratio']:.2f} [{lo:.2f}, {hi:.2f}]{mark}"
+            return f"{who}{_num(c['ratio'], 2)} [{_num(lo, 2)}, {_num(hi, 2)}]{mark}"
     return ""
 
 

@@ -282,7 +282,9 @@ def test_summary_has_the_regret_keys_on_a_tiny_run(tmp_path):
         for Q in (M["regret"]["online"], M["regret"]["greedy"], M["episodes_to_optimal_policy"]):
             assert set(Q) == {"median", "q25", "q75", "mean"}
         g = M["regret"]["greedy"]
-        assert 0.0 <= g["q25"] <= g["median"] <= g["q75"]  # per-step contexts: no context-blind policy beats V*
+        # Per-step contexts: no context-blind policy beats V* (up to the round-off of two solvers: an optimal
+        # greedy policy from the first episode, as CBC-Q started at Q_lo has here, sums -1e-14-sized terms).
+        assert -1e-9 <= g["q25"] <= g["median"] <= g["q75"]
         assert 0.0 <= M["final_policy_optimal"] <= 1.0
         # The totals are those of the trial files.
         pv = np.stack([np.load(out / "trials" / "transition" / m / f"trial-{k:03d}.npz")["policy_values"] for k in range(3)])

@@ -149,7 +149,7 @@ def test_reproduce_tune_writes_every_point_and_the_winners(tmp_path):
         assert R["winner"]["lr_exponent"] == 0.8 and "lr_exponent" not in R["edges"]  # a fixed axis has no edge
         assert {tuple(sorted(p["values"].items())) for p in R["points"]} >= {(("epsilon", 0.1), ("lr_exponent", 0.8)),
                                                                                (("epsilon", 0.2), ("lr_exponent", 0.8))}
-        assert all(np.isfinite(p["score"]) and p["score"] >= 0 for p in R["points"])
+        assert all(np.isfinite(p["score"]) and p["score"] >= -1e-9 for p in R["points"])  # -1e-14: round-off of an optimal policy
     toml = (tmp_path / "t" / "tuning-transition.toml").read_text()
     assert "[learning.q]" in toml and "[learning.tuned.cbc_q]" in toml
     # The winners' tables load as a config.
