@@ -24,7 +24,7 @@ from causalnav.agents.learners import CBUCBQLearning, _argmax_random_tie
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.model import learner_optimum, policy_value
 
-NEW = ("cbe_q", "cbe_ucb_q", "bo_ucb_q", "sh_ucb_q", "cbce_q", "cbe_cb_ucb_q")
+NEW = ("cbe_q", "cbe_ucb_q", "bo_ucb_q", "sh_ucb_q", "cbce_q", "cbe_cb_ucb_q", "sr_cbc_q")
 Q_FAMILY = [m for m in NEW if LEARNERS[m].hyper_field == "q"]
 UCB_FAMILY = [m for m in NEW if LEARNERS[m].hyper_field == "ucb"]
 ELIMINATING = ("cbe_q", "cbce_q", "cbe_ucb_q", "cbe_cb_ucb_q")
@@ -81,6 +81,28 @@ def test_a_pessimistic_start_reports_the_max_min_policy_first_and_still_ends_opt
         train(TabularArenaEnv(model, max_episode_steps=30), agent, episodes=2000, max_steps=30, seed=seed, start_state=0)
         assert policy_value(model, agent.greedy_policy())[0] == pytest.approx(opt.V[0], abs=1e-6), seed
     assert not_optimal_at_first >= 2  # the property is exercised where learning has something to fix
+
+
+def test_the_safe_report_starts_at_the_max_min_policy_acts_as_cbc_q_and_learns_from_below():
+    # SR-CBC-Q behaves exactly as CBC-Q with the same values and generator (same actions, same behaviour
+    # table), whatever its report table does; the report starts at Q_lo and reaches an optimal policy
+    # on problems where the max-min policy is not optimal.
+    from causalnav.bounds import max_min_policy
+
+    tried = 0
+    for seed, model, lo, hi in problems(8, floor=0.1):
+        opt = learner_optimum(model)
+        sr, cbc = _agent("sr_cbc_q", model, lo, hi, seed), _agent("cbc_q", model, lo, hi, seed)
+        np.testing.assert_array_equal(sr.greedy_policy(), max_min_policy(lo))
+        assert sr.value(0) == pytest.approx(lo[0].max())
+        first_optimal = policy_value(model, sr.greedy_policy())[0] >= opt.V[0] - 1e-6
+        tried += not first_optimal
+        for agent in (sr, cbc):
+            train(TabularArenaEnv(model, max_episode_steps=30), agent, episodes=3000, max_steps=30, seed=seed, start_state=0)
+        np.testing.assert_array_equal(np.array(sr.Q), np.array(cbc.Q))
+        assert np.all(sr.q_table() >= lo - 1e-12) and np.all(sr.q_table() <= hi + 1e-12)
+        assert policy_value(model, sr.greedy_policy())[0] == pytest.approx(opt.V[0], abs=1e-6), seed
+    assert tried >= 2
 
 
 def _valid_random_bounds(Q: np.ndarray, rng: np.random.Generator, width: float = 1.5) -> tuple[np.ndarray, np.ndarray]:

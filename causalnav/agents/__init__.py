@@ -46,6 +46,7 @@ from causalnav.agents.bound_learners import (
     CBEQLearning,
     CBEUCBQLearning,
     SHUCBQLearning,
+    SRCBCQLearning,
     eliminated_mask,
 )
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
@@ -74,6 +75,7 @@ __all__ = [
     "BOUCBQLearning",
     "CBECBUCBQLearning",
     "SHUCBQLearning",
+    "SRCBCQLearning",
     "eliminated_mask",
     "BoundMonitor",
     "Contradiction",

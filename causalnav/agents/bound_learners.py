@@ -23,6 +23,10 @@ baseline's guarantee whenever ``Q_lo <= Q* <= Q_hi``:
 - Optimism from the bounds (:class:`BOUCBQLearning`): UCB-Q started at ``Q_hi``, its
   per-visit bonus never larger than the width ``Q_hi - Q_lo`` (a pair the bounds pin
   down needs no exploration bonus), its estimates held in ``[Q_lo, Q_hi]``.
+- A safe report (:class:`SRCBCQLearning`): CBC-Q acts and learns as published, and a second
+  table, started at ``Q_lo`` and learnt from the same transitions, gives the reported
+  greedy policy: the bounds' max-min policy before any data, never worth less than
+  ``V_lo`` at the start, and exploration that does not depend on that start.
 - Shaping by the bounds (:class:`SHUCBQLearning`): Q-UCB with the potential-based
   shaping ``F(s, s') = gamma V_hi(s') - V_hi(s)`` of Li, Zhang & Bareinboim (ICML 2025),
   in their "clip with bound" mode.
@@ -40,7 +44,7 @@ import numpy as np
 
 from causalnav.agents.bound_check import ChecksItsBounds
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
-from causalnav.agents.learners import QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, make_monitor
+from causalnav.agents.learners import CBCQLearning, QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, make_monitor
 
 _TIE = 1e-9  # an action is eliminated only when its upper bound is below the best lower bound by more than rounding
 
@@ -395,3 +399,55 @@ class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
     def q_table(self) -> np.ndarray:
         """``Q' + Phi``, the unshaped estimate, shape (S, A)."""
         return np.array(self.Q_hat) + np.array(self.phi)[:, None]
+
+
+class SRCBCQLearning(CBCQLearning):
+    """CBC-Q with a safe report (SR-CBC-Q): act on CBC-Q's table, report from a second one started at ``Q_lo``.
+
+    CBC-Q started at ``Q_lo`` reports the bounds' max-min policy ``argmax_a Q_lo`` at once
+    (:func:`causalnav.bounds.max_min_policy`, worth at least ``V_lo``), but it also *acts*
+    from that pessimistic table, and where the max-min policy is not optimal a small epsilon
+    rarely follows the path that would show it (measured in ``runs/sweep-wind-data.toml``:
+    CBC-Q started at ``Q_lo`` with epsilon 0.02 ended optimal in 0-55 % of the trials at 10 of
+    its 30 points). This learner separates the two uses: the behaviour is CBC-Q's (its table
+    ``Q``, started at the projection of ``q_init``, epsilon-greedy), and every transition also
+    updates a report table ``L`` by the same projected Q-learning step, bootstrapping from
+    ``L`` itself::
+
+        L(s, a) <- clip((1 - alpha_n) L(s, a) + alpha_n (r + gamma * max_a' L(s', a')), Q_lo(s, a), Q_hi(s, a)),  L = Q_lo at the start
+
+    ``value``, ``q_table`` and ``greedy_policy`` read ``L``. Guarantee: Q-learning converges
+    from any start for any behaviour that visits every pair infinitely often (off-policy;
+    Watkins & Dayan 1992), which epsilon-greedy does, and the projection onto a box that
+    contains ``Q*`` moves no estimate away from it; so ``L`` converges to ``Q*`` and the
+    reported policy to an optimal one, as CBC-Q's own table does. The bound test watches the
+    behaviour table's targets, as in CBC-Q; a widened bound is read by both tables' clips.
+    """
+
+    name = "sr_cbc_q"
+
+    def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
+                 q_bounds: tuple[np.ndarray, np.ndarray], reward_range: tuple[float, float] | None = None) -> None:
+        super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, rng=rng, q_bounds=q_bounds,
+                         reward_range=reward_range)
+        self.L: list[list[float]] = [list(row) for row in self.lo]
+
+    def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
+        alpha = (self.N[s][a] + 1) ** -self._omega  # the visit CBC-Q's step below counts
+        row = self.L[s]
+        q = row[a] + alpha * ((r if terminated else r + self.gamma * max(self.L[s2])) - row[a])
+        lo, hi = self.lo[s][a], self.hi[s][a]
+        row[a] = lo if q < lo else (hi if q > hi else q)
+        super().update(s, a, r, s2, terminated)
+
+    def value(self, s: int) -> float:
+        """``max_a L(s, a)``, the report table's value."""
+        return max(self.L[s])
+
+    def q_table(self) -> np.ndarray:
+        """The report table ``L``, shape (S, A)."""
+        return np.array(self.L)
+
+    def greedy_policy(self) -> np.ndarray:
+        """Greedy actions on the report table ``L``, shape (S,), ties to the lowest index."""
+        return np.array([row.index(max(row)) for row in self.L], dtype=np.int64)

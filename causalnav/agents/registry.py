@@ -24,6 +24,7 @@ from causalnav.agents.bound_learners import (
     CBEQLearning,
     CBEUCBQLearning,
     SHUCBQLearning,
+    SRCBCQLearning,
 )
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.learners import CBCQLearning, CBUCBQLearning, QLearning, UCBQLearning
@@ -72,6 +73,8 @@ LEARNERS: dict[str, LearnerSpec] = {
         LearnerSpec("sh_ucb_q", SHUCBQLearning, UCBQHyper, "ucb", "ucb_q", "SH-UCB-Q"),
         LearnerSpec("cbce_q", CBCEQLearning, QLearningHyper, "q", "q", "CBC-Q + elim."),
         LearnerSpec("cbe_cb_ucb_q", CBECBUCBQLearning, UCBQHyper, "ucb", "ucb_q", "CB-UCB-Q + elim."),
+        # CBC-Q acting as published, reporting from a table started at Q_lo (its max-min policy first).
+        LearnerSpec("sr_cbc_q", SRCBCQLearning, QLearningHyper, "q", "q", "CBC-Q + safe report"),
     )
 }
 
