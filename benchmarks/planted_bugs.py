@@ -41,6 +41,16 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "Hoeffding level not split over actions (batched pipeline)": (
         "causalnav/bounds/batched.py", "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
         "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
+    # This session's code: the bounds' max-min policy, the safe report, the start axis's range.
+    "max-min policy read from the upper bounds": (
+        "causalnav/bounds/value.py", "return np.argmax(Q_lo, axis=1).astype(np.int64)",
+        "return np.argmax(-Q_lo, axis=1).astype(np.int64)", ["tests/test_value_bounds.py", "tests/test_bound_learners.py"]),
+    "SR-CBC-Q reports from its behaviour table": (
+        "causalnav/agents/bound_learners.py", "        return np.array([row.index(max(row)) for row in self.L], dtype=np.int64)",
+        "        return np.array([row.index(max(row)) for row in self.Q], dtype=np.int64)", ["tests/test_bound_learners.py"]),
+    "start axis not bounded by the value range": (
+        "causalnav/experiments/tuning.py", "if a.name == \"q_init\" else a", "if a.name == \"no-such-axis\" else a",
+        ["tests/test_tuning.py"]),
     "CBC-Q without the projection": (
         "causalnav/agents/learners.py", "row[a] = lo if q < lo else (hi if q > hi else q)", "row[a] = q", ["tests/test_agents.py"]),
     "tabular env puts the context in info": (
