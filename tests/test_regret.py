@@ -307,3 +307,19 @@ def test_summary_has_the_regret_keys_on_a_tiny_run(tmp_path):
         rows = [r for r in csv.DictReader(fh) if r["method"] == "q"]
     assert float(rows[-1]["greedy_regret_cum_mean"]) == pytest.approx(S["methods"]["q"]["regret"]["greedy"]["mean"], rel=1e-5)
     assert float(rows[-1]["greedy_regret_cum_lo95"]) <= float(rows[-1]["greedy_regret_cum_mean"]) <= float(rows[-1]["greedy_regret_cum_hi95"])
+
+
+def test_round_off_regrets_print_as_zero_not_minus_zero():
+    # An optimal greedy policy from the first episode has a regret of about -1e-14 (two solvers' round-off);
+    # the printed tables must say 0, and a real negative value must keep its sign.
+    from causalnav.experiments.scoring import format_comparisons, format_methods
+
+    Q = {"median": -1e-14, "q25": -2e-14, "q75": 0.0, "mean": -1e-14}
+    M = {"episodes_to_band": {"q25": 3.0, "median": 4.0, "q75": 5.0}, "mean_curve_episodes_to_band": 4.0,
+         "final_abs_error": 0.0, "final_policy_value": -1.5, "regret": {"greedy": Q, "online": {**Q, "mean": -3.0}},
+         "episodes_to_optimal_policy": {"median": 1, "q25": 1, "q75": 1, "mean": 1.0}, "final_policy_optimal": 1.0}
+    text = "\n".join(format_methods({"cbc_q": M}))
+    assert "-0" not in text.replace("-1.5", "") and "0 [0, 0] 0" in text and "-3" in text
+    row = {"ci95": [-1e-15, 0.036], "ratio": -0.0, "kind": "causal_vs_baseline", "method": "cbc_q", "baseline": "q",
+           "metric": "greedy_regret", "ratio_of": "mean", "reading": "lower"}
+    assert "= 0.000, ci95 [0.000, 0.036]" in format_comparisons([row])[0]
