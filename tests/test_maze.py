@@ -190,3 +190,23 @@ def test_sampling_records_from_a_successor_list_model_is_refused_with_what_to_do
     policy = demonstrator_policy(build_model(cfg.scenario), cfg.demonstrator)
     with pytest.raises(ValueError, match=r"successor-list \(sparse\) one.*use bounds.data = 'exact'"):
         collect(listed, policy, episodes=2, episode_length=3, rng=np.random.default_rng(0))
+
+
+def test_a_slip_whose_failure_is_its_success_move_into_a_goal_keeps_one_payout_law(tmp_path):
+    # [4, 3] --up--> the green goal; a slip there whose failure action is 'up' again reaches the goal by
+    # both outcomes. The payout law of that next state must still be one distribution (it once summed to 2),
+    # and the dense and successor-list builders must agree.
+    cfg_path = tmp_path / "slip.toml"
+    cfg_path.write_text('extends = "paper-reward"\n\n[[scenario.slips]]\nstate = [4, 3]\naction = 1\n'
+                        'success_probability = [0.5, 0.9]\nfailure_action = 1\n')
+    cfg = load_run_config(cfg_path)
+    dense = build_model(cfg.scenario)
+    m = dense.model
+    s, a, g = dense.arena.state_index((4, 3)), 0, dense.arena.state_index((4, 4))
+    np.testing.assert_allclose(m.P[:, s, a, g], 1.0)
+    np.testing.assert_allclose(m.reward_probs[:, s, a, g].sum(axis=-1), 1.0)
+    reached = m.P > 0
+    np.testing.assert_allclose(m.reward_probs.sum(axis=-1)[reached], 1.0)
+    d = build_model(cfg.scenario, sparse=True).model.dense()
+    np.testing.assert_allclose(d.P, m.P)
+    np.testing.assert_allclose(d.reward_probs[reached], m.reward_probs[reached])

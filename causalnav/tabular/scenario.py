@@ -292,12 +292,16 @@ def build_model(config: ScenarioConfig, *, timing: str | None = None, sparse: bo
                     s2 = arena.state_index(nxt)
                     P[u, s, a, s2] += p
                     g = goal_of.get(s2)
+                    # Set, never accumulate: P(r | s, a, s', u) is one law per next state, and a slip whose
+                    # failure move is its success move reaches the same s' twice.
+                    row = reward_probs[u, s, a, s2]
+                    row[:] = 0.0
                     if g is None:
-                        reward_probs[u, s, a, s2, vidx[config.step_reward]] = 1.0
+                        row[vidx[config.step_reward]] = 1.0
                     else:
                         hit = g.hit_probability[u]
-                        reward_probs[u, s, a, s2, vidx[g.reward]] += hit
-                        reward_probs[u, s, a, s2, vidx[g.miss_reward]] += 1.0 - hit
+                        row[vidx[g.reward]] += hit  # += : reward and miss_reward may be one value
+                        row[vidx[g.miss_reward]] += 1.0 - hit
     start = np.zeros(S)
     start[arena.state_index(arena.start)] = 1.0
     model = ContextualMDP(
