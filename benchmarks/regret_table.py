@@ -24,6 +24,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from causalnav.experiments.scoring import format_fixed
+
 
 def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any]]:
     """``{scenario: block}``: reproduce writes ``scenarios``; run writes one block at the top level."""
@@ -33,8 +35,7 @@ def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any
 
 
 def _num(x: float, digits: int) -> str:
-    # Rounded first, then + 0.0: a regret of -1e-13 (floating-point noise on an optimal policy) prints as 0, not -0.
-    return f"{round(float(x), digits) + 0.0:,.{digits}f}"
+    return format_fixed(x, digits, thousands=True)  # a round-off regret (-1e-14) prints as 0, not -0
 
 
 def _fmt(x: Any, digits: int = 0) -> str:

@@ -424,14 +424,15 @@ def format_hyper_blocks(S: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _fixed(x: float, digits: int) -> str:
-    """``x`` to ``digits`` decimals; a round-off value such as -1e-14 (an optimal policy's regret) prints as 0, not -0."""
-    return f"{round(float(x), digits) + 0.0:.{digits}f}"
+def format_fixed(x: float, digits: int, *, thousands: bool = False) -> str:
+    """``x`` to ``digits`` decimals (``thousands``: with separators); a round-off value such as -1e-14 (an optimal
+    policy's regret) prints as 0, not -0: rounded first, then ``+ 0.0``, which turns -0.0 into 0.0."""
+    return f"{round(float(x), digits) + 0.0:{',' if thousands else ''}.{digits}f}"
 
 
 def format_methods(methods: dict[str, dict[str, Any]]) -> list[str]:
     """The per-method rows of a summary, with their headers (shared with ``causalnav run``): today's metrics, then regret."""
-    f = lambda x: "never" if x is None else _fixed(x, 0)  # noqa: E731
+    f = lambda x: "never" if x is None else format_fixed(x, 0)  # noqa: E731
     lines = [f"  {'method':<12} {'to band (q25 / median / q75)':>30} {'mean curve to band':>19} {'final |err|':>12} {'final policy value':>19}"]
     for m, M in methods.items():
         e = M["episodes_to_band"]
@@ -454,8 +455,8 @@ def format_comparisons(rows: list[dict[str, Any]]) -> list[str]:
     """A scenario's ``comparisons``, one line each: ratio of means (or medians) with its paired bootstrap 95 % interval."""
     out = []
     for c in rows:
-        ci = "no interval" if c["ci95"] is None else f"ci95 [{_fixed(c['ci95'][0], 3)}, {_fixed(c['ci95'][1], 3)}]"
-        ratio = "undefined" if c["ratio"] is None else _fixed(c["ratio"], 3)
+        ci = "no interval" if c["ci95"] is None else f"ci95 [{format_fixed(c['ci95'][0], 3)}, {format_fixed(c['ci95'][1], 3)}]"
+        ratio = "undefined" if c["ratio"] is None else format_fixed(c["ratio"], 3)
         tag = "best causal / best blind" if c["kind"] == "best_causal_vs_best_blind" else "causal / baseline"
         out.append(f"  {tag}: {c['method']} / {c['baseline']} {c['metric']} (ratio of {c['ratio_of']}s) = {ratio}, {ci}: {c['reading']}")
     return out
