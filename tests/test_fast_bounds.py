@@ -176,6 +176,17 @@ def _random_joints(rng, S, A, Y, *, zeros=True):
     return joint
 
 
+def _masked_joints(rng: np.random.Generator, S: int, A: int, K: int, *, drop: float) -> tuple[np.ndarray, np.ndarray]:
+    """Random joints (S, A, K) on a random outcome mask (S, K) that drops each slot but slot 0 with probability ``drop``."""
+    mask = rng.random((S, K)) > drop
+    mask[:, 0] = True
+    joint = _random_joints(rng, S, A, K) * mask[:, None, :]
+    # Masking can empty a state whose mass sat only on dropped slots; slot 0 is always kept.
+    joint[joint.sum((1, 2)) == 0, 0, 0] = 1.0
+    joint /= joint.sum((1, 2), keepdims=True)
+    return joint, mask
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), S=st.integers(1, 8), A=st.integers(1, 4), Y=st.integers(1, 5),
        support=st.sampled_from([None, "observed", "mask"]), finite=st.booleans())
@@ -210,12 +221,7 @@ def test_padded_transition_bounds_equal_the_bounds_on_each_states_own_outcomes(s
     """With ``valid`` masking padding slots, a state's bounds are those of its own outcome alphabet."""
     rng = np.random.default_rng(seed)
     S, A, K = 6, 3, 5
-    valid = rng.random((S, K)) > 0.3
-    valid[:, 0] = True
-    joint = _random_joints(rng, S, A, K) * valid[:, None, :]
-    # Masking can empty a state whose mass sat only on padding slots; slot 0 is always valid.
-    joint[joint.sum((1, 2)) == 0, 0, 0] = 1.0
-    joint /= joint.sum((1, 2), keepdims=True)
+    joint, valid = _masked_joints(rng, S, A, K, drop=0.3)
     n = rng.integers(0, 40, S) if finite else None
     delta = 0.05 if finite else None
     p_lo, p_hi = transition_bounds_all(joint, valid=valid, support=support, n=n, delta=delta)
@@ -306,11 +312,7 @@ def test_batched_bounds_take_a_per_state_support_mask():
     """A support of shape (S, K) (S different from A) is each state's own mask, for every action."""
     rng = np.random.default_rng(3)
     S, A, K = 4, 2, 4
-    sup = rng.random((S, K)) > 0.4
-    sup[:, 0] = True
-    joint = _random_joints(rng, S, A, K) * sup[:, None, :]
-    joint[joint.sum((1, 2)) == 0, 0, 0] = 1.0
-    joint /= joint.sum((1, 2), keepdims=True)
+    joint, sup = _masked_joints(rng, S, A, K, drop=0.4)
     p_lo, p_hi = transition_bounds_all(joint, support=sup)
     for s in range(S):
         lo, hi = transition_bounds(joint[s], support=sup[s])

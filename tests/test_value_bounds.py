@@ -69,14 +69,19 @@ def test_interval_value_iteration_matches_brute_force_over_vertex_models(seed):
     np.testing.assert_allclose(vb.V_lo, best_lo, atol=1e-7)
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from(["observed", "global"]))
-def test_true_optimal_values_lie_within_the_value_bounds(seed, support):
+def _confounded_value_bounds(seed: int, support: str):
+    """A random contextual MDP (S = 5, A = 3, U = 2) and the exact value bounds from a confounding demonstrator's joints."""
     rng = np.random.default_rng(seed)
     model = random_contextual_mdp(rng, S=5, A=3, U=2, R=3)
     pi = random_confounding_policy(rng, 2, 5, 3)
     iv = model_intervals(exact_joints(model, pi), support=support)
-    vb = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, model.gamma)
+    return model, interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, model.gamma)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), support=st.sampled_from(["observed", "global"]))
+def test_true_optimal_values_lie_within_the_value_bounds(seed, support):
+    model, vb = _confounded_value_bounds(seed, support)
     P_bar, r_bar = model.marginal()
     opt = value_iteration(P_bar, r_bar, model.gamma)
     assert np.all(vb.V_lo <= opt.V + 1e-7) and np.all(opt.V <= vb.V_hi + 1e-7)
@@ -162,11 +167,7 @@ def test_extreme_expectation_respects_lower_bounds():
 def test_the_max_min_policy_is_worth_at_least_v_lo_in_the_true_model(seed, support):
     # The robust-MDP guarantee that makes a start at Q_lo safe: the greedy policy of the lower
     # bounds, evaluated in the (context-marginal) truth the learner faces, never falls below V_lo.
-    rng = np.random.default_rng(seed)
-    model = random_contextual_mdp(rng, S=5, A=3, U=2, R=3)
-    pi = random_confounding_policy(rng, 2, 5, 3)
-    iv = model_intervals(exact_joints(model, pi), support=support)
-    vb = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, model.gamma)
+    model, vb = _confounded_value_bounds(seed, support)
     pi_lo = max_min_policy(vb.Q_lo)
     np.testing.assert_array_equal(pi_lo, vb.Q_lo.argmax(axis=1))
     V = policy_value(model, pi_lo)

@@ -280,7 +280,6 @@ def stamp_episodes(found: tuple[Contradiction, ...], lengths: np.ndarray) -> tup
     return tuple(replace(c, episode=int(np.searchsorted(ends, c.step, side="left")) + 1) for c in found)
 
 
-
 class ChecksItsBounds:
     """Base of the learners that may test their own bounds: ``self._monitor`` is a :class:`BoundMonitor`, or None without the test."""
 

@@ -69,6 +69,8 @@ import itertools
 
 import numpy as np
 
+from causalnav.bounds.causal import _check_finite_sample
+
 #: Cap on the number of latent types of the reference LP (per state).
 MAX_TYPES = 50_000
 
@@ -139,8 +141,6 @@ def joint_box(
     if delta is None:
         box = np.where(mask, joint, 0.0)
         return box, box.copy()
-    from causalnav.bounds.causal import _check_finite_sample
-
     _check_finite_sample(n, delta)
     if n <= 0:
         return np.zeros(mask.shape), mask.astype(float)

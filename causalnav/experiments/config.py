@@ -64,13 +64,11 @@ class GridConfig:
     """How many times an axis may be extended past an edge winner."""
 
     def __post_init__(self) -> None:
-        for name in ("q_epsilon", "q_lr_exponent", "ucb_bonus_scale", "ucb_horizon"):
-            if not getattr(self, name):
+        for name in ("q_epsilon", "q_lr_exponent", "q_q_init", "ucb_bonus_scale", "ucb_horizon"):
+            if not getattr(self, name) and name != "q_q_init":  # q_q_init may be empty: the start is then not tuned
                 raise ValueError(f"grid.{name} must list at least one value")
             if len(set(getattr(self, name))) != len(getattr(self, name)):
                 raise ValueError(f"grid.{name} lists a value twice")
-        if len(set(self.q_q_init)) != len(self.q_q_init):
-            raise ValueError("grid.q_q_init lists a value twice")
         if not all(math.isfinite(x) for x in self.q_q_init):
             raise ValueError("grid.q_q_init must list finite values")
         if not 1 <= self.trials <= MAX_TRIALS:
