@@ -195,3 +195,18 @@ def test_the_shipped_grids_tune_the_start_within_the_value_range():
     for name in ("paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting"):
         G = load_run_config(name).learning.grid
         assert min(G.q_q_init) == -10.0 and 0.0 in G.q_q_init  # the most pessimistic start and the paper's
+
+
+def test_a_grid_value_outside_its_range_is_a_one_line_config_error(tmp_path):
+    # The start axis's range is known only once the scenario's rewards are: the check runs at tuning time,
+    # and must end as the CLI's one-line error (exit 2), not a traceback, before any trial runs.
+    from causalnav.cli import main
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('extends = "paper-reward"\n[learning]\nmethods = ["q"]\n[learning.grid]\nq_q_init = [-50.0, 0.0]\ntrials = 2\n')
+    with pytest.raises(ConfigError, match=r"^reward: learning.grid.q_q_init: -50.0 is outside the admissible range of q_init, \[-10, 100\]$"):
+        from causalnav.experiments.reproduce import tune
+
+        tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
+    assert not (tmp_path / "t" / "tune-trials").exists()
+    assert main(["reproduce", str(cfg), "--tune", "--workers", "1", "--no-progress", "--out", str(tmp_path / "t2")]) == 2

@@ -32,6 +32,7 @@ import numpy as np
 
 from causalnav.agents import learner
 from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_text
+from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig
 from causalnav.experiments.scoring import episodes_to_optimal_policy, policy_is_optimal, quartiles
 from causalnav.experiments.trials import TUNE, EnvFactory, TrialSpec, run_trial, run_trials
@@ -333,7 +334,10 @@ def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | 
     L, G = target.learning, target.learning.grid
     E = episodes or G.episodes or L.episodes
     r_min, r_max = target.model.reward_range
-    grids = grid_builders(L, L.methods, value_range=(r_min / (1.0 - target.model.gamma), r_max / (1.0 - target.model.gamma)))
+    try:
+        grids = grid_builders(L, L.methods, value_range=(r_min / (1.0 - target.model.gamma), r_max / (1.0 - target.model.gamma)))
+    except ValueError as exc:  # a grid value outside its axis's range: the config's fault, said in one line
+        raise ConfigError(f"{target.key}: learning.{exc}") from None
 
     def evaluate(batch: dict[str, list[tuple[dict[str, float], Any]]]) -> dict[str, list[dict[str, Any]]]:
         specs, index = [], []
