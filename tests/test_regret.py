@@ -18,6 +18,7 @@ from causalnav.experiments.scoring import (
     policy_is_optimal,
     quartiles,
     reading,
+    regret_anatomy,
     trial_totals,
 )
 
@@ -34,6 +35,22 @@ def test_regret_definitions_on_hand_made_curves():
     np.testing.assert_allclose(t["greedy_regret"], [4, 0])
     np.testing.assert_allclose(t["online_regret"], [3.5, 0])  # online regret may dip: a lucky episode beats V*
     assert "online_regret" not in trial_totals({"policy_values": policy_values}, v_star)
+
+
+def test_regret_anatomy_splits_the_total_at_the_first_optimal_episode():
+    v = -2.0
+    # trial 0: search for two episodes (3 + 1), optimal, then a relapse (0.5); trial 1: optimal throughout;
+    # trial 2: never optimal (1 per episode).
+    pv = np.array([[-5.0, -3.0, -2.0, -2.5, -2.0], [v] * 5, [-3.0] * 5])
+    A = regret_anatomy(pv, v, early=2)
+    np.testing.assert_allclose([A["total"], A["early"], A["before_first_optimal"], A["after_first_optimal"]],
+                               [(4.5 + 0 + 5) / 3, (4 + 0 + 2) / 3, (4 + 0 + 5) / 3, 0.5 / 3])
+    assert A["before_first_optimal"] + A["after_first_optimal"] == pytest.approx(A["total"])
+    assert A["first_optimal"]["median"] == 3 and A["first_optimal"]["q25"] == 2 and A["first_optimal"]["mean"] is None
+    assert A["trials_after_first_optimal"] == 1
+    assert regret_anatomy(pv, v, early=50)["early"] == pytest.approx(A["total"])  # early clipped to the episodes run
+    with pytest.raises(ValueError, match="shape"):
+        regret_anatomy(pv[0], v)
 
 
 def test_episodes_to_optimal_policy_is_the_start_of_the_final_optimal_run():

@@ -118,6 +118,42 @@ def trial_totals(curves: dict[str, np.ndarray], v_star: float) -> dict[str, np.n
     return out
 
 
+def regret_anatomy(policy_values: np.ndarray, v_star: float, *, early: int = 10) -> dict[str, Any]:
+    """Where the greedy-policy regret of a set of trials accrues: early, before the policy is first optimal, after.
+
+    The three parts answer different questions: the first ``early`` episodes are what no
+    learner that must explore can avoid once its greedy policy is a partly updated table;
+    "before first optimal" is the search; "after first optimal" is regret from a greedy
+    policy that had been optimal and turned suboptimal again (noise in the estimates, or
+    optimism elsewhere that is not yet spent).
+
+    Args:
+        policy_values: ``V^{pi_k}(s0)`` after each episode, shape (trials, E).
+        v_star: ``V*(s0)``.
+        early: how many first episodes make up the "early" part (clipped to E).
+
+    Returns:
+        Means over trials: ``total``, ``early`` (episodes ``1..early``), ``before_first_optimal``
+        and ``after_first_optimal`` (these two sum to ``total``); ``first_optimal``
+        (:func:`quartiles` of the 1-based first episode whose greedy policy is optimal, None
+        if never); ``trials_after_first_optimal`` (how many trials have a suboptimal greedy
+        policy again after it).
+    """
+    pv = np.asarray(policy_values, dtype=float)
+    if pv.ndim != 2 or pv.shape[1] == 0:
+        raise ValueError(f"policy_values must have shape (trials, episodes), got {pv.shape}")
+    regret = v_star - pv
+    optimal = policy_is_optimal(pv, v_star)
+    E = pv.shape[1]
+    first = np.where(optimal.any(axis=1), optimal.argmax(axis=1), E)  # 0-based; E: never
+    before = np.array([r[:f].sum() for r, f in zip(regret, first)])
+    after = regret.sum(axis=1) - before
+    return {"total": float(regret.sum(axis=1).mean()), "early": float(regret[:, :min(early, E)].sum(axis=1).mean()),
+            "before_first_optimal": float(before.mean()), "after_first_optimal": float(after.mean()),
+            "first_optimal": quartiles([None if f == E else int(f) + 1 for f in first]),
+            "trials_after_first_optimal": int(sum(bool((~o[f:]).any()) for o, f in zip(optimal, first)))}
+
+
 def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, band: float, *,
                  returns: np.ndarray | None = None) -> dict[str, Any]:
     """One method's scores over trials.
