@@ -96,6 +96,10 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "except (OSError, KeyError, ValueError):", ["tests/test_trials.py"]),
     "trial fingerprint ignores the absorbing states": (
         "causalnav/experiments/trials.py", "m.start, m.absorbing, self.q_lo", "m.start, self.q_lo", ["tests/test_trials.py"]),
+    # A trial whose greedy policy is never optimal has all its regret in the search, none before episode 1.
+    "regret anatomy counts a never-optimal trial as optimal from the start": (
+        "causalnav/experiments/scoring.py", "first = np.where(optimal.any(axis=1), optimal.argmax(axis=1), E)",
+        "first = optimal.argmax(axis=1)", ["tests/test_regret.py"]),
 }
 
 
