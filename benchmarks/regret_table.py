@@ -34,6 +34,18 @@ def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any
     return {summary.get("config", folder.name): summary}
 
 
+def _baseline_block(S: dict[str, Any]) -> dict[str, Any] | None:
+    """The scenario's "baseline's values" block, or None when it has none or every causal learner already had those values.
+
+    ``same_values_as_each_tuned`` lists the causal learners whose own tuned values are their
+    baseline's (they were not rerun); the block is still worth a column when any other was.
+    """
+    B = S.get("with_baseline_hyper")
+    if not B or set(B.get("same_values_as_each_tuned", [])) >= set(B["methods"]):
+        return None
+    return B
+
+
 def _num(x: float, digits: int) -> str:
     return format_fixed(x, digits, thousands=True)  # a round-off regret (-1e-14) prints as 0, not -0
 
@@ -74,9 +86,10 @@ def report(folder: Path, metric: str) -> list[str]:
         out += [f"### {key}: V*(s0) = {S['V_star']:.4f}, {S['trials']} trials x {S['episodes']} episodes", "",
                 "Each learner with its own tuned values:", ""]
         out += method_rows(S["methods"]) + [""] + comparison_rows(S.get("comparisons", []), metric) + [""]
-        B = S.get("with_baseline_hyper")
-        if B and not B.get("same_values_as_each_tuned", False):
-            out += ["Each causal learner with its baseline's values:", ""]
+        B = _baseline_block(S)
+        if B:
+            same = B.get("same_values_as_each_tuned", [])
+            out += ["Each causal learner with its baseline's values" + (f" ({', '.join(same)} already had them):" if same else ":"), ""]
             out += method_rows(B["methods"]) + [""] + comparison_rows(B.get("comparisons", []), metric) + [""]
         contradicted = S.get("contradicted_bounds")
         if contradicted:
@@ -105,8 +118,8 @@ def compact(folders: list[Path], ratio_of: str) -> list[str]:
         summary = json.loads((folder / "summary.json").read_text())
         for key, S in _scenarios(summary, folder).items():
             blocks = [("each tuned", S["methods"], S.get("comparisons", []))]
-            B = S.get("with_baseline_hyper")
-            if B and not B.get("same_values_as_each_tuned", False):
+            B = _baseline_block(S)
+            if B:
                 blocks.append(("baseline's values", {**S["methods"], **B["methods"]}, B.get("comparisons", [])))
             for setting, methods, rows in blocks:
                 worst = min(m["final_policy_optimal"] for m in methods.values())
@@ -123,8 +136,8 @@ def wide(folders: list[Path]) -> list[str]:
         summary = json.loads((folder / "summary.json").read_text())
         for key, S in _scenarios(summary, folder).items():
             columns.append((f"{key}, each tuned", S["methods"]))
-            B = S.get("with_baseline_hyper")
-            if B and not B.get("same_values_as_each_tuned", False):
+            B = _baseline_block(S)
+            if B:
                 columns.append((f"{key}, baseline's values", {**S["methods"], **B["methods"]}))
     learners = list(dict.fromkeys(m for _, methods in columns for m in methods))
     out = ["| learner | " + " | ".join(c for c, _ in columns) + " |", "| --- |" + " ---: |" * len(columns)]
