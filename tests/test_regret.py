@@ -308,6 +308,9 @@ def test_summary_has_the_regret_keys_on_a_tiny_run(tmp_path):
         G = np.stack([np.load(out / "trials" / "transition" / m / f"trial-{k:03d}.npz")["returns"] for k in range(3)])
         assert g["mean"] == pytest.approx(np.sum(S["V_star"] - pv, axis=1).mean())
         assert M["regret"]["online"]["mean"] == pytest.approx(np.sum(S["V_star"] - G, axis=1).mean())
+        A = M["greedy_regret_anatomy"]  # the same trials, split: search before the first optimal policy, relapses after
+        assert A["total"] == pytest.approx(g["mean"])
+        assert A["before_first_optimal"] + A["after_first_optimal"] == pytest.approx(g["mean"])
     kinds = [(c["kind"], c["method"], c["baseline"], c["metric"]) for c in S["comparisons"]]
     assert ("causal_vs_baseline", "cbc_q", "q", "greedy_regret") in kinds
     assert ("causal_vs_baseline", "cb_ucb_q", "ucb_q", "online_regret") in kinds

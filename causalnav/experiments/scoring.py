@@ -161,8 +161,8 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
     ``episodes_to_band`` quantiles, ``final_abs_error``, ``final_policy_value``,
     ``mean_curve_episodes_to_band``; ``regret`` (``greedy`` and, given ``returns``,
     ``online``: :func:`quartiles` of the per-trial totals), ``episodes_to_optimal_policy``
-    (:func:`quartiles`) and ``final_policy_optimal`` (the fraction of trials whose last
-    greedy policy is optimal).
+    (:func:`quartiles`), ``final_policy_optimal`` (the fraction of trials whose last
+    greedy policy is optimal) and ``greedy_regret_anatomy`` (:func:`regret_anatomy`).
 
     Args:
         values, policy_values: shape (trials, E).
@@ -183,6 +183,8 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
         "regret": regret,
         "episodes_to_optimal_policy": quartiles(episodes_to_optimal_policy(p, v_star) for p in policy_values),
         "final_policy_optimal": float(np.mean(policy_is_optimal(policy_values[:, -1], v_star))),
+        # Where the greedy-policy regret accrues (first episodes, search, relapses): what limits a ratio target.
+        "greedy_regret_anatomy": regret_anatomy(policy_values, v_star),
     }
 
 
