@@ -12,7 +12,7 @@ nothing is recomputed (see :func:`causalnav.experiments.scoring.regret_anatomy`)
 
 Usage::
 
-    python benchmarks/regret_anatomy.py runs/out/r50 runs/out/w50 [--early 10]
+    python benchmarks/regret_anatomy.py runs/out/r50 runs/out/w50 [--early 10] [--plot anatomy.png]
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from causalnav.experiments.plots import plot_regret_anatomy
 from causalnav.experiments.scoring import format_fixed, regret_anatomy
 
 
@@ -44,12 +45,15 @@ def _policy_values(trial_dir: Path, trials: int) -> np.ndarray:
     return np.array([np.load(f)["policy_values"] for f in files])
 
 
-def report(folder: Path, early: int) -> list[str]:
+def report(folder: Path, early: int, panels: dict[str, dict[str, dict]] | None = None) -> list[str]:
+    """The tables of one run folder; each scenario's anatomies also go into ``panels`` (for the plot)."""
     summary = json.loads((folder / "summary.json").read_text())
     out: list[str] = []
     for key, (trial_root, S) in _scenarios(summary, folder).items():
         v_star, trials = float(S["V_star"]), int(S["trials"])
         anat = {m: regret_anatomy(_policy_values(trial_root / m, trials), v_star, early=early) for m in S["methods"]}
+        if panels is not None:
+            panels[key] = anat
         out += [f"### {key}: V*(s0) = {v_star:.4f}, {trials} trials x {S['episodes']} episodes", "",
                 f"| learner | greedy regret (mean) | first {early} episodes | before first optimal | after first optimal "
                 "| trials relapsing | first optimal (median) |",
@@ -75,13 +79,18 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("folders", nargs="+", type=Path, help="run folders holding a summary.json and their trials/")
     p.add_argument("--early", type=int, default=10, help="how many first episodes make up the early part (default 10)")
+    p.add_argument("--plot", type=Path, default=None, help="also draw a stacked bar per learner and scenario into this PNG")
     args = p.parse_args(argv)
     if args.early < 1:
         p.error("--early must be at least 1")
     for f in args.folders:
         if not (f / "summary.json").is_file():
             p.error(f"{f} has no summary.json: give the folder a finished reproduce or run wrote")
-    print("\n".join(line for f in args.folders for line in report(f, args.early)))
+    panels: dict[str, dict[str, dict]] = {}
+    print("\n".join(line for f in args.folders for line in report(f, args.early, panels)))
+    if args.plot is not None:
+        ucb = {k: rows["ucb_q"]["total"] for k, rows in panels.items() if "ucb_q" in rows}
+        print(f"wrote {plot_regret_anatomy(args.plot, panels, early=args.early, baselines=ucb)}")
     return 0
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from causalnav.agents import QLearningHyper, make_agent, train
-from causalnav.experiments.plots import _log_bins, binned_fraction
+from causalnav.experiments.plots import _log_bins, binned_fraction, plot_regret_anatomy
 from causalnav.experiments.scoring import (
     comparisons_table,
     cumulative_regret,
@@ -51,6 +51,15 @@ def test_regret_anatomy_splits_the_total_at_the_first_optimal_episode():
     assert regret_anatomy(pv, v, early=50)["early"] == pytest.approx(A["total"])  # early clipped to the episodes run
     with pytest.raises(ValueError, match="shape"):
         regret_anatomy(pv[0], v)
+
+
+def test_regret_anatomy_plot_writes_a_png(tmp_path):
+    v = -2.0
+    pv = np.array([[-5.0, -3.0, -2.0, -2.5, -2.0], [v] * 5])
+    panels = {"a": {"q": regret_anatomy(pv, v, early=2), "ucb_q": regret_anatomy(pv - 1.0, v, early=2)}}
+    path = plot_regret_anatomy(tmp_path / "anatomy.png", panels, early=2, baselines={"a": 10.0})
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*tmp*"))  # written atomically
 
 
 def test_episodes_to_optimal_policy_is_the_start_of_the_final_optimal_run():

@@ -299,3 +299,54 @@ def plot_sweep_advantage(path: str | Path, panels: dict, *, axes: list[str], met
     fig.suptitle(f"{c_label} vs {b_label}: paired per-trial advantage (> 0: {c_label} better)\n{title}", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
     return _save(fig, path)
+
+
+#: The parts of :func:`causalnav.experiments.scoring.regret_anatomy` a bar stacks, bottom to top, with their colours.
+ANATOMY_PARTS = (("early", "first episodes", "tab:grey"), ("search_after_early", "search, later", "tab:blue"),
+                 ("after_first_optimal", "relapses after the first optimal policy", "tab:orange"))
+
+
+def plot_regret_anatomy(path: str | Path, panels: dict[str, dict[str, dict]], *, early: int, baselines: dict[str, float],
+                        title: str = "") -> Path:
+    """One panel per scenario: a stacked bar per learner of where its mean greedy-policy regret accrues.
+
+    Args:
+        panels: ``{scenario: {learner: regret_anatomy dict}}``.
+        early: the number of first episodes in the ``early`` part (for the legend).
+        baselines: ``{scenario: a reference regret}`` drawn as a dashed line at a fifth of it
+            (the issue's CB-UCB-Q target, against UCB-Q's mean regret).
+
+    The "search, later" part is the regret before the first optimal policy minus the part of
+    it inside the first episodes (when the first optimal policy comes within them, the
+    remainder of those episodes is relapse, and the bar says so by stacking it on top).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8), squeeze=False)
+    for ax, (scenario, rows) in zip(axes[0], panels.items()):
+        names = list(rows)
+        x = np.arange(len(names))
+        bottom = np.zeros(len(names))
+        for key, label, colour in ANATOMY_PARTS:
+            if key == "early":
+                h = np.array([rows[m]["early"] for m in names])
+                label = f"first {early} episodes"
+            elif key == "search_after_early":
+                h = np.array([max(rows[m]["before_first_optimal"] - rows[m]["early"], 0.0) for m in names])
+            else:
+                h = np.array([rows[m]["total"] for m in names]) - bottom
+            ax.bar(x, h, bottom=bottom, color=colour, label=label, width=0.7)
+            bottom = bottom + h
+        if scenario in baselines:
+            ax.axhline(baselines[scenario] / 5, color="k", ls="--", lw=1, label="1/5 of UCB-Q's regret")
+        ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
+        ax.set_title(scenario, fontsize=9)
+        ax.set_ylabel("mean greedy-policy regret")
+    axes[0][0].legend(fontsize=7, loc="upper left")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
