@@ -121,9 +121,9 @@ def trial_totals(curves: dict[str, np.ndarray], v_star: float) -> dict[str, np.n
 def regret_anatomy(policy_values: np.ndarray, v_star: float, *, early: int = 10) -> dict[str, Any]:
     """Where the greedy-policy regret of a set of trials accrues: early, before the policy is first optimal, after.
 
-    The three parts answer different questions: the first ``early`` episodes are what no
-    learner that must explore can avoid once its greedy policy is a partly updated table;
-    "before first optimal" is the search; "after first optimal" is regret from a greedy
+    The parts answer different questions: the first ``early`` episodes are what a learner
+    pays while its greedy policy is read from a table it has barely started to update (an
+    optimistic one then points at untried pairs); "before first optimal" is the search; "after first optimal" is regret from a greedy
     policy that had been optimal and turned suboptimal again (noise in the estimates, or
     optimism elsewhere that is not yet spent).
 
