@@ -23,6 +23,8 @@ import numpy as np
 
 from causalnav.agents.bound_learners import _BoundedUCBQ, eliminated_mask
 from causalnav.agents.training import train
+from causalnav.configio import ConfigError
+from causalnav.errors import UserError
 from causalnav.experiments.reproduce import make_specs, prepare
 from causalnav.experiments.scoring import format_fixed, regret_anatomy
 from causalnav.tabular.model import learner_optimum, policy_value
@@ -45,7 +47,7 @@ def variant(*, eliminate: bool = False, floor: bool = False, removed: tuple[tupl
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", default="paper-reward", help="a tabular run config (default paper-reward)")
+    p.add_argument("--config", default="paper-reward", help="a run config, run on its tabular model as reproduce does (default paper-reward)")
     p.add_argument("--trials", type=int, default=30)
     p.add_argument("--episodes", type=int, default=1500, help="per trial; the UCB family settles within a few hundred here")
     p.add_argument("--controls", type=int, default=3, help="random sets of suboptimal pairs removed as a control")
@@ -53,7 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.trials < 2 or args.episodes < 1 or args.controls < 0:
         p.error("--trials must be at least 2, --episodes at least 1, --controls at least 0")
-    run = prepare([args.config], trials=args.trials, episodes=args.episodes, seed=None)[0]
+    try:
+        run = prepare([args.config], trials=args.trials, episodes=args.episodes, seed=None)[0]
+    except (UserError, ConfigError) as exc:
+        p.error(str(exc))
     b, L = run.bounds, run.learning
     model, s0 = b.scenario.model, b.scenario.start_state
     opt = learner_optimum(model)

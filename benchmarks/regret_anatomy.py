@@ -87,7 +87,15 @@ def main(argv: list[str] | None = None) -> int:
         if not (f / "summary.json").is_file():
             p.error(f"{f} has no summary.json: give the folder a finished reproduce or run wrote")
     panels: dict[str, dict[str, dict]] = {}
-    print("\n".join(line for f in args.folders for line in report(f, args.early, panels)))
+    lines: list[str] = []
+    for f in args.folders:
+        try:
+            lines += report(f, args.early, panels)
+        except json.JSONDecodeError as exc:
+            p.error(f"{f / 'summary.json'} is not JSON ({exc.msg} at line {exc.lineno}); is the run finished?")
+        except (KeyError, TypeError) as exc:
+            p.error(f"{f / 'summary.json'} is not the summary of a reproduce or run (no {exc}); rerun it with this causalnav")
+    print("\n".join(lines))
     if args.plot is not None:
         ucb = {k: rows["ucb_q"]["total"] for k, rows in panels.items() if "ucb_q" in rows}
         print(f"wrote {plot_regret_anatomy(args.plot, panels, early=args.early, baselines=ucb)}")
