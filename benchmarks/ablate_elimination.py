@@ -26,7 +26,7 @@ from causalnav.agents.training import train
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
 from causalnav.experiments.reproduce import make_specs, prepare
-from causalnav.experiments.scoring import format_fixed, regret_anatomy
+from causalnav.experiments.scoring import format_fixed, policy_is_optimal, regret_anatomy
 from causalnav.tabular.model import learner_optimum, policy_value
 
 
@@ -76,10 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     specs = make_specs(run, ["cbe_ucb_q"], trials=args.trials, purpose=0, out=None, hyper_override={"cbe_ucb_q": hyper})
     print(f"{args.config}: UCB-Q's values {hyper.bonus_scale=} {hyper.horizon=}; eliminated pairs (s, a): {gone}")
     print(f"{args.trials} trials x {args.episodes} episodes, the measured seeds\n")
-    print("| variant | greedy regret (mean) | before first optimal | after first optimal | first optimal (median) |")
-    print("| --- | ---: | ---: | ---: | ---: |")
+    print("| variant | greedy regret (mean) | before first optimal | after first optimal | first optimal (median episode) "
+          "| steps until then (median) | steps per episode, first 10 |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for label, cls in variants.items():
-        pvs = []
+        pvs, lengths = [], []
         for sp in specs:
             env = sp.env()
             env_seed, agent_rng = sp.seeds()
@@ -91,10 +92,17 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 env.close()
             pvs.append(res.policy_values)
-        A = regret_anatomy(np.array(pvs), float(opt.V[s0]))
+            lengths.append(res.lengths)
+        v_star = float(opt.V[s0])
+        A = regret_anatomy(np.array(pvs), v_star)
         med = A["first_optimal"]["median"]
+        # Regret is counted per episode; how much experience the search took is counted in steps.
+        first = [int(np.argmax(o)) if o.any() else len(o) for o in policy_is_optimal(np.array(pvs), v_star)]
+        steps = float(np.median([np.sum(n[:f]) for n, f in zip(lengths, first)]))
+        early_len = float(np.mean([n[:10] for n in lengths]))
         print(f"| {label} | {format_fixed(A['total'], 1)} | {format_fixed(A['before_first_optimal'], 1)} | "
-              f"{format_fixed(A['after_first_optimal'], 1)} | {'never' if med is None else format_fixed(med, 0)} |")
+              f"{format_fixed(A['after_first_optimal'], 1)} | {'never' if med is None else format_fixed(med, 0)} | "
+              f"{format_fixed(steps, 0, thousands=True)} | {format_fixed(early_len, 1)} |")
     return 0
 
 
