@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from causalnav.agents.bound_learners import _BoundedUCBQ, eliminated_mask
-from causalnav.agents.training import train
+from causalnav.agents.training import cached_policy_evaluator, train
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
 from causalnav.experiments.reproduce import make_specs, prepare
@@ -79,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| variant | greedy regret (mean) | before first optimal | after first optimal | first optimal (median episode) "
           "| steps until then (median) | steps per episode, first 10 |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])  # greedy policies repeat across episodes
     for label, cls in variants.items():
         pvs, lengths = [], []
         for sp in specs:
@@ -88,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
                         reward_range=model.reward_range, rng=agent_rng, q_bounds=(sp.q_lo, sp.q_hi))
             try:
                 res = train(env, agent, episodes=sp.episodes, max_steps=sp.max_steps, seed=env_seed, start_state=s0,
-                            gamma=model.gamma, eval_policy_value=lambda pi: policy_value(model, pi)[s0])
+                            gamma=model.gamma, eval_policy_value=evaluate)
             finally:
                 env.close()
             pvs.append(res.policy_values)

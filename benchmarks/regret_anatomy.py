@@ -24,16 +24,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from regret_table import scenarios, summary_problem  # the sibling script: run from benchmarks/ or as a path
 
 from causalnav.experiments.plots import plot_regret_anatomy
 from causalnav.experiments.scoring import format_fixed, regret_anatomy
 
 
-def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, tuple[Path, dict[str, Any]]]:
-    """``{scenario: (its trial folder, its summary block)}``: reproduce nests per scenario key, run does not."""
-    if "scenarios" in summary:
-        return {key: (folder / "trials" / key, S) for key, S in summary["scenarios"].items()}
-    return {summary.get("config", folder.name): (folder / "trials", summary)}
+def _trial_root(summary: dict[str, Any], folder: Path, key: str) -> Path:
+    """Where a scenario's trial files are: reproduce nests them per scenario key, run does not."""
+    return folder / "trials" / key if "scenarios" in summary else folder / "trials"
 
 
 def _policy_values(trial_dir: Path, trials: int) -> np.ndarray:
@@ -49,9 +48,10 @@ def report(folder: Path, early: int, panels: dict[str, dict[str, dict]] | None =
     """The tables of one run folder; each scenario's anatomies also go into ``panels`` (for the plot)."""
     summary = json.loads((folder / "summary.json").read_text())
     out: list[str] = []
-    for key, (trial_root, S) in _scenarios(summary, folder).items():
+    for key, S in scenarios(summary, folder).items():
         v_star, trials = float(S["V_star"]), int(S["trials"])
-        anat = {m: regret_anatomy(_policy_values(trial_root / m, trials), v_star, early=early) for m in S["methods"]}
+        root = _trial_root(summary, folder, key)
+        anat = {m: regret_anatomy(_policy_values(root / m, trials), v_star, early=early) for m in S["methods"]}
         if panels is not None:
             panels[key] = anat
         out += [f"### {key}: V*(s0) = {v_star:.4f}, {trials} trials x {S['episodes']} episodes", "",
@@ -83,19 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.early < 1:
         p.error("--early must be at least 1")
-    for f in args.folders:
-        if not (f / "summary.json").is_file():
-            p.error(f"{f} has no summary.json: give the folder a finished reproduce or run wrote")
+    problem = summary_problem(args.folders)
+    if problem:
+        p.error(problem)
     panels: dict[str, dict[str, dict]] = {}
-    lines: list[str] = []
-    for f in args.folders:
-        try:
-            lines += report(f, args.early, panels)
-        except json.JSONDecodeError as exc:
-            p.error(f"{f / 'summary.json'} is not JSON ({exc.msg} at line {exc.lineno}); is the run finished?")
-        except (KeyError, TypeError) as exc:
-            p.error(f"{f / 'summary.json'} is not the summary of a reproduce or run (no {exc}); rerun it with this causalnav")
-    print("\n".join(lines))
+    print("\n".join(line for f in args.folders for line in report(f, args.early, panels)))
     if args.plot is not None:
         ucb = {k: rows["ucb_q"]["total"] for k, rows in panels.items() if "ucb_q" in rows}
         print(f"wrote {plot_regret_anatomy(args.plot, panels, early=args.early, baselines=ucb)}")

@@ -27,8 +27,8 @@ from typing import Any
 from causalnav.experiments.scoring import format_fixed
 
 
-def _scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any]]:
-    """``{scenario: block}``: reproduce writes ``scenarios``; run writes one block at the top level."""
+def scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any]]:
+    """``{scenario: block}``: reproduce writes ``scenarios``; run writes one block at the top level (shared with regret_anatomy.py)."""
     if "scenarios" in summary:
         return summary["scenarios"]
     return {summary.get("config", folder.name): summary}
@@ -80,9 +80,9 @@ def comparison_rows(rows_in: list[dict[str, Any]], metric: str) -> list[str]:
 
 
 def report(folder: Path, metric: str) -> list[str]:
-    summary = json.loads((folder / "summary.json").read_text())  # checked by _readable
+    summary = json.loads((folder / "summary.json").read_text())  # checked by summary_problem
     out: list[str] = []
-    for key, S in _scenarios(summary, folder).items():
+    for key, S in scenarios(summary, folder).items():
         out += [f"### {key}: V*(s0) = {S['V_star']:.4f}, {S['trials']} trials x {S['episodes']} episodes", "",
                 "Each learner with its own tuned values:", ""]
         out += method_rows(S["methods"]) + [""] + comparison_rows(S.get("comparisons", []), metric) + [""]
@@ -116,7 +116,7 @@ def compact(folders: list[Path], ratio_of: str) -> list[str]:
            "| --- | --- | ---: | --- | --- | --- | ---: |"]
     for folder in folders:
         summary = json.loads((folder / "summary.json").read_text())
-        for key, S in _scenarios(summary, folder).items():
+        for key, S in scenarios(summary, folder).items():
             blocks = [("each tuned", S["methods"], S.get("comparisons", []))]
             B = _baseline_block(S)
             if B:
@@ -134,7 +134,7 @@ def wide(folders: list[Path]) -> list[str]:
     columns: list[tuple[str, dict[str, Any]]] = []
     for folder in folders:
         summary = json.loads((folder / "summary.json").read_text())
-        for key, S in _scenarios(summary, folder).items():
+        for key, S in scenarios(summary, folder).items():
             columns.append((f"{key}, each tuned", S["methods"]))
             B = _baseline_block(S)
             if B:
@@ -155,21 +155,21 @@ def wide(folders: list[Path]) -> list[str]:
     return out + ["", "(greedy-policy regret, mean / median over trials; every trial's final greedy policy optimal unless a share is given)"]
 
 
-def _readable(folders: list[Path]) -> None:
-    """Refuse, in one line, a folder whose summary.json is missing, not JSON, or not a run's summary."""
+def summary_problem(folders: list[Path]) -> str | None:
+    """What makes a folder unreadable, in one line (its summary.json is missing, not JSON, or not a run's summary); None if none."""
     for folder in folders:
         path = folder / "summary.json"
         if not path.is_file():
-            raise SystemExit(f"regret_table: {folder} has no summary.json; give the folder of a finished reproduce or run")
+            return f"{folder} has no summary.json; give the folder of a finished reproduce or run"
         try:
-            for S in _scenarios(json.loads(path.read_text()), folder).values():
+            for S in scenarios(json.loads(path.read_text()), folder).values():
                 for key in ("V_star", "trials", "episodes", "methods"):
                     S[key]
         except json.JSONDecodeError as exc:
-            raise SystemExit(f"regret_table: {path} is not JSON ({exc.msg} at line {exc.lineno}); is the run finished?") from None
+            return f"{path} is not JSON ({exc.msg} at line {exc.lineno}); is the run finished?"
         except (KeyError, TypeError, AttributeError) as exc:
-            raise SystemExit(f"regret_table: {path} is not the summary of a reproduce or run (no {exc}); "
-                             "rerun it with this causalnav") from None
+            return f"{path} is not the summary of a reproduce or run (no {exc}); rerun it with this causalnav"
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -180,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wide", action="store_true", help="one row per learner, one column per scenario and setting")
     p.add_argument("--ratio-of", default="mean", choices=["mean", "median"], help="with --compact: which ratio to show")
     args = p.parse_args(argv)
-    _readable(args.folders)
+    problem = summary_problem(args.folders)
+    if problem:
+        raise SystemExit(f"regret_table: {problem}")
     if args.wide:
         print("\n".join(wide(args.folders)))
         return 0

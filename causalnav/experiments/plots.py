@@ -301,11 +301,6 @@ def plot_sweep_advantage(path: str | Path, panels: dict, *, axes: list[str], met
     return _save(fig, path)
 
 
-#: The parts of :func:`causalnav.experiments.scoring.regret_anatomy` a bar stacks, bottom to top, with their colours.
-ANATOMY_PARTS = (("early", "first episodes", "tab:grey"), ("search_after_early", "search, later", "tab:blue"),
-                 ("after_first_optimal", "relapses after the first optimal policy", "tab:orange"))
-
-
 def plot_regret_anatomy(path: str | Path, panels: dict[str, dict[str, dict]], *, early: int, baselines: dict[str, float],
                         title: str = "") -> Path:
     """One panel per scenario: a stacked bar per learner of where its mean greedy-policy regret accrues.
@@ -329,15 +324,12 @@ def plot_regret_anatomy(path: str | Path, panels: dict[str, dict[str, dict]], *,
     for ax, (scenario, rows) in zip(axes[0], panels.items()):
         names = list(rows)
         x = np.arange(len(names))
+        first = np.array([rows[m]["early"] for m in names])
+        search = np.array([max(rows[m]["before_first_optimal"] - rows[m]["early"], 0.0) for m in names])
+        rest = np.array([rows[m]["total"] for m in names]) - first - search
         bottom = np.zeros(len(names))
-        for key, label, colour in ANATOMY_PARTS:
-            if key == "early":
-                h = np.array([rows[m]["early"] for m in names])
-                label = f"first {early} episodes"
-            elif key == "search_after_early":
-                h = np.array([max(rows[m]["before_first_optimal"] - rows[m]["early"], 0.0) for m in names])
-            else:
-                h = np.array([rows[m]["total"] for m in names]) - bottom
+        for h, label, colour in ((first, f"first {early} episodes", "tab:grey"), (search, "search, later", "tab:blue"),
+                                 (rest, "relapses after the first optimal policy", "tab:orange")):
             ax.bar(x, h, bottom=bottom, color=colour, label=label, width=0.7)
             bottom = bottom + h
         if scenario in baselines:
