@@ -220,6 +220,19 @@ def _ray_map(fn: Callable[[Any], Any], items: Sequence[Any], backend: Backend, d
             ray.shutdown()
 
 
+def _token_hint(address: str | None) -> str:
+    """What to add to a failed Ray Client connection when this side sends no token.
+
+    A Ray Client that sends no token to a cluster that wants one only times out (measured
+    with Ray 2.60, whose ``ray start`` turns token authentication on): ``RAY_AUTH_TOKEN``
+    alone is not sent; the client also needs ``RAY_AUTH_MODE=token``.
+    """
+    if not (address or "").startswith("ray://") or os.environ.get("RAY_AUTH_MODE") == "token":
+        return ""
+    return ("; if the cluster uses token authentication (Ray 2.59 and later turn it on), set RAY_AUTH_MODE=token and "
+            "RAY_AUTH_TOKEN (`ray get-auth-token` on the head) before the command")
+
+
 def _ray_init(ray: Any, backend: Backend) -> None:
     import logging
 
@@ -236,7 +249,7 @@ def _ray_init(ray: Any, backend: Backend) -> None:
     except (ConnectionError, RuntimeError, ValueError) as exc:
         raise UserError(f"--address {backend.address}: cannot join the Ray cluster ({str(exc).splitlines()[0]}); "
                         "start it with `ray start --head` and give its address, `auto` on one of its nodes, "
-                        "or ray://HOST:10001 from another machine") from None
+                        "or ray://HOST:10001 from another machine" + _token_hint(backend.address)) from None
     finally:
         # ray.init replaces the driver's SIGTERM handler; keep ours (it stops the run cleanly).
         if threading.current_thread() is threading.main_thread() and handler is not None:
