@@ -100,6 +100,14 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "regret anatomy counts a never-optimal trial as optimal from the start": (
         "causalnav/experiments/scoring.py", "first = np.where(optimal.any(axis=1), optimal.argmax(axis=1), E)",
         "first = optimal.argmax(axis=1)", ["tests/test_regret.py"]),
+    # Large arenas: the successor-list demonstrator and intervals with unvisited pairs.
+    "successor-list demonstrator draws the slots in list order": (
+        "causalnav/tabular/demonstrator.py", "        order = ascending[s, a]\n", "        order = np.arange(succ.shape[2])\n",
+        ["tests/test_maze.py"]),
+    "successor-list intervals ignore the widened (context) states": (
+        "causalnav/bounds/batched.py", "            mask[wide] = (near_slot[wide] | seen_out[wide].any(axis=1))[:, None, :]",
+        "            pass",
+        ["tests/test_maze.py"]),
 }
 
 

@@ -278,7 +278,8 @@ def _config_cases() -> list[Case]:
         C("map-ragged", replace("..S..", "..S."), False, "row 5 has 4 cells"),
         C("map-unknown-char", replace("..S..", "..S.*"), False, "unknown character '*'"),
         C("map-empty", replace('map = """\nR...G\n.###.\n.....\n.....\n..S..\n"""', 'map = ""'), False, "map is empty"),
-        C("map-too-large", replace('map = """\nR...G\n.###.\n.....\n.....\n..S..\n"""', 'map = """\nR' + "." * 58 + "G\n" + ("." * 60 + "\n") * 58 + "S" + "." * 59 + '\n"""'), False, "not supported yet"),
+        # A map above the dense model's 2,000 cells: its successor-list model samples records too.
+        C("map-large", replace('map = """\nR...G\n.###.\n.....\n.....\n..S..\n"""', 'map = """\nR' + "." * 58 + "G\n" + ("." * 60 + "\n") * 58 + "S" + "." * 59 + '\n"""'), True),
         C("name-empty", replace('name = "fuzz"', 'name = ""'), False, "name"),
         C("name-path", replace('name = "fuzz"', 'name = "../escape"'), False, "file names"),
         C("slip-on-wall", replace("state = [0, 2]\naction = 1", "state = [2, 3]\naction = 1"), False, "slip at [2, 3]"),

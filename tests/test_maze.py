@@ -166,30 +166,113 @@ def test_large_maze_builds_a_sparse_model_whose_bounds_contain_v_star():
 
 @pytest.mark.parametrize("config", ["maze-20", "maze-100"])
 def test_reproduce_runs_on_a_shipped_maze(tmp_path, config):
-    """The CLI end to end on a maze with a tiny budget: the summary reads back and V* lies in the value bounds."""
+    """The CLI end to end on a maze with a tiny budget and its default outputs: the summary reads back, V* lies in
+    the value bounds, and the rerun recording (whose demonstrator episodes are sampled from the model, successor
+    lists on maze-100) is written."""
     import json
     import subprocess
     import sys
 
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "causalnav.cli", "reproduce", "--config", config, "--trials", "1", "--episodes", "2",
-                           "--workers", "1", "--rerun", "off", "--no-progress", "--out", str(out)],
+                           "--workers", "1", "--no-progress", "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
+    assert (out / f"{config}.rrd").stat().st_size > 10_000
     S = json.loads((out / "summary.json").read_text())["scenarios"][config]
     lo, hi = S["value_bounds"]
     assert lo <= S["V_star"] <= hi
     assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}
 
 
-def test_sampling_records_from_a_successor_list_model_is_refused_with_what_to_do():
+@pytest.mark.parametrize("config", ["paper-reward", "paper-transition", "maze-20"])
+@pytest.mark.parametrize("mode", ["trajectories", "independent"])
+def test_a_successor_list_model_samples_the_records_of_the_dense_model(config, mode):
+    # The same seed gives the same records and hidden contexts from both representations of one arena,
+    # so a large arena's dataset is what its dense model would have given.
+    from causalnav.tabular.demonstrator import collect_with_contexts
+
+    cfg = load_run_config(config)
+    dense, listed = build_model(cfg.scenario), build_model(cfg.scenario, sparse=True)
+    policy = demonstrator_policy(dense, cfg.demonstrator)
+    a, ua = collect_with_contexts(dense, policy, episodes=40, episode_length=30, rng=np.random.default_rng(7), mode=mode)
+    b, ub = collect_with_contexts(listed, policy, episodes=40, episode_length=30, rng=np.random.default_rng(7), mode=mode)
+    assert len(a) > 300
+    for field in ("state", "action", "next_state", "reward", "episode", "terminated", "truncated"):
+        np.testing.assert_array_equal(getattr(b, field), getattr(a, field), err_msg=field)
+    np.testing.assert_array_equal(ub, ua)
+
+
+def _on_every_state(kernel, ends: np.ndarray, n_states: int) -> np.ndarray:
+    """Successor-list endpoints ``ends`` (S, A, K) written out over every next state, shape (S, A, S)."""
+    out = np.zeros(kernel.succ.shape[:2] + (n_states,))
+    s, a, _ = np.indices(kernel.succ.shape)
+    np.add.at(out, (s, a, kernel.succ), ends)
+    return out
+
+
+@pytest.mark.parametrize("config", ["paper-transition", "maze-20"])
+@pytest.mark.parametrize("radius,widen", [(1, False), (2, True)])
+@pytest.mark.parametrize("delta", [None, 0.05])
+def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_declared_support(config, radius, widen, delta):
+    # Few demonstrator episodes leave states and actions without records; a declared support
+    # (ReachableSupport) bounds where their moves go. On successor lists the intervals, and the value
+    # bounds, must be those of the dense joint with transition_support_mask.
+    from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
     from causalnav.tabular.demonstrator import collect
+    from causalnav.tabular.observational import empirical_joints
+    from causalnav.tabular.support import support_mask
+
+    cfg = load_run_config(config)
+    sc = build_model(cfg.scenario)
+    m = sc.model
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=4, episode_length=40, rng=np.random.default_rng(radius))
+    kw = dict(n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
+    fields = (recs.state, recs.action, recs.next_state, recs.reward)
+    dense_data, listed_data = empirical_joints(*fields, sparse=False, **kw), empirical_joints(*fields, sparse=True, **kw)
+    assert (dense_data.counts == 0).sum() >= 3 and (dense_data.action_probs() == 0).sum() > (dense_data.counts == 0).sum() * 4
+    prior = ReachableSupport(support_mask(sc.arena, radius), (np.arange(m.n_states) % 4 == 0) if widen else None)
+    d = model_intervals(dense_data, delta=delta, terminal=m.absorbing, transition_support=prior)
+    s = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior)
+    np.testing.assert_allclose(s.r_lo, d.r_lo, atol=1e-12)
+    np.testing.assert_allclose(s.r_hi, d.r_hi, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, m.n_states), d.p_lo, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, m.n_states), d.p_hi, atol=1e-12)
+    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, m.gamma)
+    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, m.gamma)
+    np.testing.assert_allclose(vs.Q_lo, vd.Q_lo, atol=1e-7)
+    np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
+
+
+def test_sparse_joints_with_unvisited_pairs_and_no_declared_support_are_refused_with_what_to_do():
+    from causalnav.bounds import model_intervals
+    from causalnav.tabular.demonstrator import collect
+    from causalnav.tabular.observational import empirical_joints
 
     cfg = load_run_config("maze-20")
-    listed = build_model(cfg.scenario, sparse=True)
-    policy = demonstrator_policy(build_model(cfg.scenario), cfg.demonstrator)
-    with pytest.raises(ValueError, match=r"successor-list \(sparse\) one.*use bounds.data = 'exact'"):
-        collect(listed, policy, episodes=2, episode_length=3, rng=np.random.default_rng(0))
+    sc = build_model(cfg.scenario)
+    m = sc.model
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=2, episode_length=20, rng=np.random.default_rng(0))
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
+                            reward_values=m.reward_values, sparse=True)
+    with pytest.raises(ValueError, match=r"has no records, so without a declared support.*bounds.support_radius"):
+        model_intervals(data, terminal=m.absorbing)
+
+
+def test_a_sampled_dataset_on_a_large_arena_gives_finite_sample_bounds_that_contain_the_truth():
+    # maze-100 (5,258 cells, successor lists) from a sampled demonstrator: most cells have no record,
+    # and the declared support (radius 1, the arena's moves) bounds where their moves go.
+    from dataclasses import replace
+
+    cfg = load_run_config("maze-100")
+    cfg = replace(cfg, bounds=replace(cfg.bounds, data="sampled", collection="trajectories", delta=0.05,
+                                             episodes=40, episode_length=400))
+    res = compute_bounds(cfg)
+    assert isinstance(res.scenario.model, SparseContextualMDP)
+    assert (res.data.counts == 0).sum() > 1000  # the dataset leaves most of the maze unvisited
+    assert np.all(res.values.Q_lo <= res.optimum.Q + 1e-7) and np.all(res.optimum.Q <= res.values.Q_hi + 1e-7)
+    s0 = res.scenario.model.start.argmax()
+    assert res.values.V_lo[s0] <= res.optimum.V[s0] <= res.values.V_hi[s0]
 
 
 def test_a_slip_whose_failure_is_its_success_move_into_a_goal_keeps_one_payout_law(tmp_path):

@@ -9,8 +9,18 @@ from causalnav.experiments.config import load_run_config
 from causalnav.tabular.arena import parse_map
 from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.maze import MazeMap, generate_maze
 from causalnav.tabular.scenario import build_model
-from causalnav.tabular.support import SupportError, check_support, move_distances, support_mask, support_violations, terminal_states
+from causalnav.tabular.support import (
+    SupportError,
+    check_support,
+    move_distances,
+    moves_between,
+    support_mask,
+    support_violations,
+    terminal_states,
+    within_moves,
+)
 
 ARENA = parse_map("R...G\n..##.\n.....\n.....\n..S..")
 
@@ -30,6 +40,35 @@ def test_distances_go_around_walls():
     assert (d == d.T).all()
     walled = parse_map("S#.\n.#.")
     assert move_distances(walled)[walled.state_index((0, 1)), walled.state_index((2, 1))] >= walled.n_states  # unreachable
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_local_search_gives_the_all_pairs_distances_on_mazes(seed):
+    # within_moves (a breadth-first search stopped at each cell's radius, for arenas of any size) against
+    # the all-pairs distances, per-state radii 1-3, on braided mazes (loops, dead ends, corridors).
+    rng = np.random.default_rng(seed)
+    arena = parse_map(generate_maze(MazeMap("maze", (9, 9), seed=seed, goals=("R",), context_cells=1, braid=0.5)).text)
+    d = move_distances(arena)
+    radius = rng.integers(1, 4, size=arena.n_states)
+    np.testing.assert_array_equal(within_moves(arena, radius).toarray(), d <= radius[:, None])
+    np.testing.assert_array_equal(support_mask(arena, radius), d <= radius[:, None])
+    for s, t in rng.integers(0, arena.n_states, size=(20, 2)):
+        assert moves_between(arena, int(s), int(t)) == min(int(d[s, t]), arena.n_states)
+    walled = parse_map("S#.\n.#.")
+    assert moves_between(walled, walled.state_index((0, 1)), walled.state_index((2, 1))) == walled.n_states
+
+
+def test_a_large_arena_gets_a_sparse_support_that_the_check_reads():
+    arena = parse_map(generate_maze(MazeMap("maze", (70, 70), seed=1, goals=("R",), context_cells=1, braid=1.0)).text)
+    assert arena.n_states > 2000
+    mask = support_mask(arena, 1)
+    assert not isinstance(mask, np.ndarray) and mask.shape == (arena.n_states, arena.n_states)
+    s = arena.state_index(arena.cells[0])
+    nxt = arena.state_index(arena.move(arena.cells[0], 1 if arena.move(arena.cells[0], 1) != arena.cells[0] else 2))
+    far = next(t for t in range(arena.n_states) if moves_between(arena, s, t) == 3)
+    assert support_violations(np.array([s, s]), np.array([0, 0]), np.array([nxt, far]), mask).tolist() == [1]
+    with pytest.raises(SupportError, match=r"record 1: .* is 3 moves away"):
+        check_support(arena, np.array([s, s]), np.array([0, 0]), np.array([nxt, far]), mask)
 
 
 def test_support_check_names_the_first_offending_record():

@@ -6,7 +6,14 @@ Pure numpy / scipy; the LP (cvxpy + HiGHS) is imported only when used.
 from causalnav.bounds.causal import reward_bounds, transition_bounds
 from causalnav.bounds.config import BoundsConfig
 from causalnav.bounds.floor import InfeasibleFloorError
-from causalnav.bounds.intervals import ModelIntervals, model_intervals, per_state_level, transition_support_mask, unobserved_pairs
+from causalnav.bounds.intervals import (
+    ModelIntervals,
+    ReachableSupport,
+    model_intervals,
+    per_state_level,
+    transition_support_mask,
+    unobserved_pairs,
+)
 from causalnav.bounds.naive import NaiveBaseline, naive_baseline, naive_model
 from causalnav.bounds.paper import PaperValueBounds, appendix_b_q_bounds, paper_value_bounds, theorem1_bounds
 from causalnav.bounds.value import SuccessorIntervals, ValueBounds, interval_value_iteration, max_min_policy
@@ -33,6 +40,7 @@ __all__ = [
     "model_intervals",
     "per_state_level",
     "transition_support_mask",
+    "ReachableSupport",
     "unobserved_pairs",
     "naive_model",
     "naive_baseline",

@@ -196,26 +196,37 @@ def transition_bounds_all(
 __all__ = ["reward_bounds_all", "transition_bounds_all"]
 
 
-def successor_intervals(data, *, support: str = "observed", delta: float | None = None):
+def successor_intervals(data, *, support: str = "observed", delta: float | None = None, reachable=None,
+                        widen_at: np.ndarray | None = None, terminal: np.ndarray | None = None):
     """All-pairs closed-form intervals of observational data whose transition joint is sparse (S * A, S).
 
     Each state's outcome alphabet is the set of next states seen at it (under any action),
-    so the intervals come on successor lists and no (S, A, S) array is made. The numbers
-    are those of :func:`causalnav.bounds.model_intervals` on the dense joint.
+    together with the states ``reachable`` from it when that prior is given, so the
+    intervals come on successor lists and no (S, A, S) array is made. The numbers are those
+    of :func:`causalnav.bounds.model_intervals` on the dense joint, with
+    ``transition_support = transition_support_mask(data, support="observed", reachable=reachable, widen_at=widen_at)``
+    when ``reachable`` is given (a pair without records: every reachable state; a state in
+    ``widen_at``: every reachable or seen state for every action), and without a mask otherwise.
 
     Args:
         data: :class:`~causalnav.tabular.observational.ObservationalData` with a sparse
             ``transition_joint``.
         support: ``"observed"`` only: under ``"global"`` every state is an outcome everywhere.
         delta: as in ``model_intervals`` (each state gets ``delta / (2 S)``).
+        reachable: sparse or dense (S, S) bool, where a move from each state can end
+            (:func:`causalnav.tabular.support.support_mask`); needed when some pair has no record.
+        widen_at: shape (S,) bool, states whose outcomes depend on the hidden context (see
+            :func:`~causalnav.bounds.intervals.transition_support_mask`); needs ``reachable``.
+        terminal: shape (S,) bool, absorbing states: reward 0 and a self-loop, whatever the data say.
 
     Returns:
         ``(r_lo, r_hi, kernel)``: shape (S, A) each, and a
         :class:`~causalnav.bounds.value.SuccessorIntervals`.
 
     Raises:
-        ValueError: ``support="global"``, a state without records, or an action never seen
-            at a state (their intervals would be vacuous over every state: use dense data).
+        ValueError: ``support="global"``, or, without ``reachable``, a state without records
+            or an action never seen at a state (their intervals would be vacuous over every
+            state, which successor lists cannot hold).
     """
     import scipy.sparse as sp
 
@@ -225,25 +236,36 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         raise ValueError("support = 'global' makes every state an outcome of every move; with a sparse (large-arena) "
                          "joint use support = 'observed'")
     S, A, _ = data.reward_joint.shape
+    terminal = np.zeros(S, dtype=bool) if terminal is None else np.asarray(terminal, dtype=bool)
+    if widen_at is not None and reachable is None:
+        raise ValueError("widen_at needs reachable (the states a move can reach)")
     tj = sp.coo_matrix(data.transition_joint)
     finite = delta is not None and data.counts is not None
-    if data.counts is not None and (data.counts <= 0).any():
-        s = int(np.flatnonzero(data.counts <= 0)[0])
-        raise ValueError(f"state {s} has no records, so its transition bounds are vacuous over all {S} states; "
-                         "with a sparse joint every state needs data (use bounds.data = 'exact' or more independent draws)")
-    unseen = data.action_probs() <= 0
-    if unseen.any():
-        s, a = np.argwhere(unseen)[0]
-        raise ValueError(f"action index {a} was never taken at state {s}, so its transition bounds are vacuous over all "
-                         f"{S} states; with a sparse joint every (state, action) needs data")
+    live = ~terminal
+    if reachable is None:
+        if data.counts is not None and (data.counts[live] <= 0).any():
+            s = int(np.flatnonzero((data.counts <= 0) & live)[0])
+            raise ValueError(f"state {s} has no records, so without a declared support its transition bounds are vacuous "
+                             f"over all {S} states; declare where a move can end (bounds.support_radius, or "
+                             "causalnav.tabular.support.support_mask) or give every state data")
+        unseen = (data.action_probs() <= 0) & live[:, None]
+        if unseen.any():
+            s, a = np.argwhere(unseen)[0]
+            raise ValueError(f"action index {a} was never taken at state {s}, so without a declared support its transition "
+                             f"bounds are vacuous over all {S} states; declare where a move can end (bounds.support_radius) "
+                             "or give every (state, action) data")
     keep = tj.data > 0
     row, col, val = tj.row[keep].astype(np.int64), tj.col[keep].astype(np.int64), tj.data[keep]
     state, action = row // A, row % A
-    # Each state's alphabet: its distinct next states, sorted, padded with the state itself.
-    pair = np.unique(state * S + col)
+    # Each state's alphabet: its distinct next states (and reachable ones), sorted, padded with the state itself.
+    pair = state * S + col
+    if reachable is not None:
+        near = sp.coo_matrix(reachable)
+        pair = np.concatenate([pair, near.row.astype(np.int64) * S + near.col.astype(np.int64)])
+    pair = np.unique(pair)
     p_state, p_col = pair // S, pair % S
     size = np.bincount(p_state, minlength=S)
-    K = max(int(size.max()), 1)
+    K = max(int(size.max()) if S else 1, 1)
     first = np.concatenate([[0], np.cumsum(size)[:-1]])
     slot_of_pair = np.arange(len(pair)) - first[p_state]
     alphabet = np.repeat(np.arange(S)[:, None], K, axis=1)
@@ -253,9 +275,40 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
     slot = slot_of_pair[np.searchsorted(pair, state * S + col)]
     joint = np.zeros((S, A, K))
     np.add.at(joint, (state, action, slot), val)
-    n = data.counts.astype(int) if data.counts is not None else None
+    mask = "observed"
+    if reachable is not None:
+        # transition_support_mask on successor lists: a pair's seen outcomes; a pair never seen, every
+        # reachable state; a widened state, every reachable or seen state under every action.
+        near_slot = np.zeros((S, K), dtype=bool)
+        nr, nc = sp.coo_matrix(reachable).row, sp.coo_matrix(reachable).col
+        near_slot[nr, slot_of_pair[np.searchsorted(pair, nr.astype(np.int64) * S + nc)]] = True
+        seen_out = joint > 1e-12
+        mask = np.where(seen_out.any(axis=2, keepdims=True), seen_out, near_slot[:, None, :])
+        if widen_at is not None:
+            wide = np.asarray(widen_at, dtype=bool)
+            mask[wide] = (near_slot[wide] | seen_out[wide].any(axis=1))[:, None, :]
     per_state_delta = delta / (2 * S) if finite else None
-    r_lo, r_hi = reward_bounds_all(data.reward_joint, data.reward_values, support="observed", n=n, delta=per_state_delta)
-    lo, hi = transition_bounds_all(joint, valid=valid, support="observed", n=n, delta=per_state_delta)
+    # States with records at once; a state without any gets the natural interval, as in model_intervals.
+    v = np.flatnonzero(data.counts > 0) if data.counts is not None else np.arange(S)
+    n = data.counts[v].astype(int) if data.counts is not None else None
+    values = data.reward_values
+    r_lo, r_hi = np.full((S, A), float(values.min())), np.full((S, A), float(values.max()))
+    if isinstance(mask, str):
+        lo, hi = np.zeros((S, A, K)), np.zeros((S, A, K))
+        v_mask = mask
+    else:
+        allowed = mask & valid[:, None, :]
+        lo = (allowed & (allowed.sum(axis=2, keepdims=True) == 1)).astype(float)
+        hi = allowed.astype(float)
+        v_mask = mask[v]
+    if v.size:
+        r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support="observed", n=n, delta=per_state_delta)
+        lo[v], hi[v] = transition_bounds_all(joint[v], valid=valid[v], support=v_mask, n=n, delta=per_state_delta)
     succ = np.ascontiguousarray(np.broadcast_to(alphabet[:, None, :], (S, A, K)))
+    if terminal.any():
+        g = np.flatnonzero(terminal)
+        r_lo[g] = r_hi[g] = 0.0
+        lo[g] = hi[g] = 0.0
+        succ[g] = g[:, None, None]
+        lo[g, :, 0] = hi[g, :, 0] = 1.0
     return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)

@@ -6,7 +6,9 @@ passed as arguments:
 
 - ``support``: the outcomes allowed under ``do(a)`` (see :mod:`causalnav.bounds.causal`);
 - ``transition_support``: a per-pair mask of allowed next states from prior knowledge
-  (for example the cells a macro-step can reach), built by :func:`transition_support_mask`;
+  (for example the cells a macro-step can reach), built by :func:`transition_support_mask`,
+  or the declaration it is built from, :class:`ReachableSupport`, which also serves
+  large arenas (successor-list joints, where no (S, A, S) mask is made);
 - ``terminal``: absorbing states with value 0 (a goal ends the episode whatever the
   context). The data hold no record from them, so without this their intervals would be
   vacuous (``V_hi = r_max / (1 - gamma)``) and leak into every bound upstream;
@@ -45,6 +47,28 @@ class ModelIntervals:
     r_hi: np.ndarray
     p_lo: np.ndarray
     p_hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class ReachableSupport:
+    """Where a move can end, declared before the data: :func:`transition_support_mask`'s inputs, for any arena size.
+
+    Attributes:
+        reachable: shape (S, S) bool, a dense array or a scipy sparse matrix
+            (:func:`causalnav.tabular.support.support_mask`): ``reachable[s, s2]``, a move from
+            ``s`` can end in ``s2``.
+        widen_at: shape (S,) bool, states whose outcomes depend on the hidden context: every
+            reachable state is allowed there for every action. None: nowhere.
+    """
+
+    reachable: object
+    widen_at: np.ndarray | None = None
+
+    def mask(self, data: ObservationalData, support: SupportName) -> np.ndarray:
+        """The (S, A, S) mask of a dense joint (:func:`transition_support_mask`)."""
+        r = self.reachable
+        dense = np.asarray(r.toarray() if hasattr(r, "toarray") else r, dtype=bool)
+        return transition_support_mask(data, support=support, reachable=dense, widen_at=self.widen_at)
 
 
 def per_state_level(delta: float, n_states: int) -> float:
@@ -117,7 +141,8 @@ def model_intervals(
         terminal: shape (S,) bool, absorbing states: reward 0 and a self-loop under every
             action, whatever the data say.
         transition_support: shape (S, A, S) bool, the next states allowed under ``do(a)``
-            at ``s`` (see :func:`transition_support_mask`); needs ``method = "closed_form"``.
+            at ``s`` (see :func:`transition_support_mask`), or a :class:`ReachableSupport`
+            (the only form a sparse joint takes); needs ``method = "closed_form"``.
         behaviour_floor: known ``f <= pi(a | s, u)`` for every state, action and context
             (:mod:`causalnav.bounds.floor`); with ``method = "lp"`` the response-type LP.
 
@@ -132,13 +157,19 @@ def model_intervals(
     S, A, _ = data.reward_joint.shape
     if not isinstance(data.transition_joint, np.ndarray):
         # A sparse (large-arena) joint: intervals on successor lists, one object for p_lo and p_hi
-        # (causalnav.bounds.batched; every state needs records, so goals are their own self-loops).
-        if method == "lp" or transition_support is not None or behaviour_floor:
-            raise ValueError("a sparse (large-arena) joint takes method = 'closed_form' without a support mask or behaviour floor")
+        # (causalnav.bounds.batched). Pairs without records need the declared support.
+        if method == "lp" or behaviour_floor or (transition_support is not None and not isinstance(transition_support, ReachableSupport)):
+            raise ValueError("a sparse (large-arena) joint takes method = 'closed_form', no behaviour floor, and its "
+                             "transition support as a ReachableSupport (not an (S, A, S) mask)")
         from causalnav.bounds.batched import successor_intervals
 
-        r_lo, r_hi, kernel = successor_intervals(data, support=support, delta=delta)
+        prior = transition_support
+        r_lo, r_hi, kernel = successor_intervals(data, support=support, delta=delta, terminal=terminal,
+                                                 reachable=None if prior is None else prior.reachable,
+                                                 widen_at=None if prior is None else prior.widen_at)
         return ModelIntervals(r_lo, r_hi, kernel, kernel)
+    if isinstance(transition_support, ReachableSupport):
+        transition_support = transition_support.mask(data, support)
     finite = delta is not None and data.counts is not None
     if method == "lp" and finite:
         raise ValueError("the paper's LP gives plug-in bounds only; use method = 'closed_form' with delta")

@@ -16,12 +16,12 @@ import numpy as np
 from causalnav.bounds import (
     ModelIntervals,
     NaiveBaseline,
+    ReachableSupport,
     ValueBounds,
     interval_value_iteration,
     max_min_policy,
     model_intervals,
     naive_baseline,
-    transition_support_mask,
 )
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
@@ -79,26 +79,33 @@ def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray
     return empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
 
 
-def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData) -> np.ndarray | None:
-    """The transition support the config's ``bounds.support_radius`` implies, shape (S, A, S) bool, or None.
+def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData) -> ReachableSupport | None:
+    """The transition support the config's ``bounds.support_radius`` implies, or None.
 
     A move from ``s`` may end within ``config.support_radii`` arena moves of ``s`` through free
     cells (:func:`causalnav.tabular.support.support_mask`: the same declaration the dataset
     loader checks the records against). At the context cells (``support_radius_at =
     "wind_cells"``: the simulator's wind cells, else the scenario's slips) or everywhere
     (``"all"``), every such cell is allowed whatever the data showed.
+
+    A large arena's (successor-list) joint always gets the declared support, radius 1 unless
+    ``bounds.support_radius`` says more: that is where its pairs without records may go.
+    Bounds vacuous over every cell, which a small arena's pairs without records get when no
+    radius is declared, cannot be held on successor lists (and would say nothing).
     """
     b = config.bounds
-    if b.support_radius is None:
+    listed = not isinstance(data.transition_joint, np.ndarray)
+    if b.support_radius is None and not listed:
         return None
     arena = scenario.arena
-    if b.support_radius_at == "all":
-        widen = np.ones(arena.n_states, dtype=bool)
-    else:
-        widen = np.zeros(arena.n_states, dtype=bool)
-        widen[[arena.state_index(c) for c in config.context_cells()]] = True
-    reachable = support_mask(arena, config.support_radii(arena))
-    return transition_support_mask(data, support=b.support, reachable=reachable, widen_at=widen)
+    widen = None
+    if b.support_radius is not None:
+        if b.support_radius_at == "all":
+            widen = np.ones(arena.n_states, dtype=bool)
+        else:
+            widen = np.zeros(arena.n_states, dtype=bool)
+            widen[[arena.state_index(c) for c in config.context_cells()]] = True
+    return ReachableSupport(support_mask(arena, config.support_radii(arena)), widen)
 
 
 def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, data: ObservationalData) -> BoundsResult:
@@ -118,6 +125,11 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     except InfeasibleFloorError as exc:
         where = f"cell {scenario.cell(exc.state)}, action {exc.action + 1}" if exc.state is not None and exc.action >= 0 else "some state"
         raise ConfigError(f"bounds.behaviour_floor = {b.behaviour_floor} contradicts the demonstrator's data at {where}: {exc}") from exc
+    except ValueError as exc:
+        if isinstance(data.transition_joint, np.ndarray):
+            raise
+        # What a large arena's successor lists cannot take (the LP, a floor, global support): a setting to change.
+        raise ConfigError(f"the arena has {m.n_states} free cells, so its bounds are computed on successor lists: {exc}") from None
     values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
     paper = paper_value_bounds(

@@ -52,9 +52,6 @@ def run_collect(args: argparse.Namespace) -> int:
     elif args.dataset_id is not None:
         raise UserError("--dataset-id names a Minari dataset; add --format minari")
     scenario = build_model(config.scenario)
-    if not hasattr(scenario.model, "P"):
-        raise UserError(f"{name}: the arena has {scenario.model.n_states} free cells, so its model is the successor-list (sparse) one, "
-                        "and sampling demonstrator records from it is not supported yet: use a map of at most 2000 free cells")
     seed = args.seed if args.seed is not None else config.seed
     col = dataset_io.collect_demonstrator(config, scenario, source=args.source, episodes=args.episodes, episode_length=args.episode_length, mode=args.mode, seed=seed)
     try:

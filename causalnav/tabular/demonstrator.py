@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -169,6 +170,40 @@ def collect(
     return collect_with_contexts(scenario, policy, episodes=episodes, episode_length=episode_length, rng=rng, mode=mode)[0]
 
 
+def _step_sampler(model) -> Callable[[int, int, int, np.random.Generator], tuple[int, float]]:
+    """One environment step of the demonstrator: ``(u, s, a, rng) -> (s', r)``, for a dense or a successor-list model.
+
+    The successor-list model draws from the same distributions with the same generator calls
+    as the dense one: ``rng.choice`` over the successor slots in ascending state order is the
+    choice over all states, whose zero entries leave the cumulative sums unchanged (a state
+    listed twice with probability 0 in one slot is never drawn through that slot). So the two
+    representations of one arena give the same records from one seed (tested on the shipped
+    maps), and a large arena's dataset is what its dense model would give, without the
+    (S, A, S) kernel.
+    """
+    R_values = model.reward_values
+    n_rewards = len(R_values)
+    if hasattr(model, "P"):
+        P, reward_law = model.P, model.reward_probs  # (U, S, A, S), (U, S, A, S, R)
+
+        def dense(u: int, s: int, a: int, rng: np.random.Generator) -> tuple[int, float]:
+            s2 = rng.choice(model.n_states, p=P[u, s, a])
+            return int(s2), float(R_values[rng.choice(n_rewards, p=reward_law[u, s, a, s2])])
+
+        return dense
+    succ, probs, slot_law = model.succ, model.probs, model.reward_probs  # (S, A, K), (U, S, A, K), (U, S, A, K, R)
+    ascending = np.argsort(succ, axis=2, kind="stable")  # each (s, a)'s successor slots in ascending state order
+
+    def listed(u: int, s: int, a: int, rng: np.random.Generator) -> tuple[int, float]:
+        # A slot is drawn, then its payout: a state listed in two slots gets the sum of their
+        # probabilities and the mix of their payout laws, as in the dense model.
+        order = ascending[s, a]
+        k = order[rng.choice(len(order), p=probs[u, s, a, order])]
+        return int(succ[s, a, k]), float(R_values[rng.choice(n_rewards, p=slot_law[u, s, a, k])])
+
+    return listed
+
+
 def collect_with_contexts(
     scenario: Scenario,
     policy: np.ndarray,
@@ -185,13 +220,8 @@ def collect_with_contexts(
     a dataset's records; a Minari dataset keeps them in ``infos``). Modes and arguments as in :func:`collect`.
     """
     model = scenario.model
-    if not hasattr(model, "P"):
-        raise ValueError(f"the arena has {model.n_states} free cells, so its model is the successor-list (sparse) one, and "
-                         "sampling demonstrator records from it is not supported yet: use bounds.data = 'exact' (the exact "
-                         "observational distribution) or a map of at most 2000 free cells")
     S, A = model.n_states, model.n_actions
-    R_values = model.reward_values
-    reward_law = model.reward_probs  # (U, S, A, S, R)
+    step = _step_sampler(model)
     recs: list[tuple[int, int, int, float, int, int, int]] = []  # (s, a, s', r, episode, truncated, u)
     if mode == "independent":
         free = np.flatnonzero(~model.absorbing)
@@ -200,8 +230,7 @@ def collect_with_contexts(
         u_all = rng.choice(model.n_contexts, size=n, p=model.rho)
         for s, u in zip(s_all, u_all):
             a = rng.choice(A, p=policy[u, s])
-            s2 = rng.choice(S, p=model.P[u, s, a])
-            r = R_values[rng.choice(len(R_values), p=reward_law[u, s, a, s2])]
+            s2, r = step(u, s, a, rng)
             recs.append((s, a, s2, r, -1, 1, u))
     elif mode == "trajectories":
         for k in range(episodes):
@@ -211,8 +240,7 @@ def collect_with_contexts(
                 if model.timing == "per_step":
                     u = rng.choice(model.n_contexts, p=model.rho)
                 a = rng.choice(A, p=policy[u, s])
-                s2 = rng.choice(S, p=model.P[u, s, a])
-                r = R_values[rng.choice(len(R_values), p=reward_law[u, s, a, s2])]
+                s2, r = step(u, s, a, rng)
                 recs.append((s, a, s2, r, k, int(t == episode_length - 1), u))
                 s = s2
                 if model.absorbing[s]:

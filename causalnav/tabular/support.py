@@ -47,16 +47,62 @@ def move_distances(arena: Arena) -> np.ndarray:
     return dist
 
 
-def support_mask(arena: Arena, radius: np.ndarray | int = 1) -> np.ndarray:
-    """``mask[s, s2]``: ``s2`` is within ``radius[s]`` arena moves of ``s``, shape (S, S).
+def within_moves(arena: Arena, radius: np.ndarray | int = 1):
+    """``allowed[s, s2]``: ``s2`` is within ``radius[s]`` arena moves of ``s``, a sparse (S, S) bool matrix (CSR).
+
+    A breadth-first search from each cell stopped at its radius: the cost grows with the
+    cells within reach, not with ``S^2``, so it serves arenas of any size.
 
     Args:
         radius: one radius for every state, or one per state, shape (S,); at least 1.
     """
-    r = np.broadcast_to(np.asarray(radius, dtype=int), (arena.n_states,))
-    if (r < 1).any():
+    import scipy.sparse as sp
+
+    S = arena.n_states
+    r = np.broadcast_to(np.asarray(radius, dtype=int), (S,))
+    if S and (r < 1).any():
         raise ValueError(f"support radii must be at least 1, got {int(r.min())}")
-    return move_distances(arena) <= r[:, None]
+    nbrs = [[arena.state_index(arena.move(c, a)) for a in range(1, N_ACTIONS + 1)] for c in arena.cells]
+    rows: list[int] = []
+    cols: list[int] = []
+    for s in range(S):
+        seen = {s}
+        frontier = [s]
+        for _ in range(int(r[s])):
+            frontier = [y for x in frontier for y in nbrs[x] if y not in seen and not seen.add(y)]
+            if not frontier:
+                break
+        rows.extend([s] * len(seen))
+        cols.extend(seen)
+    return sp.csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)), shape=(S, S))
+
+
+def support_mask(arena: Arena, radius: np.ndarray | int = 1):
+    """``mask[s, s2]``: ``s2`` is within ``radius[s]`` arena moves of ``s``, shape (S, S).
+
+    A dense bool array up to ``DENSE_MAX_STATES`` free cells (the dense model's size), above
+    that the sparse matrix of :func:`within_moves` (a 100x100 maze's dense mask would be
+    28 MB, a 1000x1000 one's 775 GB).
+
+    Args:
+        radius: one radius for every state, or one per state, shape (S,); at least 1.
+    """
+    from causalnav.tabular.scenario import DENSE_MAX_STATES
+
+    allowed = within_moves(arena, radius)
+    return allowed.toarray() if arena.n_states <= DENSE_MAX_STATES else allowed
+
+
+def moves_between(arena: Arena, s: int, s2: int) -> int:
+    """Fewest arena moves from state ``s`` to ``s2`` through free cells; ``S`` when unreachable."""
+    nbrs = lambda x: {arena.state_index(arena.move(arena.cells[x], a)) for a in range(1, N_ACTIONS + 1)}  # noqa: E731
+    seen, frontier, d = {s}, [s], 0
+    while frontier:
+        if s2 in seen:
+            return d
+        frontier = [y for x in frontier for y in nbrs(x) if y not in seen and not seen.add(y)]
+        d += 1
+    return arena.n_states
 
 
 def support_violations(state: np.ndarray, action: np.ndarray, next_state: np.ndarray, allowed: np.ndarray) -> np.ndarray:
@@ -64,10 +110,13 @@ def support_violations(state: np.ndarray, action: np.ndarray, next_state: np.nda
 
     Args:
         state, action, next_state: 0-based indices, shape (N,).
-        allowed: shape (S, S) (the same support for every action) or (S, A, S).
+        allowed: shape (S, S) (the same support for every action, dense or sparse) or (S, A, S).
     """
     s, a, s2 = (np.asarray(x, dtype=int) for x in (state, action, next_state))
-    ok = allowed[s, s2] if allowed.ndim == 2 else allowed[s, a, s2]
+    if not isinstance(allowed, np.ndarray):  # a sparse (S, S) matrix: indexing gives a (1, N) matrix
+        ok = np.asarray(allowed[s, s2]).ravel().astype(bool) if s.size else np.zeros(0, dtype=bool)
+    else:
+        ok = allowed[s, s2] if allowed.ndim == 2 else allowed[s, a, s2]
     return np.flatnonzero(~ok)
 
 
@@ -101,7 +150,7 @@ def check_support(
         return
     i = int(bad[0])
     s, a, s2 = int(state[i]), int(action[i]), int(next_state[i])
-    d = int(move_distances(arena)[s, s2])
+    d = moves_between(arena, s, s2)
     loc = where(i) if where is not None else f"record {i}"
     far = "cannot be reached from there" if d >= arena.n_states else f"is {d} moves away"
     r = "" if radius is None else f" (declared radius {int(np.broadcast_to(np.asarray(radius), (arena.n_states,))[s])} at [{arena.cell_of(s)[0]}, {arena.cell_of(s)[1]}])"
