@@ -293,3 +293,18 @@ def test_a_slip_whose_failure_is_its_success_move_into_a_goal_keeps_one_payout_l
     d = build_model(cfg.scenario, sparse=True).model.dense()
     np.testing.assert_allclose(d.P, m.P)
     np.testing.assert_allclose(d.reward_probs[reached], m.reward_probs[reached])
+
+
+@pytest.mark.parametrize("extra,expect", [
+    (["--method", "lp"], "the paper's LP (bounds.method = 'lp') is not available on successor lists"),
+    (["--support", "global"], "with a sparse (large-arena) joint use support = 'observed'"),
+])
+def test_a_large_arena_dataset_refuses_what_successor_lists_cannot_do_in_one_line(tmp_path, capsys, extra, expect):
+    from causalnav.cli import main
+
+    data = tmp_path / "maze-100.csv"
+    assert main(["collect", "maze-100", "--episodes", "5", "--out", str(data)]) == 0
+    capsys.readouterr()
+    assert main(["bounds", "maze-100", "--dataset", str(data), *extra]) == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "5258 free cells" in lines[0] and expect in lines[0], lines

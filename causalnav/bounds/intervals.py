@@ -158,9 +158,13 @@ def model_intervals(
     if not isinstance(data.transition_joint, np.ndarray):
         # A sparse (large-arena) joint: intervals on successor lists, one object for p_lo and p_hi
         # (causalnav.bounds.batched). Pairs without records need the declared support.
-        if method == "lp" or behaviour_floor or (transition_support is not None and not isinstance(transition_support, ReachableSupport)):
-            raise ValueError("a sparse (large-arena) joint takes method = 'closed_form', no behaviour floor, and its "
-                             "transition support as a ReachableSupport (not an (S, A, S) mask)")
+        if method == "lp":
+            raise ValueError("the paper's LP (bounds.method = 'lp') is not available on successor lists; use method = 'closed_form'")
+        if behaviour_floor:
+            raise ValueError(f"a behaviour floor (bounds.behaviour_floor = {behaviour_floor}) is not available on successor lists; "
+                             "set it to 0, or use a map of at most 2000 free cells")
+        if transition_support is not None and not isinstance(transition_support, ReachableSupport):
+            raise ValueError("a sparse (large-arena) joint takes its transition support as a ReachableSupport, not an (S, A, S) mask")
         from causalnav.bounds.batched import successor_intervals
 
         prior = transition_support
