@@ -308,3 +308,20 @@ def test_a_large_arena_dataset_refuses_what_successor_lists_cannot_do_in_one_lin
     assert main(["bounds", "maze-100", "--dataset", str(data), *extra]) == 2
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "5258 free cells" in lines[0] and expect in lines[0], lines
+
+
+def test_the_bounds_table_of_a_large_arena_shows_the_states_with_records_and_the_json_every_pair(tmp_path, capsys):
+    import json
+
+    from causalnav.cli import main
+
+    data = tmp_path / "maze-100.csv"
+    assert main(["collect", "maze-100", "--episodes", "3", "--out", str(data)]) == 0
+    capsys.readouterr()
+    assert main(["bounds", "maze-100", "--dataset", str(data), "--out", str(tmp_path / "report.json")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    report = json.loads((tmp_path / "report.json").read_text())
+    shown = [ln for ln in lines if ln.startswith("[")]
+    with_records = [p for p in report["pairs"] if p["records_at_state"] > 0]
+    assert len(shown) == len(with_records) < len(report["pairs"]) == 4 * (5258 - 2)  # every pair but the two goals'
+    assert lines[-1].startswith(f"({len(report['pairs']) - len(with_records)} more pairs")

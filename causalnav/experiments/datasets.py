@@ -25,6 +25,9 @@ from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
 from causalnav.tabular.scenario import build_model
 
+MAX_TABLE_ROWS = 400
+"""Above this many (state, action) rows, the printed table of ``causalnav bounds`` shows only the states with records."""
+
 
 def run_collect(args: argparse.Namespace) -> int:
     # Every flag is checked before any record is drawn; budgets default to the config's data settings.
@@ -175,11 +178,18 @@ def run_bounds(args: argparse.Namespace) -> int:
             c = report["context_check"]
             print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "
                   f"(prior {c['prior']}); the context-aware plug-in estimate lies inside the bounds at {c['pairs_inside']} of {c['pairs_checked']} pairs")
+        rows = report["pairs"]
+        if len(rows) > MAX_TABLE_ROWS:
+            # A large arena: every pair of a state without records has the same natural interval; they stay in the JSON.
+            rows = [p for p in rows if p["records_at_state"] > 0]
         print(f"{'state':<9}{'action':<8}{'n':>7}  {'E[r | do(a)]':<22}{'naive':>8}  {'Q*':<22}")
-        for p in report["pairs"]:
+        for p in rows:
             reward = f"[{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]"
             q = f"[{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]"
             print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  {reward}    {p['naive_reward']:8.3f}  {q}")
+        if len(rows) < len(report["pairs"]):
+            print(f"({len(report['pairs']) - len(rows)} more pairs, at the {int((data.counts[~scenario.model.absorbing] == 0).sum())} states "
+                  "without records, are not shown; --json or --out gives every pair)")
     return 0
 
 
