@@ -86,7 +86,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "simulator bounds stop treating goals as terminal": (
         "causalnav/experiments/bounds_stage.py", "    terminal = m.absorbing\n", "    terminal = None\n", ["tests/test_sim_context.py"]),
     "simulator bounds ignore the support radius": (
-        "causalnav/experiments/bounds_stage.py", "    if b.support_radius is None:\n        return None", "    if True:\n        return None",
+        "causalnav/experiments/bounds_stage.py", "    if b.support_radius is None and not listed:\n        return None", "    if not listed:\n        return None",
         ["tests/test_sim_context.py"]),
     # The three real bugs of the issue, put back.
     "bounds --delta 1.5 ends in a traceback": (
