@@ -62,14 +62,14 @@ def within_moves(arena: Arena, radius: np.ndarray | int = 1):
     r = np.broadcast_to(np.asarray(radius, dtype=int), (S,))
     if S and (r < 1).any():
         raise ValueError(f"support radii must be at least 1, got {int(r.min())}")
-    nbrs = [[arena.state_index(arena.move(c, a)) for a in range(1, N_ACTIONS + 1)] for c in arena.cells]
+    nbrs = _neighbour_lists(arena)
     rows: list[int] = []
     cols: list[int] = []
     for s in range(S):
         seen = {s}
         frontier = [s]
         for _ in range(int(r[s])):
-            frontier = [y for x in frontier for y in nbrs[x] if y not in seen and not seen.add(y)]
+            frontier = _next_ring(nbrs, frontier, seen)
             if not frontier:
                 break
         rows.extend([s] * len(seen))
@@ -95,14 +95,30 @@ def support_mask(arena: Arena, radius: np.ndarray | int = 1):
 
 def moves_between(arena: Arena, s: int, s2: int) -> int:
     """Fewest arena moves from state ``s`` to ``s2`` through free cells; ``S`` when unreachable."""
-    nbrs = lambda x: {arena.state_index(arena.move(arena.cells[x], a)) for a in range(1, N_ACTIONS + 1)}  # noqa: E731
+    nbrs = _neighbour_lists(arena)
     seen, frontier, d = {s}, [s], 0
     while frontier:
         if s2 in seen:
             return d
-        frontier = [y for x in frontier for y in nbrs(x) if y not in seen and not seen.add(y)]
+        frontier = _next_ring(nbrs, frontier, seen)
         d += 1
     return arena.n_states
+
+
+def _neighbour_lists(arena: Arena) -> list[list[int]]:
+    """The state each move leads to from each state (itself when blocked), S lists of N_ACTIONS."""
+    return [[arena.state_index(arena.move(c, a)) for a in range(1, N_ACTIONS + 1)] for c in arena.cells]
+
+
+def _next_ring(nbrs: list[list[int]], frontier: list[int], seen: set[int]) -> list[int]:
+    """The states one move beyond ``frontier`` not yet in ``seen`` (added to it): one step of a breadth-first search."""
+    ring = []
+    for x in frontier:
+        for y in nbrs[x]:
+            if y not in seen:
+                seen.add(y)
+                ring.append(y)
+    return ring
 
 
 def support_violations(state: np.ndarray, action: np.ndarray, next_state: np.ndarray, allowed: np.ndarray) -> np.ndarray:
