@@ -64,6 +64,33 @@ def test_per_step_trajectories_draw_the_context_from_the_prior(transition):
     assert not sc.model.absorbing[recs.next_state[np.setdiff1d(np.arange(len(recs)), ends)]].any()
 
 
+@pytest.mark.parametrize("sparse", [False, True])
+def test_records_flag_the_end_of_each_episode_as_gymnasium_does(transition, sparse):
+    # terminated: the record enters an absorbing state; truncated: the last record of an episode cut at
+    # episode_length without terminating. Independent draws are one-record episodes: truncated unless terminated.
+    from causalnav.tabular.demonstrator import collect_with_contexts
+
+    sc = build_model(load_run_config("paper-transition").scenario, sparse=sparse)
+    policy = transition[1]
+    L = 6
+    recs, ctx = collect_with_contexts(sc, policy, episodes=60, episode_length=L, rng=np.random.default_rng(4))
+    for field in ("state", "action", "next_state", "episode"):
+        assert np.issubdtype(getattr(recs, field).dtype, np.integer), field
+    assert np.issubdtype(ctx.dtype, np.integer) and set(ctx.tolist()) == {0, 1}
+    np.testing.assert_array_equal(recs.terminated, sc.model.absorbing[recs.next_state])
+    cut = 0
+    for k in range(60):
+        rows = np.flatnonzero(recs.episode == k)
+        assert rows.size and not recs.terminated[rows[:-1]].any() and not recs.truncated[rows[:-1]].any()
+        last = rows[-1]
+        assert recs.truncated[last] == (rows.size == L and not recs.terminated[last])
+        cut += int(recs.truncated[last])
+    assert 0 < cut < 60  # both endings occur, so the test can tell them apart
+    ind, _ = collect_with_contexts(sc, policy, episodes=10, episode_length=10, rng=np.random.default_rng(5), mode="independent")
+    np.testing.assert_array_equal(ind.truncated, ~ind.terminated)
+    assert (ind.episode == -1).all()
+
+
 def test_collect_rejects_an_unknown_mode(transition):
     sc, pi = transition
     with pytest.raises(ValueError, match="'trajectories' or 'independent'"):

@@ -211,7 +211,7 @@ def _on_every_state(kernel, ends: np.ndarray, n_states: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("config", ["paper-transition", "maze-20"])
+@pytest.mark.parametrize("config", ["paper-reward", "paper-transition", "maze-20"])  # random payouts, slips, a large map
 @pytest.mark.parametrize("radius,widen", [(1, False), (2, True)])
 @pytest.mark.parametrize("delta", [None, 0.05])
 def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_declared_support(config, radius, widen, delta):
@@ -244,19 +244,85 @@ def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_dec
     np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
 
 
-def test_sparse_joints_with_unvisited_pairs_and_no_declared_support_are_refused_with_what_to_do():
-    from causalnav.bounds import model_intervals
+def _sampled(config: str, *, episodes: int, seed: int, mode: str = "trajectories", sparse: bool = True):
     from causalnav.tabular.demonstrator import collect
     from causalnav.tabular.observational import empirical_joints
 
-    cfg = load_run_config("maze-20")
+    cfg = load_run_config(config)
     sc = build_model(cfg.scenario)
     m = sc.model
-    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=2, episode_length=20, rng=np.random.default_rng(0))
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=episodes, episode_length=40,
+                   rng=np.random.default_rng(seed), mode=mode)
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
-                            reward_values=m.reward_values, sparse=True)
-    with pytest.raises(ValueError, match=r"has no records, so without a declared support.*bounds.support_radius"):
-        model_intervals(data, terminal=m.absorbing)
+                            reward_values=m.reward_values, sparse=sparse)
+    return sc, recs, data
+
+
+def test_sparse_joints_with_unvisited_pairs_and_no_declared_support_are_refused_with_what_to_do():
+    from causalnav.bounds import model_intervals
+
+    sc, _, data = _sampled("maze-20", episodes=2, seed=0)
+    first = int(np.flatnonzero((data.counts == 0) & ~sc.model.absorbing)[0])
+    with pytest.raises(ValueError, match=rf"^state {first} has no records, so without a declared support its transition bounds "
+                                         rf"are vacuous over all {sc.model.n_states} states; declare where a move can end "
+                                         r"\(bounds.support_radius, or causalnav.tabular.support.support_mask\) or give every state data$"):
+        model_intervals(data, terminal=sc.model.absorbing)
+
+
+def test_a_state_with_records_but_an_action_never_taken_is_named_with_the_action():
+    # Every live state has records; one of them only a single one (three actions never taken there).
+    import scipy.sparse as sp
+
+    from causalnav.bounds import model_intervals
+    from causalnav.tabular.observational import ObservationalData
+
+    sc, _, data = _sampled("paper-reward", episodes=1, seed=0, mode="independent", sparse=True)
+    S, A = sc.model.n_states, sc.model.n_actions
+    live = np.flatnonzero(~sc.model.absorbing)
+    counts = np.where(sc.model.absorbing, 0, 4)
+    rj = np.zeros((S, A, len(sc.model.reward_values)))
+    tj = np.zeros((S * A, S))
+    for s in live:
+        acts = [0] if s == live[3] else range(A)  # the fourth live state: one record, action index 0
+        for a in acts:
+            rj[s, a, 0] = 1.0 / len(acts)
+            tj[s * A + a, s] = 1.0 / len(acts)
+        counts[s] = len(acts)
+    thin = ObservationalData(rj, sp.csr_matrix(tj), sc.model.reward_values, counts)
+    with pytest.raises(ValueError, match=rf"^action index 1 was never taken at state {live[3]}, so without a declared support"):
+        model_intervals(thin, terminal=sc.model.absorbing)
+
+
+def test_without_a_declared_support_data_at_every_live_pair_give_the_dense_intervals():
+    # Independent draws that cover every (state, action) but the goals': successor lists need no prior then.
+    from causalnav.bounds import model_intervals
+
+    sc, recs, listed = _sampled("paper-reward", episodes=100, seed=3, mode="independent", sparse=True)
+    _, _, dense = _sampled("paper-reward", episodes=100, seed=3, mode="independent", sparse=False)
+    m = sc.model
+    assert (listed.action_probs()[~m.absorbing] > 0).all() and (listed.counts[m.absorbing] == 0).all()
+    for delta in (None, 0.05):
+        s = model_intervals(listed, delta=delta, terminal=m.absorbing)
+        d = model_intervals(dense, delta=delta, terminal=m.absorbing)
+        np.testing.assert_allclose(s.r_lo, d.r_lo, atol=1e-12)
+        np.testing.assert_allclose(s.r_hi, d.r_hi, atol=1e-12)
+        np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, m.n_states), d.p_lo, atol=1e-12)
+        np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, m.n_states), d.p_hi, atol=1e-12)
+
+
+def test_a_declared_support_reads_the_same_from_a_sparse_or_dense_matrix_and_keeps_the_support_setting():
+    from causalnav.bounds import ReachableSupport, transition_support_mask
+    from causalnav.tabular.support import support_mask, within_moves
+
+    sc, _, data = _sampled("paper-reward", episodes=4, seed=1, sparse=False)
+    dense_r, sparse_r = support_mask(sc.arena, 1), within_moves(sc.arena, 1)
+    masks = {}
+    for support in ("observed", "global"):
+        want = transition_support_mask(data, support=support, reachable=dense_r)
+        np.testing.assert_array_equal(ReachableSupport(sparse_r).mask(data, support), want)
+        np.testing.assert_array_equal(ReachableSupport(dense_r).mask(data, support), want)
+        masks[support] = want
+    assert (masks["global"] & ~masks["observed"]).any()
 
 
 def test_a_sampled_dataset_on_a_large_arena_gives_finite_sample_bounds_that_contain_the_truth():

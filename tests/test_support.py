@@ -56,6 +56,10 @@ def test_the_local_search_gives_the_all_pairs_distances_on_mazes(seed):
         assert moves_between(arena, int(s), int(t)) == min(int(d[s, t]), arena.n_states)
     walled = parse_map("S#.\n.#.")
     assert moves_between(walled, walled.state_index((0, 1)), walled.state_index((2, 1))) == walled.n_states
+    # Two components of two cells: the search runs out of cells before the radius.
+    np.testing.assert_array_equal(within_moves(walled, 3).toarray(), move_distances(walled) <= 3)
+    with pytest.raises(ValueError, match=r"support radii must be at least 1, got 0"):
+        within_moves(walled, [1, 0, 1, 1])
 
 
 def test_a_large_arena_gets_a_sparse_support_that_the_check_reads():
@@ -69,6 +73,8 @@ def test_a_large_arena_gets_a_sparse_support_that_the_check_reads():
     assert support_violations(np.array([s, s]), np.array([0, 0]), np.array([nxt, far]), mask).tolist() == [1]
     with pytest.raises(SupportError, match=r"record 1: .* is 3 moves away"):
         check_support(arena, np.array([s, s]), np.array([0, 0]), np.array([nxt, far]), mask)
+    none = np.zeros(0, dtype=int)
+    assert support_violations(none, none, none, mask).size == 0  # an empty dataset against a sparse support
 
 
 def test_support_check_names_the_first_offending_record():
