@@ -88,26 +88,53 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> int:
     try:
         return int(args.func(args) or 0)
-    except errors as exc:
+    except KeyboardInterrupt as exc:
+        return _stopped(args, exc)
+    except Exception as exc:
+        # An error raised while the run was stopping after Ctrl-C or SIGTERM (a pool's pipe closing
+        # under it, say) is the interrupt's consequence: report the interrupt, not the error. A
+        # BrokenPipeError taken for `| head` closing stdout made such a run exit 0, silently.
+        interrupt = _interrupt_behind(exc)
+        if interrupt is not None:
+            return _stopped(args, interrupt)
+        return _report(args, exc, errors)
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (Ctrl-C, or :class:`Terminated`) that ``exc`` was raised while handling, if any."""
+    seen: set[int] = set()
+    e = exc.__context__
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__context__
+    return None
+
+
+def _stopped(args: argparse.Namespace, exc: KeyboardInterrupt) -> int:
+    term = isinstance(exc, Terminated) or _terminated.is_set()
+    print(f"causalnav {args.command}: {'terminated' if term else 'interrupted'}; finished results are kept, rerun with the same "
+          "--out to resume", file=sys.stderr)
+    return 128 + int(signal.SIGTERM if term else signal.SIGINT)
+
+
+def _report(args: argparse.Namespace, exc: Exception, errors: tuple[type[BaseException], ...]) -> int:
+    """A user's error as one line (exit 2); output piped into a reader that closed, exit 0; anything else re-raised."""
+    if isinstance(exc, errors):
         print(f"causalnav {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except BrokenPipeError:
+    if isinstance(exc, BrokenPipeError):
         # Output piped into `head` and the like: not an error of ours.
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except OSError as exc:
+    if isinstance(exc, OSError):
         # A file the user named could not be read or written (permissions, a full disk, a
         # folder where a file was expected): theirs to fix, so one line, not a traceback.
         where = f" {exc.filename}" if exc.filename else ""
         print(f"causalnav {args.command}: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as exc:
-        term = isinstance(exc, Terminated) or _terminated.is_set()
-        print(f"causalnav {args.command}: {'terminated' if term else 'interrupted'}; finished results are kept, rerun with the same "
-              "--out to resume", file=sys.stderr)
-        return 128 + int(signal.SIGTERM if term else signal.SIGINT)
+    raise exc
 
 
 def entry() -> None:

@@ -185,3 +185,41 @@ def test_a_broken_trial_file_is_recomputed(tmp_path, damage):
     for k in first:
         np.testing.assert_array_equal(first[k], again[k])
     assert load_finished(path, spec.fingerprint()) is not None  # rewritten whole
+
+
+def _raise_while_stopping(interrupt: KeyboardInterrupt, error: Exception):
+    def run(args):
+        try:
+            raise interrupt
+        except KeyboardInterrupt:
+            raise error  # noqa: B904  (implicit chaining, as a pool's closed pipe raises while the run stops its workers)
+
+    return run
+
+
+@pytest.mark.parametrize("interrupt,code,word", [(KeyboardInterrupt(), 130, "interrupted"), (None, 143, "terminated")])
+@pytest.mark.parametrize("error", [BrokenPipeError(32, "Broken pipe"), OSError(9, "Bad file descriptor"), RuntimeError("queue closed")])
+def test_an_error_raised_while_a_run_stops_reports_the_interrupt_not_success(capsys, interrupt, code, word, error):
+    # Seen once in a fresh-clone CI run: Ctrl-C, then a BrokenPipeError from the pool during the stop, which the
+    # command line took for `| head` closing stdout, so the interrupted run exited 0 and said nothing.
+    import argparse
+
+    from causalnav.cli import Terminated, _run, user_errors
+
+    args = argparse.Namespace(command="reproduce", func=_raise_while_stopping(interrupt or Terminated(), error))
+    assert _run(args, user_errors()) == code
+    assert word in capsys.readouterr().err
+
+
+def test_a_closed_stdout_without_an_interrupt_is_still_not_an_error(tmp_path, monkeypatch, capsys):
+    import argparse
+
+    from causalnav.cli import _run, user_errors
+
+    def run(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    with open(tmp_path / "stdout", "w") as out:  # _run points the stdout's descriptor at /dev/null, as after `| head`
+        monkeypatch.setattr(sys, "stdout", out)
+        assert _run(argparse.Namespace(command="tables", func=run), user_errors()) == 0
+    assert capsys.readouterr().err == ""

@@ -152,7 +152,10 @@ def _pool_map(fn: Callable[[Any], Any], items: Sequence[Any], workers: int, done
         for fut in as_completed(futures):
             done(futures[fut], fut.result())
     except BaseException:
-        _stop_pool(pool)
+        try:
+            _stop_pool(pool)
+        except Exception:  # noqa: BLE001  (the pool's own pipes may close under the stop: the first error is the one to report)
+            pass
         raise
     pool.shutdown(wait=True)
 
@@ -163,7 +166,10 @@ def _stop_pool(pool: Any) -> None:
     # and cannot stop them; Python 3.14 adds terminate_workers(). Until then, terminate
     # the processes it holds (taken before shutdown, which forgets them).
     procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
+    try:
+        pool.shutdown(wait=False, cancel_futures=True)
+    except (OSError, ValueError):
+        pass  # its manager thread already closed its wake-up pipe; the processes are stopped below all the same
     for p in procs:
         if p.is_alive():
             p.terminate()
