@@ -137,9 +137,13 @@ def test_ctrl_c_stops_the_run_before_its_submitted_trials_finish(tmp_path):
     try:
         t = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C: the whole process group
-        _, err = proc.communicate(timeout=60)
+        out_text, err = proc.communicate(timeout=60)
         took = time.monotonic() - t
-        assert proc.returncode == 128 + signal.SIGINT, err
+        # Exit 0 here means the run ignored the signal and finished (seen in full-suite CI runs, cause not found):
+        # say how far it got, so that the next failure tells more.
+        assert proc.returncode == 128 + signal.SIGINT, (f"exit {proc.returncode} {took:.1f} s after SIGINT, "
+                                                         f"{_finished_trials(out)} trial files; stderr {err!r}; "
+                                                         f"stdout tail {out_text[-300:]!r}")
         assert "interrupted" in err and "Traceback" not in err  # the workers ignore Ctrl-C: no traceback from them either
         written = _finished_trials(out)
         print(f"\nCtrl-C: exit after {took:.2f} s, {written} of {TOTAL_TRIALS} trials written")
@@ -220,6 +224,7 @@ def test_a_closed_stdout_without_an_interrupt_is_still_not_an_error(tmp_path, mo
         raise BrokenPipeError(32, "Broken pipe")
 
     with open(tmp_path / "stdout", "w") as out:  # _run points the stdout's descriptor at /dev/null, as after `| head`
-        monkeypatch.setattr(sys, "stdout", out)
-        assert _run(argparse.Namespace(command="tables", func=run), user_errors()) == 0
+        with monkeypatch.context() as m:  # restored before the file closes (pytest -s writes to sys.stdout)
+            m.setattr(sys, "stdout", out)
+            assert _run(argparse.Namespace(command="tables", func=run), user_errors()) == 0
     assert capsys.readouterr().err == ""
