@@ -45,6 +45,27 @@ def variant(*, eliminate: bool = False, floor: bool = False, removed: tuple[tupl
     return Variant
 
 
+def train_specs(specs, build, *, model, hyper, start_state: int, evaluate) -> list:
+    """Train one agent per trial spec, in this process, and return each training result.
+
+    ``build(**kw)`` makes the agent from the spec's generator and bounds (the keyword
+    arguments of a learner's constructor), so a benchmark can run a variant class that the
+    registry does not list on the measured seeds of ``causalnav reproduce``.
+    """
+    results = []
+    for sp in specs:
+        env = sp.env()
+        env_seed, agent_rng = sp.seeds()
+        agent = build(n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma, hyper=hyper,
+                      reward_range=model.reward_range, rng=agent_rng, q_bounds=(sp.q_lo, sp.q_hi))
+        try:
+            results.append(train(env, agent, episodes=sp.episodes, max_steps=sp.max_steps, seed=env_seed,
+                                 start_state=start_state, gamma=model.gamma, eval_policy_value=evaluate))
+        finally:
+            env.close()
+    return results
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--config", default="paper-reward", help="a run config, run on its tabular model as reproduce does (default paper-reward)")
@@ -81,19 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     evaluate = cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0])  # greedy policies repeat across episodes
     for label, cls in variants.items():
-        pvs, lengths = [], []
-        for sp in specs:
-            env = sp.env()
-            env_seed, agent_rng = sp.seeds()
-            agent = cls(n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma, hyper=hyper,
-                        reward_range=model.reward_range, rng=agent_rng, q_bounds=(sp.q_lo, sp.q_hi))
-            try:
-                res = train(env, agent, episodes=sp.episodes, max_steps=sp.max_steps, seed=env_seed, start_state=s0,
-                            gamma=model.gamma, eval_policy_value=evaluate)
-            finally:
-                env.close()
-            pvs.append(res.policy_values)
-            lengths.append(res.lengths)
+        results = train_specs(specs, lambda **kw: cls(**kw), model=model, hyper=hyper, start_state=s0, evaluate=evaluate)
+        pvs, lengths = [r.policy_values for r in results], [r.lengths for r in results]
         v_star = float(opt.V[s0])
         A = regret_anatomy(np.array(pvs), v_star)
         med = A["first_optimal"]["median"]

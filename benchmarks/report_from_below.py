@@ -29,10 +29,11 @@ import argparse
 import sys
 
 import numpy as np
+from ablate_elimination import train_specs  # benchmarks/: this script's folder is on sys.path
 
 from causalnav.agents.learners import CBUCBQLearning
 from causalnav.agents.registry import make_agent
-from causalnav.agents.training import cached_policy_evaluator, train
+from causalnav.agents.training import cached_policy_evaluator
 from causalnav.bounds import max_min_policy
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
@@ -94,19 +95,10 @@ def main(argv: list[str] | None = None) -> int:
         for label in ("ucb_q", "cb_ucb_q", "below"):
             method = "cb_ucb_q" if label == "below" else label
             hyper = L.hyper_in(method, L.primary_setting)
-            pvs = []
-            for sp in make_specs(run, [method], trials=args.trials, purpose=0, out=None):
-                env = sp.env()
-                env_seed, agent_rng = sp.seeds()
-                kw = dict(n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma, hyper=hyper,
-                          reward_range=model.reward_range, rng=agent_rng, q_bounds=(sp.q_lo, sp.q_hi))
-                agent = ReportFromBelow(omega=args.omega, **kw) if label == "below" else make_agent(method, **kw)
-                try:
-                    res = train(env, agent, episodes=sp.episodes, max_steps=sp.max_steps, seed=env_seed, start_state=s0,
-                                gamma=model.gamma, eval_policy_value=evaluate)
-                finally:
-                    env.close()
-                pvs.append(res.policy_values)
+            build = (lambda **kw: ReportFromBelow(omega=args.omega, **kw)) if label == "below" else (
+                lambda method=method, **kw: make_agent(method, **kw))
+            specs = make_specs(run, [method], trials=args.trials, purpose=0, out=None)
+            pvs = [r.policy_values for r in train_specs(specs, build, model=model, hyper=hyper, start_state=s0, evaluate=evaluate)]
             gaps = v_star - np.array(pvs)
             regret[label], early[label] = gaps.sum(axis=1), gaps[:, :10].sum(axis=1)
             final[label] = float(policy_is_optimal(np.array(pvs), v_star)[:, -1].mean())

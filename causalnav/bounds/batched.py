@@ -261,7 +261,8 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
     pair = state * S + col
     if reachable is not None:
         near = sp.coo_matrix(reachable)
-        pair = np.concatenate([pair, near.row.astype(np.int64) * S + near.col.astype(np.int64)])
+        near_pair = near.row.astype(np.int64) * S + near.col.astype(np.int64)
+        pair = np.concatenate([pair, near_pair])
     pair = np.unique(pair)
     p_state, p_col = pair // S, pair % S
     size = np.bincount(p_state, minlength=S)
@@ -280,8 +281,7 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         # transition_support_mask on successor lists: a pair's seen outcomes; a pair never seen, every
         # reachable state; a widened state, every reachable or seen state under every action.
         near_slot = np.zeros((S, K), dtype=bool)
-        nr, nc = sp.coo_matrix(reachable).row, sp.coo_matrix(reachable).col
-        near_slot[nr, slot_of_pair[np.searchsorted(pair, nr.astype(np.int64) * S + nc)]] = True
+        near_slot[near.row, slot_of_pair[np.searchsorted(pair, near_pair)]] = True
         seen_out = joint > 1e-12
         mask = np.where(seen_out.any(axis=2, keepdims=True), seen_out, near_slot[:, None, :])
         if widen_at is not None:
