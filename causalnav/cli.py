@@ -39,7 +39,21 @@ def _on_sigterm(signum, frame) -> None:
     # notice their parent is gone and exit by themselves).
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _terminated.set()
+    _stop_requested().set()
     raise Terminated()
+
+
+def _on_sigint(signum, frame) -> None:
+    # Python's own Ctrl-C, plus a flag that the waits on workers look at: the exception alone
+    # is lost if it is raised inside a finaliser, and the run would then finish every trial.
+    _stop_requested().set()
+    raise KeyboardInterrupt
+
+
+def _stop_requested() -> threading.Event:
+    from causalnav.experiments.backends import stop_requested
+
+    return stop_requested
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -77,12 +91,21 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help, or a one-line usage error: a return code, so that main() can be called in-process
         return exc.code if isinstance(exc.code, int) else 2
     _terminated.clear()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    _stop_requested().clear()
+    previous, previous_int = None, None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        # Only in place of Python's default: a shell's background job ignores Ctrl-C, and so must we.
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            previous_int = signal.signal(signal.SIGINT, _on_sigint)
     try:
         return _run(args, errors)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
+        _stop_requested().clear()  # a later call in this process (a notebook's, a test's) starts unstopped
 
 
 def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> int:

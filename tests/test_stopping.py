@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -88,6 +89,19 @@ def _finished_trials(out: Path) -> int:
     return len(list((out / "trials").rglob("trial-*.npz")))
 
 
+def _signal_state(pid: int) -> str:
+    """Each thread's blocked, ignored and caught signal masks (hex, from /proc), for a failure message."""
+    rows = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("*")):
+        try:
+            lines = (task / "status").read_text().splitlines()
+        except OSError:
+            continue
+        keep = {k: v.strip() for k, v in (ln.split(":", 1) for ln in lines if ln.startswith(("Name", "SigBlk", "SigIgn", "SigCgt")))}
+        rows.append(f"{task.name} {keep}")
+    return "; ".join(rows)
+
+
 def _reap(proc: subprocess.Popen, children: list[int]) -> None:
     # Only if a test failed: never leave our own processes running.
     for p in _alive([proc.pid, *children]):
@@ -135,15 +149,16 @@ def test_ctrl_c_stops_the_run_before_its_submitted_trials_finish(tmp_path):
     out = tmp_path / "run"
     proc, children = _start(out)
     try:
+        masks = _signal_state(proc.pid)
         t = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C: the whole process group
         out_text, err = proc.communicate(timeout=60)
         took = time.monotonic() - t
-        # Exit 0 here means the run ignored the signal and finished (seen in full-suite CI runs, cause not found):
-        # say how far it got, so that the next failure tells more.
+        # Exit 0 here means the run ignored the signal and finished (seen in full-suite CI runs before the stop flag
+        # of backends.stop_requested; cause not found): say how far it got and how its threads took signals.
         assert proc.returncode == 128 + signal.SIGINT, (f"exit {proc.returncode} {took:.1f} s after SIGINT, "
                                                          f"{_finished_trials(out)} trial files; stderr {err!r}; "
-                                                         f"stdout tail {out_text[-300:]!r}")
+                                                         f"stdout tail {out_text[-300:]!r}; signal masks {masks}")
         assert "interrupted" in err and "Traceback" not in err  # the workers ignore Ctrl-C: no traceback from them either
         written = _finished_trials(out)
         print(f"\nCtrl-C: exit after {took:.2f} s, {written} of {TOTAL_TRIALS} trials written")
@@ -228,3 +243,53 @@ def test_a_closed_stdout_without_an_interrupt_is_still_not_an_error(tmp_path, mo
             m.setattr(sys, "stdout", out)
             assert _run(argparse.Namespace(command="tables", func=run), user_errors()) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_stop_request_whose_exception_was_lost_still_stops_the_pool():
+    # A Ctrl-C handler that ran, but whose KeyboardInterrupt Python dropped (raised inside a finaliser, say):
+    # the flag it set must still stop the pool, not let it drain tasks that would take a minute.
+    import multiprocessing
+
+    from causalnav.experiments.backends import Backend, run_tasks, stop_requested
+
+    finished = []
+    timer = threading.Timer(1.0, stop_requested.set)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_tasks(time.sleep, [30.0, 30.0, 30.0, 0.0], backend=Backend("local", workers=2),
+                      on_result=lambda i, r: finished.append(i))
+    finally:
+        timer.cancel()
+        stop_requested.clear()
+    assert 0 not in finished and 1 not in finished  # the two long tasks were stopped, not awaited
+    assert not [p for p in multiprocessing.active_children() if p.is_alive()]
+
+
+@pytest.mark.parametrize("before", ["default", "ignored"])
+def test_the_command_line_takes_ctrl_c_only_where_python_would_and_gives_it_back(monkeypatch, before):
+    # A shell starts a background job with Ctrl-C ignored: the run must not take it back.
+    import argparse
+
+    from causalnav import cli
+    from causalnav.experiments.backends import stop_requested
+
+    seen = {}
+
+    def job(args):
+        seen["handler"] = signal.getsignal(signal.SIGINT)
+        stop_requested.set()  # as a Ctrl-C in the job would leave it
+        return 0
+
+    parser = argparse.ArgumentParser()
+    parser.set_defaults(func=job, command="job")
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    start = signal.default_int_handler if before == "default" else signal.SIG_IGN
+    old = signal.signal(signal.SIGINT, start)
+    try:
+        assert cli.main([]) == 0
+        assert signal.getsignal(signal.SIGINT) is start  # given back
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert seen["handler"] is (cli._on_sigint if before == "default" else signal.SIG_IGN)
+    assert not stop_requested.is_set()  # a later call in this process starts unstopped

@@ -35,6 +35,21 @@ BACKENDS = ("local", "ray")
 PARENT_POLL_SECONDS = 0.5
 #: How long stopped workers get to exit before they are killed (seconds).
 STOP_GRACE_SECONDS = 2.0
+#: How often a wait on workers' results looks at :data:`stop_requested` (seconds).
+STOP_POLL_SECONDS = 0.25
+
+stop_requested = threading.Event()
+"""Set by the command line's Ctrl-C and SIGTERM handlers before they raise.
+
+The waits on workers' results look at it between results, so an interrupt whose exception
+Python could not deliver (raised inside a finaliser, say, where it is printed and dropped)
+still stops the run instead of letting it drain every submitted task.
+"""
+
+
+def _check_stop() -> None:
+    if stop_requested.is_set():
+        raise KeyboardInterrupt("stop requested (Ctrl-C or SIGTERM)")
 
 
 @dataclass(frozen=True)
@@ -118,6 +133,7 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, backend: Backen
     elif backend.workers <= 1 or len(items) <= 1:
         for i, x in enumerate(items):
             done(i, fn(x))
+            _check_stop()
     else:
         _pool_map(fn, items, min(backend.workers, len(items)), done)
     return results
@@ -143,14 +159,18 @@ def _exit_without_parent(parent_pid: int) -> None:
 
 def _pool_map(fn: Callable[[Any], Any], items: Sequence[Any], workers: int, done: Callable[[int, Any], None]) -> None:
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")  # fork is unsafe with threads and absent on some platforms
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),))
     try:
         futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
-        for fut in as_completed(futures):
-            done(futures[fut], fut.result())
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=STOP_POLL_SECONDS, return_when=FIRST_COMPLETED)
+            for fut in sorted(finished, key=futures.__getitem__):
+                done(futures[fut], fut.result())
+            _check_stop()
     except BaseException:
         try:
             _stop_pool(pool)
@@ -214,6 +234,7 @@ def _ray_map(fn: Callable[[Any], Any], items: Sequence[Any], backend: Backend, d
                 except ray.exceptions.RayTaskError as exc:
                     raise exc.as_instanceof_cause() from None  # the task's own error, not Ray's wrapper
                 done(i, value)
+            _check_stop()
     except BaseException:
         for ref in pending:
             try:
