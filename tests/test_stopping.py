@@ -263,7 +263,8 @@ def test_a_stop_request_whose_exception_was_lost_still_stops_the_pool():
         timer.cancel()
         stop_requested.clear()
     assert 0 not in finished and 1 not in finished  # the two long tasks were stopped, not awaited
-    assert not [p for p in multiprocessing.active_children() if p.is_alive()]
+    # From the process table: multiprocessing's own bookkeeping can call a process that the pool reaped alive.
+    assert _alive([p.pid for p in multiprocessing.active_children()]) == []
 
 
 @pytest.mark.parametrize("before", ["default", "ignored"])

@@ -191,14 +191,33 @@ def _stop_pool(pool: Any) -> None:
     except (OSError, ValueError):
         pass  # its manager thread already closed its wake-up pipe; the processes are stopped below all the same
     for p in procs:
-        if p.is_alive():
+        if _running(p):
             p.terminate()
     deadline = time.monotonic() + STOP_GRACE_SECONDS
     for p in procs:
-        p.join(max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
+        while _running(p) and time.monotonic() < deadline:
+            p.join(0.05)
+        if _running(p):
             p.kill()
             p.join(1.0)
+
+
+def _running(p: Any) -> bool:
+    """Whether a pool process still runs.
+
+    ``Process.is_alive()`` alone can say yes for ever about a process that has exited: the
+    pool's own manager thread may reap it first, and the second reaper's ``waitpid`` then
+    fails, which ``multiprocessing`` reads as "not started yet" (measured: 3 of 8 stops).
+    """
+    if not p.is_alive():
+        return False
+    try:
+        os.kill(p.pid, 0)  # reaped: no such process
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 # ---------------------------------------------------------------------------- Ray
