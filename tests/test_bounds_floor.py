@@ -249,7 +249,7 @@ def test_the_run_pipeline_reports_the_cell_and_the_paper_action(tmp_path):
 
     path = tmp_path / "c.toml"
     path.write_text('extends = "paper-reward"\n[demonstrator]\nepsilon = 0.15\n[bounds]\nbehaviour_floor = 0.1\n')
-    with pytest.raises(ConfigError, match=r"bounds.behaviour_floor = 0.1 contradicts the demonstrator's data at cell \[\d, \d\], action \d"):
+    with pytest.raises(ConfigError, match=r"bounds.behaviour_floor = 0.1 contradicts the demonstrator's data at cell \[\d, \d\], action \d \((up|right|down|left)\): the demonstrator took"):
         compute_bounds(load_run_config(path))
 
 

@@ -3,6 +3,7 @@ the successor-list model of a large arena is the dense model; the shipped maze c
 
 from __future__ import annotations
 
+import re
 from collections import deque
 
 import numpy as np
@@ -157,11 +158,20 @@ def test_sparse_mdp_solver_matches_value_iteration(rng):
 
 
 def test_large_maze_builds_a_sparse_model_whose_bounds_contain_v_star():
-    res = compute_bounds(load_run_config("maze-100"))
+    import dataclasses
+
+    cfg = load_run_config("maze-100")
+    res = compute_bounds(cfg)
     assert isinstance(res.scenario.model, SparseContextualMDP)
     assert res.scenario.model.n_states > 5000
-    assert np.all(res.values.V_lo <= res.optimum.V + 1e-7) and np.all(res.optimum.V <= res.values.V_hi + 1e-7)
-    assert np.all(res.values.Q_lo <= res.optimum.Q + 1e-7) and np.all(res.optimum.Q <= res.values.Q_hi + 1e-7)
+    # With the demonstrator's floor (epsilon 0.3 over the other three actions: 0.1 each) as well.
+    floored = compute_bounds(dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, behaviour_floor=0.1)))
+    for r in (res, floored):
+        assert np.all(r.values.V_lo <= r.optimum.V + 1e-7) and np.all(r.optimum.V <= r.values.V_hi + 1e-7)
+        assert np.all(r.values.Q_lo <= r.optimum.Q + 1e-7) and np.all(r.optimum.Q <= r.values.Q_hi + 1e-7)
+    s0 = res.scenario.start_state
+    width = [r.values.V_hi[s0] - r.values.V_lo[s0] for r in (floored, res)]
+    assert width[0] < 0.8 * width[1]  # measured: 1.94 against 2.89
 
 
 @pytest.mark.parametrize("config", ["maze-20", "maze-100"])
@@ -242,6 +252,64 @@ def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_dec
     vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, m.gamma)
     np.testing.assert_allclose(vs.Q_lo, vd.Q_lo, atol=1e-7)
     np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
+
+
+@pytest.mark.parametrize("config", ["paper-reward", "paper-transition", "maze-20"])
+@pytest.mark.parametrize("delta", [None, 0.05])
+def test_the_behaviour_floor_on_successor_lists_gives_the_dense_intervals(config, delta):
+    # The demonstrator is epsilon-greedy (0.3, split over the other three actions): every action at least 0.1.
+    # Exact joints (delta None: sampled plug-in data contradict the floor) and 100 sampled episodes under a declared
+    # support; the successor-list intervals and value bounds must be the dense ones, and tighter than without the floor.
+    from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
+    from causalnav.tabular.demonstrator import collect
+    from causalnav.tabular.observational import empirical_joints
+    from causalnav.tabular.support import support_mask
+
+    floor = 0.1
+    cfg = load_run_config(config)
+    assert cfg.demonstrator.epsilon == 0.3
+    sc = build_model(cfg.scenario)
+    m = sc.model
+    pi = demonstrator_policy(sc, cfg.demonstrator)
+    if delta is None:
+        dense_data = exact_joints(m, pi)
+        listed_data = exact_joints(build_model(cfg.scenario, sparse=True).model, pi)
+        prior = None
+    else:
+        recs = collect(sc, pi, episodes=100, episode_length=40, rng=np.random.default_rng(3))
+        kw = dict(n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
+        fields = (recs.state, recs.action, recs.next_state, recs.reward)
+        dense_data, listed_data = empirical_joints(*fields, sparse=False, **kw), empirical_joints(*fields, sparse=True, **kw)
+        prior = ReachableSupport(support_mask(sc.arena, 1))
+    assert not isinstance(listed_data.transition_joint, np.ndarray)
+    d = model_intervals(dense_data, delta=delta, terminal=m.absorbing, transition_support=prior, behaviour_floor=floor)
+    s = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior, behaviour_floor=floor)
+    np.testing.assert_allclose(s.r_lo, d.r_lo, atol=1e-12)
+    np.testing.assert_allclose(s.r_hi, d.r_hi, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, m.n_states), d.p_lo, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, m.n_states), d.p_hi, atol=1e-12)
+    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, m.gamma)
+    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, m.gamma)
+    np.testing.assert_allclose(vs.Q_lo, vd.Q_lo, atol=1e-7)
+    np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
+    none = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior)
+    widths = [(x.r_hi - x.r_lo).sum() + (x.p_lo.hi - x.p_lo.lo).sum() for x in (s, none)]  # one kernel holds both ends
+    assert widths[0] < widths[1]
+    if delta is None:  # from samples, unvisited states (maze-20) can keep the value bounds vacuous
+        v0 = interval_value_iteration(none.r_lo, none.r_hi, none.p_lo, none.p_hi, m.gamma)
+        assert (vs.V_hi - vs.V_lo).sum() < (v0.V_hi - v0.V_lo).sum()
+
+
+def test_a_floor_that_sampled_records_contradict_on_successor_lists_names_the_state_and_action():
+    from causalnav.bounds import InfeasibleFloorError, ReachableSupport, model_intervals
+    from causalnav.tabular.support import support_mask
+
+    sc, _, data = _sampled("maze-20", episodes=4, seed=3)
+    with pytest.raises(InfeasibleFloorError, match=r"state \d+, action index \d: the demonstrator took this action") as info:
+        model_intervals(data, terminal=sc.model.absorbing, transition_support=ReachableSupport(support_mask(sc.arena, 1)),
+                        behaviour_floor=0.1)
+    e = info.value
+    assert data.action_probs()[e.state, e.action] < 0.1
 
 
 def _sampled(config: str, *, episodes: int, seed: int, mode: str = "trajectories", sparse: bool = True):
@@ -374,6 +442,35 @@ def test_a_large_arena_dataset_refuses_what_successor_lists_cannot_do_in_one_lin
     assert main(["bounds", "maze-100", "--dataset", str(data), *extra]) == 2
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "5258 free cells" in lines[0] and expect in lines[0], lines
+
+
+def test_a_large_arena_dataset_takes_a_behaviour_floor_from_the_command_line(tmp_path, capsys):
+    import json
+
+    from causalnav.cli import main
+
+    data = tmp_path / "maze-100.csv"
+    assert main(["collect", "maze-100", "--episodes", "5", "--out", str(data)]) == 0
+    capsys.readouterr()
+    args = ["bounds", "maze-100", "--dataset", str(data), "--delta", "0.05"]
+    assert main([*args, "--out", str(tmp_path / "none.json")]) == 0
+    assert main([*args, "--behaviour-floor", "0.1", "--out", str(tmp_path / "floor.json")]) == 0
+    out = capsys.readouterr().out
+    assert "behaviour floor = 0.1" in out
+    none, floor = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("none", "floor"))
+    assert len(floor["pairs"]) == len(none["pairs"])
+    # Five episodes leave about one record per visited state, where a finite-sample box admits almost any law: the floor
+    # cannot tighten much there (it does on exact joints and on plentiful records, the tests above); here it is no wider.
+    width = [sum(p["reward"][1] - p["reward"][0] for p in r["pairs"]) for r in (floor, none)]
+    assert width[0] <= width[1]
+    # Plug-in frequencies of sampled records contradict it; a floor above 1/4 is no floor: one line each, exit 2.
+    for extra, expect in [(["--delta", "none"], r"contradicts the demonstrator's data at cell \[\d+, \d+\], action \d \(\w+\): "
+                                                  r".*ask for finite-sample bounds \(bounds.delta\)"),
+                          (["--behaviour-floor", "0.3"], r"--behaviour-floor 0.3: bounds.behaviour_floor must lie in \[0, 1/4\]"),
+                          (["--behaviour-floor", "a lot"], r"--behaviour-floor must be a number in \[0, 0.25\]")]:
+        assert main(["bounds", "maze-100", "--dataset", str(data), "--behaviour-floor", "0.1", *extra]) == 2
+        lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip() and "warning" not in ln]
+        assert len(lines) == 1 and re.search(expect, lines[0]), lines
 
 
 def test_the_bounds_table_of_a_large_arena_shows_the_states_with_records_and_the_json_every_pair(tmp_path, capsys):

@@ -197,7 +197,8 @@ __all__ = ["reward_bounds_all", "transition_bounds_all"]
 
 
 def successor_intervals(data, *, support: str = "observed", delta: float | None = None, reachable=None,
-                        widen_at: np.ndarray | None = None, terminal: np.ndarray | None = None):
+                        widen_at: np.ndarray | None = None, terminal: np.ndarray | None = None,
+                        behaviour_floor: float = 0.0):
     """All-pairs closed-form intervals of observational data whose transition joint is sparse (S * A, S).
 
     Each state's outcome alphabet is the set of next states seen at it (under any action),
@@ -218,6 +219,9 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         widen_at: shape (S,) bool, states whose outcomes depend on the hidden context (see
             :func:`~causalnav.bounds.intervals.transition_support_mask`); needs ``reachable``.
         terminal: shape (S,) bool, absorbing states: reward 0 and a self-loop, whatever the data say.
+        behaviour_floor: known ``f <= pi(a | s, u)`` (:mod:`causalnav.bounds.floor`), applied
+            at every state with records on its own alphabet, as ``model_intervals`` does on
+            the dense joint (a state without records keeps the natural interval).
 
     Returns:
         ``(r_lo, r_hi, kernel)``: shape (S, A) each, and a
@@ -227,6 +231,8 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         ValueError: ``support="global"``, or, without ``reachable``, a state without records
             or an action never seen at a state (their intervals would be vacuous over every
             state, which successor lists cannot hold).
+        causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the
+            floor; the message names the state index and the action.
     """
     import scipy.sparse as sp
 
@@ -301,7 +307,11 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         lo = (allowed & (allowed.sum(axis=2, keepdims=True) == 1)).astype(float)
         hi = allowed.astype(float)
         v_mask = mask[v]
-    if v.size:
+    if v.size and behaviour_floor:
+        live_v = ~terminal[v]  # absorbing states are set below; the data there (a single action, say) say nothing
+        _floor_rows(data.reward_joint, joint, values, v[live_v], None if n is None else n[live_v], per_state_delta,
+                    behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :], r_lo, r_hi, lo, hi)
+    elif v.size:
         r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support="observed", n=n, delta=per_state_delta)
         lo[v], hi[v] = transition_bounds_all(joint[v], valid=valid[v], support=v_mask, n=n, delta=per_state_delta)
     succ = np.ascontiguousarray(np.broadcast_to(alphabet[:, None, :], (S, A, K)))
@@ -312,3 +322,28 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         succ[g] = g[:, None, None]
         lo[g, :, 0] = hi[g, :, 0] = 1.0
     return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)
+
+
+def _floor_rows(reward_joint: np.ndarray, joint: np.ndarray, values: np.ndarray, v: np.ndarray, n: np.ndarray | None,
+                delta: float | None, behaviour_floor: float, allowed: np.ndarray, r_lo: np.ndarray, r_hi: np.ndarray,
+                lo: np.ndarray, hi: np.ndarray) -> None:
+    """The floor's bounds at the states ``v``, one state at a time on its own alphabet, written into the given arrays.
+
+    Args:
+        reward_joint: shape (S, A, R); joint: shape (S, A, K), the transition joint on each
+            state's alphabet; allowed: shape (S, A, K), the transition support on the
+            alphabet, or None for the observed support (the alphabet's padding is never seen).
+        n: records per state of ``v`` (None for exact joints); delta: the per-state level.
+    """
+    from causalnav.bounds.causal import reward_bounds, transition_bounds
+    from causalnav.bounds.floor import InfeasibleFloorError
+
+    for j, s in enumerate(v.tolist()):
+        k = None if n is None else int(n[j])
+        try:
+            r_lo[s], r_hi[s] = reward_bounds(reward_joint[s], values, support="observed", n=k, delta=delta,
+                                             behaviour_floor=behaviour_floor)
+            lo[s], hi[s] = transition_bounds(joint[s], support="observed" if allowed is None else allowed[s], n=k,
+                                             delta=delta, behaviour_floor=behaviour_floor)
+        except InfeasibleFloorError as exc:
+            raise exc.at_state(s) from None

@@ -85,11 +85,19 @@ class InfeasibleFloorError(ValueError):
         state: the label passed by the caller (``None`` if none).
         p_action: the observed ``P(a | s)`` (plug-in).
         floor: the floor ``f`` that was asked for.
+        reason: the message without its location (what the data say, and what to do).
     """
 
-    def __init__(self, message: str, *, action: int, state=None, p_action: float = float("nan"), floor: float = float("nan")):
+    def __init__(self, message: str, *, action: int, state=None, p_action: float = float("nan"), floor: float = float("nan"),
+                 reason: str | None = None):
         super().__init__(message)
         self.action, self.state, self.p_action, self.floor = action, state, p_action, floor
+        self.reason = message if reason is None else reason
+
+    def at_state(self, state) -> InfeasibleFloorError:
+        """The same error, located at ``state`` (a caller that ran the per-state bounds for several states)."""
+        return InfeasibleFloorError(f"{_where(state, self.action)}: {self.reason}", action=self.action, state=state,
+                                    p_action=self.p_action, floor=self.floor, reason=self.reason)
 
 
 def check_behaviour_floor(behaviour_floor: float, n_actions: int) -> float:
@@ -117,6 +125,8 @@ def _clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, n
 
 
 def _where(state, a: int) -> str:
+    if a < 0:
+        return f"state {state}" if state is not None else "this state"
     return f"state {state}, action index {a}" if state is not None else f"action index {a}"
 
 
@@ -187,22 +197,22 @@ def interventional_box(
     f_max = max(0.0, min(float(p_hi.min()), float((1.0 - p_lo.max()) / (A - 1)) if A > 1 else 1.0))
     slack = "beyond sampling error" if finite else "in the data"
     advice = f"the data admit a floor of at most {f_max:.4g}; lower bounds.behaviour_floor (0 assumes nothing)"
+    if not finite:  # plug-in frequencies from sampled records: a rare action may simply not have been seen yet
+        advice += ", or, for records sampled from the demonstrator, ask for finite-sample bounds (bounds.delta)"
     for a in range(A):
         if p_hi[a] < f - _TOL:
             bound = f" (upper confidence bound {p_hi[a]:.4g})" if finite else ""
-            raise InfeasibleFloorError(
-                f"{_where(state, a)}: the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, "
-                f"below the behaviour floor {f:.4g} {slack}; {advice}",
-                action=a, state=state, p_action=float(p_hat[a]), floor=f,
-            )
+            reason = (f"the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, "
+                      f"below the behaviour floor {f:.4g} {slack}; {advice}")
+            raise InfeasibleFloorError(f"{_where(state, a)}: {reason}", action=a, state=state, p_action=float(p_hat[a]),
+                                       floor=f, reason=reason)
     for a in range(A):
         if p_lo[a] > c + _TOL:
             bound = f" (lower confidence bound {p_lo[a]:.4g})" if finite else ""
-            raise InfeasibleFloorError(
-                f"{_where(state, a)}: the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, "
-                f"above 1 - (A - 1) f = {c:.4g}, so the other actions together fall below their floors {slack}; {advice}",
-                action=a, state=state, p_action=float(p_hat[a]), floor=f,
-            )
+            reason = (f"the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, "
+                      f"above 1 - (A - 1) f = {c:.4g}, so the other actions together fall below their floors {slack}; {advice}")
+            raise InfeasibleFloorError(f"{_where(state, a)}: {reason}", action=a, state=state, p_action=float(p_hat[a]),
+                                       floor=f, reason=reason)
     return m_lo, m_hi
 
 
@@ -372,7 +382,8 @@ class _TypeLP:
             res = linprog(sign * c, A_ub=self.A_ub, b_ub=self.b_ub, A_eq=self.A_eq, b_eq=self.b_eq, bounds=(0, None), method="highs")
             if res.status == 2:
                 where = f"state {self.state}" if self.state is not None else "this state"
-                raise InfeasibleFloorError(f"{where}: no demonstrator obeying the behaviour floor fits the data (type LP infeasible)", action=-1, state=self.state)
+                reason = "no demonstrator obeying the behaviour floor fits the data (type LP infeasible)"
+                raise InfeasibleFloorError(f"{where}: {reason}", action=-1, state=self.state, reason=reason)
             if res.status != 0:
                 raise RuntimeError(f"HiGHS returned status {res.status} ({res.message}) for the response-type LP")
             out.append(sign * float(res.fun))

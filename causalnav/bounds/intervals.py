@@ -160,9 +160,6 @@ def model_intervals(
         # (causalnav.bounds.batched). Pairs without records need the declared support.
         if method == "lp":
             raise ValueError("the paper's LP (bounds.method = 'lp') is not available on successor lists; use method = 'closed_form'")
-        if behaviour_floor:
-            raise ValueError(f"a behaviour floor (bounds.behaviour_floor = {behaviour_floor}) is not available on successor lists; "
-                             "set it to 0, or use a map of at most 2000 free cells")
         if transition_support is not None and not isinstance(transition_support, ReachableSupport):
             raise ValueError("a sparse (large-arena) joint takes its transition support as a ReachableSupport, not an (S, A, S) mask")
         from causalnav.bounds.batched import successor_intervals
@@ -170,7 +167,8 @@ def model_intervals(
         prior = transition_support
         r_lo, r_hi, kernel = successor_intervals(data, support=support, delta=delta, terminal=terminal,
                                                  reachable=None if prior is None else prior.reachable,
-                                                 widen_at=None if prior is None else prior.widen_at)
+                                                 widen_at=None if prior is None else prior.widen_at,
+                                                 behaviour_floor=behaviour_floor)
         return ModelIntervals(r_lo, r_hi, kernel, kernel)
     if isinstance(transition_support, ReachableSupport):
         transition_support = transition_support.mask(data, support)
@@ -245,7 +243,7 @@ def model_intervals(
                 r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=level, behaviour_floor=f)
                 p_lo[s], p_hi[s] = transition_bounds(tj, support=t_sup, n=n, delta=level, behaviour_floor=f)
             except InfeasibleFloorError as exc:
-                raise InfeasibleFloorError(f"state {s}, {exc}", action=exc.action, state=s, p_action=exc.p_action, floor=exc.floor) from None
+                raise exc.at_state(s) from None
     return ModelIntervals(r_lo, r_hi, p_lo, p_hi)
 
 

@@ -27,6 +27,7 @@ from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import RunConfig
+from causalnav.tabular.arena import ACTION_NAMES
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import Solution, learner_optimum, policy_value
 from causalnav.tabular.observational import ObservationalData, empirical_joints, exact_joints
@@ -123,8 +124,12 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
                                     transition_support=prior_transition_support(config, scenario, data),
                                     behaviour_floor=b.behaviour_floor)
     except InfeasibleFloorError as exc:
-        where = f"cell {scenario.cell(exc.state)}, action {exc.action + 1}" if exc.state is not None and exc.action >= 0 else "some state"
-        raise ConfigError(f"bounds.behaviour_floor = {b.behaviour_floor} contradicts the demonstrator's data at {where}: {exc}") from exc
+        if exc.state is None:
+            where = "some state"
+        else:
+            where = f"cell {scenario.cell(exc.state)}" + (f", action {exc.action + 1} ({ACTION_NAMES[exc.action + 1]})" if exc.action >= 0 else "")
+        raise ConfigError(f"bounds.behaviour_floor = {b.behaviour_floor} contradicts the demonstrator's data at {where}: "
+                          f"{exc.reason}") from exc
     except ValueError as exc:
         if isinstance(data.transition_joint, np.ndarray):
             raise

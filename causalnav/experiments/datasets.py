@@ -126,9 +126,19 @@ def _naive_p(P_hat, s: int, a: int, k: int) -> float:
     return float(P_hat[s * n_actions + a, k])
 
 
-def bounds_overrides(config, *, delta, method, support):
+def bounds_overrides(config, *, delta, method, support, behaviour_floor=None):
     """The config with ``bounds`` set from the command line, or a :class:`UserError` naming the flags that conflict."""
     b = config.bounds
+    if behaviour_floor is not None:
+        try:
+            floor = float(behaviour_floor)
+        except ValueError:
+            raise UserError(f"--behaviour-floor must be a number in [0, 0.25] (every action's least probability under every "
+                            f"context), got {behaviour_floor!r}") from None
+        try:
+            b = dataclasses.replace(b, behaviour_floor=floor)
+        except ValueError as exc:
+            raise UserError(f"--behaviour-floor {behaviour_floor}: {exc}") from None
     method = method or b.method
     d = b.delta if delta is None else (None if delta == "none" else delta)
     if method == "lp" and d is not None:
@@ -145,7 +155,8 @@ def run_bounds(args: argparse.Namespace) -> int:
     delta = argcheck.delta(args.delta)
     out = argcheck.out_file(args.out, example="bounds.json")
     (name,) = configs_of(args)
-    config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support)
+    config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support,
+                              behaviour_floor=args.behaviour_floor)
     scenario = build_model(config.scenario)
     loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context)
     recs = loaded.records
@@ -171,7 +182,9 @@ def run_bounds(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         lo, hi = report["value_bounds"]
-        print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, support = {config.bounds.support}")
+        floor = f", behaviour floor = {config.bounds.behaviour_floor}" if config.bounds.behaviour_floor else ""
+        print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, "
+              f"support = {config.bounds.support}{floor}")
         print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f} "
               f"(its policy's true return in the config's model: {report['naive_policy_return_in_config_model']:.4f})")
         if "context_check" in report:
@@ -217,6 +230,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="outcomes allowed under do(a): those seen at (s, a), or every value (default: the config's bounds.support)")
     q.add_argument("--method", choices=("closed_form", "lp"), default=None,
                    help="the closed form (Manski bounds, finite-sample with --delta) or the paper's LP (plug-in only) (default: the config's)")
+    q.add_argument("--behaviour-floor", default=None, metavar="F",
+                   help="known least probability of every action under every context (an epsilon-greedy demonstrator "
+                        "over 4 actions: epsilon / 3); tighter, still valid bounds (default: the config's bounds.behaviour_floor)")
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
     q.add_argument("--compare-context", action="store_true", help="(Minari datasets) compare the bounds with the hidden context recorded in infos, ground truth for evaluation")
