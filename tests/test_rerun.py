@@ -152,3 +152,62 @@ def test_import_viz_does_not_import_rerun_or_mujoco():
     code = "import sys, causalnav.experiments.recording; print('rerun' in sys.modules, 'mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False False"
+
+
+def _series_and_log(path) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Every scalar series (entity -> values in episode order) and the text log lines of a recording."""
+    series: dict[str, list[tuple[int, float]]] = {}
+    lines: list[str] = []
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "Scalars:scalars" in names and "episode" in names:
+            pts = zip(batch.column("episode").to_pylist(), (v[0] for v in batch.column("Scalars:scalars").to_pylist()))
+            series.setdefault(chunk.entity_path, []).extend(pts)
+        if "TextLog:text" in names:
+            lines += [v[0] for v in batch.column("TextLog:text").to_pylist()]
+    return {e: np.array([v for _, v in sorted(p)]) for e, p in series.items()}, lines
+
+
+def test_live_progress_streams_each_trial_as_it_finishes_and_the_found_ones_on_resume(tmp_path):
+    from causalnav.experiments.recording import progress_hook, tabular_progress
+    from causalnav.experiments.reproduce import make_specs, prepare
+    from causalnav.experiments.scoring import policy_is_optimal
+    from causalnav.experiments.trials import MEASURE, run_trials
+
+    (run,) = prepare(["paper-reward"], trials=2, episodes=30, seed=None)
+    specs = make_specs(run, ["q", "cbc_q"], trials=2, purpose=MEASURE, out=tmp_path / "run")
+    v_star = float(run.bounds.optimum.V[run.bounds.scenario.start_state])
+    for attempt in ("fresh", "resumed"):
+        path = tmp_path / f"progress-{attempt}.rrd"
+        streams = {run.key: tabular_progress(None, run.bounds.scenario, run.bounds, key=run.key, sink=path)}
+        results = run_trials(specs, workers=1, desc="", show_progress=False, on_trial=progress_hook(streams))
+        streams[run.key].close()
+        ents, static, n_blueprints = read_entities(path)
+        assert {"/arena/floor", "/bounds/value/cells"} <= static and n_blueprints == 1
+        series, lines = _series_and_log(path)
+        assert len(lines) == 1 + len(specs)  # the opening line, then one per trial
+        for spec, res in zip(specs, results):
+            regret = series[f"/progress/regret/{spec.method}/trial_{spec.trial:03d}"]
+            np.testing.assert_allclose(regret, np.cumsum(v_star - res["policy_values"]), rtol=1e-12)
+            ok = policy_is_optimal(res["policy_values"][-1:], v_star)[0]
+            assert sum(f"trial {spec.trial}: greedy-policy regret {regret[-1]:.1f}" in ln and
+                       ln.endswith("optimal" if ok else "NOT optimal") for ln in lines) >= 1
+
+
+def test_a_live_view_that_fails_drops_itself_not_the_run(tmp_path):
+    from causalnav.experiments.recording import progress_hook
+    from causalnav.experiments.reproduce import make_specs, prepare
+    from causalnav.experiments.trials import MEASURE, run_trials
+
+    class Broken:
+        def trial(self, *a):
+            raise ConnectionError("viewer gone")
+
+    (run,) = prepare(["paper-reward"], trials=2, episodes=10, seed=None)
+    specs = make_specs(run, ["q"], trials=2, purpose=MEASURE, out=None)
+    said = []
+    streams = {run.key: Broken()}
+    results = run_trials(specs, workers=1, desc="", show_progress=False, on_trial=progress_hook(streams, said.append))
+    assert len(results) == 2 and all(r is not None for r in results)
+    assert streams == {} and len(said) == 1 and "viewer gone" in said[0] and "still written at the end" in said[0]

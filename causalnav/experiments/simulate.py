@@ -210,13 +210,16 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     return bres, coverage, len(recs)
 
 
-def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int,
-          show_progress: bool, backend: Backend | None = None) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, np.ndarray]], float]:
+def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool, backend: Backend | None = None,
+          on_trial: Callable[[TrialSpec, dict[str, np.ndarray]], None] | None = None,
+          ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, np.ndarray]], float]:
     """Stage 4: the config's learners in ``PointArenaGrid-v0`` (resumable trials).
 
     Each learner runs with its values under ``learning.hyper``'s main setting; under
     ``hyper = "both"`` the causal learners whose values differ from their baseline's run
     again with the baseline's (``trials/<method>@baseline-values/``), on the same seeds.
+
+    ``on_trial``: as in :func:`causalnav.experiments.trials.run_trials` (a live view's hook).
 
     Returns:
         per method the stacked curves (trials, E), the same for the reruns, the bounds each learner's data
@@ -237,7 +240,8 @@ def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int,
     specs = specs_of(L.methods, L.primary_setting)
     again = specs_of(L.rerun_with_baseline_values(), "baseline")
     t = time.perf_counter()
-    results = run_trials(specs + again, workers=workers, desc="learners in the simulator", show_progress=show_progress, backend=backend)
+    results = run_trials(specs + again, workers=workers, desc="learners in the simulator", show_progress=show_progress, backend=backend,
+                         on_trial=on_trial)
     main = stack_results(specs, results[: len(specs)])[cfg.scenario.name]
     found = contradicted_pairs(specs, results[: len(specs)], cell=bres.scenario.cell).get(cfg.scenario.name, {})
     contradicted = {m: per_trial for m, per_trial in found.items() if any(per_trial)}  # plain data, for summary.json
@@ -360,7 +364,18 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
     demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
     bres, coverage, records = bound(cfg, world, lifted, demos, out)
-    curves, again, contradicted, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend)
+    progress: dict[str, Any] = {}
+    if rerun and rerun_live is not None:
+        # The recording is made at the end; a reviewer watching live sees each trial as it finishes.
+        from causalnav.experiments.recording import progress_hook, sim_progress
+
+        progress = {cfg.scenario.name: sim_progress(rerun_live, world.task, bres, key=cfg.scenario.name, log=log)}
+    try:
+        curves, again, contradicted, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend,
+                                                     on_trial=progress_hook(progress, log) if progress else None)
+    finally:
+        for p in progress.values():
+            p.close()
     summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena, rerun=again)
     # Bounds a learner's own experience contradicted (causalnav.agents.bound_check): per method, per trial.
     summary["contradicted_bounds"] = contradicted

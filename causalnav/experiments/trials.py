@@ -233,7 +233,8 @@ def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str 
 
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
                trial_fn: Callable[[TrialSpec], dict[str, np.ndarray]] | None = None,
-               backend: Backend | None = None, keys: tuple[str, ...] = RESULT_KEYS) -> list[dict[str, np.ndarray]]:
+               backend: Backend | None = None, keys: tuple[str, ...] = RESULT_KEYS,
+               on_trial: Callable[[TrialSpec, dict[str, np.ndarray]], None] | None = None) -> list[dict[str, np.ndarray]]:
     """Run trials (skipping finished ones) where ``backend`` says; results in the order of ``specs``.
 
     Each trial's file is written by this process as its result arrives (a Ray worker on
@@ -247,6 +248,8 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
             default :func:`run_trial`).
         backend: where the trials run (default: the local pool with ``workers`` processes).
         keys: the arrays ``trial_fn`` returns, written to and read back from a trial's file.
+        on_trial: called in this process with each trial's spec and result, once its file is
+            written (the trials found finished first, in order); a live view's hook.
     """
     from tqdm import tqdm
 
@@ -269,12 +272,18 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
               f"(trial format {FINGERPRINT_VERSION} now) or are unreadable; they are recomputed", file=sys.stderr)
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="trial", disable=not show_progress,
                file=sys.stderr, dynamic_ncols=True)
+    if on_trial is not None:
+        for i, res in enumerate(results):
+            if res is not None:
+                on_trial(specs[i], res)
 
     def finished(j: int, res: dict[str, np.ndarray]) -> None:
         i = todo[j]
         results[i] = res
         if specs[i].path:
             save_trial(specs[i], res, prints[i], keys)
+        if on_trial is not None:
+            on_trial(specs[i], res)
 
     try:
         # The workers return results and never write: this process owns the output folder.
