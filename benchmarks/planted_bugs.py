@@ -108,6 +108,16 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/bounds/batched.py", "            mask[wide] = (near_slot[wide] | seen_out[wide].any(axis=1))[:, None, :]",
         "            pass",
         ["tests/test_maze.py"]),
+    # Stopping, the floor on successor lists, the live progress stream.
+    "the pool's wait ignores a stop request": (
+        "causalnav/experiments/backends.py", "    if stop_requested.is_set():\n", "    if False:\n", ["tests/test_stopping.py"]),
+    "the floor on successor lists sees the padding slots as outcomes": (
+        "causalnav/bounds/batched.py", "behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :],",
+        "behaviour_floor, np.broadcast_to(valid[:, None, :], joint.shape) if isinstance(mask, str) else mask,",
+        ["tests/test_maze.py"]),
+    "the live progress streams the per-episode gap, not the cumulative regret": (
+        "causalnav/experiments/recording.py", "        regret = np.cumsum(self._v_star - pv)", "        regret = self._v_star - pv",
+        ["tests/test_rerun.py"]),
 }
 
 

@@ -255,11 +255,13 @@ def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_dec
 
 
 @pytest.mark.parametrize("config", ["paper-reward", "paper-transition", "maze-20"])
-@pytest.mark.parametrize("delta", [None, 0.05])
-def test_the_behaviour_floor_on_successor_lists_gives_the_dense_intervals(config, delta):
+@pytest.mark.parametrize("data", ["exact", "sampled, declared support", "sampled everywhere, observed support"])
+def test_the_behaviour_floor_on_successor_lists_gives_the_dense_intervals(config, data):
     # The demonstrator is epsilon-greedy (0.3, split over the other three actions): every action at least 0.1.
-    # Exact joints (delta None: sampled plug-in data contradict the floor) and 100 sampled episodes under a declared
-    # support; the successor-list intervals and value bounds must be the dense ones, and tighter than without the floor.
+    # Exact joints (sampled plug-in data contradict the floor); 100 sampled episodes, which leave pairs without records,
+    # under a declared support; and independent draws that give every pair records, on the observed support (where
+    # an outcome not seen at a pair is not one, and a finite-sample box would otherwise give it mass). The
+    # successor-list intervals and value bounds must be the dense ones, and tighter than without the floor.
     from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
     from causalnav.tabular.demonstrator import collect
     from causalnav.tabular.observational import empirical_joints
@@ -271,16 +273,21 @@ def test_the_behaviour_floor_on_successor_lists_gives_the_dense_intervals(config
     sc = build_model(cfg.scenario)
     m = sc.model
     pi = demonstrator_policy(sc, cfg.demonstrator)
-    if delta is None:
+    delta, prior = (None, None) if data == "exact" else (0.05, None)
+    if data == "exact":
         dense_data = exact_joints(m, pi)
         listed_data = exact_joints(build_model(cfg.scenario, sparse=True).model, pi)
-        prior = None
     else:
-        recs = collect(sc, pi, episodes=100, episode_length=40, rng=np.random.default_rng(3))
+        everywhere = data.startswith("sampled everywhere")
+        recs = collect(sc, pi, episodes=600 if everywhere else 100, episode_length=40, rng=np.random.default_rng(3),
+                       mode="independent" if everywhere else "trajectories")
         kw = dict(n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
         fields = (recs.state, recs.action, recs.next_state, recs.reward)
         dense_data, listed_data = empirical_joints(*fields, sparse=False, **kw), empirical_joints(*fields, sparse=True, **kw)
-        prior = ReachableSupport(support_mask(sc.arena, 1))
+        if everywhere:
+            assert (listed_data.action_probs()[~m.absorbing] > 0).all()  # no declared support needed
+        else:
+            prior = ReachableSupport(support_mask(sc.arena, 1))
     assert not isinstance(listed_data.transition_joint, np.ndarray)
     d = model_intervals(dense_data, delta=delta, terminal=m.absorbing, transition_support=prior, behaviour_floor=floor)
     s = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior, behaviour_floor=floor)
