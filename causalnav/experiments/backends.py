@@ -159,18 +159,30 @@ def _exit_without_parent(parent_pid: int) -> None:
 
 def _pool_map(fn: Callable[[Any], Any], items: Sequence[Any], workers: int, done: Callable[[int, Any], None]) -> None:
     import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    import queue
+    from concurrent.futures import ProcessPoolExecutor
 
     ctx = multiprocessing.get_context("spawn")  # fork is unsafe with threads and absent on some platforms
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),))
     try:
-        futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, timeout=STOP_POLL_SECONDS, return_when=FIRST_COMPLETED)
-            for fut in sorted(finished, key=futures.__getitem__):
-                done(futures[fut], fut.result())
-            _check_stop()
+        # Results in the order they finish, through a queue that the pool's callbacks fill: the wait on it
+        # wakes every STOP_POLL_SECONDS to look at stop_requested, at a cost per result, not per pending task.
+        finished: queue.SimpleQueue = queue.SimpleQueue()
+        futures = {}
+        for i, x in enumerate(items):
+            fut = pool.submit(fn, x)
+            futures[fut] = i
+            fut.add_done_callback(finished.put)
+        for _ in range(len(futures)):
+            while True:
+                _check_stop()
+                try:
+                    fut = finished.get(timeout=STOP_POLL_SECONDS)
+                    break
+                except queue.Empty:
+                    continue
+            done(futures[fut], fut.result())
+        _check_stop()
     except BaseException:
         try:
             _stop_pool(pool)
