@@ -307,6 +307,37 @@ def test_the_behaviour_floor_on_successor_lists_gives_the_dense_intervals(config
         assert (vs.V_hi - vs.V_lo).sum() < (v0.V_hi - v0.V_lo).sum()
 
 
+@pytest.mark.parametrize("delta", [None, 0.05])
+def test_an_unvisited_cell_that_can_only_stay_put_is_point_identified_on_successor_lists_as_densely(delta):
+    # Three cells: 0 and 1 neighbours with records, 2 walled in (a move from it can only end in it) and never visited.
+    # Its transitions are then known without data: P(2 | 2, do(a)) = 1 for every action, on both representations.
+    import scipy.sparse as sp
+
+    from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
+    from causalnav.tabular.observational import empirical_joints
+
+    reachable = np.array([[1, 1, 0], [1, 1, 0], [0, 0, 1]], dtype=bool)
+    rng = np.random.default_rng(0)
+    state = rng.integers(0, 2, 400)
+    action = rng.integers(0, 4, 400)
+    nxt = np.where(rng.random(400) < 0.7, 1 - state, state)
+    reward = rng.choice([-1.0, 1.0], 400)
+    kw = dict(n_states=3, n_actions=4, reward_values=np.array([-1.0, 1.0]))
+    dense = empirical_joints(state, action, nxt, reward, sparse=False, **kw)
+    listed = empirical_joints(state, action, nxt, reward, sparse=True, **kw)
+    d = model_intervals(dense, delta=delta, transition_support=ReachableSupport(reachable))
+    s = model_intervals(listed, delta=delta, transition_support=ReachableSupport(sp.csr_matrix(reachable)))
+    np.testing.assert_array_equal(d.p_lo[2], np.tile([0.0, 0.0, 1.0], (4, 1)))
+    np.testing.assert_array_equal(d.p_hi[2], d.p_lo[2])
+    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, 3), d.p_lo, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, 3), d.p_hi, atol=1e-12)
+    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, 0.9)
+    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, 0.9)
+    np.testing.assert_allclose(vs.V_lo, vd.V_lo, atol=1e-7)
+    np.testing.assert_allclose(vs.V_hi, vd.V_hi, atol=1e-7)
+    assert vd.V_lo[2] == pytest.approx(-10.0, abs=1e-6) and vd.V_hi[2] == pytest.approx(10.0, abs=1e-6)  # staying, any payout
+
+
 def test_a_floor_that_sampled_records_contradict_on_successor_lists_names_the_state_and_action():
     from causalnav.bounds import InfeasibleFloorError, ReachableSupport, model_intervals
     from causalnav.tabular.support import support_mask
