@@ -6,9 +6,9 @@ there, so a result lives only in the process that owns the output folder, whiche
 machine computed it). Which backend ran a task changes nothing in its result: every
 task carries its own seeds.
 
-Stopping: on Ctrl-C, SIGTERM (turned into an exception by the command line) or any
-error, the tasks not yet started are cancelled and the running ones are stopped at
-once (the pool's processes are terminated, Ray tasks cancelled and a Ray instance
+Stopping: on Ctrl-C, SIGTERM (turned into an exception by the command line, which also
+sets :data:`stop_requested`, looked at between results) or any error, the tasks not yet
+started are cancelled and the running ones are stopped at once (the pool's processes are terminated, Ray tasks cancelled and a Ray instance
 started here shut down), so nothing outlives the command. Pool workers ignore Ctrl-C
 (the main process decides) and exit by themselves if the main process disappears
 without cleaning up (``kill -9``).
