@@ -73,7 +73,7 @@ def test_live_viewing_options():
     from causalnav.experiments.recording import LiveViewing
 
     assert LiveViewing.from_flags(False, None) is None
-    assert LiveViewing.from_flags(False, "9877").url() == "rerun+http://127.0.0.1:9877/proxy"
+    assert LiveViewing(connect="9877").url() == "rerun+http://127.0.0.1:9877/proxy"  # from_flags also checks that a viewer listens
     assert LiveViewing.from_flags(True, None).url() == "rerun+http://127.0.0.1:9876/proxy"
     with pytest.raises(ValueError, match="exclusive"):
         LiveViewing(serve=True, connect="9876")
@@ -117,6 +117,44 @@ def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
         server.wait(timeout=10)
     assert "/context/about" in read_entities(tmp_path / "own.rrd")[0]
     assert "/context/about" in read_entities(saved)[0]
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer", "ignore:RRD contains")  # a gRPC server's file, two recordings
+def test_a_job_streams_its_progress_while_it_runs_and_its_recording_at_the_end(tmp_path):
+    """reproduce --rerun-connect: a running server receives progress-<scenario> during the trials, then the recording."""
+    import socket
+    import subprocess
+    import time
+
+    from causalnav.cli import main
+    from causalnav.experiments.recording import _wait_for_port, rerun_cli
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    saved = tmp_path / "received.rrd"
+    server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def stores() -> set[str]:
+        try:
+            return {r.recording_id for r in rr.chunk.RrdReader(str(saved)).recordings()} if saved.is_file() else set()
+        except (ValueError, RuntimeError):  # a frame still being written
+            return set()
+
+    want = {"progress-reward", "tabular-paper-reward"}
+    try:
+        _wait_for_port(port, 30.0, server)
+        assert main(["reproduce", "paper-reward", "--trials", "1", "--episodes", "20", "--workers", "1", "--no-progress",
+                     "--rerun-connect", str(port), "--out", str(tmp_path / "run")]) == 0
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not want <= stores():
+            time.sleep(0.5)
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+    assert want <= stores()
+    assert (tmp_path / "run" / "reward.rrd").is_file()
 
 
 def test_serve_mode_hosts_a_web_viewer_and_writes_the_file(tmp_path):
@@ -211,3 +249,21 @@ def test_a_live_view_that_fails_drops_itself_not_the_run(tmp_path):
     results = run_trials(specs, workers=1, desc="", show_progress=False, on_trial=progress_hook(streams, said.append))
     assert len(results) == 2 and all(r is not None for r in results)
     assert streams == {} and len(said) == 1 and "viewer gone" in said[0] and "still written at the end" in said[0]
+
+
+@pytest.mark.parametrize("address", ["notaurl", "0", "99999", "free port"])
+def test_a_viewer_address_that_is_wrong_or_silent_is_one_line_before_any_work(tmp_path, capsys, address):
+    import socket
+
+    from causalnav.cli import main
+
+    if address == "free port":  # a port nothing listens on: bound, then released
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            address = str(s.getsockname()[1])
+    out = tmp_path / "run"
+    assert main(["reproduce", "paper-reward", "--trials", "1", "--episodes", "5", "--rerun-connect", address, "--out", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and f"--rerun-connect {address}" in err[0].replace("'", "")
+    assert ("no rerun viewer listens" in err[0]) == (address.isdigit() and 0 < int(address) < 65536)
+    assert not out.exists()  # refused before the job made its folder

@@ -251,6 +251,9 @@ def recording_layout(*, methods: Sequence[str], width: int, height: int, camera:
 # ---------------------------------------------------------------------------- live viewing
 
 
+_VIEWER_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")  # what rerun's GrpcSink accepts
+
+
 @dataclass(frozen=True)
 class LiveViewing:
     """Where a recording goes while it is written, besides its file.
@@ -274,13 +277,41 @@ class LiveViewing:
     def __post_init__(self) -> None:
         if self.serve and self.connect:
             raise ValueError("serve and connect are exclusive: serve starts a viewer, connect streams to a running one")
+        c = None if self.connect is None else str(self.connect)
+        if c is not None and not (c.isdigit() and 0 < int(c) < 65536) and not c.startswith(_VIEWER_SCHEMES):
+            from causalnav.errors import UserError
+
+            raise UserError(f"--rerun-connect {c!r}: give a running viewer's proxy URL, e.g. rerun+http://127.0.0.1:9876/proxy "
+                            "(what `rerun` prints when it starts), or its local port, e.g. 9876")
 
     @classmethod
     def from_flags(cls, serve: bool = False, connect: str | None = None) -> LiveViewing | None:
-        """From the ``--rerun-serve`` / ``--rerun-connect ADDR`` flags; None when neither is given."""
+        """From the ``--rerun-serve`` / ``--rerun-connect ADDR`` flags; None when neither is given.
+
+        Raises:
+            UserError: ``ADDR`` is not a viewer address, or nothing listens there (checked
+                before the job starts, not after its last trial).
+        """
         if not serve and not connect:
             return None
-        return cls(serve=serve, connect=connect)
+        live = cls(serve=serve, connect=connect)
+        if connect:
+            live.check_listening()
+        return live
+
+    def check_listening(self, timeout: float = 3.0) -> None:
+        """Raise a :class:`UserError` if nothing accepts a connection at the viewer's host and port."""
+        from urllib.parse import urlsplit
+
+        from causalnav.errors import UserError
+
+        where = urlsplit(self.url().split("+", 1)[-1] if self.url().startswith("rerun+") else self.url())
+        host, port = where.hostname or "127.0.0.1", where.port or 9876
+        try:
+            socket.create_connection((host, port), timeout=timeout).close()
+        except OSError as exc:
+            raise UserError(f"--rerun-connect {self.connect}: no rerun viewer listens at {host}:{port} ({exc.strerror or exc}); "
+                            "start one with `rerun` (it prints its address), or use --rerun-serve, or drop the flag") from None
 
     def url(self) -> str:
         """The gRPC URL the recording streams to."""
@@ -385,7 +416,10 @@ def open_recording(path: str | Path, *, recording_id: str, layout: Split, live: 
         yield rec
         ok = True
     finally:
-        rec.flush(timeout_sec=30.0)
+        try:
+            rec.flush(timeout_sec=30.0)
+        except RuntimeError as exc:  # a viewer that went away: the file sink has its data all the same
+            log(f"rerun: could not stream to {live.url() if live else 'the viewer'} ({exc}); {path.name} is written")
         rec.disconnect()
         if ok:
             tmp.replace(path)
@@ -462,7 +496,10 @@ class LiveProgress:
                    f"final greedy policy {'optimal' if ok else 'NOT optimal'}")
 
     def close(self) -> None:
-        self._rec.flush(timeout_sec=10.0)
+        try:
+            self._rec.flush(timeout_sec=10.0)
+        except RuntimeError as exc:  # a viewer that went away costs its stream, never the job
+            self._log(f"rerun: live progress of {self._key} could not be delivered ({exc})")
         self._rec.disconnect()
 
 

@@ -387,15 +387,16 @@ def main(args: argparse.Namespace) -> int:
     names = configs_of(args)
     for name in names:  # a bad config fails before any run folder is made
         load_run_config(name)
+    from causalnav.experiments.recording import LiveViewing
+
+    live = None if args.tune else LiveViewing.from_flags(args.rerun_serve, args.rerun_connect)  # a bad or silent viewer: before any folder
     out = run_dir("tune" if args.tune else "reproduce", args.out)
     with run_lock(out):
         if args.tune:
             tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress,
                  backend=backend_of(args))
         else:
-            from causalnav.experiments.recording import LiveViewing
-
             reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
                       show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper, backend=backend_of(args),
-                      rerun_live=LiveViewing.from_flags(args.rerun_serve, args.rerun_connect))
+                      rerun_live=live)
     return 0

@@ -461,17 +461,18 @@ def main(args: argparse.Namespace) -> int:
     check_learning_arguments(args)
     (config,) = configs_of(args)
     prepare(config, trials=args.trials, episodes=args.episodes, seed=args.seed)  # fail before any run folder is made
+    from causalnav.experiments.recording import LiveViewing
+
+    live = None if args.tune else LiveViewing.from_flags(args.rerun_serve, args.rerun_connect)  # likewise a bad or silent viewer
     out = run_dir(config_name(config), args.out)
     try:
         with run_lock(out):
-            from causalnav.experiments.recording import LiveViewing
-
             if args.tune:
                 tune(config, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)
             else:
                 run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
                     show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper, backend=backend_of(args),
-                    rerun_live=LiveViewing.from_flags(args.rerun_serve, args.rerun_connect))
+                    rerun_live=live)
     except (SimulationError, RenderingUnavailable) as exc:
         raise UserError(str(exc)) from None
     return 0
