@@ -79,6 +79,25 @@ def test_live_viewing_options():
         LiveViewing(serve=True, connect="9876")
 
 
+def test_serving_on_a_taken_port_is_one_line_naming_the_port_and_what_to_do():
+    import socket
+
+    from causalnav.errors import UserError
+    from causalnav.experiments.recording import LiveViewing
+
+    with socket.socket() as taken, socket.socket() as free:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        free.bind(("127.0.0.1", 0))
+        t, f = taken.getsockname()[1], free.getsockname()[1]
+        free.close()
+        with pytest.raises(UserError, match=rf"^--rerun-serve: port {t} \(gRPC\) .* in use .*--rerun-connect {t}, else free the port$"):
+            LiveViewing(serve=True, grpc_port=t, web_port=f).check_ports_free()
+        with pytest.raises(UserError, match=rf"port {t} \(web viewer\)"):
+            LiveViewing(serve=True, grpc_port=f, web_port=t).check_ports_free()
+    LiveViewing(serve=True, grpc_port=f, web_port=t).check_ports_free()  # both free again
+
+
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # what a gRPC server saves while it runs
 def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
     """--rerun-connect: the recording reaches a running rerun server (here `rerun --serve-grpc`, saving what it gets)."""

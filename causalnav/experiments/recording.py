@@ -297,7 +297,23 @@ class LiveViewing:
         live = cls(serve=serve, connect=connect)
         if connect:
             live.check_listening()
+        elif (live.grpc_port, live.web_port) not in _SERVED:
+            live.check_ports_free()
         return live
+
+    def check_ports_free(self) -> None:
+        """Raise a :class:`UserError` if the served viewer's gRPC or web port is taken (a viewer already running, say)."""
+        from causalnav.errors import UserError
+
+        for port, what in ((self.grpc_port, "gRPC"), (self.web_port, "web viewer")):
+            with socket.socket() as s:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a server binds: a closed port in TIME_WAIT is free
+                try:
+                    s.bind((self.bind, port))
+                except OSError as exc:
+                    raise UserError(f"--rerun-serve: port {port} ({what}) on {self.bind} is in use ({exc.strerror or exc}); if a "
+                                    f"rerun viewer runs there, stream to it with --rerun-connect {self.grpc_port}, else free the "
+                                    "port") from None
 
     def check_listening(self, timeout: float = 3.0) -> None:
         """Raise a :class:`UserError` if nothing accepts a connection at the viewer's host and port."""
