@@ -126,19 +126,24 @@ def _naive_p(P_hat, s: int, a: int, k: int) -> float:
     return float(P_hat[s * n_actions + a, k])
 
 
+def behaviour_floor_override(config, text: str):
+    """The config with ``bounds.behaviour_floor`` from ``--behaviour-floor``, or a :class:`UserError` saying what it must be."""
+    try:
+        floor = float(text)
+    except ValueError:
+        raise UserError(f"--behaviour-floor must be a number in [0, 0.25] (every action's least probability under every "
+                        f"context), got {text!r}") from None
+    try:
+        return dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=floor))
+    except ValueError as exc:
+        raise UserError(f"--behaviour-floor {text}: {exc}") from None
+
+
 def bounds_overrides(config, *, delta, method, support, behaviour_floor=None):
     """The config with ``bounds`` set from the command line, or a :class:`UserError` naming the flags that conflict."""
-    b = config.bounds
     if behaviour_floor is not None:
-        try:
-            floor = float(behaviour_floor)
-        except ValueError:
-            raise UserError(f"--behaviour-floor must be a number in [0, 0.25] (every action's least probability under every "
-                            f"context), got {behaviour_floor!r}") from None
-        try:
-            b = dataclasses.replace(b, behaviour_floor=floor)
-        except ValueError as exc:
-            raise UserError(f"--behaviour-floor {behaviour_floor}: {exc}") from None
+        config = behaviour_floor_override(config, behaviour_floor)
+    b = config.bounds
     method = method or b.method
     d = b.delta if delta is None else (None if delta == "none" else delta)
     if method == "lp" and d is not None:

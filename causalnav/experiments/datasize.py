@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from causalnav.atomicio import atomic_write_text
+from causalnav.bounds.floor import InfeasibleFloorError
+from causalnav.configio import ConfigError
 from causalnav.errors import UserError
 from causalnav.experiments.arguments import add_config_argument, configs_of, run_dir
 from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
@@ -77,18 +79,34 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
                                     n_actions=m.n_actions, reward_values=m.reward_values)
             for kind, d in (("plug-in", None), ("finite-sample", delta)):
                 cfg = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="sampled", delta=d))
-                res = bounds_from_data(cfg, scenario, policy, data)
+                row = {"n": int(n), "repeat": k, "kind": kind, "delta": d, "exact_V_lo": exact_iv[0], "exact_V_hi": exact_iv[1],
+                       "floor_contradicted": False}
+                try:
+                    res = bounds_from_data(cfg, scenario, policy, data)
+                except ConfigError as exc:
+                    if not isinstance(exc.__cause__, InfeasibleFloorError):
+                        raise
+                    # Sampled frequencies fall below a true floor all the time (plug-in), or with probability at most
+                    # delta (finite-sample): a row without bounds, counted, not the end of the job.
+                    rows.append({**row, "V_lo": float("nan"), "V_hi": float("nan"), "width": float("nan"),
+                                 "coverage": float("nan"), "floor_contradicted": True})
+                    continue
                 lo, hi = float(res.values.V_lo[s0]), float(res.values.V_hi[s0])
-                rows.append({"n": int(n), "repeat": k, "kind": kind, "delta": d, "V_lo": lo, "V_hi": hi, "width": hi - lo,
-                             "coverage": coverage(res, m), "exact_V_lo": exact_iv[0], "exact_V_hi": exact_iv[1]})
+                rows.append({**row, "V_lo": lo, "V_hi": hi, "width": hi - lo, "coverage": coverage(res, m)})
             if progress is not None:
                 progress()
     return rows, exact_iv
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    cols = ["n", "repeat", "kind", "delta", "V_lo", "V_hi", "width", "coverage", "exact_V_lo", "exact_V_hi"]
-    lines = [",".join(cols)] + [",".join("" if r[c] is None else (f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c])) for c in cols) for r in rows]
+    cols = ["n", "repeat", "kind", "delta", "V_lo", "V_hi", "width", "coverage", "exact_V_lo", "exact_V_hi", "floor_contradicted"]
+
+    def cell(v: Any) -> str:
+        if v is None or (isinstance(v, float) and np.isnan(v)):
+            return ""  # no value: no delta (plug-in), or no bounds (a contradicted behaviour floor)
+        return str(int(v)) if isinstance(v, bool) else (f"{v:.6g}" if isinstance(v, float) else str(v))
+
+    lines = [",".join(cols)] + [",".join(cell(r[c]) for c in cols) for r in rows]
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
@@ -108,7 +126,10 @@ def plot(path: Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, 
     colours = {"plug-in": "tab:orange", "finite-sample": "tab:blue"}
     span = exact[1] - exact[0]
     for kind, c in colours.items():
-        rs = [r for r in rows if r["kind"] == kind]
+        # Sizes at which a behaviour floor left some dataset without bounds use the others; none left: no point.
+        rs = [r for r in rows if r["kind"] == kind and not r.get("floor_contradicted")]
+        if not rs:
+            continue
         ns = sorted({r["n"] for r in rs})
         med = lambda key: [float(np.median([r[key] for r in rs if r["n"] == n])) for n in ns]  # noqa: E731
         label = kind if kind == "plug-in" else f"finite-sample, delta = {rs[0]['delta']}"
@@ -149,6 +170,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--support", choices=("observed", "global"), default=None,
                    help="outcomes allowed under do(a) (default: the config's bounds.support); 'observed' assumes "
                         "nothing possible went unseen, which small datasets break")
+    p.add_argument("--behaviour-floor", default=None, metavar="F",
+                   help="known least probability of every action under every context (default: the config's "
+                        "bounds.behaviour_floor); a dataset whose frequencies contradict it gets no bounds, and is counted")
     p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -167,6 +191,10 @@ def main(args: argparse.Namespace) -> int:
     config = load_run_config(name)
     if args.support is not None:
         config = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, support=args.support))
+    if args.behaviour_floor is not None:
+        from causalnav.experiments.datasets import behaviour_floor_override
+
+        config = behaviour_floor_override(config, args.behaviour_floor)
     out = run_dir(f"datasize-{config_name(name)}", args.out)
     bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
     rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
@@ -177,8 +205,14 @@ def main(args: argparse.Namespace) -> int:
          title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, independent samples)")
     for kind in ("plug-in", "finite-sample"):
         for n in sorted(args.sizes):
-            rs = [r for r in rows if r["kind"] == kind and r["n"] == n]
+            everyone = [r for r in rows if r["kind"] == kind and r["n"] == n]
+            rs = [r for r in everyone if not r["floor_contradicted"]]
+            note = (f"; the behaviour floor {config.bounds.behaviour_floor} was contradicted by {len(everyone) - len(rs)} of "
+                    f"{len(everyone)} datasets" if len(rs) < len(everyone) else "")
+            if not rs:
+                print(f"{kind:>13} n={n:>8}: no bounds{note}")
+                continue
             print(f"{kind:>13} n={n:>8}: V*(s0) in [{np.median([r['V_lo'] for r in rs]):8.3f}, {np.median([r['V_hi'] for r in rs]):8.3f}] "
-                  f"(exact [{exact[0]:.3f}, {exact[1]:.3f}]), coverage {np.mean([r['coverage'] for r in rs]):.3f}")
+                  f"(exact [{exact[0]:.3f}, {exact[1]:.3f}]), coverage {np.mean([r['coverage'] for r in rs]):.3f}{note}")
     print(f"wrote {out / 'datasize.csv'} and {out / 'datasize.png'}")
     return 0

@@ -1,0 +1,56 @@
+"""`causalnav datasize`: the finite-sample value interval holds V* and narrows with data; a behaviour floor that sampled
+frequencies contradict leaves a row without bounds instead of ending the job; the CSV and the plot read back."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from causalnav.experiments.config import load_run_config
+
+
+@pytest.mark.parametrize("config", ["paper-reward", "paper-reward-floor"])
+def test_finite_sample_intervals_hold_v_star_and_narrow_with_data(config):
+    from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.datasize import measure
+
+    cfg = load_run_config(config)
+    rows, exact = measure(cfg, [1_000, 30_000], repeats=2, delta=0.05, seed=0)
+    b = compute_bounds(cfg)
+    v_star = float(b.optimum.V[b.scenario.start_state])
+    fs = [r for r in rows if r["kind"] == "finite-sample"]
+    assert len(fs) == 4 and not any(r["floor_contradicted"] for r in fs)
+    for r in fs:
+        assert r["V_lo"] <= v_star <= r["V_hi"] and r["V_lo"] <= exact[0] and exact[1] <= r["V_hi"]
+    width = {n: np.median([r["width"] for r in fs if r["n"] == n]) for n in (1_000, 30_000)}
+    assert width[30_000] < 0.8 * width[1_000]
+    plug = [r for r in rows if r["kind"] == "plug-in"]
+    if cfg.bounds.behaviour_floor:
+        assert any(r["floor_contradicted"] and np.isnan(r["width"]) for r in plug)  # sampled frequencies dip below 0.1
+    else:
+        assert not any(r["floor_contradicted"] for r in plug)
+
+
+def test_the_command_writes_a_csv_that_reads_back_and_refuses_a_bad_floor_in_one_line(tmp_path, capsys):
+    from causalnav.cli import main
+
+    out = tmp_path / "ds"
+    assert main(["datasize", "paper-reward", "--behaviour-floor", "0.1", "--sizes", "2000", "--repeats", "2", "--no-progress",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "the behaviour floor 0.1 was contradicted by" in printed
+    with open(out / "datasize.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4 and {r["kind"] for r in rows} == {"plug-in", "finite-sample"}
+    for r in rows:
+        contradicted = r["floor_contradicted"] == "1"
+        assert (r["width"] == "") == contradicted
+        if not contradicted:
+            assert float(r["V_lo"]) <= float(r["V_hi"]) and float(r["width"]) == pytest.approx(float(r["V_hi"]) - float(r["V_lo"]), abs=1e-4)
+    assert (out / "datasize.png").stat().st_size > 10_000
+    assert main(["datasize", "paper-reward", "--behaviour-floor", "1/3", "--sizes", "100", "--out", str(tmp_path / "bad")]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "--behaviour-floor must be a number" in err[0]
+    assert not (tmp_path / "bad").exists()
