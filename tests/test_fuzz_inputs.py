@@ -380,7 +380,11 @@ def _cli_cases() -> list[Case]:
     cases = [L("help", ["--help"], True), L("bounds-help", ["bounds", "--help"], True)]
     for v in ("1.5", "0", "1", "-1", "nan", "inf", "abc", "0_05", "", "1e-400"):
         cases.append(L(f"bounds-delta-{v or 'empty'}", bounds("--delta", v), False, "--delta"))
+    for v in ("-0.1", "0.26", "nan", "inf", "abc", "", "1/4"):
+        cases.append(L(f"bounds-floor-{v or 'empty'}", bounds("--behaviour-floor", v), False, "--behaviour-floor"))
     cases += [
+        L("bounds-floor-0.05-finite", bounds("--behaviour-floor", "0.05", "--delta", "0.05"), True),
+        L("bounds-floor-plug-in-contradicted", bounds("--behaviour-floor", "0.25", "--delta", "none"), False, "contradicts"),
         L("bounds-delta-0.05", bounds("--delta", "0.05"), True),
         L("bounds-delta-none", bounds("--delta", "none"), True),
         # (A good `--method lp` run is left out: the LP takes about a minute on a loaded CI machine.)
