@@ -54,9 +54,11 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
     live = p.add_mutually_exclusive_group()
     live.add_argument("--rerun-serve", action="store_true",
-                      help="also serve the recording to a web viewer on this machine while it is written (prints the address to open)")
+                      help="also serve to a web viewer on this machine (prints the address to open): each trial's progress "
+                           "as it finishes, then the recording")
     live.add_argument("--rerun-connect", metavar="ADDR",
-                      help="also stream the recording to a running viewer: its proxy URL (rerun+http://HOST:PORT/proxy) or a local port")
+                      help="also stream to a running viewer (its proxy URL rerun+http://HOST:PORT/proxy, or a local port): "
+                           "each trial's progress as it finishes, then the recording")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--hyper", choices=("each-tuned", "baseline", "both"), type=str,
                    help="the causal learners' hyperparameters: each its own tuned values, its baseline's, or both "
