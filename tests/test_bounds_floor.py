@@ -475,3 +475,27 @@ def test_finite_sample_floor_bounds_on_an_observed_support_with_gaps_contain_the
     assert np.all(lo <= lp_lo + 1e-7) and np.all(lp_hi <= hi + 1e-7)
     plo, phi = transition_bounds(joint, support="observed", n=500, delta=0.05, behaviour_floor=0.1)
     assert np.all(plo[~mask] == 0) and np.all(phi[~mask] == 0) and np.all(plo <= phi)
+
+
+def test_the_bounds_command_says_what_the_floor_buys_on_the_same_data(tmp_path, capsys):
+    import json
+
+    from causalnav.cli import main
+    from causalnav.experiments.bounds_stage import compute_bounds
+
+    data = tmp_path / "demo.csv"
+    assert main(["collect", "paper-reward", "--episodes", "500", "--out", str(data)]) == 0  # 50,000 independent records
+    capsys.readouterr()
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--behaviour-floor", "0.1",
+                 "--out", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    report = json.loads((tmp_path / "r.json").read_text())
+    (lo, hi), (lo0, hi0) = report["value_bounds"], report["value_bounds_without_floor"]
+    b = compute_bounds(load_run_config("paper-reward"))
+    v_star = float(b.optimum.V[b.scenario.start_state])
+    assert lo <= v_star <= hi and lo0 <= v_star <= hi0  # both valid
+    assert hi - lo < 0.9 * (hi0 - lo0)
+    assert f"without the behaviour floor the same data give [{lo0:.4f}, {hi0:.4f}]: the floor narrows the interval by" in out
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--out", str(tmp_path / "plain.json")]) == 0
+    plain = json.loads((tmp_path / "plain.json").read_text())
+    assert "value_bounds_without_floor" not in plain and plain["value_bounds"] == pytest.approx([lo0, hi0])

@@ -171,6 +171,12 @@ def run_bounds(args: argparse.Namespace) -> int:
     policy = demonstrator_policy(scenario, config.demonstrator)
     result = bounds_from_data(config, scenario, policy, data)
     report = bounds_report(config, result, data.counts)
+    if config.bounds.behaviour_floor:
+        # What the floor buys: the same data's value bounds without it (one more pass of the bounds stage).
+        plain = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=0.0))
+        s0 = scenario.start_state
+        v0 = bounds_from_data(plain, scenario, policy, data).values
+        report["value_bounds_without_floor"] = [float(v0.V_lo[s0]), float(v0.V_hi[s0])]
     report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
     unseen = report["unobserved_pairs"]
     if unseen:
@@ -192,6 +198,10 @@ def run_bounds(args: argparse.Namespace) -> int:
               f"support = {config.bounds.support}{floor}")
         print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f} "
               f"(its policy's true return in the config's model: {report['naive_policy_return_in_config_model']:.4f})")
+        if "value_bounds_without_floor" in report:
+            lo0, hi0 = report["value_bounds_without_floor"]
+            print(f"without the behaviour floor the same data give [{lo0:.4f}, {hi0:.4f}]"
+                  + (f": the floor narrows the interval by {100 * (1 - (hi - lo) / (hi0 - lo0)):.1f} %" if hi0 > lo0 else ""))
         if "context_check" in report:
             c = report["context_check"]
             print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "
