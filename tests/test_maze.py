@@ -213,6 +213,21 @@ def test_a_successor_list_model_samples_the_records_of_the_dense_model(config, m
     np.testing.assert_array_equal(ub, ua)
 
 
+def _assert_listed_equals_dense(s, d, n_states: int, gamma: float):
+    """Successor-list intervals ``s`` equal the dense ``d`` (rewards, both transition ends, Q bounds); returns ``s``'s value bounds."""
+    from causalnav.bounds import interval_value_iteration
+
+    np.testing.assert_allclose(s.r_lo, d.r_lo, atol=1e-12)
+    np.testing.assert_allclose(s.r_hi, d.r_hi, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, n_states), d.p_lo, atol=1e-12)
+    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, n_states), d.p_hi, atol=1e-12)
+    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, gamma)
+    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, gamma)
+    np.testing.assert_allclose(vs.Q_lo, vd.Q_lo, atol=1e-7)
+    np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
+    return vs
+
+
 def _on_every_state(kernel, ends: np.ndarray, n_states: int) -> np.ndarray:
     """Successor-list endpoints ``ends`` (S, A, K) written out over every next state, shape (S, A, S)."""
     out = np.zeros(kernel.succ.shape[:2] + (n_states,))
@@ -228,7 +243,7 @@ def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_dec
     # Few demonstrator episodes leave states and actions without records; a declared support
     # (ReachableSupport) bounds where their moves go. On successor lists the intervals, and the value
     # bounds, must be those of the dense joint with transition_support_mask.
-    from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
+    from causalnav.bounds import ReachableSupport, model_intervals
     from causalnav.tabular.demonstrator import collect
     from causalnav.tabular.observational import empirical_joints
     from causalnav.tabular.support import support_mask
@@ -244,14 +259,7 @@ def test_sparse_joints_with_unvisited_pairs_give_the_dense_intervals_under_a_dec
     prior = ReachableSupport(support_mask(sc.arena, radius), (np.arange(m.n_states) % 4 == 0) if widen else None)
     d = model_intervals(dense_data, delta=delta, terminal=m.absorbing, transition_support=prior)
     s = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior)
-    np.testing.assert_allclose(s.r_lo, d.r_lo, atol=1e-12)
-    np.testing.assert_allclose(s.r_hi, d.r_hi, atol=1e-12)
-    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, m.n_states), d.p_lo, atol=1e-12)
-    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, m.n_states), d.p_hi, atol=1e-12)
-    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, m.gamma)
-    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, m.gamma)
-    np.testing.assert_allclose(vs.Q_lo, vd.Q_lo, atol=1e-7)
-    np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
+    _assert_listed_equals_dense(s, d, m.n_states, m.gamma)
 
 
 @pytest.mark.parametrize("config", ["paper-reward", "paper-transition", "maze-20"])
@@ -291,14 +299,7 @@ def test_the_behaviour_floor_on_successor_lists_gives_the_dense_intervals(config
     assert not isinstance(listed_data.transition_joint, np.ndarray)
     d = model_intervals(dense_data, delta=delta, terminal=m.absorbing, transition_support=prior, behaviour_floor=floor)
     s = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior, behaviour_floor=floor)
-    np.testing.assert_allclose(s.r_lo, d.r_lo, atol=1e-12)
-    np.testing.assert_allclose(s.r_hi, d.r_hi, atol=1e-12)
-    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, m.n_states), d.p_lo, atol=1e-12)
-    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, m.n_states), d.p_hi, atol=1e-12)
-    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, m.gamma)
-    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, m.gamma)
-    np.testing.assert_allclose(vs.Q_lo, vd.Q_lo, atol=1e-7)
-    np.testing.assert_allclose(vs.Q_hi, vd.Q_hi, atol=1e-7)
+    vs = _assert_listed_equals_dense(s, d, m.n_states, m.gamma)
     none = model_intervals(listed_data, delta=delta, terminal=m.absorbing, transition_support=prior)
     widths = [(x.r_hi - x.r_lo).sum() + (x.p_lo.hi - x.p_lo.lo).sum() for x in (s, none)]  # one kernel holds both ends
     assert widths[0] < widths[1]
@@ -313,7 +314,7 @@ def test_an_unvisited_cell_that_can_only_stay_put_is_point_identified_on_success
     # Its transitions are then known without data: P(2 | 2, do(a)) = 1 for every action, on both representations.
     import scipy.sparse as sp
 
-    from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
+    from causalnav.bounds import ReachableSupport, model_intervals
     from causalnav.tabular.observational import empirical_joints
 
     reachable = np.array([[1, 1, 0], [1, 1, 0], [0, 0, 1]], dtype=bool)
@@ -329,13 +330,8 @@ def test_an_unvisited_cell_that_can_only_stay_put_is_point_identified_on_success
     s = model_intervals(listed, delta=delta, transition_support=ReachableSupport(sp.csr_matrix(reachable)))
     np.testing.assert_array_equal(d.p_lo[2], np.tile([0.0, 0.0, 1.0], (4, 1)))
     np.testing.assert_array_equal(d.p_hi[2], d.p_lo[2])
-    np.testing.assert_allclose(_on_every_state(s.p_lo, s.p_lo.lo, 3), d.p_lo, atol=1e-12)
-    np.testing.assert_allclose(_on_every_state(s.p_hi, s.p_hi.hi, 3), d.p_hi, atol=1e-12)
-    vd = interval_value_iteration(d.r_lo, d.r_hi, d.p_lo, d.p_hi, 0.9)
-    vs = interval_value_iteration(s.r_lo, s.r_hi, s.p_lo, s.p_hi, 0.9)
-    np.testing.assert_allclose(vs.V_lo, vd.V_lo, atol=1e-7)
-    np.testing.assert_allclose(vs.V_hi, vd.V_hi, atol=1e-7)
-    assert vd.V_lo[2] == pytest.approx(-10.0, abs=1e-6) and vd.V_hi[2] == pytest.approx(10.0, abs=1e-6)  # staying, any payout
+    vs = _assert_listed_equals_dense(s, d, 3, 0.9)
+    assert vs.V_lo[2] == pytest.approx(-10.0, abs=1e-6) and vs.V_hi[2] == pytest.approx(10.0, abs=1e-6)  # staying, any payout
 
 
 def test_a_floor_that_sampled_records_contradict_on_successor_lists_names_the_state_and_action():

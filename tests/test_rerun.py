@@ -98,54 +98,12 @@ def test_serving_on_a_taken_port_is_one_line_naming_the_port_and_what_to_do():
     LiveViewing(serve=True, grpc_port=f, web_port=t).check_ports_free()  # both free again
 
 
-@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # what a gRPC server saves while it runs
-def test_connect_mode_streams_to_a_running_viewer_server(tmp_path):
-    """--rerun-connect: the recording reaches a running rerun server (here `rerun --serve-grpc`, saving what it gets)."""
+@pytest.fixture
+def grpc_server(tmp_path):
+    """A running `rerun --serve-grpc` on a free port that saves what it receives: yields ``(port, saved file)``."""
     import socket
     import subprocess
-    import time
 
-    from causalnav.experiments.recording import LiveViewing, open_recording, recording_layout, rerun_cli
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    saved = tmp_path / "received.rrd"
-    server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        from causalnav.experiments.recording import _wait_for_port
-
-        _wait_for_port(port, 30.0, server)
-        layout = recording_layout(methods=["q"], width=3, height=3, camera=False, curve_titles={"q_vs_cbc_q": "a"})
-        with open_recording(tmp_path / "own.rrd", recording_id="live-test", layout=layout, live=LiveViewing(connect=str(port))) as rec:
-            rec.log("context/about", rr.TextDocument("hello"), static=True)
-        def received() -> bool:
-            # The server writes its file as data arrive: until the recording's store is in it the reader refuses it
-            # (ValueError), and a frame still being written cannot be decoded (RuntimeError).
-            try:
-                return saved.is_file() and "/context/about" in read_entities(saved)[0]
-            except (ValueError, RuntimeError):
-                return False
-
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not received():
-            time.sleep(0.5)
-    finally:
-        server.terminate()
-        server.wait(timeout=10)
-    assert "/context/about" in read_entities(tmp_path / "own.rrd")[0]
-    assert "/context/about" in read_entities(saved)[0]
-
-
-@pytest.mark.filterwarnings("ignore:RRD file has no footer", "ignore:RRD contains")  # a gRPC server's file, two recordings
-def test_a_job_streams_its_progress_while_it_runs_and_its_recording_at_the_end(tmp_path):
-    """reproduce --rerun-connect: a running server receives progress-<scenario> during the trials, then the recording."""
-    import socket
-    import subprocess
-    import time
-
-    from causalnav.cli import main
     from causalnav.experiments.recording import _wait_for_port, rerun_cli
 
     with socket.socket() as s:
@@ -154,25 +112,58 @@ def test_a_job_streams_its_progress_while_it_runs_and_its_recording_at_the_end(t
     saved = tmp_path / "received.rrd"
     server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-    def stores() -> set[str]:
-        try:
-            return {r.recording_id for r in rr.chunk.RrdReader(str(saved)).recordings()} if saved.is_file() else set()
-        except (ValueError, RuntimeError):  # a frame still being written
-            return set()
-
-    want = {"progress-reward", "tabular-paper-reward"}
     try:
         _wait_for_port(port, 30.0, server)
-        assert main(["reproduce", "paper-reward", "--trials", "1", "--episodes", "20", "--workers", "1", "--no-progress",
-                     "--rerun-connect", str(port), "--out", str(tmp_path / "run")]) == 0
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not want <= stores():
-            time.sleep(0.5)
+        yield port, saved
     finally:
         server.terminate()
         server.wait(timeout=10)
-    assert want <= stores()
+
+
+def _wait_until(check, timeout: float = 30.0) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if check():
+            return True
+        time.sleep(0.5)
+    return check()
+
+
+def _readable(fn):
+    """``fn()``, or a falsy value while the server's file is not readable yet: until a recording's store is in it the
+    reader refuses it (ValueError), and a frame still being written cannot be decoded (RuntimeError)."""
+    try:
+        return fn()
+    except (ValueError, RuntimeError):
+        return None
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # what a gRPC server saves while it runs
+def test_connect_mode_streams_to_a_running_viewer_server(tmp_path, grpc_server):
+    """--rerun-connect: the recording reaches a running rerun server (here `rerun --serve-grpc`, saving what it gets)."""
+    from causalnav.experiments.recording import LiveViewing, open_recording, recording_layout
+
+    port, saved = grpc_server
+    layout = recording_layout(methods=["q"], width=3, height=3, camera=False, curve_titles={"q_vs_cbc_q": "a"})
+    with open_recording(tmp_path / "own.rrd", recording_id="live-test", layout=layout, live=LiveViewing(connect=str(port))) as rec:
+        rec.log("context/about", rr.TextDocument("hello"), static=True)
+    assert "/context/about" in read_entities(tmp_path / "own.rrd")[0]
+    assert _wait_until(lambda: saved.is_file() and _readable(lambda: "/context/about" in read_entities(saved)[0]))
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer", "ignore:RRD contains")  # a gRPC server's file, two recordings
+def test_a_job_streams_its_progress_while_it_runs_and_its_recording_at_the_end(tmp_path, grpc_server):
+    """reproduce --rerun-connect: a running server receives progress-<scenario> during the trials, then the recording."""
+    from causalnav.cli import main
+
+    port, saved = grpc_server
+    assert main(["reproduce", "paper-reward", "--trials", "1", "--episodes", "20", "--workers", "1", "--no-progress",
+                 "--rerun-connect", str(port), "--out", str(tmp_path / "run")]) == 0
+    want = {"progress-reward", "tabular-paper-reward"}
+    assert _wait_until(lambda: saved.is_file() and want <= (_readable(
+        lambda: {r.recording_id for r in rr.chunk.RrdReader(str(saved)).recordings()}) or set()))
     assert (tmp_path / "run" / "reward.rrd").is_file()
 
 
