@@ -115,6 +115,9 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/bounds/batched.py", "behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :],",
         "behaviour_floor, np.broadcast_to(valid[:, None, :], joint.shape) if isinstance(mask, str) else mask,",
         ["tests/test_maze.py"]),
+    "the batched floor forgets the ceiling the other actions' floors imply": (
+        "causalnav/bounds/batched.py", "    m_lo = np.where(mask, L / c, 0.0)", "    m_lo = np.where(mask, L, 0.0)",
+        ["tests/test_fast_bounds.py", "tests/test_maze.py"]),
     "the live progress streams the per-episode gap, not the cumulative regret": (
         "causalnav/experiments/recording.py", "        regret = np.cumsum(self._v_star - pv)", "        regret = self._v_star - pv",
         ["tests/test_rerun.py"]),

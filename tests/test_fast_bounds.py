@@ -330,3 +330,56 @@ def test_batched_transition_bounds_on_a_long_outcome_list_equal_the_per_state_on
         lo, hi = transition_bounds(joint[s])
         np.testing.assert_allclose(p_lo[s], lo, atol=1e-12)
         np.testing.assert_allclose(p_hi[s], hi, atol=1e-12)
+
+
+def _floor_joints(rng: np.random.Generator, S: int, A: int, Y: int, f: float) -> np.ndarray:
+    """Random joints (S, A, Y) whose action frequencies all obey the floor ``f``, with some outcomes never seen."""
+    p_a = f + (1.0 - A * f) * rng.dirichlet(np.ones(A), size=S)
+    cond = _random_joints(rng, S * A, 1, Y).reshape(S, A, Y)
+    return p_a[:, :, None] * cond
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), S=st.integers(1, 8), A=st.integers(2, 4), Y=st.integers(1, 5),
+       share=st.sampled_from([0.2, 0.6, 1.0]), support=st.sampled_from(["observed", "mask"]), finite=st.booleans())
+def test_the_batched_floor_bounds_equal_the_per_state_ones(seed, S, A, Y, share, support, finite):
+    from causalnav.bounds.batched import _resolve_supports, floor_bounds_all
+
+    rng = np.random.default_rng(seed)
+    f = share / A
+    rj, tj = _floor_joints(rng, S, A, Y, f), _floor_joints(rng, S, A, Y + 1, f)
+    values = np.sort(rng.choice(np.arange(-5, 11), size=Y, replace=False)).astype(float)
+    if support == "mask":
+        r_sup = (rj > 0) | (rng.random((S, A, Y)) > 0.5)
+        t_sup = (tj > 0) | (rng.random((S, A, Y + 1)) > 0.5)
+    else:
+        r_sup, t_sup = _resolve_supports(rj, "observed", None), _resolve_supports(tj, "observed", None)
+    n = rng.integers(0, 200, S) if finite else None
+    delta = 0.1 if finite else None
+    r_lo, r_hi, p_lo, p_hi = floor_bounds_all(rj, values, r_sup, tj, t_sup, f, n=n, delta=delta)
+    for s in range(S):
+        ns = int(n[s]) if finite else None
+        lo, hi = reward_bounds(rj[s], values, support=r_sup[s], n=ns, delta=delta, behaviour_floor=f)
+        np.testing.assert_allclose(r_lo[s], lo, atol=1e-12)
+        np.testing.assert_allclose(r_hi[s], hi, atol=1e-12)
+        lo, hi = transition_bounds(tj[s], support=t_sup[s], n=ns, delta=delta, behaviour_floor=f)
+        np.testing.assert_allclose(p_lo[s], lo, atol=1e-12)
+        np.testing.assert_allclose(p_hi[s], hi, atol=1e-12)
+
+
+def test_the_batched_floor_names_the_first_contradicting_state_as_the_per_state_loop_does():
+    from causalnav.bounds import InfeasibleFloorError
+    from causalnav.bounds.batched import _resolve_supports, floor_bounds_all
+
+    rng = np.random.default_rng(4)
+    rj, tj = _floor_joints(rng, 5, 4, 3, 0.1), _floor_joints(rng, 5, 4, 4, 0.1)
+    tj[3] = 0.0
+    tj[3, 0, 0] = 1.0  # at the fourth state the demonstrator only ever took action 0
+    values = np.array([-1.0, 0.0, 1.0])
+    with pytest.raises(InfeasibleFloorError) as batched:
+        floor_bounds_all(rj, values, _resolve_supports(rj, "observed", None), tj, _resolve_supports(tj, "observed", None), 0.1,
+                         states=np.array([10, 11, 12, 13, 14]))
+    with pytest.raises(InfeasibleFloorError) as single:
+        transition_bounds(tj[3], support="observed", behaviour_floor=0.1)
+    assert batched.value.state == 13 and batched.value.action == single.value.action == 1
+    assert str(batched.value) == f"state 13, {single.value}"

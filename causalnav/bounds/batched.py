@@ -193,7 +193,7 @@ def transition_bounds_all(
     return lo, np.maximum(hi, lo)
 
 
-__all__ = ["reward_bounds_all", "transition_bounds_all"]
+__all__ = ["floor_bounds_all", "reward_bounds_all", "transition_bounds_all"]
 
 
 def successor_intervals(data, *, support: str = "observed", delta: float | None = None, reachable=None,
@@ -310,7 +310,7 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
     if v.size and behaviour_floor:
         live_v = ~terminal[v]  # absorbing states are set below; the data there (a single action, say) say nothing
         _floor_rows(data.reward_joint, joint, values, v[live_v], None if n is None else n[live_v], per_state_delta,
-                    behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :], r_lo, r_hi, lo, hi)
+                    behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :], r_lo, r_hi, lo, hi, valid=valid)
     elif v.size:
         r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support="observed", n=n, delta=per_state_delta)
         lo[v], hi[v] = transition_bounds_all(joint[v], valid=valid[v], support=v_mask, n=n, delta=per_state_delta)
@@ -325,25 +325,118 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
 
 
 def _floor_rows(reward_joint: np.ndarray, joint: np.ndarray, values: np.ndarray, v: np.ndarray, n: np.ndarray | None,
-                delta: float | None, behaviour_floor: float, allowed: np.ndarray, r_lo: np.ndarray, r_hi: np.ndarray,
-                lo: np.ndarray, hi: np.ndarray) -> None:
-    """The floor's bounds at the states ``v``, one state at a time on its own alphabet, written into the given arrays.
+                delta: float | None, behaviour_floor: float, allowed: np.ndarray | None, r_lo: np.ndarray, r_hi: np.ndarray,
+                lo: np.ndarray, hi: np.ndarray, valid: np.ndarray | None = None) -> None:
+    """The floor's bounds at the states ``v`` (:func:`floor_bounds_all`), written into the given arrays.
 
     Args:
         reward_joint: shape (S, A, R); joint: shape (S, A, K), the transition joint on each
             state's alphabet; allowed: shape (S, A, K), the transition support on the
-            alphabet, or None for the observed support (the alphabet's padding is never seen).
+            alphabet, or None for the observed support within ``valid`` (S, K).
         n: records per state of ``v`` (None for exact joints); delta: the per-state level.
     """
-    from causalnav.bounds.causal import reward_bounds, transition_bounds
-    from causalnav.bounds.floor import InfeasibleFloorError
+    if not v.size:
+        return
+    t_mask = allowed[v] if allowed is not None else _resolve_supports(joint[v], "observed", None if valid is None else valid[v])
+    r_mask = _resolve_supports(reward_joint[v], "observed", None)
+    r_lo[v], r_hi[v], lo[v], hi[v] = floor_bounds_all(reward_joint[v], values, r_mask, joint[v], t_mask, behaviour_floor,
+                                                      n=n, delta=delta, states=v)
 
-    for j, s in enumerate(v.tolist()):
-        k = None if n is None else int(n[j])
+
+def _floor_box(joint: np.ndarray, mask: np.ndarray, f: float, n: np.ndarray | None, delta: float | None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per state: the joint's box ``[L, U]`` and the ends of ``M_a`` (:func:`causalnav.bounds.floor.joint_box`,
+    :func:`~causalnav.bounds.floor.interventional_box` without their checks), each shape (V, A, Y)."""
+    if delta is None:
+        L = np.where(mask, joint, 0.0)
+        U = L.copy()
+    else:
+        _check_finite_sample(n, delta)
+        counts = np.asarray(n, dtype=np.int64)
+        seen = counts > 0
+        level = delta / (2 * np.maximum(mask.sum(axis=(1, 2)), 1))
+        m = np.maximum(counts, 1)[:, None, None].astype(float)
+        L, U = _clopper_pearson(np.rint(joint * m), m, level[:, None, None])
+        L = np.where(mask & seen[:, None, None], L, 0.0)
+        U = np.where(mask, np.where(seen[:, None, None], U, 1.0), 0.0)
+    A = mask.shape[1]
+    c = 1.0 - (A - 1) * f
+    m_lo = np.where(mask, L / c, 0.0)
+    m_hi = np.where(mask, np.minimum(U, f) / f, 0.0)
+    return L, U, m_lo, m_hi
+
+
+def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: np.ndarray, transition_joint: np.ndarray,
+                     transition_mask: np.ndarray, behaviour_floor: float, *, n: np.ndarray | None = None,
+                     delta: float | None = None, states: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The behaviour floor's reward and transition bounds at many states at once.
+
+    The numbers of :func:`causalnav.bounds.causal.reward_bounds` and
+    :func:`~causalnav.bounds.causal.transition_bounds` with ``behaviour_floor`` at each state
+    (:mod:`causalnav.bounds.floor`: the fractional knapsack over ``M_a`` for rewards, the
+    coordinate extremes of ``M_a`` for transitions), with numpy over the states instead of
+    a Python loop: on large arenas the loop cost more than all the other bounds together.
+
+    Args:
+        reward_joint: shape (V, A, R); values: shape (R,); reward_mask: shape (V, A, R), the resolved support.
+        transition_joint: shape (V, A, K); transition_mask: shape (V, A, K), the resolved support.
+        behaviour_floor: ``f`` in ``(0, 1 / A]``.
+        n: records per state, shape (V,); with ``delta`` (each state's reward and transition
+            bounds hold together with probability at least ``1 - delta`` each, as per state).
+        states: labels of the V states for error messages (default 0..V-1).
+
+    Returns:
+        ``(r_lo, r_hi, p_lo, p_hi)``: shape (V, A) twice, then (V, A, K) twice.
+
+    Raises:
+        causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the floor:
+            the first such state, with the message the per-state functions give.
+    """
+    from causalnav.bounds.floor import check_behaviour_floor
+
+    rj = _check_joints(reward_joint, "reward joint", None)
+    tj = _check_joints(transition_joint, "transition joint", None)
+    _check_outside(rj, reward_mask, "reward joint")
+    _check_outside(tj, transition_mask, "transition joint")
+    V, A, _ = rj.shape
+    f = check_behaviour_floor(behaviour_floor, A)
+    values = np.asarray(values, dtype=float)
+    counts = _per_state(n, V)
+    rL, rU, r_mlo, r_mhi = _floor_box(rj, reward_mask, f, counts, delta)
+    tL, tU, t_mlo, t_mhi = _floor_box(tj, transition_mask, f, counts, delta)
+    c = 1.0 - (A - 1) * f
+    bad = np.zeros(V, dtype=bool)
+    for L, U in ((rL, rU), (tL, tU)):
+        bad |= ((U.sum(axis=2) < f - 1e-9) | (L.sum(axis=2) > c + 1e-9)).any(axis=1)
+    if bad.any():
+        # The first state the per-state loop would stop at, with its exact message.
+        from causalnav.bounds.causal import reward_bounds, transition_bounds
+        from causalnav.bounds.floor import InfeasibleFloorError
+
+        j = int(np.flatnonzero(bad)[0])
+        k = None if counts is None else int(counts[j])
+        label = j if states is None else int(states[j])
         try:
-            r_lo[s], r_hi[s] = reward_bounds(reward_joint[s], values, support="observed", n=k, delta=delta,
-                                             behaviour_floor=behaviour_floor)
-            lo[s], hi[s] = transition_bounds(joint[s], support="observed" if allowed is None else allowed[s], n=k,
-                                             delta=delta, behaviour_floor=behaviour_floor)
+            reward_bounds(rj[j], values, support=reward_mask[j], n=k, delta=delta, behaviour_floor=f)
+            transition_bounds(tj[j], support=transition_mask[j], n=k, delta=delta, behaviour_floor=f)
         except InfeasibleFloorError as exc:
-            raise exc.at_state(s) from None
+            raise exc.at_state(label) from None
+        raise AssertionError(f"state {label}: the batched floor check and the per-state one disagree")  # pragma: no cover
+    # Rewards: the fractional knapsack (floor.extreme_mean) over the last axis.
+    order = np.argsort(values, kind="stable")
+    v_min = np.where(reward_mask, values, np.inf).min(axis=2)
+    v_max = np.where(reward_mask, values, -np.inf).max(axis=2)
+    ends = []
+    for o in (order, order[::-1]):
+        room = (r_mhi - r_mlo)[:, :, o]
+        slack = 1.0 - r_mlo.sum(axis=2, keepdims=True)
+        extra = np.clip(slack - (np.cumsum(room, axis=2) - room), 0.0, room)
+        ends.append(_clip(r_mlo @ values + extra @ values[o], v_min, v_max))
+    r_lo, r_hi = ends[0], np.maximum(ends[1], ends[0])
+    # Transitions: each coordinate's extremes over M_a.
+    p_lo = np.maximum(t_mlo, 1.0 - (t_mhi.sum(axis=2, keepdims=True) - t_mhi))
+    p_hi = np.minimum(t_mhi, 1.0 - (t_mlo.sum(axis=2, keepdims=True) - t_mlo))
+    p_lo = np.where(transition_mask, np.clip(p_lo, 0.0, 1.0), 0.0)
+    p_hi = np.where(transition_mask, np.clip(p_hi, 0.0, 1.0), 0.0)
+    return r_lo, r_hi, p_lo, np.maximum(p_hi, p_lo)
