@@ -133,7 +133,7 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     except ValueError as exc:
         if isinstance(data.transition_joint, np.ndarray):
             raise
-        # What a large arena's successor lists cannot take (the LP, a floor, global support): a setting to change.
+        # What a large arena's successor lists cannot take (the LP, global support): a setting to change.
         raise ConfigError(f"the arena has {m.n_states} free cells, so its bounds are computed on successor lists: {exc}") from None
     values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
