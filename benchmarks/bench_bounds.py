@@ -17,7 +17,7 @@
    path only (``--large-options`` adds the other options, ``--large-reference`` the old
    sweeps, which take tens of minutes), with the process's peak resident memory.
 
-Run: ``python benchmarks/bench_bounds.py [--skip-lp] [--size 100] [--large 1000]``
+Run: ``python benchmarks/bench_bounds.py [--skip-lp] [--size 100] [--large 1000] [--floor 0.05]``
 """
 
 from __future__ import annotations
@@ -202,7 +202,30 @@ IVI_OPTIONS = {
 }
 
 
-def arena_bench(size: int, *, gamma: float, old: bool, options: bool) -> bool:
+def floor_batched(p: dict, floor: float):
+    """The behaviour floor's bounds at every state at once (:func:`causalnav.bounds.batched.floor_bounds_all`)."""
+    from causalnav.bounds.batched import _resolve_supports, floor_bounds_all
+
+    local = p["succ"][:, 0, :]
+    inverse = (local[:, :, None] == local[:, None, :]).argmax(axis=2)
+    first = inverse == np.arange(local.shape[1])
+    merged = np.einsum("sak,skj->saj", p["tj"], (inverse[:, :, None] == np.arange(local.shape[1])).astype(float))
+    t_mask = _resolve_supports(merged, "observed", first)
+    r_mask = _resolve_supports(p["rj"], "observed", None)
+    return floor_bounds_all(p["rj"], p["values"], r_mask, merged, t_mask, floor), merged, r_mask, t_mask
+
+
+def floor_per_state(p: dict, merged: np.ndarray, r_mask: np.ndarray, t_mask: np.ndarray, floor: float):
+    """The same, one ``reward_bounds`` / ``transition_bounds`` call per state (the reference)."""
+    S, A, K = merged.shape
+    out = (np.empty((S, A)), np.empty((S, A)), np.empty((S, A, K)), np.empty((S, A, K)))
+    for s in range(S):
+        out[0][s], out[1][s] = reward_bounds(p["rj"][s], p["values"], support=r_mask[s], behaviour_floor=floor)
+        out[2][s], out[3][s] = transition_bounds(merged[s], support=t_mask[s], behaviour_floor=floor)
+    return out
+
+
+def arena_bench(size: int, *, gamma: float, old: bool, options: bool, floor: float = 0.0) -> bool:
     """Time every option on one generated arena; True if every result equals today's to 1e-8."""
     t_build, prob = _timed(lambda: arena_problem(size))
     S, A, K = prob["succ"].shape
@@ -220,6 +243,15 @@ def arena_bench(size: int, *, gamma: float, old: bool, options: bool) -> bool:
     else:
         print(f"  all-pairs bounds, batched               {t_new:8.3f} s")
     r_lo, r_hi, kernel = new
+    if floor:
+        t_fb, (fb, merged, r_mask, t_mask) = _timed(lambda: floor_batched(prob, floor))
+        line = f"  behaviour floor {floor:g}, batched        {t_fb:8.3f} s"
+        if old:
+            t_fl, fl = _timed(lambda: floor_per_state(prob, merged, r_mask, t_mask, floor))
+            gap = _gap(fb, fl)
+            ok &= gap <= EQUAL_TOL
+            line += f"   per-state loop {t_fl:.3f} s, {t_fl / t_fb:.1f}x   max |diff| {gap:.1e}"
+        print(line)
 
     t_pi, fast = _timed(lambda: interval_value_iteration(r_lo, r_hi, kernel, kernel, gamma))
     ref = None
@@ -256,14 +288,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--large", type=int, default=0, help="edge of a large arena to time (1000: 10^6 cells); 0: none")
     ap.add_argument("--large-options", action="store_true", help="also time every IVI option on the large arena")
     ap.add_argument("--large-reference", action="store_true", help="also run today's implementation on the large arena (slow)")
+    ap.add_argument("--floor", type=float, default=0.0,
+                    help="also time the behaviour floor's bounds (the generated demonstrator plays every action >= 0.05)")
     args = ap.parse_args(argv)
     ok = True
     if not args.skip_lp:
         closed_form_vs_lp()
     if args.size:
-        ok &= arena_bench(args.size, gamma=args.gamma, old=True, options=True)
+        ok &= arena_bench(args.size, gamma=args.gamma, old=True, options=True, floor=args.floor)
     if args.large:
-        ok &= arena_bench(args.large, gamma=args.gamma, old=args.large_reference, options=args.large_options)
+        ok &= arena_bench(args.large, gamma=args.gamma, old=args.large_reference, options=args.large_options, floor=args.floor)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kilobytes on Linux
     print(f"peak resident memory of this process: {peak:.2f} GB")
     return 0 if ok else 1
