@@ -112,11 +112,11 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "the pool's wait ignores a stop request": (
         "causalnav/experiments/backends.py", "    if stop_requested.is_set():\n", "    if False:\n", ["tests/test_stopping.py"]),
     "the floor on successor lists sees the padding slots as outcomes": (
-        "causalnav/bounds/batched.py", "behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :],",
-        "behaviour_floor, np.broadcast_to(valid[:, None, :], joint.shape) if isinstance(mask, str) else mask,",
+        "causalnav/bounds/batched.py", 't_mask = _resolve_supports(joint[w], "observed", valid[w]) if isinstance(mask, str)',
+        "t_mask = np.broadcast_to(valid[w, None, :], joint[w].shape) if isinstance(mask, str)",
         ["tests/test_maze.py"]),
-    "the batched floor forgets the ceiling the other actions' floors imply": (
-        "causalnav/bounds/batched.py", "    m_lo = np.where(mask, L / c, 0.0)", "    m_lo = np.where(mask, L, 0.0)",
+    "the floor forgets the ceiling the other actions' floors imply": (
+        "causalnav/bounds/floor.py", "    m_lo = np.where(mask, joint_lo / c, 0.0)", "    m_lo = np.where(mask, joint_lo, 0.0)",
         ["tests/test_fast_bounds.py", "tests/test_maze.py"]),
     "the live progress streams the per-episode gap, not the cumulative regret": (
         "causalnav/experiments/recording.py", "        regret = np.cumsum(self._v_star - pv)", "        regret = self._v_star - pv",

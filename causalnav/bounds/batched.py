@@ -308,9 +308,12 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         hi = allowed.astype(float)
         v_mask = mask[v]
     if v.size and behaviour_floor:
-        live_v = ~terminal[v]  # absorbing states are set below; the data there (a single action, say) say nothing
-        _floor_rows(data.reward_joint, joint, values, v[live_v], None if n is None else n[live_v], per_state_delta,
-                    behaviour_floor, None if isinstance(mask, str) else mask & valid[:, None, :], r_lo, r_hi, lo, hi, valid=valid)
+        w = v[~terminal[v]]  # absorbing states are set below; the data there (a single action, say) say nothing
+        # The observed support within each state's alphabet (its padding is never an outcome), or the declared one.
+        t_mask = _resolve_supports(joint[w], "observed", valid[w]) if isinstance(mask, str) else mask[w] & valid[w, None, :]
+        r_lo[w], r_hi[w], lo[w], hi[w] = floor_bounds_all(
+            data.reward_joint[w], values, _resolve_supports(data.reward_joint[w], "observed", None), joint[w], t_mask,
+            behaviour_floor, n=None if n is None else n[~terminal[v]], delta=per_state_delta, states=w)
     elif v.size:
         r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support="observed", n=n, delta=per_state_delta)
         lo[v], hi[v] = transition_bounds_all(joint[v], valid=valid[v], support=v_mask, n=n, delta=per_state_delta)
@@ -324,46 +327,19 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
     return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)
 
 
-def _floor_rows(reward_joint: np.ndarray, joint: np.ndarray, values: np.ndarray, v: np.ndarray, n: np.ndarray | None,
-                delta: float | None, behaviour_floor: float, allowed: np.ndarray | None, r_lo: np.ndarray, r_hi: np.ndarray,
-                lo: np.ndarray, hi: np.ndarray, valid: np.ndarray | None = None) -> None:
-    """The floor's bounds at the states ``v`` (:func:`floor_bounds_all`), written into the given arrays.
-
-    Args:
-        reward_joint: shape (S, A, R); joint: shape (S, A, K), the transition joint on each
-            state's alphabet; allowed: shape (S, A, K), the transition support on the
-            alphabet, or None for the observed support within ``valid`` (S, K).
-        n: records per state of ``v`` (None for exact joints); delta: the per-state level.
-    """
-    if not v.size:
-        return
-    t_mask = allowed[v] if allowed is not None else _resolve_supports(joint[v], "observed", None if valid is None else valid[v])
-    r_mask = _resolve_supports(reward_joint[v], "observed", None)
-    r_lo[v], r_hi[v], lo[v], hi[v] = floor_bounds_all(reward_joint[v], values, r_mask, joint[v], t_mask, behaviour_floor,
-                                                      n=n, delta=delta, states=v)
-
-
-def _floor_box(joint: np.ndarray, mask: np.ndarray, f: float, n: np.ndarray | None, delta: float | None
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per state: the joint's box ``[L, U]`` and the ends of ``M_a`` (:func:`causalnav.bounds.floor.joint_box`,
-    :func:`~causalnav.bounds.floor.interventional_box` without their checks), each shape (V, A, Y)."""
+def _floor_joint_box(joint: np.ndarray, mask: np.ndarray, n: np.ndarray | None, delta: float | None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`causalnav.bounds.floor.joint_box` at every state: shape (V, A, Y) each, ``n`` shape (V,)."""
     if delta is None:
-        L = np.where(mask, joint, 0.0)
-        U = L.copy()
-    else:
-        _check_finite_sample(n, delta)
-        counts = np.asarray(n, dtype=np.int64)
-        seen = counts > 0
-        level = delta / (2 * np.maximum(mask.sum(axis=(1, 2)), 1))
-        m = np.maximum(counts, 1)[:, None, None].astype(float)
-        L, U = _clopper_pearson(np.rint(joint * m), m, level[:, None, None])
-        L = np.where(mask & seen[:, None, None], L, 0.0)
-        U = np.where(mask, np.where(seen[:, None, None], U, 1.0), 0.0)
-    A = mask.shape[1]
-    c = 1.0 - (A - 1) * f
-    m_lo = np.where(mask, L / c, 0.0)
-    m_hi = np.where(mask, np.minimum(U, f) / f, 0.0)
-    return L, U, m_lo, m_hi
+        box = np.where(mask, joint, 0.0)
+        return box, box.copy()
+    _check_finite_sample(n, delta)
+    counts = np.asarray(n, dtype=np.int64)
+    seen = (counts > 0)[:, None, None]
+    level = delta / (2 * np.maximum(mask.sum(axis=(1, 2)), 1))
+    L, U = _clopper_pearson(np.rint(joint * np.maximum(counts, 1)[:, None, None]), np.maximum(counts, 1)[:, None, None],
+                            level[:, None, None])
+    return np.where(mask & seen, L, 0.0), np.where(mask, np.where(seen, U, 1.0), 0.0)
 
 
 def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: np.ndarray, transition_joint: np.ndarray,
@@ -393,7 +369,7 @@ def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: 
         causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the floor:
             the first such state, with the message the per-state functions give.
     """
-    from causalnav.bounds.floor import check_behaviour_floor
+    from causalnav.bounds.floor import check_behaviour_floor, coordinate_extremes, interventional_ends, reward_ends
 
     rj = _check_joints(reward_joint, "reward joint", None)
     tj = _check_joints(transition_joint, "transition joint", None)
@@ -403,8 +379,8 @@ def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: 
     f = check_behaviour_floor(behaviour_floor, A)
     values = np.asarray(values, dtype=float)
     counts = _per_state(n, V)
-    rL, rU, r_mlo, r_mhi = _floor_box(rj, reward_mask, f, counts, delta)
-    tL, tU, t_mlo, t_mhi = _floor_box(tj, transition_mask, f, counts, delta)
+    rL, rU = _floor_joint_box(rj, reward_mask, counts, delta)
+    tL, tU = _floor_joint_box(tj, transition_mask, counts, delta)
     c = 1.0 - (A - 1) * f
     bad = np.zeros(V, dtype=bool)
     for L, U in ((rL, rU), (tL, tU)):
@@ -423,20 +399,6 @@ def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: 
         except InfeasibleFloorError as exc:
             raise exc.at_state(label) from None
         raise AssertionError(f"state {label}: the batched floor check and the per-state one disagree")  # pragma: no cover
-    # Rewards: the fractional knapsack (floor.extreme_mean) over the last axis.
-    order = np.argsort(values, kind="stable")
-    v_min = np.where(reward_mask, values, np.inf).min(axis=2)
-    v_max = np.where(reward_mask, values, -np.inf).max(axis=2)
-    ends = []
-    for o in (order, order[::-1]):
-        room = (r_mhi - r_mlo)[:, :, o]
-        slack = 1.0 - r_mlo.sum(axis=2, keepdims=True)
-        extra = np.clip(slack - (np.cumsum(room, axis=2) - room), 0.0, room)
-        ends.append(_clip(r_mlo @ values + extra @ values[o], v_min, v_max))
-    r_lo, r_hi = ends[0], np.maximum(ends[1], ends[0])
-    # Transitions: each coordinate's extremes over M_a.
-    p_lo = np.maximum(t_mlo, 1.0 - (t_mhi.sum(axis=2, keepdims=True) - t_mhi))
-    p_hi = np.minimum(t_mhi, 1.0 - (t_mlo.sum(axis=2, keepdims=True) - t_mlo))
-    p_lo = np.where(transition_mask, np.clip(p_lo, 0.0, 1.0), 0.0)
-    p_hi = np.where(transition_mask, np.clip(p_hi, 0.0, 1.0), 0.0)
-    return r_lo, r_hi, p_lo, np.maximum(p_hi, p_lo)
+    r_lo, r_hi = reward_ends(values, *interventional_ends(rL, rU, reward_mask, f), reward_mask)
+    p_lo, p_hi = coordinate_extremes(*interventional_ends(tL, tU, transition_mask, f), transition_mask)
+    return r_lo, r_hi, p_lo, p_hi

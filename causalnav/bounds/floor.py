@@ -189,8 +189,7 @@ def interventional_box(
     A = mask.shape[0]
     f = check_behaviour_floor(behaviour_floor, A)
     c = 1.0 - (A - 1) * f
-    m_lo = np.where(mask, joint_lo / c, 0.0)
-    m_hi = np.where(mask, np.minimum(joint_hi, f) / f if f > 0 else 1.0, 0.0)  # min(U / f, 1) without overflow
+    m_lo, m_hi = interventional_ends(joint_lo, joint_hi, mask, f)
     p_hat = (plug_in if plug_in is not None else 0.5 * (joint_lo + joint_hi)).sum(axis=1)
     p_hi, p_lo = joint_hi.sum(axis=1), joint_lo.sum(axis=1)
     # The largest floor this box admits: every action at least f, none above 1 - (A - 1) f.
@@ -216,6 +215,22 @@ def interventional_box(
     return m_lo, m_hi
 
 
+def interventional_ends(joint_lo: np.ndarray, joint_hi: np.ndarray, mask: np.ndarray, f: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ends of ``M_a`` without the checks: ``m_lo = L / c`` and ``m_hi = min(U / f, 1)`` on the support.
+
+    Args:
+        joint_lo, joint_hi, mask: shape (..., A, Y), any leading axes (states).
+        f: a checked floor (:func:`check_behaviour_floor`).
+
+    Returns:
+        ``(m_lo, m_hi)``, shape (..., A, Y).
+    """
+    c = 1.0 - (mask.shape[-2] - 1) * f
+    m_lo = np.where(mask, joint_lo / c, 0.0)
+    m_hi = np.where(mask, np.minimum(joint_hi, f) / f if f > 0 else 1.0, 0.0)  # min(U / f, 1) without overflow
+    return m_lo, m_hi
+
+
 def extreme_mean(values: np.ndarray, m_lo: np.ndarray, m_hi: np.ndarray, *, maximize: bool) -> np.ndarray:
     """``max`` (or ``min``) of ``sum_y values[y] mu(y)`` over ``{m_lo <= mu <= m_hi, sum mu = 1}`` per row.
 
@@ -224,21 +239,36 @@ def extreme_mean(values: np.ndarray, m_lo: np.ndarray, m_hi: np.ndarray, *, maxi
 
     Args:
         values: shape (Y,).
-        m_lo, m_hi: shape (A, Y), with ``sum m_lo <= 1 <= sum m_hi`` per row (up to rounding).
+        m_lo, m_hi: shape (..., Y), with ``sum m_lo <= 1 <= sum m_hi`` per row (up to rounding).
 
     Returns:
-        shape (A,).
+        shape (...,).
     """
     order = np.argsort(-values if maximize else values, kind="stable")
-    room = (m_hi - m_lo)[:, order]
-    slack = 1.0 - m_lo.sum(axis=1, keepdims=True)
-    before = np.cumsum(room, axis=1) - room
+    room = (m_hi - m_lo)[..., order]
+    slack = 1.0 - m_lo.sum(axis=-1, keepdims=True)
+    before = np.cumsum(room, axis=-1) - room
     extra = np.clip(slack - before, 0.0, room)
     return m_lo @ values + extra @ values[order]
 
 
-def _masked_range(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return np.where(mask, values, np.inf).min(axis=1), np.where(mask, values, -np.inf).max(axis=1)
+def reward_ends(values: np.ndarray, m_lo: np.ndarray, m_hi: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sharp bounds on ``E[r | do(a)]`` over ``M_a``, within the support's range; shapes (..., A, R) to (..., A)."""
+    v_min = np.where(mask, values, np.inf).min(axis=-1)
+    v_max = np.where(mask, values, -np.inf).max(axis=-1)
+    lo = np.clip(extreme_mean(values, m_lo, m_hi, maximize=False), v_min, v_max)
+    hi = np.clip(extreme_mean(values, m_lo, m_hi, maximize=True), v_min, v_max)
+    return lo, np.maximum(hi, lo)
+
+
+def coordinate_extremes(m_lo: np.ndarray, m_hi: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each coordinate's extremes over ``M_a``: ``max(m_lo_k, 1 - sum_{j != k} m_hi_j)`` and
+    ``min(m_hi_k, 1 - sum_{j != k} m_lo_j)``, 0 outside the support; shapes (..., A, K)."""
+    lo = np.maximum(m_lo, 1.0 - (m_hi.sum(axis=-1, keepdims=True) - m_hi))
+    hi = np.minimum(m_hi, 1.0 - (m_lo.sum(axis=-1, keepdims=True) - m_lo))
+    lo = np.where(mask, np.clip(lo, 0.0, 1.0), 0.0)
+    hi = np.where(mask, np.clip(hi, 0.0, 1.0), 0.0)
+    return lo, np.maximum(hi, lo)
 
 
 def floor_reward_bounds(
@@ -269,10 +299,7 @@ def floor_reward_bounds(
     """
     L, U = joint_box(joint, mask, n=n, delta=delta)
     m_lo, m_hi = interventional_box(L, U, mask, behaviour_floor, plug_in=joint, finite=delta is not None, state=state)
-    v_min, v_max = _masked_range(values, mask)
-    lo = np.clip(extreme_mean(values, m_lo, m_hi, maximize=False), v_min, v_max)
-    hi = np.clip(extreme_mean(values, m_lo, m_hi, maximize=True), v_min, v_max)
-    return lo, np.maximum(hi, lo)
+    return reward_ends(values, m_lo, m_hi, mask)
 
 
 def floor_transition_bounds(
@@ -301,11 +328,7 @@ def floor_transition_bounds(
     """
     L, U = joint_box(joint, mask, n=n, delta=delta)
     m_lo, m_hi = interventional_box(L, U, mask, behaviour_floor, plug_in=joint, finite=delta is not None, state=state)
-    lo = np.maximum(m_lo, 1.0 - (m_hi.sum(axis=1, keepdims=True) - m_hi))
-    hi = np.minimum(m_hi, 1.0 - (m_lo.sum(axis=1, keepdims=True) - m_lo))
-    lo = np.where(mask, np.clip(lo, 0.0, 1.0), 0.0)
-    hi = np.where(mask, np.clip(hi, 0.0, 1.0), 0.0)
-    return lo, np.maximum(hi, lo)
+    return coordinate_extremes(m_lo, m_hi, mask)
 
 
 # --- The reference: the full LP over response types (tests and ``bounds.method = "lp"``) ---
