@@ -321,7 +321,7 @@ class LiveViewing:
 
         from causalnav.errors import UserError
 
-        where = urlsplit(self.url().split("+", 1)[-1] if self.url().startswith("rerun+") else self.url())
+        where = urlsplit(self.url().removeprefix("rerun+"))  # rerun+http://HOST:PORT/proxy or rerun://HOST:PORT
         host, port = where.hostname or "127.0.0.1", where.port or 9876
         try:
             socket.create_connection((host, port), timeout=timeout).close()
@@ -507,8 +507,8 @@ class LiveProgress:
         name = METHOD_NAMES.get(method, method) + label[len(method):]
         _send_series(self._rec, f"progress/regret/{_slug(label)}/trial_{trial:03d}", regret, np.arange(1, len(pv) + 1),
                      f"{name}, trial {trial}", METHOD_COLOURS.get(method, (90, 90, 90)), width=1.0)
-        ok = bool(policy_is_optimal(pv[-1:], self._v_star)[0]) if len(pv) else False
-        self._text(f"{name}, trial {trial}: greedy-policy regret {regret[-1] if len(pv) else 0.0:.1f} over {len(pv)} episodes; "
+        ok = bool(policy_is_optimal(pv[-1], self._v_star))  # a trial has at least one episode (the config checks it)
+        self._text(f"{name}, trial {trial}: greedy-policy regret {regret[-1]:.1f} over {len(pv)} episodes; "
                    f"final greedy policy {'optimal' if ok else 'NOT optimal'}")
 
     def close(self) -> None:
@@ -534,6 +534,26 @@ def sim_progress(live: LiveViewing | None, task: Any, bounds: Any, *, key: str, 
     arena = task.arena
     return LiveProgress(live, key=key, arena=arena, goal_cells=task.goals_by_name(), wind_cells=list(task.wind_of), bounds=bounds,
                         v_star=float(bounds.optimum.V[arena.state_index(arena.start)]), sink=sink, log=log)
+
+
+@contextmanager
+def streamed_trials(live: LiveViewing | None, make_streams: Callable[[], dict[str, LiveProgress]],
+                    log: Callable[[str], None] = print) -> Iterator[Callable[[Any, dict[str, np.ndarray]], None] | None]:
+    """``run_trials``'s ``on_trial`` that streams each finished trial to ``live`` (None without a viewer).
+
+    ``make_streams()`` opens one :class:`LiveProgress` per scenario key; every one is closed
+    when the block ends, a stream that failed on the way too.
+    """
+    if live is None:
+        yield None
+        return
+    streams = make_streams()
+    opened = list(streams.values())
+    try:
+        yield progress_hook(streams, log)
+    finally:
+        for stream in opened:
+            stream.close()
 
 
 def progress_hook(streams: dict[str, LiveProgress], log: Callable[[str], None] = print) -> Callable[[Any, dict[str, np.ndarray]], None]:

@@ -215,18 +215,13 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     # hyper = "both": the causal learners whose own values differ from their baseline's, again with the baseline's.
     again = [s for r in runs for s in make_specs(r, r.learning.rerun_with_baseline_values(), trials=r.learning.trials,
                                                   purpose=MEASURE, out=out, setting="baseline")]
-    progress: dict[str, Any] = {}
-    if rerun and rerun_live is not None:
-        # The recording is made at the end; a reviewer watching live sees each trial as it finishes.
-        from causalnav.experiments.recording import progress_hook, tabular_progress
+    from causalnav.experiments.recording import streamed_trials, tabular_progress
 
-        progress = {r.key: tabular_progress(rerun_live, r.bounds.scenario, r.bounds, key=r.key, log=log) for r in runs}
-    try:
+    # The recording is made at the end; a reviewer watching live sees each trial as it finishes.
+    streams = lambda: {r.key: tabular_progress(rerun_live, r.bounds.scenario, r.bounds, key=r.key, log=log) for r in runs}  # noqa: E731
+    with streamed_trials(rerun_live if rerun else None, streams, log) as on_trial:
         results = run_trials(specs + floor + again, workers=workers, desc="reproduce", show_progress=show_progress, backend=backend,
-                             on_trial=progress_hook(progress, log) if progress else None)
-    finally:
-        for p in progress.values():
-            p.close()
+                             on_trial=on_trial)
     results, floor_results, again_results = (results[: len(specs)], results[len(specs):len(specs) + len(floor)],
                                              results[len(specs) + len(floor):])
 

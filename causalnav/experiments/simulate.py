@@ -364,18 +364,14 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
     demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
     bres, coverage, records = bound(cfg, world, lifted, demos, out)
-    progress: dict[str, Any] = {}
-    if rerun and rerun_live is not None:
-        # The recording is made at the end; a reviewer watching live sees each trial as it finishes.
-        from causalnav.experiments.recording import progress_hook, sim_progress
+    from causalnav.experiments.recording import sim_progress, streamed_trials
 
-        progress = {cfg.scenario.name: sim_progress(rerun_live, world.task, bres, key=cfg.scenario.name, log=log)}
-    try:
+    # The recording is made at the end; a reviewer watching live sees each trial as it finishes.
+    key = cfg.scenario.name
+    with streamed_trials(rerun_live if rerun else None, lambda: {key: sim_progress(rerun_live, world.task, bres, key=key, log=log)},
+                         log) as on_trial:
         curves, again, contradicted, learn_s = learn(cfg, bres, out, workers=workers, show_progress=show_progress, backend=backend,
-                                                     on_trial=progress_hook(progress, log) if progress else None)
-    finally:
-        for p in progress.values():
-            p.close()
+                                                     on_trial=on_trial)
     summary = score(cfg, name, lifted, demos, bres, coverage, records, curves, learn_s, world.task.arena, rerun=again)
     # Bounds a learner's own experience contradicted (causalnav.agents.bound_check): per method, per trial.
     summary["contradicted_bounds"] = contradicted
