@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from causalnav.agents import QLearningHyper, make_agent, train
-from causalnav.experiments.plots import _log_bins, binned_fraction, plot_regret_anatomy
+from causalnav.experiments.plots import _log_bins, binned_fraction, plot_ratio_against, plot_regret_anatomy
 from causalnav.experiments.scoring import (
     comparisons_table,
     cumulative_regret,
@@ -58,6 +58,14 @@ def test_regret_anatomy_plot_writes_a_png(tmp_path):
     pv = np.array([[-5.0, -3.0, -2.0, -2.5, -2.0], [v] * 5])
     panels = {"a": {"q": regret_anatomy(pv, v, early=2), "ucb_q": regret_anatomy(pv - 1.0, v, early=2)}}
     path = plot_regret_anatomy(tmp_path / "anatomy.png", panels, early=2, baselines={"a": 10.0})
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*tmp*"))  # written atomically
+
+
+def test_ratio_against_plot_writes_a_png(tmp_path):
+    series = {"a": [(1.0, 0.5, 0.4, 0.6), (0.0, 0.1, 0.05, 0.2)], "b": [(0.0, 0.3, 0.2, 0.4), (1.0, 0.6, 0.5, 0.7)]}
+    path = plot_ratio_against(tmp_path / "ratio.png", series, target=0.2, xlabel="x", ylabel="y", marks={"a": (0.9, 0.45)},
+                              mark_label="floor")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob(".*tmp*"))  # written atomically
 

@@ -175,3 +175,24 @@ def test_a_mujoco_sweep_over_the_storm_force(tmp_path):
     for r in res["rows"]:
         assert r["value_lo"] - 1e-9 <= r["V_star"] <= r["value_hi"] + 1e-9
         assert r["records"] > 0
+
+
+def test_a_floor_the_data_contradict_names_the_point_and_keeps_the_finished_ones(tmp_path):
+    # Plug-in frequencies from 20 episodes dip below a true floor of 0.1: that point cannot have bounds, and the
+    # message must say which of the grid's points it is (the floor's own message names the cell and action).
+    path = tiny_sweep(tmp_path, """configs = ["paper-reward"]
+methods = ["q", "cbc_q"]
+trials = 1
+[set]
+"bounds.data" = "sampled"
+"bounds.episodes" = 20
+"learning.episodes" = 5
+[grid]
+"bounds.behaviour_floor" = [0.0, 0.1]
+""")
+    out = tmp_path / "o"
+    proc = _cli("sweep", str(path), "--out", str(out), "--workers", "1", "--no-progress")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    assert "point paper-reward at bounds.behaviour_floor = 0.1:" in line and "contradicts" in line and "bounds.delta" in line
+    assert len(list((out / "points").rglob("point.npz"))) == 1  # the floor-0 point, computed first, is kept

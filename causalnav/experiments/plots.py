@@ -342,3 +342,35 @@ def plot_regret_anatomy(path: str | Path, panels: dict[str, dict[str, dict]], *,
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_ratio_against(path: str | Path, series: dict[str, list[tuple[float, float, float, float]]], *, target: float,
+                       xlabel: str, ylabel: str, marks: dict[str, tuple[float, float]] | None = None,
+                       mark_label: str = "") -> Path:
+    """A ratio of regrets against a parameter, one line with its 95 % band per scenario, and the target as a dashed line.
+
+    Args:
+        series: ``{scenario: [(x, ratio, ci_lo, ci_hi), ...]}``, in increasing ``x``.
+        target: the ratio the issue asks for (a horizontal dashed line).
+        marks: ``{scenario: (x, ratio)}``, one extra point each (e.g. sharp bounds under a floor).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.2, 4.2))
+    for i, (name, pts) in enumerate(series.items()):
+        x, y, lo, hi = (np.array(v, dtype=float) for v in zip(*sorted(pts)))
+        colour = f"C{i}"
+        ax.plot(x, y, "o-", color=colour, label=name)
+        ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
+        if marks and name in marks:
+            ax.plot(*marks[name], "*", color=colour, ms=12, label=f"{name}: {mark_label}" if mark_label else None)
+    ax.axhline(target, color="k", ls="--", lw=1, label=f"target {target:g}")
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -220,6 +220,10 @@ class GridPoint:
     overrides: dict[str, Any]
     config: RunConfig
 
+    def describe(self) -> str:
+        """The base config and the axes' values here, as a message names the point."""
+        return self.base + (f" at {_format_params(self.params)}" if self.params else "")
+
     @property
     def key(self) -> str:
         """The trial runner's seed key: ``reproduce``'s for a tabular config, ``run``'s for a MuJoCo one."""
@@ -427,6 +431,16 @@ def prepare_point(cfg: RunConfig) -> PointResult:
     return PointResult(model=b.scenario.model, q_lo=b.values.Q_lo, q_hi=b.values.Q_hi, start_state=s0, scalars=scalars)
 
 
+def prepare_labelled_point(item: tuple[str, RunConfig]) -> PointResult:
+    """:func:`prepare_point` of ``(label, config)``; an error the user can fix names the point (``label``) it stopped at."""
+    label, cfg = item
+    try:
+        return prepare_point(cfg)
+    except (ConfigError, UserError) as exc:
+        # The same class, so the command line reports it as one line; the point first, so a user of a large grid knows which.
+        raise type(exc)(f"point {label}: {exc}") from None
+
+
 def _mujoco_bounds(cfg: RunConfig):
     """The simulator run's stages 1-3 (lifted model, demonstrator, bounds) in a scratch folder."""
     import tempfile
@@ -490,7 +504,8 @@ def prepare_points(sweep: Sweep, out: Path, *, backend: Backend, show_progress: 
     bar = tqdm(total=len(sweep.points), initial=len(sweep.points) - len(todo), desc="sweep: bounds per point", unit="point",
                disable=not show_progress, file=sys.stderr, dynamic_ncols=True)
     try:
-        run_tasks(prepare_point, [sweep.points[i].config for i in todo], backend=backend, on_result=finished, progress=bar.update)
+        items = [(sweep.points[i].describe(), sweep.points[i].config) for i in todo]
+        run_tasks(prepare_labelled_point, items, backend=backend, on_result=finished, progress=bar.update)
     finally:
         bar.close()
     return results  # type: ignore[return-value]
