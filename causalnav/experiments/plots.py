@@ -366,7 +366,9 @@ def plot_ratio_against(path: str | Path, series: dict[str, list[tuple[float, flo
         ax.plot(x, y, "o-", color=colour, label=name)
         ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
         if marks and name in marks:
-            ax.plot(*marks[name], "*", color=colour, ms=12, label=f"{name}: {mark_label}" if mark_label else None)
+            ax.plot(*marks[name], "*", color=colour, ms=12)
+    if marks and mark_label:  # one legend entry for the marks: the colour already says whose each is
+        ax.plot([], [], "*", color="grey", ms=12, label=mark_label)
     ax.axhline(target, color="k", ls="--", lw=1, label=f"target {target:g}")
     ax.set_xlabel(xlabel, fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
