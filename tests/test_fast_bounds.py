@@ -383,3 +383,59 @@ def test_the_batched_floor_names_the_first_contradicting_state_as_the_per_state_
         transition_bounds(tj[3], support="observed", behaviour_floor=0.1)
     assert batched.value.state == 13 and batched.value.action == single.value.action == 1
     assert str(batched.value) == f"state 13, {single.value}"
+
+
+@pytest.mark.parametrize("contradicted", ["reward", "transition"])
+def test_a_floor_contradicted_only_by_a_too_frequent_action_is_named_by_both_paths(contradicted):
+    """Finite-sample data whose every action's upper frequency clears the floor, but whose most
+    frequent action's lower frequency exceeds ``1 - (A - 1) f``: the floor is contradicted from
+    above only. Batched and per-state paths must both refuse, with the same words and numbers."""
+    from causalnav.bounds import InfeasibleFloorError
+    from causalnav.bounds.batched import floor_bounds_all
+    from causalnav.bounds.floor import joint_box
+
+    n, delta, f = 1000, 0.1, 0.08
+    values = np.array([-1.0, 0.0, 1.0])
+    # Action 0 always lands on one outcome; action 1 is spread thin, so its upper confidence bound
+    # sums over many cells and stays above f while action 0's lower bound passes 1 - f.
+    concentrated_t = np.array([[950, 0, 0, 0, 0], [0, 13, 13, 12, 12]]) / n
+    spread_t = np.array([[475, 475, 0, 0, 0], [0, 13, 13, 12, 12]]) / n
+    concentrated_r = np.array([[950, 0, 0], [17, 17, 16]]) / n
+    spread_r = np.array([[475, 475, 0], [17, 17, 16]]) / n
+    rj, tj = (concentrated_r, spread_t) if contradicted == "reward" else (spread_r, concentrated_t)
+    # Declared supports wider than the data and narrower than everything, so that which one is
+    # used shows in the confidence levels, and so in the message's numbers.
+    r_mask, t_mask = rj > 0, tj > 0
+    r_mask[0, 2] = t_mask[0, 1] = True
+    bad_joint, bad_mask = (rj, r_mask) if contradicted == "reward" else (tj, t_mask)
+    lo_box, hi_box = joint_box(bad_joint, bad_mask, n=n, delta=delta)
+    assert (hi_box.sum(axis=1) >= f).all() and lo_box.sum(axis=1).max() > 1 - f  # only the upper side is violated
+
+    with pytest.raises(InfeasibleFloorError) as single:
+        if contradicted == "reward":
+            reward_bounds(rj, values, support=r_mask, n=n, delta=delta, behaviour_floor=f)
+        else:
+            reward_bounds(rj, values, support=r_mask, n=n, delta=delta, behaviour_floor=f)  # the reward side is fine
+            transition_bounds(tj, support=t_mask, n=n, delta=delta, behaviour_floor=f)
+    assert single.value.action == 0
+    assert "lower confidence bound" in str(single.value) and "above 1 - (A - 1) f = 0.92" in str(single.value)
+
+    # A state that obeys the floor first, then this one, labelled 7 and 8.
+    fine_r = np.array([[250, 250, 0], [167, 167, 166]]) / n
+    fine_t = np.array([[500, 0, 0, 0, 0], [0, 125, 125, 125, 125]]) / n
+    every_r, every_t = np.ones(rj.shape, bool), np.ones(tj.shape, bool)
+    args = (np.stack([fine_r, rj]), values, np.stack([every_r, r_mask]), np.stack([fine_t, tj]), np.stack([every_t, t_mask]))
+    with pytest.raises(InfeasibleFloorError) as batched:
+        floor_bounds_all(*args, f, n=np.array([n, n]), delta=delta, states=np.array([7, 8]))
+    assert batched.value.state == 8 and batched.value.action == 0
+    assert str(batched.value) == f"state 8, {single.value}"
+
+    # Just below the largest floor these data admit, both paths agree on the bounds instead.
+    f_ok = (1.0 - lo_box.sum(axis=1).max()) - 1e-6
+    r_lo, r_hi, p_lo, p_hi = floor_bounds_all(*args, f_ok, n=np.array([n, n]), delta=delta)
+    lo, hi = reward_bounds(rj, values, support=r_mask, n=n, delta=delta, behaviour_floor=f_ok)
+    np.testing.assert_allclose(r_lo[1], lo, atol=1e-12)
+    np.testing.assert_allclose(r_hi[1], hi, atol=1e-12)
+    lo, hi = transition_bounds(tj, support=t_mask, n=n, delta=delta, behaviour_floor=f_ok)
+    np.testing.assert_allclose(p_lo[1], lo, atol=1e-12)
+    np.testing.assert_allclose(p_hi[1], hi, atol=1e-12)
