@@ -439,3 +439,26 @@ def test_a_floor_contradicted_only_by_a_too_frequent_action_is_named_by_both_pat
     lo, hi = transition_bounds(tj, support=t_mask, n=n, delta=delta, behaviour_floor=f_ok)
     np.testing.assert_allclose(p_lo[1], lo, atol=1e-12)
     np.testing.assert_allclose(p_hi[1], hi, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [0, 1])
+def test_a_state_with_no_or_one_record_gets_the_supports_range_under_the_floor(n):
+    """With no record (or one) the floor's finite-sample bounds identify only the support: each
+    action's reward spans its support's values and each successor probability is 0 to 1 (1
+    exactly where the support has one successor), on the per-state and the batched paths alike."""
+    from causalnav.bounds.batched import floor_bounds_all
+
+    values = np.array([-1.0, 0.0, 2.0])
+    r_mask = np.array([[1, 1, 0], [0, 1, 1], [1, 1, 1]], bool)
+    t_mask = np.array([[1, 1, 0, 0], [0, 1, 1, 0], [0, 0, 0, 1]], bool)
+    rj, tj = r_mask / r_mask.sum(), t_mask / t_mask.sum()
+    r_lo, r_hi = reward_bounds(rj, values, support=r_mask, n=n, delta=0.1, behaviour_floor=0.2)
+    p_lo, p_hi = transition_bounds(tj, support=t_mask, n=n, delta=0.1, behaviour_floor=0.2)
+    spans = [values[row] for row in r_mask]
+    np.testing.assert_array_equal(r_lo, [v.min() for v in spans])
+    np.testing.assert_array_equal(r_hi, [v.max() for v in spans])
+    np.testing.assert_array_equal(p_hi, t_mask.astype(float))
+    np.testing.assert_array_equal(p_lo, np.where(t_mask.sum(axis=1, keepdims=True) == 1, t_mask, 0).astype(float))
+    batched = floor_bounds_all(rj[None], values, r_mask[None], tj[None], t_mask[None], 0.2, n=np.array([n]), delta=0.1)
+    for got, want in zip(batched, (r_lo, r_hi, p_lo, p_hi)):
+        np.testing.assert_array_equal(got[0], want)
