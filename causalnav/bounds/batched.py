@@ -327,21 +327,6 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
     return r_lo, r_hi, SuccessorIntervals(succ, lo, hi)
 
 
-def _floor_joint_box(joint: np.ndarray, mask: np.ndarray, n: np.ndarray | None, delta: float | None
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`causalnav.bounds.floor.joint_box` at every state: shape (V, A, Y) each, ``n`` shape (V,)."""
-    if delta is None:
-        box = np.where(mask, joint, 0.0)
-        return box, box.copy()
-    _check_finite_sample(n, delta)
-    counts = np.asarray(n, dtype=np.int64)
-    seen = (counts > 0)[:, None, None]
-    level = delta / (2 * np.maximum(mask.sum(axis=(1, 2)), 1))
-    L, U = _clopper_pearson(np.rint(joint * np.maximum(counts, 1)[:, None, None]), np.maximum(counts, 1)[:, None, None],
-                            level[:, None, None])
-    return np.where(mask & seen, L, 0.0), np.where(mask, np.where(seen, U, 1.0), 0.0)
-
-
 def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: np.ndarray, transition_joint: np.ndarray,
                      transition_mask: np.ndarray, behaviour_floor: float, *, n: np.ndarray | None = None,
                      delta: float | None = None, states: np.ndarray | None = None
@@ -369,7 +354,7 @@ def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: 
         causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the floor:
             the first such state, with the message the per-state functions give.
     """
-    from causalnav.bounds.floor import check_behaviour_floor, coordinate_extremes, interventional_ends, reward_ends
+    from causalnav.bounds.floor import check_behaviour_floor, coordinate_extremes, interventional_ends, joint_box, reward_ends
 
     rj = _check_joints(reward_joint, "reward joint", None)
     tj = _check_joints(transition_joint, "transition joint", None)
@@ -379,8 +364,8 @@ def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: 
     f = check_behaviour_floor(behaviour_floor, A)
     values = np.asarray(values, dtype=float)
     counts = _per_state(n, V)
-    rL, rU = _floor_joint_box(rj, reward_mask, counts, delta)
-    tL, tU = _floor_joint_box(tj, transition_mask, counts, delta)
+    rL, rU = joint_box(rj, reward_mask, n=counts, delta=delta)
+    tL, tU = joint_box(tj, transition_mask, n=counts, delta=delta)
     c = 1.0 - (A - 1) * f
     bad = np.zeros(V, dtype=bool)
     for L, U in ((rL, rU), (tL, tU)):

@@ -134,29 +134,31 @@ def joint_box(
     joint: np.ndarray,
     mask: np.ndarray,
     *,
-    n: int | None = None,
+    n: int | np.ndarray | None = None,
     delta: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A box ``[L, U]`` that holds the true joint: the joint itself, or simultaneous Clopper-Pearson bounds.
 
     Args:
-        joint: shape (A, Y), plug-in ``P(A = a, Y = y | s)``.
-        mask: shape (A, Y) bool, the support; cells outside it get ``L = U = 0``.
-        n: records at the state behind ``joint``.
-        delta: with ``n``, the box holds with probability at least ``1 - delta``.
+        joint: shape (..., A, Y), plug-in ``P(A = a, Y = y | s)``; any leading axes (states).
+        mask: shape (..., A, Y) bool, the support; cells outside it get ``L = U = 0``.
+        n: records at the state behind ``joint``, shape (...) (a scalar for one state); a
+            state without records gets the vacuous box ``[0, 1]`` on its support.
+        delta: with ``n``, each state's box holds with probability at least ``1 - delta``.
 
     Returns:
-        ``(L, U)``, each shape (A, Y).
+        ``(L, U)``, each shape (..., A, Y).
     """
     if delta is None:
         box = np.where(mask, joint, 0.0)
         return box, box.copy()
     _check_finite_sample(n, delta)
-    if n <= 0:
-        return np.zeros(mask.shape), mask.astype(float)
-    level = delta / (2 * max(int(mask.sum()), 1))
-    L, U = _clopper_pearson(np.rint(joint * n), n, level)
-    return np.where(mask, L, 0.0), np.where(mask, U, 0.0)
+    counts = np.asarray(n, dtype=np.int64)[..., None, None]
+    seen = counts > 0
+    trials = np.maximum(counts, 1)
+    level = delta / (2 * np.maximum(mask.sum(axis=(-2, -1), keepdims=True), 1))
+    L, U = _clopper_pearson(np.rint(joint * trials), trials, level)
+    return np.where(mask & seen, L, 0.0), np.where(mask, np.where(seen, U, 1.0), 0.0)
 
 
 def interventional_box(
