@@ -403,6 +403,27 @@ def test_a_contradicted_exact_floor_is_said_to_be_contradicted_in_the_data():
     assert (err.value.p_action, err.value.floor) == (pytest.approx(0.2), 0.25)
 
 
+def test_of_several_actions_below_the_floor_the_one_that_sets_the_admitted_floor_is_named():
+    """Two actions below the floor: the message names the rarer one, whose frequency is the floor the data admit."""
+    joint = np.array([[0.3, 0.3], [0.1, 0.05], [0.0, 0.25]])  # P(a) = 0.6, 0.15, 0.25
+    values = np.array([0.0, 1.0])
+    with pytest.raises(InfeasibleFloorError, match=r"action index 1: .*P\(a \| s\) = 0.15, below .*at most 0.15\b") as err:
+        reward_bounds(joint, values, behaviour_floor=0.3)
+    assert err.value.action == 1
+    reordered = joint[[2, 1, 0]]  # now the rarer action comes after the other one below the floor
+    with pytest.raises(InfeasibleFloorError, match=r"action index 1: .*0.15") as err:
+        transition_bounds(reordered, behaviour_floor=0.3)
+    joint = np.array([[0.15, 0.05], [0.0, 0.25], [0.3, 0.25]])  # P(a) = 0.2, 0.25, 0.55: index 0 is rarer, not first-found
+    with pytest.raises(InfeasibleFloorError, match=r"action index 0: .*0.2, below .*at most 0.2\b"):
+        reward_bounds(joint, values, behaviour_floor=0.3)
+    # Past the ceiling 1 - (A - 1) f (a confidence box can put two actions there), the most frequent is named.
+    lower = np.array([[0.05, 0.0], [0.52, 0.0], [0.56, 0.0]])
+    upper = np.array([[0.3, 0.0], [0.7, 0.0], [0.7, 0.0]])
+    with pytest.raises(InfeasibleFloorError, match=r"action index 2: .*lower confidence bound 0.56\), above 1 - \(A - 1\) f = 0.5") as err:
+        interventional_box(lower, upper, np.ones((3, 2), dtype=bool), 0.25, finite=True)
+    assert err.value.action == 2
+
+
 def test_a_box_over_the_ceiling_is_reported_with_the_plug_in_frequency_and_the_floor():
     """Called on a box without ``finite``, the ceiling error names the plug-in P(a | s) and no confidence bound."""
     mask = np.ones((3, 2), dtype=bool)

@@ -203,6 +203,14 @@ def test_lookups_and_the_environment_name_what_is_wrong():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must be in 0..3, got 4"):
         env.step(4)
+    # A float is refused, not truncated to another action; numpy integers are actions.
+    with pytest.raises(ValueError, match=r"action must be an integer in 0..3, got 2.5 \(float\)"):
+        env.step(2.5)
+    with pytest.raises(ValueError, match=r"got 1.0 \(float64\)"):
+        env.step(np.float64(1.0))
+    s_int, *_ = env.step(np.int64(1))
+    s_arr, *_ = env.step(np.array(1))
+    assert isinstance(s_int, int) and isinstance(s_arr, int)
 
 
 def test_reset_draws_the_start_state_from_the_start_distribution():

@@ -44,7 +44,8 @@ def test_dataset_round_trip(tmp_path, scenario):
         (HEADER + "2,3,1,2,4,-1\n", r"line 2: fields x, y = \[2, 3\] is not a free cell"),
         (HEADER + "0,0,1,0,9,-1\n", r"next_x, next_y = \[0, 9\]"),
         (HEADER + "0,0.5,1,0,1,-1\n", "field 'y' is '0.5'"),
-        (HEADER + "0,0,1,0,1,7\n", "not in the reward alphabet"),
+        (HEADER + "0,0,1,0,1,7\n", r"line 2: reward 7.0 is not in the reward alphabet \[.*\] of the config \(1 such record\); fix"),
+        (HEADER + "0,0,1,0,1,7\n0,0,1,0,1,1e9\n", r"line 2: reward 7.0 .* \(2 such records\)"),
     ],
 )
 def test_bad_dataset_names_what_is_wrong(tmp_path, scenario, body, message):

@@ -209,3 +209,15 @@ def test_continuous_env_paths_lift_to_records():
     cells = [(env.arena.cell_of(s), int(a) + 1, env.arena.cell_of(s2)) for s, a, s2 in zip(rec.state, rec.action, rec.next_state)]
     assert cells[:2] == [((2, 0), 1, (2, 1)), ((2, 1), 1, (2, 2))]
     env.close()
+
+
+def test_the_grid_env_refuses_an_action_it_would_otherwise_truncate():
+    env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-wind")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be an integer in 0..3, got 2.5 \(float\)"):
+        env.unwrapped.step(2.5)
+    with pytest.raises(ValueError, match=r"action must be in 0..3, got 4"):
+        env.unwrapped.step(4)
+    s, *_ = env.unwrapped.step(np.int64(1))
+    assert 0 <= s < env.observation_space.n
+    env.close()

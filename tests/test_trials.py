@@ -210,3 +210,28 @@ def test_progress_is_shown_by_default_and_counts_trials(tmp_path, capsys):
     assert "chain trials" in err and "1/1" in err and "trial" in err.split("chain trials", 1)[1]
     run_trials([spec], workers=1, desc="again", show_progress=False)
     assert "again" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("episodes", [None, 20])
+def test_the_unrecorded_pairs_warning_counts_what_the_report_lists(tmp_path, capsys, episodes):
+    """The warning's counts are the report's ``unobserved_pairs``, in the singular where there is one."""
+    import json
+    import re
+
+    from causalnav.cli import main
+
+    if episodes is None:
+        data = _dataset(tmp_path)
+    else:
+        data = tmp_path / "d.csv"
+        assert main(["collect", "paper-reward", "--out", str(data), "--episodes", str(episodes)]) == 0
+    out = tmp_path / "b.json"
+    capsys.readouterr()
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--out", str(out)]) == 0
+    unseen = json.loads(out.read_text())["unobserved_pairs"]
+    err = capsys.readouterr().err
+    m = re.search(r"warning: (\d+) \(state, action\) (pair has|pairs have) no record, at (\d+) (cell|cells) \(", err)
+    assert m, err
+    n_pairs, n_cells = len(unseen), len({(x, y) for x, y, _ in unseen})
+    assert (int(m[1]), int(m[3])) == (n_pairs, n_cells) and n_pairs > 0
+    assert (m[2] == "pair has") == (n_pairs == 1) and (m[4] == "cell") == (n_cells == 1)

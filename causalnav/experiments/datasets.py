@@ -182,7 +182,9 @@ def run_bounds(args: argparse.Namespace) -> int:
     if unseen:
         cells = sorted({(x, y) for x, y, _ in unseen})
         shown = ", ".join(f"[{x}, {y}]" for x, y in cells[:12]) + (" ..." if len(cells) > 12 else "")
-        print(f"causalnav bounds: warning: {len(unseen)} (state, action) pairs have no record, at {len(cells)} cells ({shown}); "
+        pairs = "1 (state, action) pair has" if len(unseen) == 1 else f"{len(unseen)} (state, action) pairs have"
+        where = "1 cell" if len(cells) == 1 else f"{len(cells)} cells"
+        print(f"causalnav bounds: warning: {pairs} no record, at {where} ({shown}); "
               "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)",
               file=sys.stderr)
     if args.compare_context:

@@ -24,6 +24,7 @@ from gymnasium import spaces
 
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
+from causalnav.tabular.env import discrete_action
 from causalnav.tabular.scenario import ScenarioConfig
 
 
@@ -118,9 +119,7 @@ class PointArenaGridEnv(_ArenaBase):
     def step(self, action):
         from causalnav.sim.macro import macro_step
 
-        a = int(action)
-        if not 0 <= a < 4:
-            raise ValueError(f"action must be 0-3 (paper actions 1-4), got {action!r}")
+        a = discrete_action(action, 4)  # 0-3 = the paper's actions 1-4
         if self.task.per_step and self._t > 0:
             self._draw_context()
         rng = self.np_random

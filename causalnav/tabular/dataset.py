@@ -359,8 +359,8 @@ def validate_records(
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
             raise DatasetError(
-                f"{loc(i)}: reward {recs.reward[i]!r} is not in the reward alphabet {values.tolist()} of the config "
-                f"({int((~ok).sum())} such records); fix the record or the config's step_reward / goal rewards"
+                f"{loc(i)}: reward {float(recs.reward[i])!r} is not in the reward alphabet {values.tolist()} of the config "
+                f"({_such_records(int((~ok).sum()))}); fix the record or the config's step_reward / goal rewards"
             )
     declared = np.zeros(arena.n_states, dtype=bool) if terminal is None else np.asarray(terminal, dtype=bool)
     term = recs.terminated if terminated_given else None
@@ -376,7 +376,7 @@ def validate_records(
         why = "a terminal state of the config (a goal or scenario.terminal)" if declared[s] else f"marked terminated by {loc(first_mark[s])}"
         raise DatasetError(
             f"{loc(i)}: the record starts in {cell(s)}, {why}; an episode ends there, so no record may start there "
-            f"({starts.size} such records): drop them, or remove the cell from the config's terminal cells"
+            f"({_such_records(starts.size)}): drop them, or remove the cell from the config's terminal cells"
         )
     if term is not None:
         bad = np.flatnonzero((declared[recs.next_state] | marked[recs.next_state]) & ~term)
@@ -384,12 +384,17 @@ def validate_records(
             i = int(bad[0])
             s2 = int(recs.next_state[i])
             why = "a terminal state of the config" if declared[s2] else f"a state {loc(first_mark[s2])} marks terminated"
-            raise DatasetError(f"{loc(i)}: the record enters {cell(s2)}, {why}, but says terminated = 0; set it to 1 ({bad.size} such records)")
+            raise DatasetError(f"{loc(i)}: the record enters {cell(s2)}, {why}, but says terminated = 0; set it to 1 ({_such_records(bad.size)})")
     if support is not None:
         try:
             check_support(arena, recs.state, recs.action, recs.next_state, support, where=loc, radius=support_radius)
         except SupportError as exc:
             raise DatasetError(str(exc)) from None
+
+
+def _such_records(n: int) -> str:
+    """``"1 such record"`` or ``"n such records"``, for the messages that count the records sharing a fault."""
+    return f"{n} such record" if n == 1 else f"{n} such records"
 
 
 def write_dataset(path: str | Path, records: Transitions, arena: Arena) -> Path:

@@ -28,6 +28,24 @@ from causalnav.tabular.model import ContextualMDP
 _BLOCK = 1024  # uniforms drawn from np_random at a time
 
 
+def discrete_action(action: Any, n_actions: int) -> int:
+    """A ``Discrete(n_actions)`` action as a Python int, or a ValueError that names it.
+
+    Accepts a Python or numpy integer (or a 0-d integer array, as ``space.sample()`` may
+    give); a float such as 2.5 is refused rather than truncated to another action.
+    """
+    if type(action) is int or isinstance(action, np.integer):
+        a = int(action)
+    elif isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer):
+        a = int(action)
+    else:
+        shown = action.tolist() if isinstance(action, (np.ndarray, np.generic)) else action
+        raise ValueError(f"action must be an integer in 0..{n_actions - 1}, got {shown!r} ({type(action).__name__})")
+    if not 0 <= a < n_actions:
+        raise ValueError(f"action must be in 0..{n_actions - 1}, got {a}")
+    return a
+
+
 def _cumulative(probs: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
     """Support and cumulative probabilities of a distribution, for inverse-CDF sampling."""
     support = np.flatnonzero(probs > 0)
@@ -183,9 +201,7 @@ class TabularArenaEnv(gym.Env):
         """Move under the hidden context. ``terminated`` on entering (or staying in) an absorbing state."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        a = int(action)
-        if a < 0 or a >= self._n_actions:
-            raise ValueError(f"action must be in 0..{self._n_actions - 1}, got {action!r}")
+        a = discrete_action(action, self._n_actions)
         # The hot path: the draws of _uniform / _sample inlined, in the same order (next state,
         # then reward, then the next context), so a seed gives the same episodes as before.
         cum, sup, rewards = self._table[self._context][self._state][a]
