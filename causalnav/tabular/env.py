@@ -201,7 +201,8 @@ class TabularArenaEnv(gym.Env):
         """Move under the hidden context. ``terminated`` on entering (or staying in) an absorbing state."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        a = discrete_action(action, self._n_actions)
+        # A learner's Python int takes the short way; anything else is checked (and a float refused).
+        a = action if type(action) is int and 0 <= action < self._n_actions else discrete_action(action, self._n_actions)
         # The hot path: the draws of _uniform / _sample inlined, in the same order (next state,
         # then reward, then the next context), so a seed gives the same episodes as before.
         cum, sup, rewards = self._table[self._context][self._state][a]
