@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="causalnav",
         description="Transfer reinforcement learning under hidden context: causal bounds, bound-constrained learners, and a MuJoCo testbed.",
     )
+    from causalnav import __version__
+
+    parser.add_argument("--version", action="version", version=f"causalnav {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in SUBCOMMANDS.values():
         importlib.import_module(module).register(sub)

@@ -31,3 +31,11 @@ def test_bad_input_gives_a_one_line_error_and_exit_code_2(tmp_path):
     assert "line 2: field 'action' is 9" in out.stderr and "Traceback" not in out.stderr
     out = _run("tables", "--config", "no-such-config", check=False)
     assert out.returncode == 2 and "shipped configs" in out.stderr
+
+
+def test_version_is_the_installed_distributions():
+    """``causalnav --version`` prints the version the package metadata (pyproject.toml) carries."""
+    from importlib.metadata import version
+
+    out = _run("--version")
+    assert out.stdout.strip() == f"causalnav {version('causalnav')}"
