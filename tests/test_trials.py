@@ -235,3 +235,22 @@ def test_the_unrecorded_pairs_warning_counts_what_the_report_lists(tmp_path, cap
     n_pairs, n_cells = len(unseen), len({(x, y) for x, y, _ in unseen})
     assert (int(m[1]), int(m[3])) == (n_pairs, n_cells) and n_pairs > 0
     assert (m[2] == "pair has") == (n_pairs == 1) and (m[4] == "cell") == (n_cells == 1)
+
+
+def test_the_bounds_command_couples_outcomes_and_reports_the_uncoupled_interval(tmp_path, capsys):
+    """``--couple-outcomes``: the JSON's value bounds are the coupled ones (plug-in: never wider than apart), beside them the
+    uncoupled ones; on the paper's reward scenario, whose pairs never have both an uncertain reward and next state, the same."""
+    import json
+
+    from causalnav.cli import main
+
+    data = tmp_path / "d.csv"
+    assert main(["collect", "paper-reward", "--out", str(data), "--episodes", "200"]) == 0
+    out = tmp_path / "b.json"
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--couple-outcomes", "--out", str(out)]) == 0
+    report = json.loads(out.read_text())
+    (lo, hi), (lo0, hi0) = report["value_bounds"], report["value_bounds_uncoupled"]
+    assert lo0 - 1e-9 <= lo <= hi <= hi0 + 1e-9 and (lo, hi) == pytest.approx((lo0, hi0), abs=1e-8)
+    assert "reward and next state coupled" in capsys.readouterr().out
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--couple-outcomes", "--method", "lp"]) == 2
+    assert "couple_outcomes needs bounds.method = 'closed_form'" in capsys.readouterr().err

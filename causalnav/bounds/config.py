@@ -35,6 +35,11 @@ class BoundsConfig:
     """Known lower bound f on every pi(a | s, u) of the demonstrator, in [0, 1/A] (sharp tighter
     bounds, causalnav/bounds/floor.py); 0 assumes nothing. An epsilon-greedy demonstrator that splits
     epsilon over the other A - 1 actions has f = min(epsilon / (A - 1), 1 - epsilon)."""
+    couple_outcomes: bool = False
+    """Bound the next state and the reward as one outcome under do(a) (causalnav/bounds/coupled.py):
+    value bounds never looser than the separate ones, tighter where a reward depends on the next state
+    and both are uncertain at a pair. Dense arenas only; with bounds.delta the level is split three ways
+    (rewards, transitions, their joint), so that everything still holds together with probability 1 - delta."""
     support_radius: int | None = None
     """Prior knowledge of the motion: a move from ``s`` ends in a free cell within this Manhattan
     distance of ``s`` (no macro-step of the simulator carries the robot further). Where it applies
@@ -50,6 +55,8 @@ class BoundsConfig:
             raise ValueError(f"bounds.delta must lie in (0, 1), got {self.delta}")
         if self.method == "lp" and self.delta is not None:
             raise ValueError("bounds.method = 'lp' gives plug-in bounds; remove bounds.delta or use 'closed_form'")
+        if self.method == "lp" and self.couple_outcomes:
+            raise ValueError("bounds.couple_outcomes needs bounds.method = 'closed_form' (the paper's LP bounds rewards and transitions apart)")
         if self.method == "lp" and self.support_radius is not None:
             raise ValueError("bounds.support_radius needs bounds.method = 'closed_form'")
         if self.episodes < 1 or self.episode_length < 1:

@@ -74,10 +74,11 @@ def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray
     """The exact joints, or a sampled demonstrator dataset's plug-in joints, per ``config.bounds.data``."""
     b = config.bounds
     if b.data == "exact":
-        return exact_joints(scenario.model, policy)
+        return exact_joints(scenario.model, policy, outcomes=b.couple_outcomes)
     recs = collect(scenario, policy, episodes=b.episodes, episode_length=b.episode_length, rng=rng, mode=b.collection)
     m = scenario.model
-    return empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values)
+    return empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
+                            reward_values=m.reward_values, outcomes=b.couple_outcomes)
 
 
 def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData) -> ReachableSupport | None:
@@ -119,23 +120,31 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     m = scenario.model
     b = config.bounds
     terminal = m.absorbing
+    if b.couple_outcomes and not isinstance(data.transition_joint, np.ndarray):
+        raise ConfigError(f"bounds.couple_outcomes needs a dense joint, but the arena's {m.n_states} free cells are bounded on "
+                          "successor lists; set it to false")
+    if b.couple_outcomes and data.outcome_joint is None:
+        raise ConfigError("bounds.couple_outcomes needs the joint of next state and reward, which these data were read without")
+    # With the coupled bounds a third family (the joint) shares the finite-sample level: rewards and
+    # transitions get 2/3 of delta (delta / (3 S) per state and family), the joint the rest.
+    delta = b.delta * 2.0 / 3.0 if b.couple_outcomes and b.delta is not None else b.delta
     try:
-        intervals = model_intervals(data, method=b.method, support=b.support, delta=b.delta, terminal=terminal,
+        intervals = model_intervals(data, method=b.method, support=b.support, delta=delta, terminal=terminal,
                                     transition_support=prior_transition_support(config, scenario, data),
                                     behaviour_floor=b.behaviour_floor)
     except InfeasibleFloorError as exc:
-        if exc.state is None:
-            where = "some state"
-        else:
-            where = f"cell {scenario.cell(exc.state)}" + (f", action {exc.action + 1} ({ACTION_NAMES[exc.action + 1]})" if exc.action >= 0 else "")
-        raise ConfigError(f"bounds.behaviour_floor = {b.behaviour_floor} contradicts the demonstrator's data at {where}: "
-                          f"{exc.reason}") from exc
+        raise _floor_contradicted(exc, scenario, b.behaviour_floor) from exc
     except ValueError as exc:
         if isinstance(data.transition_joint, np.ndarray):
             raise
         # What a large arena's successor lists cannot take (the LP, global support): a setting to change.
         raise ConfigError(f"the arena has {m.n_states} free cells, so its bounds are computed on successor lists: {exc}") from None
     values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
+    if b.couple_outcomes:
+        try:
+            values = coupled_values(config, data, intervals, terminal, m.gamma)
+        except InfeasibleFloorError as exc:  # the joint's confidence box, wider than the margins', can contradict the floor alone
+            raise _floor_contradicted(exc, scenario, b.behaviour_floor) from exc
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
     paper = paper_value_bounds(
         values, intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi,
@@ -151,6 +160,36 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
         optimum=learner_optimum(m),
         naive=naive_baseline(data, m, terminal=terminal),
     )
+
+
+def _floor_contradicted(exc: InfeasibleFloorError, scenario: Scenario, floor: float) -> ConfigError:
+    """The user's error for a floor the data contradict, naming the cell and the paper's action."""
+    if exc.state is None:
+        where = "some state"
+    else:
+        where = f"cell {scenario.cell(exc.state)}" + (f", action {exc.action + 1} ({ACTION_NAMES[exc.action + 1]})" if exc.action >= 0 else "")
+    return ConfigError(f"bounds.behaviour_floor = {floor} contradicts the demonstrator's data at {where}: {exc.reason}")
+
+
+def coupled_values(config: RunConfig, data: ObservationalData, intervals: ModelIntervals, terminal: np.ndarray,
+                   gamma: float) -> ValueBounds:
+    """Value bounds from the joint law of next state and reward (:mod:`causalnav.bounds.coupled`), never looser
+    than the separate ones: each backup also takes the separate intervals' (valid on the same event)."""
+    from causalnav.bounds.coupled import MAX_OUTCOME_CELLS, coupled_value_iteration, outcome_box, outcome_support
+    from causalnav.bounds.value import as_successor_intervals
+
+    b = config.bounds
+    if data.outcome_joint.size > MAX_OUTCOME_CELLS:
+        raise ConfigError(f"bounds.couple_outcomes: the joint of next state and reward has {data.outcome_joint.size:,} cells, "
+                          f"over the limit {MAX_OUTCOME_CELLS:,}; set it to false for an arena this large")
+    S = data.n_states
+    finite = b.delta is not None and data.counts is not None
+    mask = outcome_support(data.outcome_joint, intervals.p_hi > 0, support=b.support)
+    m_lo, m_hi = outcome_box(data.outcome_joint, mask, behaviour_floor=b.behaviour_floor, counts=data.counts,
+                             level=b.delta / (3 * S) if finite else None, terminal=terminal)
+    kernel = as_successor_intervals(intervals.p_lo, intervals.p_hi)
+    return coupled_value_iteration(m_lo, m_hi, data.reward_values, gamma, terminal=terminal,
+                                   separate=(intervals.r_lo, intervals.r_hi, kernel))
 
 
 def compute_bounds(config: RunConfig, *, rng: np.random.Generator | None = None) -> BoundsResult:

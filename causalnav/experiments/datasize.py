@@ -76,7 +76,7 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
             length = min(int(n), 100)
             recs = collect(scenario, policy, episodes=-(-int(n) // length), episode_length=length, rng=rng, mode="independent")
             data = empirical_joints(recs.state[:n], recs.action[:n], recs.next_state[:n], recs.reward[:n], n_states=m.n_states,
-                                    n_actions=m.n_actions, reward_values=m.reward_values)
+                                    n_actions=m.n_actions, reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
             for kind, d in (("plug-in", None), ("finite-sample", delta)):
                 cfg = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="sampled", delta=d))
                 row = {"n": int(n), "repeat": k, "kind": kind, "delta": d, "exact_V_lo": exact_iv[0], "exact_V_hi": exact_iv[1],

@@ -97,7 +97,7 @@ def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) 
     policy = demonstrator_policy(scenario, cfg.demonstrator)
     recs = load_dataset(work / "dataset.csv", task.arena, reward_values=model.reward_values)
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
-                            n_actions=model.n_actions, reward_values=model.reward_values)
+                            n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
     log(f"{name}: {len(recs)} demonstrator records from {work}")
     return SweepInputs(name, cfg, scenario, policy, data)
 

@@ -201,7 +201,7 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
         raise ConfigError(f"{cfg.scenario.name}: {exc}") from None
     recs = load_dataset(demos.path, world.task.arena, **declared.loader_kwargs())
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
-                            n_actions=model.n_actions, reward_values=model.reward_values)
+                            n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
     bres = bounds_from_data(cfg, lifted.scenario, demos.policy, data)
     coverage = bounds_coverage(model, bres.intervals, world.task.arena)
     iv, vb = bres.intervals, bres.values

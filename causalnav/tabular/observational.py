@@ -19,12 +19,16 @@ class ObservationalData:
             scipy.sparse matrix of shape (S * A, S) with row ``s * A + a``.
         reward_values: shape (R,), the reward alphabet.
         counts: shape (S,), samples per state (``None`` for exact joints).
+        outcome_joint: shape (S, A, S, R), ``P(A=a, S'=k, r=values[j] | s)``, the joint of the
+            next state and the reward that :mod:`causalnav.bounds.coupled` bounds; only when
+            asked for (``outcomes=True``) and dense, else ``None``. Its margins are the two joints above.
     """
 
     reward_joint: np.ndarray
     transition_joint: np.ndarray
     reward_values: np.ndarray
     counts: np.ndarray | None = None
+    outcome_joint: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:
@@ -37,7 +41,7 @@ class ObservationalData:
         return self.transition_joint.sum(-1)
 
 
-def exact_joints(model: ContextualMDP, policy: np.ndarray) -> ObservationalData:
+def exact_joints(model: ContextualMDP, policy: np.ndarray, *, outcomes: bool = False) -> ObservationalData:
     """The paper's observational distribution ``P(r, a | s) = sum_u P(r | s, a, u) pi(a | s, u) rho(u)``.
 
     Exact for data whose context at a sample is independent of the state it was drawn
@@ -46,14 +50,21 @@ def exact_joints(model: ContextualMDP, policy: np.ndarray) -> ObservationalData:
 
     Args:
         policy: demonstrator ``pi(a | s, u)``, shape (U, S, A).
+        outcomes: also the joint of next state and reward (``outcome_joint``; dense models only, else left ``None``).
     """
     w = model.rho[:, None, None] * policy  # (U, S, A) = P(u) pi(a|s,u)
+    return _joints_under(model, w, outcomes)
+
+
+def _joints_under(model: ContextualMDP, w: np.ndarray, outcomes: bool) -> ObservationalData:
+    """The joints when ``P(u, a | s) = w[u, s, a]``, shape (U, S, A)."""
     reward_joint = np.einsum("usa,usaj->saj", w, model.reward_distribution())
     if not isinstance(model, ContextualMDP):  # successor lists: a sparse joint
         transition_joint = model.kernel_matrix(np.einsum("usa,usak->sak", w, model.probs))
-    else:
-        transition_joint = np.einsum("usa,usat->sat", w, model.P)
-    return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
+        return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
+    transition_joint = np.einsum("usa,usat->sat", w, model.P)
+    outcome_joint = np.einsum("usa,usat,usatj->satj", w, model.P, model.reward_probs) if outcomes else None
+    return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None, outcome_joint)
 
 
 def empirical_joints(
@@ -66,6 +77,7 @@ def empirical_joints(
     n_actions: int,
     reward_values: np.ndarray | None = None,
     sparse: bool | None = None,
+    outcomes: bool = False,
 ) -> ObservationalData:
     """Plug-in joints from context-free records, with the sample count per state.
 
@@ -75,6 +87,7 @@ def empirical_joints(
         reward_values: the alphabet; defaults to the distinct rewards seen.
         sparse: return the transition joint as a sparse (S * A, S) matrix; ``None``: above
             2,000 states (a dense one would take gigabytes).
+        outcomes: also the joint of next state and reward (``outcome_joint``; dense only, else left ``None``).
 
     Raises:
         ValueError: a reward not in ``reward_values``, or an index out of range.
@@ -101,7 +114,12 @@ def empirical_joints(
         return ObservationalData(rj / denom, tj, values, counts.astype(int))
     tj = np.zeros((n_states, n_actions, n_states))
     np.add.at(tj, (state, action, next_state), 1.0)
-    return ObservationalData(rj / denom, tj / denom, values, counts.astype(int))
+    oj = None
+    if outcomes:
+        oj = np.zeros((n_states, n_actions, n_states, len(values)))
+        np.add.at(oj, (state, action, next_state, j_clip), 1.0)
+        oj /= denom[..., None]
+    return ObservationalData(rj / denom, tj / denom, values, counts.astype(int), oj)
 
 
 def demonstrator_context_weights(model: ContextualMDP, policy: np.ndarray, episode_length: int) -> np.ndarray:
@@ -133,7 +151,7 @@ def demonstrator_context_weights(model: ContextualMDP, policy: np.ndarray, episo
     return out.T
 
 
-def trajectory_joints(model: ContextualMDP, policy: np.ndarray, episode_length: int) -> ObservationalData:
+def trajectory_joints(model: ContextualMDP, policy: np.ndarray, episode_length: int, *, outcomes: bool = False) -> ObservationalData:
     """The joints that trajectory data converges to: the paper's formula with ``P_demo(u | s)`` for ``rho(u)``.
 
     Bounds computed from such data bound ``sum_u P(. | s, do(a), u) P_demo(u | s)``, which
@@ -142,6 +160,4 @@ def trajectory_joints(model: ContextualMDP, policy: np.ndarray, episode_length: 
     """
     w_su = demonstrator_context_weights(model, policy, episode_length)  # (S, U)
     w = w_su.T[:, :, None] * policy  # (U, S, A)
-    reward_joint = np.einsum("usa,usaj->saj", w, model.reward_distribution())
-    transition_joint = np.einsum("usa,usat->sat", w, model.P)
-    return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
+    return _joints_under(model, w, outcomes)

@@ -1,0 +1,188 @@
+"""Value bounds that couple the reward and the next state: the causal bounds on their joint law under ``do(a)``.
+
+The rest of :mod:`causalnav.bounds` bounds ``E[r | s, do(a)]`` and ``P(s' | s, do(a))`` each
+on its own, and interval value iteration then takes the worst case of each separately::
+
+    Q_hi(s, a) = r_hi(s, a) + gamma * max_{p in P(s, a)} p . V_hi
+
+The two worst cases need not be compatible: where the reward depends on the next state
+(a payout for entering the goal, whose value is then 0), the law that gives the highest
+reward and the one that leads to the most valuable next state may put the demonstrator's
+unexplained mass on different outcomes. Bounding the outcome ``Y = (s', r)`` as one
+variable removes that slack. At one state ``Y`` is just another outcome of the graph
+``U -> A``, ``U -> Y``, ``A -> Y``, so :mod:`causalnav.bounds.floor` applies unchanged: the
+laws ``mu_a`` of ``Y`` under ``do(a)`` that the data allow are the interval simplex
+
+    M_a = { mu :  P(a, .) / c  <=  mu  <=  min(P(a, .) / f, 1),  sum mu = 1,  mu = 0 off the support }
+
+(``f`` the behaviour floor, ``c = 1 - (A - 1) f``; ``f = 0`` gives Manski's natural bounds
+``mu >= P(a, .)``), a product over actions, and with per-step contexts a product over
+states too. Interval value iteration over these sets is exact (the set is
+``(s, a)``-rectangular)::
+
+    Q_hi(s, a) = max_{mu in M_a(s)} sum_{(s', r)} mu(s', r) (r + gamma V_hi(s'))
+
+and the same with ``min`` and ``V_lo`` for ``Q_lo``: the sorted greedy step of the
+transition bounds (:func:`causalnav.bounds.value.extreme_expectation`) over the outcome
+values ``r + gamma V(s')``.
+These bounds are never looser than the separate ones on the same exact data (the separate
+sets are the margins of ``M_a``, and a max over a product of margins is at least the max
+over the joint) and are attained by a model in the set (``tests/test_bounds_coupled.py``).
+
+Finite samples: the box on the joint ``P(a, s', r | s)`` is Clopper-Pearson per cell,
+as for each margin (:func:`causalnav.bounds.floor.joint_box`). Where the finite-sample
+boxes of the margins are tighter (fewer cells share the level), the backup also takes the
+separate bound, a valid bound on the same event, so the result is never looser than either.
+
+Supports: with ``support = "observed"`` the outcomes allowed under ``do(a)`` are the
+``(s', r)`` seen together at ``(s, a)``, the same assumption as for each margin (every
+action has positive probability under every context), except where the transition support
+allows a next state never seen at the pair (prior knowledge, or a pair without records):
+there every allowed next state goes with every allowed reward. With ``"global"`` every
+allowed next state goes with every reward value.
+
+Dense arrays only: the joint has ``S * A * S * R`` entries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from causalnav.bounds.floor import check_behaviour_floor, interventional_box, interventional_ends, joint_box
+from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, extreme_expectation
+
+#: The largest joint (S * A * S * R entries) the coupled bounds take: 10^8 bytes of floats per array.
+MAX_OUTCOME_CELLS = 12_500_000
+
+
+def outcome_support(
+    outcome_joint: np.ndarray,
+    transition_allowed: np.ndarray,
+    *,
+    support: str,
+) -> np.ndarray:
+    """The joint outcomes ``(s', r)`` allowed under ``do(a)`` at every pair, shape (S, A, S, R) bool.
+
+    Args:
+        outcome_joint: shape (S, A, S, R), ``P(a, s', r | s)`` (exact or plug-in).
+        transition_allowed: shape (S, A, S) bool, the next states the transition bounds allow
+            (``p_hi > 0``): the observed ones, or what prior knowledge or a pair without
+            records widens them to.
+        support: ``"observed"`` or ``"global"`` (see the module docstring).
+    """
+    seen = outcome_joint > 1e-12  # (S, A, S, R)
+    if support == "global":
+        rewards = np.ones(seen.shape[:2] + seen.shape[3:], dtype=bool)  # (S, A, R)
+    else:
+        rewards = seen.any(axis=2)
+        rewards[~rewards.any(axis=-1)] = True  # a pair without records: any reward value
+    product = transition_allowed[..., None] & rewards[:, :, None, :]
+    if support == "global":
+        return product
+    # Where the allowed next states are exactly the observed ones, the observed pairs (s', r) are the support.
+    widened = (transition_allowed & ~seen.any(axis=3)).any(axis=2)  # (S, A)
+    return np.where(widened[:, :, None, None], product, seen & transition_allowed[..., None])
+
+
+def outcome_box(
+    outcome_joint: np.ndarray,
+    mask: np.ndarray,
+    *,
+    behaviour_floor: float = 0.0,
+    counts: np.ndarray | None = None,
+    level: float | None = None,
+    terminal: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ends of every ``M_a(s)`` on the joint outcome, flattened to ``Y = S * R`` outcomes ``y = s' * R + j``.
+
+    Args:
+        outcome_joint: shape (S, A, S, R), ``P(a, s', r | s)``.
+        mask: shape (S, A, S, R) bool, from :func:`outcome_support`.
+        behaviour_floor: ``f``.
+        counts: records per state, shape (S,), for finite-sample boxes (with ``level``).
+        level: each state's box holds with probability at least ``1 - level``.
+        terminal: shape (S,) bool; their rows are left empty (their values are fixed at 0).
+
+    Returns:
+        ``(m_lo, m_hi)``, each shape (S, A, Y).
+
+    Raises:
+        InfeasibleFloorError: a state's box admits no demonstrator obeying the floor (the message names the state).
+    """
+    S, A, S2, R = outcome_joint.shape
+    joint = outcome_joint.reshape(S, A, S2 * R)
+    flat = mask.reshape(S, A, S2 * R)
+    if terminal is not None:
+        flat = flat & ~np.asarray(terminal, dtype=bool)[:, None, None]
+    f = check_behaviour_floor(behaviour_floor, A)
+    finite = level is not None and counts is not None
+    L, U = joint_box(joint, flat, n=counts if finite else None, delta=level if finite else None)
+    visited = np.ones(S, dtype=bool) if counts is None else np.asarray(counts) > 0
+    if f > 0:
+        c = 1.0 - (A - 1) * f
+        live = visited & flat.any(axis=(1, 2))
+        bad = live & ((U.sum(axis=2) < f - 1e-9) | (L.sum(axis=2) > c + 1e-9)).any(axis=1)
+        for s in np.flatnonzero(bad)[:1]:  # the first, with the per-state message
+            interventional_box(L[s], U[s], flat[s], f, plug_in=joint[s], finite=finite, state=int(s))
+    m_lo, m_hi = interventional_ends(L, U, flat, f)
+    # A state without records: any law on the support (the floor says nothing about unseen data).
+    m_lo[~visited] = 0.0
+    m_hi[~visited] = flat[~visited].astype(float)
+    return m_lo, m_hi
+
+
+def coupled_value_iteration(
+    m_lo: np.ndarray,
+    m_hi: np.ndarray,
+    reward_values: np.ndarray,
+    gamma: float,
+    *,
+    terminal: np.ndarray,
+    separate: tuple[np.ndarray, np.ndarray, SuccessorIntervals] | None = None,
+    tol: float = 1e-10,
+    max_iter: int = 100_000,
+) -> ValueBounds:
+    """Bounds on ``V*`` and ``Q*`` over every model whose joint outcome laws lie in the boxes.
+
+    Args:
+        m_lo, m_hi: shape (S, A, Y) with ``Y = S * R``, from :func:`outcome_box`.
+        reward_values: shape (R,).
+        gamma: discount in (0, 1).
+        terminal: shape (S,) bool, absorbing states (value 0).
+        separate: ``(r_lo, r_hi, kernel)``, the separate bounds on the same event; each
+            backup then also takes theirs (valid on the same event, so never looser than either).
+        tol: sup-norm accuracy of the values.
+        max_iter: cap on sweeps.
+
+    Returns:
+        :class:`ValueBounds`.
+    """
+    reward_values = np.asarray(reward_values, dtype=float)
+    S, A, Y = m_lo.shape
+    R = reward_values.size
+    if Y != S * R:
+        raise ValueError(f"boxes over {Y} outcomes, but {S} states x {R} reward values make {S * R}")
+    terminal = np.asarray(terminal, dtype=bool)
+    # Each pair's few possible outcomes as padded lists (an outcome with m_hi = 0 can take no mass): the
+    # backup is then the sorted greedy step of the transition bounds, over outcomes instead of next states.
+    outcomes = as_successor_intervals(m_lo, m_hi)
+    stop = tol * (1.0 - gamma) / max(gamma, 1e-12)
+    sides = []
+    for maximize in (True, False):
+        V = np.zeros(S)
+        for sweep in range(1, max_iter + 1):
+            outcome_value = (reward_values[None, :] + gamma * V[:, None]).ravel()  # y = s' * R + j
+            Q = extreme_expectation(outcome_value, outcomes, maximize=maximize)
+            if separate is not None:
+                r_lo, r_hi, kernel = separate
+                other = (r_hi if maximize else r_lo) + gamma * extreme_expectation(V, kernel, maximize=maximize)
+                Q = np.minimum(Q, other) if maximize else np.maximum(Q, other)
+            Q[terminal] = 0.0
+            V_new = Q.max(axis=1)
+            change = float(np.abs(V_new - V).max())
+            V = V_new
+            if change <= stop:
+                break
+        sides.append((Q, sweep))
+    (Q_hi, n_hi), (Q_lo, n_lo) = sides
+    return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=max(n_hi, n_lo))

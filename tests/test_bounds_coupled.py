@@ -1,0 +1,207 @@
+"""Value bounds from the joint law of next state and reward: valid, never looser than the separate ones, attained, and tighter where a reward depends on an uncertain next state."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from causalnav.bounds import interval_value_iteration, model_intervals
+from causalnav.bounds.coupled import coupled_value_iteration, outcome_box, outcome_support
+from causalnav.bounds.floor import InfeasibleFloorError
+from causalnav.configio import ConfigError
+from causalnav.experiments.bounds_stage import compute_bounds
+from causalnav.experiments.config import load_run_config
+from causalnav.tabular.model import ContextualMDP, learner_optimum
+from causalnav.tabular.observational import empirical_joints, exact_joints
+from conftest import random_confounding_policy, random_contextual_mdp
+
+
+def _both(data, f=0.0, *, support="observed"):
+    """Separate and coupled value bounds from the same exact data (the coupled ones without the separate backup)."""
+    terminal = np.zeros(data.n_states, dtype=bool)
+    iv = model_intervals(data, support=support, behaviour_floor=f)
+    apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, 0.9)
+    mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support=support)
+    m_lo, m_hi = outcome_box(data.outcome_joint, mask, behaviour_floor=f, terminal=terminal)
+    return apart, coupled_value_iteration(m_lo, m_hi, data.reward_values, 0.9, terminal=terminal), (m_lo, m_hi)
+
+
+@pytest.mark.parametrize("f", [0.0, 0.05])
+def test_coupled_bounds_contain_q_star_and_are_never_looser(f):
+    rng = np.random.default_rng(7)
+    tighter = 0
+    for _ in range(40):
+        model = random_contextual_mdp(rng, S=5, A=3, U=2, R=3)
+        data = exact_joints(model, random_confounding_policy(rng, 2, 5, 3, floor=0.05), outcomes=True)
+        apart, coupled, _ = _both(data, f)
+        q_star = learner_optimum(model).Q
+        assert np.all(coupled.Q_lo <= q_star + 1e-8) and np.all(q_star <= coupled.Q_hi + 1e-8)
+        assert np.all(coupled.Q_hi <= apart.Q_hi + 1e-8) and np.all(coupled.Q_lo >= apart.Q_lo - 1e-8)
+        tighter += bool((coupled.Q_hi < apart.Q_hi - 1e-6).any() or (coupled.Q_lo > apart.Q_lo + 1e-6).any())
+    assert tighter >= 10  # the random problems' rewards depend on the next state often enough to matter
+
+
+def test_the_outcome_joint_has_the_two_joints_as_margins():
+    rng = np.random.default_rng(3)
+    model = random_contextual_mdp(rng, S=4, A=3, U=2, R=3)
+    data = exact_joints(model, random_confounding_policy(rng, 2, 4, 3), outcomes=True)
+    np.testing.assert_allclose(data.outcome_joint.sum(axis=3), data.transition_joint, atol=1e-12)
+    np.testing.assert_allclose(data.outcome_joint.sum(axis=2), data.reward_joint, atol=1e-12)
+    s = rng.integers(0, 4, 3000)
+    a, s2, r = rng.integers(0, 3, 3000), rng.integers(0, 4, 3000), rng.choice(model.reward_values, 3000)
+    emp = empirical_joints(s, a, s2, r, n_states=4, n_actions=3, reward_values=model.reward_values, outcomes=True)
+    np.testing.assert_allclose(emp.outcome_joint.sum(axis=3), emp.transition_joint, atol=1e-12)
+    np.testing.assert_allclose(emp.outcome_joint.sum(axis=2), emp.reward_joint, atol=1e-12)
+    assert exact_joints(model, random_confounding_policy(rng, 2, 4, 3)).outcome_joint is None  # only when asked for
+
+
+@pytest.mark.parametrize("f", [0.0, 0.05])
+def test_each_coupled_bound_is_an_lp_optimum_and_is_attained_by_a_model_in_the_set(f):
+    """Sharp: at the fixed point every Q bound is the LP optimum over the pair's box of joint laws, and the
+    models made of those optimal laws have V* equal to V_hi (resp. V_lo): the bounds are attained."""
+    rng = np.random.default_rng(11)
+    model = random_contextual_mdp(rng, S=4, A=2, U=2, R=3)
+    data = exact_joints(model, random_confounding_policy(rng, 2, 4, 2, floor=0.1), outcomes=True)
+    _, coupled, (m_lo, m_hi) = _both(data, f)
+    S, A, Y = m_lo.shape
+    r_of_y = np.tile(data.reward_values, S)
+    s2_of_y = np.repeat(np.arange(S), data.reward_values.size)
+    for V, Q, sign in ((coupled.V_hi, coupled.Q_hi, -1.0), (coupled.V_lo, coupled.Q_lo, 1.0)):
+        value = r_of_y + 0.9 * V[s2_of_y]
+        P, r_bar = np.zeros((S, A, S)), np.zeros((S, A))
+        for s in range(S):
+            for a in range(A):
+                res = linprog(sign * value, A_eq=np.ones((1, Y)), b_eq=[1.0], bounds=list(zip(m_lo[s, a], m_hi[s, a])), method="highs")
+                assert res.status == 0
+                assert sign * res.fun == pytest.approx(Q[s, a], abs=1e-7)
+                P[s, a] = np.bincount(s2_of_y, weights=res.x, minlength=S)
+                r_bar[s, a] = res.x @ r_of_y
+        # The member model's optimal values, by plain value iteration.
+        W = np.zeros(S)
+        for _ in range(2000):
+            W = (r_bar + 0.9 * P @ W).max(axis=1)
+        np.testing.assert_allclose(W, V, atol=1e-7)
+
+
+def _stochastic_goal_entry() -> ContextualMDP:
+    """Three states, two actions, two equally likely contexts, gamma = 0.9.
+
+    State 0: action 0 ("try") enters the goal (state 1, reward 10) under context 0 and falls
+    into state 2 (reward 0) under context 1; action 1 stays at 0 (reward 0). State 1 is the
+    absorbing goal. State 2 pays 1 per step for ever, so V(2) = 10.
+    """
+    U, S, A = 2, 3, 2
+    values = np.array([0.0, 1.0, 10.0])
+    P = np.zeros((U, S, A, S))
+    rewards = np.zeros((U, S, A, S, 3))
+    P[0, 0, 0, 1] = P[1, 0, 0, 2] = 1.0
+    rewards[0, 0, 0, 1, 2] = rewards[1, 0, 0, 2, 0] = 1.0
+    P[:, 0, 1, 0] = 1.0
+    rewards[:, 0, 1, 0, 0] = 1.0
+    P[:, 1, :, 1] = 1.0
+    rewards[:, 1, :, 1, 0] = 1.0
+    P[:, 2, :, 2] = 1.0
+    rewards[:, 2, :, 2, 1] = 1.0
+    rewards[..., 0] += (rewards.sum(-1) == 0)  # unreachable successors: any law, here reward 0
+    return ContextualMDP(P=P, reward_values=values, reward_probs=rewards, rho=np.array([0.5, 0.5]), start=np.array([1.0, 0, 0]),
+                         gamma=0.9, absorbing=np.array([False, True, False]))
+
+
+def _confounded_demonstrator() -> np.ndarray:
+    """Tries at state 0 with probability 0.9 under context 0 (where trying pays) and 0.1 under context 1."""
+    pi = np.full((2, 3, 2), 0.5)
+    pi[0, 0] = [0.9, 0.1]
+    pi[1, 0] = [0.1, 0.9]
+    return pi
+
+
+def test_a_reward_that_depends_on_an_uncertain_next_state_is_bounded_tighter():
+    """The analytic answer. Observed at state 0: P(try, goal, 10) = 0.45, P(try, state 2, 0) = 0.05, P(try) = 0.5.
+
+    Apart: r_hi = 0.45 * 10 + 0.5 * 10 = 9.5 (the unexplained half gets the payout) and
+    max p . V = 0.55 * V(2) = 5.5 (the same half goes to state 2), so Q_hi = 9.5 + 0.9 * 5.5 = 14.45.
+    Coupled: the outcomes are worth 10 (goal) and 0 + 0.9 * 10 = 9 (state 2), and the unexplained half
+    goes to the better one: Q_hi = 0.95 * 10 + 0.05 * 9 = 9.95. Below, apart: r_lo = 0.45 * 10 = 4.5 and
+    min p . V = 0.05 * 10 = 0.5 (the half goes to the goal, worth 0 after its payout), Q_lo = 4.5 + 0.45 = 4.95;
+    coupled: the half goes to state 2, Q_lo = 0.45 * 10 + 0.55 * 9 = 9.45. Q* = 0.5 * 10 + 0.5 * 9 = 9.5.
+    The interval shrinks from 9.5 wide to 0.5.
+    """
+    model = _stochastic_goal_entry()
+    data = exact_joints(model, _confounded_demonstrator(), outcomes=True)
+    terminal = model.absorbing
+    iv = model_intervals(data, terminal=terminal)
+    apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, 0.9)
+    mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+    coupled = coupled_value_iteration(*outcome_box(data.outcome_joint, mask, terminal=terminal), data.reward_values, 0.9, terminal=terminal)
+    assert apart.Q_hi[0, 0] == pytest.approx(14.45) and coupled.Q_hi[0, 0] == pytest.approx(9.95)
+    assert apart.Q_lo[0, 0] == pytest.approx(4.95) and coupled.Q_lo[0, 0] == pytest.approx(9.45)
+    assert learner_optimum(model).Q[0, 0] == pytest.approx(9.5)
+    assert coupled.V_hi[0] == pytest.approx(9.95) and apart.V_hi[0] == pytest.approx(14.45)
+
+
+def test_finite_sample_coupled_bounds_cover_q_star_and_shrink_to_the_exact_ones():
+    model = _stochastic_goal_entry()
+    pi = _confounded_demonstrator()
+    exact = exact_joints(model, pi, outcomes=True)
+    _, sharp, _ = _both(exact)
+    q_star = learner_optimum(model).Q
+    widths = []
+    for n, seed in [(n, seed) for n in (200, 20_000) for seed in range(10)]:
+        rng = np.random.default_rng([seed, n])
+        # Independent (state, context) draws at the two live states, each record's context hidden.
+        s = rng.choice([0, 2], size=n)
+        u = rng.integers(0, 2, n)
+        a = (rng.random(n) >= pi[u, s, 0]).astype(int)
+        # Given the context, the toy's moves and payouts are deterministic.
+        s2 = model.P[u, s, a].argmax(-1)
+        r = model.reward_values[model.reward_probs[u, s, a, s2].argmax(-1)]
+        data = empirical_joints(s, a, s2, r, n_states=3, n_actions=2, reward_values=model.reward_values, outcomes=True)
+        terminal = model.absorbing
+        iv = model_intervals(data, terminal=terminal, delta=0.05)
+        mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+        box = outcome_box(data.outcome_joint, mask, counts=data.counts, level=0.05 / 3, terminal=terminal)
+        vb = coupled_value_iteration(*box, data.reward_values, 0.9, terminal=terminal)
+        live = ~terminal
+        assert np.all(vb.Q_lo[live] <= q_star[live] + 1e-9) and np.all(q_star[live] <= vb.Q_hi[live] + 1e-9)
+        widths.append((n, vb.Q_hi[0, 0] - vb.Q_lo[0, 0]))
+    small = np.mean([w for n, w in widths if n == 200])
+    large = np.mean([w for n, w in widths if n == 20_000])
+    assert large < small and large == pytest.approx(sharp.Q_hi[0, 0] - sharp.Q_lo[0, 0], abs=0.15)
+
+
+@pytest.mark.parametrize("name", ["paper-reward", "paper-transition", "paper-reward-floor"])
+def test_in_the_paper_scenarios_coupling_changes_nothing(name):
+    """In the paper's scenarios no pair has both an uncertain reward and an uncertain next state, so the joint's
+    bounds are the separate ones (the measured fact behind the README's 'sharp')."""
+    cfg = load_run_config(name)
+    coupled_cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True))
+    apart, coupled = compute_bounds(cfg).values, compute_bounds(coupled_cfg).values
+    np.testing.assert_allclose(coupled.Q_hi, apart.Q_hi, atol=1e-8)
+    np.testing.assert_allclose(coupled.Q_lo, apart.Q_lo, atol=1e-8)
+
+
+def test_the_pipeline_refuses_what_the_coupled_bounds_cannot_take():
+    with pytest.raises(ValueError, match=r"couple_outcomes needs bounds.method = 'closed_form'"):
+        dataclasses.replace(load_run_config("paper-reward").bounds, method="lp", couple_outcomes=True)
+    cfg = load_run_config("maze-100")
+    with pytest.raises(ConfigError, match=r"couple_outcomes needs a dense joint, but the arena's 5258 free cells .*set it to false"):
+        compute_bounds(dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True)))
+
+
+def test_a_floor_the_joint_contradicts_names_the_state_and_action():
+    model = _stochastic_goal_entry()
+    pi = _confounded_demonstrator()
+    pi[:, 0] = [0.05, 0.95]  # every context tries at state 0 with probability 0.05, below a floor of 0.1
+    data = exact_joints(model, pi, outcomes=True)
+    iv = model_intervals(data, terminal=model.absorbing)
+    mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+    with pytest.raises(InfeasibleFloorError, match=r"state 0, action index 0: .*P\(a \| s\) = 0.05, below the behaviour floor 0.1") as err:
+        outcome_box(data.outcome_joint, mask, behaviour_floor=0.1, terminal=model.absorbing)
+    assert (err.value.state, err.value.action) == (0, 0)
+    # Played exactly at the floor 0.05, trying is point-identified: Q_lo = Q_hi = Q* = 0.5 * 10 + 0.5 * 9.
+    box = outcome_box(data.outcome_joint, mask, behaviour_floor=0.05, terminal=model.absorbing)
+    vb = coupled_value_iteration(*box, data.reward_values, 0.9, terminal=model.absorbing)
+    assert vb.Q_lo[0, 0] == pytest.approx(9.5) and vb.Q_hi[0, 0] == pytest.approx(9.5)
