@@ -1,0 +1,120 @@
+"""What bounding the next state and the reward as one outcome buys: the start state's value interval, apart and coupled.
+
+Three kinds of problem:
+
+- the shipped scenarios: the paper's two (exact joints) and the two MuJoCo configs (a dataset
+  from the simulator's demonstrator, as ``causalnav collect CONFIG --source mujoco`` writes it,
+  plug-in and at ``delta = 0.05``), each with and without the shipped floor ``f = 0.1``;
+- random confounded contextual MDPs (the test helpers' generator; exact joints), whose rewards
+  depend on the next state;
+- the toy of ``tests/test_bounds_coupled.py``, where entering the goal is uncertain.
+
+Run: ``python benchmarks/coupled_outcomes.py [--random 200]`` (about a minute on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from causalnav.bounds import interval_value_iteration, model_intervals  # noqa: E402
+from causalnav.bounds.coupled import coupled_value_iteration, outcome_box, outcome_support  # noqa: E402
+from causalnav.configio import ConfigError  # noqa: E402
+from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds  # noqa: E402
+from causalnav.experiments.config import load_run_config  # noqa: E402
+from causalnav.experiments.dataset_io import collect_demonstrator  # noqa: E402
+from causalnav.tabular.demonstrator import demonstrator_policy  # noqa: E402
+from causalnav.tabular.observational import empirical_joints, exact_joints  # noqa: E402
+from causalnav.tabular.scenario import build_model  # noqa: E402
+
+
+def _coupled(cfg):
+    return dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True))
+
+
+def _row(name: str, data: str, apart, coupled, s0: int) -> str:
+    w0, w1 = apart.V_hi[s0] - apart.V_lo[s0], coupled.V_hi[s0] - coupled.V_lo[s0]
+    change = 100 * (w1 / w0 - 1)
+    change = 0.0 if abs(change) < 0.05 else change  # rounding, not a change
+    moved = int(np.sum(np.abs(coupled.Q_hi - apart.Q_hi) > 1e-9) + np.sum(np.abs(coupled.Q_lo - apart.Q_lo) > 1e-9))
+    return (f"| {name} | {data} | [{apart.V_lo[s0]:.4f}, {apart.V_hi[s0]:.4f}] | [{coupled.V_lo[s0]:.4f}, {coupled.V_hi[s0]:.4f}] "
+            f"| {change:+.1f} % | {moved} |")
+
+
+def shipped(episodes: int) -> list[str]:
+    rows = []
+    for name in ("paper-reward", "paper-transition", "paper-reward-floor", "paper-transition-floor"):
+        cfg = load_run_config(name)
+        a, c = compute_bounds(cfg), compute_bounds(_coupled(cfg))
+        rows.append(_row(name, "exact", a.values, c.values, a.scenario.start_state))
+    for name in ("mujoco-wind", "mujoco-lighting"):
+        cfg = load_run_config(name)
+        scenario = build_model(cfg.scenario)
+        col = collect_demonstrator(cfg, scenario, source="mujoco", episodes=episodes, episode_length=cfg.bounds.episode_length,
+                                   mode=cfg.bounds.collection, seed=cfg.seed)
+        recs, m = col.records, scenario.model
+        data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
+                                reward_values=m.reward_values, outcomes=True)
+        policy = demonstrator_policy(scenario, cfg.demonstrator)
+        for floor in (0.0, 0.1):
+            for delta in (None, 0.05):
+                c = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, data="sampled", delta=delta, behaviour_floor=floor))
+                label = f"{len(recs)} simulator records, {'plug-in' if delta is None else 'delta = 0.05'}, f = {floor}"
+                try:
+                    a, b = bounds_from_data(c, scenario, policy, data), bounds_from_data(_coupled(c), scenario, policy, data)
+                except ConfigError:  # plug-in frequencies below the true floor: contradicted, as causalnav bounds says
+                    rows.append(f"| {name} | {label} | floor contradicted by the plug-in frequencies | | | |")
+                    continue
+                rows.append(_row(name, label, a.values, b.values, scenario.start_state))
+    return rows
+
+
+def random_problems(count: int) -> list[str]:
+    from conftest import random_confounding_policy, random_contextual_mdp
+
+    rng = np.random.default_rng(2026)
+    cuts: dict[float, list[float]] = {0.0: [], 0.05: []}
+    for _ in range(count):
+        model = random_contextual_mdp(rng, S=6, A=3, U=2, R=3)
+        data = exact_joints(model, random_confounding_policy(rng, 2, 6, 3, floor=0.05), outcomes=True)
+        terminal = np.zeros(6, dtype=bool)
+        for f in cuts:
+            iv = model_intervals(data, behaviour_floor=f)
+            apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, model.gamma)
+            mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+            box = outcome_box(data.outcome_joint, mask, behaviour_floor=f, terminal=terminal)
+            coupled = coupled_value_iteration(*box, data.reward_values, model.gamma, terminal=terminal)
+            cuts[f].append(1 - (coupled.V_hi[0] - coupled.V_lo[0]) / (apart.V_hi[0] - apart.V_lo[0]))
+    rows = []
+    for f, c in cuts.items():
+        c = np.asarray(c)
+        rows.append(f"| f = {f} | {count} | {100 * np.median(c):.1f} % | {100 * c.mean():.1f} % | {100 * c.max():.1f} % | "
+                    f"{100 * np.mean(c > 0.01):.0f} % | {c.min():.1e} |")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--random", type=int, default=200, help="random problems to draw")
+    p.add_argument("--episodes", type=int, default=1000, help="simulator demonstrator episodes per MuJoCo config")
+    args = p.parse_args(argv)
+    print("| scenario | data | apart | coupled | width | Q bounds moved |")
+    print("| --- | --- | --- | --- | ---: | ---: |")
+    for row in shipped(args.episodes):
+        print(row, flush=True)
+    print()
+    print("| random problems (S = 6, A = 3, exact) | drawn | median width cut | mean | max | share cut > 1 % | least cut (a fraction) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for row in random_problems(args.random):
+        print(row, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
