@@ -121,6 +121,13 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "the live progress streams the per-episode gap, not the cumulative regret": (
         "causalnav/experiments/recording.py", "        regret = np.cumsum(self._v_star - pv)", "        regret = self._v_star - pv",
         ["tests/test_rerun.py"]),
+    # The coupled bounds: an observed pair's support widened to every combination, and the joint's share of delta.
+    "coupled bounds pair every seen next state with every seen reward": (
+        "causalnav/bounds/coupled.py", "    return np.where(widened[:, :, None, None], product, seen & transition_allowed[..., None])",
+        "    return product", ["tests/test_bounds_coupled.py"]),
+    "coupled bounds take the whole delta for the joint": (
+        "causalnav/experiments/bounds_stage.py", "delta = b.delta * 2.0 / 3.0 if b.couple_outcomes", "delta = b.delta * 1.0 if b.couple_outcomes",
+        ["tests/test_bounds_coupled.py", "tests/test_trials.py"]),
 }
 
 

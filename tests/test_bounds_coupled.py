@@ -205,3 +205,34 @@ def test_a_floor_the_joint_contradicts_names_the_state_and_action():
     box = outcome_box(data.outcome_joint, mask, behaviour_floor=0.05, terminal=model.absorbing)
     vb = coupled_value_iteration(*box, data.reward_values, 0.9, terminal=model.absorbing)
     assert vb.Q_lo[0, 0] == pytest.approx(9.5) and vb.Q_hi[0, 0] == pytest.approx(9.5)
+
+
+def test_with_finite_samples_the_three_families_share_delta():
+    """Rewards and transitions get 2/3 of delta (delta / (3 S) per state each) and the joint delta / (3 S) per state,
+    so that all bounds hold together with probability 1 - delta; the value bounds are never looser than the
+    separate ones at the same levels."""
+    from causalnav.bounds.value import as_successor_intervals
+    from causalnav.experiments.bounds_stage import bounds_from_data
+    from causalnav.tabular.demonstrator import collect, demonstrator_policy
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config("paper-reward")
+    cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, data="sampled", delta=0.06, couple_outcomes=True))
+    scenario = build_model(cfg.scenario)
+    m = scenario.model
+    policy = demonstrator_policy(scenario, cfg.demonstrator)
+    recs = collect(scenario, policy, episodes=40, episode_length=50, rng=np.random.default_rng(5), mode="independent")
+    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
+                            reward_values=m.reward_values, outcomes=True)
+    got = bounds_from_data(cfg, scenario, policy, data)
+    iv = model_intervals(data, delta=0.04, terminal=m.absorbing)
+    for name in ("r_lo", "r_hi", "p_lo", "p_hi"):
+        np.testing.assert_array_equal(getattr(got.intervals, name), getattr(iv, name))
+    mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+    box = outcome_box(data.outcome_joint, mask, counts=data.counts, level=0.06 / (3 * m.n_states), terminal=m.absorbing)
+    kernel = as_successor_intervals(iv.p_lo, iv.p_hi)
+    want = coupled_value_iteration(*box, m.reward_values, m.gamma, terminal=m.absorbing, separate=(iv.r_lo, iv.r_hi, kernel))
+    np.testing.assert_allclose(got.values.Q_hi, want.Q_hi, atol=1e-9)
+    np.testing.assert_allclose(got.values.Q_lo, want.Q_lo, atol=1e-9)
+    apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, m.gamma)
+    assert np.all(got.values.Q_hi <= apart.Q_hi + 1e-8) and np.all(got.values.Q_lo >= apart.Q_lo - 1e-8)
