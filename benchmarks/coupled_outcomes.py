@@ -4,7 +4,8 @@ Three kinds of problem:
 
 - the shipped scenarios: the paper's two (exact joints) and the two MuJoCo configs (a dataset
   from the simulator's demonstrator, as ``causalnav collect CONFIG --source mujoco`` writes it,
-  plug-in and at ``delta = 0.05``), each with and without the shipped floor ``f = 0.1``;
+  plug-in and at ``delta = 0.05``), each with and without the shipped floor ``f = 0.1``, and
+  mujoco-wind with its wind moved below the goals (:func:`wind_below_the_goals`);
 - random confounded contextual MDPs (the test helpers' generator; exact joints), whose rewards
   depend on the next state;
 - the toy of ``tests/test_bounds_coupled.py``, where entering the goal is uncertain.
@@ -30,6 +31,7 @@ from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds 
 from causalnav.experiments.config import load_run_config  # noqa: E402
 from causalnav.experiments.dataset_io import collect_demonstrator  # noqa: E402
 from causalnav.tabular.demonstrator import demonstrator_policy  # noqa: E402
+from causalnav.tabular.model import learner_optimum  # noqa: E402
 from causalnav.tabular.observational import empirical_joints, exact_joints  # noqa: E402
 from causalnav.tabular.scenario import build_model  # noqa: E402
 
@@ -38,13 +40,39 @@ def _coupled(cfg):
     return dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True))
 
 
-def _row(name: str, data: str, apart, coupled, s0: int) -> str:
+def _row(name: str, data: str, apart, coupled, s0: int, v_star: float) -> str:
     w0, w1 = apart.V_hi[s0] - apart.V_lo[s0], coupled.V_hi[s0] - coupled.V_lo[s0]
     change = 100 * (w1 / w0 - 1)
     change = 0.0 if abs(change) < 0.05 else change  # rounding, not a change
     moved = int(np.sum(np.abs(coupled.Q_hi - apart.Q_hi) > 1e-9) + np.sum(np.abs(coupled.Q_lo - apart.Q_lo) > 1e-9))
     return (f"| {name} | {data} | [{apart.V_lo[s0]:.4f}, {apart.V_hi[s0]:.4f}] | [{coupled.V_lo[s0]:.4f}, {coupled.V_hi[s0]:.4f}] "
-            f"| {change:+.1f} % | {moved} |")
+            f"| {change:+.1f} % | {moved} | {v_star:.4f} | {_inside(apart, v_star, s0)} / {_inside(coupled, v_star, s0)} |")
+
+
+def _inside(vb, v_star: float, s0: int) -> str:
+    return "yes" if vb.V_lo[s0] - 1e-9 <= v_star <= vb.V_hi[s0] + 1e-9 else "NO"
+
+
+def _lifted_v_star(cfg, name: str) -> float:
+    """``V*(s0)`` of the simulator's Monte Carlo lifted model (ground truth; about 5 s)."""
+    import tempfile
+
+    from causalnav.experiments.simulate import SimWorld, lift
+
+    with tempfile.TemporaryDirectory() as work:
+        lifted = lift(cfg, SimWorld.build(cfg, name), Path(work), show_progress=False, log=lambda msg: None)
+    return float(learner_optimum(lifted.scenario.model).V[lifted.scenario.start_state])
+
+
+def wind_below_the_goals():
+    """mujoco-wind with its two wind cells moved to the cells below the goals, [0, 3] and [4, 3] (not a shipped config).
+
+    A climb into a goal then succeeds or is blown back with a context-dependent probability, so the
+    payout depends on an uncertain next state: the case coupling is for.
+    """
+    cfg = load_run_config("mujoco-wind")
+    wind = tuple(dataclasses.replace(w, cell=(w.cell[0], 3)) for w in cfg.mujoco.wind)
+    return dataclasses.replace(cfg, mujoco=dataclasses.replace(cfg.mujoco, wind=wind))
 
 
 def shipped(episodes: int) -> list[str]:
@@ -52,9 +80,13 @@ def shipped(episodes: int) -> list[str]:
     for name in ("paper-reward", "paper-transition", "paper-reward-floor", "paper-transition-floor"):
         cfg = load_run_config(name)
         a, c = compute_bounds(cfg), compute_bounds(_coupled(cfg))
-        rows.append(_row(name, "exact", a.values, c.values, a.scenario.start_state))
-    for name in ("mujoco-wind", "mujoco-lighting"):
-        cfg = load_run_config(name)
+        rows.append(_row(name, "exact", a.values, c.values, a.scenario.start_state, float(a.optimum.V[a.scenario.start_state])))
+    below = wind_below_the_goals()
+    observed_only = dataclasses.replace(below, bounds=dataclasses.replace(below.bounds, support_radius=None))
+    for name, cfg in (("mujoco-wind", load_run_config("mujoco-wind")), ("mujoco-lighting", load_run_config("mujoco-lighting")),
+                      ("mujoco-wind, wind below the goals", below),
+                      ("the same, observed next states only (no support_radius)", observed_only)):
+        v_star = _lifted_v_star(cfg, name)
         scenario = build_model(cfg.scenario)
         col = collect_demonstrator(cfg, scenario, source="mujoco", episodes=episodes, episode_length=cfg.bounds.episode_length,
                                    mode=cfg.bounds.collection, seed=cfg.seed)
@@ -69,9 +101,9 @@ def shipped(episodes: int) -> list[str]:
                 try:
                     a, b = bounds_from_data(c, scenario, policy, data), bounds_from_data(_coupled(c), scenario, policy, data)
                 except ConfigError:  # plug-in frequencies below the true floor: contradicted, as causalnav bounds says
-                    rows.append(f"| {name} | {label} | floor contradicted by the plug-in frequencies | | | |")
+                    rows.append(f"| {name} | {label} | floor contradicted by the plug-in frequencies | | | | | |")
                     continue
-                rows.append(_row(name, label, a.values, b.values, scenario.start_state))
+                rows.append(_row(name, label, a.values, b.values, scenario.start_state, v_star))
     return rows
 
 
@@ -104,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--random", type=int, default=200, help="random problems to draw")
     p.add_argument("--episodes", type=int, default=1000, help="simulator demonstrator episodes per MuJoCo config")
     args = p.parse_args(argv)
-    print("| scenario | data | apart | coupled | width | Q bounds moved |")
-    print("| --- | --- | --- | --- | ---: | ---: |")
+    print("| scenario | data | apart | coupled | width | Q bounds moved | V*(s0) | inside, apart / coupled |")
+    print("| --- | --- | --- | --- | ---: | ---: | ---: | --- |")
     for row in shipped(args.episodes):
         print(row, flush=True)
     print()

@@ -36,10 +36,10 @@ separate bound, a valid bound on the same event, so the result is never looser t
 
 Supports: with ``support = "observed"`` the outcomes allowed under ``do(a)`` are the
 ``(s', r)`` seen together at ``(s, a)``, the same assumption as for each margin (every
-action has positive probability under every context), except where the transition support
-allows a next state never seen at the pair (prior knowledge, or a pair without records):
-there every allowed next state goes with every allowed reward. With ``"global"`` every
-allowed next state goes with every reward value.
+action has positive probability under every context), and where the transition support
+allows a next state never seen at the pair (prior knowledge, or a pair without records),
+that next state with every reward allowed at the pair. With ``"global"`` every allowed
+next state goes with every reward value.
 
 Dense arrays only: the joint has ``S * A * S * R`` entries.
 """
@@ -79,9 +79,10 @@ def outcome_support(
     product = transition_allowed[..., None] & rewards[:, :, None, :]
     if support == "global":
         return product
-    # Where the allowed next states are exactly the observed ones, the observed pairs (s', r) are the support.
-    widened = (transition_allowed & ~seen.any(axis=3)).any(axis=2)  # (S, A)
-    return np.where(widened[:, :, None, None], product, seen & transition_allowed[..., None])
+    # A next state seen at the pair keeps the rewards seen with it; one allowed but never seen there
+    # (prior knowledge, or a pair without records) may come with any reward allowed at the pair.
+    unseen_successor = transition_allowed & ~seen.any(axis=3)  # (S, A, S)
+    return (seen & transition_allowed[..., None]) | (product & unseen_successor[..., None])
 
 
 def outcome_box(
