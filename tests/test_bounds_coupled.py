@@ -236,3 +236,22 @@ def test_with_finite_samples_the_three_families_share_delta():
     np.testing.assert_allclose(got.values.Q_lo, want.Q_lo, atol=1e-9)
     apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, m.gamma)
     assert np.all(got.values.Q_hi <= apart.Q_hi + 1e-8) and np.all(got.values.Q_lo >= apart.Q_lo - 1e-8)
+
+
+def test_the_joint_support_keeps_what_was_seen_together_and_widens_only_new_next_states():
+    """One state, one action seen going to state 1 with reward index 2 and to state 2 with reward index 0;
+    prior knowledge also allows state 0. A second action was never played."""
+    joint = np.zeros((1, 2, 3, 3))
+    joint[0, 0, 1, 2], joint[0, 0, 2, 0] = 0.6, 0.4
+    allowed = np.zeros((1, 2, 3), dtype=bool)
+    allowed[0, 0] = [True, True, True]  # state 0 allowed, never seen at the pair
+    allowed[0, 1] = [False, True, True]  # the unplayed action: where its moves may go
+    mask = outcome_support(joint, allowed, support="observed")
+    want = np.zeros((3, 3), dtype=bool)
+    want[1, 2] = want[2, 0] = True  # seen together: only those combinations
+    want[0, [0, 2]] = True  # the new next state: any reward seen at the pair
+    np.testing.assert_array_equal(mask[0, 0], want)
+    np.testing.assert_array_equal(mask[0, 1], np.array([[False] * 3, [True] * 3, [True] * 3]))  # no record: any reward
+    wide = outcome_support(joint, allowed, support="global")
+    np.testing.assert_array_equal(wide[0, 0], np.ones((3, 3), dtype=bool))
+    np.testing.assert_array_equal(wide[0, 1], mask[0, 1])
