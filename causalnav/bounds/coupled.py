@@ -123,8 +123,10 @@ def outcome_box(
         c = 1.0 - (A - 1) * f
         live = visited & flat.any(axis=(1, 2))
         bad = live & ((U.sum(axis=2) < f - 1e-9) | (L.sum(axis=2) > c + 1e-9)).any(axis=1)
-        for s in np.flatnonzero(bad)[:1]:  # the first, with the per-state message
-            interventional_box(L[s], U[s], flat[s], f, plug_in=joint[s], finite=finite, state=int(s))
+        if bad.any():  # the first such state, with the per-state message (interventional_box raises it)
+            s = int(np.flatnonzero(bad)[0])
+            interventional_box(L[s], U[s], flat[s], f, plug_in=joint[s], finite=finite, state=s)
+            raise AssertionError(f"state {s}: the joint's floor check and the per-state one disagree")  # pragma: no cover
     m_lo, m_hi = interventional_ends(L, U, flat, f)
     # A state without records: any law on the support (the floor says nothing about unseen data).
     m_lo[~visited] = 0.0
