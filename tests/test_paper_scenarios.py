@@ -81,3 +81,18 @@ def test_tables_cli_prints_one_json_object(tables):
         assert {"scenario", "reading", "state", "action", "true", "naive", "lower", "upper", "paper", "matches_paper"} <= set(row)
         assert set(row["paper"]) == {"true", "naive", "lower", "upper"}
     assert all("next_state" in r for r in data["table2"])
+
+
+def test_two_configs_of_one_scenario_each_keep_their_rows(capsys):
+    """`causalnav tables --config paper-reward --config paper-reward-floor`: both value lines and both Table 1
+    blocks (before, the second config's values overwrote the first's, which share the scenario's name)."""
+    from causalnav.cli import main
+
+    assert main(["tables", "--config", "paper-reward", "--config", "paper-reward-floor", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out["values"]) == ["paper-reward", "paper-reward-floor"]
+    lo, hi = out["values"]["paper-reward"]["value_bounds"]
+    lo_f, hi_f = out["values"]["paper-reward-floor"]["value_bounds"]
+    assert lo < lo_f <= hi_f < hi  # the floor's interval lies strictly inside
+    rows = {name: [r for r in out["table1"] if r["scenario"] == name] for name in out["values"]}
+    assert len(rows["paper-reward"]) == len(rows["paper-reward-floor"]) == 4

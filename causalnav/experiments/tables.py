@@ -72,10 +72,15 @@ def scenario_values(result: BoundsResult, config: RunConfig) -> dict[str, Any]:
     }
 
 
-def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = None) -> dict[str, Any]:
-    """The ``--json`` object: ``table1`` / ``table2`` rows and per-scenario value bounds.
+def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = None,
+                 names: list[str] | None = None) -> dict[str, Any]:
+    """The ``--json`` object: ``table1`` / ``table2`` rows and per-config value bounds.
 
-    Each row: ``scenario`` and ``reading`` (the config's scenario name and its
+    ``names`` label the configs (``causalnav tables`` passes the names it was given, so that two
+    configs of one scenario, say with and without a floor, each keep their rows); by default
+    each config is labelled by its scenario's name.
+
+    Each row: ``scenario`` and ``reading`` (the config's label and its
     ``paper.reading``: which reading of the paper the row comes from), ``state`` [x, y],
     ``action`` 1-4, ``next_state`` (table2 only), ``true``,
     ``naive``, ``lower``, ``upper``, ``paper`` (the printed four), ``matches_paper`` (all
@@ -84,8 +89,11 @@ def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = 
     """
     out: dict[str, Any] = {"table1": [], "table2": [], "values": {}}
     results = results or [compute_bounds(c) for c in configs]
-    for config, result in zip(configs, results):
-        out["values"][config.scenario.name] = scenario_values(result, config)
+    labels = names or [c.scenario.name for c in configs]
+    if len(set(labels)) < len(labels):
+        raise ValueError(f"two configs share the label {next(x for x in labels if labels.count(x) > 1)!r}; give each once")
+    for label, config, result in zip(labels, configs, results):
+        out["values"][label] = scenario_values(result, config)
         table = config.paper
         if table is None:
             continue
@@ -94,7 +102,7 @@ def build_tables(configs: list[RunConfig], results: list[BoundsResult] | None = 
             k = result.scenario.state(row.next_state) if row.next_state is not None else None
             ours = {key: float(v) for key, v in _row_values(result, table.quantity, s, row.action - 1, k).items()}
             paper = {"true": row.true, "naive": row.naive, "lower": row.lower, "upper": row.upper}
-            entry: dict[str, Any] = {"scenario": config.scenario.name, "reading": table.reading,
+            entry: dict[str, Any] = {"scenario": label, "reading": table.reading,
                                      "state": list(row.state), "action": row.action}
             if table.quantity == "transition":
                 entry["next_state"] = list(row.next_state)
@@ -149,7 +157,8 @@ def render_text(tables: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    configs = [load_run_config(name) for name in configs_of(args)]
+    names = list(dict.fromkeys(configs_of(args)))  # a config given twice is shown once
+    configs = [load_run_config(name) for name in names]
     if args.method is not None:
         from causalnav.errors import UserError
 
@@ -157,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
             configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method=args.method)) for c in configs]
         except ValueError as exc:
             raise UserError(f"--method {args.method}: {exc}") from None
-    tables = build_tables(configs)
+    tables = build_tables(configs, names=names)
     if args.json:
         print(json.dumps(tables, indent=2))
     else:
