@@ -255,3 +255,16 @@ def test_the_joint_support_keeps_what_was_seen_together_and_widens_only_new_next
     wide = outcome_support(joint, allowed, support="global")
     np.testing.assert_array_equal(wide[0, 0], np.ones((3, 3), dtype=bool))
     np.testing.assert_array_equal(wide[0, 1], mask[0, 1])
+
+
+def test_where_the_climbs_into_the_goals_depend_on_the_context_coupling_tightens_and_keeps_q_star():
+    """paper-goal-slips: the payout depends on the uncertain next state, so the coupled config's bounds are
+    narrower (exact data), and both contain Q* at every pair."""
+    apart, coupled = compute_bounds(load_run_config("paper-goal-slips")), compute_bounds(load_run_config("paper-goal-slips-coupled"))
+    s0 = apart.scenario.start_state
+    q_star = apart.optimum.Q
+    for vb in (apart.values, coupled.values):
+        assert np.all(vb.Q_lo <= q_star + 1e-8) and np.all(q_star <= vb.Q_hi + 1e-8)
+    assert np.all(coupled.values.Q_hi <= apart.values.Q_hi + 1e-8) and np.all(coupled.values.Q_lo >= apart.values.Q_lo - 1e-8)
+    width = lambda vb: vb.V_hi[s0] - vb.V_lo[s0]  # noqa: E731
+    assert width(coupled.values) < 0.5 * width(apart.values)
