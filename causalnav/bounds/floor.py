@@ -202,19 +202,17 @@ def interventional_box(
         advice += ", or, for records sampled from the demonstrator, ask for finite-sample bounds (bounds.delta)"
     # Of several actions that contradict the floor, the one furthest past it is named: it sets f_max.
     below = np.flatnonzero(p_hi < f - _TOL)
-    if below.size:
-        a = int(below[np.argmin(p_hi[below])])
-        bound = f" (upper confidence bound {p_hi[a]:.4g})" if finite else ""
-        reason = (f"the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, "
-                  f"below the behaviour floor {f:.4g} {slack}; {advice}")
-        raise InfeasibleFloorError(f"{_where(state, a)}: {reason}", action=a, state=state, p_action=float(p_hat[a]),
-                                   floor=f, reason=reason)
     above = np.flatnonzero(p_lo > c + _TOL)
-    if above.size:
-        a = int(above[np.argmax(p_lo[above])])
-        bound = f" (lower confidence bound {p_lo[a]:.4g})" if finite else ""
-        reason = (f"the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, "
-                  f"above 1 - (A - 1) f = {c:.4g}, so the other actions together fall below their floors {slack}; {advice}")
+    if below.size or above.size:
+        if below.size:
+            a = int(below[np.argmin(p_hi[below])])
+            bound = f" (upper confidence bound {p_hi[a]:.4g})" if finite else ""
+            where = f"below the behaviour floor {f:.4g}"
+        else:
+            a = int(above[np.argmax(p_lo[above])])
+            bound = f" (lower confidence bound {p_lo[a]:.4g})" if finite else ""
+            where = f"above 1 - (A - 1) f = {c:.4g}, so the other actions together fall below their floors"
+        reason = f"the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, {where} {slack}; {advice}"
         raise InfeasibleFloorError(f"{_where(state, a)}: {reason}", action=a, state=state, p_action=float(p_hat[a]),
                                    floor=f, reason=reason)
     return m_lo, m_hi
