@@ -520,3 +520,38 @@ def test_the_bounds_command_says_what_the_floor_buys_on_the_same_data(tmp_path, 
     assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--out", str(tmp_path / "plain.json")]) == 0
     plain = json.loads((tmp_path / "plain.json").read_text())
     assert "value_bounds_without_floor" not in plain and plain["value_bounds"] == pytest.approx([lo0, hi0])
+
+
+def test_the_finite_sample_box_spends_delta_over_the_supports_cells_by_the_exact_clopper_pearson_bound():
+    """Each support cell's one-sided Clopper-Pearson bounds at level delta / (2 |support|): the union bound over the
+    cells' two sides holds the box with probability 1 - delta. Checked against scipy's beta quantiles directly."""
+    from scipy import stats
+
+    mask = np.array([[True, True, False], [True, False, True]])
+    n, delta = 40, 0.1
+    counts = np.array([[6, 10, 0], [20, 0, 4]])
+    L, U = joint_box(counts / n, mask, n=n, delta=delta)
+    level = delta / (2 * mask.sum())
+    for (a, y), k in np.ndenumerate(counts):
+        if not mask[a, y]:
+            assert L[a, y] == U[a, y] == 0.0
+            continue
+        assert L[a, y] == pytest.approx(stats.beta.ppf(level, k, n - k + 1) if k > 0 else 0.0, rel=1e-12)
+        assert U[a, y] == pytest.approx(stats.beta.ppf(1 - level, k + 1, n - k), rel=1e-12)
+    # Leading axes: one count per state, each state's level from its own support.
+    L2, U2 = joint_box(np.stack([counts / n, counts / n]), np.stack([mask, mask]), n=np.array([n, n]), delta=delta)
+    np.testing.assert_allclose(L2[1], L) and np.testing.assert_allclose(U2[1], U)
+
+
+def test_a_directly_refused_box_names_the_state_and_its_midpoint_frequency():
+    """Without a plug-in joint, the message's P(a | s) is the box's midpoint; the error carries the state it was given."""
+    mask = np.ones((2, 1), dtype=bool)
+    lo, hi = np.array([[0.02], [0.7]]), np.array([[0.06], [0.9]])
+    with pytest.raises(InfeasibleFloorError, match=r"^state 7, action index 0: .*P\(a \| s\) = 0.04 \(upper confidence bound 0.06\), "
+                                                   r"below the behaviour floor 0.1 beyond sampling error; the data admit a floor of at most 0.06\b") as err:
+        interventional_box(lo, hi, mask, 0.1, finite=True, state=7)
+    assert (err.value.state, err.value.action, err.value.p_action) == (7, 0, pytest.approx(0.04))
+    # Two actions: the admitted floor is also capped by (1 - the largest lower frequency) / (A - 1) = 0.35 < 0.45.
+    lo, hi = np.array([[0.3], [0.65]]), np.array([[0.45], [0.7]])
+    with pytest.raises(InfeasibleFloorError, match=r"action index 1: .*above 1 - \(A - 1\) f = 0.6, .*at most 0.35\b"):
+        interventional_box(lo, hi, mask, 0.4, finite=True)
