@@ -268,3 +268,73 @@ def test_where_the_climbs_into_the_goals_depend_on_the_context_coupling_tightens
     assert np.all(coupled.values.Q_hi <= apart.values.Q_hi + 1e-8) and np.all(coupled.values.Q_lo >= apart.values.Q_lo - 1e-8)
     width = lambda vb: vb.V_hi[s0] - vb.V_lo[s0]  # noqa: E731
     assert width(coupled.values) < 0.5 * width(apart.values)
+
+
+def _toy_records(n: int, seed: int, pi=None):
+    """``n`` independent (state, context) draws at the toy's two live states, contexts hidden."""
+    model, pi = _stochastic_goal_entry(), _confounded_demonstrator() if pi is None else pi
+    rng = np.random.default_rng([seed, n])
+    s, u = rng.choice([0, 2], size=n), rng.integers(0, 2, n)
+    a = (rng.random(n) >= pi[u, s, 0]).astype(int)
+    s2 = model.P[u, s, a].argmax(-1)  # given the context, the toy's moves and payouts are deterministic
+    r = model.reward_values[model.reward_probs[u, s, a, s2].argmax(-1)]
+    return empirical_joints(s, a, s2, r, n_states=3, n_actions=2, reward_values=model.reward_values, outcomes=True)
+
+
+def _coupled_from(data, *, level=None, f=0.0, separate=False):
+    model = _stochastic_goal_entry()
+    iv = model_intervals(data, terminal=model.absorbing)
+    mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+    box = outcome_box(data.outcome_joint, mask, counts=data.counts, level=level, behaviour_floor=f, terminal=model.absorbing)
+    from causalnav.bounds.value import as_successor_intervals
+
+    sep = (iv.r_lo, iv.r_hi, as_successor_intervals(iv.p_lo, iv.p_hi)) if separate else None
+    return coupled_value_iteration(*box, data.reward_values, 0.9, terminal=model.absorbing, separate=sep)
+
+
+def test_finite_sample_coupled_bounds_hold_the_sharp_ones_and_are_wider_than_plug_in():
+    """On the event the joint's box holds, the finite-sample bounds contain the sharp (exact-data) bounds; they are
+    strictly wider than the plug-in bounds of the same records."""
+    sharp = _coupled_from(exact_joints(_stochastic_goal_entry(), _confounded_demonstrator(), outcomes=True))
+    for seed in range(5):
+        data = _toy_records(300, seed)
+        finite, plug_in = _coupled_from(data, level=0.05 / 3), _coupled_from(data)
+        assert finite.Q_lo[0, 0] <= sharp.Q_lo[0, 0] + 1e-9 and sharp.Q_hi[0, 0] <= finite.Q_hi[0, 0] + 1e-9
+        assert finite.Q_lo[0, 0] < plug_in.Q_lo[0, 0] - 0.01 and plug_in.Q_hi[0, 0] < finite.Q_hi[0, 0] - 0.01
+        assert finite.iterations >= 1
+
+
+def test_a_state_without_records_gets_any_joint_law_on_its_support():
+    """Records only at state 0: state 2's pairs have no data, so their bounds are the support's whole range
+    (any allowed next state with any reward value), the same as the separate bounds give."""
+    model = _stochastic_goal_entry()
+    data = _toy_records(400, 1)
+    keep = np.array([True, False, False])  # drop every record at state 2: the joints of state 0's records only
+    oj = np.where(keep[:, None, None, None], data.outcome_joint, 0.0)
+    data = dataclasses.replace(data, outcome_joint=oj, reward_joint=oj.sum(axis=2), transition_joint=oj.sum(axis=3),
+                               counts=np.where(keep, data.counts, 0))
+    for level in (None, 0.05 / 3):
+        vb = _coupled_from(data, level=level)
+        iv = model_intervals(data, terminal=model.absorbing, delta=None if level is None else 0.1)
+        apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, 0.9)
+        np.testing.assert_allclose(vb.Q_hi[2], apart.Q_hi[2], atol=1e-8)
+        np.testing.assert_allclose(vb.Q_lo[2], apart.Q_lo[2], atol=1e-8)
+        # Vacuous: the best outcome pays 10 and returns to state 2 (100 in all), the worst pays 0 and ends in the goal.
+        assert vb.Q_hi[2].max() == pytest.approx(100.0) and vb.Q_lo[2].min() == pytest.approx(0.0)
+
+
+def test_the_separate_backup_never_undoes_a_coupled_gain():
+    """With the separate bounds passed in, each side keeps the tighter of the two: on the toy the coupled lower bound
+    9.45 (not the separate 4.95) and upper bound 9.95 (not 14.45)."""
+    data = exact_joints(_stochastic_goal_entry(), _confounded_demonstrator(), outcomes=True)
+    vb = _coupled_from(data, separate=True)
+    assert vb.Q_lo[0, 0] == pytest.approx(9.45) and vb.Q_hi[0, 0] == pytest.approx(9.95)
+
+
+def test_a_joint_box_past_the_ceiling_is_refused_with_finite_sample_wording():
+    """A finite-sample box in which trying is too frequent for a floor on the other action: refused, beyond sampling error."""
+    pi = _confounded_demonstrator()
+    pi[:, 0] = [0.97, 0.03]  # every context tries at state 0; a floor of 0.2 caps trying at 0.8
+    data = _toy_records(4000, 3, pi)
+    with pytest.raises(InfeasibleFloorError, match=r"state 0, action index (0|1): .*beyond sampling error"):
+        _coupled_from(data, level=0.05 / 3, f=0.2)
