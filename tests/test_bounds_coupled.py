@@ -338,3 +338,14 @@ def test_a_joint_box_past_the_ceiling_is_refused_with_finite_sample_wording():
     data = _toy_records(4000, 3, pi)
     with pytest.raises(InfeasibleFloorError, match=r"state 0, action index (0|1): .*beyond sampling error"):
         _coupled_from(data, level=0.05 / 3, f=0.2)
+
+
+def test_a_joint_box_contradicted_only_from_above_is_refused():
+    """A confidence box in which every action's upper frequency clears the floor 0.188 but the most frequent one's lower
+    frequency (0.6248) passes the ceiling 1 - 2 f = 0.624: refused, naming that action (exact data cannot do this)."""
+    n = 50_000
+    joint = np.zeros((2, 3, 2, 1))
+    joint[0, :, 1, 0] = np.array([31_500, 9_250, 9_250]) / n
+    with pytest.raises(InfeasibleFloorError, match=r"^state 0, action index 0: .*lower confidence bound 0.6248\), above 1 - \(A - 1\) f = 0.624, "):
+        outcome_box(joint, joint > 0, behaviour_floor=0.188, counts=np.array([n, 0]), level=0.05, terminal=np.array([False, True]))
+    outcome_box(joint, joint > 0, behaviour_floor=0.185, counts=np.array([n, 0]), level=0.05, terminal=np.array([False, True]))
