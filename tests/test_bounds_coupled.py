@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import random_confounding_policy, random_contextual_mdp
 from scipy.optimize import linprog
 
 from causalnav.bounds import interval_value_iteration, model_intervals
@@ -16,7 +17,6 @@ from causalnav.experiments.bounds_stage import compute_bounds
 from causalnav.experiments.config import load_run_config
 from causalnav.tabular.model import ContextualMDP, learner_optimum
 from causalnav.tabular.observational import empirical_joints, exact_joints
-from conftest import random_confounding_policy, random_contextual_mdp
 
 
 def _both(data, f=0.0, *, support="observed"):
