@@ -67,10 +67,22 @@ def _alive(pids: list[int]) -> list[int]:
     return [p for p in pids if p in procs and procs[p][0] != "Z"]
 
 
+def _as_from_a_terminal() -> None:
+    """Give the child Ctrl-C's default disposition, as a job started from an interactive shell has.
+
+    A test run started in the background of a non-interactive shell (``pytest ... &``, ``nohup``) has
+    SIGINT ignored, and its children inherit that; Python then installs no KeyboardInterrupt handler,
+    and the command line deliberately keeps an inherited ignore (a background job keeps ignoring Ctrl-C,
+    see test_the_command_line_takes_ctrl_c_only_where_python_would_and_gives_it_back). That was the
+    "run that ignored Ctrl-C" of earlier full-suite runs: every thread's SigIgn mask had SIGINT set.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(out: Path) -> tuple[subprocess.Popen, list[int]]:
     """The long run, in its own session (its own process group, as a shell job is), once its two workers are up."""
     proc = subprocess.Popen([sys.executable, "-m", "causalnav", *LONG, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_from_a_terminal)
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline:
         procs = _processes()
@@ -154,8 +166,8 @@ def test_ctrl_c_stops_the_run_before_its_submitted_trials_finish(tmp_path):
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C: the whole process group
         out_text, err = proc.communicate(timeout=60)
         took = time.monotonic() - t
-        # Exit 0 here means the run ignored the signal and finished (seen in full-suite CI runs before the stop flag
-        # of backends.stop_requested; cause not found): say how far it got and how its threads took signals.
+        # Exit 0 here means the run ignored the signal and finished: say how far it got and how its threads took
+        # signals (a SigIgn mask with bit 2 set, SIGINT, is an inherited ignore; see _as_from_a_terminal).
         assert proc.returncode == 128 + signal.SIGINT, (f"exit {proc.returncode} {took:.1f} s after SIGINT, "
                                                          f"{_finished_trials(out)} trial files; stderr {err!r}; "
                                                          f"stdout tail {out_text[-300:]!r}; signal masks {masks}")
