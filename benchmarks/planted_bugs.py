@@ -23,8 +23,8 @@ BOUNDS_TESTS = ["tests/test_bounds_levels.py", "tests/test_bounds_closed_form.py
 
 # The bounds command's checks before the BoundsConfig is made, and its guard after: the issue's
 # traceback on `--method lp --delta 0.05` comes back when both are gone.
-OLD_BOUNDS_BLOCK = '    if method == "lp" and d is not None:\n        given = f"--delta {delta}" if delta not in (None, "none") else f"the config\'s bounds.delta = {b.delta}"\n        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")\n    try:\n        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support)\n    except ValueError as exc:'
-NEW_BOUNDS_BLOCK = '    if False:\n        given = f"--delta {delta}" if delta not in (None, "none") else f"the config\'s bounds.delta = {b.delta}"\n        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")\n    try:\n        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support)\n    except ZeroDivisionError as exc:'
+OLD_BOUNDS_BLOCK = '    if method == "lp" and d is not None:\n        given = f"--delta {delta}" if delta not in (None, "none") else f"the config\'s bounds.delta = {b.delta}"\n        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")\n    try:\n        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support,\n                                 couple_outcomes=b.couple_outcomes or couple_outcomes)\n    except ValueError as exc:'
+NEW_BOUNDS_BLOCK = '    if False:\n        given = f"--delta {delta}" if delta not in (None, "none") else f"the config\'s bounds.delta = {b.delta}"\n        raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")\n    try:\n        nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support,\n                                 couple_outcomes=b.couple_outcomes or couple_outcomes)\n    except ZeroDivisionError as exc:'
 
 # name: (file, old, new, tests to run)
 BUGS: dict[str, tuple[str, str, str, list[str]]] = {
@@ -123,7 +123,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         ["tests/test_rerun.py"]),
     # The coupled bounds: an observed pair's support widened to every combination, and the joint's share of delta.
     "coupled bounds pair every seen next state with every seen reward": (
-        "causalnav/bounds/coupled.py", "    return np.where(widened[:, :, None, None], product, seen & transition_allowed[..., None])",
+        "causalnav/bounds/coupled.py", "    return (seen & transition_allowed[..., None]) | (product & unseen_successor[..., None])",
         "    return product", ["tests/test_bounds_coupled.py"]),
     "coupled bounds take the whole delta for the joint": (
         "causalnav/experiments/bounds_stage.py", "delta = b.delta * 2.0 / 3.0 if b.couple_outcomes", "delta = b.delta * 1.0 if b.couple_outcomes",
