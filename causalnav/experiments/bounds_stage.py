@@ -139,12 +139,13 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
             raise
         # What a large arena's successor lists cannot take (the LP, global support): a setting to change.
         raise ConfigError(f"the arena has {m.n_states} free cells, so its bounds are computed on successor lists: {exc}") from None
-    values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     if b.couple_outcomes:
         try:
             values = coupled_values(config, data, intervals, terminal, m.gamma)
         except InfeasibleFloorError as exc:  # the joint's confidence box, wider than the margins', can contradict the floor alone
             raise _floor_contradicted(exc, scenario, b.behaviour_floor) from exc
+    else:
+        values = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, m.gamma)
     r_min, r_max = float(data.reward_values.min()), float(data.reward_values.max())
     paper = paper_value_bounds(
         values, intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi,

@@ -34,9 +34,8 @@ def discrete_action(action: Any, n_actions: int) -> int:
     Accepts a Python or numpy integer (or a 0-d integer array, as ``space.sample()`` may
     give); a float such as 2.5 is refused rather than truncated to another action.
     """
-    if type(action) is int or isinstance(action, np.integer):
-        a = int(action)
-    elif isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer):
+    scalar = isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer)
+    if type(action) is int or isinstance(action, np.integer) or scalar:
         a = int(action)
     else:
         shown = action.tolist() if isinstance(action, (np.ndarray, np.generic)) else action
