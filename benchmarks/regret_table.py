@@ -14,6 +14,7 @@ Usage::
     python benchmarks/regret_table.py runs/out/r50 runs/out/w50 [--metric greedy_regret]
     python benchmarks/regret_table.py --compact runs/out/r50 runs/out/w50   # one row per scenario and setting
     python benchmarks/regret_table.py --wide runs/out/r50 runs/out/w50      # one row per learner
+    python benchmarks/regret_table.py --plot docs/regret-ratios.png runs/out/r50 runs/out/w50   # the ratios, one panel per scenario
 """
 
 from __future__ import annotations
@@ -172,17 +173,37 @@ def summary_problem(folders: list[Path]) -> str | None:
     return None
 
 
+def plot(folders: list[Path], path: Path, *, metric: str, ratio_of: str) -> Path:
+    """Every scenario's comparisons of ``folders`` as one forest plot (:func:`causalnav.experiments.plots.plot_regret_ratios`)."""
+    from causalnav.agents import LEARNERS
+    from causalnav.experiments.plots import plot_regret_ratios
+    from causalnav.experiments.scoring import ratio_rows
+
+    panels = {}
+    for folder in folders:
+        for key, S in scenarios(json.loads((folder / "summary.json").read_text()), folder).items():
+            panels[f"{key}, {S['trials']} trials"] = ratio_rows(S, metric=metric, ratio_of=ratio_of)
+    what = "mean" if ratio_of == "mean" else "median"
+    return plot_regret_ratios(path, panels, labels={m: s.label for m, s in LEARNERS.items()},
+                              targets={"1/5 (CB-UCB-Q / UCB-Q target)": 0.2, "1/3 (best causal / best blind target)": 1 / 3},
+                              xlabel=f"ratio of {what} {metric.replace('_', ' ')} (95 % paired interval)")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("folders", nargs="+", type=Path, help="run folders holding a summary.json")
     p.add_argument("--metric", default="greedy_regret", choices=["greedy_regret", "online_regret"], help="the comparisons' metric")
     p.add_argument("--compact", action="store_true", help="one row per scenario and setting instead of the full tables")
     p.add_argument("--wide", action="store_true", help="one row per learner, one column per scenario and setting")
-    p.add_argument("--ratio-of", default="mean", choices=["mean", "median"], help="with --compact: which ratio to show")
+    p.add_argument("--ratio-of", default="mean", choices=["mean", "median"], help="with --compact or --plot: which ratio to show")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="also draw every comparison as a forest plot, one panel per scenario, "
+                   "with the issue's targets (1/5: CB-UCB-Q against UCB-Q; 1/3: best causal against best blind)")
     args = p.parse_args(argv)
     problem = summary_problem(args.folders)
     if problem:
         raise SystemExit(f"regret_table: {problem}")
+    if args.plot:
+        print(f"wrote {plot(args.folders, args.plot, metric=args.metric, ratio_of=args.ratio_of)}")
     if args.wide:
         print("\n".join(wide(args.folders)))
         return 0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from causalnav.agents import QLearningHyper, make_agent, train
-from causalnav.experiments.plots import _log_bins, binned_fraction, plot_ratio_against, plot_regret_anatomy
+from causalnav.experiments.plots import _log_bins, binned_fraction, plot_ratio_against, plot_regret_anatomy, plot_regret_ratios
 from causalnav.experiments.scoring import (
     comparisons_table,
     cumulative_regret,
@@ -17,6 +17,7 @@ from causalnav.experiments.scoring import (
     paired_bootstrap_ratio,
     policy_is_optimal,
     quartiles,
+    ratio_rows,
     reading,
     regret_anatomy,
     trial_totals,
@@ -360,3 +361,59 @@ def test_round_off_regrets_print_as_zero_not_minus_zero():
     row = {"ci95": [-1e-15, 0.036], "ratio": -0.0, "kind": "causal_vs_baseline", "method": "cbc_q", "baseline": "q",
            "metric": "greedy_regret", "ratio_of": "mean", "reading": "lower"}
     assert "= 0.000, ci95 [0.000, 0.036]" in format_comparisons([row])[0]
+
+
+def _curves(rng, regrets_per_episode: dict[str, float], v_star: float, trials: int = 6, episodes: int = 20):
+    """Curves whose greedy policy loses about ``regrets_per_episode[m]`` per episode (noisy), and returns a little more."""
+    out = {}
+    for m, loss in regrets_per_episode.items():
+        pv = v_star - loss * rng.uniform(0.5, 1.5, size=(trials, episodes))
+        out[m] = {"policy_values": pv, "returns": pv - 0.1}
+    return out
+
+
+def test_ratio_rows_read_each_setting_and_the_best_against_best_from_the_summary():
+    rng = np.random.default_rng(7)
+    v = -1.0
+    own = _curves(rng, {"q": 1.0, "cbc_q": 0.2, "ucb_q": 2.0, "cb_ucb_q": 3.0}, v)
+    theirs = {**own, **_curves(rng, {"cbc_q": 0.5, "cb_ucb_q": 1.0}, v)}  # the causal learners with their baseline's values
+    pairs = [("q", "cbc_q"), ("ucb_q", "cb_ucb_q")]
+    table = lambda c: comparisons_table(c, v, pairs=pairs, causal=["cbc_q", "cb_ucb_q"], blind=["q", "ucb_q"], seed=0, key="k")
+    S = {"comparisons": table(own), "with_baseline_hyper": {"methods": {"cbc_q": {}, "cb_ucb_q": {}},
+                                                           "same_values_as_each_tuned": [], "comparisons": table(theirs)}}
+    rows = ratio_rows(S)
+    assert [(r["kind"], r["method"], r["baseline"]) for r in rows] == [
+        ("causal_vs_baseline", "cbc_q", "q"), ("causal_vs_baseline", "cb_ucb_q", "ucb_q"),
+        ("best_causal_vs_best_blind", "cbc_q", "q")]
+    for row in rows[:2]:
+        for setting, curves in (("each tuned", own), ("baseline's values", theirs)):
+            c = row["settings"][setting]
+            assert (c["method"], c["baseline"], c["metric"], c["ratio_of"]) == (row["method"], row["baseline"], "greedy_regret", "mean")
+            num, den = (np.sum(v - curves[m]["policy_values"], axis=1).mean() for m in (row["method"], row["baseline"]))
+            assert c["ratio"] == pytest.approx(num / den)
+    assert rows[1]["settings"]["each tuned"]["reading"].startswith("higher")  # 3.0 against 2.0 per episode
+    assert rows[1]["settings"]["baseline's values"]["reading"].startswith("lower")
+    med = ratio_rows(S, ratio_of="median")
+    assert all(c["ratio_of"] == "median" for r in med for c in r["settings"].values())
+    online = ratio_rows(S, metric="online_regret")
+    assert [r["kind"] for r in online] == ["causal_vs_baseline"] * 2  # best against best is on greedy-policy regret only
+    # No baseline's-values block (or one whose learners all kept their own values): one setting.
+    S["with_baseline_hyper"]["same_values_as_each_tuned"] = ["cbc_q", "cb_ucb_q"]
+    assert all(list(r["settings"]) == ["each tuned"] for r in ratio_rows(S))
+    assert ratio_rows({"comparisons": []}) == []
+
+
+def test_regret_ratio_plot_writes_a_png_with_missing_and_clipped_ratios(tmp_path):
+    row = lambda ratio, ci, reading: {"kind": "causal_vs_baseline", "method": "cb_ucb_q", "baseline": "ucb_q", "metric": "greedy_regret",
+                                      "ratio": ratio, "ratio_of": "mean", "ci95": ci, "reading": reading}
+    rows = [{"kind": "causal_vs_baseline", "method": "cb_ucb_q", "baseline": "ucb_q",
+             "settings": {"each tuned": row(0.5, [0.4, 0.6], "lower (ci95 below 1)"),
+                          "baseline's values": row(1.9, [0.8, 4.1], "not resolved (ci95 contains 1)")}},
+            {"kind": "causal_vs_baseline", "method": "cbc_q", "baseline": "q",
+             "settings": {"each tuned": row(None, None, "not resolved (no interval)"), "baseline's values": None}},
+            {"kind": "best_causal_vs_best_blind", "method": "cbc_q", "baseline": "q",
+             "settings": {"each tuned": row(3.0, None, "not resolved (no interval)")}}]
+    path = plot_regret_ratios(tmp_path / "ratios.png", {"a": rows, "b": rows[:1]}, labels={"cb_ucb_q": "CB-UCB-Q"},
+                              targets={"1/5": 0.2}, title="t")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*tmp*"))  # written atomically

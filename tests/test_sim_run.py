@@ -37,7 +37,7 @@ def test_causalnav_run_smoke(tmp_path, name):
     proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 3, "--workers", 1, "--no-progress"])
     assert proc.returncode == 0, proc.stderr
     for f in ("config.json", "lifted_model.npz", "dataset.csv", "bounds.npz", "summary.json", "curves.csv",
-              f"{name}-q-vs-cbc_q.png", f"{name}-ucb_q-vs-cb_ucb_q.png", f"{name}.rrd"):
+              f"{name}-q-vs-cbc_q.png", f"{name}-ucb_q-vs-cb_ucb_q.png", f"regret-ratios-{name}.png", f"{name}.rrd"):
         assert (out / f).is_file(), f
     S = json.loads((out / "summary.json").read_text())
     assert set(S["methods"]) == {"q", "cbc_q", "ucb_q", "cb_ucb_q"}

@@ -376,3 +376,78 @@ def plot_ratio_against(path: str | Path, series: dict[str, list[tuple[float, flo
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return _save(fig, path)
+
+
+#: Colours of a ratio's reading: the causal learner lower, higher, or not resolved (its interval contains 1).
+READING_COLOURS = {"lower": "tab:green", "higher": "tab:red", "not": "tab:grey"}
+#: Marker of each hyperparameter setting in a ratio plot (filled: each tuned; open: the baseline's values).
+SETTING_MARKERS = {"each tuned": ("o", True), "baseline's values": ("s", False)}
+
+
+def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, labels: dict[str, str],
+                       targets: dict[str, float] | None = None, xlabel: str = "", title: str = "", x_max: float = 2.0) -> Path:
+    """One panel per scenario: every comparison's ratio with its paired 95 % interval, a row each (a forest plot).
+
+    Args:
+        panels: ``{scenario: rows}``, rows as :func:`causalnav.experiments.scoring.ratio_rows` gives them.
+        labels: learner id -> the name drawn.
+        targets: ``{legend text: ratio}`` drawn as vertical dashed lines beside the solid line at 1.
+        x_max: the right edge of the axis; an interval or ratio past it ends in an arrow at the edge.
+
+    A point is coloured by its reading (green: below 1 beyond the interval; red: above; grey:
+    not resolved, or no interval), filled for the learners' own tuned values and open for the
+    causal learner with its baseline's; a row without a ratio (a baseline without regret) says so.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_rows = max((len(rows) for rows in panels.values()), default=1)
+    legend_inches, title_inches = 0.75, 0.35 if title else 0.1
+    height = 0.7 + 0.36 * n_rows + legend_inches + title_inches
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(4.6 * len(panels), 7.0), height), squeeze=False)
+    name = labels.get
+    for ax, (scenario, rows) in zip(axes[0], panels.items()):
+        ticks = []
+        for i, row in enumerate(rows):
+            y = len(rows) - 1 - i
+            if row["kind"] == "best_causal_vs_best_blind":
+                ticks.append(f"best causal ({name(row['method'], row['method'])}) /\nbest blind ({name(row['baseline'], row['baseline'])})")
+            else:
+                ticks.append(f"{name(row['method'], row['method'])} / {name(row['baseline'], row['baseline'])}")
+            for j, (setting, c) in enumerate(row["settings"].items()):
+                dy = 0.17 * (1 - 2 * j) if len(row["settings"]) > 1 else 0.0
+                if c is None:
+                    continue
+                if c["ratio"] is None:
+                    ax.text(0.02 * x_max, y + dy, "no ratio: the baseline has no regret", fontsize=6, va="center", color="tab:grey")
+                    continue
+                colour = READING_COLOURS[c["reading"].split()[0]]
+                marker, filled = SETTING_MARKERS.get(setting, ("o", True))
+                r = c["ratio"]
+                if c["ci95"] is not None:
+                    lo, hi = c["ci95"]
+                    ax.plot([min(lo, x_max), min(hi, x_max)], [y + dy] * 2, color=colour, lw=1.6)
+                    if hi > x_max:
+                        ax.plot(x_max, y + dy, ">", color=colour, ms=5)
+                ax.plot(min(r, x_max), y + dy, marker, ms=5, color=colour, mfc=colour if filled else "white", mew=1.3)
+        ax.axvline(1.0, color="k", lw=1)
+        for k, (text, t) in enumerate((targets or {}).items()):
+            ax.axvline(t, color="k", ls=("--", ":", "-.")[k % 3], lw=1, label=text)
+        ax.set_yticks(range(len(rows) - 1, -1, -1), ticks, fontsize=7)
+        ax.set_ylim(-0.6, max(len(rows), n_rows) - 0.4)
+        ax.set_xlim(-0.03 * x_max, x_max)  # a ratio of 0 (no regret left) stays visible
+        ax.set_xlabel(xlabel or "ratio of mean greedy-policy regret (95 % paired interval)", fontsize=7)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_title(scenario, fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    legend = [plt.Line2D([], [], marker=m, ls="", color="k", mfc="k" if f else "white", label=s) for s, (m, f) in SETTING_MARKERS.items()]
+    legend += [plt.Line2D([], [], marker="o", ls="", color=c, label=t) for t, c in
+               (("below 1 beyond the interval", "tab:green"), ("above 1 beyond the interval", "tab:red"), ("not resolved", "tab:grey"))]
+    handles, _ = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles=legend + handles, fontsize=7, loc="lower center", ncol=4, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, legend_inches / height, 1, 1 - title_inches / height))
+    return _save(fig, path)

@@ -262,6 +262,7 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
         S = summary["scenarios"][r.key]
         plot_comparisons(out, r.key, S, all_curves[r.key], figure_numbers=PAPER_FIGURES, rerun=rerun_curves[r.key],
                          title=f"{r.key} scenario ({r.name}), {S['trials']} trials, start {S['start_state']}")
+        plot_ratios(out, r.key, S, title=f"{r.key} ({r.name}), {S['trials']} trials of {S['episodes']} episodes")
     if rerun:
         record_rerun(out, runs, all_curves, live=rerun_live)
     elapsed = time.perf_counter() - t0
@@ -304,6 +305,19 @@ def plot_comparisons(out: Path, key: str, S: dict[str, Any], curves: dict[str, d
             value_bounds=tuple(S["value_bounds"]),
             title=(f"Fig. {fig}: " if fig else "") + title,
         )
+
+
+def plot_ratios(out: Path, key: str, S: dict[str, Any], *, title: str) -> Path | None:
+    """``regret-ratios-<key>.png``: every comparison of the scenario's summary as a forest plot (shared with
+    ``causalnav run``); None when the scenario has no comparison (no causal learner beside its baseline)."""
+    from causalnav.agents import LEARNERS
+    from causalnav.experiments.plots import plot_regret_ratios
+    from causalnav.experiments.scoring import ratio_rows
+
+    rows = ratio_rows(S)
+    if not rows:
+        return None
+    return plot_regret_ratios(out / f"regret-ratios-{key}.png", {title: rows}, labels={m: s.label for m, s in LEARNERS.items()})
 
 
 def format_summary(summary: dict[str, Any]) -> str:

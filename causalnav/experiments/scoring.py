@@ -334,6 +334,47 @@ def comparisons_table(curves: dict[str, dict[str, np.ndarray]], v_star: float, *
     return rows
 
 
+#: The two hyperparameter settings of a scenario's summary, in the order a reader compares them.
+SETTINGS = ("each tuned", "baseline's values")
+
+
+def ratio_rows(S: dict[str, Any], *, metric: str = "greedy_regret", ratio_of: str = "mean") -> list[dict[str, Any]]:
+    """The rows of a scenario's ratio plot, read from its summary (nothing is recomputed).
+
+    One row per causal learner and its baseline, then one for the best causal learner
+    against the best context-blind one; each row holds, per setting of :data:`SETTINGS`
+    (each learner with its own tuned values; each causal learner with its baseline's,
+    the summary's ``with_baseline_hyper`` block, when there is one), the comparison row
+    of ``S["comparisons"]`` for ``metric`` and ``ratio_of`` (see :func:`compare`), or None.
+
+    Args:
+        S: a scenario's summary block (``comparisons``, optionally ``with_baseline_hyper``).
+        metric: ``"greedy_regret"`` or ``"online_regret"``.
+        ratio_of: ``"mean"`` or ``"median"``.
+
+    Returns:
+        ``[{"kind", "method", "baseline", "settings": {setting: comparison row or None}}]``;
+        the best-against-best row names the learners of the first setting that has it
+        (the other setting's winners may differ: its comparison rows say which).
+    """
+    blocks = {SETTINGS[0]: S.get("comparisons", [])}
+    B = S.get("with_baseline_hyper")
+    if B and not set(B.get("same_values_as_each_tuned", [])) >= set(B.get("methods", {})):
+        blocks[SETTINGS[1]] = B.get("comparisons", [])
+    rows: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for setting, comps in blocks.items():
+        for c in comps:
+            if c["metric"] != metric or c.get("ratio_of", "mean") != ratio_of:
+                continue
+            best = c["kind"] == "best_causal_vs_best_blind"
+            ident = (c["kind"], "", "") if best else (c["kind"], c["method"], c["baseline"])
+            row = rows.setdefault(ident, {"kind": c["kind"], "method": c["method"], "baseline": c["baseline"],
+                                          "settings": dict.fromkeys(blocks)})
+            row["settings"][setting] = c
+    pairs = [r for r in rows.values() if r["kind"] != "best_causal_vs_best_blind"]
+    return pairs + [r for r in rows.values() if r["kind"] == "best_causal_vs_best_blind"]
+
+
 def mean_band(arr: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over trials and its ``level`` confidence band (Student t, trials independent), along axis 0.
 

@@ -304,12 +304,13 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
            curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None], live: Any = None,
            baseline_values: dict[str, dict[str, np.ndarray]] | None = None) -> None:
     """Stage 5b: ``curves.csv``, the comparison plots and the Rerun recording."""
-    from causalnav.experiments.reproduce import plot_comparisons
+    from causalnav.experiments.reproduce import plot_comparisons, plot_ratios
 
     key = cfg.scenario.name
     write_curves_csv(out / "curves.csv", {key: curves}, {key: summary["V_star"]})
     plot_comparisons(out, key, summary, curves, figure_numbers={}, rerun=baseline_values,
                      title=f"{key} (MuJoCo), {summary['trials']} trials, start {summary['start_state']}")
+    plot_ratios(out, key, summary, title=f"{key} (MuJoCo), {summary['trials']} trials of {summary['episodes']} episodes")
     if not rerun:
         return
     from causalnav.experiments.recording import record_sim_run
