@@ -173,6 +173,9 @@ def summary_problem(folders: list[Path]) -> str | None:
     return None
 
 
+METRIC_NAMES = {"greedy_regret": "greedy-policy regret", "online_regret": "online regret"}
+
+
 def plot(folders: list[Path], path: Path, *, metric: str, ratio_of: str) -> Path:
     """Every scenario's comparisons of ``folders`` as one forest plot (:func:`causalnav.experiments.plots.plot_regret_ratios`)."""
     from causalnav.agents import LEARNERS
@@ -186,7 +189,7 @@ def plot(folders: list[Path], path: Path, *, metric: str, ratio_of: str) -> Path
     what = "mean" if ratio_of == "mean" else "median"
     return plot_regret_ratios(path, panels, labels={m: s.label for m, s in LEARNERS.items()},
                               targets={"1/5 (CB-UCB-Q / UCB-Q target)": 0.2, "1/3 (best causal / best blind target)": 1 / 3},
-                              xlabel=f"ratio of {what} {metric.replace('_', ' ')} (95 % paired interval)")
+                              xlabel=f"ratio of {what} {METRIC_NAMES[metric]} (95 % paired interval)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -385,7 +385,8 @@ SETTING_MARKERS = {"each tuned": ("o", True), "baseline's values": ("s", False)}
 
 
 def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, labels: dict[str, str],
-                       targets: dict[str, float] | None = None, xlabel: str = "", title: str = "", x_max: float = 2.0) -> Path:
+                       targets: dict[str, float] | None = None, xlabel: str = "", title: str = "", x_max: float = 2.0,
+                       columns: int = 2) -> Path:
     """One panel per scenario: every comparison's ratio with its paired 95 % interval, a row each (a forest plot).
 
     Args:
@@ -393,6 +394,7 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
         labels: learner id -> the name drawn.
         targets: ``{legend text: ratio}`` drawn as vertical dashed lines beside the solid line at 1.
         x_max: the right edge of the axis; an interval or ratio past it ends in an arrow at the edge.
+        columns: panels per row of the figure.
 
     A point is coloured by its reading (green: below 1 beyond the interval; red: above; grey:
     not resolved, or no interval), filled for the learners' own tuned values and open for the
@@ -404,11 +406,15 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
     import matplotlib.pyplot as plt
 
     n_rows = max((len(rows) for rows in panels.values()), default=1)
+    ncols = max(1, min(columns, len(panels)))
+    nrows = -(-len(panels) // ncols)
     legend_inches, title_inches = 0.75, 0.35 if title else 0.1
-    height = 0.7 + 0.36 * n_rows + legend_inches + title_inches
-    fig, axes = plt.subplots(1, len(panels), figsize=(max(4.6 * len(panels), 7.0), height), squeeze=False)
+    height = (0.7 + 0.36 * n_rows) * nrows + legend_inches + title_inches
+    fig, axes = plt.subplots(nrows, ncols, figsize=(max(6.0 * ncols, 7.0), height), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
     name = labels.get
-    for ax, (scenario, rows) in zip(axes[0], panels.items()):
+    for ax, (scenario, rows) in zip(axes.flat, panels.items()):
         ticks = []
         for i, row in enumerate(rows):
             y = len(rows) - 1 - i
@@ -446,7 +452,7 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
     legend += [plt.Line2D([], [], marker="o", ls="", color=c, label=t) for t, c in
                (("below 1 beyond the interval", "tab:green"), ("above 1 beyond the interval", "tab:red"), ("not resolved", "tab:grey"))]
     handles, _ = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles=legend + handles, fontsize=7, loc="lower center", ncol=4, frameon=False)
+    fig.legend(handles=legend + handles, fontsize=7, loc="lower center", ncol=4 if ncols > 1 else 3, frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, legend_inches / height, 1, 1 - title_inches / height))
