@@ -418,8 +418,9 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
         ticks = []
         for i, row in enumerate(rows):
             y = len(rows) - 1 - i
-            if row["kind"] == "best_causal_vs_best_blind":
-                ticks.append(f"best causal ({name(row['method'], row['method'])}) /\nbest blind ({name(row['baseline'], row['baseline'])})")
+            best = row["kind"] == "best_causal_vs_best_blind"
+            if best:  # the winners may differ between settings: each point names its own
+                ticks.append("best causal /\nbest blind")
             else:
                 ticks.append(f"{name(row['method'], row['method'])} / {name(row['baseline'], row['baseline'])}")
             for j, (setting, c) in enumerate(row["settings"].items()):
@@ -438,6 +439,13 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
                     if hi > x_max:
                         ax.plot(x_max, y + dy, ">", color=colour, ms=5)
                 ax.plot(min(r, x_max), y + dy, marker, ms=5, color=colour, mfc=colour if filled else "white", mew=1.3)
+                right = min(max(r, c["ci95"][1] if c["ci95"] else r), x_max)
+                note = (f"{r:.2f} " if r > x_max else "") + (f"{name(c['method'], c['method'])} / {name(c['baseline'], c['baseline'])}"
+                                                             if best else "")
+                if note:
+                    ax.text(right + 0.015 * x_max if right < 0.7 * x_max else right - 0.015 * x_max, y + dy, note, fontsize=5.5,
+                            va="center", ha="left" if right < 0.7 * x_max else "right", color="k",
+                            bbox={"fc": "white", "ec": "none", "pad": 0.4, "alpha": 0.85}, zorder=3)
         ax.axvline(1.0, color="k", lw=1)
         for k, (text, t) in enumerate((targets or {}).items()):
             ax.axvline(t, color="k", ls=("--", ":", "-.")[k % 3], lw=1, label=text)
