@@ -8,9 +8,13 @@ Three kinds of problem:
   mujoco-wind with its wind moved below the goals (:func:`wind_below_the_goals`);
 - random confounded contextual MDPs (the test helpers' generator; exact joints), whose rewards
   depend on the next state;
-- the toy of ``tests/test_bounds_coupled.py``, where entering the goal is uncertain.
+- the toy of ``tests/test_bounds_coupled.py``, where entering the goal is uncertain;
+- a large arena (``maze-100``, 5,258 cells, on successor lists), exact and sampled: the bounds and
+  how long they take, apart and coupled, and the coupled iteration started from 0 instead of
+  from the separate bounds (``--large``).
 
-Run: ``python benchmarks/coupled_outcomes.py [--random 200]`` (about a minute on 2 cores).
+Run: ``python benchmarks/coupled_outcomes.py [--random 200] [--large]`` (about a minute on 2 cores; ``--large``
+about 4 minutes more).
 """
 
 from __future__ import annotations
@@ -25,9 +29,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from causalnav.bounds import interval_value_iteration, model_intervals  # noqa: E402
-from causalnav.bounds.coupled import coupled_value_iteration, outcome_box, outcome_support  # noqa: E402
+from causalnav.bounds.coupled import coupled_value_iteration, listed_outcomes, outcome_box, outcome_support  # noqa: E402
 from causalnav.configio import ConfigError  # noqa: E402
-from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds  # noqa: E402
+from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds, prior_transition_support  # noqa: E402
 from causalnav.experiments.config import load_run_config  # noqa: E402
 from causalnav.experiments.dataset_io import collect_demonstrator  # noqa: E402
 from causalnav.tabular.demonstrator import demonstrator_policy  # noqa: E402
@@ -131,11 +135,62 @@ def random_problems(count: int) -> list[str]:
     return rows
 
 
+def large_arena() -> list[str]:
+    """maze-100 on successor lists: the start's interval and the wall time, apart and coupled; the coupled iteration cold."""
+    import time
+
+    base = load_run_config("maze-100")
+    sampled = dataclasses.replace(base.bounds, data="sampled", collection="independent", episodes=4000, episode_length=50,
+                                  delta=0.05)
+    rows = []
+    for label, cfg in (("exact", base), ("4,000 x 50 independent draws, delta = 0.05", dataclasses.replace(base, bounds=sampled))):
+        t = time.perf_counter()
+        apart = compute_bounds(cfg)
+        t_apart = time.perf_counter() - t
+        t = time.perf_counter()
+        coupled = compute_bounds(_coupled(cfg))
+        t_coupled = time.perf_counter() - t
+        # The coupled iteration alone, from 0 and from the separate bounds, on the coupled run's own data.
+        d, m, b = coupled.data, coupled.scenario.model, _coupled(cfg).bounds
+        terminal = m.absorbing
+        iv = model_intervals(d, delta=None if b.delta is None else b.delta * 2 / 3, terminal=terminal,
+                             transition_support=prior_transition_support(cfg, coupled.scenario, d))
+        kernel = iv.p_hi
+        joint, index = listed_outcomes(d.outcome_joint, kernel.succ, d.reward_values.size, kernel.hi > 0)
+        mask = outcome_support(joint, kernel.hi > 0, support=b.support)
+        finite = b.delta is not None
+        box = outcome_box(joint, mask, counts=d.counts, level=b.delta / (3 * m.n_states) if finite else None, terminal=terminal)
+        sweeps = {}
+        for start in ("zero", "separate"):
+            t = time.perf_counter()
+            vb = coupled_value_iteration(*box, d.reward_values, m.gamma, terminal=terminal, separate=(iv.r_lo, iv.r_hi, kernel),
+                                         outcome_index=index,
+                                         start=None if start == "zero" else (apart.values.V_lo, apart.values.V_hi))
+            sweeps[start] = (time.perf_counter() - t, vb.iterations)
+        s0 = coupled.scenario.start_state
+        v_star = float(coupled.optimum.V[s0])
+        rows.append(_row("maze-100", label, apart.values, coupled.values, s0, v_star) +
+                    f" {t_apart:.1f} s / {t_coupled:.1f} s | {sweeps['zero'][0]:.1f} s, {sweeps['zero'][1]} sweeps / "
+                    f"{sweeps['separate'][0]:.1f} s, {sweeps['separate'][1]} sweeps |")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--random", type=int, default=200, help="random problems to draw")
     p.add_argument("--episodes", type=int, default=1000, help="simulator demonstrator episodes per MuJoCo config")
+    p.add_argument("--large", action="store_true", help="also maze-100 on successor lists, with wall times")
+    p.add_argument("--only-large", action="store_true", help="only maze-100")
     args = p.parse_args(argv)
+    if args.large or args.only_large:
+        print("| scenario | data | apart | coupled | width | Q bounds moved | V*(s0) | inside, apart / coupled | bounds stage, apart / coupled "
+              "| coupled iteration from 0 / from the separate bounds |")
+        print("| --- | --- | --- | --- | ---: | ---: | ---: | --- | ---: | ---: |")
+        for row in large_arena():
+            print(row, flush=True)
+        print()
+        if args.only_large:
+            return 0
     print("| scenario | data | apart | coupled | width | Q bounds moved | V*(s0) | inside, apart / coupled |")
     print("| --- | --- | --- | --- | ---: | ---: | ---: | --- |")
     for row in shipped(args.episodes):

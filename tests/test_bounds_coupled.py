@@ -9,14 +9,17 @@ import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
 from scipy.optimize import linprog
 
-from causalnav.bounds import interval_value_iteration, model_intervals
-from causalnav.bounds.coupled import coupled_value_iteration, outcome_box, outcome_support
+from causalnav.bounds import ReachableSupport, interval_value_iteration, model_intervals
+from causalnav.bounds.coupled import coupled_value_iteration, listed_outcomes, outcome_box, outcome_support
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.configio import ConfigError
-from causalnav.experiments.bounds_stage import compute_bounds
+from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds, coupled_values
 from causalnav.experiments.config import load_run_config
+from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import ContextualMDP, learner_optimum
 from causalnav.tabular.observational import empirical_joints, exact_joints
+from causalnav.tabular.scenario import build_model
+from causalnav.tabular.support import support_mask
 
 
 def _both(data, f=0.0, *, support="observed"):
@@ -186,9 +189,98 @@ def test_in_the_paper_scenarios_coupling_changes_nothing(name):
 def test_the_pipeline_refuses_what_the_coupled_bounds_cannot_take():
     with pytest.raises(ValueError, match=r"couple_outcomes needs bounds.method = 'closed_form'"):
         dataclasses.replace(load_run_config("paper-reward").bounds, method="lp", couple_outcomes=True)
+    cfg = load_run_config("paper-reward")
+    cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True))
+    sc = build_model(cfg.scenario)
+    without = exact_joints(sc.model, demonstrator_policy(sc, cfg.demonstrator))  # read without the joint
+    with pytest.raises(ConfigError, match=r"couple_outcomes needs the joint of next state and reward"):
+        bounds_from_data(cfg, sc, demonstrator_policy(sc, cfg.demonstrator), without)
+
+
+def _listed_and_dense(config: str, data: str):
+    """The same demonstrator data as dense joints and on successor lists, with what the bounds need beside them."""
+    cfg = load_run_config(config)
+    sc = build_model(cfg.scenario)
+    m = sc.model
+    pi = demonstrator_policy(sc, cfg.demonstrator)
+    if data == "exact":
+        dense = exact_joints(m, pi, outcomes=True)
+        listed = exact_joints(build_model(cfg.scenario, sparse=True).model, pi, outcomes=True)
+        return cfg, sc, dense, listed, None, None
+    # Few episodes leave pairs without records; a declared support bounds where their moves go.
+    recs = collect(sc, pi, episodes=60, episode_length=40, rng=np.random.default_rng(5))
+    kw = dict(n_states=m.n_states, n_actions=m.n_actions, reward_values=m.reward_values, outcomes=True)
+    fields = (recs.state, recs.action, recs.next_state, recs.reward)
+    prior = ReachableSupport(support_mask(sc.arena, 1), None)
+    return cfg, sc, empirical_joints(*fields, sparse=False, **kw), empirical_joints(*fields, sparse=True, **kw), 0.05, prior
+
+
+# Random payouts, slips, a large map, and slips into the goals (where coupling tightens the bounds).
+@pytest.mark.parametrize("config", ["paper-reward", "paper-transition", "maze-20", "paper-goal-slips"])
+@pytest.mark.parametrize("data", ["exact", "sampled"])
+def test_on_successor_lists_the_coupled_bounds_are_the_dense_ones(config, data):
+    cfg, sc, dense, listed, delta, prior = _listed_and_dense(config, data)
+    m = sc.model
+    S, A, R = dense.reward_joint.shape
+    # The sparse joint is the dense one, and its margins are the sparse transition joint and the reward joint.
+    np.testing.assert_allclose(listed.outcome_joint.toarray().reshape(S, A, S, R), dense.outcome_joint, atol=1e-12)
+    np.testing.assert_allclose(listed.outcome_joint.toarray().reshape(S * A, S, R).sum(-1), listed.transition_joint.toarray(),
+                               atol=1e-12)
+    cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, delta=delta, couple_outcomes=True))
+    got = {}
+    for name, d in (("dense", dense), ("listed", listed)):
+        iv = model_intervals(d, delta=None if delta is None else delta * 2 / 3, terminal=m.absorbing, transition_support=prior)
+        got[name] = coupled_values(cfg, d, iv, m.absorbing, m.gamma)
+        if name == "dense":
+            apart = interval_value_iteration(iv.r_lo, iv.r_hi, iv.p_lo, iv.p_hi, m.gamma)
+    np.testing.assert_allclose(got["listed"].Q_lo, got["dense"].Q_lo, atol=1e-7)
+    np.testing.assert_allclose(got["listed"].Q_hi, got["dense"].Q_hi, atol=1e-7)
+    vb = got["listed"]
+    assert np.all(vb.Q_hi <= apart.Q_hi + 1e-8) and np.all(vb.Q_lo >= apart.Q_lo - 1e-8)
+    if config == "paper-goal-slips" and data == "exact":
+        assert (vb.Q_hi < apart.Q_hi - 1e-3).any()  # the lists carry the coupling's gain, not only its absence
+    if data == "exact":
+        q_star, live = learner_optimum(m).Q, ~m.absorbing
+        assert np.all(vb.Q_lo[live] <= q_star[live] + 1e-7) and np.all(q_star[live] <= vb.Q_hi[live] + 1e-7)
+
+
+def test_a_large_arena_takes_the_coupled_bounds():
     cfg = load_run_config("maze-100")
-    with pytest.raises(ConfigError, match=r"couple_outcomes needs a dense joint, but the arena's 5258 free cells .*set it to false"):
-        compute_bounds(dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True)))
+    coupled = compute_bounds(dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, couple_outcomes=True)))
+    assert not isinstance(coupled.data.transition_joint, np.ndarray)  # on successor lists
+    apart = compute_bounds(cfg).values
+    vb, m = coupled.values, coupled.scenario.model
+    q_star, live = coupled.optimum.Q, ~m.absorbing
+    assert np.all(vb.Q_lo[live] <= q_star[live] + 1e-7) and np.all(q_star[live] <= vb.Q_hi[live] + 1e-7)
+    assert np.all(vb.Q_hi <= apart.Q_hi + 1e-7) and np.all(vb.Q_lo >= apart.Q_lo - 1e-7)
+
+
+def test_listed_outcomes_refuse_mass_outside_the_lists():
+    import scipy.sparse as sp
+
+    joint = sp.csr_matrix(np.array([[0.5, 0.0, 0.0, 0.5]]))  # one pair; next states 0 and 1, two reward values
+    succ = np.array([[[0, 1]]])
+    got, index = listed_outcomes(joint, succ, 2, np.array([[[True, True]]]))
+    np.testing.assert_allclose(got, [[[[0.5, 0.0], [0.0, 0.5]]]])
+    assert index.tolist() == [[[0, 1, 2, 3]]]
+    with pytest.raises(ValueError, match=r"state 0, action 0: .*successor outside the transition bounds' list"):
+        listed_outcomes(joint, np.array([[[0, 0]]]), 2, np.array([[[True, False]]]))  # next state 1 is not listed
+
+
+def test_starting_from_the_separate_bounds_gives_the_same_coupled_bounds_in_fewer_sweeps():
+    rng = np.random.default_rng(11)
+    fewer = 0
+    for _ in range(20):
+        model = random_contextual_mdp(rng, S=5, A=3, U=2, R=3)
+        data = exact_joints(model, random_confounding_policy(rng, 2, 5, 3), outcomes=True)
+        apart, cold, (m_lo, m_hi) = _both(data)
+        warm = coupled_value_iteration(m_lo, m_hi, data.reward_values, 0.9, terminal=np.zeros(5, dtype=bool),
+                                       start=(apart.V_lo, apart.V_hi))
+        np.testing.assert_allclose(warm.Q_hi, cold.Q_hi, atol=1e-8)
+        np.testing.assert_allclose(warm.Q_lo, cold.Q_lo, atol=1e-8)
+        assert warm.iterations <= cold.iterations
+        fewer += warm.iterations < cold.iterations
+    assert fewer >= 15
 
 
 def test_a_floor_the_joint_contradicts_names_the_state_and_action():

@@ -41,7 +41,11 @@ allows a next state never seen at the pair (prior knowledge, or a pair without r
 that next state with every reward allowed at the pair. With ``"global"`` every allowed
 next state goes with every reward value.
 
-Dense arrays only: the joint has ``S * A * S * R`` entries.
+Large arenas: the joint is sparse (``S * A`` rows of ``S * R`` next-state and reward
+cells), and the transition bounds are on successor lists; :func:`listed_outcomes` reads the
+joint onto those lists (``S * A * K * R`` entries, ``K`` successors per pair), and the rest
+is the same on the list's slots, with ``outcome_index`` saying which ``y = s' * R + j`` a
+slot is.
 """
 
 from __future__ import annotations
@@ -55,6 +59,40 @@ from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor
 MAX_OUTCOME_CELLS = 12_500_000
 
 
+def listed_outcomes(outcome_matrix, succ: np.ndarray, n_rewards: int, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A sparse joint of next state and reward read onto successor lists.
+
+    Args:
+        outcome_matrix: scipy.sparse, shape (S * A, S * R), row ``s * A + a``, column ``s' * R + j``
+            (:attr:`causalnav.tabular.observational.ObservationalData.outcome_joint`).
+        succ: shape (S, A, K), the successor lists of the transition bounds.
+        n_rewards: R.
+        allowed: shape (S, A, K) bool, the slots that hold a successor (``hi > 0``); padding slots
+            (which may repeat a real successor's index) get no mass.
+
+    Returns:
+        ``(joint, outcome_index)``: shape (S, A, K, R), ``P(a, succ[s, a, k], values[j] | s)``, and
+        shape (S, A, K * R), the flat outcome ``y = s' * R + j`` of each slot and reward value.
+
+    Raises:
+        ValueError: the joint has mass outside the lists (the lists must hold every observed successor).
+    """
+    S, A, K = succ.shape
+    R = int(n_rewards)
+    index = succ[..., None] * R + np.arange(R)  # (S, A, K, R)
+    rows = np.broadcast_to(np.arange(S * A).reshape(S, A, 1, 1), index.shape)
+    csr = outcome_matrix.tocsr()
+    joint = np.where(allowed[..., None], np.asarray(csr[rows.ravel(), index.ravel()]).reshape(index.shape), 0.0)
+    # Each pair's slots must carry all of its mass: a successor outside its list would be dropped silently.
+    row_mass = np.asarray(csr.sum(axis=1)).reshape(S, A)
+    lost = np.abs(row_mass - joint.sum(axis=(2, 3))) > 1e-9
+    if lost.any():
+        s, a = (int(x) for x in np.argwhere(lost)[0])
+        raise ValueError(f"state {s}, action {a}: the joint of next state and reward has mass on a successor outside "
+                         "the transition bounds' list")
+    return joint, index.reshape(S, A, K * R)
+
+
 def outcome_support(
     outcome_joint: np.ndarray,
     transition_allowed: np.ndarray,
@@ -64,7 +102,8 @@ def outcome_support(
     """The joint outcomes ``(s', r)`` allowed under ``do(a)`` at every pair, shape (S, A, S, R) bool.
 
     Args:
-        outcome_joint: shape (S, A, S, R), ``P(a, s', r | s)`` (exact or plug-in).
+        outcome_joint: shape (S, A, S, R), ``P(a, s', r | s)`` (exact or plug-in); or (S, A, K, R)
+            on successor lists (:func:`listed_outcomes`), with the same shape of ``transition_allowed``.
         transition_allowed: shape (S, A, S) bool, the next states the transition bounds allow
             (``p_hi > 0``): the observed ones, or what prior knowledge or a pair without
             records widens them to.
@@ -142,18 +181,29 @@ def coupled_value_iteration(
     *,
     terminal: np.ndarray,
     separate: tuple[np.ndarray, np.ndarray, SuccessorIntervals] | None = None,
+    outcome_index: np.ndarray | None = None,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = 1e-10,
     max_iter: int = 100_000,
 ) -> ValueBounds:
     """Bounds on ``V*`` and ``Q*`` over every model whose joint outcome laws lie in the boxes.
 
     Args:
-        m_lo, m_hi: shape (S, A, Y) with ``Y = S * R``, from :func:`outcome_box`.
+        m_lo, m_hi: shape (S, A, Y) with ``Y = S * R``, from :func:`outcome_box`; on successor lists
+            shape (S, A, K * R), with ``outcome_index``.
         reward_values: shape (R,).
         gamma: discount in (0, 1).
         terminal: shape (S,) bool, absorbing states (value 0).
         separate: ``(r_lo, r_hi, kernel)``, the separate bounds on the same event; each
             backup then also takes theirs (valid on the same event, so never looser than either).
+        outcome_index: shape (S, A, K * R), the outcome ``y = s' * R + j`` of each slot
+            (:func:`listed_outcomes`); None: the boxes are over all ``S * R`` outcomes.
+        start: ``(V_lo, V_hi)`` to start from, each shape (S,): the separate bounds on the same
+            event (:func:`causalnav.bounds.interval_value_iteration`). Any start converges (the
+            backup is a contraction), this one fastest: the coupled backup lies below the separate
+            one on the upper side, so the iterates fall from ``V_hi`` to the coupled fixed point
+            (rise from ``V_lo``), and where coupling changes nothing they stop after one sweep.
+            None: start at 0.
         tol: sup-norm accuracy of the values.
         max_iter: cap on sweeps.
 
@@ -163,16 +213,22 @@ def coupled_value_iteration(
     reward_values = np.asarray(reward_values, dtype=float)
     S, A, Y = m_lo.shape
     R = reward_values.size
-    if Y != S * R:
-        raise ValueError(f"boxes over {Y} outcomes, but {S} states x {R} reward values make {S * R}")
     terminal = np.asarray(terminal, dtype=bool)
-    # Each pair's few possible outcomes as padded lists (an outcome with m_hi = 0 can take no mass): the
-    # backup is then the sorted greedy step of the transition bounds, over outcomes instead of next states.
-    outcomes = as_successor_intervals(m_lo, m_hi)
+    if outcome_index is not None:  # already on lists: the slots are the outcomes
+        outcome_index = np.asarray(outcome_index)
+        if outcome_index.shape != m_lo.shape or outcome_index.max(initial=0) >= S * R:
+            raise ValueError(f"outcome_index must have the boxes' shape {m_lo.shape} and index S * R = {S * R} outcomes")
+        outcomes = SuccessorIntervals(outcome_index, m_lo, m_hi)
+    elif Y != S * R:
+        raise ValueError(f"boxes over {Y} outcomes, but {S} states x {R} reward values make {S * R}")
+    else:
+        # Each pair's few possible outcomes as padded lists (an outcome with m_hi = 0 can take no mass): the
+        # backup is then the sorted greedy step of the transition bounds, over outcomes instead of next states.
+        outcomes = as_successor_intervals(m_lo, m_hi)
     stop = tol * (1.0 - gamma) / max(gamma, 1e-12)
     sides = []
     for maximize in (True, False):
-        V = np.zeros(S)
+        V = np.zeros(S) if start is None else np.array(start[1] if maximize else start[0], dtype=float)
         for sweep in range(1, max_iter + 1):
             outcome_value = (reward_values[None, :] + gamma * V[:, None]).ravel()  # y = s' * R + j
             Q = extreme_expectation(outcome_value, outcomes, maximize=maximize)

@@ -120,9 +120,6 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     m = scenario.model
     b = config.bounds
     terminal = m.absorbing
-    if b.couple_outcomes and not isinstance(data.transition_joint, np.ndarray):
-        raise ConfigError(f"bounds.couple_outcomes needs a dense joint, but the arena's {m.n_states} free cells are bounded on "
-                          "successor lists; set it to false")
     if b.couple_outcomes and data.outcome_joint is None:
         raise ConfigError("bounds.couple_outcomes needs the joint of next state and reward, which these data were read without")
     # With the coupled bounds a third family (the joint) shares the finite-sample level: rewards and
@@ -176,21 +173,34 @@ def coupled_values(config: RunConfig, data: ObservationalData, intervals: ModelI
                    gamma: float) -> ValueBounds:
     """Value bounds from the joint law of next state and reward (:mod:`causalnav.bounds.coupled`), never looser
     than the separate ones: each backup also takes the separate intervals' (valid on the same event)."""
-    from causalnav.bounds.coupled import MAX_OUTCOME_CELLS, coupled_value_iteration, outcome_box, outcome_support
-    from causalnav.bounds.value import as_successor_intervals
+    from causalnav.bounds.coupled import MAX_OUTCOME_CELLS, coupled_value_iteration, listed_outcomes, outcome_box, outcome_support
+    from causalnav.bounds.value import SuccessorIntervals, as_successor_intervals
 
     b = config.bounds
-    if data.outcome_joint.size > MAX_OUTCOME_CELLS:
-        raise ConfigError(f"bounds.couple_outcomes: the joint of next state and reward has {data.outcome_joint.size:,} cells, "
+    S, A, R = data.reward_joint.shape
+    listed = isinstance(intervals.p_hi, SuccessorIntervals)
+    # Dense: every (s', r) of every pair; successor lists: K slots per pair, times R.
+    cells = S * A * (intervals.p_hi.succ.shape[-1] if listed else S) * R
+    if cells > MAX_OUTCOME_CELLS:
+        raise ConfigError(f"bounds.couple_outcomes: the joint of next state and reward has {cells:,} cells, "
                           f"over the limit {MAX_OUTCOME_CELLS:,}; set it to false for an arena this large")
-    S = data.n_states
     finite = b.delta is not None and data.counts is not None
-    mask = outcome_support(data.outcome_joint, intervals.p_hi > 0, support=b.support)
-    m_lo, m_hi = outcome_box(data.outcome_joint, mask, behaviour_floor=b.behaviour_floor, counts=data.counts,
+    if listed:
+        kernel = intervals.p_hi
+        joint, index = listed_outcomes(data.outcome_joint, kernel.succ, R, kernel.hi > 0)
+        allowed = kernel.hi > 0
+    else:
+        kernel = as_successor_intervals(intervals.p_lo, intervals.p_hi)
+        joint, index, allowed = data.outcome_joint, None, intervals.p_hi > 0
+    mask = outcome_support(joint, allowed, support=b.support)
+    m_lo, m_hi = outcome_box(joint, mask, behaviour_floor=b.behaviour_floor, counts=data.counts,
                              level=b.delta / (3 * S) if finite else None, terminal=terminal)
-    kernel = as_successor_intervals(intervals.p_lo, intervals.p_hi)
+    # The separate bounds first: the fast interval value iteration, and the start that lets the coupled one stop
+    # after a sweep or two where coupling changes little (see coupled_value_iteration's start).
+    apart = interval_value_iteration(intervals.r_lo, intervals.r_hi, intervals.p_lo, intervals.p_hi, gamma)
     return coupled_value_iteration(m_lo, m_hi, data.reward_values, gamma, terminal=terminal,
-                                   separate=(intervals.r_lo, intervals.r_hi, kernel))
+                                   separate=(intervals.r_lo, intervals.r_hi, kernel), outcome_index=index,
+                                   start=(apart.V_lo, apart.V_hi))
 
 
 def compute_bounds(config: RunConfig, *, rng: np.random.Generator | None = None) -> BoundsResult:

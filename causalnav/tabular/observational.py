@@ -20,8 +20,10 @@ class ObservationalData:
         reward_values: shape (R,), the reward alphabet.
         counts: shape (S,), samples per state (``None`` for exact joints).
         outcome_joint: shape (S, A, S, R), ``P(A=a, S'=k, r=values[j] | s)``, the joint of the
-            next state and the reward that :mod:`causalnav.bounds.coupled` bounds; only when
-            asked for (``outcomes=True``) and dense, else ``None``. Its margins are the two joints above.
+            next state and the reward that :mod:`causalnav.bounds.coupled` bounds; for large
+            arenas a scipy.sparse matrix of shape (S * A, S * R) with row ``s * A + a`` and
+            column ``k * R + j``. Only when asked for (``outcomes=True``), else ``None``. Its
+            margins are the two joints above.
     """
 
     reward_joint: np.ndarray
@@ -50,7 +52,7 @@ def exact_joints(model: ContextualMDP, policy: np.ndarray, *, outcomes: bool = F
 
     Args:
         policy: demonstrator ``pi(a | s, u)``, shape (U, S, A).
-        outcomes: also the joint of next state and reward (``outcome_joint``; dense models only, else left ``None``).
+        outcomes: also the joint of next state and reward (``outcome_joint``; sparse for a successor-list model).
     """
     w = model.rho[:, None, None] * policy  # (U, S, A) = P(u) pi(a|s,u)
     return _joints_under(model, w, outcomes)
@@ -61,10 +63,30 @@ def _joints_under(model: ContextualMDP, w: np.ndarray, outcomes: bool) -> Observ
     reward_joint = np.einsum("usa,usaj->saj", w, model.reward_distribution())
     if not isinstance(model, ContextualMDP):  # successor lists: a sparse joint
         transition_joint = model.kernel_matrix(np.einsum("usa,usak->sak", w, model.probs))
-        return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None)
+        outcome_joint = None
+        if outcomes:
+            slots = np.einsum("usa,usak,usakj->sakj", w, model.probs, model.reward_probs)  # (S, A, K, R)
+            outcome_joint = listed_outcome_matrix(model.succ, slots)
+        return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None, outcome_joint)
     transition_joint = np.einsum("usa,usat->sat", w, model.P)
     outcome_joint = np.einsum("usa,usat,usatj->satj", w, model.P, model.reward_probs) if outcomes else None
     return ObservationalData(reward_joint, transition_joint, model.reward_values.copy(), None, outcome_joint)
+
+
+def listed_outcome_matrix(succ: np.ndarray, slots: np.ndarray):
+    """A joint of next state and reward given on successor lists, as the sparse (S * A, S * R) matrix of ``outcome_joint``.
+
+    Args:
+        succ: shape (S, A, K), the successor of each slot (padding slots carry no mass).
+        slots: shape (S, A, K, R), ``P(A = a, S' = succ[s, a, k], r = values[j] | s)``.
+    """
+    import scipy.sparse as sp
+
+    S, A, K, R = slots.shape
+    rows = np.broadcast_to(np.arange(S * A).reshape(S, A, 1, 1), slots.shape)
+    cols = succ[..., None] * R + np.arange(R)
+    keep = slots > 0
+    return sp.csr_matrix((slots[keep], (rows[keep], cols[keep])), shape=(S * A, S * R))
 
 
 def empirical_joints(
@@ -87,7 +109,7 @@ def empirical_joints(
         reward_values: the alphabet; defaults to the distinct rewards seen.
         sparse: return the transition joint as a sparse (S * A, S) matrix; ``None``: above
             2,000 states (a dense one would take gigabytes).
-        outcomes: also the joint of next state and reward (``outcome_joint``; dense only, else left ``None``).
+        outcomes: also the joint of next state and reward (``outcome_joint``; sparse when the transition joint is).
 
     Raises:
         ValueError: a reward not in ``reward_values``, or an index out of range.
@@ -110,8 +132,13 @@ def empirical_joints(
         import scipy.sparse as sp
 
         rows = np.asarray(state) * n_actions + np.asarray(action)
-        tj = sp.csr_matrix((1.0 / denom.ravel()[state], (rows, next_state)), shape=(n_states * n_actions, n_states))
-        return ObservationalData(rj / denom, tj, values, counts.astype(int))
+        weight = 1.0 / denom.ravel()[state]
+        tj = sp.csr_matrix((weight, (rows, next_state)), shape=(n_states * n_actions, n_states))
+        oj = None
+        if outcomes:  # duplicates are summed: one column per (next state, reward value)
+            oj = sp.csr_matrix((weight, (rows, np.asarray(next_state) * len(values) + j_clip)),
+                               shape=(n_states * n_actions, n_states * len(values)))
+        return ObservationalData(rj / denom, tj, values, counts.astype(int), oj)
     tj = np.zeros((n_states, n_actions, n_states))
     np.add.at(tj, (state, action, next_state), 1.0)
     oj = None
