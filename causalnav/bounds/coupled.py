@@ -136,8 +136,9 @@ def outcome_box(
     """The ends of every ``M_a(s)`` on the joint outcome, flattened to ``Y = S * R`` outcomes ``y = s' * R + j``.
 
     Args:
-        outcome_joint: shape (S, A, S, R), ``P(a, s', r | s)``.
-        mask: shape (S, A, S, R) bool, from :func:`outcome_support`.
+        outcome_joint: shape (S, A, S, R), ``P(a, s', r | s)``; or (S, A, K, R) on successor lists
+            (:func:`listed_outcomes`), flattened to ``Y = K * R`` slots in the same order.
+        mask: the joint's shape, bool, from :func:`outcome_support`.
         behaviour_floor: ``f``.
         counts: records per state, shape (S,), for finite-sample boxes (with ``level``).
         level: each state's box holds with probability at least ``1 - level``.
