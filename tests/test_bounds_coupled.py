@@ -441,3 +441,48 @@ def test_a_joint_box_contradicted_only_from_above_is_refused():
     with pytest.raises(InfeasibleFloorError, match=r"^state 0, action index 0: .*lower confidence bound 0.6248\), above 1 - \(A - 1\) f = 0.624, "):
         outcome_box(joint, joint > 0, behaviour_floor=0.188, counts=np.array([n, 0]), level=0.05, terminal=np.array([False, True]))
     outcome_box(joint, joint > 0, behaviour_floor=0.185, counts=np.array([n, 0]), level=0.05, terminal=np.array([False, True]))
+
+
+def test_the_joint_is_read_only_when_asked_for_dense_sparse_and_on_successor_lists():
+    cfg = load_run_config("maze-20")
+    sc = build_model(cfg.scenario)
+    pi = demonstrator_policy(sc, cfg.demonstrator)
+    assert exact_joints(build_model(cfg.scenario, sparse=True).model, pi).outcome_joint is None
+    recs = collect(sc, pi, episodes=5, episode_length=20, rng=np.random.default_rng(0))
+    m = sc.model
+    for sparse in (False, True):
+        d = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
+                             reward_values=m.reward_values, sparse=sparse)
+        assert d.outcome_joint is None
+
+
+def test_the_coupled_iteration_zeroes_terminal_states_and_checks_its_outcome_index():
+    # Two states, one action, two reward values; state 1 is terminal, yet its box would pay 1 forever.
+    m_lo = np.zeros((2, 1, 4))
+    m_hi = np.zeros((2, 1, 4))
+    m_lo[:, 0, 3] = m_hi[:, 0, 3] = 1.0  # every pair: next state 1, reward value 1 (y = 1 * 2 + 1)
+    vb = coupled_value_iteration(m_lo, m_hi, np.array([0.0, 1.0]), 0.5, terminal=np.array([False, True]))
+    assert vb.V_hi.tolist() == [1.0, 0.0] and vb.V_lo.tolist() == [1.0, 0.0] and vb.Q_hi[1, 0] == 0.0
+    # The same on lists: one slot per pair, pointing at outcome 3.
+    index = np.full((2, 1, 1), 3)
+    listed = coupled_value_iteration(m_lo[..., 3:], m_hi[..., 3:], np.array([0.0, 1.0]), 0.5, terminal=np.array([False, True]),
+                                     outcome_index=index)
+    assert listed.V_hi.tolist() == [1.0, 0.0]
+    with pytest.raises(ValueError, match=r"outcome_index must have the boxes' shape \(2, 1, 1\) and index S \* R = 4 outcomes"):
+        coupled_value_iteration(m_lo[..., 3:], m_hi[..., 3:], np.array([0.0, 1.0]), 0.5, terminal=np.array([False, True]),
+                                outcome_index=np.full((2, 1, 1), 4))  # one past the last outcome
+    with pytest.raises(ValueError, match=r"outcome_index must have the boxes' shape"):
+        coupled_value_iteration(m_lo[..., 3:], m_hi[..., 3:], np.array([0.0, 1.0]), 0.5, terminal=np.array([False, True]),
+                                outcome_index=np.full((2, 1, 2), 3))
+    with pytest.raises(ValueError, match=r"boxes over 3 outcomes, but 2 states x 2 reward values make 4"):
+        coupled_value_iteration(m_lo[..., 1:], m_hi[..., 1:], np.array([0.0, 1.0]), 0.5, terminal=np.array([False, True]))
+
+
+def test_the_coupled_iteration_counts_its_sweeps_and_stops_at_max_iter():
+    rng = np.random.default_rng(2)
+    model = random_contextual_mdp(rng, S=5, A=3, U=2, R=3)
+    data = exact_joints(model, random_confounding_policy(rng, 2, 5, 3), outcomes=True)
+    _, converged, (m_lo, m_hi) = _both(data)
+    assert converged.iterations > 3
+    capped = coupled_value_iteration(m_lo, m_hi, data.reward_values, 0.9, terminal=np.zeros(5, dtype=bool), max_iter=3)
+    assert capped.iterations == 3

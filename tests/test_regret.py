@@ -400,7 +400,31 @@ def test_ratio_rows_read_each_setting_and_the_best_against_best_from_the_summary
     # No baseline's-values block (or one whose learners all kept their own values): one setting.
     S["with_baseline_hyper"]["same_values_as_each_tuned"] = ["cbc_q", "cb_ucb_q"]
     assert all(list(r["settings"]) == ["each tuned"] for r in ratio_rows(S))
-    assert ratio_rows({"comparisons": []}) == []
+    assert ratio_rows({"comparisons": []}) == [] and ratio_rows({}) == []
+    # A summary written before comparisons named their statistic (ratios of means then) and before the block
+    # listed who kept their values: read as means, and both settings.
+    old = {"comparisons": [{k: v for k, v in c.items() if k != "ratio_of"} for c in table(own) if c["ratio_of"] == "mean"],
+           "with_baseline_hyper": {"methods": {"cbc_q": {}}, "comparisons": table(theirs)}}
+    rows = ratio_rows(old)
+    assert len(rows) == 3 and all(list(r["settings"]) == ["each tuned", "baseline's values"] for r in rows)
+    assert all(r["settings"]["each tuned"] is not None for r in rows)
+    assert all(r["settings"]["each tuned"] is None for r in ratio_rows(old, ratio_of="median"))
+
+
+def test_the_best_against_best_row_keeps_each_settings_winners_in_one_row():
+    rng = np.random.default_rng(8)
+    v = -1.0
+    own = _curves(rng, {"q": 1.0, "cbc_q": 0.2, "ucb_q": 2.0, "cb_ucb_q": 0.5}, v)
+    theirs = {**own, **_curves(rng, {"cbc_q": 0.9, "cb_ucb_q": 0.3}, v)}  # with their baseline's values CB-UCB-Q is best
+    pairs = [("q", "cbc_q"), ("ucb_q", "cb_ucb_q")]
+    table = lambda c: comparisons_table(c, v, pairs=pairs, causal=["cbc_q", "cb_ucb_q"], blind=["q", "ucb_q"], seed=0, key="k")
+    S = {"comparisons": table(own), "with_baseline_hyper": {"methods": {"cbc_q": {}, "cb_ucb_q": {}},
+                                                           "same_values_as_each_tuned": [], "comparisons": table(theirs)}}
+    best = [r for r in ratio_rows(S) if r["kind"] == "best_causal_vs_best_blind"]
+    assert len(best) == 1
+    assert best[0]["settings"]["each tuned"]["method"] == "cbc_q"
+    assert best[0]["settings"]["baseline's values"]["method"] == "cb_ucb_q"
+    assert (best[0]["method"], best[0]["baseline"]) == ("cbc_q", "q")  # the row is named after the first setting's winners
 
 
 def test_regret_ratio_plot_writes_a_png_with_missing_and_clipped_ratios(tmp_path):
