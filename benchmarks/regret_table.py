@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from causalnav.experiments.scoring import format_fixed
+from causalnav.experiments.scoring import baseline_block, format_fixed
 
 
 def scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any]]:
@@ -33,18 +33,6 @@ def scenarios(summary: dict[str, Any], folder: Path) -> dict[str, dict[str, Any]
     if "scenarios" in summary:
         return summary["scenarios"]
     return {summary.get("config", folder.name): summary}
-
-
-def _baseline_block(S: dict[str, Any]) -> dict[str, Any] | None:
-    """The scenario's "baseline's values" block, or None when it has none or every causal learner already had those values.
-
-    ``same_values_as_each_tuned`` lists the causal learners whose own tuned values are their
-    baseline's (they were not rerun); the block is still worth a column when any other was.
-    """
-    B = S.get("with_baseline_hyper")
-    if not B or set(B.get("same_values_as_each_tuned", [])) >= set(B["methods"]):
-        return None
-    return B
 
 
 def _num(x: float, digits: int) -> str:
@@ -87,7 +75,7 @@ def report(folder: Path, metric: str) -> list[str]:
         out += [f"### {key}: V*(s0) = {S['V_star']:.4f}, {S['trials']} trials x {S['episodes']} episodes", "",
                 "Each learner with its own tuned values:", ""]
         out += method_rows(S["methods"]) + [""] + comparison_rows(S.get("comparisons", []), metric) + [""]
-        B = _baseline_block(S)
+        B = baseline_block(S)
         if B:
             same = B.get("same_values_as_each_tuned", [])
             out += ["Each causal learner with its baseline's values" + (f" ({', '.join(same)} already had them):" if same else ":"), ""]
@@ -119,7 +107,7 @@ def compact(folders: list[Path], ratio_of: str) -> list[str]:
         summary = json.loads((folder / "summary.json").read_text())
         for key, S in scenarios(summary, folder).items():
             blocks = [("each tuned", S["methods"], S.get("comparisons", []))]
-            B = _baseline_block(S)
+            B = baseline_block(S)
             if B:
                 blocks.append(("baseline's values", {**S["methods"], **B["methods"]}, B.get("comparisons", [])))
             for setting, methods, rows in blocks:
@@ -137,7 +125,7 @@ def wide(folders: list[Path]) -> list[str]:
         summary = json.loads((folder / "summary.json").read_text())
         for key, S in scenarios(summary, folder).items():
             columns.append((f"{key}, each tuned", S["methods"]))
-            B = _baseline_block(S)
+            B = baseline_block(S)
             if B:
                 columns.append((f"{key}, baseline's values", {**S["methods"], **B["methods"]}))
     learners = list(dict.fromkeys(m for _, methods in columns for m in methods))

@@ -38,7 +38,7 @@ class BoundsConfig:
     couple_outcomes: bool = False
     """Bound the next state and the reward as one outcome under do(a) (causalnav/bounds/coupled.py):
     value bounds never looser than the separate ones, tighter where a reward depends on the next state
-    and both are uncertain at a pair. Dense arenas only; with bounds.delta the level is split three ways
+    and both are uncertain at a pair. Dense or successor-list arenas; with bounds.delta the level is split three ways
     (rewards, transitions, their joint), so that everything still holds together with probability 1 - delta."""
     support_radius: int | None = None
     """Prior knowledge of the motion: a move from ``s`` ends in a free cell within this Manhattan

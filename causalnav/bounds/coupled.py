@@ -55,7 +55,7 @@ import numpy as np
 from causalnav.bounds.floor import check_behaviour_floor, interventional_box, interventional_ends, joint_box
 from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, extreme_expectation
 
-#: The largest joint (S * A * S * R entries) the coupled bounds take: 10^8 bytes of floats per array.
+#: The largest joint the coupled bounds take (S * A * S * R entries, or S * A * K * R on successor lists): 10^8 bytes of floats per array.
 MAX_OUTCOME_CELLS = 12_500_000
 
 

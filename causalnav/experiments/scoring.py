@@ -338,6 +338,18 @@ def comparisons_table(curves: dict[str, dict[str, np.ndarray]], v_star: float, *
 SETTINGS = ("each tuned", "baseline's values")
 
 
+def baseline_block(S: dict[str, Any]) -> dict[str, Any] | None:
+    """A scenario summary's "baseline's values" block, or None when it has none or every causal learner already had those values.
+
+    ``same_values_as_each_tuned`` lists the causal learners whose own tuned values are their
+    baseline's (they were not rerun); the block is still worth showing when any other was.
+    """
+    B = S.get("with_baseline_hyper")
+    if not B or set(B.get("same_values_as_each_tuned", [])) >= set(B.get("methods", {})):
+        return None
+    return B
+
+
 def ratio_rows(S: dict[str, Any], *, metric: str = "greedy_regret", ratio_of: str = "mean") -> list[dict[str, Any]]:
     """The rows of a scenario's ratio plot, read from its summary (nothing is recomputed).
 
@@ -358,8 +370,8 @@ def ratio_rows(S: dict[str, Any], *, metric: str = "greedy_regret", ratio_of: st
         (the other setting's winners may differ: its comparison rows say which).
     """
     blocks = {SETTINGS[0]: S.get("comparisons", [])}
-    B = S.get("with_baseline_hyper")
-    if B and not set(B.get("same_values_as_each_tuned", [])) >= set(B.get("methods", {})):
+    B = baseline_block(S)
+    if B is not None:
         blocks[SETTINGS[1]] = B.get("comparisons", [])
     rows: dict[tuple[str, str, str], dict[str, Any]] = {}
     for setting, comps in blocks.items():
