@@ -190,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", type=Path, metavar="PNG", help="also draw every comparison as a forest plot, one panel per scenario, "
                    "with the issue's targets (1/5: CB-UCB-Q against UCB-Q; 1/3: best causal against best blind)")
     args = p.parse_args(argv)
+    if args.plot is not None and (args.plot.is_dir() or args.plot.suffix.lower() != ".png"):
+        p.error(f"--plot {args.plot}: give the path of a .png file to write, such as docs/regret-ratios.png")
     problem = summary_problem(args.folders)
     if problem:
         raise SystemExit(f"regret_table: {problem}")
