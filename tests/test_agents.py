@@ -17,6 +17,7 @@ from causalnav.agents import (
     make_agent,
     train,
 )
+from causalnav.agents.registry import METHODS, learner
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.model import ContextualMDP, learner_optimum, policy_value
 
@@ -292,3 +293,40 @@ def test_cb_ucb_q_reports_a_contradicted_upper_bound_and_keeps_learning(running_
     q = agent.q_table()
     assert q.dtype == float and np.all(np.isfinite(q))
     assert agent.Q_hat[0][0] == pytest.approx(0.9, abs=0.05)  # the cap is gone: it tracks the reward
+
+
+def test_entries_within_the_tie_tolerance_tie_and_entries_beyond_it_do_not():
+    from causalnav.agents.learners import TIE_TOLERANCE, _argmax_random_tie, greedy_action
+
+    for x in (0.3, -2.2055, 1234.5):
+        scale = max(1.0, abs(x))
+        near = [x - 3.0, x, math.nextafter(x, math.inf), x - 3.0]
+        # 1 ulp apart: both are a largest entry; the report takes the lower index, acting either.
+        assert greedy_action(near) == 1
+        assert {_argmax_random_tie(near, u) for u in np.linspace(0.0, 0.999, 20)} == {1, 2}
+        inside = [x, x + 0.5 * TIE_TOLERANCE * scale]
+        assert greedy_action(inside) == 0 and {_argmax_random_tie(inside, u) for u in (0.1, 0.9)} == {0, 1}
+        beyond = [x, x + 3.0 * TIE_TOLERANCE * scale]
+        assert greedy_action(beyond) == 1 and {_argmax_random_tie(beyond, u) for u in (0.1, 0.9)} == {1}
+
+
+# SH-UCB-Q is left out: shaped by V_hi, its table starts at 0, where every action ties exactly.
+@pytest.mark.parametrize("name", [n for n in METHODS if learner(n).needs_bounds and n != "sh_ucb_q"])
+def test_bounds_a_rounding_apart_do_not_decide_a_learners_choice(name):
+    """Two actions whose bounds are equal but for one ulp of round-off tie: acting tries both, the report takes the first.
+
+    With point bounds every learner that starts from them (capped, projected, started at
+    ``Q_hi`` or reporting from ``Q_lo``) starts with those two entries a rounding apart, as the
+    bounds of mathematically equal actions come out of value iteration.
+    """
+    x = 0.3
+    Q = np.full((4, 4), -0.7)
+    Q[0, 1], Q[0, 2] = x, math.nextafter(x, math.inf)
+    spec = learner(name)
+    hyper = QLearningHyper(epsilon=0.0, q_init=0.0) if spec.hyper_type is QLearningHyper else UCBQHyper(horizon=5.0)
+    # CBE-UCB-Q starts at r_max / (1 - gamma), held at Q_lo: a small r_max puts its start below the bounds.
+    r_max = 0.01 if name == "cbe_ucb_q" else 4.0
+    agent = make_agent(name, n_states=4, n_actions=4, gamma=0.9, hyper=hyper, q_bounds=(Q, Q.copy()), reward_range=(-1.0, r_max),
+                       rng=np.random.default_rng(0))
+    assert int(agent.greedy_policy()[0]) == 1
+    assert {agent.act(0) for _ in range(200)} == {1, 2}

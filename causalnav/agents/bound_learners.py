@@ -44,7 +44,7 @@ import numpy as np
 
 from causalnav.agents.bound_check import ChecksItsBounds
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
-from causalnav.agents.learners import CBCQLearning, QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, make_monitor
+from causalnav.agents.learners import CBCQLearning, QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, greedy_action, make_monitor
 
 _TIE = 1e-9  # an action is eliminated only when its upper bound is below the best lower bound by more than rounding
 
@@ -148,8 +148,8 @@ class CBEQLearning(ChecksItsBounds, QLearning):
         return self._best(s)
 
     def greedy_policy(self) -> np.ndarray:
-        """Greedy actions among the survivors, shape (S,), ties to the lowest index."""
-        return np.array([max(keep, key=row.__getitem__) for row, keep in zip(self.Q, self.keep)], dtype=np.int64)
+        """Greedy actions among the survivors, shape (S,), ties (:data:`TIE_TOLERANCE`) to the lowest index."""
+        return np.array([keep[greedy_action([row[b] for b in keep])] for row, keep in zip(self.Q, self.keep)], dtype=np.int64)
 
 
 class CBCEQLearning(CBEQLearning):
@@ -256,8 +256,9 @@ class _BoundedUCBQ(ChecksItsBounds, UCBQLearning):
         return self._best(s)
 
     def greedy_policy(self) -> np.ndarray:
-        """Greedy actions on ``Q_hat`` among the survivors, shape (S,), ties to the lowest index."""
-        return np.array([max(keep, key=row.__getitem__) for row, keep in zip(self.Q_hat, self.keep)], dtype=np.int64)
+        """Greedy actions on ``Q_hat`` among the survivors, shape (S,), ties (:data:`TIE_TOLERANCE`) to the lowest index."""
+        return np.array([keep[greedy_action([row[b] for b in keep])] for row, keep in zip(self.Q_hat, self.keep)],
+                        dtype=np.int64)
 
 
 class CBEUCBQLearning(_BoundedUCBQ):
@@ -449,5 +450,5 @@ class SRCBCQLearning(CBCQLearning):
         return np.array(self.L)
 
     def greedy_policy(self) -> np.ndarray:
-        """Greedy actions on the report table ``L``, shape (S,), ties to the lowest index."""
-        return np.array([row.index(max(row)) for row in self.L], dtype=np.int64)
+        """Greedy actions on the report table ``L``, shape (S,), ties (:data:`TIE_TOLERANCE`) to the lowest index."""
+        return np.array([greedy_action(row) for row in self.L], dtype=np.int64)

@@ -39,11 +39,31 @@ class _Uniforms:
         return self._buf[i]
 
 
-def _argmax_random_tie(row: list[float], u: float) -> int:
-    """Index of the largest entry; ties broken uniformly using the uniform ``u``."""
+TIE_TOLERANCE = 1e-10
+"""Entries within ``TIE_TOLERANCE * max(1, |best|)`` of a row's largest tie with it.
+
+The bounds are computed to a sup-norm accuracy of 1e-10 (interval value iteration's
+``tol``), so two actions whose bounds are mathematically equal can come out a few ulps
+apart, and an exact comparison would then pick one of them every time, whichever the
+round-off favours. Every learner breaks ties this way, in acting and in its report."""
+
+
+def _tied_best(row: list[float]) -> list[int]:
+    """Indices of the entries of ``row`` that tie with its largest (see :data:`TIE_TOLERANCE`), in order."""
     best = max(row)
-    ties = [a for a, q in enumerate(row) if q == best]
+    cut = best - TIE_TOLERANCE * (best if best > 1.0 else (-best if best < -1.0 else 1.0))
+    return [a for a, q in enumerate(row) if q >= cut]
+
+
+def _argmax_random_tie(row: list[float], u: float) -> int:
+    """Index of a largest entry; ties (:data:`TIE_TOLERANCE`) broken uniformly using the uniform ``u``."""
+    ties = _tied_best(row)
     return ties[0] if len(ties) == 1 else ties[int(u * len(ties))]
+
+
+def greedy_action(row: list[float]) -> int:
+    """The lowest index among the entries that tie with the largest of ``row`` (:data:`TIE_TOLERANCE`)."""
+    return _tied_best(row)[0]
 
 
 def _check_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -122,8 +142,8 @@ class QLearning:
         return np.array(self.Q)
 
     def greedy_policy(self) -> np.ndarray:
-        """Greedy actions, shape (S,), ties to the lowest index."""
-        return np.array([row.index(max(row)) for row in self.Q], dtype=np.int64)
+        """Greedy actions, shape (S,), ties (:data:`TIE_TOLERANCE`) to the lowest index."""
+        return np.array([greedy_action(row) for row in self.Q], dtype=np.int64)
 
 
 class CBCQLearning(ChecksItsBounds, QLearning):
@@ -271,8 +291,8 @@ class UCBQLearning:
         return np.array(self.Q_hat)
 
     def greedy_policy(self) -> np.ndarray:
-        """Greedy actions on ``Q_hat``, shape (S,), ties to the lowest index."""
-        return np.array([row.index(max(row)) for row in self.Q_hat], dtype=np.int64)
+        """Greedy actions on ``Q_hat``, shape (S,), ties (:data:`TIE_TOLERANCE`) to the lowest index."""
+        return np.array([greedy_action(row) for row in self.Q_hat], dtype=np.int64)
 
 
 class CBUCBQLearning(ChecksItsBounds, UCBQLearning):
