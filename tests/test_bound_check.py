@@ -213,3 +213,65 @@ def test_episodes_are_stamped_from_the_step_counts():
     assert arr.shape == (4, 4) and arr[:, 3].tolist() == [1, 1, 2, 3]
     assert contradictions_records(arr)[0] == {"state": 0, "action": 1, "side": "upper", "episode": 1}
     assert contradictions_array(()).shape == (0, 4)
+
+
+UCB_CAUSAL = tuple(m for m in CAUSAL if LEARNERS[m].hyper_field == "ucb")
+
+
+@pytest.mark.parametrize("name", UCB_CAUSAL)
+def test_a_ucb_learner_whose_bounds_are_dropped_starts_ucb_q_afresh(name):
+    """One state, two actions, every return 0 and lower bounds of 5: the first fired test drops the bounds.
+
+    At that moment every estimate goes back to UCB-Q's start ``r_max / (1 - gamma) = 10``
+    (in shaped terms ``10 - Phi``, ``Phi = max Q_hi = 8``) and every count to 0; the later
+    fires of the other action are only reported.
+    """
+    from causalnav.agents import UCBQHyper
+
+    lo, hi = np.full((1, 2), 5.0), np.full((1, 2), 8.0)
+    agent = make_agent(name, n_states=1, n_actions=2, gamma=0.9, hyper=UCBQHyper(bonus_scale=0.0, horizon=5.0),
+                       q_bounds=(lo, hi), reward_range=(0.0, 1.0), rng=np.random.default_rng(0))
+    start = 1.0 / (1.0 - 0.9) - (8.0 if name == "sh_ucb_q" else 0.0)
+    visits = 0
+    while not agent.contradictions():
+        agent.update(0, 0, 0.0, 0, True)
+        visits += 1
+        assert visits < 500, "the test never fired"
+    assert agent.N == [[0, 0]]
+    assert agent.Q_hat == [[start, start]] and agent.Q == [[start, start]]
+    for _ in range(3):
+        agent.update(0, 0, 0.0, 0, True)
+    while len(agent.contradictions()) < 2:
+        agent.update(0, 1, 0.0, 0, True)
+        visits += 1
+        assert visits < 1000, "the other action's test never fired"
+    assert agent.N[0][0] == 3 and agent.Q_hat[0][0] == pytest.approx(0.0 - (8.0 if name == "sh_ucb_q" else 0.0))
+
+
+# Trials of the reward scenario whose UCB learner, given bounds from data drawn under the swapped
+# prior, stayed trapped after dropping the bounds while it kept its table (cb_ucb_q's trial 1 was
+# not trapped: there the bounds fall only at episode 4,942, and starting afresh must still converge).
+TRAPPED = [("cbe_ucb_q", 0), ("bo_ucb_q", 0), ("sh_ucb_q", 1), ("cbe_cb_ucb_q", 2), ("cb_ucb_q", 1)]
+
+
+@pytest.mark.parametrize(("name", "trial"), TRAPPED)
+def test_dropping_wrong_bounds_frees_a_ucb_learner(name, trial):
+    from causalnav.experiments.bounds_stage import compute_bounds
+    from causalnav.experiments.reproduce import make_specs, prepare
+    from causalnav.experiments.trials import MEASURE
+
+    (run,) = prepare(["paper-reward"], trials=trial + 1, episodes=10_000, seed=None)
+    cfg = run.config
+    wrong = compute_bounds(dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, context_prior=(0.8, 0.2)))).values
+    b = run.bounds
+    model, s0 = b.scenario.model, b.scenario.start_state
+    assert ((wrong.Q_lo > b.optimum.Q + 1e-9) | (wrong.Q_hi < b.optimum.Q - 1e-9)).sum() > 40  # far from the truth
+    spec = make_specs(run, [name], trials=trial + 1, purpose=MEASURE, out=None)[trial]
+    env_seed, rng = spec.seeds()
+    agent = make_agent(name, n_states=model.n_states, n_actions=model.n_actions, gamma=model.gamma,
+                       hyper=dataclasses.replace(spec.hyper, bound_check=True, bound_check_scope="all"),
+                       q_bounds=(wrong.Q_lo, wrong.Q_hi), reward_range=model.reward_range, rng=rng)
+    res = train(spec.env(), agent, episodes=10_000, max_steps=spec.max_steps, seed=env_seed, start_state=s0,
+                eval_policy_value=cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0]))
+    assert res.contradictions
+    assert res.policy_values[-1] == pytest.approx(b.optimum.V[s0], abs=1e-6)

@@ -57,7 +57,12 @@ arrive; only exploration (epsilon-greedy, or the learners' ``probe`` option) can
 When it fires, the contradicted side (with ``scope = "all"``: every bound) is widened to the trivial bound
 (``r_min / (1 - gamma)`` or ``r_max / (1 - gamma)``), which every value satisfies, the
 contradiction is recorded, and after a too-low upper bound the learner moves its
-estimate of the pair up to the mean of the target that fired (:meth:`BoundMonitor.restart`). The
+estimate of the pair up to the mean of the target that fired (:meth:`BoundMonitor.restart`).
+When every bound is dropped, a Q-family learner goes on from its table (Q-learning converges
+from any start), and a UCB-family learner starts UCB-Q afresh (``restart_as_baseline``: its
+guarantee needs an optimistic table, which wrong caps, floors or eliminations may have
+lowered for good; measured with the swapped-prior data, a UCB learner that kept its table
+stayed trapped in 1 to 2 of 3 trials). The
 monitor never touches the learner's table or random stream: while it does not fire, a
 learner's curve is exactly what it was without it.
 """
@@ -131,10 +136,12 @@ class BoundMonitor:
     Attributes:
         vlo, vhi: ``max_a`` of the learner's (possibly widened) tables, shape (S,) as lists.
         changed: the states whose bounds in the learner's tables the last fired test widened.
+        first_drop: with ``scope = "all"``, whether the last fired test was the one that
+            dropped the bounds (a UCB-family learner then starts afresh as its baseline).
     """
 
     __slots__ = ("lo", "hi", "vlo", "vhi", "_lo", "_hi", "_vlo", "_vhi", "gamma", "n", "sum_y", "sum_z", "sum_t", "next_check", "tests", "alive", "found",
-                 "steps", "changed", "scope", "_dropped", "_range_y", "_range_z", "_range_t", "_w_min", "_w_max", "_log_base", "_trivial", "_growth", "_A")
+                 "steps", "changed", "scope", "_dropped", "first_drop", "_range_y", "_range_z", "_range_t", "_w_min", "_w_max", "_log_base", "_trivial", "_growth", "_A")
 
     def __init__(self, lo: list[list[float]], hi: list[list[float]], *, gamma: float, reward_range: tuple[float, float],
                  delta: float = 0.01, first: int = 8, growth: float = 1.25, scope: str = "all") -> None:
@@ -175,6 +182,7 @@ class BoundMonitor:
         self.changed: list[int] = []
         self.scope = scope
         self._dropped = False
+        self.first_drop = False
 
     def observe(self, s: int, a: int, r: float, s2: int, w: float, terminated: bool) -> bool:
         """Record one visit of ``(s, a)``: reward ``r``, next state ``s2``, the learner's bootstrap value ``w`` at ``s2``.
@@ -209,6 +217,7 @@ class BoundMonitor:
         alive = self.alive[i]
         if not alive:
             return False
+        self.first_drop = False
         scale = math.sqrt((self._log_base + math.log((j + 1) * (j + 2))) / (2.0 * n))
         fired = False
         mean_t, radius_t = self.sum_t[i] / n, self._range_t * scale
@@ -245,7 +254,7 @@ class BoundMonitor:
             if self._dropped:
                 self.changed = []  # the learner's tables were dropped at the first contradiction
                 return
-            self._dropped = True
+            self._dropped = self.first_drop = True
             for x, (lo_row, hi_row) in enumerate(zip(self.lo, self.hi)):
                 lo_row[:] = [min(v, t_lo) for v in lo_row]
                 hi_row[:] = [max(v, t_hi) for v in hi_row]

@@ -238,9 +238,20 @@ class _BoundedUCBQ(ChecksItsBounds, UCBQLearning):
         if q < row[a] or not self._running_minimum:
             row[a] = q
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            if self._monitor.scope == "all":
+                if self._monitor.first_drop:
+                    self.restart_as_baseline()
+                return
             self.Q[s][a] = row[a] = self._monitor.restart(row[a])
             for x in self._monitor.changed:
                 self._widened(x)
+
+    def restart_as_baseline(self) -> None:
+        """UCB-Q afresh on the dropped (trivial) bounds: every action back, every estimate at its start, every count 0."""
+        super().restart_as_baseline()
+        self.keep = [list(range(self.n_actions)) for _ in range(self.n_states)]
+        self.Q = [[self._start(s, a) for a in range(self.n_actions)] for s in range(self.n_states)]
+        self.Q_hat = [list(row) for row in self.Q]
 
     def _widened(self, s: int) -> None:
         if not self.eliminate:
@@ -391,7 +402,23 @@ class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
         if q < row[a] or not self._running_minimum:
             row[a] = q
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated):
+            if self._monitor.scope == "all":
+                if self._monitor.first_drop:
+                    self.restart_as_baseline()
+                return
             self.Q[s][a] = row[a] = self._monitor.restart(row[a] + phi[s]) - phi[s]
+
+    def restart_as_baseline(self) -> None:
+        """UCB-Q afresh, in shaped terms: ``Q' = r_max / (1 - gamma) - Phi(s)``, counts 0, UCB-Q's bonus.
+
+        The potential stays (shaping by any potential leaves the optimal policies alone, and
+        from ``Q' = Q_0 - Phi`` the shaped learner is UCB-Q from ``Q_0``, Wiewiora 2003); the
+        bonus returns to UCB-Q's scale, since the bounds that set ``spread`` are refuted.
+        """
+        super().restart_as_baseline()
+        self._bonus_coef = self.hyper.bonus_scale * self.span * math.sqrt(self.horizon) / (1.0 - self.gamma)
+        self.Q = [[self._q0 - p] * self.n_actions for p in self.phi]
+        self.Q_hat = [list(row) for row in self.Q]
 
     def value(self, s: int) -> float:
         """``V_hat(s) = min(max_a Q'(s, a), V_hi(s) - Phi(s)) + Phi(s)``, in unshaped terms."""

@@ -251,6 +251,7 @@ class UCBQLearning:
         self.horizon = hyper.effective_horizon(gamma)
         self.span = r_max - r_min
         q0 = r_max / (1.0 - gamma)
+        self._q0 = q0
         self.Q: list[list[float]] = [[q0] * n_actions for _ in range(n_states)]
         self.Q_hat: list[list[float]] = [[q0] * n_actions for _ in range(n_states)]
         self.N: list[list[int]] = [[0] * n_actions for _ in range(n_states)]
@@ -285,6 +286,20 @@ class UCBQLearning:
     def value(self, s: int) -> float:
         """``V_hat(s) = max_a Q_hat(s, a)``."""
         return max(self.Q_hat[s])
+
+    def restart_as_baseline(self) -> None:
+        """Start UCB-Q afresh: both tables at ``r_max / (1 - gamma)``, every count at 0.
+
+        What a UCB-family causal learner does when its bound test drops every bound
+        (``bound_check_scope = "all"``): UCB-Q's guarantee rests on estimates that start
+        optimistic and learn from the first visit on (``alpha_1 = 1``), and a table shaped
+        by wrong caps, floors or eliminations has neither, so it goes on as UCB-Q from
+        scratch. The random stream is not touched.
+        """
+        S, A = self.n_states, self.n_actions
+        self.Q = [[self._q0] * A for _ in range(S)]
+        self.Q_hat = [[self._q0] * A for _ in range(S)]
+        self.N = [[0] * A for _ in range(S)]
 
     def q_table(self) -> np.ndarray:
         """The running-minimum upper estimate ``Q_hat`` (the paper's ``Q_U``), shape (S, A)."""
@@ -338,6 +353,10 @@ class CBUCBQLearning(ChecksItsBounds, UCBQLearning):
             if not self._running_minimum:
                 self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
+            if self._monitor.scope == "all":
+                if self._monitor.first_drop:
+                    self.restart_as_baseline()
+                return
             row[a] = self._monitor.restart(row[a])
             if not self._running_minimum:
                 self.Q[s][a] = row[a]
