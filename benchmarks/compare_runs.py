@@ -39,13 +39,19 @@ def paired_interval(diff: np.ndarray, rng: np.random.Generator, draws: int = 400
 
 def compare(before: Path, after: Path, *, only_changed: bool = False, seed: int = 0) -> list[str]:
     """The comparison table's rows (markdown), one per scenario and method block both folders hold."""
-    v_star = {k: float(v["V_star"]) for k, v in json.loads((after / "summary.json").read_text())["scenarios"].items()}
+    summary = json.loads((after / "summary.json").read_text())
     rng = np.random.default_rng(seed)
     rows = []
-    for scen_dir in sorted(p for p in (after / "trials").iterdir() if p.is_dir()):
-        scen = scen_dir.name
+    if "scenarios" in summary:  # reproduce: trials/<scenario>/<method>/
+        places = [(k, float(v["V_star"]), Path(k)) for k, v in summary["scenarios"].items()]
+    else:  # run: one scenario, trials/<method>/
+        places = [(summary.get("config", after.name), float(summary["V_star"]), Path())]
+    for scen, v, sub in places:
+        scen_dir = after / "trials" / sub
+        if not scen_dir.is_dir():
+            continue
         for block in sorted(p for p in scen_dir.iterdir() if p.is_dir()):
-            old_dir = before / "trials" / scen / block.name
+            old_dir = before / "trials" / sub / block.name
             names = sorted(f.name for f in block.glob("trial-*.npz") if (old_dir / f.name).exists())
             if not names:
                 continue
@@ -54,7 +60,6 @@ def compare(before: Path, after: Path, *, only_changed: bool = False, seed: int 
             changed = sum(not all(np.array_equal(a[k], b[k]) for k in CURVES) for a, b in zip(old, new))
             if only_changed and not changed:
                 continue
-            v = v_star[scen]
             r_old = np.array([greedy_regret(a["policy_values"], v) for a in old])
             r_new = np.array([greedy_regret(b["policy_values"], v) for b in new])
             lo, hi = paired_interval(r_new - r_old, rng)
