@@ -51,7 +51,8 @@ from causalnav.tabular.model import ContextualMDP, policy_value
 MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
-FINGERPRINT_VERSION = 5  # 3: trial files gain ``returns`` and policy snapshots; 4: the contradicted bounds; 5: ties within TIE_TOLERANCE
+FINGERPRINT_VERSION = 5  # 3: trial files gain ``returns`` and policy snapshots; 4: the contradicted bounds;
+# 5: ties within TIE_TOLERANCE, and a UCB-family learner starts afresh when its bound test drops every bound
 
 #: Folder suffix of a causal learner's trials run with its baseline's values (``learning.hyper`` ``baseline`` or ``both``).
 BASELINE_VALUES_SUFFIX = "@baseline-values"
