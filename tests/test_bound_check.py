@@ -246,6 +246,16 @@ def test_a_ucb_learner_whose_bounds_are_dropped_starts_ucb_q_afresh(name):
         visits += 1
         assert visits < 1000, "the other action's test never fired"
     assert agent.N[0][0] == 3 and agent.Q_hat[0][0] == pytest.approx(0.0 - (8.0 if name == "sh_ucb_q" else 0.0))
+    # And UCB-Q's bonus from then on (SH-UCB-Q's is scaled by the bounds' spread until they fall).
+    from causalnav.agents import UCBQLearning
+
+    hyper = UCBQHyper(bonus_scale=0.01, horizon=5.0)
+    agent = make_agent(name, n_states=1, n_actions=2, gamma=0.9, hyper=hyper, q_bounds=(lo, hi), reward_range=(0.0, 1.0),
+                       rng=np.random.default_rng(0))
+    while not agent.contradictions():
+        agent.update(0, 0, 0.0, 0, True)
+    ucb = UCBQLearning(n_states=1, n_actions=2, gamma=0.9, hyper=hyper, reward_range=(0.0, 1.0), rng=np.random.default_rng(0))
+    assert [agent.bonus(k) for k in (1, 7)] == [ucb.bonus(k) for k in (1, 7)]
 
 
 # Trials of the reward scenario whose UCB learner, given bounds from data drawn under the swapped
