@@ -285,3 +285,30 @@ def test_dropping_wrong_bounds_frees_a_ucb_learner(name, trial):
                 eval_policy_value=cached_policy_evaluator(lambda pi: policy_value(model, pi)[s0]))
     assert res.contradictions
     assert res.policy_values[-1] == pytest.approx(b.optimum.V[s0], abs=1e-6)
+
+
+@pytest.mark.parametrize("scope", ["all", "pair"])
+def test_each_side_of_a_pair_is_reported_once_and_widened_to_the_trivial_bound(scope):
+    """Two pairs whose caps are too low (means 0.7 against Q_hi = 0.4): each fires once, on its upper side.
+
+    With ``"all"`` the first fire widens every bound and the second changes nothing more; with
+    ``"pair"`` each fire widens its own cap. Either way a side, once contradicted, is not tested
+    again, so thousands of further visits add no report.
+    """
+    rng = np.random.default_rng(3)
+    mon = BoundMonitor([[0.0, 0.0]], [[0.4, 0.4]], gamma=0.9, reward_range=(0.0, 1.0), delta=0.01, scope=scope)
+    trivial_hi = 1.0 / (1 - 0.9)
+    changes = []
+    for a in (0, 1):
+        for _ in range(5000):
+            if mon.observe(0, a, float(rng.random() < 0.7), 0, 0.0, True):
+                changes.append(list(mon.changed))
+                break
+        assert mon.hi[0][a] == trivial_hi
+    assert [(c.action, c.side) for c in mon.contradictions()] == [(0, "upper"), (1, "upper")]
+    assert all(c.statistic in ("Z", "T") and c.mean_target > c.bound + c.radius for c in mon.contradictions())
+    assert changes == ([[0], []] if scope == "all" else [[0], [0]])
+    for _ in range(3000):
+        for a in (0, 1):
+            mon.observe(0, a, float(rng.random() < 0.7), 0, 0.0, True)
+    assert len(mon.contradictions()) == 2
