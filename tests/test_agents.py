@@ -298,15 +298,17 @@ def test_cb_ucb_q_reports_a_contradicted_upper_bound_and_keeps_learning(running_
 def test_entries_within_the_tie_tolerance_tie_and_entries_beyond_it_do_not():
     from causalnav.agents.learners import TIE_TOLERANCE, _argmax_random_tie, greedy_action
 
-    for x in (0.3, -2.2055, 1234.5):
+    # Magnitudes below 1 (absolute tolerance), between 1 and 2 and beyond (relative), of both signs.
+    for x in (0.3, -0.6, 1.9, -1.9, -2.2055, 1234.5):
         scale = max(1.0, abs(x))
         near = [x - 3.0, x, math.nextafter(x, math.inf), x - 3.0]
         # 1 ulp apart: both are a largest entry; the report takes the lower index, acting either.
         assert greedy_action(near) == 1
         assert {_argmax_random_tie(near, u) for u in np.linspace(0.0, 0.999, 20)} == {1, 2}
-        inside = [x, x + 0.5 * TIE_TOLERANCE * scale]
+        best = x + 0.9 * TIE_TOLERANCE * scale  # the tolerance is measured from the largest entry
+        inside = [x, best]
         assert greedy_action(inside) == 0 and {_argmax_random_tie(inside, u) for u in (0.1, 0.9)} == {0, 1}
-        beyond = [x, x + 3.0 * TIE_TOLERANCE * scale]
+        beyond = [x, x + 1.1 * TIE_TOLERANCE * scale]
         assert greedy_action(beyond) == 1 and {_argmax_random_tie(beyond, u) for u in (0.1, 0.9)} == {1}
 
 
