@@ -250,11 +250,11 @@ def test_a_ucb_learner_whose_bounds_are_dropped_starts_ucb_q_afresh(name):
     from causalnav.agents import UCBQLearning
 
     hyper = UCBQHyper(bonus_scale=0.01, horizon=5.0)
-    agent = make_agent(name, n_states=1, n_actions=2, gamma=0.9, hyper=hyper, q_bounds=(lo, hi), reward_range=(0.0, 1.0),
+    agent = make_agent(name, n_states=1, n_actions=2, gamma=0.9, hyper=hyper, q_bounds=(lo, hi), reward_range=(0.0, 2.0),
                        rng=np.random.default_rng(0))
     while not agent.contradictions():
         agent.update(0, 0, 0.0, 0, True)
-    ucb = UCBQLearning(n_states=1, n_actions=2, gamma=0.9, hyper=hyper, reward_range=(0.0, 1.0), rng=np.random.default_rng(0))
+    ucb = UCBQLearning(n_states=1, n_actions=2, gamma=0.9, hyper=hyper, reward_range=(0.0, 2.0), rng=np.random.default_rng(0))
     assert [agent.bonus(k) for k in (1, 7)] == [ucb.bonus(k) for k in (1, 7)]
 
 
