@@ -21,14 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from causalnav.experiments.scoring import policy_is_optimal
+from causalnav.experiments.scoring import policy_is_optimal, trial_totals
 
 CURVES = ("policy_values", "returns", "lengths")
-
-
-def greedy_regret(policy_values: np.ndarray, v_star: float) -> float:
-    """``sum_k (V*(s0) - V^{pi_k}(s0))`` of one trial."""
-    return float(np.sum(v_star - policy_values))
 
 
 def paired_interval(diff: np.ndarray, rng: np.random.Generator, draws: int = 4000) -> tuple[float, float]:
@@ -60,8 +55,8 @@ def compare(before: Path, after: Path, *, only_changed: bool = False, seed: int 
             changed = sum(not all(np.array_equal(a[k], b[k]) for k in CURVES) for a, b in zip(old, new))
             if only_changed and not changed:
                 continue
-            r_old = np.array([greedy_regret(a["policy_values"], v) for a in old])
-            r_new = np.array([greedy_regret(b["policy_values"], v) for b in new])
+            r_old = trial_totals({"policy_values": np.stack([a["policy_values"] for a in old])}, v)["greedy_regret"]
+            r_new = trial_totals({"policy_values": np.stack([b["policy_values"] for b in new])}, v)["greedy_regret"]
             lo, hi = paired_interval(r_new - r_old, rng)
             opt_old = float(np.mean([policy_is_optimal(a["policy_values"][-1], v) for a in old]))
             opt_new = float(np.mean([policy_is_optimal(b["policy_values"][-1], v) for b in new]))

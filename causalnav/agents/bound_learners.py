@@ -44,7 +44,16 @@ import numpy as np
 
 from causalnav.agents.bound_check import ChecksItsBounds
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
-from causalnav.agents.learners import CBCQLearning, QLearning, UCBQLearning, _argmax_random_tie, _check_bounds, greedy_action, make_monitor
+from causalnav.agents.learners import (
+    CBCQLearning,
+    QLearning,
+    UCBQLearning,
+    _argmax_random_tie,
+    _check_bounds,
+    _restarted_on_drop,
+    greedy_action,
+    make_monitor,
+)
 
 _TIE = 1e-9  # an action is eliminated only when its upper bound is below the best lower bound by more than rounding
 
@@ -238,9 +247,7 @@ class _BoundedUCBQ(ChecksItsBounds, UCBQLearning):
         if q < row[a] or not self._running_minimum:
             row[a] = q
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
-            if self._monitor.scope == "all":
-                if self._monitor.first_drop:
-                    self.restart_as_baseline()
+            if _restarted_on_drop(self):
                 return
             self.Q[s][a] = row[a] = self._monitor.restart(row[a])
             for x in self._monitor.changed:
@@ -402,9 +409,7 @@ class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
         if q < row[a] or not self._running_minimum:
             row[a] = q
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, 0.0 if terminated else v2 + phi[s2], terminated):
-            if self._monitor.scope == "all":
-                if self._monitor.first_drop:
-                    self.restart_as_baseline()
+            if _restarted_on_drop(self):
                 return
             self.Q[s][a] = row[a] = self._monitor.restart(row[a] + phi[s]) - phi[s]
 

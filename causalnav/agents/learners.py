@@ -78,6 +78,21 @@ def _check_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_acti
     return lo, hi
 
 
+def _restarted_on_drop(learner) -> bool:
+    """After a UCB-family learner's bound test fired: whether the learner is now UCB-Q on dropped bounds.
+
+    With ``bound_check_scope = "all"`` the first fire drops every bound and the learner starts
+    afresh (``restart_as_baseline``); later fires are only reported. True in both cases, so the
+    caller skips the per-pair repair that applies with ``"pair"``.
+    """
+    monitor = learner._monitor
+    if monitor.scope != "all":
+        return False
+    if monitor.first_drop:
+        learner.restart_as_baseline()
+    return True
+
+
 def make_monitor(hyper: QLearningHyper | UCBQHyper, lo: list[list[float]], hi: list[list[float]], gamma: float,
                  reward_range: tuple[float, float] | None) -> BoundMonitor | None:
     """The bound test of a causal learner over its bound tables ``lo``, ``hi`` (widened in place), or None if off."""
@@ -353,9 +368,7 @@ class CBUCBQLearning(ChecksItsBounds, UCBQLearning):
             if not self._running_minimum:
                 self.Q[s][a] = hi  # the paper's form has one table, and the cap applies to it
         if self._monitor is not None and self._monitor.observe(s, a, r, s2, w, terminated):
-            if self._monitor.scope == "all":
-                if self._monitor.first_drop:
-                    self.restart_as_baseline()
+            if _restarted_on_drop(self):
                 return
             row[a] = self._monitor.restart(row[a])
             if not self._running_minimum:

@@ -187,8 +187,8 @@ def coupled_values(config: RunConfig, data: ObservationalData, intervals: ModelI
     finite = b.delta is not None and data.counts is not None
     if listed:
         kernel = intervals.p_hi
-        joint, index = listed_outcomes(data.outcome_joint, kernel.succ, R, kernel.hi > 0)
         allowed = kernel.hi > 0
+        joint, index = listed_outcomes(data.outcome_joint, kernel.succ, R, allowed)
     else:
         kernel = as_successor_intervals(intervals.p_lo, intervals.p_hi)
         joint, index, allowed = data.outcome_joint, None, intervals.p_hi > 0
