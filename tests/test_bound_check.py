@@ -312,3 +312,51 @@ def test_each_side_of_a_pair_is_reported_once_and_widened_to_the_trivial_bound(s
         for a in (0, 1):
             mon.observe(0, a, float(rng.random() < 0.7), 0, 0.0, True)
     assert len(mon.contradictions()) == 2
+
+
+def _reference_fire(gap: float, spread: float, *, pairs: int, delta: float, first: int, growth: float) -> tuple[int, int, float]:
+    """Where the module docstring's schedule first rejects a constant target ``gap`` beyond its bound.
+
+    Test points: ``first``, then ``max(n + 1, ceil(growth * n))``; at the ``j``-th (0-based) the
+    radius is ``spread * sqrt((log(4 S A / delta) + log((j + 1)(j + 2))) / (2 n))``.
+    Returns (test index, visits, radius) of the first test whose radius is below the gap.
+    """
+    n, j = first, 0
+    while True:
+        radius = spread * math.sqrt((math.log(4 * pairs / delta) + math.log((j + 1) * (j + 2))) / (2 * n))
+        if gap > radius:
+            return j, n, radius
+        n, j = max(n + 1, math.ceil(n * growth)), j + 1
+
+
+@pytest.mark.parametrize("side", ["upper", "lower"])
+@pytest.mark.parametrize(("delta", "first", "growth", "gap"), [
+    (0.01, 8, 1.25, 0.6), (0.05, 1, 1.01, 0.3), (0.2, 3, 2.0, 0.15), (0.001, 20, 1.5, 0.45),
+])
+def test_the_test_fires_at_the_first_scheduled_visit_whose_radius_is_below_the_gap(side, delta, first, growth, gap):
+    """A deterministic terminal reward ``gap`` beyond one bound of one of 6 pairs: the fire is at the predicted visit, not before.
+
+    Every target equals the reward here (terminal steps), so the mean is exact and the visit
+    at which the test fires, its index in the schedule and its radius follow from the
+    documented schedule alone. The spread is the reward span plus ``gamma`` times the
+    spread of the value bounds (with 0 for terminal states).
+    """
+    S, A, gamma = 3, 2, 0.9
+    q_lo, q_hi = (0.0, 1.0 - gap) if side == "upper" else (gap, 1.0)
+    lo = [[q_lo] * A for _ in range(S)]
+    hi = [[q_hi] * A for _ in range(S)]
+    mon = BoundMonitor(lo, hi, gamma=gamma, reward_range=(0.0, 1.0), delta=delta, first=first, growth=growth, scope="pair")
+    value_spread = (max(0.0, q_hi) - min(0.0, q_hi)) if side == "lower" else (max(0.0, q_lo) - min(0.0, q_lo))
+    j, visits, radius = _reference_fire(gap, 1.0 + gamma * value_spread, pairs=S * A, delta=delta, first=first, growth=growth)
+    reward = 1.0 if side == "upper" else 0.0
+    fired_at = next(k for k in range(1, 100_000) if mon.observe(1, 1, reward, 0, 0.0, True))
+    assert fired_at == visits
+    (c,) = mon.contradictions()
+    assert (c.state, c.action, c.side, c.visits, c.step) == (1, 1, side, visits, visits)
+    assert c.radius == pytest.approx(radius, rel=1e-12)
+    assert c.mean_target == pytest.approx(reward, abs=1e-12)
+    assert mon.tests[1 * A + 1] == j + 1
+    # The fired side is out of the tables of that pair only (scope "pair"), the other pairs untouched.
+    widened = mon.hi if side == "upper" else mon.lo
+    assert widened[1][1] == (1.0 if side == "upper" else 0.0) / (1 - gamma)
+    assert all(widened[s][a] == (q_hi if side == "upper" else q_lo) for s in range(S) for a in range(A) if (s, a) != (1, 1))
