@@ -55,11 +55,10 @@ def compare(before: Path, after: Path, *, only_changed: bool = False, seed: int 
             changed = sum(not all(np.array_equal(a[k], b[k]) for k in CURVES) for a, b in zip(old, new))
             if only_changed and not changed:
                 continue
-            r_old = trial_totals({"policy_values": np.stack([a["policy_values"] for a in old])}, v)["greedy_regret"]
-            r_new = trial_totals({"policy_values": np.stack([b["policy_values"] for b in new])}, v)["greedy_regret"]
+            curves = [np.stack([t["policy_values"] for t in run]) for run in (old, new)]
+            r_old, r_new = (trial_totals({"policy_values": c}, v)["greedy_regret"] for c in curves)
             lo, hi = paired_interval(r_new - r_old, rng)
-            opt_old = float(np.mean([policy_is_optimal(a["policy_values"][-1], v) for a in old]))
-            opt_new = float(np.mean([policy_is_optimal(b["policy_values"][-1], v) for b in new]))
+            opt_old, opt_new = (float(np.mean([policy_is_optimal(x, v) for x in c[:, -1]])) for c in curves)
             rows.append(f"| {scen} | {block.name} | {changed} of {len(names)} | {r_old.mean():,.1f} | {r_new.mean():,.1f} | "
                         f"{(r_new - r_old).mean():+,.1f} [{lo:+,.1f}, {hi:+,.1f}] | {opt_old:.0%} -> {opt_new:.0%} |")
     return rows

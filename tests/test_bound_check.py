@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from bound_problems import problems
 
-from causalnav.agents import LEARNERS, BoundMonitor, Contradiction, cached_policy_evaluator, make_agent, train
+from causalnav.agents import LEARNERS, BoundMonitor, Contradiction, UCBQLearning, cached_policy_evaluator, make_agent, train
 from causalnav.agents.bound_check import contradictions_array, contradictions_records, stamp_episodes
 from causalnav.tabular.env import TabularArenaEnv
 from causalnav.tabular.model import policy_value
@@ -247,8 +247,6 @@ def test_a_ucb_learner_whose_bounds_are_dropped_starts_ucb_q_afresh(name):
         assert visits < 1000, "the other action's test never fired"
     assert agent.N[0][0] == 3 and agent.Q_hat[0][0] == pytest.approx(0.0 - (8.0 if name == "sh_ucb_q" else 0.0))
     # And UCB-Q's bonus from then on (SH-UCB-Q's is scaled by the bounds' spread until they fall).
-    from causalnav.agents import UCBQLearning
-
     hyper = UCBQHyper(bonus_scale=0.01, horizon=5.0)
     agent = make_agent(name, n_states=1, n_actions=2, gamma=0.9, hyper=hyper, q_bounds=(lo, hi), reward_range=(0.0, 2.0),
                        rng=np.random.default_rng(0))
@@ -346,7 +344,7 @@ def test_the_test_fires_at_the_first_scheduled_visit_whose_radius_is_below_the_g
     lo = [[q_lo] * A for _ in range(S)]
     hi = [[q_hi] * A for _ in range(S)]
     mon = BoundMonitor(lo, hi, gamma=gamma, reward_range=(0.0, 1.0), delta=delta, first=first, growth=growth, scope="pair")
-    value_spread = (max(0.0, q_hi) - min(0.0, q_hi)) if side == "lower" else (max(0.0, q_lo) - min(0.0, q_lo))
+    value_spread = q_hi if side == "lower" else q_lo  # one non-negative value bound everywhere, and 0 at terminal states
     j, visits, radius = _reference_fire(gap, 1.0 + gamma * value_spread, pairs=S * A, delta=delta, first=first, growth=growth)
     reward = 1.0 if side == "upper" else 0.0
     fired_at = next(k for k in range(1, 100_000) if mon.observe(1, 1, reward, 0, 0.0, True))
