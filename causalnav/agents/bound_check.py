@@ -74,6 +74,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from causalnav.agents.hyper import BoundUseOptions
+
 LOWER, UPPER = 0, 1
 SIDES = ("lower", "upper")
 
@@ -289,10 +291,45 @@ def stamp_episodes(found: tuple[Contradiction, ...], lengths: np.ndarray) -> tup
     return tuple(replace(c, episode=int(np.searchsorted(ends, c.step, side="left")) + 1) for c in found)
 
 
+def checked_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q_lo, Q_hi)`` as float arrays of shape (S, A), refused with the reason if misshapen, NaN or crossing."""
+    lo, hi = (np.asarray(b, dtype=float) for b in q_bounds)
+    if lo.shape != (n_states, n_actions) or hi.shape != (n_states, n_actions):
+        raise ValueError(f"q_bounds must be two arrays of shape {(n_states, n_actions)}, got {lo.shape} and {hi.shape}")
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise ValueError("q_bounds contain NaN")
+    if (lo > hi + 1e-9).any():
+        s, a = np.argwhere(lo > hi + 1e-9)[0]
+        raise ValueError(f"q_bounds cross at state {s}, action {a}: Q_lo = {lo[s, a]} > Q_hi = {hi[s, a]}")
+    return lo, hi
+
+
 class ChecksItsBounds:
-    """Base of the learners that may test their own bounds: ``self._monitor`` is a :class:`BoundMonitor`, or None without the test."""
+    """Base of the learners that use the causal bounds and may test them: ``self._monitor`` is a :class:`BoundMonitor`, or None without the test."""
 
     _monitor: BoundMonitor | None
+    lo: list[list[float]]
+    hi: list[list[float]]
+    _probe: float
+
+    def _adopt_bounds(self, q_bounds: tuple[np.ndarray, np.ndarray], *, n_states: int, n_actions: int,
+                      hyper: BoundUseOptions, gamma: float,
+                      reward_range: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray]:
+        """Take the demonstrator's bounds; returns them checked (:func:`checked_bounds`), each shape (S, A).
+
+        Sets ``self.lo`` and ``self.hi`` (lists of rows, which the bound test widens in place, so
+        every later read sees a widened bound), the bound test ``self._monitor`` (None when
+        ``hyper.bound_check`` is off or no ``reward_range`` is given: the test needs the reward
+        span) and the probe rate ``self._probe`` (``hyper.probe``).
+        """
+        lo, hi = checked_bounds(q_bounds, n_states, n_actions)
+        self.lo, self.hi = lo.tolist(), hi.tolist()
+        self._monitor = None
+        if hyper.bound_check and reward_range is not None:
+            self._monitor = BoundMonitor(self.lo, self.hi, gamma=gamma, reward_range=reward_range,
+                                         delta=hyper.bound_check_delta, scope=hyper.bound_check_scope)
+        self._probe = float(hyper.probe)
+        return lo, hi
 
     def contradictions(self) -> tuple[Contradiction, ...]:
         """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""

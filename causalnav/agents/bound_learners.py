@@ -49,10 +49,8 @@ from causalnav.agents.learners import (
     QLearning,
     UCBQLearning,
     _argmax_random_tie,
-    _check_bounds,
     _restarted_on_drop,
     greedy_action,
-    make_monitor,
 )
 
 _TIE = 1e-9  # an action is eliminated only when its upper bound is below the best lower bound by more than rounding
@@ -111,13 +109,10 @@ class CBEQLearning(ChecksItsBounds, QLearning):
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
                  q_bounds: tuple[np.ndarray, np.ndarray], reward_range: tuple[float, float] | None = None) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, rng=rng)
-        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
-        self.lo: list[list[float]] = lo.tolist()
-        self.hi: list[list[float]] = hi.tolist()
+        lo, hi = self._adopt_bounds(q_bounds, n_states=n_states, n_actions=n_actions, hyper=hyper, gamma=gamma,
+                                    reward_range=reward_range)
         self.Q = np.clip(np.array(self.Q), lo, hi if self.cap else None).tolist()
         self.keep: list[list[int]] = [surviving_actions(self.lo[s], self.hi[s]) for s in range(n_states)]
-        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
-        self._probe = float(hyper.probe)
 
     def _best(self, s: int) -> float:
         row, keep = self.Q[s], self.keep[s]
@@ -197,17 +192,13 @@ class _BoundedUCBQ(ChecksItsBounds, UCBQLearning):
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
                  rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
-        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
-        self.lo: list[list[float]] = lo.tolist()
-        self.hi: list[list[float]] = hi.tolist()
+        self._adopt_bounds(q_bounds, n_states=n_states, n_actions=n_actions, hyper=hyper, gamma=gamma, reward_range=reward_range)
         self._q0 = float(reward_range[1]) / (1.0 - gamma)
         everything = list(range(n_actions))
         self.keep: list[list[int]] = [surviving_actions(self.lo[s], self.hi[s]) if self.eliminate else everything
                                       for s in range(n_states)]
         self.Q = [[self._start(s, a) for a in range(n_actions)] for s in range(n_states)]
         self.Q_hat = [list(row) for row in self.Q]
-        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
-        self._probe = float(hyper.probe)
 
     def _start(self, s: int, a: int) -> float:
         q = self.hi[s][a] if self.start_at_q_hi else (min(self._q0, self.hi[s][a]) if self.cap else self._q0)
@@ -365,9 +356,8 @@ class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
                  rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
-        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
-        self.lo: list[list[float]] = lo.tolist()
-        self.hi: list[list[float]] = hi.tolist()
+        lo, hi = self._adopt_bounds(q_bounds, n_states=n_states, n_actions=n_actions, hyper=hyper, gamma=gamma,
+                                    reward_range=reward_range)
         self.phi: list[float] = hi.max(axis=1).tolist()
         # Li et al. scale the bonus by the largest potential in place of the horizon: the
         # values' range that the bounds imply, where UCB-Q uses the a-priori span / (1 - gamma).
@@ -375,10 +365,8 @@ class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
         self._bonus_coef = hyper.bonus_scale * spread * math.sqrt(self.horizon)
         self.Q = [[0.0] * n_actions for _ in range(n_states)]
         self.Q_hat = [[0.0] * n_actions for _ in range(n_states)]
-        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
         # The cap's V_hi: the monitor's, which a widened bound raises; the potential stays fixed.
         self._vhi: list[float] = self._monitor.vhi if self._monitor is not None else list(self.phi)
-        self._probe = float(hyper.probe)
 
     def act(self, s: int) -> int:
         """Greedy on the shaped ``Q_hat`` (the same actions as on ``Q_hat + Phi``)."""

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from causalnav.agents.bound_check import BoundMonitor, ChecksItsBounds
+from causalnav.agents.bound_check import ChecksItsBounds
 from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 
 _BLOCK = 4096  # uniforms drawn from the generator at a time
@@ -66,18 +66,6 @@ def greedy_action(row: list[float]) -> int:
     return _tied_best(row)[0]
 
 
-def _check_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
-    lo, hi = (np.asarray(b, dtype=float) for b in q_bounds)
-    if lo.shape != (n_states, n_actions) or hi.shape != (n_states, n_actions):
-        raise ValueError(f"q_bounds must be two arrays of shape {(n_states, n_actions)}, got {lo.shape} and {hi.shape}")
-    if np.isnan(lo).any() or np.isnan(hi).any():
-        raise ValueError("q_bounds contain NaN")
-    if (lo > hi + 1e-9).any():
-        s, a = np.argwhere(lo > hi + 1e-9)[0]
-        raise ValueError(f"q_bounds cross at state {s}, action {a}: Q_lo = {lo[s, a]} > Q_hi = {hi[s, a]}")
-    return lo, hi
-
-
 def _restarted_on_drop(learner) -> bool:
     """After a UCB-family learner's bound test fired: whether the learner is now UCB-Q on dropped bounds.
 
@@ -91,15 +79,6 @@ def _restarted_on_drop(learner) -> bool:
     if monitor.first_drop:
         learner.restart_as_baseline()
     return True
-
-
-def make_monitor(hyper: QLearningHyper | UCBQHyper, lo: list[list[float]], hi: list[list[float]], gamma: float,
-                 reward_range: tuple[float, float] | None) -> BoundMonitor | None:
-    """The bound test of a causal learner over its bound tables ``lo``, ``hi`` (widened in place), or None if off."""
-    if not hyper.bound_check or reward_range is None:
-        return None
-    return BoundMonitor(lo, hi, gamma=gamma, reward_range=reward_range, delta=hyper.bound_check_delta,
-                        scope=hyper.bound_check_scope)
 
 
 class QLearning:
@@ -189,12 +168,9 @@ class CBCQLearning(ChecksItsBounds, QLearning):
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: QLearningHyper, rng: np.random.Generator,
                  q_bounds: tuple[np.ndarray, np.ndarray], reward_range: tuple[float, float] | None = None) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, rng=rng)
-        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
-        self.lo: list[list[float]] = lo.tolist()
-        self.hi: list[list[float]] = hi.tolist()
+        lo, hi = self._adopt_bounds(q_bounds, n_states=n_states, n_actions=n_actions, hyper=hyper, gamma=gamma,
+                                    reward_range=reward_range)
         self.Q = np.clip(np.array(self.Q), lo, hi).tolist()
-        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
-        self._probe = float(hyper.probe)
 
     def act(self, s: int) -> int:
         if self._probe and self._u.next() < self._probe:
@@ -346,12 +322,9 @@ class CBUCBQLearning(ChecksItsBounds, UCBQLearning):
     def __init__(self, *, n_states: int, n_actions: int, gamma: float, hyper: UCBQHyper, reward_range: tuple[float, float],
                  rng: np.random.Generator, q_bounds: tuple[np.ndarray, np.ndarray]) -> None:
         super().__init__(n_states=n_states, n_actions=n_actions, gamma=gamma, hyper=hyper, reward_range=reward_range, rng=rng)
-        lo, hi = _check_bounds(q_bounds, n_states, n_actions)
-        self.lo: list[list[float]] = lo.tolist()
-        self.hi: list[list[float]] = hi.tolist()
+        _, hi = self._adopt_bounds(q_bounds, n_states=n_states, n_actions=n_actions, hyper=hyper, gamma=gamma,
+                                   reward_range=reward_range)
         self.Q_hat = np.minimum(np.array(self.Q_hat), hi).tolist()
-        self._monitor = make_monitor(hyper, self.lo, self.hi, gamma, reward_range)
-        self._probe = float(hyper.probe)
 
     def act(self, s: int) -> int:
         if self._probe and self._u.next() < self._probe:
