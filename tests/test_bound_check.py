@@ -351,6 +351,8 @@ def test_the_test_fires_at_the_first_scheduled_visit_whose_radius_is_below_the_g
     assert fired_at == visits
     (c,) = mon.contradictions()
     assert (c.state, c.action, c.side, c.visits, c.step) == (1, 1, side, visits, visits)
+    # On terminal steps all targets are the reward and T's spread is Y's and Z's: the statistic checked first fires.
+    assert c.statistic == ("Z" if side == "upper" else "Y")
     assert c.radius == pytest.approx(radius, rel=1e-12)
     assert c.mean_target == pytest.approx(reward, abs=1e-12)
     assert mon.tests[1 * A + 1] == j + 1
@@ -358,3 +360,61 @@ def test_the_test_fires_at_the_first_scheduled_visit_whose_radius_is_below_the_g
     widened = mon.hi if side == "upper" else mon.lo
     assert widened[1][1] == (1.0 if side == "upper" else 0.0) / (1 - gamma)
     assert all(widened[s][a] == (q_hi if side == "upper" else q_lo) for s in range(S) for a in range(A) if (s, a) != (1, 1))
+
+
+@pytest.mark.parametrize("side", ["upper", "lower"])
+@pytest.mark.parametrize(("delta", "first", "growth"), [(0.01, 8, 1.25), (0.1, 2, 1.5)])
+def test_a_bound_held_up_by_its_own_value_on_a_self_loop_is_found_by_the_t_statistic_alone(side, delta, first, growth):
+    """A self-loop whose wrong bound the learner's value sits on: only ``T`` sees it, at the predicted visit.
+
+    Lower side: every payout 0, a floor of 5 on every pair of the loop's state; a learner held at
+    that floor bootstraps from ``w = 5``, so ``T = 0.9 * 5 = 4.5``, 0.5 below the floor, while ``Y``
+    (from ``V_hi = 10``) and ``Z`` (from ``V_lo = 5``, against a cap of 10) agree with the bounds.
+    Upper side, mirrored: every payout 1, a cap of 5, ``w`` held there, ``T = 5.5``, 0.5 above it.
+    The fire comes from ``T`` on the tested side of pair (1, 2) only, at the first test point of the
+    documented schedule whose radius (``T``'s spread: the reward span plus ``gamma`` times the range
+    of the value bounds, 0 included) is below 0.5.
+    """
+    S, A, gamma = 2, 3, 0.9
+    if side == "lower":
+        lo, hi, reward, held = [[5.0] * A for _ in range(S)], [[10.0] * A for _ in range(S)], 0.0, 5.0
+    else:
+        lo, hi, reward, held = [[0.0] * A for _ in range(S)], [[5.0] * A for _ in range(S)], 1.0, 5.0
+    mon = BoundMonitor(lo, hi, gamma=gamma, reward_range=(0.0, 1.0), delta=delta, first=first, growth=growth, scope="pair")
+    target = reward + gamma * held
+    gap = (5.0 - target) if side == "lower" else (target - 5.0)
+    v_lo, v_hi = [max(row) for row in lo], [max(row) for row in hi]
+    spread_t = 1.0 + gamma * (max(0.0, max(v_hi)) - min(0.0, min(v_lo)))
+    j, visits, radius = _reference_fire(gap, spread_t, pairs=S * A, delta=delta, first=first, growth=growth)
+    fired_at = next(k for k in range(1, 200_000) if mon.observe(1, 2, reward, 1, held, False))
+    assert fired_at == visits
+    (c,) = mon.contradictions()
+    assert (c.state, c.action, c.side, c.statistic, c.visits) == (1, 2, side, "T", visits)
+    assert c.mean_target == pytest.approx(target, abs=1e-12)
+    assert c.radius == pytest.approx(radius, rel=1e-12)
+    assert mon.tests[1 * A + 2] == j + 1
+    widened = mon.lo if side == "lower" else mon.hi
+    assert widened[1][2] == (0.0 if side == "lower" else 1.0) / (1 - gamma)
+    assert all(widened[s][a] == 5.0 for s in range(S) for a in range(A) if (s, a) != (1, 2))
+    # The other side of the pair is still tested, and the data never contradict it.
+    for _ in range(5 * visits):
+        mon.observe(1, 2, reward, 1, held, False)
+    assert [c.side for c in mon.contradictions()] == [side]
+
+
+@pytest.mark.parametrize("order", [("upper", "lower"), ("lower", "upper")])
+def test_both_sides_of_a_pair_fire_in_turn_and_then_it_is_tested_no_more(order):
+    """Payouts that move (1 until one side fires, then 0, or the reverse) contradict first one bound, then the other.
+
+    Each side is found by its own statistic (``Z`` above, ``Y`` below) and only once; the side
+    found first no longer blocks the other's test, and once both are out no later scheduled test
+    reports a change.
+    """
+    mon = BoundMonitor([[0.4]], [[0.6]], gamma=0.9, reward_range=(0.0, 1.0), delta=0.01, scope="pair")
+    for side in order:
+        reward = 1.0 if side == "upper" else 0.0
+        assert any(mon.observe(0, 0, reward, 0, 0.0, True) for _ in range(200_000)), f"the {side} bound was never found"
+    assert [(c.side, c.statistic) for c in mon.contradictions()] == [(s, "Z" if s == "upper" else "Y") for s in order]
+    assert mon.lo[0][0] == 0.0 and mon.hi[0][0] == 1.0 / (1 - 0.9)
+    assert not any(mon.observe(0, 0, float(k % 2), 0, 0.0, True) for k in range(20_000))
+    assert len(mon.contradictions()) == 2
