@@ -228,6 +228,39 @@ def test_make_agent_rejects_what_it_cannot_use():
         make_agent("cbc_q", hyper=Q_HYPER, q_bounds=(np.ones((4, 4)), np.zeros((4, 4))), **kw)
 
 
+@pytest.mark.parametrize("name", [m for m in METHODS if learner(m).needs_bounds])
+def test_every_causal_learner_refuses_bad_bounds_naming_what_is_wrong(name):
+    """One misshapen array, a NaN in one array only, or a crossing pair: each refused, with the shapes or the pair named."""
+    spec = learner(name)
+    kw = dict(n_states=4, n_actions=3, gamma=0.9, reward_range=(-1.0, 4.0), rng=np.random.default_rng(0),
+              hyper=spec.hyper_type())
+    lo, hi = np.zeros((4, 3)), np.ones((4, 3))
+    with pytest.raises(ValueError, match=r"^q_bounds must be two arrays of shape \(4, 3\), got \(4, 3\) and \(4, 2\)$"):
+        make_agent(name, q_bounds=(lo, hi[:, :2]), **kw)
+    with pytest.raises(ValueError, match=r"^q_bounds must be two arrays of shape \(4, 3\), got \(3, 3\) and \(4, 3\)$"):
+        make_agent(name, q_bounds=(lo[:3], hi), **kw)
+    with_nan = hi.copy()
+    with_nan[1, 2] = np.nan
+    with pytest.raises(ValueError, match=r"^q_bounds contain NaN$"):
+        make_agent(name, q_bounds=(lo, with_nan), **kw)
+    with pytest.raises(ValueError, match=r"^q_bounds contain NaN$"):
+        make_agent(name, q_bounds=(with_nan, hi + 1.0), **kw)
+    crossed = lo.copy()
+    crossed[0, 0] = 1.0  # touches its cap: allowed, and not the pair to name
+    crossed[2, 1] = 1.5
+    with pytest.raises(ValueError, match=r"^q_bounds cross at state 2, action 1: Q_lo = 1.5 > Q_hi = 1.0$"):
+        make_agent(name, q_bounds=(crossed, hi), **kw)
+    # Bounds that cross by less than rounding are taken; integer bounds are taken as floats.
+    agent = make_agent(name, q_bounds=(hi + 1e-12, hi), **kw)
+    assert agent.lo == (hi + 1e-12).tolist() and agent.hi == hi.tolist()
+    agent = make_agent(name, q_bounds=(np.zeros((4, 3), dtype=int), np.ones((4, 3), dtype=int)), **kw)
+    assert all(isinstance(v, float) for table in (agent.lo, agent.hi) for row in table for v in row)
+    # The bound test gets the learner's delta and scope (its union-bound level log(4 S A / delta)), or is off.
+    agent = make_agent(name, q_bounds=(lo, hi), **{**kw, "hyper": spec.hyper_type(bound_check_delta=0.2, bound_check_scope="pair")})
+    assert agent._monitor.scope == "pair" and agent._monitor._log_base == pytest.approx(math.log(4 * 4 * 3 / 0.2))
+    assert make_agent(name, q_bounds=(lo, hi), **{**kw, "hyper": spec.hyper_type(bound_check=False)})._monitor is None
+
+
 @pytest.mark.parametrize("bad", [dict(epsilon=1.5), dict(lr_exponent=0.4), dict(lr_exponent=1.2)])
 def test_q_hyper_validation(bad):
     with pytest.raises(ValueError):
