@@ -39,8 +39,37 @@ def check_model_fields(model, *, n_contexts: int, n_states: int) -> None:
         raise ValueError(f"timing must be 'per_episode' or 'per_step', got {model.timing!r}")
 
 
+class ModelShape:
+    """What a contextual MDP reads off its kernel and reward law, dense or on successor lists.
+
+    A subclass provides ``_kernel``, an array whose first three axes are (U, S, A) (the dense
+    ``P`` or the successor-list ``probs``), ``reward_values`` (R,), ``rho`` (U,) and
+    ``reward_distribution()`` (U, S, A, R).
+    """
+
+    @property
+    def n_contexts(self) -> int:
+        return self._kernel.shape[0]
+
+    @property
+    def n_states(self) -> int:
+        return self._kernel.shape[1]
+
+    @property
+    def n_actions(self) -> int:
+        return self._kernel.shape[2]
+
+    @property
+    def reward_range(self) -> tuple[float, float]:
+        return float(self.reward_values[0]), float(self.reward_values[-1])
+
+    def interventional_reward_distribution(self) -> np.ndarray:
+        """``P(r | s, do(a))`` under the prior, shape (S, A, R)."""
+        return np.einsum("u,usaj->saj", self.rho, self.reward_distribution())
+
+
 @dataclass(frozen=True)
-class ContextualMDP:
+class ContextualMDP(ModelShape):
     """A finite contextual MDP with rewards on a finite set of values.
 
     Attributes:
@@ -83,20 +112,8 @@ class ContextualMDP:
         check_model_fields(self, n_contexts=U, n_states=S)
 
     @property
-    def n_contexts(self) -> int:
-        return self.P.shape[0]
-
-    @property
-    def n_states(self) -> int:
-        return self.P.shape[1]
-
-    @property
-    def n_actions(self) -> int:
-        return self.P.shape[2]
-
-    @property
-    def reward_range(self) -> tuple[float, float]:
-        return float(self.reward_values[0]), float(self.reward_values[-1])
+    def _kernel(self) -> np.ndarray:
+        return self.P
 
     def expected_reward(self) -> np.ndarray:
         """Per-context expected reward ``E[r | s, a, u]``, shape (U, S, A)."""
@@ -116,10 +133,6 @@ class ContextualMDP:
         P_bar = np.einsum("u,usat->sat", self.rho, self.P)
         r_bar = np.einsum("u,usa->sa", self.rho, self.expected_reward())
         return P_bar, r_bar
-
-    def interventional_reward_distribution(self) -> np.ndarray:
-        """``P(r | s, do(a))`` under the prior, shape (S, A, R)."""
-        return np.einsum("u,usaj->saj", self.rho, self.reward_distribution())
 
     def context_mdp(self, u: int) -> tuple[np.ndarray, np.ndarray]:
         """The MDP seen under a fixed context ``u``: ``(P_u (S, A, S), r_u (S, A))``."""

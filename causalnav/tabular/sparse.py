@@ -17,13 +17,13 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from causalnav.tabular.model import ContextTiming, ContextualMDP, Solution, check_model_fields
+from causalnav.tabular.model import ContextTiming, ContextualMDP, ModelShape, Solution, check_model_fields
 
 _PROB_TOL = 1e-9
 
 
 @dataclass(frozen=True)
-class SparseContextualMDP:
+class SparseContextualMDP(ModelShape):
     """A finite contextual MDP whose kernels live on padded successor lists.
 
     Attributes:
@@ -64,20 +64,8 @@ class SparseContextualMDP:
         check_model_fields(self, n_contexts=U, n_states=S)
 
     @property
-    def n_contexts(self) -> int:
-        return self.probs.shape[0]
-
-    @property
-    def n_states(self) -> int:
-        return self.probs.shape[1]
-
-    @property
-    def n_actions(self) -> int:
-        return self.probs.shape[2]
-
-    @property
-    def reward_range(self) -> tuple[float, float]:
-        return float(self.reward_values[0]), float(self.reward_values[-1])
+    def _kernel(self) -> np.ndarray:
+        return self.probs
 
     def expected_reward(self) -> np.ndarray:
         """``E[r | s, a, u]``, shape (U, S, A)."""
@@ -86,10 +74,6 @@ class SparseContextualMDP:
     def reward_distribution(self) -> np.ndarray:
         """``P(r | s, a, u)``, shape (U, S, A, R)."""
         return np.einsum("usak,usakj->usaj", self.probs, self.reward_probs)
-
-    def interventional_reward_distribution(self) -> np.ndarray:
-        """``P(r | s, do(a))`` under the prior, shape (S, A, R)."""
-        return np.einsum("u,usaj->saj", self.rho, self.reward_distribution())
 
     def marginal(self) -> tuple[sp.csr_matrix, np.ndarray]:
         """The context-marginal MDP: ``(P_bar``, CSR (S * A, S) with row ``s * A + a``, ``r_bar (S, A))``."""
