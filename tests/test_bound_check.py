@@ -138,10 +138,10 @@ def test_a_false_promise_on_the_optimal_path_is_found_and_the_learner_ends_optim
     assert all(c.side == "lower" for c in res.contradictions)  # nothing valid was blamed in the other direction
 
 
-# A too-low cap on the optimal action repels the learner; only exploration reaches it. CBC-Q
-# explores by epsilon-greedy, SH-UCB-Q's optimism is per state (V_hi), the others need the probe.
+# A too-low cap on the optimal action repels the learner; only exploration reaches it. CBC-Q and SR-CBC-Q (which
+# acts as CBC-Q) explore by epsilon-greedy, SH-UCB-Q's optimism is per state (V_hi), the others need the probe.
 # CB-UCB-Q also avoids the route to [4, 3] and is not rescued by a 5% probe within the budget.
-REPELLED = {"cbc_q": 0.0, "sh_ucb_q": 0.0, "cbe_q": 0.05, "cbce_q": 0.05, "cbe_ucb_q": 0.05, "bo_ucb_q": 0.05,
+REPELLED = {"cbc_q": 0.0, "sr_cbc_q": 0.0, "sh_ucb_q": 0.0, "cbe_q": 0.05, "cbce_q": 0.05, "cbe_ucb_q": 0.05, "bo_ucb_q": 0.05,
             "cbe_cb_ucb_q": 0.05}
 
 

@@ -288,7 +288,8 @@ def test_every_new_learner_runs_through_a_config_and_the_trial_runner():
     specs = make_specs(run, L.methods, trials=1, purpose=MEASURE, out=None)
     results = run_trials(specs, workers=1, desc="", show_progress=False)
     v_star = float(run.bounds.optimum.V[run.bounds.scenario.start_state])
-    for spec, res in zip(specs, results):
+    assert len(specs) == len(results) == len(METHODS)
+    for spec, res in zip(specs, results, strict=True):
         assert res["policy_values"].shape == (30,) and (res["policy_values"] <= v_star + 1e-9).all(), spec.method
 
 

@@ -540,7 +540,9 @@ def test_the_finite_sample_box_spends_delta_over_the_supports_cells_by_the_exact
         assert U[a, y] == pytest.approx(stats.beta.ppf(1 - level, k + 1, n - k), rel=1e-12)
     # Leading axes: one count per state, each state's level from its own support.
     L2, U2 = joint_box(np.stack([counts / n, counts / n]), np.stack([mask, mask]), n=np.array([n, n]), delta=delta)
-    np.testing.assert_allclose(L2[1], L) and np.testing.assert_allclose(U2[1], U)
+    for state in (0, 1):
+        np.testing.assert_allclose(L2[state], L)
+        np.testing.assert_allclose(U2[state], U)
 
 
 def test_a_directly_refused_box_names_the_state_and_its_midpoint_frequency():

@@ -16,11 +16,20 @@ def test_collect_then_bounds_round_trip(tmp_path):
     _run("collect", "paper-transition", "--out", str(data), "--episodes", "200", "--mode", "independent", "--seed", "3")
     out = _run("bounds", "paper-transition", "--dataset", str(data), "--delta", "0.05", "--json")
     report = json.loads(out.stdout)
+    # The truths, computed from the scenario itself: V*(s0) of the context-marginal MDP, P(. | [0, 2], do(up)).
+    from causalnav.experiments.config import load_run_config
+    from causalnav.tabular.model import learner_optimum
+    from causalnav.tabular.scenario import build_model
+
+    sc = build_model(load_run_config("paper-transition").scenario)
+    v_star = learner_optimum(sc.model).V[sc.start_state]
+    P_bar, _ = sc.model.marginal()
     lo, hi = report["value_bounds"]
-    assert lo <= hi
+    assert lo <= v_star <= hi
     pair = next(p for p in report["pairs"] if p["state"] == [0, 2] and p["action"] == 1)
     up = next(t for t in pair["transitions"] if t["next_state"] == [0, 3])
-    assert up["bounds"][0] <= 0.18 <= up["bounds"][1]  # the true P([0,3] | [0,2], do(up))
+    truth = P_bar[sc.state((0, 2)), 0, sc.state((0, 3))]  # the report's action 1 (up) is index 0
+    assert 0 < truth < 1 and up["bounds"][0] <= truth <= up["bounds"][1]
 
 
 def test_bad_input_gives_a_one_line_error_and_exit_code_2(tmp_path):

@@ -29,34 +29,46 @@ def _joints(sc, recs):
                             reward_values=m.reward_values)
 
 
+def _assert_joint_matches_this_prior_only(sc, pi, empirical, k, name, s):
+    """Each entry of the empirical joint at ``s`` (from ``k`` records) within 4 binomial standard errors of the exact
+    joint under the scenario's prior, and some entry outside them under a wrong prior (uniform, or always u = 1): a
+    collector that ignored ``rho`` would fail, which a tolerance on the worst-case variance 1/4 did not ensure."""
+    m = sc.model
+    assert k >= 500, f"too few records at state {s} to test: {k}"
+    exact = getattr(exact_joints(m, pi), name)[s]
+    tol = 4 * np.sqrt(exact * (1 - exact) / k) + 1e-12
+    np.testing.assert_array_less(np.abs(empirical - exact), tol + 1e-15)
+    for wrong_prior in ([0.5, 0.5], [0.0, 1.0]):
+        wrong = getattr(exact_joints(replace(m, rho=np.array(wrong_prior)), pi), name)[s]
+        assert (np.abs(wrong - exact) > tol).any(), f"the test cannot tell the prior {m.rho} from {wrong_prior}"
+
+
 def test_independent_draws_converge_to_the_papers_formula(transition):
     """Independent (state, context) draws: uniform over the non-goal states, the context from the prior, so the
     joints converge to ``sum_u P(. | s, a, u) pi(a | s, u) rho(u)`` at every state."""
     sc, pi = transition
     m = sc.model
-    recs = collect(sc, pi, episodes=200, episode_length=20, rng=np.random.default_rng(0), mode="independent")
-    n = 200 * 20
+    recs = collect(sc, pi, episodes=1000, episode_length=20, rng=np.random.default_rng(0), mode="independent")
+    n = 1000 * 20
     assert len(recs) == n and (recs.episode == -1).all()
     assert not m.absorbing[recs.state].any()
     live = np.flatnonzero(~m.absorbing)
     freq = np.bincount(recs.state, minlength=m.n_states)[live] / n
     assert np.abs(freq - 1 / len(live)).max() <= 5 * np.sqrt((1 / len(live)) / n)
-    emp, exact = _joints(sc, recs), exact_joints(m, pi)
+    emp = _joints(sc, recs)
     s = sc.state((0, 2))  # a state whose outcome depends on the context
-    k = int(emp.counts[s])
-    np.testing.assert_allclose(emp.transition_joint[s], exact.transition_joint[s], atol=5 * np.sqrt(0.25 / k))
-    np.testing.assert_allclose(emp.reward_joint[s], exact.reward_joint[s], atol=5 * np.sqrt(0.25 / k))
+    for name in ("transition_joint", "reward_joint"):
+        _assert_joint_matches_this_prior_only(sc, pi, getattr(emp, name)[s], int(emp.counts[s]), name, s)
 
 
 def test_per_step_trajectories_draw_the_context_from_the_prior(transition):
     sc, pi = transition
     sc = replace(sc, model=replace(sc.model, timing="per_step"))
-    recs = collect(sc, pi, episodes=400, episode_length=30, rng=np.random.default_rng(1))
-    assert (np.diff(recs.episode) >= 0).all() and recs.episode.max() == 399
-    emp, exact = _joints(sc, recs), exact_joints(sc.model, pi)
+    recs = collect(sc, pi, episodes=2000, episode_length=30, rng=np.random.default_rng(1))
+    assert (np.diff(recs.episode) >= 0).all() and recs.episode.max() == 1999
+    emp = _joints(sc, recs)
     s = sc.state((0, 2))
-    k = int(emp.counts[s])
-    np.testing.assert_allclose(emp.transition_joint[s], exact.transition_joint[s], atol=5 * np.sqrt(0.25 / k))
+    _assert_joint_matches_this_prior_only(sc, pi, emp.transition_joint[s], int(emp.counts[s]), "transition_joint", s)
     # Every episode starts at the start cell and stops on entering a goal.
     starts = np.r_[0, np.flatnonzero(np.diff(recs.episode)) + 1]
     assert (recs.state[starts] == sc.start_state).all()

@@ -411,11 +411,12 @@ def test_a_floor_contradicted_only_by_a_too_frequent_action_is_named_by_both_pat
     lo_box, hi_box = joint_box(bad_joint, bad_mask, n=n, delta=delta)
     assert (hi_box.sum(axis=1) >= f).all() and lo_box.sum(axis=1).max() > 1 - f  # only the upper side is violated
 
+    if contradicted == "transition":
+        reward_bounds(rj, values, support=r_mask, n=n, delta=delta, behaviour_floor=f)  # the reward side is fine
     with pytest.raises(InfeasibleFloorError) as single:
         if contradicted == "reward":
             reward_bounds(rj, values, support=r_mask, n=n, delta=delta, behaviour_floor=f)
         else:
-            reward_bounds(rj, values, support=r_mask, n=n, delta=delta, behaviour_floor=f)  # the reward side is fine
             transition_bounds(tj, support=t_mask, n=n, delta=delta, behaviour_floor=f)
     assert single.value.action == 0
     assert "lower confidence bound" in str(single.value) and "above 1 - (A - 1) f = 0.92" in str(single.value)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+import h5py  # noqa: F401  (the test extra installs Minari's hdf5 storage: a missing one must fail, not skip)
+import minari
 import numpy as np
 import pytest
 
@@ -13,9 +15,6 @@ from causalnav.experiments.config import load_run_config
 from causalnav.experiments.dataset_io import collect_demonstrator, load_records, write_collection
 from causalnav.tabular.dataset import DatasetError
 from causalnav.tabular.scenario import build_model
-
-pytest.importorskip("minari")
-pytest.importorskip("h5py")
 
 FIELDS = ("state", "action", "next_state", "reward", "terminated", "truncated")
 
@@ -96,8 +95,6 @@ def test_context_only_in_infos_and_documented(tmp_path):
     col = collect_demonstrator(config, scenario, source="tabular", episodes=5, episode_length=10, mode="trajectories", seed=0)
     write_collection(tmp_path / "ds", col, config, scenario, fmt="minari", dataset_id="test/p-v0")
     write_collection(tmp_path / "d.csv", col, config, scenario, fmt="csv", dataset_id="")
-    import minari
-
     ds = minari.MinariDataset(tmp_path / "ds" / "data")
     ep = next(ds.iterate_episodes())
     assert set(ep.infos) == {"context"} and len(ep.infos["context"]) == len(ep.rewards) + 1

@@ -67,7 +67,9 @@ def test_lp_method_gives_the_same_tables(tables):
     configs = [load_run_config(n) for n in ("paper-reward", "paper-transition")]
     configs = [dataclasses.replace(c, bounds=dataclasses.replace(c.bounds, method="lp")) for c in configs]
     lp_tables = build_tables(configs)
-    for a, b in zip(tables["table1"] + tables["table2"], lp_tables["table1"] + lp_tables["table2"]):
+    rows, lp_rows = tables["table1"] + tables["table2"], lp_tables["table1"] + lp_tables["table2"]
+    assert len(rows) == len(lp_rows) > 0
+    for a, b in zip(rows, lp_rows, strict=True):
         assert a["lower"] == pytest.approx(b["lower"], abs=1e-7) and a["upper"] == pytest.approx(b["upper"], abs=1e-7)
 
 

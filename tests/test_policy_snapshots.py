@@ -56,8 +56,9 @@ def test_collect_with_contexts_is_collect_plus_the_hidden_contexts(mode):
 
     cfg, sc = _reward_scenario()
     pi = demonstrator_policy(sc, cfg.demonstrator)
-    a = collect(sc, pi, episodes=40, episode_length=30, rng=np.random.default_rng(5), mode=mode)
-    b, u = collect_with_contexts(sc, pi, episodes=40, episode_length=30, rng=np.random.default_rng(5), mode=mode)
+    # 200 episodes put at least 20 records of each context at [1, 4] in both modes (23 and 55 under u = 0).
+    a = collect(sc, pi, episodes=200, episode_length=30, rng=np.random.default_rng(5), mode=mode)
+    b, u = collect_with_contexts(sc, pi, episodes=200, episode_length=30, rng=np.random.default_rng(5), mode=mode)
     for k in ("state", "action", "next_state", "reward", "episode"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
     assert u.shape == (len(b),) and set(u.tolist()) <= {0, 1}
@@ -65,9 +66,14 @@ def test_collect_with_contexts_is_collect_plus_the_hidden_contexts(mode):
         for k in np.unique(b.episode):
             assert len(set(u[b.episode == k].tolist())) == 1
     # The contexts are the ones the records were drawn under: at [1, 4] the demonstrator turns left
-    # (action 4) with probability 0.7 under u = 0 and 0.1 under u = 1.
+    # (action index 3, the paper's action 4) with probability 0.7 under u = 0 and 0.1 under u = 1, so each
+    # context's frequency of left lies within 4 binomial standard errors of its own probability, and a
+    # swapped or shuffled context (0.6 apart) would not.
     s = sc.state((1, 4))
     at = b.state == s
     left = b.action == 3
-    if (at & (u == 0)).sum() >= 5 and (at & (u == 1)).sum() >= 5:
-        assert left[at & (u == 0)].mean() > left[at & (u == 1)].mean()
+    for context in (0, 1):
+        mine = at & (u == context)
+        assert mine.sum() >= 20, f"too few records of context {context} at [1, 4] to test: {mine.sum()}"
+        p = pi[context, s, 3]
+        assert abs(left[mine].mean() - p) <= 4 * np.sqrt(p * (1 - p) / mine.sum())

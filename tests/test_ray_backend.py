@@ -60,7 +60,9 @@ def test_trials_on_ray_equal_local_trials_array_for_array():
     specs = make_specs(run, ("q", "cbc_q", "ucb_q", "cb_ucb_q"), trials=3, purpose=MEASURE, out=None)
     local = run_trials(specs, workers=2, desc="", show_progress=False)
     on_ray = run_trials(specs, workers=2, desc="", show_progress=False, backend=Backend("ray", workers=2))
-    for a, b in zip(local, on_ray):
+    assert len(local) == len(on_ray) == len(specs) > 0
+    for a, b in zip(local, on_ray, strict=True):
+        assert a.keys() == b.keys()
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
 

@@ -99,7 +99,8 @@ def test_results_do_not_depend_on_workers():
     specs = make_specs(run, METHODS, trials=2, purpose=_MEASURE, out=None)
     serial = run_trials(specs, workers=1, desc="", show_progress=False)
     parallel = run_trials(specs, workers=2, desc="", show_progress=False)
-    for a, b in zip(serial, parallel):
+    assert len(serial) == len(parallel) == len(specs) > 0
+    for a, b in zip(serial, parallel, strict=True):
         for k in ("values", "policy_values", "lengths"):
             np.testing.assert_array_equal(a[k], b[k])
     # Trials are independent streams: no two trials of a method share a curve.

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-rr = pytest.importorskip("rerun")
+import rerun as rr  # a hard dependency: a broken install must fail the suite, not skip it
 
 
 def read_entities(path) -> tuple[dict[str, set[str]], set[str], int]:

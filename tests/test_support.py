@@ -36,7 +36,7 @@ def test_one_move_is_exactly_the_arenas_moves():
 def test_distances_go_around_walls():
     d = move_distances(ARENA)
     s, t = ARENA.state_index((2, 2)), ARENA.state_index((2, 4))
-    assert abs(2 - 2) + abs(4 - 2) == 2 and d[s, t] == 4  # Manhattan 2, but [2, 3] is a wall
+    assert d[s, t] == 4  # Manhattan distance 2, but [2, 3] is a wall
     assert (d == d.T).all()
     walled = parse_map("S#.\n.#.")
     assert move_distances(walled)[walled.state_index((0, 1)), walled.state_index((2, 1))] >= walled.n_states  # unreachable

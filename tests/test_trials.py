@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -188,9 +189,27 @@ def test_bounds_command_rejects_bad_flags_in_one_line(tmp_path, capsys, flags, n
 
 
 def test_bounds_command_accepts_a_valid_delta(tmp_path, capsys):
+    """A valid --delta is taken, and every finite-sample interval contains the plug-in one of the same records; at a
+    pair whose two outcomes were both seen, the finite-sample intervals are strictly wider."""
     from causalnav.cli import main
 
-    assert main(["bounds", "paper-reward", "--dataset", str(_dataset(tmp_path)), "--delta", "0.05", "--json"]) == 0
+    data = tmp_path / "two-outcomes.csv"
+    data.write_text("x,y,action,next_x,next_y,reward\n2,0,1,2,1,-1\n2,0,1,2,1,-1\n2,0,1,3,0,-1\n2,0,2,3,0,-1\n2,1,1,2,2,-1\n")
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--json"]) == 0
+    plug_in = json.loads(capsys.readouterr().out)
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--json"]) == 0
+    finite = json.loads(capsys.readouterr().out)
+    (lo, hi), (lo_n, hi_n) = plug_in["value_bounds"], finite["value_bounds"]
+    assert lo_n <= lo + 1e-9 and hi <= hi_n + 1e-9
+    assert len(plug_in["pairs"]) == len(finite["pairs"]) > 0
+    for a, b in zip(plug_in["pairs"], finite["pairs"], strict=True):
+        assert (a["state"], a["action"]) == (b["state"], b["action"])
+        assert b["reward"][0] <= a["reward"][0] <= a["reward"][1] <= b["reward"][1]
+    a, b = (next(p for p in r["pairs"] if p["state"] == [2, 0] and p["action"] == 1) for r in (plug_in, finite))
+    assert len(a["transitions"]) == len(b["transitions"]) == 2
+    for t, u in zip(a["transitions"], b["transitions"], strict=True):
+        assert t["next_state"] == u["next_state"]
+        assert u["bounds"][0] < t["bounds"][0] <= t["bounds"][1] < u["bounds"][1]
 
 
 def test_a_given_start_table_is_where_q_learning_starts():

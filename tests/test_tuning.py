@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from causalnav.agents import QLearningHyper, UCBQHyper
+from causalnav.agents import QLearningHyper, UCBQHyper, learner
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig, load_run_config
 from causalnav.experiments.tuning import FAMILY_AXES, extend_axis, grid_builders, screen
@@ -121,8 +121,13 @@ def test_the_shipped_paper_configs_carry_both_settings():
     for name in ("paper-reward", "paper-transition"):
         L = load_run_config(name).learning
         assert L.hyper == "both"
-        for m in L.methods:
-            L.hyper_for(m), L.baseline_hyper_for(m)  # every learner resolves in both settings
+        for m in L.methods:  # every learner resolves in both settings, to its own type and its baseline's values
+            spec = learner(m)
+            own, base = L.hyper_for(m), L.baseline_hyper_for(m)
+            assert isinstance(own, spec.hyper_type) and isinstance(base, spec.hyper_type)
+            assert base == L.hyper_for(spec.baseline or m)
+            if spec.baseline is None:
+                assert own == base
 
 
 def test_tuning_trials_are_on_seeds_disjoint_from_the_measured():

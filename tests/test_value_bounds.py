@@ -102,20 +102,17 @@ def test_any_model_inside_the_intervals_has_its_optimum_inside_the_bounds(rng):
     S, A = 6, 3
     r_lo, r_hi, p_lo, p_hi = _random_intervals(rng, S, A)
     vb = interval_value_iteration(r_lo, r_hi, p_lo, p_hi, 0.9)
-    kernel = as_successor_intervals(p_lo, p_hi)
+    verts = [[_vertices(p_lo[s, a], p_hi[s, a]) for a in range(A)] for s in range(S)]
     for _ in range(50):
-        # A random feasible point: greedy fill in a random order, mixed with another.
+        # A random feasible point: a random convex combination of every vertex of each (s, a)'s interval polytope.
         P = np.zeros((S, A, S))
         for s in range(S):
             for a in range(A):
-                verts = [_vertices(p_lo[s, a], p_hi[s, a])[i] for i in range(1)]
-                other = _vertices(p_lo[s, a], p_hi[s, a])
-                w = rng.random()
-                P[s, a] = w * verts[0] + (1 - w) * other[rng.integers(len(other))]
+                w = rng.dirichlet(np.ones(len(verts[s][a])))
+                P[s, a] = sum(wi * v for wi, v in zip(w, verts[s][a]))
         r = r_lo + rng.random((S, A)) * (r_hi - r_lo)
         V = value_iteration(P, r, 0.9).V
         assert np.all(vb.V_lo <= V + 1e-8) and np.all(V <= vb.V_hi + 1e-8)
-    assert kernel.succ.shape[:2] == (S, A)
 
 
 def test_sparse_and_successor_kernels_give_the_dense_answer(rng):
