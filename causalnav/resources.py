@@ -10,6 +10,7 @@ see :func:`default_output_root`.
 from __future__ import annotations
 
 import importlib.resources
+import os
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
@@ -43,6 +44,34 @@ def shipped_sweep_names() -> list[str]:
     """The names of the shipped sweep files, sorted (``sweep-wind-data``, ...)."""
     return sorted(p.name[: -len(".toml")] for p in shipped_configs().iterdir()
                   if p.name.endswith(".toml") and p.name.startswith(SWEEP_PREFIX))
+
+
+def _is_bare(name_or_path: str | Path) -> bool:
+    """A name without any folder, as typed (``./x.toml`` names the current folder, which ``Path`` would drop)."""
+    text = str(name_or_path)
+    return "/" not in text and os.sep not in text
+
+
+def shipped_by_name(name_or_path: str | Path, names: list[str]) -> Traversable | None:
+    """The shipped file that a bare name means (``paper-reward`` or ``paper-reward.toml``, one of ``names``), else None.
+
+    A name with a folder in it (``my-runs/paper-reward.toml``) is a path the user meant, never a shipped file: a
+    missing file there must not quietly run the shipped one of the same name.
+    """
+    if not _is_bare(name_or_path):
+        return None
+    p = Path(name_or_path)
+    stem = p.name[: -len(".toml")] if p.name.endswith(".toml") else p.name
+    return shipped_configs() / f"{stem}.toml" if stem in names else None
+
+
+def missing_file_hint(name_or_path: str | Path, names: list[str]) -> str:
+    """What to say of a config or sweep file that is not there: a path's shipped namesake is named, not used."""
+    p = Path(name_or_path)
+    stem = p.name[: -len(".toml")] if p.name.endswith(".toml") else p.name
+    if not _is_bare(name_or_path) and stem in names:
+        return f" (a path, so the shipped config of that name is not used: run it by its bare name, {stem})"
+    return ""
 
 
 def mjcf_asset(name: str = "point_robot.xml") -> Traversable:

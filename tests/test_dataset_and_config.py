@@ -93,6 +93,33 @@ def test_unknown_config_name_lists_the_shipped_ones():
         load_run_config("no-such-config")
 
 
+def test_a_missing_path_never_runs_the_shipped_config_of_its_name(tmp_path, monkeypatch):
+    """A bare name (with or without .toml) means a shipped config; a path with a folder means the user's file, and a
+    missing one is an error that says how to run the shipped namesake, not a quiet run of it."""
+    from causalnav.experiments.sweep import resolve_sweep_path
+
+    monkeypatch.chdir(tmp_path)
+    base = load_run_config("paper-reward")
+    assert load_run_config("paper-reward.toml") == base
+    for missing in (tmp_path / "my-runs" / "paper-reward.toml", "my-runs/paper-reward", "./paper-reward.toml"):
+        with pytest.raises(ConfigError, match=r"^no config file .*paper-reward(\.toml)? \(a path, so the shipped config of that "
+                                              r"name is not used: run it by its bare name, paper-reward\)$"):
+            load_run_config(missing)
+    with pytest.raises(ConfigError, match=r"^no config file my-runs/variant; shipped configs: \["):
+        load_run_config("my-runs/variant")
+    assert resolve_sweep_path("sweep-wind-data").name == "sweep-wind-data.toml"
+    with pytest.raises(ConfigError, match=r"^no sweep file elsewhere/sweep-wind-data.toml \(a path"):
+        resolve_sweep_path("elsewhere/sweep-wind-data.toml")
+
+
+def test_extends_finds_a_sibling_with_or_without_its_toml_ending(tmp_path):
+    (tmp_path / "base.toml").write_text('extends = "paper-reward"\n[learning]\ntrials = 3\n')
+    for parent in ("base", "base.toml"):
+        (tmp_path / "child.toml").write_text(f'extends = "{parent}"\n[learning]\nepisodes = 7\n')
+        child = load_run_config(tmp_path / "child.toml")
+        assert (child.learning.trials, child.learning.episodes) == (3, 7)
+
+
 def test_extends_overrides_only_what_it_gives(tmp_path):
     path = tmp_path / "variant.toml"
     path.write_text('extends = "paper-reward"\n[learning.ucb]\nrunning_minimum = false\n')

@@ -22,7 +22,7 @@ from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.registry import learner
 from causalnav.bounds.config import BoundsConfig
 from causalnav.configio import ConfigError, from_dict, load_toml, load_toml_text
-from causalnav.resources import shipped_config_names, shipped_configs
+from causalnav.resources import missing_file_hint, shipped_by_name, shipped_config_names
 from causalnav.sim.config import MujocoConfig
 from causalnav.tabular.demonstrator import DemonstratorConfig
 from causalnav.tabular.scenario import ScenarioConfig
@@ -324,12 +324,23 @@ def resolve_config_path(name_or_path: str | Path):
     p = Path(name_or_path)
     if p.is_file():
         return p
-    folder = shipped_configs()
-    for cand in (p.name, f"{p.name}.toml"):
-        f = folder / cand
-        if f.is_file():
-            return f
-    raise ConfigError(f"no config file {name_or_path!s}; shipped configs: {shipped_config_names()}")
+    names = shipped_config_names()
+    shipped = shipped_by_name(name_or_path, names)
+    if shipped is not None:
+        return shipped
+    hint = missing_file_hint(name_or_path, names)
+    raise ConfigError(f"no config file {name_or_path!s}" + (hint or f"; shipped configs: {names}"))
+
+
+def config_beside(name: str, folder: Path | None) -> str | Path:
+    """``name`` as a file in ``folder`` (with or without its ``.toml``) when there is one, else ``name`` itself, for
+    :func:`resolve_config_path`: how ``extends`` and a sweep's ``configs`` find a config next to their own file."""
+    if folder is not None:
+        sibling = folder / name
+        for cand in (sibling, sibling.with_name(sibling.name + ".toml")):
+            if cand.is_file():
+                return cand
+    return name
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -354,8 +365,7 @@ def load_config_data(name_or_path: str | Path, _seen: tuple = ()) -> tuple:
     if not isinstance(parent, str):
         raise ConfigError(f"{path.name}.extends: expected the name or path of another config, got {parent!r}")
     try:
-        sibling = Path(path).parent / parent if isinstance(path, Path) else None
-        _, base = load_config_data(sibling if sibling is not None and sibling.is_file() else parent, (*_seen, path))
+        _, base = load_config_data(config_beside(parent, Path(path).parent if isinstance(path, Path) else None), (*_seen, path))
     except ConfigError as exc:
         raise ConfigError(f"{path.name}.extends: {exc}") from None
     return path, _merge(base, data)

@@ -63,7 +63,7 @@ from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_
 from causalnav.configio import ConfigError, from_dict, load_toml, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend, run_tasks, session
-from causalnav.experiments.config import RunConfig, config_name, load_config_data
+from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data
 from causalnav.experiments.plots import POOLED
 from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
 from causalnav.experiments.trials import MEASURE, SimEnvFactory, TabularEnvFactory, TrialSpec, run_trials
@@ -274,30 +274,23 @@ def _axes(sc: SweepConfig) -> list[Axis]:
     return axes
 
 
-def _resolve_base(name: str, folder: Path) -> str | Path:
-    sibling = folder / name
-    for cand in (sibling, sibling.with_name(sibling.name + ".toml")):
-        if cand.is_file():
-            return cand
-    return name
-
-
 def resolve_sweep_path(name_or_path: str | Path) -> Path:
     """A sweep file's path as given, or a shipped sweep by name (``sweep-wind-data``).
 
     Raises:
         ConfigError: neither exists.
     """
-    from causalnav.resources import shipped_configs, shipped_sweep_names
+    from causalnav.resources import missing_file_hint, shipped_by_name, shipped_sweep_names
 
     p = Path(name_or_path)
     if p.is_file():
         return p
-    folder = shipped_configs()
-    for cand in (p.name, f"{p.name}.toml"):
-        if cand in (f"{n}.toml" for n in shipped_sweep_names()):
-            return Path(str(folder / cand))
-    raise ConfigError(f"no sweep file {name_or_path!s}; shipped sweeps: {shipped_sweep_names()}")
+    names = shipped_sweep_names()
+    shipped = shipped_by_name(name_or_path, names)
+    if shipped is not None:
+        return Path(str(shipped))
+    hint = missing_file_hint(name_or_path, names)
+    raise ConfigError(f"no sweep file {name_or_path!s}" + (hint or f"; shipped sweeps: {names}"))
 
 
 def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
@@ -323,7 +316,7 @@ def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
     seen_ids: set[str] = set()
     for base in sc.configs:
         try:
-            base_path, base_data = load_config_data(_resolve_base(base, path.parent))
+            base_path, base_data = load_config_data(config_beside(base, path.parent))
         except ConfigError as exc:
             raise ConfigError(f"{where}: configs: {exc}") from None
         for combo in itertools.product(*(range(len(a.values)) for a in axes)):
