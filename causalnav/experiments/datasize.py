@@ -196,6 +196,12 @@ def main(args: argparse.Namespace) -> int:
 
         config = behaviour_floor_override(config, args.behaviour_floor)
     out = run_dir(f"datasize-{config_name(name)}", args.out)
+    from causalnav.configio import to_dict
+    from causalnav.experiments.runfolder import claim_run_folder
+
+    claim_run_folder(out, command="datasize", studies=[config_name(name)],
+                     inputs={"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats, "delta": args.delta,
+                             "seed": config.seed if args.seed is None else args.seed})
     bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
     rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
                           seed=config.seed if args.seed is None else args.seed, progress=bar.update)

@@ -37,12 +37,15 @@ import numpy as np
 
 from causalnav.agents import comparisons, learner
 from causalnav.atomicio import atomic_write_json
+from causalnav.configio import to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.config import LearningConfig, load_run_config
+from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
 from causalnav.experiments.trials import (
     BASELINE_VALUES_SUFFIX,
+    FINGERPRINT_VERSION,
     MEASURE,
     TabularEnvFactory,
     TrialSpec,
@@ -199,10 +202,11 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
     ``hyper`` overrides every config's ``learning.hyper`` (``each_tuned``, ``baseline`` or ``both``);
     ``rerun_live``, a :class:`causalnav.experiments.recording.LiveViewing`, also serves or streams the recordings.
     """
-    from causalnav.configio import to_dict
-
     t0 = time.perf_counter()
     runs = prepare(config_names, trials=trials, episodes=episodes, seed=seed, hyper=hyper)
+    claim_run_folder(out, command="reproduce", studies=[r.key for r in runs], log=log,
+                     inputs={"configs": {r.key: to_dict(r.config) for r in runs}, "trial_format": FINGERPRINT_VERSION,
+                             "rerun": rerun})
     for r in runs:
         atomic_write_json(out / f"config-{r.key}.json", {"config_name": r.name, **to_dict(r.config)})
     specs = [s for r in runs for s in make_specs(r, r.learning.methods, trials=r.learning.trials, purpose=MEASURE, out=out)]
@@ -358,6 +362,9 @@ def tune(config_names: list[str], *, out: Path, episodes: int | None, seed: int 
     from causalnav.experiments.tuning import tune_target, write_tuning
 
     runs = prepare(config_names, trials=None, episodes=None, seed=seed)
+    claim_run_folder(out, command="reproduce --tune", studies=[r.key for r in runs], log=log,
+                     inputs={"configs": {r.key: to_dict(r.config) for r in runs}, "episodes": episodes,
+                             "trial_format": FINGERPRINT_VERSION})
     report = {}
     for r in runs:
         report[r.key] = tune_target(tune_target_of(r), out=out, workers=workers, episodes=episodes,

@@ -40,9 +40,11 @@ from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
+from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
 from causalnav.experiments.trials import (
     BASELINE_VALUES_SUFFIX,
+    FINGERPRINT_VERSION,
     MEASURE,
     SimEnvFactory,
     TrialSpec,
@@ -360,6 +362,8 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     t0 = time.perf_counter()
     name = config_name(config)
     cfg = prepare(config, trials=trials, episodes=episodes, seed=seed, hyper=hyper)
+    claim_run_folder(out, command="run", studies=[cfg.scenario.name], log=log,
+                     inputs={"config": to_dict(cfg), "trial_format": FINGERPRINT_VERSION, "rerun": rerun})
     world = SimWorld.build(cfg, name)
     atomic_write_json(out / "config.json", {"config_name": name, **to_dict(cfg)})
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
@@ -400,6 +404,8 @@ def tune(config: str | Path, *, out: Path, episodes: int | None = None, seed: in
 
     name = config_name(config)
     cfg = prepare(config, trials=None, episodes=None, seed=seed)
+    claim_run_folder(out, command="run --tune", studies=[cfg.scenario.name], log=log,
+                     inputs={"config": to_dict(cfg), "episodes": episodes, "trial_format": FINGERPRINT_VERSION})
     world = SimWorld.build(cfg, name)
     lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
     demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)

@@ -65,8 +65,9 @@ from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend, run_tasks, session
 from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data
 from causalnav.experiments.plots import POOLED
+from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
-from causalnav.experiments.trials import MEASURE, SimEnvFactory, TabularEnvFactory, TrialSpec, run_trials
+from causalnav.experiments.trials import FINGERPRINT_VERSION, MEASURE, SimEnvFactory, TabularEnvFactory, TrialSpec, run_trials
 from causalnav.tabular.model import ContextualMDP
 
 #: Bumped when a point's cached bounds could differ for the same config.
@@ -697,6 +698,8 @@ def sweep(path: str | Path, *, out: Path, backend: Backend, trials: int | None =
     t0 = time.perf_counter()
     sw = load_sweep(path, trials=trials)
     _pyarrow()  # fail before any work if Parquet cannot be written
+    claim_run_folder(out, command="sweep", studies=[sw.name], log=log,
+                     inputs={"sweep": to_dict(sw.config), "points": [p.id for p in sw.points], "trial_format": FINGERPRINT_VERSION})
     atomic_write_json(out / "sweep.json", {
         "sweep": sw.name, "description": sw.config.description, "backend": backend.describe(),
         "axes": [{"name": a.name, "values": list(a.values), "keys": {k: list(v) for k, v in a.keys.items()}} for a in sw.axes],
