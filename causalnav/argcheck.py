@@ -69,8 +69,23 @@ def out_dir(value: str | os.PathLike | None, flag: str = "--out") -> Path | None
     return p
 
 
+def new_dataset_file(value: str | os.PathLike | None, flag: str = "--out") -> Path | None:
+    """A CSV dataset the command will create (``.csv``, or ``.csv.gz`` compressed): absent, in a writable place."""
+    p = out_file(value, flag)
+    if p is None:
+        return None
+    if not p.name.lower().endswith((".csv", ".csv.gz")):
+        raise UserError(f"{flag} {value}: a dataset is written as CSV; give a name ending in .csv, or .csv.gz for a "
+                        "gzip-compressed one (or --format minari for a Minari dataset)")
+    if p.exists():
+        raise UserError(f"{flag} {value} exists; a dataset is never overwritten: remove it or choose another path")
+    return p
+
+
 def new_dir(value: str | os.PathLike | None, flag: str = "--out") -> Path | None:
     """A folder the command will create whole (a Minari dataset): absent or empty, in a writable place."""
+    if value is not None and Path(value).exists() and not Path(value).is_dir():
+        raise UserError(f"{flag} {value} is a file; a Minari dataset is a folder: give a new folder's path")
     p = out_dir(value, flag)
     if p is not None and p.is_dir() and any(p.iterdir()):
         raise UserError(f"{flag} {value} exists and is not empty; a dataset is never overwritten: remove it or choose another path")

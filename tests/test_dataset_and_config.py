@@ -149,3 +149,26 @@ def test_bounds_config_refuses_bad_values_naming_the_key():
     with pytest.raises(ValueError, match=r"^bounds.episodes x bounds.episode_length = .* records, over the limit"):
         BoundsConfig(episodes=MAX_RECORDS // 2, episode_length=3)
     assert BoundsConfig(episodes=MAX_RECORDS // 2, episode_length=2).episodes == MAX_RECORDS // 2
+
+
+def test_collect_never_overwrites_a_dataset_and_writes_the_format_its_name_says(tmp_path, capsys):
+    import gzip
+
+    from causalnav.cli import main
+
+    plain, packed = tmp_path / "demo.csv", tmp_path / "demo.csv.gz"
+    for path in (plain, packed):
+        assert main(["collect", "paper-reward", "--out", str(path), "--episodes", "5", "--seed", "1"]) == 0
+    assert gzip.decompress(packed.read_bytes()) == plain.read_bytes()  # the same records, compressed
+    before = plain.read_bytes()
+    assert main(["collect", "paper-transition", "--out", str(plain), "--episodes", "5"]) == 2
+    assert "exists; a dataset is never overwritten" in capsys.readouterr().err and plain.read_bytes() == before
+    assert main(["collect", "paper-reward", "--out", str(tmp_path / "demo.parquet"), "--episodes", "5"]) == 2
+    assert "give a name ending in .csv, or .csv.gz" in capsys.readouterr().err and not (tmp_path / "demo.parquet").exists()
+    assert main(["collect", "paper-reward", "--format", "minari", "--out", str(plain), "--episodes", "5"]) == 2
+    assert "is a file; a Minari dataset is a folder" in capsys.readouterr().err and plain.read_bytes() == before
+    # The compressed dataset reads back as the plain one.
+    arena = build_model(load_run_config("paper-reward").scenario).arena
+    a, b = load_dataset(plain, arena), load_dataset(packed, arena)
+    for field in ("state", "action", "next_state", "reward"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))

@@ -38,7 +38,7 @@ def run_collect(args: argparse.Namespace) -> int:
     if args.format == "csv":
         if args.out is None:
             raise UserError("--out is required for --format csv (the dataset file to write)")
-        out = argcheck.out_file(args.out)
+        out = argcheck.new_dataset_file(args.out)
     config = load_run_config(name)
     b = config.bounds
     args.episodes = b.episodes if args.episodes is None else args.episodes

@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from causalnav.atomicio import atomic_write_text
+from causalnav.atomicio import atomic_write_bytes, atomic_write_text
 from causalnav.tabular.arena import Arena
 from causalnav.tabular.demonstrator import Transitions
 from causalnav.tabular.support import SupportError, check_support, terminal_states
@@ -398,7 +398,8 @@ def _such_records(n: int) -> str:
 
 
 def write_dataset(path: str | Path, records: Transitions, arena: Arena) -> Path:
-    """Write records atomically in the format above (with ``episode``, and ``terminated`` / ``truncated`` when known)."""
+    """Write records atomically in the format above (with ``episode``, and ``terminated`` / ``truncated`` when known),
+    gzip-compressed when ``path`` ends in ``.gz`` (with no time stamp, so the same records give the same bytes)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     flags = [(name, arr) for name, arr in (("terminated", records.terminated), ("truncated", records.truncated)) if arr is not None]
@@ -407,4 +408,6 @@ def write_dataset(path: str | Path, records: Transitions, arena: Arena) -> Path:
     for k, (s, a, s2, r, e) in enumerate(zip(records.state, records.action, records.next_state, records.reward, records.episode)):
         (x, y), (nx, ny) = cells[int(s)], cells[int(s2)]
         w.writerow([x, y, int(a) + 1, nx, ny, repr(float(r)), int(e), *(int(bool(arr[k])) for _, arr in flags)])
+    if str(path).lower().endswith(".gz"):
+        return atomic_write_bytes(path, gzip.compress(buf.getvalue().encode("utf-8"), mtime=0))
     return atomic_write_text(path, buf.getvalue())
