@@ -69,6 +69,9 @@ def test_every_point_is_a_validated_config(tmp_path):
     ('"scenario.gamma" = [0.9, 0.95]', '"scenario.gamma" = []', "non-empty list"),
     ('"learning.episodes" = 30', '"learning.episodes" = 30\n"scenario.gamma" = 0.9', "set by set and by axis"),
     ('trials = 2', 'trails = 2', "trails"),
+    ('"learning.episodes" = 30', '"learning.episodes" = 30\n"learning.trials" = 3', "'learning.trials' is set by set and by the sweep's own 'trials'"),
+    ('"scenario.gamma" = [0.9, 0.95]', '"scenario.gamma" = [0.9, 0.95]\n"learning.methods" = [["q"], ["cbc_q"]]',
+     r"'learning.methods' is set by axis 'learning.methods' and by the sweep's own 'methods', which wins"),
 ])
 def test_a_bad_sweep_names_the_key(tmp_path, old, new, named):
     assert old in TINY

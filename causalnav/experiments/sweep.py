@@ -267,6 +267,13 @@ def _axes(sc: SweepConfig) -> list[Axis]:
             if k in seen:
                 raise ConfigError(f"config key {k!r} is set by {seen[k]} and by axis {a.name!r}; give each key once")
             seen[k] = f"axis {a.name!r}"
+    # The sweep's own `trials` and `methods` replace these keys at every point, so a grid over them would be ignored.
+    for key, own in (("learning.trials", sc.trials), ("learning.methods", sc.methods)):
+        if own is not None and key in seen:
+            own_name = key.split(".")[1]
+            flag = " (or --trials)" if own_name == "trials" else ""
+            raise ConfigError(f"config key {key!r} is set by {seen[key]} and by the sweep's own {own_name!r}{flag}, "
+                              "which wins at every point; give it once")
     for k in seen:
         try:
             parse_path(k)
