@@ -172,3 +172,14 @@ def test_collect_never_overwrites_a_dataset_and_writes_the_format_its_name_says(
     a, b = load_dataset(plain, arena), load_dataset(packed, arena)
     for field in ("state", "action", "next_state", "reward"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_declarations_that_do_not_fit_the_arena_are_named_before_any_record_is_read(tmp_path, scenario):
+    path = tmp_path / "d.csv"
+    path.write_text(HEADER + "2,0,1,2,1,-1\n")
+    S = scenario.arena.n_states
+    with pytest.raises(ValueError, match=rf"^terminal has shape \(3,\), but the arena has {S} states: give one flag per state, shape \({S},\)$"):
+        load_dataset(path, scenario.arena, terminal=np.zeros(3, bool))
+    with pytest.raises(ValueError, match=rf"^support has shape \(3, 3\), but the arena has {S} states and 4 actions: give shape \({S}, {S}\) or"):
+        load_dataset(path, scenario.arena, support=np.ones((3, 3), bool))
+    assert len(load_dataset(path, scenario.arena, terminal=np.zeros(S, bool), support=np.ones((S, 4, S), bool))) == 1

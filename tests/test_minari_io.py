@@ -111,3 +111,15 @@ def test_missing_minari_names_the_extra(tmp_path, monkeypatch):
     arena = build_model(load_run_config("paper-reward").scenario).arena
     with pytest.raises(MinariNotInstalled, match=r'pip install "causalnav\[minari\]"'):
         read_minari(tmp_path / "ds", arena)
+
+
+def test_a_csv_file_given_as_a_minari_dataset_is_named_as_a_file(tmp_path):
+    from causalnav.sim.minari_io import read_minari
+
+    arena = build_model(load_run_config("paper-reward").scenario).arena
+    csv_file = tmp_path / "demo.csv"
+    csv_file.write_text("x,y,action,next_x,next_y,reward\n2,0,1,2,1,-1\n")
+    with pytest.raises(DatasetError, match=r"demo.csv is a file, not a Minari dataset .*dataset.load_dataset$"):
+        read_minari(csv_file, arena)
+    with pytest.raises(DatasetError, match="no such dataset file, Minari dataset folder, or local Minari dataset id"):
+        read_minari(tmp_path / "absent", arena)

@@ -271,6 +271,9 @@ def read_minari(
             free cells, or a record that fails the checks, naming the episode and step.
     """
     data = minari_data_dir(spec)
+    if data is None and Path(spec).is_file():
+        raise DatasetError(f"{spec} is a file, not a Minari dataset (a folder with data/metadata.json): read a CSV dataset "
+                           "with causalnav.tabular.dataset.load_dataset")
     if data is None:
         raise DatasetError(f"{spec}: no such dataset file, Minari dataset folder, or local Minari dataset id (looked under {minari_root()})")
     name = str(spec)

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from causalnav.atomicio import atomic_write_bytes, atomic_write_text
-from causalnav.tabular.arena import Arena
+from causalnav.tabular.arena import N_ACTIONS, Arena
 from causalnav.tabular.demonstrator import Transitions
 from causalnav.tabular.support import SupportError, check_support, terminal_states
 
@@ -155,6 +155,20 @@ def _fields(text: str, where: str) -> list[str]:
         raise DatasetError(f"{where}: not a CSV line ({exc})") from None
 
 
+def _check_declaration_shapes(arena: Arena, terminal: np.ndarray | None, support: np.ndarray | None) -> None:
+    """The config's declarations must fit the arena (a caller's mistake, named before any record is read).
+
+    Raises:
+        ValueError: ``terminal`` is not (S,) or ``support`` neither (S, S) nor (S, A, S).
+    """
+    S = arena.n_states
+    if terminal is not None and np.shape(terminal) != (S,):
+        raise ValueError(f"terminal has shape {np.shape(terminal)}, but the arena has {S} states: give one flag per state, shape ({S},)")
+    if support is not None and np.shape(support) not in ((S, S), (S, N_ACTIONS, S)):
+        raise ValueError(f"support has shape {np.shape(support)}, but the arena has {S} states and {N_ACTIONS} actions: give "
+                         f"shape ({S}, {S}) or ({S}, {N_ACTIONS}, {S}) (causalnav.tabular.support.support_mask builds it)")
+
+
 def load_dataset(
     path: str | Path,
     arena: Arena,
@@ -184,6 +198,7 @@ def load_dataset(
             a malformed, NaN or out-of-range field, a cell that is a wall or outside the
             arena, or a record that breaks one of the checks of :func:`validate_records`.
     """
+    _check_declaration_shapes(arena, terminal, support)
     path = Path(path)
     if path.is_dir():
         raise DatasetError(f"{path} is a directory, not a dataset file (a Minari dataset folder has data/metadata.json)")
