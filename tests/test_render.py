@@ -85,7 +85,7 @@ def test_missing_display_is_a_clear_error_not_a_crash():
     assert "CLEAR:" in proc.stdout and "needs a display" in proc.stdout
 
 
-def test_disabled_rendering_says_what_to_install():
+def test_disabled_rendering_says_how_to_turn_it_on():
     code = (
         "import gymnasium as gym, causalnav\n"
         "from causalnav.sim.gl import RenderingUnavailable\n"
@@ -95,7 +95,25 @@ def test_disabled_rendering_says_what_to_install():
     )
     proc = _run(code, _env(MUJOCO_GL="disable"))
     assert proc.returncode == 0, proc.stderr
-    assert "CLEAR:" in proc.stdout and "libosmesa6" in proc.stdout
+    assert "CLEAR: rendering is disabled by MUJOCO_GL=disable; unset it" in proc.stdout and "MUJOCO_GL=egl or osmesa" in proc.stdout
+
+
+def test_a_run_whose_recording_cannot_render_says_so_before_any_work(tmp_path):
+    """`causalnav run` with a recording: a MUJOCO_GL that cannot render is an error before any run folder is made;
+    rendering turned off on purpose is said at the start, and the run goes on without camera frames."""
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "causalnav.cli", "run", "mujoco-wind", "--trials", "1", "--episodes", "1", "--no-progress",
+            "--out", str(out)]
+    proc = subprocess.run(argv, capture_output=True, text=True, env=_env(MUJOCO_GL="glfw", DISPLAY=None), timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("causalnav run: error: MUJOCO_GL=glfw needs a display but DISPLAY is not set")
+    assert not out.exists()
+    code = ("import os\nos.environ['MUJOCO_GL'] = 'disable'\n"
+            "from causalnav.experiments.simulate import _check_camera_before_work\n"
+            "_check_camera_before_work(print)\n")
+    proc = _run(code, _env())
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("rerun: the recording will have no camera frames (rendering is disabled by MUJOCO_GL=disable")
 
 
 def test_unknown_backend_name_is_a_clear_error():

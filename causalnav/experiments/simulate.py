@@ -351,6 +351,23 @@ def prepare(config: str | Path, *, trials: int | None, episodes: int | None, see
     return dataclasses.replace(cfg, learning=L, seed=cfg.seed if seed is None else seed)
 
 
+def _check_camera_before_work(log: Callable[[str], None]) -> None:
+    """The recording's camera frames, checked before the long work rather than found missing at its end.
+
+    Raises:
+        RenderingUnavailable: ``MUJOCO_GL`` names a backend that cannot render here (the user asked for it).
+    """
+    from causalnav.sim.gl import rendering_problem
+
+    found = rendering_problem()
+    if found is None:
+        return
+    kind, exc = found
+    if kind == "explicit":
+        raise exc
+    log(f"rerun: the recording will have no camera frames ({exc})")
+
+
 def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: int | None = None, seed: int | None = None,
         workers: int = 1, show_progress: bool = True, rerun: bool = True, hyper: str | None = None,
         log: Callable[[str], None] = print, backend: Backend | None = None, rerun_live: Any = None) -> dict[str, Any]:
@@ -362,6 +379,8 @@ def run(config: str | Path, *, out: Path, trials: int | None = None, episodes: i
     t0 = time.perf_counter()
     name = config_name(config)
     cfg = prepare(config, trials=trials, episodes=episodes, seed=seed, hyper=hyper)
+    if rerun and cfg.simulate.rerun_frame_every > 0:
+        _check_camera_before_work(log)
     claim_run_folder(out, command="run", studies=[cfg.scenario.name], log=log,
                      inputs={"config": to_dict(cfg), "trial_format": FINGERPRINT_VERSION, "rerun": rerun})
     world = SimWorld.build(cfg, name)
@@ -463,7 +482,12 @@ def main(args: argparse.Namespace) -> int:
 
     check_learning_arguments(args)
     (config,) = configs_of(args)
-    prepare(config, trials=args.trials, episodes=args.episodes, seed=args.seed)  # fail before any run folder is made
+    cfg = prepare(config, trials=args.trials, episodes=args.episodes, seed=args.seed)  # fail before any run folder is made
+    if not args.tune and args.rerun == "on" and cfg.simulate.rerun_frame_every > 0:
+        try:
+            _check_camera_before_work(lambda _: None)  # likewise a MUJOCO_GL that cannot render; run() says the rest
+        except RenderingUnavailable as exc:
+            raise UserError(str(exc)) from None
     from causalnav.experiments.recording import LiveViewing
 
     live = None if args.tune else LiveViewing.from_flags(args.rerun_serve, args.rerun_connect)  # likewise a bad or silent viewer

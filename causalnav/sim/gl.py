@@ -135,15 +135,51 @@ def prepare_rendering() -> str:
     raise RenderingUnavailable(f"{INSTALL_HINT} (probes: {details})")
 
 
+#: Values of MUJOCO_GL that turn rendering off on purpose.
+DISABLED_VALUES = ("disable", "disabled", "off", "false", "0")
+
+
+class RenderingDisabled(RenderingUnavailable):
+    """``MUJOCO_GL`` turns rendering off: no frame is made, by the user's choice."""
+
+
+def rendering_problem() -> tuple[str, RenderingUnavailable] | None:
+    """Whether a first render would work, found out before any long work (probes in subprocesses, installs nothing).
+
+    Returns:
+        None if it would, else ``(kind, error)``: ``kind`` is ``"disabled"`` (``MUJOCO_GL`` turns rendering off),
+        ``"explicit"`` (the backend ``MUJOCO_GL`` names cannot render here) or ``"none"`` (unset, and neither
+        headless backend renders).
+
+    Raises:
+        RenderingUnavailable: ``MUJOCO_GL`` holds a value MuJoCo does not know.
+    """
+    explicit = _check_explicit_value()
+    if explicit:
+        try:
+            check_rendering()
+        except RenderingDisabled as exc:
+            return "disabled", exc
+        except RenderingUnavailable as exc:
+            return "explicit", exc
+        return None
+    if any(probe_backend(b)[0] for b in HEADLESS_BACKENDS):
+        return None
+    details = "; ".join(f"{b}: {_probed[b][1]}" for b in HEADLESS_BACKENDS if b in _probed)
+    return "none", RenderingUnavailable(f"{INSTALL_HINT} (probes: {details})")
+
+
 def check_rendering() -> None:
     """Raise one clear error if the explicit ``MUJOCO_GL`` backend cannot render here (probed in a subprocess).
 
     Raises:
+        RenderingDisabled: ``MUJOCO_GL`` turns rendering off.
         RenderingUnavailable: what failed and what to install.
     """
     backend = _check_explicit_value()
-    if backend in ("disable", "disabled", "off", "false", "0"):
-        raise RenderingUnavailable(f"rendering is disabled (MUJOCO_GL={backend}): {INSTALL_HINT}")
+    if backend in DISABLED_VALUES:
+        raise RenderingDisabled(f"rendering is disabled by MUJOCO_GL={backend}; unset it (causalnav then picks EGL or OSMesa) "
+                                "or set MUJOCO_GL=egl or osmesa to render")
     if backend in ("glfw", "glx", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
         raise RenderingUnavailable(f"MUJOCO_GL={backend} needs a display but DISPLAY is not set: unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or {INSTALL_HINT}")
     ok, detail = probe_backend(backend)
