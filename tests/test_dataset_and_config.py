@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests_support import renames_into
 
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import load_run_config
@@ -20,15 +21,16 @@ def scenario():
     return build_model(load_run_config("paper-reward").scenario)
 
 
-def test_dataset_round_trip(tmp_path, scenario):
+def test_dataset_round_trip(tmp_path, scenario, monkeypatch):
     cfg = load_run_config("paper-reward")
     pi = demonstrator_policy(scenario, cfg.demonstrator)
     recs = collect(scenario, pi, episodes=20, episode_length=30, rng=np.random.default_rng(0))
+    renamed = renames_into(monkeypatch)
     path = write_dataset(tmp_path / "demo.csv", recs, scenario.arena)
     back = load_dataset(path, scenario.arena, reward_values=scenario.model.reward_values)
     for field in ("state", "action", "next_state", "reward", "episode"):
         np.testing.assert_array_equal(getattr(back, field), getattr(recs, field))
-    assert not list(tmp_path.glob(".*tmp"))  # the atomic write left no temporary file
+    assert renamed == [path] and not list(tmp_path.glob(".*tmp"))  # written whole, then renamed into place
 
 
 @pytest.mark.parametrize(

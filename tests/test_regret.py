@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from tests_support import assert_readable_plot, renames_into
 
 from causalnav.agents import QLearningHyper, make_agent, train
 from causalnav.experiments.plots import _log_bins, binned_fraction, plot_ratio_against, plot_regret_anatomy, plot_regret_ratios
@@ -54,21 +55,23 @@ def test_regret_anatomy_splits_the_total_at_the_first_optimal_episode():
         regret_anatomy(pv[0], v)
 
 
-def test_regret_anatomy_plot_writes_a_png(tmp_path):
+def test_regret_anatomy_plot_writes_a_png(tmp_path, monkeypatch):
     v = -2.0
     pv = np.array([[-5.0, -3.0, -2.0, -2.5, -2.0], [v] * 5])
     panels = {"a": {"q": regret_anatomy(pv, v, early=2), "ucb_q": regret_anatomy(pv - 1.0, v, early=2)}}
+    renamed = renames_into(monkeypatch)
     path = plot_regret_anatomy(tmp_path / "anatomy.png", panels, early=2, baselines={"a": 10.0})
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(tmp_path.glob(".*tmp*"))  # written atomically
+    assert_readable_plot(path)
+    assert renamed == [path] and not list(tmp_path.glob(".*tmp*"))  # written whole, then renamed into place
 
 
-def test_ratio_against_plot_writes_a_png(tmp_path):
+def test_ratio_against_plot_writes_a_png(tmp_path, monkeypatch):
     series = {"a": [(1.0, 0.5, 0.4, 0.6), (0.0, 0.1, 0.05, 0.2)], "b": [(0.0, 0.3, 0.2, 0.4), (1.0, 0.6, 0.5, 0.7)]}
+    renamed = renames_into(monkeypatch)
     path = plot_ratio_against(tmp_path / "ratio.png", series, target=0.2, xlabel="x", ylabel="y", marks={"a": (0.9, 0.45)},
                               mark_label="floor")
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(tmp_path.glob(".*tmp*"))  # written atomically
+    assert_readable_plot(path)
+    assert renamed == [path] and not list(tmp_path.glob(".*tmp*"))  # written whole, then renamed into place
 
 
 def test_episodes_to_optimal_policy_is_the_start_of_the_final_optimal_run():
@@ -427,7 +430,7 @@ def test_the_best_against_best_row_keeps_each_settings_winners_in_one_row():
     assert (best[0]["method"], best[0]["baseline"]) == ("cbc_q", "q")  # the row is named after the first setting's winners
 
 
-def test_regret_ratio_plot_writes_a_png_with_missing_and_clipped_ratios(tmp_path):
+def test_regret_ratio_plot_writes_a_png_with_missing_and_clipped_ratios(tmp_path, monkeypatch):
     row = lambda ratio, ci, reading: {"kind": "causal_vs_baseline", "method": "cb_ucb_q", "baseline": "ucb_q", "metric": "greedy_regret",
                                       "ratio": ratio, "ratio_of": "mean", "ci95": ci, "reading": reading}
     rows = [{"kind": "causal_vs_baseline", "method": "cb_ucb_q", "baseline": "ucb_q",
@@ -437,7 +440,8 @@ def test_regret_ratio_plot_writes_a_png_with_missing_and_clipped_ratios(tmp_path
              "settings": {"each tuned": row(None, None, "not resolved (no interval)"), "baseline's values": None}},
             {"kind": "best_causal_vs_best_blind", "method": "cbc_q", "baseline": "q",
              "settings": {"each tuned": row(3.0, None, "not resolved (no interval)")}}]
+    renamed = renames_into(monkeypatch)
     path = plot_regret_ratios(tmp_path / "ratios.png", {"a": rows, "b": rows[:1]}, labels={"cb_ucb_q": "CB-UCB-Q"},
                               targets={"1/5": 0.2}, title="t")
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(tmp_path.glob(".*tmp*"))  # written atomically
+    assert_readable_plot(path)
+    assert renamed == [path] and not list(tmp_path.glob(".*tmp*"))  # written whole, then renamed into place

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests_support import assert_readable_plot
 
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import load_run_config
@@ -52,8 +53,7 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
             assert M["final_policy_value"] <= S["V_star"] + 1e-9  # no context-blind policy beats V* (per-step / exact case)
     for fig in ("fig4-reward-q-vs-cbc_q", "fig5-reward-ucb_q-vs-cb_ucb_q", "fig6-transition-q-vs-cbc_q",
                 "fig7-transition-ucb_q-vs-cb_ucb_q", "regret-ratios-reward", "regret-ratios-transition"):
-        png = out / f"{fig}.png"
-        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert_readable_plot(out / f"{fig}.png")
     with (out / "curves.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 4 * 25

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests_support import TINY
+from tests_support import TINY, assert_readable_plot
 
 from causalnav.configio import ConfigError
 from causalnav.experiments.backends import Backend
@@ -107,7 +107,7 @@ def test_tiny_sweep_writes_the_table_and_plots_and_resumes(tmp_path):
     assert [t["final_abs_error"] for t in table] == [float(r["final_abs_error"]) for r in rows]  # the two files agree
     assert [t["episodes_to_band"] for t in table] == [None if r["episodes_to_band"] == "" else int(r["episodes_to_band"]) for r in rows]
     for png in ("sweep-metrics.png", "sweep-advantage-q-vs-cbc_q.png"):
-        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert_readable_plot(out / png)
     assert len(json.loads((out / "sweep.json").read_text())["points"]) == 4
 
     trial_files = sorted((out / "trials").rglob("trial-*.npz"))
