@@ -16,6 +16,22 @@ from causalnav.experiments.runfolder import INPUTS_NAME, SUPERSEDED, claim_run_f
 TINY = dict(trials=1, episodes=20, workers=1, show_progress=False, rerun=False)
 
 
+@pytest.fixture(scope="module")
+def reward_run(tmp_path_factory):
+    """One tiny paper-reward run, made once; each test works on its own copy."""
+    folder = tmp_path_factory.mktemp("reward-run")
+    reproduce(["paper-reward"], out=folder, log=lambda _: None, **TINY)
+    return folder
+
+
+def _copy_of(run, tmp_path):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(run, out)
+    return out
+
+
 def _files(folder):
     """Every file below ``folder`` but the kept copies, with its bytes."""
     out = {}
@@ -27,9 +43,9 @@ def _files(folder):
     return out
 
 
-def test_the_same_run_again_resumes_and_keeps_no_copy(tmp_path):
+def test_the_same_run_again_resumes_and_keeps_no_copy(reward_run, tmp_path):
+    tmp_path = _copy_of(reward_run, tmp_path)
     logs = []
-    reproduce(["paper-reward"], out=tmp_path, log=logs.append, **TINY)
     first = _files(tmp_path)
     reproduce(["paper-reward"], out=tmp_path, log=logs.append, **TINY)
     assert not (tmp_path / SUPERSEDED).exists()
@@ -40,8 +56,8 @@ def test_the_same_run_again_resumes_and_keeps_no_copy(tmp_path):
             assert again[name] == first[name], name  # reused, not recomputed
 
 
-def test_other_inputs_keep_the_earlier_run_whole_and_reuse_its_unchanged_trials(tmp_path):
-    reproduce(["paper-reward"], out=tmp_path, log=lambda _: None, **TINY)
+def test_other_inputs_keep_the_earlier_run_whole_and_reuse_its_unchanged_trials(reward_run, tmp_path):
+    tmp_path = _copy_of(reward_run, tmp_path)
     before = _files(tmp_path)
     trial = next(n for n in before if n.startswith("trials") and n.endswith("trial-000.npz"))
     inode = os.stat(tmp_path / trial).st_ino
@@ -59,8 +75,8 @@ def test_other_inputs_keep_the_earlier_run_whole_and_reuse_its_unchanged_trials(
     assert json.loads((tmp_path / INPUTS_NAME).read_text())["inputs"]["configs"]["reward"]["learning"]["trials"] == 2
 
 
-def test_a_run_that_leaves_out_a_study_or_is_another_command_is_refused_and_writes_nothing(tmp_path):
-    reproduce(["paper-reward"], out=tmp_path, log=lambda _: None, **TINY)
+def test_a_run_that_leaves_out_a_study_or_is_another_command_is_refused_and_writes_nothing(reward_run, tmp_path):
+    tmp_path = _copy_of(reward_run, tmp_path)
     before = _files(tmp_path)
     with pytest.raises(UserError, match=r"holds a `reproduce` run of reward \(run-inputs.json\); this run leaves out reward"):
         reproduce(["paper-transition"], out=tmp_path, log=lambda _: None, **TINY)
@@ -69,8 +85,8 @@ def test_a_run_that_leaves_out_a_study_or_is_another_command_is_refused_and_writ
     assert _files(tmp_path) == before and not (tmp_path / SUPERSEDED).exists()
 
 
-def test_more_studies_in_the_same_folder_keep_the_earlier_and_add_to_it(tmp_path):
-    reproduce(["paper-reward"], out=tmp_path, log=lambda _: None, **TINY)
+def test_more_studies_in_the_same_folder_keep_the_earlier_and_add_to_it(reward_run, tmp_path):
+    tmp_path = _copy_of(reward_run, tmp_path)
     summary = reproduce(["paper-reward", "paper-transition"], out=tmp_path, log=lambda _: None, **TINY)
     assert set(summary["scenarios"]) == {"reward", "transition"}
     assert len(list((tmp_path / SUPERSEDED).iterdir())) == 1
