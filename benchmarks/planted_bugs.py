@@ -128,6 +128,21 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "coupled bounds take the whole delta for the joint": (
         "causalnav/experiments/bounds_stage.py", "delta = b.delta * 2.0 / 3.0 if b.couple_outcomes", "delta = b.delta * 1.0 if b.couple_outcomes",
         ["tests/test_bounds_coupled.py", "tests/test_trials.py"]),
+    # What a run folder held is kept (experiments/runfolder.py): each guard removed in turn.
+    **{f"run folder: {name}": ("causalnav/experiments/runfolder.py", old, new, ["tests/test_runfolder.py"]) for name, old, new in (
+        ("no copy kept of a run with other inputs", "        kept = keep_copy(out, held)\n", "        kept = None\n"),
+        ("another command or a left-out study not refused", '        if earlier.get("command") != command or left_out:\n', "        if False:\n"),
+        ("another command on the same studies not refused", 'earlier.get("command") != command or left_out', "left_out"),
+        ("a left-out study not refused", 'set(earlier.get("studies", [])) - set(record["studies"])', "set()"),
+        ("the same inputs copied again", "    if earlier == record:\n        return None\n", "    if False:\n        return None\n"),
+        ("the inputs not recorded", "    atomic_write_json(out / INPUTS_NAME, record)\n", "    pass\n"),
+        ("the lock counted as an output", '_NOT_OUTPUT = {".lock", SUPERSEDED}', "_NOT_OUTPUT = {SUPERSEDED}"),
+        ("earlier copies copied into the new one", '_NOT_OUTPUT = {".lock", SUPERSEDED}', '_NOT_OUTPUT = {".lock"}'),
+        ("the files moved, not linked", "            os.link(out / rel, target)\n", "            os.rename(out / rel, target)\n"),
+        ("a folder without recorded inputs not kept", "    if held:\n        kept = keep_copy",
+         "    if held and isinstance(earlier, dict):\n        kept = keep_copy"),
+        ("only the first difference named", "        if len(out) >= most:", "        if len(out) >= 1:"),
+    )},
 }
 
 

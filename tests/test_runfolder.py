@@ -73,6 +73,11 @@ def test_other_inputs_keep_the_earlier_run_whole_and_reuse_its_unchanged_trials(
     # Trial 0's inputs did not change: its file is the same file, not a recomputed one.
     assert os.stat(tmp_path / trial).st_ino == inode
     assert json.loads((tmp_path / INPUTS_NAME).read_text())["inputs"]["configs"]["reward"]["learning"]["trials"] == 2
+    # A second change keeps a second copy, of the folder's own files only (not of the first copy).
+    second_before = _files(tmp_path)
+    claim_run_folder(tmp_path, command="reproduce", studies=["reward"], inputs={"changed": True}, log=lambda _: None)
+    second = [k for k in (tmp_path / SUPERSEDED).iterdir() if k != kept]
+    assert len(second) == 1 and _files(second[0]) == second_before and not (second[0] / SUPERSEDED).exists()
 
 
 def test_a_run_that_leaves_out_a_study_or_is_another_command_is_refused_and_writes_nothing(reward_run, tmp_path):
@@ -82,6 +87,8 @@ def test_a_run_that_leaves_out_a_study_or_is_another_command_is_refused_and_writ
         reproduce(["paper-transition"], out=tmp_path, log=lambda _: None, **TINY)
     with pytest.raises(UserError, match=r"holds a `reproduce` run of reward .*this is a `sweep` run: give another --out"):
         claim_run_folder(tmp_path, command="sweep", studies=["sweep-wind-data"], inputs={})
+    with pytest.raises(UserError, match=r"holds a `reproduce` run of reward .*this is a `reproduce --tune` run"):
+        claim_run_folder(tmp_path, command="reproduce --tune", studies=["reward"], inputs={})  # the same study
     assert _files(tmp_path) == before and not (tmp_path / SUPERSEDED).exists()
 
 
