@@ -98,6 +98,9 @@ def check_learning_arguments(args: argparse.Namespace) -> None:
     argcheck.seed(args.seed)
     argcheck.out_dir(args.out)
     backend_of(args)
+    from causalnav.experiments.backends import check_reachable
+
+    check_reachable(args.address)  # before any run folder: Ray itself retries an unreachable cluster for minutes
     if getattr(args, "hyper", None) is not None:
         args.hyper = args.hyper.replace("-", "_")  # the flag's spelling -> the config's
 

@@ -278,6 +278,34 @@ def _ray_map(fn: Callable[[Any], Any], items: Sequence[Any], backend: Backend, d
             ray.shutdown()
 
 
+def check_reachable(address: str | None, *, timeout: float = 5.0) -> None:
+    """Fail fast when nothing answers at a ``HOST:PORT`` or ``ray://HOST:PORT`` address (``auto`` and a local
+    instance are not probed): Ray itself retries an unreachable cluster for minutes before it gives up.
+
+    Raises:
+        UserError: the address has no port, or a TCP connection to it is refused or times out.
+    """
+    import socket
+
+    if address is None or address == "auto":
+        return
+    hostport = address.removeprefix("ray://")
+    if address.startswith("ray://") and not hostport.rpartition(":")[2].isdigit():
+        hostport += ":10001"  # the Ray Client's default port
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise UserError(f"--address {address}: expected auto, HOST:PORT (the head's GCS address, usually port 6379) or "
+                        "ray://HOST:10001")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
+        raise UserError(f"--address {address}: nothing answers at {host}:{port} ({why}); start the cluster with "
+                        "`ray start --head` and give its address, `auto` on one of its nodes, or ray://HOST:10001 "
+                        "from another machine") from None
+
+
 def _token_hint(address: str | None) -> str:
     """What to add to a failed Ray Client connection when this side sends no token.
 

@@ -818,6 +818,9 @@ def main(args: argparse.Namespace) -> int:
     if args.trials is not None and args.trials < 1:
         raise UserError(f"--trials must be a positive whole number, got {args.trials}")
     backend = backend_of(args)
+    from causalnav.experiments.backends import check_reachable
+
+    check_reachable(args.address)  # before any run folder: Ray itself retries an unreachable cluster for minutes
     load_sweep(args.sweep_file, trials=args.trials)  # a bad sweep fails before any run folder is made
     _pyarrow()
     out = run_dir(config_name(args.sweep_file), args.out)
