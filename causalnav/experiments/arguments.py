@@ -49,7 +49,7 @@ def add_learning_arguments(p: argparse.ArgumentParser, *, out_default: str) -> N
     p.add_argument("--episodes", type=int, help="episodes per trial (default: the config's learning.episodes)")
     add_backend_arguments(p)
     # A plain string, not a Path: Path("") silently becomes the working directory.
-    p.add_argument("--out", help=f"run folder (default: {out_default}); rerunning with the same folder resumes")
+    p.add_argument("--out", help=f"run folder (default: {out_default}); rerunning with the same folder resumes; with other inputs it first keeps the folder's files in superseded/<time>/")
     p.add_argument("--seed", type=int, help="root seed, a whole number >= 0 (default: the config's seed)")
     p.add_argument("--rerun", choices=("on", "off"), default="on", help="write a Rerun recording into the run folder (default on)")
     live = p.add_mutually_exclusive_group()

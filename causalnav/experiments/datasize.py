@@ -173,7 +173,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--behaviour-floor", default=None, metavar="F",
                    help="known least probability of every action under every context (default: the config's "
                         "bounds.behaviour_floor); a dataset whose frequencies contradict it gets no bounds, and is counted")
-    p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/)")
+    p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/); a folder of a run with other inputs first keeps its files in superseded/<time>/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 

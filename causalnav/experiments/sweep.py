@@ -804,7 +804,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "(one row per trial), sweep-*.png and each point's config; rerunning with the same --out resumes.",
     )
     p.add_argument("sweep_file", metavar="SWEEP", help="a sweep file (TOML) or a shipped sweep's name, e.g. sweep-wind-data")
-    p.add_argument("--out", type=Path, help="run folder (default: runs/out/<sweep>-<timestamp>/); rerunning with the same folder resumes")
+    p.add_argument("--out", type=Path, help="run folder (default: runs/out/<sweep>-<timestamp>/); rerunning with the same folder resumes; with other inputs it "
+                   "first keeps the folder's files in superseded/<time>/")
     p.add_argument("--trials", type=int, help="trials per learner and grid point (default: the sweep's trials)")
     add_backend_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
