@@ -198,17 +198,19 @@ def main(args: argparse.Namespace) -> int:
     out = run_dir(f"datasize-{config_name(name)}", args.out)
     from causalnav.configio import to_dict
     from causalnav.experiments.runfolder import claim_run_folder
+    from causalnav.experiments.runlock import run_lock
 
-    claim_run_folder(out, command="datasize", studies=[config_name(name)],
-                     inputs={"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats, "delta": args.delta,
-                             "seed": config.seed if args.seed is None else args.seed})
-    bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
-    rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
-                          seed=config.seed if args.seed is None else args.seed, progress=bar.update)
-    bar.close()
-    write_csv(out / "datasize.csv", rows)
-    plot(out / "datasize.png", rows, exact,
-         title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, independent samples)")
+    with run_lock(out):  # one run per folder, as for the other commands
+        claim_run_folder(out, command="datasize", studies=[config_name(name)],
+                         inputs={"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats,
+                                 "delta": args.delta, "seed": config.seed if args.seed is None else args.seed})
+        bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
+        rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
+                              seed=config.seed if args.seed is None else args.seed, progress=bar.update)
+        bar.close()
+        write_csv(out / "datasize.csv", rows)
+        plot(out / "datasize.png", rows, exact,
+             title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, independent samples)")
     for kind in ("plug-in", "finite-sample"):
         for n in sorted(args.sizes):
             everyone = [r for r in rows if r["kind"] == kind and r["n"] == n]
