@@ -188,6 +188,21 @@ def test_bounds_command_rejects_bad_flags_in_one_line(tmp_path, capsys, flags, n
     assert named in err and err.count("\n") == 1 and err.startswith("causalnav bounds: error: ")
 
 
+def test_finite_sample_bounds_on_thin_data_warn_that_observed_support_is_an_assumption(tmp_path, capsys):
+    """With --delta and support 'observed', pairs seen fewer than 30 times are named in a warning (the bounds assume
+    their unseen outcomes impossible); global support, or plug-in bounds, give none."""
+    from causalnav.cli import main
+
+    data = str(_dataset(tmp_path))  # two records, at [2, 0] and [2, 1], both 'up'
+    assert main(["bounds", "paper-reward", "--dataset", data, "--delta", "0.05", "--support", "observed"]) == 0
+    err = capsys.readouterr().err
+    assert ("2 observed pair(s) have fewer than 30 records (fewest: 1 at [2, 0], action 1), where an outcome of probability "
+            f"0.1 goes unseen with probability {0.9 ** 30:.3f} or more; --support global drops the assumption") in err
+    for flags in (["--delta", "0.05", "--support", "global"], ["--delta", "none", "--support", "observed"]):
+        assert main(["bounds", "paper-reward", "--dataset", data, *flags]) == 0
+        assert "support 'observed' assumes" not in capsys.readouterr().err
+
+
 def test_bounds_command_accepts_a_valid_delta(tmp_path, capsys):
     """A valid --delta is taken, and every finite-sample interval contains the plug-in one of the same records; at a
     pair whose two outcomes were both seen, the finite-sample intervals are strictly wider."""

@@ -157,6 +157,17 @@ def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, co
     return dataclasses.replace(config, bounds=nb)
 
 
+#: Below this many records at a pair, the observed-support warning of `causalnav bounds` is given.
+THIN_RECORDS = 30
+
+
+def thinly_observed(recs, n_states: int, n_actions: int, fewer_than: int = THIN_RECORDS) -> list[tuple[int, int, int]]:
+    """The observed (state, action) pairs with fewer than ``fewer_than`` records, as ``(s, a, n)``, fewest first."""
+    counts = np.bincount(recs.state * n_actions + recs.action, minlength=n_states * n_actions)
+    pairs = np.flatnonzero((counts > 0) & (counts < fewer_than))
+    return sorted(((int(i // n_actions), int(i % n_actions), int(counts[i])) for i in pairs), key=lambda t: (t[2], t[0], t[1]))
+
+
 def run_bounds(args: argparse.Namespace) -> int:
     delta = argcheck.delta(args.delta)
     out = argcheck.out_file(args.out, example="bounds.json")
@@ -195,6 +206,14 @@ def run_bounds(args: argparse.Namespace) -> int:
         print(f"causalnav bounds: warning: {pairs} no record, at {where} ({shown}); "
               "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)",
               file=sys.stderr)
+    thin = thinly_observed(recs, m.n_states, m.n_actions) if config.bounds.delta is not None and config.bounds.support == "observed" else []
+    if thin:
+        s, a, n = thin[0]
+        x, y = scenario.arena.cells[s]
+        print(f"causalnav bounds: warning: support 'observed' assumes that every outcome a (state, action) pair can have "
+              f"was seen, and the finite-sample bounds hold only under it; {len(thin)} observed pair(s) have fewer than "
+              f"{THIN_RECORDS} records (fewest: {n} at [{x}, {y}], action {a + 1}), where an outcome of probability 0.1 goes "
+              f"unseen with probability {0.9 ** THIN_RECORDS:.3f} or more; --support global drops the assumption", file=sys.stderr)
     if args.compare_context:
         report["context_check"] = dataset_io.context_check(recs, loaded.contexts, scenario, result.intervals)
     if out:
