@@ -70,7 +70,7 @@ def missing_file_hint(name_or_path: str | Path, names: list[str]) -> str:
     p = Path(name_or_path)
     stem = p.name[: -len(".toml")] if p.name.endswith(".toml") else p.name
     if not _is_bare(name_or_path) and stem in names:
-        return f" (a path, so the shipped config of that name is not used: run it by its bare name, {stem})"
+        return f" (a path, so the shipped file of that name is not used: run it by its bare name, {stem})"
     return ""
 
 

@@ -104,7 +104,7 @@ def test_a_missing_path_never_runs_the_shipped_config_of_its_name(tmp_path, monk
     base = load_run_config("paper-reward")
     assert load_run_config("paper-reward.toml") == base
     for missing in (tmp_path / "my-runs" / "paper-reward.toml", "my-runs/paper-reward", "./paper-reward.toml"):
-        with pytest.raises(ConfigError, match=r"^no config file .*paper-reward(\.toml)? \(a path, so the shipped config of that "
+        with pytest.raises(ConfigError, match=r"^no config file .*paper-reward(\.toml)? \(a path, so the shipped file of that "
                                               r"name is not used: run it by its bare name, paper-reward\)$"):
             load_run_config(missing)
     with pytest.raises(ConfigError, match=r"^no config file my-runs/variant; shipped configs: \["):
