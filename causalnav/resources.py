@@ -52,6 +52,12 @@ def _is_bare(name_or_path: str | Path) -> bool:
     return "/" not in text and os.sep not in text
 
 
+def _stem(name_or_path: str | Path) -> str:
+    """The file name without its ``.toml``: the name a shipped file goes by."""
+    name = Path(name_or_path).name
+    return name[: -len(".toml")] if name.endswith(".toml") else name
+
+
 def shipped_by_name(name_or_path: str | Path, names: list[str]) -> Traversable | None:
     """The shipped file that a bare name means (``paper-reward`` or ``paper-reward.toml``, one of ``names``), else None.
 
@@ -60,15 +66,13 @@ def shipped_by_name(name_or_path: str | Path, names: list[str]) -> Traversable |
     """
     if not _is_bare(name_or_path):
         return None
-    p = Path(name_or_path)
-    stem = p.name[: -len(".toml")] if p.name.endswith(".toml") else p.name
+    stem = _stem(name_or_path)
     return shipped_configs() / f"{stem}.toml" if stem in names else None
 
 
 def missing_file_hint(name_or_path: str | Path, names: list[str]) -> str:
     """What to say of a config or sweep file that is not there: a path's shipped namesake is named, not used."""
-    p = Path(name_or_path)
-    stem = p.name[: -len(".toml")] if p.name.endswith(".toml") else p.name
+    stem = _stem(name_or_path)
     if not _is_bare(name_or_path) and stem in names:
         return f" (a path, so the shipped file of that name is not used: run it by its bare name, {stem})"
     return ""

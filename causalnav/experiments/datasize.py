@@ -200,13 +200,13 @@ def main(args: argparse.Namespace) -> int:
     from causalnav.experiments.runfolder import claim_run_folder
     from causalnav.experiments.runlock import run_lock
 
+    seed = config.seed if args.seed is None else args.seed
     with run_lock(out):  # one run per folder, as for the other commands
         claim_run_folder(out, command="datasize", studies=[config_name(name)],
                          inputs={"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats,
-                                 "delta": args.delta, "seed": config.seed if args.seed is None else args.seed})
+                                 "delta": args.delta, "seed": seed})
         bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
-        rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta,
-                              seed=config.seed if args.seed is None else args.seed, progress=bar.update)
+        rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta, seed=seed, progress=bar.update)
         bar.close()
         write_csv(out / "datasize.csv", rows)
         plot(out / "datasize.png", rows, exact,

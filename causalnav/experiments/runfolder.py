@@ -20,6 +20,7 @@ their resolved inputs were) with the new run's:
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import time
@@ -37,8 +38,6 @@ _NOT_OUTPUT = {".lock", SUPERSEDED}
 
 
 def _load_json(path: Path) -> Any:
-    import json
-
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -115,8 +114,6 @@ def claim_run_folder(out: Path, *, command: str, studies: list[str], inputs: Any
     """
     record = {"command": command, "studies": sorted(studies), "inputs": inputs}
     # A round trip through JSON, so that tuples and lists, ints and floats compare as they will be read back.
-    import json
-
     record = json.loads(json.dumps(record, default=str))
     held = _outputs(out)
     earlier = _load_json(out / INPUTS_NAME)
