@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -298,8 +299,9 @@ def checked_bounds(q_bounds: tuple[np.ndarray, np.ndarray], n_states: int, n_act
         raise ValueError(f"q_bounds must be two arrays of shape {(n_states, n_actions)}, got {lo.shape} and {hi.shape}")
     if np.isnan(lo).any() or np.isnan(hi).any():
         raise ValueError("q_bounds contain NaN")
-    if (lo > hi + 1e-9).any():
-        s, a = np.argwhere(lo > hi + 1e-9)[0]
+    crossed = np.argwhere(lo > hi + 1e-9)
+    if crossed.size:
+        s, a = crossed[0]
         raise ValueError(f"q_bounds cross at state {s}, action {a}: Q_lo = {lo[s, a]} > Q_hi = {hi[s, a]}")
     return lo, hi
 
@@ -311,6 +313,8 @@ class ChecksItsBounds:
     lo: list[list[float]]
     hi: list[list[float]]
     _probe: float
+    n_actions: int
+    _u: Any  # the learner's stream of uniforms (``_Uniforms`` in causalnav.agents.learners), set by its base class
 
     def _adopt_bounds(self, q_bounds: tuple[np.ndarray, np.ndarray], *, n_states: int, n_actions: int,
                       hyper: BoundUseOptions, gamma: float,
@@ -330,6 +334,12 @@ class ChecksItsBounds:
                                          delta=hyper.bound_check_delta, scope=hyper.bound_check_scope)
         self._probe = float(hyper.probe)
         return lo, hi
+
+    def _probed_action(self) -> int | None:
+        """A uniformly random action with probability ``self._probe`` (the exploration that lets the bound test refute a bound), else None."""
+        if self._probe and self._u.next() < self._probe:
+            return int(self._u.next() * self.n_actions)
+        return None
 
     def contradictions(self) -> tuple[Contradiction, ...]:
         """The bounds the learner's data contradicted, in the order found (empty without the bound test)."""

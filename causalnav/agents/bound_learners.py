@@ -120,9 +120,9 @@ class CBEQLearning(ChecksItsBounds, QLearning):
 
     def act(self, s: int) -> int:
         """Epsilon-greedy over the surviving actions at ``s`` (``hyper.probe``: sometimes any action)."""
+        if (probed := self._probed_action()) is not None:
+            return probed
         nxt = self._u.next
-        if self._probe and nxt() < self._probe:
-            return int(nxt() * self.n_actions)
         keep = self.keep[s]
         if nxt() < self._eps:
             return keep[int(nxt() * len(keep))]
@@ -210,9 +210,9 @@ class _BoundedUCBQ(ChecksItsBounds, UCBQLearning):
 
     def act(self, s: int) -> int:
         """Greedy on ``Q_hat`` over the surviving actions at ``s`` (``hyper.probe``: sometimes any action)."""
+        if (probed := self._probed_action()) is not None:
+            return probed
         nxt = self._u.next
-        if self._probe and nxt() < self._probe:
-            return int(nxt() * self.n_actions)
         row, keep = self.Q_hat[s], self.keep[s]
         if len(keep) == self.n_actions:
             return _argmax_random_tie(row, nxt())
@@ -370,8 +370,8 @@ class SHUCBQLearning(ChecksItsBounds, UCBQLearning):
 
     def act(self, s: int) -> int:
         """Greedy on the shaped ``Q_hat`` (the same actions as on ``Q_hat + Phi``)."""
-        if self._probe and self._u.next() < self._probe:
-            return int(self._u.next() * self.n_actions)
+        if (probed := self._probed_action()) is not None:
+            return probed
         return super().act(s)
 
     def _shaped_value(self, s: int) -> float:

@@ -173,8 +173,8 @@ class CBCQLearning(ChecksItsBounds, QLearning):
         self.Q = np.clip(np.array(self.Q), lo, hi).tolist()
 
     def act(self, s: int) -> int:
-        if self._probe and self._u.next() < self._probe:
-            return int(self._u.next() * self.n_actions)
+        if (probed := self._probed_action()) is not None:
+            return probed
         return super().act(s)
 
     def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
@@ -327,8 +327,8 @@ class CBUCBQLearning(ChecksItsBounds, UCBQLearning):
         self.Q_hat = np.minimum(np.array(self.Q_hat), hi).tolist()
 
     def act(self, s: int) -> int:
-        if self._probe and self._u.next() < self._probe:
-            return int(self._u.next() * self.n_actions)
+        if (probed := self._probed_action()) is not None:
+            return probed
         return super().act(s)
 
     def update(self, s: int, a: int, r: float, s2: int, terminated: bool) -> None:
