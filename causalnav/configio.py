@@ -8,7 +8,6 @@ become TOML tables, ``tuple[X, ...]`` of dataclasses become arrays of tables, an
 from __future__ import annotations
 
 import dataclasses
-import json
 import tomllib
 import types
 import typing
@@ -197,6 +196,3 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     except RecursionError:
         raise ConfigError(f"{path}: nested too deeply to be a config") from None
 
-
-def dumps_json(obj: Any) -> str:
-    return json.dumps(to_dict(obj), indent=2, sort_keys=False)

@@ -108,12 +108,6 @@ class Contradiction:
     radius: float
     episode: int | None = None
 
-    def as_record(self) -> dict:
-        """Plain data (for JSON): every field."""
-        return {"state": self.state, "action": self.action, "side": self.side, "episode": self.episode, "step": self.step,
-                "visits": self.visits, "statistic": self.statistic, "mean_target": self.mean_target, "bound": self.bound,
-                "radius": self.radius}
-
 
 class BoundMonitor:
     """The Azuma-Hoeffding test of the module docstring, for one learner.

@@ -231,9 +231,5 @@ class Physics:
             )
 
 
-def full_state_size(model) -> int:
-    return mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-
-
 def default_threads() -> int:
     return max(1, min(os.cpu_count() or 1, 8))

@@ -87,11 +87,6 @@ class Arena:
             raise MapError(f"the map has no cell labelled {label!r}; labels present: {sorted(self.labels)}")
         return self.labels[label]
 
-    def within_distance(self, radius: int) -> np.ndarray:
-        """``mask[s, s2]``: free cell ``s2`` lies within Manhattan distance ``radius`` of ``s``, shape (S, S) bool."""
-        c = np.asarray(self.cells)
-        return np.abs(c[:, None, :] - c[None, :, :]).sum(-1) <= radius
-
     def wall_mask(self) -> np.ndarray:
         """Boolean image of shape (height, width), ``mask[y, x]`` true on walls."""
         mask = np.zeros((self.height, self.width), dtype=bool)

@@ -197,22 +197,6 @@ def policy_evaluation_sparse(P, r: np.ndarray, gamma: float, policy: np.ndarray)
     return policy_values_sparse((W @ M).tocsr(), (pi * r).sum(1), gamma)
 
 
-def learner_optimum_sparse(model: SparseContextualMDP) -> Solution:
-    """:func:`causalnav.tabular.model.learner_optimum` for a sparse model."""
-    P_bar, r_bar = model.marginal()
-    return solve_mdp(P_bar, r_bar, model.gamma)
-
-
-def policy_value_sparse(model: SparseContextualMDP, policy: np.ndarray) -> np.ndarray:
-    """:func:`causalnav.tabular.model.policy_value` for a sparse model, shape (S,)."""
-    if model.timing == "per_step":
-        P_bar, r_bar = model.marginal()
-        return policy_evaluation_sparse(P_bar, r_bar, model.gamma, policy)
-    r_u = model.expected_reward()
-    return sum(model.rho[u] * policy_evaluation_sparse(model.kernel_matrix(model.probs[u]), r_u[u], model.gamma, policy)
-               for u in range(model.n_contexts))
-
-
 def per_context_optimal_policies_sparse(model: SparseContextualMDP) -> np.ndarray:
     """Greedy optimal action per context, shape (U, S)."""
     r_u = model.expected_reward()
