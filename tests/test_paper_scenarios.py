@@ -85,6 +85,19 @@ def test_tables_cli_prints_one_json_object(tables):
     assert all("next_state" in r for r in data["table2"])
 
 
+def test_tables_cli_with_the_lp_keeps_stdout_one_json_object(tables):
+    """With ``--method lp`` HiGHS runs in the process: nothing it prints may reach stdout, where ``--json`` writes
+    (the core does not redirect file descriptors; the solver is called with its output off)."""
+    argv = [sys.executable, "-m", "causalnav.cli", "tables", "--json", "--method", "lp", "--config", "paper-reward",
+            "--config", "paper-transition"]
+    out = subprocess.run(argv, capture_output=True, text=True, check=True).stdout
+    data = json.loads(out)  # raises on any banner before or after the object
+    rows, lp_rows = tables["table1"] + tables["table2"], data["table1"] + data["table2"]
+    assert len(rows) == len(lp_rows) == 8
+    for a, b in zip(rows, lp_rows, strict=True):
+        assert a["lower"] == pytest.approx(b["lower"], abs=1e-7) and a["upper"] == pytest.approx(b["upper"], abs=1e-7)
+
+
 def test_two_configs_of_one_scenario_each_keep_their_rows(capsys):
     """`causalnav tables --config paper-reward --config paper-reward-floor`: both value lines and both Table 1
     blocks (before, the second config's values overwrote the first's, which share the scenario's name)."""

@@ -16,31 +16,14 @@ of the alphabet, or those observed at ``(s, a)``), so the LP has
 
 from __future__ import annotations
 
-import contextlib
 import itertools
-import os
-import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
 from causalnav.bounds.causal import Support, _check_joint, _check_outside_support, resolve_support
 
 MAX_MAPPINGS = 200_000
-
-
-@contextlib.contextmanager
-def _stdout_to_stderr() -> Iterator[None]:
-    """Send C-level stdout to stderr: HiGHS prints a banner there, which would corrupt ``--json`` output."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 class InfeasiblePriorError(ValueError):
@@ -110,8 +93,8 @@ class _ResponseLP:
         self.c.value = coeff
         out = []
         for prob in (self.min_problem, self.max_problem):
-            with _stdout_to_stderr():
-                prob.solve(solver=cp.HIGHS, output_flag=False)
+            # output_flag off keeps HiGHS silent (no banner on stdout, where --json writes: tested through the CLI).
+            prob.solve(solver=cp.HIGHS, output_flag=False)
             if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
                 where = f"state {self.state}" if self.state is not None else "this state"
                 raise InfeasiblePriorError(f"{where}: the prior knowledge and the data admit no joint model (LP infeasible)")
