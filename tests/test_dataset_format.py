@@ -239,7 +239,7 @@ TERM_HEADER = "x,y,action,next_x,next_y,reward,terminated\n"
         (["0,3,1,0,4,10,0"], True, r"line 2: the record enters \[0, 4\], a terminal state of the config, but says terminated = 0; set it to 1 \(1 such record\)$"),
         (["0,3,1,0,4,10,1", "0,3,1,0,4,10,0"], False, r"line 3: the record enters \[0, 4\], a state .*line 2 marks terminated, but says terminated = 0"),
         (["0,4,3,0,3,-1,0"], True, r"line 2: the record starts in \[0, 4\], a terminal state of the config \(a goal or scenario\.terminal\)"),
-        (["0,3,1,0,4,10,1", "0,4,3,0,3,-1,0"], False, r"line 3: the record starts in \[0, 4\], marked terminated by .*line 2"),
+        (["0,3,1,0,4,10,1", "0,4,3,0,3,-1,0"], False, r"line 3: the record starts in \[0, 4\], which is marked terminated by .*line 2 \(which enters it with terminated = 1\)"),
     ],
 )
 def test_a_terminated_column_is_checked_against_the_terminal_cells(tmp_path, scenario, rows, declared, message):

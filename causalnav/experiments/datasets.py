@@ -68,13 +68,23 @@ def run_collect(args: argparse.Namespace) -> int:
     return 0
 
 
-def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
-    """Per-(s, a) intervals, naive estimates and value bounds, as plain data."""
+#: Above this many allowed next states a pair's transition intervals are left out of the report (counted instead).
+MAX_LISTED_SUCCESSORS = 64
+
+
+def bounds_report(config, result, counts: np.ndarray, pair_counts: np.ndarray | None = None) -> dict[str, Any]:
+    """Per-(s, a) intervals, naive estimates and value bounds, as plain data.
+
+    Args:
+        counts: records per state, shape (S,).
+        pair_counts: records per (state, action), shape (S, A); ``None``: not reported.
+    """
     sc = result.scenario
     iv = result.intervals
     from causalnav.bounds import naive_model
 
     P_hat, r_hat = naive_model(result.data, sc.model.absorbing)
+    unseen = unobserved_pairs(result.data, sc.model.absorbing)
     pairs = []
     listed = not isinstance(iv.p_hi, np.ndarray)  # successor lists (a large arena)
     for s in range(sc.model.n_states):
@@ -87,22 +97,26 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
             else:
                 succ = np.flatnonzero(iv.p_hi[s, a] > 0)
                 lo_k, hi_k = iv.p_lo[s, a, succ], iv.p_hi[s, a, succ]
-            pairs.append(
-                {
-                    "state": sc.cell(s),
-                    "action": a + 1,
-                    "records_at_state": int(counts[s]),
-                    "reward": [float(iv.r_lo[s, a]), float(iv.r_hi[s, a])],
-                    "naive_reward": float(r_hat[s, a]),
-                    "Q": [float(result.values.Q_lo[s, a]), float(result.values.Q_hi[s, a])],
-                    "transitions": [
-                        {"next_state": sc.cell(k), "bounds": [float(lo), float(hi)], "naive": _naive_p(P_hat, s, a, k)}
-                        for k, lo, hi in zip(succ, lo_k, hi_k)
-                    ]
-                    if len(succ) <= 8
-                    else "vacuous (no data at this state)",
-                }
-            )
+            row = {
+                "state": sc.cell(s),
+                "action": a + 1,
+                "records_at_state": int(counts[s]),
+                "reward": [float(iv.r_lo[s, a]), float(iv.r_hi[s, a])],
+                # A pair without records has no estimate (the naive model's self-loop there is a placeholder).
+                "naive_reward": None if unseen[s, a] else float(r_hat[s, a]),
+                "Q": [float(result.values.Q_lo[s, a]), float(result.values.Q_hi[s, a])],
+                "transitions": [
+                    {"next_state": sc.cell(k), "bounds": [float(lo), float(hi)], "naive": None if unseen[s, a] else _naive_p(P_hat, s, a, k)}
+                    for k, lo, hi in zip(succ, lo_k, hi_k)
+                ]
+                if len(succ) <= MAX_LISTED_SUCCESSORS
+                else [],
+            }
+            if pair_counts is not None:
+                row["records"] = int(pair_counts[s, a])
+            if len(succ) > MAX_LISTED_SUCCESSORS:
+                row["transitions_left_out"] = int(len(succ))  # allowed next states, each with its interval, too many to list
+            pairs.append(row)
     s0 = sc.start_state
     return {
         "config": config.scenario.name,
@@ -113,7 +127,7 @@ def bounds_report(config, result, counts: np.ndarray) -> dict[str, Any]:
         # Ground truth: the naive plan evaluated in the config's model (meaningful when the
         # data come from that model, as with `causalnav collect` or the simulator).
         "naive_policy_return_in_config_model": float(result.naive_policy_return[s0]),
-        "unobserved_pairs": [[*sc.cell(int(s)), int(a) + 1] for s, a in np.argwhere(unobserved_pairs(result.data, sc.model.absorbing))],
+        "unobserved_pairs": [[*sc.cell(int(s)), int(a) + 1] for s, a in np.argwhere(unseen)],
         "pairs": pairs,
     }
 
@@ -168,6 +182,70 @@ def thinly_observed(recs, n_states: int, n_actions: int, fewer_than: int = THIN_
     return sorted(((int(i // n_actions), int(i % n_actions), int(counts[i])) for i in pairs), key=lambda t: (t[2], t[0], t[1]))
 
 
+def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str]:
+    """What the loader let through but a user should know before trusting the bounds, one sentence each.
+
+    The unrecorded pairs (natural intervals there), thinly observed pairs under the observed
+    support, trajectories under a per-episode context (the bounds' assumption fails), action
+    labels that do not fit the moves, and records the config's model never produces
+    (:mod:`causalnav.tabular.dataset_checks`; moves only for configs without a simulator).
+    """
+    from causalnav.tabular.dataset_checks import action_direction_mismatches, is_trajectory_data, model_mismatches
+
+    m = scenario.model
+    arena = scenario.arena
+    found = []
+    unseen = report["unobserved_pairs"]
+    if unseen:
+        cells = sorted({(x, y) for x, y, _ in unseen})
+        shown = ", ".join(f"[{x}, {y}]" for x, y in cells[:12]) + (" ..." if len(cells) > 12 else "")
+        pairs = "1 (state, action) pair has" if len(unseen) == 1 else f"{len(unseen)} (state, action) pairs have"
+        where = "1 cell" if len(cells) == 1 else f"{len(cells)} cells"
+        found.append(f"{pairs} no record, at {where} ({shown}); "
+                     "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)")
+    thin = thinly_observed(recs, m.n_states, m.n_actions) if config.bounds.delta is not None and config.bounds.support == "observed" else []
+    if thin:
+        s, a, n = thin[0]
+        x, y = arena.cells[s]
+        found.append(f"support 'observed' assumes that every outcome a (state, action) pair can have "
+                     f"was seen, and the finite-sample bounds hold only under it; {len(thin)} observed pair(s) have fewer than "
+                     f"{THIN_RECORDS} records (fewest: {n} at [{x}, {y}], action {a + 1}), where an outcome of probability 0.1 goes "
+                     f"unseen with probability {0.9 ** THIN_RECORDS:.3f} or more; --support global drops the assumption")
+    if m.timing == "per_episode" and is_trajectory_data(recs):
+        found.append("the records are trajectories (episodes of several records) and the config draws the context once per episode "
+                     "(scenario.context_timing = \"per_episode\"): the bounds assume that the context at a record is independent of "
+                     "the state it was drawn at (a context redrawn every step, or independent (state, context) samples); along "
+                     "trajectories the demonstrator's visits depend on the context, so these bounds can exclude the truth. Collect "
+                     "independent samples (causalnav collect --mode independent), or, if your context is redrawn every step, "
+                     "say so in the config (context_timing = \"per_step\")")
+    misfits = action_direction_mismatches(recs, arena)
+    if misfits:
+        each = "; ".join(f"action {d.action} ({ACTION_NAMES[d.action]}) went {ACTION_NAMES[d.likely]} in {100 * d.likely_share:.0f} % "
+                         f"of its {d.moved} records that moved ({ACTION_NAMES[d.action]}: {100 * d.own_share:.0f} %)" for d in misfits)
+        found.append(f"the action labels do not fit the moves: {each}. The file's actions may be numbered otherwise than 1 up, "
+                     "2 right, 3 down, 4 left, or its y axis flipped (y grows upwards: the map's bottom row is y = 0); every row "
+                     "of such an action bounds another action")
+    if hasattr(m, "P"):  # a dense model; successor-list models are not checked
+        mm = model_mismatches(recs, m.P, m.reward_values, m.reward_probs)
+
+        def move(i: int) -> str:
+            return (f"{list(arena.cell_of(int(recs.state[i])))} {ACTION_NAMES[int(recs.action[i]) + 1]} -> "
+                    f"{list(arena.cell_of(int(recs.next_state[i])))}")
+
+        # With a [mujoco] table the data may come from the simulator, whose moves the tabular model only approximates
+        # (a storm gust carries the robot two cells); its payouts are the model's, so the reward check stays.
+        if mm.impossible_moves and config.mujoco is None:
+            found.append(f"{mm.impossible_moves} record(s) make a move the config's model never makes (first: "
+                         f"{move(mm.first_impossible)}); the data may come from another arena or config. The bounds use the "
+                         "data, not the model's probabilities, but the printed true return is the config model's")
+        if mm.unpaid_rewards:
+            i = mm.first_unpaid
+            found.append(f"{mm.unpaid_rewards} record(s) have a reward the config's model never pays on their transition (first: "
+                         f"{move(i)} with reward {float(recs.reward[i])}, where the model pays {list(mm.paid_there)}); check "
+                         "the reward convention against the config's step_reward and goal payouts")
+    return found
+
+
 def run_bounds(args: argparse.Namespace) -> int:
     delta = argcheck.delta(args.delta)
     out = argcheck.out_file(args.out, example="bounds.json")
@@ -183,7 +261,8 @@ def run_bounds(args: argparse.Namespace) -> int:
                             reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
     policy = demonstrator_policy(scenario, config.demonstrator)
     result = bounds_from_data(config, scenario, policy, data)
-    report = bounds_report(config, result, data.counts)
+    pair_counts = np.bincount(recs.state * m.n_actions + recs.action, minlength=m.n_states * m.n_actions).reshape(m.n_states, m.n_actions)
+    report = bounds_report(config, result, data.counts, pair_counts)
     if config.bounds.behaviour_floor:
         # What the floor buys: the same data's value bounds without it (one more pass of the bounds stage).
         plain = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=0.0))
@@ -197,23 +276,9 @@ def run_bounds(args: argparse.Namespace) -> int:
         va = bounds_from_data(apart, scenario, policy, data).values
         report["value_bounds_uncoupled"] = [float(va.V_lo[s0]), float(va.V_hi[s0])]
     report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
-    unseen = report["unobserved_pairs"]
-    if unseen:
-        cells = sorted({(x, y) for x, y, _ in unseen})
-        shown = ", ".join(f"[{x}, {y}]" for x, y in cells[:12]) + (" ..." if len(cells) > 12 else "")
-        pairs = "1 (state, action) pair has" if len(unseen) == 1 else f"{len(unseen)} (state, action) pairs have"
-        where = "1 cell" if len(cells) == 1 else f"{len(cells)} cells"
-        print(f"causalnav bounds: warning: {pairs} no record, at {where} ({shown}); "
-              "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)",
-              file=sys.stderr)
-    thin = thinly_observed(recs, m.n_states, m.n_actions) if config.bounds.delta is not None and config.bounds.support == "observed" else []
-    if thin:
-        s, a, n = thin[0]
-        x, y = scenario.arena.cells[s]
-        print(f"causalnav bounds: warning: support 'observed' assumes that every outcome a (state, action) pair can have "
-              f"was seen, and the finite-sample bounds hold only under it; {len(thin)} observed pair(s) have fewer than "
-              f"{THIN_RECORDS} records (fewest: {n} at [{x}, {y}], action {a + 1}), where an outcome of probability 0.1 goes "
-              f"unseen with probability {0.9 ** THIN_RECORDS:.3f} or more; --support global drops the assumption", file=sys.stderr)
+    report["warnings"] = dataset_warnings(config, scenario, recs, report)
+    for text in report["warnings"]:
+        print(f"causalnav bounds: warning: {text}", file=sys.stderr)
     if args.compare_context:
         report["context_check"] = dataset_io.context_check(recs, loaded.contexts, scenario, result.intervals)
     if out:
@@ -246,15 +311,21 @@ def run_bounds(args: argparse.Namespace) -> int:
             c = report["context_check"]
             print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "
                   f"(prior {c['prior']}); the context-aware plug-in estimate lies inside the bounds at {c['pairs_inside']} of {c['pairs_checked']} pairs")
+            if c["outside"]:
+                shown = ", ".join(f"[{x}, {y}] {ACTION_NAMES[a]}" for x, y, a in c["outside"][:8]) + (" ..." if len(c["outside"]) > 8 else "")
+                print(f"outside the bounds: {shown}. There the bounds likely miss the truth, unless the estimate's own sampling "
+                      "error explains it; the usual cause is trajectories under one context per episode, where the bounds' assumption fails")
         rows = report["pairs"]
         if len(rows) > MAX_TABLE_ROWS:
             # A large arena: every pair of a state without records has the same natural interval; they stay in the JSON.
             rows = [p for p in rows if p["records_at_state"] > 0]
+        # n: the records of the pair; naive: '-' where the pair has none (no estimate).
         print(f"{'state':<9}{'action':<8}{'n':>7}  {'E[r | do(a)]':<22}{'naive':>8}  {'Q*':<22}")
         for p in rows:
             reward = f"[{p['reward'][0]:7.3f}, {p['reward'][1]:7.3f}]"
             q = f"[{p['Q'][0]:8.3f}, {p['Q'][1]:8.3f}]"
-            print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records_at_state']:>7}  {reward}    {p['naive_reward']:8.3f}  {q}")
+            naive = "-" if p["naive_reward"] is None else f"{p['naive_reward']:8.3f}"
+            print(f"{str(p['state']):<9}{ACTION_NAMES[p['action']]:<8}{p['records']:>7}  {reward}    {naive:>8}  {q}")
         if len(rows) < len(report["pairs"]):
             print(f"({len(report['pairs']) - len(rows)} more pairs, at the {int((data.counts[~scenario.model.absorbing] == 0).sum())} states "
                   "without records, are not shown; --json or --out gives every pair)")

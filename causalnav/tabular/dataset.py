@@ -388,10 +388,23 @@ def validate_records(
     if starts.size:
         i = int(starts[0])
         s = int(recs.state[i])
-        why = "a terminal state of the config (a goal or scenario.terminal)" if declared[s] else f"marked terminated by {loc(first_mark[s])}"
+        # A large share of such records is a convention fault (flipped y, another cell size), not a few stray rows.
+        many = starts.size >= max(10, len(recs) // 10)
+        hint = ("; so many records point at a coordinate convention other than the arena's: y grows upwards (the map's "
+                "bottom row is y = 0), and positions must be lifted with the cell size of the robot's arena") if many else ""
+        if declared[s]:
+            raise DatasetError(
+                f"{loc(i)}: the record starts in {cell(s)}, a terminal state of the config (a goal or scenario.terminal); an "
+                f"episode ends there, so no record may start there ({_such_records(starts.size)}): drop them, or remove the "
+                f"cell from the config's terminal cells{hint}"
+            )
+        marker = first_mark[s]
+        by = ("says terminated = 1 on itself (it ends in its own cell)" if marker == i
+              else f"is marked terminated by {loc(marker)} (which enters it with terminated = 1)")
         raise DatasetError(
-            f"{loc(i)}: the record starts in {cell(s)}, {why}; an episode ends there, so no record may start there "
-            f"({_such_records(starts.size)}): drop them, or remove the cell from the config's terminal cells"
+            f"{loc(i)}: the record starts in {cell(s)}, which {by}; an episode ends there, so no record may start there "
+            f"({_such_records(starts.size)}): if {loc(marker)} did not end its episode, fix its terminated flag; else drop "
+            f"the records that start in {cell(s)}{hint}"
         )
     if term is not None:
         bad = np.flatnonzero((declared[recs.next_state] | marked[recs.next_state]) & ~term)

@@ -1,0 +1,158 @@
+"""The plausibility checks of a user's dataset: faults that load cleanly (swapped action labels, another reward
+convention, data from another arena, trajectories under one context per episode) are found and said, and the
+shipped demonstrators' own data raise none of them."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from causalnav.cli import main
+from causalnav.experiments.config import load_run_config
+from causalnav.tabular.dataset import DatasetError, validate_records, write_dataset
+from causalnav.tabular.dataset_checks import action_direction_mismatches, is_trajectory_data, model_mismatches
+from causalnav.tabular.demonstrator import collect_with_contexts, demonstrator_policy
+from causalnav.tabular.model import learner_optimum
+from causalnav.tabular.scenario import build_model
+
+
+def _data(name: str, mode: str = "independent", episodes: int = 400, seed: int = 0):
+    cfg = load_run_config(name)
+    sc = build_model(cfg.scenario)
+    recs, ctx = collect_with_contexts(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=episodes, episode_length=50,
+                                      rng=np.random.default_rng(seed), mode=mode)
+    return sc, recs
+
+
+@pytest.mark.parametrize("name", ["paper-reward", "paper-transition", "paper-goal-slips", "mujoco-wind", "mujoco-lighting"])
+@pytest.mark.parametrize("mode", ["independent", "trajectories"])
+def test_the_shipped_demonstrators_data_raise_no_check(name, mode):
+    sc, recs = _data(name, mode)
+    m = sc.model
+    assert action_direction_mismatches(recs, sc.arena) == []
+    mm = model_mismatches(recs, m.P, m.reward_values, m.reward_probs)
+    assert mm.impossible_moves == 0 and mm.unpaid_rewards == 0
+    assert is_trajectory_data(recs) == (mode == "trajectories")
+
+
+def test_swapped_action_labels_are_found_with_the_direction_they_took():
+    sc, recs = _data("paper-transition")  # slips at [0, 2] and [4, 2] send most 'up' records there down: only the aggregate tells
+    opposite = np.array([2, 3, 0, 1])
+    swapped = dataclasses.replace(recs, action=opposite[recs.action])
+    found = action_direction_mismatches(swapped, sc.arena)
+    assert [(d.action, d.likely) for d in found] == [(1, 3), (2, 4), (3, 1), (4, 2)]
+    assert all(d.own_share < 0.1 < 0.9 < d.likely_share and d.moved >= 20 for d in found)
+    # Labels off by one (a rotation) are found too; an action with too few moving records is not judged.
+    rotated = dataclasses.replace(recs, action=(recs.action + 1) % 4)
+    assert {d.action for d in action_direction_mismatches(rotated, sc.arena)} == {1, 2, 3, 4}
+    assert action_direction_mismatches(swapped, sc.arena, min_moving=10**9) == []
+
+
+def test_another_reward_convention_and_another_arena_are_counted():
+    sc, recs = _data("paper-reward")
+    m = sc.model
+    step = recs.reward == -1.0
+    zero_per_step = dataclasses.replace(recs, reward=np.where(step, 0.0, recs.reward))
+    mm = model_mismatches(zero_per_step, m.P, m.reward_values, m.reward_probs)
+    assert mm.impossible_moves == 0 and mm.unpaid_rewards == int(step.sum()) > 0
+    assert mm.paid_there == (-1.0,) and zero_per_step.reward[mm.first_unpaid] == 0.0
+    # The transition scenario's slips never happen in the reward scenario's model.
+    sc_t, recs_t = _data("paper-transition")
+    mm_t = model_mismatches(recs_t, m.P, m.reward_values, m.reward_probs)
+    i = mm_t.first_impossible
+    assert mm_t.impossible_moves > 0 and (m.P[:, recs_t.state[i], recs_t.action[i], recs_t.next_state[i]] == 0).all()
+
+
+def _bounds_json(capsys, *argv):
+    assert main(["bounds", *argv, "--json"]) == 0
+    got = capsys.readouterr()
+    return json.loads(got.out), got.err
+
+
+def test_trajectories_under_one_context_per_episode_are_warned_of_and_the_bounds_do_miss_the_truth(tmp_path, capsys):
+    sc, recs = _data("paper-transition-episodic", "trajectories", episodes=4000, seed=1)
+    path = write_dataset(tmp_path / "epi.csv", recs, sc.arena)
+    report, err = _bounds_json(capsys, "paper-transition-episodic", "--dataset", str(path), "--delta", "0.05")
+    warning = next(w for w in report["warnings"] if "trajectories" in w)
+    assert "can exclude the truth" in warning and warning in err
+    # The warning's reason, shown: the interventional truth lies outside the bounds at [0, 2] up.
+    P_bar, _ = sc.model.marginal()
+    truth = P_bar[sc.state((0, 2)), 0, sc.state((0, 3))]
+    pair = next(p for p in report["pairs"] if p["state"] == [0, 2] and p["action"] == 1)
+    lo, hi = next(t["bounds"] for t in pair["transitions"] if t["next_state"] == [0, 3])
+    assert not lo <= truth <= hi
+    # Independent samples of the same world: no such warning, and the truth inside.
+    sc, recs = _data("paper-transition-episodic", "independent", episodes=400, seed=1)
+    path = write_dataset(tmp_path / "ind.csv", recs, sc.arena)
+    report, _ = _bounds_json(capsys, "paper-transition-episodic", "--dataset", str(path), "--delta", "0.05")
+    assert not any("trajectories" in w for w in report["warnings"])
+    pair = next(p for p in report["pairs"] if p["state"] == [0, 2] and p["action"] == 1)
+    lo, hi = next(t["bounds"] for t in pair["transitions"] if t["next_state"] == [0, 3])
+    assert lo <= truth <= hi
+
+
+def test_the_report_counts_records_per_pair_and_gives_no_estimate_where_there_is_none(tmp_path, capsys):
+    sc, recs = _data("paper-reward", episodes=2)  # 100 records: most pairs unseen
+    path = write_dataset(tmp_path / "few.csv", recs, sc.arena)
+    report, err = _bounds_json(capsys, "paper-reward", "--dataset", str(path))
+    assert sum(p["records"] for p in report["pairs"]) == len(recs)
+    unseen = {(x, y, a) for x, y, a in report["unobserved_pairs"]}
+    assert unseen
+    for p in report["pairs"]:
+        key = (*p["state"], p["action"])
+        assert (p["records"] == 0) == (key in unseen)
+        assert (p["naive_reward"] is None) == (key in unseen)
+        assert isinstance(p["transitions"], list)
+    assert report["warnings"] and report["warnings"][0] in err
+    # The printed table's n is the pair's count, and '-' stands where there is no estimate.
+    assert main(["bounds", "paper-reward", "--dataset", str(path)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    first = next(p for p in report["pairs"] if p["records"] == 0)
+    row = next(line for line in table if line.startswith(str(first["state"])) and f" {['', 'up', 'right', 'down', 'left'][first['action']]} " in line)
+    assert row.split()[3] == "0" and " - " in row
+
+
+def test_swapped_labels_and_another_convention_are_warned_of_through_the_command(tmp_path, capsys):
+    sc, recs = _data("paper-reward")
+    opposite = np.array([2, 3, 0, 1])
+    path = write_dataset(tmp_path / "swapped.csv", dataclasses.replace(recs, action=opposite[recs.action]), sc.arena)
+    report, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(path))
+    assert any(w.startswith("the action labels do not fit the moves") for w in report["warnings"])
+    path = write_dataset(tmp_path / "zero.csv", dataclasses.replace(recs, reward=np.where(recs.reward == -1.0, 0.0, recs.reward)), sc.arena)
+    report, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(path))
+    assert any("never pays on their transition" in w and "[-1.0]" in w for w in report["warnings"])
+    # The shipped demonstrator's own data: no warning at all, and V* inside.
+    path = write_dataset(tmp_path / "demo.csv", recs, sc.arena)
+    report, err = _bounds_json(capsys, "paper-reward", "--dataset", str(path))
+    assert report["warnings"] == [] and "warning" not in err
+    lo, hi = report["value_bounds"]
+    assert lo <= learner_optimum(sc.model).V[sc.start_state] <= hi
+
+
+def test_a_start_in_a_cell_the_data_mark_terminal_names_the_flag_to_fix():
+    sc, recs = _data("paper-reward", episodes=20)
+    term = sc.model.absorbing[recs.next_state].copy()  # the right flags, but for one
+    i = int(np.flatnonzero((recs.state != recs.next_state) & ~term)[0])
+    term[i] = True  # one record wrongly says it ended its episode
+    marked = dataclasses.replace(recs, terminated=term)
+    with pytest.raises(DatasetError) as err:
+        validate_records(marked, sc.arena, terminal=sc.model.absorbing, where=lambda k: f"line {k + 2}")
+    text = str(err.value)
+    assert f"marked terminated by line {i + 2}" in text and f"if line {i + 2} did not end its episode, fix its terminated flag" in text
+    assert "remove the cell from the config's terminal cells" not in text and "coordinate convention" not in text
+
+
+def test_many_starts_in_terminal_cells_point_at_the_coordinate_convention():
+    sc, recs = _data("paper-reward")
+    goal = int(np.flatnonzero(sc.model.absorbing)[0])
+    moved = np.arange(len(recs)) % 5 == 0  # a fifth of the records, as a flipped axis would give
+    shifted = dataclasses.replace(recs, state=np.where(moved, goal, recs.state))
+    with pytest.raises(DatasetError, match="coordinate convention other than the arena's: y grows upwards"):
+        validate_records(shifted, sc.arena, terminal=sc.model.absorbing)
+    few = dataclasses.replace(recs, state=np.where(np.arange(len(recs)) == 3, goal, recs.state))
+    with pytest.raises(DatasetError) as err:
+        validate_records(few, sc.arena, terminal=sc.model.absorbing)
+    assert "coordinate convention" not in str(err.value) and "remove the cell from the config's terminal cells" in str(err.value)
