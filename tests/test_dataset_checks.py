@@ -156,3 +156,33 @@ def test_many_starts_in_terminal_cells_point_at_the_coordinate_convention():
     with pytest.raises(DatasetError) as err:
         validate_records(few, sc.arena, terminal=sc.model.absorbing)
     assert "coordinate convention" not in str(err.value) and "remove the cell from the config's terminal cells" in str(err.value)
+
+
+def test_bounds_reads_a_log_with_its_own_columns_and_positions_in_its_own_cell_size(tmp_path, capsys):
+    """`--ignore-columns` leaves a timestamp unread and `--cell-size` lifts a robot's own positions: the same bounds as
+    the plain records; the flags refused where they do not apply."""
+    import gymnasium as gym
+
+    from causalnav.sim.minari_io import episodes_from_records, write_minari
+
+    sc, recs = _data("paper-reward", "trajectories", episodes=300)
+    plain = write_dataset(tmp_path / "plain.csv", recs, sc.arena)
+    lines = plain.read_text().splitlines()
+    (tmp_path / "log.csv").write_text("\n".join([f"stamp,{lines[0]}", *(f"{0.1 * k:.1f},{row}" for k, row in enumerate(lines[1:]))]) + "\n")
+    expected, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(plain))
+    got, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(tmp_path / "log.csv"), "--ignore-columns", "stamp")
+    assert got["value_bounds"] == expected["value_bounds"] and got["pairs"] == expected["pairs"]
+
+    cells = np.asarray(sc.arena.cells, dtype=float)
+    episodes = episodes_from_records(recs, np.zeros(len(recs), dtype=int), start_obs=0.5 * cells[recs.state],
+                                     end_obs=0.5 * cells[recs.next_state])
+    folder = write_minari(tmp_path / "robot", episodes, dataset_id="me/robot-v0", description="a robot's own log",
+                          observation_space=gym.spaces.Box(-10.0, 10.0, shape=(2,), dtype=np.float64))
+    got, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(folder), "--cell-size", "0.5")
+    assert got["value_bounds"] == expected["value_bounds"]
+    assert main(["bounds", "paper-reward", "--dataset", str(folder)]) == 2  # lifted with 1 m cells: refused, not misread
+    assert main(["bounds", "paper-reward", "--dataset", str(plain), "--cell-size", "0.5"]) == 2
+    assert "--cell-size applies to a Minari dataset" in capsys.readouterr().err
+    assert main(["bounds", "paper-reward", "--dataset", str(folder), "--cell-size", "0.5", "--ignore-columns", "stamp"]) == 2
+    assert "--ignore-columns applies to a CSV file" in capsys.readouterr().err
+    assert main(["bounds", "paper-reward", "--dataset", str(folder), "--cell-size", "-1"]) == 2

@@ -122,6 +122,34 @@ def test_an_unknown_column_lists_the_allowed_ones(tmp_path, scenario):
         load_dataset(tmp_path / "u.csv", scenario.arena)
 
 
+def test_a_log_column_left_unread_and_headers_in_any_case_give_the_same_records(tmp_path, scenario, records):
+    plain = write_dataset(tmp_path / "plain.csv", records, scenario.arena)
+    rows = _rows(plain)
+    _write(tmp_path / "log.csv", ["Timestamp", *[c.upper() for c in rows[0]], ""],
+           [[f"{1.5 * k:.1f}", *row, str(k)] for k, row in enumerate(rows[1:])])
+    back = load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["timestamp", ""])
+    _same(back, records)
+    # Unread columns must be named: the first unknown one, then the empty name, are refused with what to do.
+    with pytest.raises(DatasetError, match=r"unknown column 'timestamp'.*--ignore-columns"):
+        load_dataset(tmp_path / "log.csv", scenario.arena)
+    with pytest.raises(DatasetError, match=r"an empty column name .*trailing comma, or an index column"):
+        load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["timestamp"])
+    with pytest.raises(DatasetError, match=r"column 'reward' cannot be ignored"):
+        load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["timestamp", "", "Reward"])
+    with pytest.raises(DatasetError, match=r"has no column 'stamp' to ignore"):
+        load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["stamp"])
+    # A context column stays refused in any case.
+    (tmp_path / "ctx.csv").write_text("x,y,action,next_x,next_y,reward,Context\n0,0,1,0,1,-1,1\n")
+    with pytest.raises(DatasetError, match=r"unknown column 'context'.*no context column"):
+        load_dataset(tmp_path / "ctx.csv", scenario.arena)
+
+
+def test_a_file_with_another_separator_is_named_as_such(tmp_path, scenario):
+    (tmp_path / "semi.csv").write_text("x;y;action;next_x;next_y;reward\n0;0;1;0;1;-1\n")
+    with pytest.raises(DatasetError, match=r"the file's separator is not a comma"):
+        load_dataset(tmp_path / "semi.csv", scenario.arena)
+
+
 FULL_HEADER = "x,y,action,next_x,next_y,reward,episode,t,terminated,truncated\n"
 # Every spelling of a flag, x = 0, state 0 and action 1 (up): all well-formed.
 FULL_ROWS = [

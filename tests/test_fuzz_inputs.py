@@ -172,7 +172,7 @@ def _dataset_cases() -> list[Case]:
         dataset_case("too-few-fields", csv_text([*GOOD_ROWS, "2,0,1,2,1"]), False, "line 10 has 5 fields"),
         dataset_case("too-many-fields", csv_text([*GOOD_ROWS, "2,0,1,2,1,-1,7"]), False, "line 10 has 7 fields"),
         dataset_case("unbalanced-quote", csv_text([*GOOD_ROWS, '2,0,"1,2,1,-1']), False, "line 10"),
-        dataset_case("trailing-comma", csv_text([r + "," for r in GOOD_ROWS], HEADER + ","), False, "unknown column ''"),
+        dataset_case("trailing-comma", csv_text([r + "," for r in GOOD_ROWS], HEADER + ","), False, "an empty column name"),
         dataset_case("reordered-columns", csv_text([",".join(reversed(r.split(","))) for r in GOOD_ROWS], ",".join(reversed(HEADER.split(",")))), True),
         dataset_case("spaces", csv_text([r.replace(",", " , ") for r in GOOD_ROWS], HEADER.replace(",", ", ")), True),
         dataset_case("quoted", csv_text(['"' + r.replace(",", '","') + '"' for r in GOOD_ROWS]), True),

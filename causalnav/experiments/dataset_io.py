@@ -8,7 +8,8 @@ moves where the config says so).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -70,18 +71,29 @@ class LoadedRecords:
     name: str
 
 
-def load_records(spec: str, config: RunConfig, scenario: Scenario, *, with_context: bool = False) -> LoadedRecords:
+def load_records(spec: str, config: RunConfig, scenario: Scenario, *, with_context: bool = False,
+                 ignore_columns: Sequence[str] = (), cell_size: float | None = None) -> LoadedRecords:
     """A CSV file (plain or gzipped), a Minari dataset folder, or a local Minari dataset id, validated against the config.
+
+    Args:
+        ignore_columns: (CSV) columns left unread, such as a log's timestamp.
+        cell_size: (Minari positions) metres per cell to lift positions with, in place of the config's ``mujoco.cell_size``.
 
     Raises:
         DatasetError: naming the file and line (or episode and step) and what to do.
     """
     d = declarations(config, scenario)
+    if cell_size is not None:
+        d = replace(d, cell_size=float(cell_size))
     p = Path(spec)
     if p.is_file():
         if with_context:
             raise DatasetError(f"{spec}: a CSV file has no context column (by design); --compare-context needs a Minari dataset written by `causalnav collect --format minari`")
-        return LoadedRecords(load_dataset(p, scenario.arena, **d.loader_kwargs()), None, "csv", spec)
+        if cell_size is not None:
+            raise DatasetError(f"{spec}: a CSV file holds cells, not positions; --cell-size applies to a Minari dataset of positions")
+        return LoadedRecords(load_dataset(p, scenario.arena, ignore_columns=ignore_columns, **d.loader_kwargs()), None, "csv", spec)
+    if ignore_columns:
+        raise DatasetError(f"{spec}: --ignore-columns applies to a CSV file (a Minari dataset has no columns)")
     from causalnav.sim.minari_io import minari_data_dir, read_minari
 
     if minari_data_dir(spec) is None:

@@ -120,7 +120,9 @@ def bounds_report(config, result, counts: np.ndarray, pair_counts: np.ndarray | 
     s0 = sc.start_state
     return {
         "config": config.scenario.name,
-        "bounds": to_dict(config.bounds),
+        # The bounds' own settings; the config's data-collection keys (data, collection, episodes, episode_length)
+        # describe its demonstrator, not the dataset bounded here.
+        "bounds": {k: v for k, v in to_dict(config.bounds).items() if k not in ("data", "collection", "episodes", "episode_length")},
         "start_state": sc.cell(s0),
         "value_bounds": [float(result.values.V_lo[s0]), float(result.values.V_hi[s0])],
         "naive_value": float(result.naive.V[s0]),
@@ -253,7 +255,11 @@ def run_bounds(args: argparse.Namespace) -> int:
     config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support,
                               behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes)
     scenario = build_model(config.scenario)
-    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context)
+    if args.cell_size is not None and not (np.isfinite(args.cell_size) and args.cell_size > 0):
+        raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
+    ignore = [c for c in (args.ignore_columns or "").split(",") if c.strip()]
+    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context,
+                                     ignore_columns=ignore, cell_size=args.cell_size)
     recs = loaded.records
     m = scenario.model
     # The config's alphabet, never grown by the data: the loader rejected every other reward.
@@ -362,6 +368,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--couple-outcomes", action="store_true",
                    help="bound the next state and the reward as one outcome (bounds.couple_outcomes): never looser, tighter where "
                         "a reward depends on the next state and both are uncertain; the report also gives the bounds without it")
+    q.add_argument("--ignore-columns", default=None, metavar="NAME,...",
+                   help="(CSV) columns of your log that are no part of a record, left unread (a timestamp, an index column)")
+    q.add_argument("--cell-size", type=float, default=None, metavar="M",
+                   help="(Minari datasets of positions) metres per arena cell, to lift positions to cells (default: the config's "
+                        "mujoco.cell_size, else 1)")
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
     q.add_argument("--compare-context", action="store_true", help="(Minari datasets) compare the bounds with the hidden context recorded in infos, ground truth for evaluation")

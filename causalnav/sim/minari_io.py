@@ -300,7 +300,7 @@ def read_minari(
         kind = "positions"
         written = meta.get("causalnav_cell_size")
         if written is not None and not np.isclose(float(written), cell_size):
-            raise DatasetError(f"{name}: the dataset was written with cell_size {written} m but the config's mujoco.cell_size is {cell_size} m")
+            raise DatasetError(f"{name}: the dataset was written with cell_size {written} m but it is read with cell_size {cell_size} m (the config's mujoco.cell_size, or --cell-size)")
     else:
         raise DatasetError(f"{name}: observations are {obs_space}; causalnav reads a cell index (Discrete(S)) or positions (Box of shape (2,) or (4,), [x, y, ...] in metres)")
     if not episodes:

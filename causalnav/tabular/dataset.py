@@ -39,7 +39,7 @@ import io
 import math
 import re
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -177,6 +177,7 @@ def load_dataset(
     terminal: np.ndarray | None = None,
     support: np.ndarray | None = None,
     support_radius: np.ndarray | int | None = None,
+    ignore_columns: Sequence[str] = (),
 ) -> Transitions:
     """Read and validate a dataset file against an arena (and, when given, the config's declarations).
 
@@ -188,6 +189,8 @@ def load_dataset(
         support: the declared transition support, shape (S, S) or (S, A, S) bool
             (:func:`causalnav.tabular.support.support_mask`).
         support_radius: the radius ``support`` was built from, for the error message.
+        ignore_columns: columns of the file that are not read at all (a log's timestamp, an index column),
+            named as in the header; each must be in the header and none may be a record's own column.
 
     Returns:
         The records; ``terminated`` is filled from the column, or else from ``terminal``
@@ -208,13 +211,27 @@ def load_dataset(
     if not lines:
         raise DatasetError(f"{path}: the file is empty; expected a header {','.join(REQUIRED)} and one record per line")
     header_line, header_text = lines[0]
-    header = _fields(header_text, f"{path}: line {header_line}")
+    # Column names are matched without regard to case ("X" is x); a context column stays refused whatever its case.
+    header = [name.lower() for name in _fields(header_text, f"{path}: line {header_line}")]
+    ignored = {name.strip().lower() for name in ignore_columns}
+    own = sorted(ignored & set(REQUIRED + OPTIONAL))
+    if own:
+        raise DatasetError(f"{path}: column {own[0]!r} cannot be ignored: it is one of the record's own columns "
+                           f"({', '.join(REQUIRED)}, optionally {', '.join(OPTIONAL)})")
+    absent = sorted(ignored - set(header))
+    if absent:
+        raise DatasetError(f"{path}: the header on line {header_line} has no column {absent[0]!r} to ignore; it has {', '.join(map(repr, header))}")
     missing = [c for c in REQUIRED if c not in header]
-    unknown = [c for c in header if c not in REQUIRED + OPTIONAL]
+    unknown = [c for c in header if c not in REQUIRED + OPTIONAL and c not in ignored]
     if unknown:
+        what = (f"an empty column name on line {header_line} (a trailing comma, or an index column written by pandas?)" if unknown[0] == ""
+                else f"unknown column {unknown[0]!r} on line {header_line} (the first line must be the header)")
+        if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
+            what += "; the header is one field: the file's separator is not a comma (write it with commas)"
         raise DatasetError(
-            f"{path}: unknown column {unknown[0]!r} on line {header_line} (the first line must be the header); columns are "
-            f"{', '.join(REQUIRED)} and optionally {', '.join(OPTIONAL)} (no context column: the learner must not see it)"
+            f"{path}: {what}; columns are {', '.join(REQUIRED)} and optionally {', '.join(OPTIONAL)} (no context column: the "
+            "learner must not see it); a column of your log that is no part of a record (a timestamp) can be left unread with "
+            "ignore_columns (causalnav bounds --ignore-columns NAME,...)"
         )
     if missing:
         raise DatasetError(f"{path}: the header on line {header_line} lacks column(s) {', '.join(missing)}; expected {','.join(REQUIRED)}")
