@@ -384,7 +384,7 @@ def _cli_cases() -> list[Case]:
         cases.append(L(f"bounds-floor-{v or 'empty'}", bounds("--behaviour-floor", v), False, "--behaviour-floor"))
     cases += [
         L("bounds-floor-0.05-finite", bounds("--behaviour-floor", "0.05", "--delta", "0.05"), True),
-        L("bounds-floor-plug-in-contradicted", bounds("--behaviour-floor", "0.25", "--delta", "none"), False, "contradicts"),
+        L("bounds-floor-plug-in-contradicted", bounds("--behaviour-floor", "0.25", "--delta", "none"), False, "(on the command line: --behaviour-floor and --delta)"),
         L("bounds-delta-0.05", bounds("--delta", "0.05"), True),
         L("bounds-delta-none", bounds("--delta", "none"), True),
         # (A good `--method lp` run is left out: the LP takes about a minute on a loaded CI machine.)

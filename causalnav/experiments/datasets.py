@@ -14,7 +14,7 @@ from causalnav import argcheck
 from causalnav.atomicio import atomic_write_json
 from causalnav.bounds import unobserved_pairs
 from causalnav.bounds.config import MAX_RECORDS
-from causalnav.configio import to_dict
+from causalnav.configio import ConfigError, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments import dataset_io
 from causalnav.experiments.arguments import add_config_argument, configs_of
@@ -266,7 +266,13 @@ def run_bounds(args: argparse.Namespace) -> int:
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
                             reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
     policy = demonstrator_policy(scenario, config.demonstrator)
-    result = bounds_from_data(config, scenario, policy, data)
+    try:
+        result = bounds_from_data(config, scenario, policy, data)
+    except ConfigError as exc:
+        if "bounds.behaviour_floor" in str(exc) and (args.behaviour_floor is not None or args.delta is not None):
+            # The message names the config keys; this user set them on the command line.
+            raise UserError(f"{exc} (on the command line: --behaviour-floor and --delta)") from None
+        raise
     pair_counts = np.bincount(recs.state * m.n_actions + recs.action, minlength=m.n_states * m.n_actions).reshape(m.n_states, m.n_actions)
     report = bounds_report(config, result, data.counts, pair_counts)
     if config.bounds.behaviour_floor:
