@@ -143,6 +143,20 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
          "    if held and isinstance(earlier, dict):\n        kept = keep_copy"),
         ("only the first difference named", "        if len(out) >= most:", "        if len(out) >= 1:"),
     )},
+    # The plausibility checks of a user's dataset (tabular/dataset_checks.py, experiments/datasets.py): each one weakened.
+    **{f"dataset checks: {name}": (rel, old, new, ["tests/test_dataset_checks.py"]) for name, rel, old, new in (
+        ("direction judged per record, not per action", "causalnav/tabular/dataset_checks.py", "        if own <= 0.5:", "        if own <= 0.0:"),
+        ("trajectories never recognised", "causalnav/tabular/dataset_checks.py",
+         "    return bool(ep.size) and int(np.bincount(ep).max()) > 1", "    return False"),
+        ("rewards checked against the alphabet only", "causalnav/tabular/dataset_checks.py",
+         "    paid = (reach & (reward_probs[:, s, a, s2, j] > 0)).any(0)", "    paid = reach.any(0)"),
+        ("the per-episode warning given for per-step contexts only", "causalnav/experiments/datasets.py",
+         '    if m.timing == "per_episode" and is_trajectory_data(recs):', '    if m.timing == "per_step" and is_trajectory_data(recs):'),
+        ("warnings left out of the report", "causalnav/experiments/datasets.py",
+         '    report["warnings"] = dataset_warnings(config, scenario, recs, report)', '    report["warnings"] = []'),
+        ("a made-up naive value at unrecorded pairs", "causalnav/experiments/datasets.py",
+         '"naive_reward": None if unseen[s, a] else float(r_hat[s, a]),', '"naive_reward": float(r_hat[s, a]),'),
+    )},
 }
 
 
