@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from causalnav.experiments.scoring import cumulative_regret, mean_band, policy_is_optimal
+from causalnav.agents import LEARNERS, comparisons
+from causalnav.experiments.scoring import cumulative_regret, mean_band, policy_is_optimal, ratio_rows
 
 #: Colours as in the paper: the baseline blue, the causal variant magenta; reference lines black, red, green.
 METHOD_STYLE = {
@@ -22,6 +24,8 @@ LINE_STYLE = {
     "naive policy, true return": ("tab:red", "-"),
     "V* (true model)": ("tab:green", "--"),
 }
+NAIVE_LINES_BESIDE = "q"
+"""Comparisons against this baseline draw the naive model's lines, as the paper's Figs. 4 and 6 do."""
 #: Log-spaced episode bins of the "greedy policy optimal" panel.
 OPTIMAL_BINS = 48
 
@@ -465,3 +469,42 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
         fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, legend_inches / height, 1, 1 - title_inches / height))
     return _save(fig, path)
+
+
+def plot_comparisons(out: Path, key: str, S: dict[str, Any], curves: dict[str, dict[str, np.ndarray]], *,
+                     figure_numbers: dict[tuple[str, str], int], title: str,
+                     rerun: dict[str, dict[str, np.ndarray]] | None = None) -> None:
+    """One figure per (baseline, causal learner) pair of the registry among the curves (``causalnav reproduce`` and ``causalnav run``).
+
+    Args:
+        S: the scenario's summary (``V_star``, ``band``, ``value_bounds``, naive values).
+        curves: per method, ``values``, ``policy_values`` and ``returns`` of shape (trials, E).
+        figure_numbers: (key, causal learner) -> the paper's figure number, for file names and titles.
+        rerun: causal learners rerun with their baseline's values, drawn dashed in the regret panels.
+    """
+    for base, causal in comparisons(list(curves)):
+        fig = figure_numbers.get((key, causal))
+        name = f"fig{fig}-{key}-{base}-vs-{causal}.png" if fig else f"{key}-{base}-vs-{causal}.png"
+        lines = {"V* (true model)": S["V_star"]}
+        if base == NAIVE_LINES_BESIDE:
+            lines = {"naive model value": S["naive_value"], "naive policy, true return": S["naive_policy_return"], **lines}
+        plot_comparison(
+            out / name,
+            {m: curves[m] for m in (base, causal) if m in curves},
+            v_star=S["V_star"],
+            dashed={causal: (f"{METHOD_STYLE.get(causal, (causal,))[0]} with {METHOD_STYLE.get(base, (base,))[0]}'s values",
+                             rerun[causal])} if rerun and causal in rerun else None,
+            lines=lines,
+            band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
+            value_bounds=tuple(S["value_bounds"]),
+            title=(f"Fig. {fig}: " if fig else "") + title,
+        )
+
+
+def plot_ratios(out: Path, key: str, S: dict[str, Any], *, title: str) -> Path | None:
+    """``regret-ratios-<key>.png``: every comparison of the scenario's summary as a forest plot (``causalnav
+    reproduce`` and ``causalnav run``); None when the scenario has no comparison (no causal learner beside its baseline)."""
+    rows = ratio_rows(S)
+    if not rows:
+        return None
+    return plot_regret_ratios(out / f"regret-ratios-{key}.png", {title: rows}, labels={m: s.label for m, s in LEARNERS.items()})

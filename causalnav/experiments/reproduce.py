@@ -35,12 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from causalnav.agents import comparisons, learner
+from causalnav.agents import learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.config import LearningConfig, load_run_config
+from causalnav.experiments.plots import plot_comparisons, plot_ratios
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
 from causalnav.experiments.trials import (
@@ -59,8 +60,6 @@ DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 #: The paper's figure numbers: (scenario key, causal learner) -> figure. Figs. 4 and 6 also
 #: draw the naive model's value and its policy's true return.
 PAPER_FIGURES = {("reward", "cbc_q"): 4, ("reward", "cb_ucb_q"): 5, ("transition", "cbc_q"): 6, ("transition", "cb_ucb_q"): 7}
-NAIVE_LINES_BESIDE = "q"
-"""Comparisons against this baseline draw the naive model's lines, as the paper's Figs. 4 and 6 do."""
 
 #: Seed tag of the demonstrator episodes drawn for the recordings (shown, never learnt from).
 RECORDING = zlib.crc32(b"recording")
@@ -277,51 +276,6 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
             f"{e['q25']} / {e['median']} / {e['q75']}")
     log(f"wrote {out} in {elapsed:.1f} s")
     return summary
-
-
-def plot_comparisons(out: Path, key: str, S: dict[str, Any], curves: dict[str, dict[str, np.ndarray]], *,
-                     figure_numbers: dict[tuple[str, str], int], title: str,
-                     rerun: dict[str, dict[str, np.ndarray]] | None = None) -> None:
-    """One figure per (baseline, causal learner) pair of the registry among the curves (shared with ``causalnav run``).
-
-    Args:
-        S: the scenario's summary (``V_star``, ``band``, ``value_bounds``, naive values).
-        curves: per method, ``values``, ``policy_values`` and ``returns`` of shape (trials, E).
-        figure_numbers: (key, causal learner) -> the paper's figure number, for file names and titles.
-        rerun: causal learners rerun with their baseline's values, drawn dashed in the regret panels.
-    """
-    from causalnav.experiments.plots import METHOD_STYLE, plot_comparison
-
-    for base, causal in comparisons(list(curves)):
-        fig = figure_numbers.get((key, causal))
-        name = f"fig{fig}-{key}-{base}-vs-{causal}.png" if fig else f"{key}-{base}-vs-{causal}.png"
-        lines = {"V* (true model)": S["V_star"]}
-        if base == NAIVE_LINES_BESIDE:
-            lines = {"naive model value": S["naive_value"], "naive policy, true return": S["naive_policy_return"], **lines}
-        plot_comparison(
-            out / name,
-            {m: curves[m] for m in (base, causal) if m in curves},
-            v_star=S["V_star"],
-            dashed={causal: (f"{METHOD_STYLE.get(causal, (causal,))[0]} with {METHOD_STYLE.get(base, (base,))[0]}'s values",
-                             rerun[causal])} if rerun and causal in rerun else None,
-            lines=lines,
-            band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
-            value_bounds=tuple(S["value_bounds"]),
-            title=(f"Fig. {fig}: " if fig else "") + title,
-        )
-
-
-def plot_ratios(out: Path, key: str, S: dict[str, Any], *, title: str) -> Path | None:
-    """``regret-ratios-<key>.png``: every comparison of the scenario's summary as a forest plot (shared with
-    ``causalnav run``); None when the scenario has no comparison (no causal learner beside its baseline)."""
-    from causalnav.agents import LEARNERS
-    from causalnav.experiments.plots import plot_regret_ratios
-    from causalnav.experiments.scoring import ratio_rows
-
-    rows = ratio_rows(S)
-    if not rows:
-        return None
-    return plot_regret_ratios(out / f"regret-ratios-{key}.png", {title: rows}, labels={m: s.label for m, s in LEARNERS.items()})
 
 
 def format_summary(summary: dict[str, Any]) -> str:

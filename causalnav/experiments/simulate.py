@@ -306,7 +306,7 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
            curves: dict[str, dict[str, np.ndarray]], out: Path, *, rerun: bool, log: Callable[[str], None], live: Any = None,
            baseline_values: dict[str, dict[str, np.ndarray]] | None = None) -> None:
     """Stage 5b: ``curves.csv``, the comparison plots and the Rerun recording."""
-    from causalnav.experiments.reproduce import plot_comparisons, plot_ratios
+    from causalnav.experiments.plots import plot_comparisons, plot_ratios
 
     key = cfg.scenario.name
     write_curves_csv(out / "curves.csv", {key: curves}, {key: summary["V_star"]})
