@@ -13,8 +13,8 @@ import pytest
 from tests_support import assert_readable_plot
 
 from causalnav.configio import ConfigError
-from causalnav.experiments.config import load_run_config
-from causalnav.experiments.reproduce import make_specs, prepare, scenario_key
+from causalnav.experiments.config import load_run_config, scenario_key
+from causalnav.experiments.reproduce import make_specs, prepare
 from causalnav.experiments.scoring import episodes_to_band, quantile_or_none, score_method
 from causalnav.experiments.trials import MEASURE as _MEASURE
 from causalnav.experiments.trials import load_finished, run_trials

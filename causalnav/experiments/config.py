@@ -315,6 +315,12 @@ def config_name(name_or_path: str | Path) -> str:
     return name[: -len(".toml")] if name.endswith(".toml") else name
 
 
+def scenario_key(config_name: str) -> str:
+    """Output key of a scenario: the config name without its ``paper-`` prefix (``paper-reward`` -> ``reward``)."""
+    stem = Path(config_name).stem
+    return stem[len("paper-"):] if stem.startswith("paper-") else stem
+
+
 def resolve_config_path(name_or_path: str | Path):
     """A file path as given, or a shipped config by name (``paper-reward`` -> the shipped ``paper-reward.toml``).
 

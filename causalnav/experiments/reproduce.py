@@ -40,7 +40,7 @@ from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend
-from causalnav.experiments.config import LearningConfig, load_run_config
+from causalnav.experiments.config import LearningConfig, load_run_config, scenario_key
 from causalnav.experiments.plots import plot_comparisons, plot_ratios
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
@@ -66,12 +66,6 @@ RECORDING = zlib.crc32(b"recording")
 
 #: Name of the noise-floor diagnostic (Q-learning started at Q*) in diagnostics.json and trials/.
 NOISE_FLOOR = "q_from_q_star"
-
-
-def scenario_key(config_name: str) -> str:
-    """Output key of a scenario: the config name without its ``paper-`` prefix (``paper-reward`` -> ``reward``)."""
-    stem = Path(config_name).stem
-    return stem[len("paper-"):] if stem.startswith("paper-") else stem
 
 
 # ---------------------------------------------------------------------------- the job

@@ -63,7 +63,7 @@ from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_
 from causalnav.configio import ConfigError, from_dict, load_toml, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend, run_tasks, session
-from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data
+from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data, scenario_key
 from causalnav.experiments.plots import POOLED
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
@@ -228,8 +228,6 @@ class GridPoint:
     @property
     def key(self) -> str:
         """The trial runner's seed key: ``reproduce``'s for a tabular config, ``run``'s for a MuJoCo one."""
-        from causalnav.experiments.reproduce import scenario_key
-
         name = self.config.scenario.name
         return name if self.config.mujoco is not None else scenario_key(name)
 
