@@ -8,6 +8,7 @@ positional names or paths, or with ``--config`` (repeatable), never both.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 from pathlib import Path
@@ -121,3 +122,16 @@ def run_dir(config_name: str, out: str | Path | None = None) -> Path:
     if not os.access(path, os.W_OK):
         raise UserError(f"--out {path}: the folder is not writable; give a writable folder")
     return path
+
+
+def behaviour_floor_override(config, text: str):
+    """The config with ``bounds.behaviour_floor`` from ``--behaviour-floor``, or a :class:`UserError` saying what it must be."""
+    try:
+        floor = float(text)
+    except ValueError:
+        raise UserError(f"--behaviour-floor must be a number in [0, 0.25] (every action's least probability under every "
+                        f"context), got {text!r}") from None
+    try:
+        return dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=floor))
+    except ValueError as exc:
+        raise UserError(f"--behaviour-floor {text}: {exc}") from None

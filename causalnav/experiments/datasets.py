@@ -17,7 +17,7 @@ from causalnav.bounds.config import MAX_RECORDS
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
 from causalnav.experiments import dataset_io
-from causalnav.experiments.arguments import add_config_argument, configs_of
+from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of
 from causalnav.experiments.bounds_stage import bounds_from_data
 from causalnav.experiments.config import load_run_config
 from causalnav.tabular.arena import ACTION_NAMES
@@ -124,19 +124,6 @@ def _naive_p(P_hat, s: int, a: int, k: int) -> float:
         return float(P_hat[s, a, k])
     n_actions = P_hat.shape[0] // P_hat.shape[1]
     return float(P_hat[s * n_actions + a, k])
-
-
-def behaviour_floor_override(config, text: str):
-    """The config with ``bounds.behaviour_floor`` from ``--behaviour-floor``, or a :class:`UserError` saying what it must be."""
-    try:
-        floor = float(text)
-    except ValueError:
-        raise UserError(f"--behaviour-floor must be a number in [0, 0.25] (every action's least probability under every "
-                        f"context), got {text!r}") from None
-    try:
-        return dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=floor))
-    except ValueError as exc:
-        raise UserError(f"--behaviour-floor {text}: {exc}") from None
 
 
 def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, couple_outcomes=False):

@@ -30,7 +30,7 @@ from causalnav.atomicio import atomic_write_text
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
-from causalnav.experiments.arguments import add_config_argument, configs_of, run_dir
+from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of, run_dir
 from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
@@ -192,8 +192,6 @@ def main(args: argparse.Namespace) -> int:
     if args.support is not None:
         config = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, support=args.support))
     if args.behaviour_floor is not None:
-        from causalnav.experiments.datasets import behaviour_floor_override
-
         config = behaviour_floor_override(config, args.behaviour_floor)
     out = run_dir(f"datasize-{config_name(name)}", args.out)
     from causalnav.configio import to_dict
