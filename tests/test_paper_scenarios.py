@@ -12,7 +12,7 @@ import pytest
 
 from causalnav.experiments.bounds_stage import compute_bounds
 from causalnav.experiments.config import load_run_config
-from causalnav.experiments.tables import build_tables
+from causalnav.experiments.paper_tables import build_tables
 from causalnav.tabular.demonstrator import check_rules_against_value_iteration
 from causalnav.tabular.scenario import build_model
 

@@ -167,7 +167,7 @@ def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]],
 
 def write_tables(out: Path, runs: list[ScenarioRun]) -> None:
     """The foundation issue's tables (``causalnav tables --json``) from the bounds already computed."""
-    from causalnav.experiments.tables import build_tables
+    from causalnav.experiments.paper_tables import build_tables
 
     atomic_write_json(out / "tables.json", build_tables([r.config for r in runs], [r.bounds for r in runs]))
 
