@@ -61,7 +61,7 @@ def _lifted_v_star(cfg, name: str) -> float:
     """``V*(s0)`` of the simulator's Monte Carlo lifted model (ground truth; about 5 s)."""
     import tempfile
 
-    from causalnav.experiments.simulate import SimWorld, lift
+    from causalnav.experiments.sim_stages import SimWorld, lift
 
     with tempfile.TemporaryDirectory() as work:
         lifted = lift(cfg, SimWorld.build(cfg, name), Path(work), show_progress=False, log=lambda msg: None)

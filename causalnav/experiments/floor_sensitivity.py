@@ -2,8 +2,8 @@
 
 The tabular paper scenarios use their exact observational joints (``compute_bounds``); the
 MuJoCo configs use the simulator's demonstrator dataset and the simulator's bounds
-(``sim_bounds``, finite-sample at the config's ``delta``), from a work folder that
-``causalnav run`` fills once (reused when its fingerprints match).
+(finite-sample at the config's ``delta``), from a work folder that the simulator run's
+stages 1-2 fill once (reused when their fingerprints match).
 
 Run: ``python scripts/floor_sensitivity.py`` (writes ``docs/floor-sensitivity.png`` and ``.csv``).
 """
@@ -77,29 +77,29 @@ def tabular_inputs(name: str) -> SweepInputs:
 
 
 def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) -> SweepInputs:
-    """A MuJoCo config's lifted scenario, demonstrator and simulator dataset, from ``work`` (filled by ``causalnav run``).
+    """A MuJoCo config's lifted scenario, demonstrator and simulator dataset, built in (or reused from) ``work``.
 
-    The run is a one-trial, one-episode ``causalnav run`` into ``work``: it builds (or reuses)
-    the Monte Carlo lifted model and the demonstrator's dataset exactly as a full run does.
+    Stages 1 and 2 of ``causalnav run`` (:mod:`causalnav.experiments.sim_stages`) write the
+    Monte Carlo lifted model and the demonstrator's dataset into ``work`` exactly as a full
+    run does, with the same seeds and fingerprints; no learner runs.
     """
-    from causalnav.experiments.simulate import run
-    from causalnav.sim.discretise import lifted_scenario
-    from causalnav.sim.task import ArenaTask
+    from causalnav.experiments.sim_stages import SimWorld, check_sim_config, collect, lift
     from causalnav.tabular.dataset import load_dataset
     from causalnav.tabular.observational import empirical_joints
 
     cfg = load_run_config(name)
-    run(name, out=work, trials=1, episodes=1, workers=1, show_progress=False, rerun=False, log=lambda msg: None)
-    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
-    with np.load(work / "lifted_model.npz") as z:
-        scenario = lifted_scenario(task, z["counts"])
+    check_sim_config(cfg, name)
+    quiet = lambda msg: None  # noqa: E731
+    world = SimWorld.build(cfg, name)
+    lifted = lift(cfg, world, work, show_progress=False, log=quiet)
+    demos = collect(cfg, world, lifted, work, name=name, show_progress=False, log=quiet)
+    scenario = lifted.scenario
     model = scenario.model
-    policy = demonstrator_policy(scenario, cfg.demonstrator)
-    recs = load_dataset(work / "dataset.csv", task.arena, reward_values=model.reward_values)
+    recs = load_dataset(demos.path, world.task.arena, reward_values=model.reward_values)
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
                             n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
     log(f"{name}: {len(recs)} demonstrator records from {work}")
-    return SweepInputs(name, cfg, scenario, policy, data)
+    return SweepInputs(name, cfg, scenario, demos.policy, data)
 
 
 def sweep(inputs: SweepInputs, floors: Sequence[float] = DEFAULT_FLOORS) -> list[FloorPoint]:

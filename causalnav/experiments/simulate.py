@@ -1,12 +1,14 @@
 """``causalnav run CONFIG``: the MuJoCo testbed end to end, from the simulator's demonstrator to the learners.
 
 One function per stage, each written atomically into the run folder and skipped on a
-rerun with the same ``--out`` when its inputs have not changed (a fingerprint):
+rerun with the same ``--out`` when its inputs have not changed (a fingerprint). Stages 1-3
+are shared with ``causalnav sweep`` and the floor-sensitivity study, so they live in
+:mod:`causalnav.experiments.sim_stages`:
 
-1. :func:`lift`: ``lifted_model.npz``, the Monte Carlo lifted per-context model (ground truth only);
-2. :func:`collect`: ``dataset.csv``, the context-aware demonstrator (per-context value
+1. :func:`~causalnav.experiments.sim_stages.lift`: ``lifted_model.npz``, the Monte Carlo lifted per-context model (ground truth only);
+2. :func:`~causalnav.experiments.sim_stages.collect`: ``dataset.csv``, the context-aware demonstrator (per-context value
    iteration on the lifted model, epsilon-greedy) in the simulator, in the dataset file format;
-3. :func:`bound`: bounds from that file through the one bounds stage
+3. :func:`~causalnav.experiments.sim_stages.bound`: bounds from that file through the one bounds stage
    (:func:`causalnav.experiments.bounds_stage.bounds_from_data`, with the wind cells as the
    context-dependent cells), and ``bounds_coverage`` against the MC truth;
 4. :func:`learn`: the config's learners in ``PointArenaGrid-v0`` through the shared trial
@@ -22,26 +24,33 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
-import json
-import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from causalnav.agents import learner
-from causalnav.atomicio import atomic_save_npz, atomic_write_json
-from causalnav.configio import ConfigError, to_dict
+from causalnav.atomicio import atomic_write_json
+from causalnav.configio import to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend
-from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
+from causalnav.experiments.bounds_stage import BoundsResult
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
+from causalnav.experiments.sim_stages import (
+    STAGE_REC,
+    Demonstrations,
+    Lifted,
+    SimWorld,
+    bound,
+    check_sim_config,
+    collect,
+    lift,
+    recording_candidates,
+)
 from causalnav.experiments.trials import (
     BASELINE_VALUES_SUFFIX,
     FINGERPRINT_VERSION,
@@ -49,167 +58,9 @@ from causalnav.experiments.trials import (
     SimEnvFactory,
     TrialSpec,
     contradicted_pairs,
-    load_finished,
     run_trials,
     stack_results,
 )
-from causalnav.tabular.dataset import load_dataset, write_dataset
-from causalnav.tabular.demonstrator import demonstrator_policy
-from causalnav.tabular.observational import empirical_joints
-
-_STAGE_MC, _STAGE_DEMO, _STAGE_REC = 1, 2, 3
-
-
-def recording_candidates(cfg: RunConfig) -> int:
-    """Demonstrator episodes whose physics paths are kept: the recording shows ``simulate.rerun_episodes`` of them,
-    chosen to include every context (keeping paths draws no random numbers)."""
-    return 0 if cfg.simulate.rerun_episodes == 0 else max(cfg.simulate.rerun_episodes, 12)
-
-
-def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
-    h = hashlib.sha256(json.dumps(to_dict(obj), sort_keys=True, default=str).encode())
-    for a in arrays:
-        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    return h.hexdigest()[:20]
-
-
-def _bar(desc: str, total: int, show: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, disable=not show, file=sys.stderr, dynamic_ncols=True)
-
-
-@dataclass
-class SimWorld:
-    """The simulator of a run: the task rules, the physics and a batched stepper (built once per process)."""
-
-    task: Any
-    physics: Any
-    stepper: Any
-
-    @classmethod
-    def build(cls, cfg: RunConfig, name: str) -> SimWorld:
-        from causalnav.sim.macro import BatchStepper
-        from causalnav.sim.physics import Physics
-        from causalnav.sim.task import ArenaTask
-
-        try:
-            task = ArenaTask.build(cfg.scenario, cfg.mujoco)
-        except ValueError as exc:
-            raise ConfigError(f"{name}: {exc}") from None
-        physics = Physics.build(task.arena, cfg.mujoco, goals=task.goals_by_name(), wind_cells=list(task.wind_of))
-        return cls(task=task, physics=physics, stepper=BatchStepper(physics))
-
-
-@dataclass(frozen=True)
-class Lifted:
-    """The Monte Carlo lifted model: the lifted scenario (ground truth) and its diagnostics."""
-
-    scenario: Any
-    counts: np.ndarray
-    off_centre_rate: float
-    calm_landing_rate: float
-    fingerprint: str
-
-
-def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log: Callable[[str], None]) -> Lifted:
-    """Stage 1: the Monte Carlo lifted model (ground truth for validation and the demonstrator's planning)."""
-    from causalnav.sim.discretise import estimate_lifted_model, lifted_scenario
-
-    rollouts = cfg.simulate.mc_rollouts
-    fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2})
-    path = out / "lifted_model.npz"
-    # The trial runner's guarded reader: a truncated or stale file is recomputed, not fatal.
-    z = load_finished(path, fp, keys=("counts", "off_centre_rate", "calm_landing_rate"))
-    if z is not None:
-        counts = z["counts"]
-        return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]), fp)
-    t = time.perf_counter()
-    bar = _bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show_progress)
-    lm = estimate_lifted_model(world.task, world.stepper, rollouts=rollouts, rng=np.random.default_rng([cfg.seed, _STAGE_MC]),
-                               progress=lambda d, n: bar.update())
-    bar.close()
-    atomic_save_npz(path, fingerprint=np.array(fp), counts=lm.counts, off_centre_rate=np.array(lm.off_centre_rate),
-                    calm_landing_rate=np.array(lm.calm_landing_rate))
-    log(f"lifted model: {rollouts} rollouts per (u, s, a) in {time.perf_counter() - t:.1f} s")
-    return Lifted(lm.scenario, lm.counts, lm.off_centre_rate, lm.calm_landing_rate, fp)
-
-
-@dataclass(frozen=True)
-class Demonstrations:
-    """The demonstrator's dataset file and what was measured while collecting it."""
-
-    path: Path
-    policy: np.ndarray
-    meta: dict[str, Any]
-    collected: Any | None
-    fingerprint: str
-
-
-def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name: str, show_progress: bool,
-            log: Callable[[str], None]) -> Demonstrations:
-    """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv``."""
-    from causalnav.sim.collect import collect_demonstrations
-
-    try:
-        policy = demonstrator_policy(lifted.scenario, cfg.demonstrator)
-    except ValueError as exc:
-        raise ConfigError(f"{name}: demonstrator: {exc}") from None
-    b = cfg.bounds
-    data_keys = {k: getattr(b, k) for k in ("collection", "episodes", "episode_length")}
-    fp = _fingerprint({"fp": lifted.fingerprint, "demo": cfg.demonstrator, "data": data_keys,
-                       "record_paths": recording_candidates(cfg)}, policy)
-    ds_path, meta_path = out / "dataset.csv", out / "dataset.json"
-    try:
-        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    except (OSError, ValueError):
-        meta = {}
-    if ds_path.is_file() and meta.get("fingerprint") == fp:
-        return Demonstrations(ds_path, policy, meta, None, fp)
-    t = time.perf_counter()
-    bar = _bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1, show_progress)
-    collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
-                                       mode=b.collection, rng=np.random.default_rng([cfg.seed, _STAGE_DEMO]),
-                                       record_paths=recording_candidates(cfg), progress=lambda d, n: bar.update())
-    bar.close()
-    dt = time.perf_counter() - t
-    write_dataset(ds_path, collected.records, world.task.arena)
-    meta = {"fingerprint": fp, "records": len(collected.records), "off_centre_rate": collected.off_centre_rate,
-            "seconds": dt, "macro_steps_per_second": len(collected.records) / dt}
-    atomic_write_json(meta_path, meta)
-    log(f"demonstrator: {len(collected.records)} macro-steps in {dt:.1f} s ({meta['macro_steps_per_second']:.0f}/s through mujoco.rollout)")
-    return Demonstrations(ds_path, policy, meta, collected, fp)
-
-
-def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations, out: Path) -> tuple[BoundsResult, dict[str, Any], int]:
-    """Stage 3: causal bounds from the dataset file, and their coverage of the MC interventional truth.
-
-    Returns:
-        the bounds, the coverage report, and the number of records.
-    """
-    from causalnav.experiments.dataset_io import declarations
-    from causalnav.sim.discretise import bounds_coverage
-    from causalnav.tabular.support import check_support
-
-    model = lifted.scenario.model
-    declared = declarations(cfg, lifted.scenario)
-    # The Monte Carlo ground truth must respect the declared support too: a gust that carries the
-    # robot further than the config assumes would make the bounds silently unsound.
-    u, s, a, s2 = np.nonzero(lifted.counts)  # counts: (U, S, A, S)
-    try:
-        check_support(world.task.arena, s, a, s2, declared.support, radius=declared.support_radius,
-                      where=lambda i: f"the Monte Carlo lifted model (context {int(u[i])})")
-    except ValueError as exc:
-        raise ConfigError(f"{cfg.scenario.name}: {exc}") from None
-    recs = load_dataset(demos.path, world.task.arena, **declared.loader_kwargs())
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
-                            n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
-    bres = bounds_from_data(cfg, lifted.scenario, demos.policy, data)
-    coverage = bounds_coverage(model, bres.intervals, world.task.arena)
-    iv, vb = bres.intervals, bres.values
-    atomic_save_npz(out / "bounds.npz", r_lo=iv.r_lo, r_hi=iv.r_hi, p_lo=iv.p_lo, p_hi=iv.p_hi, V_lo=vb.V_lo, V_hi=vb.V_hi,
-                    Q_lo=vb.Q_lo, Q_hi=vb.Q_hi, V_star=bres.optimum.V, Q_star=bres.optimum.Q)
-    return bres, coverage, len(recs)
 
 
 def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool, backend: Backend | None = None,
@@ -324,7 +175,7 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
         b = cfg.bounds
         collected = collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, recording_candidates(cfg)),
                                            episode_length=b.episode_length, mode="trajectories",
-                                           rng=np.random.default_rng([cfg.seed, _STAGE_REC]), record_paths=recording_candidates(cfg))
+                                           rng=np.random.default_rng([cfg.seed, STAGE_REC]), record_paths=recording_candidates(cfg))
     record_sim_run(out / f"{key}.rrd", task=world.task, physics=world.physics, collected=collected, bounds=bres, curves=curves,
                    v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, episodes_shown=cfg.simulate.rerun_episodes,
                    log=log, live=live)
@@ -339,10 +190,7 @@ def prepare(config: str | Path, *, trials: int | None, episodes: int | None, see
     """
     name = config_name(config)
     cfg = load_run_config(config)
-    if cfg.mujoco is None:
-        raise ConfigError(f"{name}: `causalnav run` needs a [mujoco] table (see runs/mujoco-wind.toml); for the tabular scenarios use `causalnav reproduce`")
-    if cfg.bounds.data != "sampled":
-        raise ConfigError(f"{name}: bounds.data must be 'sampled' for `causalnav run` (the demonstrator's data come from the simulator)")
+    check_sim_config(cfg, name)
     try:
         L = dataclasses.replace(cfg.learning, **{k: v for k, v in (("trials", trials), ("episodes", episodes), ("hyper", hyper))
                                                  if v is not None})

@@ -444,16 +444,16 @@ def _mujoco_bounds(cfg: RunConfig):
     """The simulator run's stages 1-3 (lifted model, demonstrator, bounds) in a scratch folder."""
     import tempfile
 
-    from causalnav.experiments import simulate
+    from causalnav.experiments import sim_stages
 
     quiet = lambda msg: None  # noqa: E731
     name = cfg.scenario.name
-    world = simulate.SimWorld.build(cfg, name)
+    world = sim_stages.SimWorld.build(cfg, name)
     with tempfile.TemporaryDirectory(prefix="causalnav-sweep-") as tmp:
         out = Path(tmp)
-        lifted = simulate.lift(cfg, world, out, show_progress=False, log=quiet)
-        demos = simulate.collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
-        bres, _coverage, records = simulate.bound(cfg, world, lifted, demos, out)
+        lifted = sim_stages.lift(cfg, world, out, show_progress=False, log=quiet)
+        demos = sim_stages.collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
+        bres, _coverage, records = sim_stages.bound(cfg, world, lifted, demos, out)
     return bres, records
 
 
