@@ -96,6 +96,46 @@ def test_the_layer_check_catches_an_upward_import(tmp_path):
     assert LAYERS[_part("causalnav.experiments.trials")] > LAYERS[_part("causalnav.sim.bad")]
 
 
+# Jobs: the modules behind the subcommands, plus studies run from scripts/. They share code through the
+# experiments' shared modules (trials, scoring, plots, sim_stages, paper_tables, ...), never through each other;
+# and a shared module, which sits below the jobs, imports none of them. Only the command line imports jobs.
+JOB_IMPORTERS = {"causalnav.cli"}
+EXTRA_JOBS = {"causalnav.experiments.floor_sensitivity"}
+
+
+def _jobs() -> set[str]:
+    from causalnav.cli import SUBCOMMANDS
+
+    return set(SUBCOMMANDS.values()) | EXTRA_JOBS
+
+
+def _job_imports(jobs: set[str], modules: list[tuple[str, Path]]) -> list[str]:
+    found = []
+    for module, path in modules:
+        if module in JOB_IMPORTERS:
+            continue
+        for target, line in _imports(path, module):
+            if target in jobs and target != module:
+                where = path.relative_to(PACKAGE.parent) if path.is_relative_to(PACKAGE.parent) else path
+                found.append(f"{where}:{line}: {'job' if module in jobs else 'shared module'} {module} imports job {target}")
+    return found
+
+
+def test_job_modules_never_import_each_other_and_no_shared_module_imports_a_job():
+    jobs = _jobs()
+    assert all((PACKAGE.parent / m.replace(".", "/")).with_suffix(".py").is_file() for m in jobs), jobs
+    violations = _job_imports(jobs, _modules())
+    assert not violations, "jobs that import another job (move the shared piece to a shared module):\n" + "\n".join(violations)
+
+
+def test_the_job_check_catches_a_job_importing_another(tmp_path):
+    bad = tmp_path / "sweep.py"
+    bad.write_text("def f():\n    from causalnav.experiments import simulate\n    from causalnav.experiments.reproduce import make_specs\n")
+    found = _job_imports(_jobs(), [("causalnav.experiments.sweep", bad), ("causalnav.experiments.sim_stages", bad)])
+    assert len(found) == 4 and "job causalnav.experiments.sweep imports job causalnav.experiments.simulate" in found[0]
+    assert "reproduce" in found[1] and all("shared module causalnav.experiments.sim_stages" in f for f in found[2:])
+
+
 def test_every_package_is_listed_for_the_wheel():
     import tomllib
 
