@@ -276,3 +276,17 @@ def test_a_viewer_address_that_is_wrong_or_silent_is_one_line_before_any_work(tm
     assert len(err) == 1 and f"--rerun-connect {address}" in err[0].replace("'", "")
     assert ("no rerun viewer listens" in err[0]) == (address.isdigit() and 0 < int(address) < 65536)
     assert not out.exists()  # refused before the job made its folder
+
+
+def test_the_recordings_viridis_table_is_matplotlibs_lookup():
+    # recording.py keeps viridis as an 8-bit table so that it need not import matplotlib; it must give
+    # matplotlib's colours exactly, at the bin edges, the ends, outside [0, 1] and at NaN.
+    import matplotlib
+
+    from causalnav.experiments.recording import _viridis
+
+    k = np.arange(257) / 256
+    x = np.concatenate([np.linspace(0.0, 1.0, 20_001), k, np.nextafter(k, -1), np.nextafter(k, 2), [np.nan, -1.0, 2.0]])
+    want = (np.asarray(matplotlib.colormaps["viridis"](np.clip(x, 0.0, 1.0)))[..., :3] * 255).astype(np.uint8)
+    assert np.array_equal(_viridis(x), want)
+    assert np.array_equal(_viridis(x.reshape(-1, 1)), want.reshape(-1, 1, 3))
