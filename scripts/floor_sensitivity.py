@@ -14,7 +14,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from causalnav.experiments.floor_sensitivity import mujoco_inputs, plot, sweep, tabular_inputs, write_csv
+from causalnav.experiments.floor_sensitivity import mujoco_inputs, sweep, tabular_inputs, write_csv
+from causalnav.experiments.plots import plot_floor_sensitivity
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     inputs += [mujoco_inputs(name, args.work / name) for name in args.mujoco]
     points = [pt for inp in inputs for pt in sweep(inp)]
     write_csv(args.csv, points)
-    plot(args.png, points, marks={"epsilon / A = 0.075": 0.075, "shipped demonstrator: 0.1": 0.1})
+    plot_floor_sensitivity(args.png, points, marks={"epsilon / A = 0.075": 0.075, "shipped demonstrator: 0.1": 0.1})
     print(f"{'scenario':18s} {'data':8s} {'f':>6s} {'V_lo':>9s} {'V_hi':>9s} {'width':>8s} {'vs f=0':>8s} {'V*':>9s}")
     for name in dict.fromkeys(pt.scenario for pt in points):
         pts = {round(pt.floor, 4): pt for pt in points if pt.scenario == name}

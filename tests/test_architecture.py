@@ -136,6 +136,16 @@ def test_the_job_check_catches_a_job_importing_another(tmp_path):
     assert "reproduce" in found[1] and all("shared module causalnav.experiments.sim_stages" in f for f in found[2:])
 
 
+def test_matplotlib_is_imported_in_plots_only():
+    # experiments/plots.py says so in its first line; every figure goes through it (and its atomic _save).
+    found = []
+    for module, path in _modules():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            found += [f"{path.relative_to(PACKAGE.parent)}:{node.lineno}" for n in names if n.split(".")[0] == "matplotlib"]
+    assert found and all(f.startswith("causalnav/experiments/plots.py:") for f in found), found
+
+
 def test_every_package_is_listed_for_the_wheel():
     import tomllib
 

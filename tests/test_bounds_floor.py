@@ -357,11 +357,12 @@ def test_the_shipped_floor_tightens_the_paper_scenarios_and_keeps_v_star(name):
 def test_the_sensitivity_sweep_writes_a_curve_that_reads_back(tmp_path):
     import csv
 
-    from causalnav.experiments.floor_sensitivity import plot, sweep, tabular_inputs, write_csv
+    from causalnav.experiments.floor_sensitivity import sweep, tabular_inputs, write_csv
+    from causalnav.experiments.plots import plot_floor_sensitivity
 
     points = sweep(tabular_inputs("paper-reward"), [0.0, 0.05, 0.1, 0.15])
     write_csv(tmp_path / "s.csv", points)
-    plot(tmp_path / "s.png", points, marks={"0.1": 0.1})
+    plot_floor_sensitivity(tmp_path / "s.png", points, marks={"0.1": 0.1})
     rows = list(csv.DictReader(open(tmp_path / "s.csv")))
     assert [r["feasible"] for r in rows] == ["1", "1", "1", "0"]  # the demonstrator's true floor is 0.1
     widths = [float(r["width"]) for r in rows[:3]]

@@ -33,6 +33,7 @@ from causalnav.errors import UserError
 from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of, run_dir
 from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
+from causalnav.experiments.plots import plot_datasize
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import ContextualMDP
 from causalnav.tabular.observational import empirical_joints
@@ -110,55 +111,6 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def plot(path: Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, title: str) -> None:
-    """Three panels against n (log scale): the start state's interval width (median over repeats) beside the
-    exact width; the interval's ends beside the exact ones; and the per-pair coverage (mean over repeats)."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from causalnav.atomicio import atomic_write_bytes
-
-    fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(14, 4.2))
-    colours = {"plug-in": "tab:orange", "finite-sample": "tab:blue"}
-    span = exact[1] - exact[0]
-    for kind, c in colours.items():
-        # Sizes at which a behaviour floor left some dataset without bounds use the others; none left: no point.
-        rs = [r for r in rows if r["kind"] == kind and not r.get("floor_contradicted")]
-        if not rs:
-            continue
-        ns = sorted({r["n"] for r in rs})
-        med = lambda key: [float(np.median([r[key] for r in rs if r["n"] == n])) for n in ns]  # noqa: E731
-        label = kind if kind == "plug-in" else f"finite-sample, delta = {rs[0]['delta']}"
-        ax0.plot(ns, med("width"), "o-", color=c, label=label)
-        ax1.plot(ns, med("V_hi"), "o-", color=c, label=f"{label}: V_hi")
-        ax1.plot(ns, med("V_lo"), "s--", color=c, label=f"{label}: V_lo")
-        ax2.plot(ns, [float(np.mean([r["coverage"] for r in rs if r["n"] == n])) for n in ns], "o-", color=c, label=label)
-    ax0.axhline(span, color="k", ls="--", lw=1, label=f"exact width {span:.2f}")
-    ax0.set(xscale="log", yscale="log", xlabel="records in the dataset", ylabel="V_hi(s0) - V_lo(s0)",
-            title="width of the value interval at the start state")
-    ax0.legend(fontsize=7)
-    for v in exact:
-        ax1.axhline(v, color="k", ls="--", lw=1)
-    ax1.plot([], [], "k--", label=f"exact [{exact[0]:.2f}, {exact[1]:.2f}]")
-    ax1.set(xscale="log", xlabel="records in the dataset", ylabel="V*(s0) bounds", title="its ends (y-axis clipped)",
-            ylim=(exact[0] - 1.5 * span, exact[1] + 1.5 * span))
-    ax1.legend(fontsize=6, loc="upper right")
-    ax2.set(xscale="log", ylim=(-0.02, 1.02), xlabel="records in the dataset", ylabel="fraction of (s, a) covering the truth",
-            title="coverage of the per-pair intervals")
-    ax2.axhline(1.0, color="0.5", lw=0.8)
-    ax2.legend(fontsize=7, loc="lower right")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("datasize", help="how much data do I need: bound width and coverage against dataset size (CSV and plot)",
                        description=__doc__.split("\n\n")[0])
@@ -207,7 +159,7 @@ def main(args: argparse.Namespace) -> int:
         rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta, seed=seed, progress=bar.update)
         bar.close()
         write_csv(out / "datasize.csv", rows)
-        plot(out / "datasize.png", rows, exact,
+        plot_datasize(out / "datasize.png", rows, exact,
              title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, independent samples)")
     for kind in ("plug-in", "finite-sample"):
         for n in sorted(args.sizes):

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from causalnav.agents import LEARNERS, comparisons
+from causalnav.atomicio import atomic_write_bytes
 from causalnav.experiments.scoring import cumulative_regret, mean_band, policy_is_optimal, ratio_rows
 
 #: Colours as in the paper: the baseline blue, the causal variant magenta; reference lines black, red, green.
@@ -172,12 +174,7 @@ def plot_comparison(
             labels.append(lab)
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8.5, frameon=False)
     fig.tight_layout(rect=(0, 0.09, 1, 1))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)  # appear whole or not at all, like every other result file
+    _save(fig, path, dpi=100)  # appear whole or not at all, like every other result file
     return path
 
 
@@ -206,16 +203,16 @@ def _draw_intervals(ax, intervals, *, label: str, colour, offset: float = 0.0) -
         ax.set_xticks(range(len(ticks)), ticks, rotation=30, fontsize=7)
 
 
-def _save(fig, path: str | Path) -> Path:
+def _save(fig, path: str | Path, *, dpi: int = 110) -> Path:
+    """Write the figure as a PNG through :func:`causalnav.atomicio.atomic_write_bytes` (whole or not at all), and close it."""
+    import io
+
     import matplotlib.pyplot as plt
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
-    tmp.replace(path)
-    return path
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 METRIC_LABELS = {
@@ -508,3 +505,107 @@ def plot_ratios(out: Path, key: str, S: dict[str, Any], *, title: str) -> Path |
     if not rows:
         return None
     return plot_regret_ratios(out / f"regret-ratios-{key}.png", {title: rows}, labels={m: s.label for m, s in LEARNERS.items()})
+
+
+def plot_datasize(path: str | Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, title: str) -> Path:
+    """Three panels against n (log scale): the start state's interval width (median over repeats) beside the
+    exact width; the interval's ends beside the exact ones; and the per-pair coverage (mean over repeats).
+
+    ``causalnav datasize``'s ``datasize.png``.
+
+    Args:
+        rows: :func:`causalnav.experiments.datasize.measure`'s rows (``kind``, ``n``, ``width``, ``V_lo``, ``V_hi``,
+            ``coverage``, ``delta``, ``floor_contradicted``).
+        exact: the exact interval ``(V_lo, V_hi)`` at the start state.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(14, 4.2))
+    colours = {"plug-in": "tab:orange", "finite-sample": "tab:blue"}
+    span = exact[1] - exact[0]
+    for kind, c in colours.items():
+        # Sizes at which a behaviour floor left some dataset without bounds use the others; none left: no point.
+        rs = [r for r in rows if r["kind"] == kind and not r.get("floor_contradicted")]
+        if not rs:
+            continue
+        ns = sorted({r["n"] for r in rs})
+        med = lambda key: [float(np.median([r[key] for r in rs if r["n"] == n])) for n in ns]  # noqa: E731
+        label = kind if kind == "plug-in" else f"finite-sample, delta = {rs[0]['delta']}"
+        ax0.plot(ns, med("width"), "o-", color=c, label=label)
+        ax1.plot(ns, med("V_hi"), "o-", color=c, label=f"{label}: V_hi")
+        ax1.plot(ns, med("V_lo"), "s--", color=c, label=f"{label}: V_lo")
+        ax2.plot(ns, [float(np.mean([r["coverage"] for r in rs if r["n"] == n])) for n in ns], "o-", color=c, label=label)
+    ax0.axhline(span, color="k", ls="--", lw=1, label=f"exact width {span:.2f}")
+    ax0.set(xscale="log", yscale="log", xlabel="records in the dataset", ylabel="V_hi(s0) - V_lo(s0)",
+            title="width of the value interval at the start state")
+    ax0.legend(fontsize=7)
+    for v in exact:
+        ax1.axhline(v, color="k", ls="--", lw=1)
+    ax1.plot([], [], "k--", label=f"exact [{exact[0]:.2f}, {exact[1]:.2f}]")
+    ax1.set(xscale="log", xlabel="records in the dataset", ylabel="V*(s0) bounds", title="its ends (y-axis clipped)",
+            ylim=(exact[0] - 1.5 * span, exact[1] + 1.5 * span))
+    ax1.legend(fontsize=6, loc="upper right")
+    ax2.set(xscale="log", ylim=(-0.02, 1.02), xlabel="records in the dataset", ylabel="fraction of (s, a) covering the truth",
+            title="coverage of the per-pair intervals")
+    ax2.axhline(1.0, color="0.5", lw=0.8)
+    ax2.legend(fontsize=7, loc="lower right")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path, dpi=100)
+
+
+def plot_floor_sensitivity(path: str | Path, points: Sequence[Any], *, marks: dict[str, float] | None = None) -> Path:
+    """Top: interval width against f, one line per scenario. Bottom: each scenario's interval with ``V*``.
+
+    Args:
+        points: :class:`causalnav.experiments.floor_sensitivity.FloorPoint` rows, any number of scenarios.
+        marks: label -> floor, drawn as dotted vertical lines with the width's change there.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(p.scenario for p in points))
+    fig = plt.figure(figsize=(3.2 * max(len(names), 2), 7.5), constrained_layout=True)
+    grid = fig.add_gridspec(2, len(names), height_ratios=[1.2, 1.0])
+    top = fig.add_subplot(grid[0, :])
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    marks = marks or {}
+    f_right = min(0.25, 1.2 * max(p.floor for p in points if p.feasible) + 0.005)
+    for i, name in enumerate(names):
+        pts = [p for p in points if p.scenario == name and p.feasible]
+        f = np.array([p.floor for p in pts])
+        width = np.array([p.width for p in pts])
+        label = f"{name} ({pts[0].data} data): {width[0]:.2f} at f = 0"
+        for x in marks.values():
+            at = np.flatnonzero(np.isclose(f, x))
+            if at.size:
+                label += f", {width[at[0]] / width[0] - 1:+.0%} at {x:g}"
+        top.plot(f, width, "-o", ms=2.5, color=colours[i % len(colours)], label=label)
+        refused = [p.floor for p in points if p.scenario == name and not p.feasible]
+        if refused:
+            top.plot([f[-1]], [width[-1]], "x", ms=8, color=colours[i % len(colours)])
+        ax = fig.add_subplot(grid[1, i])
+        ax.fill_between(f, [p.V_lo for p in pts], [p.V_hi for p in pts], color=colours[i % len(colours)], alpha=0.3, label="value interval")
+        ax.plot(f, [p.V_star for p in pts], "k--", lw=1, label="V*(s0)")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("behaviour floor f")
+        ax.set_xlim(0, f_right)
+        if i == 0:
+            ax.set_ylabel("V*(s0) bounds")
+            ax.legend(fontsize=7, loc="lower left")
+    for label, x in marks.items():
+        top.axvline(x, color="grey", ls=":", lw=1)
+        top.text(x, top.get_ylim()[1], label, rotation=90, va="top", ha="right", fontsize=7, color="grey")
+    top.set_xlabel("behaviour floor f (every pi(a | s, u) >= f)")
+    top.set_ylabel("width of the value interval at s0")
+    top.set_xlim(0, f_right)
+    top.set_ylim(bottom=0)
+    top.set_title("Width of the value interval at the start state against the assumed behaviour floor\n"
+                  "(x: the largest floor the data admit; a floor above the demonstrator's true one voids the guarantee)", fontsize=10)
+    top.legend(fontsize=8, loc="lower left")
+    return _save(fig, path, dpi=130)
