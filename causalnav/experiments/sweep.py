@@ -48,7 +48,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import math
 import re
 import sys
 import time
@@ -66,7 +65,7 @@ from causalnav.experiments.backends import Backend, run_tasks, session
 from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data, scenario_key
 from causalnav.experiments.plots import POOLED
 from causalnav.experiments.runfolder import claim_run_folder
-from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
+from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, mean_band, trial_metrics
 from causalnav.experiments.trials import FINGERPRINT_VERSION, MEASURE, SimEnvFactory, TabularEnvFactory, TrialSpec, run_trials
 from causalnav.tabular.model import ContextualMDP
 
@@ -635,15 +634,9 @@ class Interval:
 
 
 def mean_interval(xs: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
-    """``(mean, lo, hi)`` of the mean of ``xs`` with a two-sided Student-t interval at ``level``."""
-    from scipy.stats import t
-
-    a = np.asarray(xs, dtype=float)
-    m = float(a.mean())
-    if a.size < 2:
-        return m, m, m
-    half = float(t.ppf(0.5 + level / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
-    return m, m - half, m + half
+    """``(mean, lo, hi)`` of the mean of ``xs`` with a two-sided Student-t interval at ``level``: :func:`mean_band` of one column."""
+    m, lo, hi = mean_band(np.asarray(xs, dtype=float)[:, None], level)
+    return float(m[0]), float(lo[0]), float(hi[0])
 
 
 def metric_values(rows: Sequence[dict[str, Any]], metric: str) -> list[float]:
