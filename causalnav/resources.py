@@ -13,6 +13,9 @@ import importlib.resources
 import os
 from importlib.resources.abc import Traversable
 from pathlib import Path
+from typing import Literal
+
+from causalnav.configio import ConfigError
 
 _CHECKOUT = Path(__file__).resolve().parent.parent
 
@@ -76,6 +79,30 @@ def missing_file_hint(name_or_path: str | Path, names: list[str]) -> str:
     if not _is_bare(name_or_path) and stem in names:
         return f" (a path, so the shipped file of that name is not used: run it by its bare name, {stem})"
     return ""
+
+
+def resolve_shipped(name_or_path: str | Path, *, kind: Literal["config", "sweep"]) -> Path | Traversable:
+    """A file path as given, or the shipped run config or sweep file that a bare name means (``paper-reward``).
+
+    Args:
+        kind: ``"config"`` (a run config) or ``"sweep"`` (a ``sweep-*.toml`` file): which shipped names count.
+
+    Returns:
+        the :class:`pathlib.Path` given, or the shipped file as an ``importlib.resources`` file, which need not
+        be on disk (a zipped install): read it with ``read_text``, never through ``Path(str(...))``.
+
+    Raises:
+        ConfigError: neither exists; a path whose shipped namesake exists is told to use the bare name.
+    """
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    names = shipped_config_names() if kind == "config" else shipped_sweep_names()
+    shipped = shipped_by_name(name_or_path, names)
+    if shipped is not None:
+        return shipped
+    hint = missing_file_hint(name_or_path, names)
+    raise ConfigError(f"no {kind} file {name_or_path!s}" + (hint or f"; shipped {kind}s: {names}"))
 
 
 def mjcf_asset(name: str = "point_robot.xml") -> Traversable:

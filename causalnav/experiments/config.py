@@ -22,7 +22,7 @@ from causalnav.agents.hyper import QLearningHyper, UCBQHyper
 from causalnav.agents.registry import learner
 from causalnav.bounds.config import BoundsConfig
 from causalnav.configio import ConfigError, from_dict, load_toml, load_toml_text
-from causalnav.resources import missing_file_hint, shipped_by_name, shipped_config_names
+from causalnav.resources import resolve_shipped
 from causalnav.sim.config import MujocoConfig
 from causalnav.tabular.demonstrator import DemonstratorConfig
 from causalnav.tabular.scenario import ScenarioConfig
@@ -325,17 +325,16 @@ def resolve_config_path(name_or_path: str | Path):
     """A file path as given, or a shipped config by name (``paper-reward`` -> the shipped ``paper-reward.toml``).
 
     Returns:
-        a :class:`pathlib.Path` or, for a shipped config, an ``importlib.resources`` file.
+        a :class:`pathlib.Path` or, for a shipped config, an ``importlib.resources`` file
+        (:func:`causalnav.resources.resolve_shipped`).
     """
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    names = shipped_config_names()
-    shipped = shipped_by_name(name_or_path, names)
-    if shipped is not None:
-        return shipped
-    hint = missing_file_hint(name_or_path, names)
-    raise ConfigError(f"no config file {name_or_path!s}" + (hint or f"; shipped configs: {names}"))
+    return resolve_shipped(name_or_path, kind="config")
+
+
+def load_toml_file(path) -> dict:
+    """The TOML data of a resolved file: a :class:`pathlib.Path` through :func:`causalnav.configio.load_toml`, a shipped
+    ``importlib.resources`` file through its ``read_text``."""
+    return load_toml(path) if isinstance(path, Path) else load_toml_text(path.read_text(encoding="utf-8"), path.name)
 
 
 def config_beside(name: str, folder: Path | None) -> str | Path:
@@ -364,7 +363,7 @@ def load_config_data(name_or_path: str | Path, _seen: tuple = ()) -> tuple:
     if path in _seen:
         chain = " -> ".join(p.name for p in (*_seen, path))
         raise ConfigError(f"{path.name}: 'extends' forms a cycle ({chain})")
-    data = load_toml(path) if isinstance(path, Path) else load_toml_text(path.read_text(encoding="utf-8"), path.name)
+    data = load_toml_file(path)
     parent = data.pop("extends", None)
     if parent is None:
         return path, data

@@ -59,10 +59,10 @@ from typing import Any
 import numpy as np
 
 from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_text
-from causalnav.configio import ConfigError, from_dict, load_toml, to_dict
+from causalnav.configio import ConfigError, from_dict, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend, run_tasks, session
-from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data, scenario_key
+from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data, load_toml_file, scenario_key
 from causalnav.experiments.plots import POOLED
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, mean_band, trial_metrics
@@ -235,14 +235,15 @@ class GridPoint:
 class Sweep:
     """A loaded sweep: its file, settings, axes and every grid point (validated)."""
 
-    path: Path
+    path: Any
+    """The sweep file: a :class:`pathlib.Path`, or a shipped sweep's ``importlib.resources`` file."""
     config: SweepConfig
     axes: tuple[Axis, ...]
     points: tuple[GridPoint, ...]
 
     @property
     def name(self) -> str:
-        return config_name(self.path)
+        return config_name(self.path.name)
 
     def methods(self, point: GridPoint) -> tuple[str, ...]:
         return point.config.learning.methods
@@ -279,23 +280,19 @@ def _axes(sc: SweepConfig) -> list[Axis]:
     return axes
 
 
-def resolve_sweep_path(name_or_path: str | Path) -> Path:
+def resolve_sweep_path(name_or_path: str | Path):
     """A sweep file's path as given, or a shipped sweep by name (``sweep-wind-data``).
+
+    Returns:
+        a :class:`pathlib.Path` or, for a shipped sweep, an ``importlib.resources`` file
+        (:func:`causalnav.resources.resolve_shipped`).
 
     Raises:
         ConfigError: neither exists.
     """
-    from causalnav.resources import missing_file_hint, shipped_by_name, shipped_sweep_names
+    from causalnav.resources import resolve_shipped
 
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    names = shipped_sweep_names()
-    shipped = shipped_by_name(name_or_path, names)
-    if shipped is not None:
-        return Path(str(shipped))
-    hint = missing_file_hint(name_or_path, names)
-    raise ConfigError(f"no sweep file {name_or_path!s}" + (hint or f"; shipped sweeps: {names}"))
+    return resolve_shipped(name_or_path, kind="sweep")
 
 
 def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
@@ -310,7 +307,7 @@ def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
     """
     path = resolve_sweep_path(path)
     where = path.name
-    sc = from_dict(SweepConfig, load_toml(path), where=where)
+    sc = from_dict(SweepConfig, load_toml_file(path), where=where)
     if trials is not None:
         sc = dataclasses.replace(sc, trials=trials)
     try:
@@ -321,7 +318,7 @@ def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
     seen_ids: set[str] = set()
     for base in sc.configs:
         try:
-            base_path, base_data = load_config_data(config_beside(base, path.parent))
+            base_path, base_data = load_config_data(config_beside(base, path.parent if isinstance(path, Path) else None))
         except ConfigError as exc:
             raise ConfigError(f"{where}: configs: {exc}") from None
         for combo in itertools.product(*(range(len(a.values)) for a in axes)):
