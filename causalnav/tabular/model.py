@@ -20,13 +20,22 @@ _PROB_TOL = 1e-9
 
 
 def check_model_fields(model, *, n_contexts: int, n_states: int) -> None:
-    """The checks every contextual MDP shares, dense or on successor lists: ``rho``, ``start``, ``gamma``,
+    """The checks every contextual MDP shares, dense or on successor lists, once its shapes are checked: the kernel
+    (``model._kernel``, (U, S, A, S) or (U, S, A, K)) is a distribution, the reward law (``reward_probs``, the
+    kernel's shape plus (R,)) sums to one wherever the kernel is positive, then ``rho``, ``start``, ``gamma``,
     ``reward_values`` and ``timing``.
 
     Raises:
         ValueError: naming the field that is wrong.
     """
     U, S = n_contexts, n_states
+    kernel = model._kernel
+    sums = kernel.sum(-1)
+    if not np.allclose(sums, 1.0, atol=1e-8) or (kernel < -_PROB_TOL).any():
+        bad = np.argwhere(~np.isclose(sums, 1.0, atol=1e-8))
+        raise ValueError(f"P(. | s, a, u) must be a distribution; first bad (u, s, a): {bad[0].tolist() if len(bad) else 'negative entry'}")
+    if not np.allclose(model.reward_probs.sum(-1)[kernel > 0], 1.0, atol=1e-8):
+        raise ValueError("reward_probs must sum to one over reward values wherever P > 0")
     if model.rho.shape != (U,) or not np.isclose(model.rho.sum(), 1.0) or (model.rho < 0).any():
         raise ValueError(f"rho must be a distribution over {U} contexts, got {model.rho}")
     if model.start.shape != (S,) or not np.isclose(model.start.sum(), 1.0):
@@ -102,13 +111,6 @@ class ContextualMDP(ModelShape):
         R = self.reward_values.shape[0]
         if self.reward_probs.shape != (U, S, A, S, R):
             raise ValueError(f"reward_probs must have shape {(U, S, A, S, R)}, got {self.reward_probs.shape}")
-        if not np.allclose(self.P.sum(-1), 1.0, atol=1e-8) or (self.P < -_PROB_TOL).any():
-            bad = np.argwhere(~np.isclose(self.P.sum(-1), 1.0, atol=1e-8))
-            raise ValueError(f"P(. | s, a, u) must be a distribution; first bad (u, s, a): {bad[0].tolist() if len(bad) else 'negative entry'}")
-        reachable = self.P > 0
-        sums = self.reward_probs.sum(-1)
-        if not np.allclose(sums[reachable], 1.0, atol=1e-8):
-            raise ValueError("reward_probs must sum to one over reward values wherever P > 0")
         check_model_fields(self, n_contexts=U, n_states=S)
 
     @property

@@ -19,8 +19,6 @@ import scipy.sparse.linalg as spla
 
 from causalnav.tabular.model import ContextTiming, ContextualMDP, ModelShape, Solution, check_model_fields
 
-_PROB_TOL = 1e-9
-
 
 @dataclass(frozen=True)
 class SparseContextualMDP(ModelShape):
@@ -54,13 +52,6 @@ class SparseContextualMDP(ModelShape):
         R = self.reward_values.shape[0]
         if self.reward_probs.shape != (U, S, A, K, R):
             raise ValueError(f"reward_probs must have shape {(U, S, A, K, R)}, got {self.reward_probs.shape}")
-        sums = self.probs.sum(-1)
-        if not np.allclose(sums, 1.0, atol=1e-8) or (self.probs < -_PROB_TOL).any():
-            bad = np.argwhere(~np.isclose(sums, 1.0, atol=1e-8))
-            raise ValueError(f"P(. | s, a, u) must be a distribution; first bad (u, s, a): {bad[0].tolist() if len(bad) else 'negative entry'}")
-        reachable = self.probs > 0
-        if not np.allclose(self.reward_probs.sum(-1)[reachable], 1.0, atol=1e-8):
-            raise ValueError("reward_probs must sum to one over reward values wherever P > 0")
         check_model_fields(self, n_contexts=U, n_states=S)
 
     @property
