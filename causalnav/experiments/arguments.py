@@ -1,4 +1,4 @@
-"""Command-line pieces every job shares: how a config is named, the learning flags, and the run folder.
+"""Command-line pieces every job shares: how a config is named, the learning flags, the run folder and the progress bar.
 
 Each job module (``tables``, ``datasets``, ``reproduce``, ``simulate``) registers its own
 subcommand with these, so every subcommand takes its config the same way: as
@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -135,3 +136,10 @@ def behaviour_floor_override(config, text: str):
         return dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=floor))
     except ValueError as exc:
         raise UserError(f"--behaviour-floor {text}: {exc}") from None
+
+
+def progress_bar(desc: str, total: int, *, show: bool, unit: str = "it", initial: int = 0):
+    """The jobs' progress bar: a tqdm bar on stderr (stdout stays for results), as wide as the terminal, hidden unless ``show``."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, unit=unit, disable=not show, file=sys.stderr, dynamic_ncols=True)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,7 @@ from causalnav.atomicio import atomic_write_text
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
-from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of, run_dir
+from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of, progress_bar, run_dir
 from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.plots import plot_datasize
@@ -131,8 +130,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     (name,) = configs_of(args)
     if not 0.0 < args.delta < 1.0:
         raise UserError(f"--delta must lie in (0, 1), got {args.delta}")
@@ -155,7 +152,7 @@ def main(args: argparse.Namespace) -> int:
         claim_run_folder(out, command="datasize", studies=[config_name(name)],
                          inputs={"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats,
                                  "delta": args.delta, "seed": seed})
-        bar = tqdm(total=len(args.sizes) * args.repeats, desc="datasize", unit="dataset", disable=args.no_progress, file=sys.stderr)
+        bar = progress_bar("datasize", len(args.sizes) * args.repeats, show=not args.no_progress, unit="dataset")
         rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta, seed=seed, progress=bar.update)
         bar.close()
         write_csv(out / "datasize.csv", rows)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ import numpy as np
 
 from causalnav.atomicio import atomic_save_npz, atomic_write_json
 from causalnav.configio import ConfigError, to_dict
+from causalnav.experiments.arguments import progress_bar
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig
 from causalnav.experiments.trials import load_finished
@@ -41,12 +41,6 @@ def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
     for a in arrays:
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
     return h.hexdigest()[:20]
-
-
-def _bar(desc: str, total: int, show: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, disable=not show, file=sys.stderr, dynamic_ncols=True)
 
 
 def check_sim_config(cfg: RunConfig, name: str) -> None:
@@ -107,7 +101,7 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
         counts = z["counts"]
         return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]), fp)
     t = time.perf_counter()
-    bar = _bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show_progress)
+    bar = progress_bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show=show_progress)
     lm = estimate_lifted_model(world.task, world.stepper, rollouts=rollouts, rng=np.random.default_rng([cfg.seed, STAGE_MC]),
                                progress=lambda d, n: bar.update())
     bar.close()
@@ -149,7 +143,8 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     if ds_path.is_file() and meta.get("fingerprint") == fp:
         return Demonstrations(ds_path, policy, meta, None, fp)
     t = time.perf_counter()
-    bar = _bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1, show_progress)
+    bar = progress_bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1,
+                       show=show_progress)
     collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
                                        mode=b.collection, rng=np.random.default_rng([cfg.seed, STAGE_DEMO]),
                                        record_paths=recording_candidates(cfg), progress=lambda d, n: bar.update())

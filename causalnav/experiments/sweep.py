@@ -49,7 +49,6 @@ import hashlib
 import itertools
 import json
 import re
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -478,7 +477,7 @@ def load_point(path: Path, fingerprint: str) -> PointResult | None:
 
 def prepare_points(sweep: Sweep, out: Path, *, backend: Backend, show_progress: bool) -> list[PointResult]:
     """Stage 1 for every point, reusing the cached ones; each finished point is written at once."""
-    from tqdm import tqdm
+    from causalnav.experiments.arguments import progress_bar
 
     results: list[PointResult | None] = []
     todo: list[int] = []
@@ -496,8 +495,8 @@ def prepare_points(sweep: Sweep, out: Path, *, backend: Backend, show_progress: 
         results[i] = res
         save_point(out / "points" / sweep.points[i].id / "point.npz", prints[i], res)
 
-    bar = tqdm(total=len(sweep.points), initial=len(sweep.points) - len(todo), desc="sweep: bounds per point", unit="point",
-               disable=not show_progress, file=sys.stderr, dynamic_ncols=True)
+    bar = progress_bar("sweep: bounds per point", len(sweep.points), show=show_progress, unit="point",
+                       initial=len(sweep.points) - len(todo))
     try:
         items = [(sweep.points[i].describe(), sweep.points[i].config) for i in todo]
         run_tasks(prepare_labelled_point, items, backend=backend, on_result=finished, progress=bar.update)

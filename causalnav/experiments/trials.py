@@ -252,7 +252,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
         on_trial: called in this process with each trial's spec and result, once its file is
             written (the trials found finished first, in order); a live view's hook.
     """
-    from tqdm import tqdm
+    from causalnav.experiments.arguments import progress_bar
 
     trial_fn = trial_fn or run_trial
     backend = backend or Backend("local", workers=workers)
@@ -271,8 +271,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
         # Say it: a resumed run whose inputs (or causalnav's trial format) changed starts those trials over.
         print(f"{desc}: {stale} trial file(s) in the run folder were computed from other inputs, by an older causalnav "
               f"(trial format {FINGERPRINT_VERSION} now) or are unreadable; they are recomputed", file=sys.stderr)
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="trial", disable=not show_progress,
-               file=sys.stderr, dynamic_ncols=True)
+    bar = progress_bar(desc, len(specs), show=show_progress, unit="trial", initial=len(specs) - len(todo))
     if on_trial is not None:
         for i, res in enumerate(results):
             if res is not None:
