@@ -31,16 +31,16 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "transition lower bound: wrong support test": (
         "causalnav/bounds/causal.py", "single = mask.sum(axis=1) == 1", "single = mask.sum(axis=1) >= 1", BOUNDS_TESTS),
     "Clopper-Pearson: wrong side for the complement": (
-        "causalnav/bounds/causal.py", "other_lo, _ = _clopper_pearson(count_other, n, level)",
-        "_, other_lo = _clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
+        "causalnav/bounds/causal.py", "other_lo, _ = clopper_pearson(count_other, n, level)",
+        "_, other_lo = clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
     "finite-sample split over states dropped": (
-        "causalnav/bounds/intervals.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
+        "causalnav/bounds/causal.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
     "Hoeffding level not split over actions": (
         "causalnav/bounds/causal.py", "delta / (2 * joint.shape[0])", "delta / 2", BOUNDS_TESTS),
     # The pipeline's reward bounds are batched over states since issue 10: the same bug there.
     "Hoeffding level not split over actions (batched pipeline)": (
-        "causalnav/bounds/batched.py", "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
-        "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
+        "causalnav/bounds/batched.py", "hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
+        "hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
     # This session's code: the bounds' max-min policy, the safe report, the start axis's range.
     "max-min policy read from the upper bounds": (
         "causalnav/bounds/value.py", "return np.argmax(Q_lo, axis=1).astype(np.int64)",

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from causalnav.bounds.causal import _TOL, _check_finite_sample, _clopper_pearson, _hoeffding
+from causalnav.bounds.causal import MASS_TOL, check_finite_sample, clopper_pearson, hoeffding, per_state_level
 
 
 def _fold(op, x: np.ndarray) -> np.ndarray:
@@ -36,11 +36,11 @@ def _check_joints(joint: np.ndarray, name: str, valid: np.ndarray | None) -> np.
     joint = np.asarray(joint, dtype=float)
     if joint.ndim != 3:
         raise ValueError(f"{name} must have shape (S, A, Y), got {joint.shape}")
-    if not np.isfinite(joint).all() or (joint < -_TOL).any():
-        s = int(np.argwhere(~np.isfinite(joint) | (joint < -_TOL))[0, 0])
+    if not np.isfinite(joint).all() or (joint < -MASS_TOL).any():
+        s = int(np.argwhere(~np.isfinite(joint) | (joint < -MASS_TOL))[0, 0])
         raise ValueError(f"{name} at state {s} must be finite and non-negative")
-    if valid is not None and (np.abs(joint) > _TOL)[~np.broadcast_to(valid[:, None, :], joint.shape)].any():
-        s = int(np.argwhere((np.abs(joint) > _TOL) & ~valid[:, None, :])[0, 0])
+    if valid is not None and (np.abs(joint) > MASS_TOL)[~np.broadcast_to(valid[:, None, :], joint.shape)].any():
+        s = int(np.argwhere((np.abs(joint) > MASS_TOL) & ~valid[:, None, :])[0, 0])
         raise ValueError(f"{name} at state {s} puts mass on a padding slot (valid is false there)")
     total = _fold(np.add, _fold(np.add, joint))
     bad = np.abs(total - 1.0) > 1e-6
@@ -59,7 +59,7 @@ def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> n
     if isinstance(support, str):
         if support != "observed":
             raise ValueError(f"support must be None, 'observed' or a boolean mask, got {support!r}")
-        mask = (joint > _TOL) & alphabet
+        mask = (joint > MASS_TOL) & alphabet
         unseen = ~_fold(np.logical_or, mask)
         mask = np.where(unseen[:, :, None], alphabet, mask)
         return mask
@@ -126,10 +126,10 @@ def reward_bounds_all(
     lo = mean + (1.0 - p_a) * v_min
     hi = mean + (1.0 - p_a) * v_max
     if delta is not None:
-        _check_finite_sample(n, delta)
+        check_finite_sample(n, delta)
         counts = _per_state(n, S)
         seen = counts > 0
-        radius = _hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
+        radius = hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
         lo = np.where(seen[:, None], lo - radius, v_min)
         hi = np.where(seen[:, None], hi + radius, v_max)
     lo = _clip(lo, v_min, v_max)
@@ -174,7 +174,7 @@ def transition_bounds_all(
         lo = joint + (1.0 - p_a) * single
         hi = joint + (1.0 - p_a) * mask
     else:
-        _check_finite_sample(n, delta)
+        check_finite_sample(n, delta)
         counts = _per_state(n, S)
         seen = counts > 0
         n_endpoints = 2 * _fold(np.add, _fold(np.add, mask.astype(np.int64)))
@@ -182,8 +182,8 @@ def transition_bounds_all(
         nn = np.maximum(counts, 1)[:, None, None]
         count_ak = np.rint(joint * nn)
         count_other = np.rint((p_a - joint) * nn)
-        lo_mass, _ = _clopper_pearson(count_ak, nn, level)
-        other_lo, _ = _clopper_pearson(count_other, nn, level)
+        lo_mass, _ = clopper_pearson(count_ak, nn, level)
+        other_lo, _ = clopper_pearson(count_other, nn, level)
         lo = np.where(single, 1.0, lo_mass)
         hi = np.where(mask, 1.0 - other_lo, 0.0)
         lo = np.where(seen[:, None, None], lo, single.astype(float))
@@ -293,7 +293,7 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         if widen_at is not None:
             wide = np.asarray(widen_at, dtype=bool)
             mask[wide] = (near_slot[wide] | seen_out[wide].any(axis=1))[:, None, :]
-    per_state_delta = delta / (2 * S) if finite else None
+    per_state_delta = per_state_level(delta, S) if finite else None
     # States with records at once; a state without any gets the natural interval, as in model_intervals.
     v = np.flatnonzero(data.counts > 0) if data.counts is not None else np.arange(S)
     n = data.counts[v].astype(int) if data.counts is not None else None

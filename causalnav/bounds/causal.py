@@ -51,7 +51,7 @@ import numpy as np
 
 Support = None | Literal["observed"] | np.ndarray
 
-_TOL = 1e-12
+MASS_TOL = 1e-12  # mass within this of zero is float noise: no observed outcome, and no negative entry
 
 
 def resolve_support(joint: np.ndarray, support: Support) -> np.ndarray:
@@ -65,7 +65,7 @@ def resolve_support(joint: np.ndarray, support: Support) -> np.ndarray:
     if isinstance(support, str):
         if support != "observed":
             raise ValueError(f"support must be None, 'observed' or a boolean mask, got {support!r}")
-        mask = joint > _TOL
+        mask = joint > MASS_TOL
         mask[~mask.any(axis=1)] = True
         return mask
     mask = np.asarray(support, dtype=bool)
@@ -78,11 +78,16 @@ def resolve_support(joint: np.ndarray, support: Support) -> np.ndarray:
     return mask
 
 
-def _check_joint(joint: np.ndarray, name: str) -> np.ndarray:
+def check_joint(joint: np.ndarray, name: str) -> np.ndarray:
+    """One state's observed joint, shape (A, Y), as floats clipped at 0.
+
+    Raises:
+        ValueError: naming ``name``, if it is not 2-D, not finite, negative, or does not sum to one.
+    """
     joint = np.asarray(joint, dtype=float)
     if joint.ndim != 2:
         raise ValueError(f"{name} must have shape (A, Y), got {joint.shape}")
-    if not np.isfinite(joint).all() or (joint < -_TOL).any():
+    if not np.isfinite(joint).all() or (joint < -MASS_TOL).any():
         raise ValueError(f"{name} must be finite and non-negative")
     total = joint.sum()
     if abs(total - 1.0) > 1e-6:
@@ -90,14 +95,15 @@ def _check_joint(joint: np.ndarray, name: str) -> np.ndarray:
     return np.clip(joint, 0.0, None)
 
 
-def _check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> None:
+def check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> None:
+    """Raise a ValueError naming ``name`` if the joint (A, Y) has observed mass where the support mask (A, Y) allows none."""
     outside = (joint > 1e-9) & ~mask
     if outside.any():
         a, y = np.argwhere(outside)[0]
         raise ValueError(f"{name}: outcome {y} has observed mass {joint[a, y]:.3g} under action index {a} but the support excludes it")
 
 
-def _check_finite_sample(n, delta: float) -> None:
+def check_finite_sample(n, delta: float) -> None:
     """The arguments of finite-sample bounds: a sample count must come with ``delta``, and ``delta`` lies in (0, 1)."""
     if n is None:
         raise ValueError("finite-sample bounds need the sample count n together with delta")
@@ -105,8 +111,18 @@ def _check_finite_sample(n, delta: float) -> None:
         raise ValueError(f"delta must lie in (0, 1), got {delta}")
 
 
-def _hoeffding(n: int, width: np.ndarray, level: float) -> np.ndarray:
+def hoeffding(n: int, width: np.ndarray, level: float) -> np.ndarray:
+    """Hoeffding's one-sided radius of a mean of ``n`` draws in a range of ``width``, at confidence ``1 - level``."""
     return width * np.sqrt(np.log(1.0 / level) / (2.0 * n))
+
+
+def per_state_level(delta: float, n_states: int) -> float:
+    """The finite-sample level of one state's reward (or transition) bounds: ``delta / (2 S)``.
+
+    All reward and transition bounds at all ``S`` states then hold together with
+    probability at least ``1 - delta`` (a union bound over ``2 S`` families).
+    """
+    return delta / (2 * n_states)
 
 
 def reward_bounds(
@@ -136,12 +152,12 @@ def reward_bounds(
     Raises:
         causalnav.bounds.floor.InfeasibleFloorError: the data contradict the floor.
     """
-    joint = _check_joint(joint, "reward joint")
+    joint = check_joint(joint, "reward joint")
     values = np.asarray(values, dtype=float)
     if values.shape != (joint.shape[1],):
         raise ValueError(f"values must have shape ({joint.shape[1]},), got {values.shape}")
     mask = resolve_support(joint, support)
-    _check_outside_support(joint, mask, "reward joint")
+    check_outside_support(joint, mask, "reward joint")
     if behaviour_floor != 0.0:
         from causalnav.bounds.floor import floor_reward_bounds
 
@@ -152,18 +168,18 @@ def reward_bounds(
     lo = joint @ values + (1.0 - p_a) * v_min
     hi = joint @ values + (1.0 - p_a) * v_max
     if delta is not None:
-        _check_finite_sample(n, delta)
+        check_finite_sample(n, delta)
         if n <= 0:
             lo, hi = v_min.copy(), v_max.copy()
         else:
-            radius = _hoeffding(n, v_max - v_min, delta / (2 * joint.shape[0]))
+            radius = hoeffding(n, v_max - v_min, delta / (2 * joint.shape[0]))
             lo, hi = lo - radius, hi + radius
     lo = np.clip(lo, v_min, v_max)
     hi = np.clip(hi, v_min, v_max)
     return lo, np.maximum(hi, lo)
 
 
-def _clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, np.ndarray]:
+def clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, np.ndarray]:
     """One-sided Clopper-Pearson bounds of a Bernoulli mean, each at confidence ``1 - level``."""
     from scipy import stats  # scipy.stats costs a third of a second at import; only finite-sample bounds need it
 
@@ -191,10 +207,10 @@ def transition_bounds(
     Returns:
         ``(lo, hi)``, each shape (A, K); outside the support both are 0.
     """
-    joint = _check_joint(joint, "transition joint")
+    joint = check_joint(joint, "transition joint")
     A, K = joint.shape
     mask = resolve_support(joint, support)
-    _check_outside_support(joint, mask, "transition joint")
+    check_outside_support(joint, mask, "transition joint")
     if behaviour_floor != 0.0:
         from causalnav.bounds.floor import floor_transition_bounds
 
@@ -205,7 +221,7 @@ def transition_bounds(
         lo = joint + (1.0 - p_a) * (single[:, None] & mask)
         hi = joint + (1.0 - p_a) * mask
     else:
-        _check_finite_sample(n, delta)
+        check_finite_sample(n, delta)
         if n <= 0:
             lo = (single[:, None] & mask).astype(float)
             hi = mask.astype(float)
@@ -215,8 +231,8 @@ def transition_bounds(
             count_ak = np.rint(joint * n)
             count_other = np.rint((p_a - joint) * n)  # records with A = a and S' != k
             # lo endpoint is the mean of 1{A=a, S'=k}; hi endpoint is 1 - mean of 1{A=a, S'!=k}.
-            lo_mass, _ = _clopper_pearson(count_ak, n, level)
-            other_lo, _ = _clopper_pearson(count_other, n, level)
+            lo_mass, _ = clopper_pearson(count_ak, n, level)
+            other_lo, _ = clopper_pearson(count_other, n, level)
             # A single allowed outcome takes all of do(a)'s mass.
             lo = np.where(single[:, None] & mask, 1.0, lo_mass)
             hi = np.where(mask, 1.0 - other_lo, 0.0)

@@ -69,12 +69,12 @@ import itertools
 
 import numpy as np
 
-from causalnav.bounds.causal import _check_finite_sample
+from causalnav.bounds.causal import check_finite_sample, clopper_pearson
 
 #: Cap on the number of latent types of the reference LP (per state).
 MAX_TYPES = 50_000
 
-_TOL = 1e-9
+MASS_TOL = 1e-9
 
 
 class InfeasibleFloorError(ValueError):
@@ -118,12 +118,6 @@ def check_behaviour_floor(behaviour_floor: float, n_actions: int) -> float:
     return min(f, 1.0 / n_actions)
 
 
-def _clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, np.ndarray]:
-    from causalnav.bounds.causal import _clopper_pearson
-
-    return _clopper_pearson(k, n, level)
-
-
 def _where(state, a: int) -> str:
     if a < 0:
         return f"state {state}" if state is not None else "this state"
@@ -152,12 +146,12 @@ def joint_box(
     if delta is None:
         box = np.where(mask, joint, 0.0)
         return box, box.copy()
-    _check_finite_sample(n, delta)
+    check_finite_sample(n, delta)
     counts = np.asarray(n, dtype=np.int64)[..., None, None]
     seen = counts > 0
     trials = np.maximum(counts, 1)
     level = delta / (2 * np.maximum(mask.sum(axis=(-2, -1), keepdims=True), 1))
-    L, U = _clopper_pearson(np.rint(joint * trials), trials, level)
+    L, U = clopper_pearson(np.rint(joint * trials), trials, level)
     return np.where(mask & seen, L, 0.0), np.where(mask, np.where(seen, U, 1.0), 0.0)
 
 
@@ -201,8 +195,8 @@ def interventional_box(
     if not finite:  # plug-in frequencies from sampled records: a rare action may simply not have been seen yet
         advice += ", or, for records sampled from the demonstrator, ask for finite-sample bounds (bounds.delta)"
     # Of several actions that contradict the floor, the one furthest past it is named: it sets f_max.
-    below = np.flatnonzero(p_hi < f - _TOL)
-    above = np.flatnonzero(p_lo > c + _TOL)
+    below = np.flatnonzero(p_hi < f - MASS_TOL)
+    above = np.flatnonzero(p_lo > c + MASS_TOL)
     if below.size or above.size:
         if below.size:
             a = int(below[np.argmin(p_hi[below])])
@@ -439,12 +433,12 @@ def type_lp_reward_bounds(
     Returns:
         ``(lo, hi)``, each shape (A,).
     """
-    from causalnav.bounds.causal import _check_joint, _check_outside_support, resolve_support
+    from causalnav.bounds.causal import check_joint, check_outside_support, resolve_support
 
-    joint = _check_joint(joint, "reward joint")
+    joint = check_joint(joint, "reward joint")
     values = np.asarray(values, dtype=float)
     mask = resolve_support(joint, support)
-    _check_outside_support(joint, mask, "reward joint")
+    check_outside_support(joint, mask, "reward joint")
     f = check_behaviour_floor(behaviour_floor, joint.shape[0])
     L, U = box if box is not None else (np.where(mask, joint, 0.0),) * 2
     if f > 0:
@@ -474,11 +468,11 @@ def type_lp_transition_bounds(
     Returns:
         ``(lo, hi)``, each shape (A, K); 0 outside the support.
     """
-    from causalnav.bounds.causal import _check_joint, _check_outside_support, resolve_support
+    from causalnav.bounds.causal import check_joint, check_outside_support, resolve_support
 
-    joint = _check_joint(joint, "transition joint")
+    joint = check_joint(joint, "transition joint")
     mask = resolve_support(joint, support)
-    _check_outside_support(joint, mask, "transition joint")
+    check_outside_support(joint, mask, "transition joint")
     f = check_behaviour_floor(behaviour_floor, joint.shape[0])
     L, U = box if box is not None else (np.where(mask, joint, 0.0),) * 2
     if f > 0:

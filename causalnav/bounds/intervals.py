@@ -27,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 
-from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.bounds.causal import per_state_level, reward_bounds, transition_bounds
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.tabular.observational import ObservationalData
 
@@ -69,15 +69,6 @@ class ReachableSupport:
         r = self.reachable
         dense = np.asarray(r.toarray() if hasattr(r, "toarray") else r, dtype=bool)
         return transition_support_mask(data, support=support, reachable=dense, widen_at=self.widen_at)
-
-
-def per_state_level(delta: float, n_states: int) -> float:
-    """The finite-sample level of one state's reward (or transition) bounds: ``delta / (2 S)``.
-
-    All reward and transition bounds at all ``S`` states then hold together with
-    probability at least ``1 - delta`` (a union bound over ``2 S`` families).
-    """
-    return delta / (2 * n_states)
 
 
 def transition_support_mask(

@@ -24,7 +24,7 @@ from collections.abc import Iterator, Mapping
 
 import numpy as np
 
-from causalnav.bounds.causal import Support, _check_joint, _check_outside_support, resolve_support
+from causalnav.bounds.causal import Support, check_joint, check_outside_support, resolve_support
 
 MAX_MAPPINGS = 200_000
 
@@ -143,10 +143,10 @@ def lp_reward_bounds(
     Raises:
         InfeasiblePriorError: a prior that contradicts the data, naming state and action.
     """
-    joint = _check_joint(joint, "reward joint")
+    joint = check_joint(joint, "reward joint")
     values = np.asarray(values, dtype=float)
     mask = resolve_support(joint, support)
-    _check_outside_support(joint, mask, "reward joint")
+    check_outside_support(joint, mask, "reward joint")
     priors = dict(priors or {})
     _check_prior(joint, mask, priors, state, "r")
     lp = _ResponseLP(joint, mask, priors, state, "r")
@@ -173,9 +173,9 @@ def lp_transition_bounds(
     Returns:
         ``(lo, hi)``, shape (A, K); 0 outside the support.
     """
-    joint = _check_joint(joint, "transition joint")
+    joint = check_joint(joint, "transition joint")
     mask = resolve_support(joint, support)
-    _check_outside_support(joint, mask, "transition joint")
+    check_outside_support(joint, mask, "transition joint")
     priors = dict(priors or {})
     _check_prior(joint, mask, priors, state, "s'")
     lp = _ResponseLP(joint, mask, priors, state, "s'")
