@@ -66,7 +66,8 @@ LEARNERS: dict[str, LearnerSpec] = {
         LearnerSpec("cbc_q", CBCQLearning, QLearningHyper, "q", "q", "CBC-Q"),
         LearnerSpec("ucb_q", UCBQLearning, UCBQHyper, "ucb", None, "UCB-Q"),
         LearnerSpec("cb_ucb_q", CBUCBQLearning, UCBQHyper, "ucb", "ucb_q", "CB-UCB-Q"),
-        # Issue 9, section 3: the same bounds, used beyond clipping (causalnav.agents.bound_learners).
+        # The same causal bounds used beyond the paper's clipping (action elimination, optimism, shaping;
+        # causalnav.agents.bound_learners), each compared against the context-blind baseline of its family.
         LearnerSpec("cbe_q", CBEQLearning, QLearningHyper, "q", "q", "CBE-Q"),
         LearnerSpec("cbe_ucb_q", CBEUCBQLearning, UCBQHyper, "ucb", "ucb_q", "CBE-UCB-Q"),
         LearnerSpec("bo_ucb_q", BOUCBQLearning, UCBQHyper, "ucb", "ucb_q", "BO-UCB-Q"),

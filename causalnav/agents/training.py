@@ -12,7 +12,7 @@ from causalnav.agents.bound_check import Contradiction, stamp_episodes
 
 
 class Agent(Protocol):
-    """What :func:`train` needs from a learner (all four tabular learners provide it)."""
+    """What :func:`train` needs from a learner (every learner in :data:`causalnav.agents.registry.LEARNERS` provides it)."""
 
     name: str
 
@@ -158,7 +158,14 @@ def train(
 
 
 def cached_policy_evaluator(evaluate: Callable[[np.ndarray], float]) -> Callable[[np.ndarray], float]:
-    """Wrap an exact policy evaluator with a cache keyed by the policy (greedy policies repeat across episodes)."""
+    """Wrap an exact policy evaluator with a cache keyed by the policy (greedy policies repeat across episodes).
+
+    Args:
+        evaluate: a deterministic policy, shape (S,) int (an action per state), to its true value.
+
+    Returns:
+        the same function of a policy (S,), evaluating each distinct policy once.
+    """
     cache: dict[bytes, float] = {}
 
     def cached(policy: np.ndarray) -> float:

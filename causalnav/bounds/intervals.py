@@ -90,6 +90,12 @@ def transition_support_mask(
             context (wind cells): there every reachable state is allowed for every action,
             plus anything seen at the state, since the data may not have shown every
             outcome yet. None: nowhere.
+
+    Returns:
+        shape (S, A, S) bool, ``mask[s, a, s2]``: ``s2`` is allowed under ``do(a)`` at ``s``.
+
+    Raises:
+        ValueError: ``reachable`` is not (S, S).
     """
     S, A, _ = data.transition_joint.shape
     reachable = np.asarray(reachable, dtype=bool)
@@ -136,6 +142,11 @@ def model_intervals(
             (the only form a sparse joint takes); needs ``method = "closed_form"``.
         behaviour_floor: known ``f <= pi(a | s, u)`` for every state, action and context
             (:mod:`causalnav.bounds.floor`); with ``method = "lp"`` the response-type LP.
+
+    Returns:
+        :class:`ModelIntervals` with ``r_lo, r_hi`` of shape (S, A) and ``p_lo, p_hi`` of shape
+        (S, A, S); for a sparse (large-arena) joint, ``p_lo`` and ``p_hi`` are one
+        :class:`~causalnav.bounds.value.SuccessorIntervals` on successor lists.
 
     Raises:
         ValueError: an unknown method, the LP with ``delta`` or with a support mask, or
@@ -239,7 +250,15 @@ def model_intervals(
 
 
 def unobserved_pairs(data: ObservationalData, terminal: np.ndarray | None = None) -> np.ndarray:
-    """The non-terminal pairs ``(s, a)`` with no record, shape (S, A) bool: their bounds are the natural intervals."""
+    """The non-terminal pairs ``(s, a)`` with no record: their bounds are the natural intervals.
+
+    Args:
+        data: the observational joints (and, for sampled data, the per-state record counts).
+        terminal: shape (S,) bool, absorbing states, never reported; None: none.
+
+    Returns:
+        shape (S, A) bool, true where ``(s, a)`` has no record and ``s`` is not terminal.
+    """
     seen = data.action_probs() > 0
     if data.counts is not None:
         seen &= (data.counts > 0)[:, None]

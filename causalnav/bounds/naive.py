@@ -75,7 +75,17 @@ class NaiveBaseline:
 
 
 def naive_baseline(data: ObservationalData, model: ContextualMDP, terminal: np.ndarray | None = None) -> NaiveBaseline:
-    """Plan on :func:`naive_model` and evaluate the plan in the true ``model`` (under its context timing)."""
+    """Plan on :func:`naive_model` and evaluate the plan in the true ``model`` (under its context timing).
+
+    Args:
+        data: the observational joints of ``model``'s states and actions.
+        model: the true contextual MDP (S states, A actions) the plan is evaluated in.
+        terminal: shape (S,) bool, absorbing states (reward 0, a self-loop), as in :func:`naive_model`; None: none.
+
+    Returns:
+        the naive model's values ``V`` (S,), its greedy policy (S,) int, and that policy's true
+        value ``true_return`` (S,) in ``model``.
+    """
     P_hat, r_hat = naive_model(data, terminal)
     sol = value_iteration(P_hat, r_hat, model.gamma)
     return NaiveBaseline(V=sol.V, policy=sol.policy, true_return=policy_value(model, sol.policy))

@@ -118,7 +118,21 @@ def paper_value_bounds(
     gamma: float,
     target_weight: float = 100.0,
 ) -> PaperValueBounds:
-    """The paper's pipeline: Theorem 1 state bounds, then Appendix B action bounds."""
+    """The paper's pipeline: Theorem 1 state bounds, then Appendix B action bounds.
+
+    Args:
+        exact: the exact value bounds (``V_lo``, ``V_hi`` of shape (S,)) that Theorem 1 loosens.
+        r_lo, r_hi: reward bounds, shape (S, A).
+        p_lo, p_hi: transition bounds, either dense arrays of shape (S, A, S), scipy sparse
+            matrices of shape (S * A, S) (row ``s * A + a``), or one
+            :class:`~causalnav.bounds.value.SuccessorIntervals` passed as both (a large arena).
+        reward_min, reward_max: uniform reward bounds ``R_min``, ``R_max``.
+        gamma: discount factor in (0, 1).
+        target_weight: Theorem 1's ``c(s)`` for the state being bounded.
+
+    Returns:
+        ``V_lo, V_hi`` of shape (S,) and ``Q_lo, Q_hi`` of shape (S, A).
+    """
     V_lo, V_hi = theorem1_bounds(exact, reward_min=reward_min, reward_max=reward_max, gamma=gamma, target_weight=target_weight)
     Q_lo, Q_hi = appendix_b_q_bounds(r_lo, r_hi, p_lo, p_hi, V_lo, V_hi, gamma)
     return PaperValueBounds(V_lo=V_lo, V_hi=V_hi, Q_lo=Q_lo, Q_hi=Q_hi)
