@@ -155,7 +155,8 @@ def test_every_package_is_listed_for_the_wheel():
 
 
 def _light(code: str) -> list[str]:
-    heavy = ("mujoco", "cvxpy", "gymnasium", "rerun", "matplotlib", "scipy.stats", "tqdm")
+    heavy = ("mujoco", "cvxpy", "gymnasium", "rerun", "matplotlib", "scipy.stats", "tqdm", "ray", "scipy.optimize", "OpenGL",
+             "minari", "pyarrow")
     probe = f"import sys\n{code}\nprint(' '.join(m for m in {heavy!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     return out.stdout.split()
@@ -165,6 +166,7 @@ def test_import_causalnav_and_the_bounds_load_nothing_heavy():
     assert _light("import causalnav") == []
     assert _light("import causalnav.bounds") == []
     assert _light("import causalnav.agents") == []
+    assert _light("import causalnav.bounds, scipy.optimize") == ["scipy.optimize"]  # the probe sees a heavy import
 
 
 def test_importing_the_simulator_starts_no_subprocess_and_no_gl_probe():
