@@ -14,8 +14,8 @@ from test_agents import chain_mdp
 
 from causalnav.agents import METHODS, QLearningHyper, UCBQHyper
 from causalnav.experiments import trials as trials_module
+from causalnav.experiments.seeds import TUNE as _TUNE
 from causalnav.experiments.trials import MEASURE as _MEASURE
-from causalnav.experiments.trials import TUNE as _TUNE
 from causalnav.experiments.trials import TabularEnvFactory, TrialSpec, load_finished, run_trial, run_trials
 from causalnav.tabular.model import ContextualMDP, learner_optimum
 
@@ -288,3 +288,11 @@ def test_the_bounds_command_couples_outcomes_and_reports_the_uncoupled_interval(
     assert "reward and next state coupled" in capsys.readouterr().out
     assert main(["bounds", "paper-reward", "--dataset", str(data), "--couple-outcomes", "--method", "lp"]) == 2
     assert "couple_outcomes needs bounds.method = 'closed_form'" in capsys.readouterr().err
+
+
+def test_the_seed_stream_tags_keep_their_values():
+    # Every stored result was drawn with these tags: changing one silently changes the results of its job.
+    from causalnav.experiments import seeds
+
+    assert (seeds.TABULAR_DATA, seeds.COLLECT, seeds.MC_LIFT, seeds.SIM_DEMO, seeds.SIM_RECORDING, seeds.DATASIZE) == (1, 2, 1, 2, 3, 7)
+    assert (seeds.MEASURE, seeds.TUNE, seeds.BOOTSTRAP, seeds.RECORDING) == (0, 1, 0xB007, 3142789971)

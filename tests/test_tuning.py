@@ -132,7 +132,7 @@ def test_the_shipped_paper_configs_carry_both_settings():
 
 def test_tuning_trials_are_on_seeds_disjoint_from_the_measured():
     from causalnav.experiments.reproduce import make_specs, prepare
-    from causalnav.experiments.trials import MEASURE, TUNE
+    from causalnav.experiments.seeds import MEASURE, TUNE
 
     (run,) = prepare(["paper-reward"], trials=3, episodes=5, seed=None)
     measured = {s.seeds()[0] for s in make_specs(run, ["q"], trials=3, purpose=MEASURE, out=None)}

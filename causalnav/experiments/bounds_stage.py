@@ -26,6 +26,7 @@ from causalnav.bounds import (
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
 from causalnav.configio import ConfigError
+from causalnav.experiments import seeds
 from causalnav.experiments.config import RunConfig
 from causalnav.tabular.arena import ACTION_NAMES
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
@@ -211,6 +212,6 @@ def compute_bounds(config: RunConfig, *, rng: np.random.Generator | None = None)
     """
     scenario = build_model(config.scenario)
     policy = demonstrator_policy(scenario, config.demonstrator)
-    rng = rng if rng is not None else np.random.default_rng([config.seed, 1])
+    rng = rng if rng is not None else np.random.default_rng([config.seed, seeds.TABULAR_DATA])
     data = observational_data(config, scenario, policy, rng)
     return bounds_from_data(config, scenario, policy, data)

@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from causalnav.experiments import seeds
 from causalnav.experiments.config import RunConfig
 from causalnav.tabular.dataset import DatasetError, load_dataset, write_dataset
 from causalnav.tabular.demonstrator import Transitions, collect_with_contexts, demonstrator_policy
@@ -119,7 +120,7 @@ def collect_demonstrator(config: RunConfig, scenario: Scenario, *, source: Liter
     on the Monte Carlo lifted model instead.
     """
     policy = demonstrator_policy(scenario, config.demonstrator)
-    rng = np.random.default_rng([seed, 2])
+    rng = np.random.default_rng([seed, seeds.COLLECT])
     if source == "tabular":
         recs, ctx = collect_with_contexts(scenario, policy, episodes=episodes, episode_length=episode_length, rng=rng, mode=mode)
         return Collection(recs, ctx, recs.state, recs.next_state, "tabular")

@@ -29,6 +29,7 @@ from causalnav.atomicio import atomic_write_text
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
+from causalnav.experiments import seeds
 from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of, progress_bar, run_dir
 from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
@@ -39,7 +40,6 @@ from causalnav.tabular.observational import empirical_joints
 from causalnav.tabular.scenario import build_model
 
 DEFAULT_SIZES = (100, 300, 1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
-_STAGE_DATASIZE = 7  # seed-sequence tag of this job's draws
 
 
 def interventional_truth(model: ContextualMDP) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +71,7 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
     rows = []
     for n in sizes:
         for k in range(repeats):
-            rng = np.random.default_rng([seed, _STAGE_DATASIZE, int(n), k])
+            rng = np.random.default_rng([seed, seeds.DATASIZE, int(n), k])
             # Independent (state, context) draws in batches of `length`: n records in all.
             length = min(int(n), 100)
             recs = collect(scenario, policy, episodes=-(-int(n) // length), episode_length=length, rng=rng, mode="independent")

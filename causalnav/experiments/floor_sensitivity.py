@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from causalnav.configio import ConfigError
+from causalnav.experiments import seeds
 from causalnav.experiments.bounds_stage import bounds_from_data, observational_data
 from causalnav.experiments.config import RunConfig, load_run_config
 from causalnav.tabular.demonstrator import demonstrator_policy
@@ -72,7 +73,7 @@ def tabular_inputs(name: str) -> SweepInputs:
     cfg = load_run_config(name)
     scenario = build_model(cfg.scenario)
     policy = demonstrator_policy(scenario, cfg.demonstrator)
-    data = observational_data(cfg, scenario, policy, np.random.default_rng([cfg.seed, 1]))
+    data = observational_data(cfg, scenario, policy, np.random.default_rng([cfg.seed, seeds.TABULAR_DATA]))
     return SweepInputs(name, cfg, scenario, policy, data)
 
 

@@ -39,6 +39,7 @@ from causalnav.agents import learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
+from causalnav.experiments import seeds
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.config import LearningConfig, load_run_config, scenario_key
 from causalnav.experiments.plots import plot_comparisons, plot_ratios
@@ -60,9 +61,6 @@ DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 #: The paper's figure numbers: (scenario key, causal learner) -> figure. Figs. 4 and 6 also
 #: draw the naive model's value and its policy's true return.
 PAPER_FIGURES = {("reward", "cbc_q"): 4, ("reward", "cb_ucb_q"): 5, ("transition", "cbc_q"): 6, ("transition", "cb_ucb_q"): 7}
-
-#: Seed tag of the demonstrator episodes drawn for the recordings (shown, never learnt from).
-RECORDING = zlib.crc32(b"recording")
 
 #: Name of the noise-floor diagnostic (Q-learning started at Q*) in diagnostics.json and trials/.
 NOISE_FLOOR = "q_from_q_star"
@@ -181,7 +179,7 @@ def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[
     for r in runs:
         s0 = r.bounds.scenario.start_state
         demos = tabular_demonstrations(r.bounds.scenario, r.bounds.policy, episode_length=r.learning.max_steps,
-                                       rng=np.random.default_rng([r.config.seed, zlib.crc32(r.key.encode()), RECORDING]))
+                                       rng=np.random.default_rng([r.config.seed, zlib.crc32(r.key.encode()), seeds.RECORDING]))
         record_tabular_run(out / f"{r.key}.rrd", scenario=r.bounds.scenario, bounds=r.bounds, curves=all_curves[r.key],
                            v_star=float(r.bounds.optimum.V[s0]), demonstrations=demos, live=live)
 

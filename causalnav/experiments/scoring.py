@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from causalnav.atomicio import atomic_write_text
+from causalnav.experiments import seeds
 from causalnav.experiments.config import LearningConfig
 
 #: Relative tolerance of "the greedy policy is optimal" (see the module docstring).
@@ -279,7 +280,7 @@ def reading(ci95: tuple[float, float] | None) -> str:
 def comparison_rng(seed: int, key: str, method: str, baseline: str, metric: str) -> np.random.Generator:
     """The bootstrap generator of one comparison: its own stream, whatever other comparisons are made."""
     words = [zlib.crc32(x.encode()) for x in (key, method, baseline, metric)]
-    return np.random.default_rng(np.random.SeedSequence([int(seed), 0xB007, *words]))
+    return np.random.default_rng(np.random.SeedSequence([int(seed), seeds.BOOTSTRAP, *words]))
 
 
 def compare(method: str, baseline: str, metric: str, totals: dict[str, dict[str, np.ndarray]], *, seed: int, key: str,

@@ -19,6 +19,7 @@ import numpy as np
 
 from causalnav.atomicio import atomic_save_npz, atomic_write_json
 from causalnav.configio import ConfigError, to_dict
+from causalnav.experiments import seeds
 from causalnav.experiments.arguments import progress_bar
 from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
 from causalnav.experiments.config import RunConfig
@@ -26,8 +27,6 @@ from causalnav.experiments.trials import load_finished
 from causalnav.tabular.dataset import load_dataset, write_dataset
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import empirical_joints
-
-STAGE_MC, STAGE_DEMO, STAGE_REC = 1, 2, 3
 
 
 def recording_candidates(cfg: RunConfig) -> int:
@@ -102,7 +101,7 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
         return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]), fp)
     t = time.perf_counter()
     bar = progress_bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show=show_progress)
-    lm = estimate_lifted_model(world.task, world.stepper, rollouts=rollouts, rng=np.random.default_rng([cfg.seed, STAGE_MC]),
+    lm = estimate_lifted_model(world.task, world.stepper, rollouts=rollouts, rng=np.random.default_rng([cfg.seed, seeds.MC_LIFT]),
                                progress=lambda d, n: bar.update())
     bar.close()
     atomic_save_npz(path, fingerprint=np.array(fp), counts=lm.counts, off_centre_rate=np.array(lm.off_centre_rate),
@@ -146,7 +145,7 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     bar = progress_bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1,
                        show=show_progress)
     collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
-                                       mode=b.collection, rng=np.random.default_rng([cfg.seed, STAGE_DEMO]),
+                                       mode=b.collection, rng=np.random.default_rng([cfg.seed, seeds.SIM_DEMO]),
                                        record_paths=recording_candidates(cfg), progress=lambda d, n: bar.update())
     bar.close()
     dt = time.perf_counter() - t

@@ -15,7 +15,7 @@ are shared with ``causalnav sweep`` and the floor-sensitivity study, so they liv
    runner (:mod:`causalnav.experiments.trials`), in parallel;
 5. :func:`score` and :func:`report`: ``summary.json``, ``curves.csv``, the plots and ``<name>.rrd``.
 
-Randomness: every stage has its own generator from ``SeedSequence([seed, stage, ...])``;
+Randomness: every stage has its own generator from ``SeedSequence([seed, tag, ...])`` (:mod:`causalnav.experiments.seeds`);
 a learner trial's seeds follow the trial runner's (seed key: the scenario's name), so
 nothing depends on ``--workers``.
 """
@@ -35,13 +35,13 @@ from causalnav.agents import learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
+from causalnav.experiments import seeds
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.bounds_stage import BoundsResult
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
 from causalnav.experiments.sim_stages import (
-    STAGE_REC,
     Demonstrations,
     Lifted,
     SimWorld,
@@ -175,7 +175,7 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
         b = cfg.bounds
         collected = collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, recording_candidates(cfg)),
                                            episode_length=b.episode_length, mode="trajectories",
-                                           rng=np.random.default_rng([cfg.seed, STAGE_REC]), record_paths=recording_candidates(cfg))
+                                           rng=np.random.default_rng([cfg.seed, seeds.SIM_RECORDING]), record_paths=recording_candidates(cfg))
     record_sim_run(out / f"{key}.rrd", task=world.task, physics=world.physics, collected=collected, bounds=bres, curves=curves,
                    v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, episodes_shown=cfg.simulate.rerun_episodes,
                    log=log, live=live)

@@ -44,11 +44,8 @@ from causalnav.agents import (
 )
 from causalnav.atomicio import atomic_save_npz
 from causalnav.experiments.backends import Backend, run_tasks
+from causalnav.experiments.seeds import MEASURE
 from causalnav.tabular.model import ContextualMDP, policy_value
-
-#: Purpose tags in the seed sequences: hyperparameters are screened on seeds the
-#: measurement never uses, so the choice is not fitted to the measured trials' noise.
-MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
 FINGERPRINT_VERSION = 5  # 3: trial files gain ``returns`` and policy snapshots; 4: the contradicted bounds;
@@ -126,7 +123,7 @@ class TrialSpec:
     Attributes:
         key: the seed key (a scenario's key); seeds derive from it, not from file names.
         method: the learner's registry name. trial: trial index.
-        seed: root seed. purpose: :data:`MEASURE` or :data:`TUNE`.
+        seed: root seed. purpose: :data:`~causalnav.experiments.seeds.MEASURE` or :data:`~causalnav.experiments.seeds.TUNE`.
         episodes, max_steps: the budget.
         hyper: the learner's hyperparameters.
         model: the contextual MDP the learner's greedy policies are evaluated in (ground truth).

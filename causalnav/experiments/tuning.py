@@ -4,7 +4,7 @@ Every learner of ``learning.methods`` is run on its family's grid
 (:class:`~causalnav.experiments.config.GridConfig`: the ``q`` axes for Q-learning and
 its causal variants, the ``ucb`` axes for UCB-Q and its), with the same grid, trials
 and episodes for a baseline and its causal variants, on tuning seeds
-(:data:`~causalnav.experiments.trials.TUNE`) that the measurement never uses. A grid
+(:data:`~causalnav.experiments.seeds.TUNE`) that the measurement never uses. A grid
 point's score is the learner's mean greedy-policy regret over the tuning trials, the
 metric the comparisons report; the smallest wins. Where the winner sits on an edge of
 an axis, the axis is extended by one value past that edge (:func:`extend_axis`) and the
@@ -35,7 +35,8 @@ from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig
 from causalnav.experiments.scoring import episodes_to_optimal_policy, policy_is_optimal, quartiles
-from causalnav.experiments.trials import TUNE, EnvFactory, TrialSpec, run_trial, run_trials
+from causalnav.experiments.seeds import TUNE
+from causalnav.experiments.trials import EnvFactory, TrialSpec, run_trial, run_trials
 
 #: An edge this close to an open bound (as a fraction of the admissible range's width) counts as at the bound.
 OPEN_BOUND_RESOLUTION = 0.025
