@@ -90,7 +90,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         ["tests/test_sim_context.py"]),
     # The three real bugs of the issue, put back.
     "bounds --delta 1.5 ends in a traceback": (
-        "causalnav/experiments/datasets.py", OLD_BOUNDS_BLOCK, NEW_BOUNDS_BLOCK, ["tests/test_trials.py"]),
+        "causalnav/experiments/bound_dataset.py", OLD_BOUNDS_BLOCK, NEW_BOUNDS_BLOCK, ["tests/test_trials.py"]),
     "load_finished raises on a truncated file": (
         "causalnav/experiments/trials.py", "except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):",
         "except (OSError, KeyError, ValueError):", ["tests/test_trials.py"]),

@@ -19,7 +19,8 @@ from causalnav.errors import UserError  # re-exported: subcommands raise cli.Use
 # imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
 SUBCOMMANDS = {
     "tables": "causalnav.experiments.tables",
-    "datasets": "causalnav.experiments.datasets",  # registers `collect` and `bounds`
+    "collect": "causalnav.experiments.collect",
+    "bounds": "causalnav.experiments.bound_dataset",
     "reproduce": "causalnav.experiments.reproduce",
     "run": "causalnav.experiments.simulate",
     "datasize": "causalnav.experiments.datasize",

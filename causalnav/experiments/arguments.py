@@ -1,6 +1,6 @@
 """Command-line pieces every job shares: how a config is named, the learning flags, the run folder and the progress bar.
 
-Each job module (``tables``, ``datasets``, ``reproduce``, ``simulate``) registers its own
+Each job module (``tables``, ``collect``, ``bound_dataset``, ``reproduce``, ``simulate``, ...) registers its own
 subcommand with these, so every subcommand takes its config the same way: as
 positional names or paths, or with ``--config`` (repeatable), never both.
 """
