@@ -31,16 +31,16 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "transition lower bound: wrong support test": (
         "causalnav/bounds/causal.py", "single = mask.sum(axis=1) == 1", "single = mask.sum(axis=1) >= 1", BOUNDS_TESTS),
     "Clopper-Pearson: wrong side for the complement": (
-        "causalnav/bounds/causal.py", "other_lo, _ = _clopper_pearson(count_other, n, level)",
-        "_, other_lo = _clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
+        "causalnav/bounds/causal.py", "other_lo, _ = clopper_pearson(count_other, n, level)",
+        "_, other_lo = clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
     "finite-sample split over states dropped": (
-        "causalnav/bounds/intervals.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
+        "causalnav/bounds/causal.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
     "Hoeffding level not split over actions": (
         "causalnav/bounds/causal.py", "delta / (2 * joint.shape[0])", "delta / 2", BOUNDS_TESTS),
     # The pipeline's reward bounds are batched over states since issue 10: the same bug there.
     "Hoeffding level not split over actions (batched pipeline)": (
-        "causalnav/bounds/batched.py", "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
-        "_hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
+        "causalnav/bounds/batched.py", "hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
+        "hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
     # This session's code: the bounds' max-min policy, the safe report, the start axis's range.
     "max-min policy read from the upper bounds": (
         "causalnav/bounds/value.py", "return np.argmax(Q_lo, axis=1).astype(np.int64)",
@@ -90,7 +90,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         ["tests/test_sim_context.py"]),
     # The three real bugs of the issue, put back.
     "bounds --delta 1.5 ends in a traceback": (
-        "causalnav/experiments/datasets.py", OLD_BOUNDS_BLOCK, NEW_BOUNDS_BLOCK, ["tests/test_trials.py"]),
+        "causalnav/experiments/bound_dataset.py", OLD_BOUNDS_BLOCK, NEW_BOUNDS_BLOCK, ["tests/test_trials.py"]),
     "load_finished raises on a truncated file": (
         "causalnav/experiments/trials.py", "except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):",
         "except (OSError, KeyError, ValueError):", ["tests/test_trials.py"]),
@@ -143,18 +143,18 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
          "    if held and isinstance(earlier, dict):\n        kept = keep_copy"),
         ("only the first difference named", "        if len(out) >= most:", "        if len(out) >= 1:"),
     )},
-    # The plausibility checks of a user's dataset (tabular/dataset_checks.py, experiments/datasets.py): each one weakened.
+    # The plausibility checks of a user's dataset (tabular/dataset_checks.py, experiments/bound_dataset.py): each one weakened.
     **{f"dataset checks: {name}": (rel, old, new, ["tests/test_dataset_checks.py"]) for name, rel, old, new in (
         ("direction judged per record, not per action", "causalnav/tabular/dataset_checks.py", "        if own <= 0.5:", "        if own <= 0.0:"),
         ("trajectories never recognised", "causalnav/tabular/dataset_checks.py",
          "    return bool(ep.size) and int(np.bincount(ep).max()) > 1", "    return False"),
         ("rewards checked against the alphabet only", "causalnav/tabular/dataset_checks.py",
          "    paid = (reach & (reward_probs[:, s, a, s2, j] > 0)).any(0)", "    paid = reach.any(0)"),
-        ("the per-episode warning given for per-step contexts only", "causalnav/experiments/datasets.py",
+        ("the per-episode warning given for per-step contexts only", "causalnav/experiments/bound_dataset.py",
          '    if m.timing == "per_episode" and is_trajectory_data(recs):', '    if m.timing == "per_step" and is_trajectory_data(recs):'),
-        ("warnings left out of the report", "causalnav/experiments/datasets.py",
+        ("warnings left out of the report", "causalnav/experiments/bound_dataset.py",
          '    report["warnings"] = dataset_warnings(config, scenario, recs, report)', '    report["warnings"] = []'),
-        ("a made-up naive value at unrecorded pairs", "causalnav/experiments/datasets.py",
+        ("a made-up naive value at unrecorded pairs", "causalnav/experiments/bound_dataset.py",
          '"naive_reward": None if unseen[s, a] else float(r_hat[s, a]),', '"naive_reward": float(r_hat[s, a]),'),
     )},
 }

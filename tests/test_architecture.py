@@ -96,6 +96,56 @@ def test_the_layer_check_catches_an_upward_import(tmp_path):
     assert LAYERS[_part("causalnav.experiments.trials")] > LAYERS[_part("causalnav.sim.bad")]
 
 
+# Jobs: the modules behind the subcommands, plus studies run from scripts/. They share code through the
+# experiments' shared modules (trials, scoring, plots, sim_stages, paper_tables, ...), never through each other;
+# and a shared module, which sits below the jobs, imports none of them. Only the command line imports jobs.
+JOB_IMPORTERS = {"causalnav.cli"}
+EXTRA_JOBS = {"causalnav.experiments.floor_sensitivity"}
+
+
+def _jobs() -> set[str]:
+    from causalnav.cli import SUBCOMMANDS
+
+    return set(SUBCOMMANDS.values()) | EXTRA_JOBS
+
+
+def _job_imports(jobs: set[str], modules: list[tuple[str, Path]]) -> list[str]:
+    found = []
+    for module, path in modules:
+        if module in JOB_IMPORTERS:
+            continue
+        for target, line in _imports(path, module):
+            if target in jobs and target != module:
+                where = path.relative_to(PACKAGE.parent) if path.is_relative_to(PACKAGE.parent) else path
+                found.append(f"{where}:{line}: {'job' if module in jobs else 'shared module'} {module} imports job {target}")
+    return found
+
+
+def test_job_modules_never_import_each_other_and_no_shared_module_imports_a_job():
+    jobs = _jobs()
+    assert all((PACKAGE.parent / m.replace(".", "/")).with_suffix(".py").is_file() for m in jobs), jobs
+    violations = _job_imports(jobs, _modules())
+    assert not violations, "jobs that import another job (move the shared piece to a shared module):\n" + "\n".join(violations)
+
+
+def test_the_job_check_catches_a_job_importing_another(tmp_path):
+    bad = tmp_path / "sweep.py"
+    bad.write_text("def f():\n    from causalnav.experiments import simulate\n    from causalnav.experiments.reproduce import make_specs\n")
+    found = _job_imports(_jobs(), [("causalnav.experiments.sweep", bad), ("causalnav.experiments.sim_stages", bad)])
+    assert len(found) == 4 and "job causalnav.experiments.sweep imports job causalnav.experiments.simulate" in found[0]
+    assert "reproduce" in found[1] and all("shared module causalnav.experiments.sim_stages" in f for f in found[2:])
+
+
+def test_matplotlib_is_imported_in_plots_only():
+    # experiments/plots.py says so in its first line; every figure goes through it (and its atomic _save).
+    found = []
+    for module, path in _modules():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            found += [f"{path.relative_to(PACKAGE.parent)}:{node.lineno}" for n in names if n.split(".")[0] == "matplotlib"]
+    assert found and all(f.startswith("causalnav/experiments/plots.py:") for f in found), found
+
+
 def test_every_package_is_listed_for_the_wheel():
     import tomllib
 
@@ -105,7 +155,8 @@ def test_every_package_is_listed_for_the_wheel():
 
 
 def _light(code: str) -> list[str]:
-    heavy = ("mujoco", "cvxpy", "gymnasium", "rerun", "matplotlib", "scipy.stats", "tqdm")
+    heavy = ("mujoco", "cvxpy", "gymnasium", "rerun", "matplotlib", "scipy.stats", "tqdm", "ray", "scipy.optimize", "OpenGL",
+             "minari", "pyarrow")
     probe = f"import sys\n{code}\nprint(' '.join(m for m in {heavy!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     return out.stdout.split()
@@ -115,6 +166,7 @@ def test_import_causalnav_and_the_bounds_load_nothing_heavy():
     assert _light("import causalnav") == []
     assert _light("import causalnav.bounds") == []
     assert _light("import causalnav.agents") == []
+    assert _light("import causalnav.bounds, scipy.optimize") == ["scipy.optimize"]  # the probe sees a heavy import
 
 
 def test_importing_the_simulator_starts_no_subprocess_and_no_gl_probe():

@@ -1,6 +1,6 @@
-"""Command-line pieces every job shares: how a config is named, the learning flags, and the run folder.
+"""Command-line pieces every job shares: how a config is named, the learning flags, the run folder and the progress bar.
 
-Each job module (``tables``, ``datasets``, ``reproduce``, ``simulate``) registers its own
+Each job module (``tables``, ``collect``, ``bound_dataset``, ``reproduce``, ``simulate``, ...) registers its own
 subcommand with these, so every subcommand takes its config the same way: as
 positional names or paths, or with ``--config`` (repeatable), never both.
 """
@@ -8,7 +8,9 @@ positional names or paths, or with ``--config`` (repeatable), never both.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -121,3 +123,23 @@ def run_dir(config_name: str, out: str | Path | None = None) -> Path:
     if not os.access(path, os.W_OK):
         raise UserError(f"--out {path}: the folder is not writable; give a writable folder")
     return path
+
+
+def behaviour_floor_override(config, text: str):
+    """The config with ``bounds.behaviour_floor`` from ``--behaviour-floor``, or a :class:`UserError` saying what it must be."""
+    try:
+        floor = float(text)
+    except ValueError:
+        raise UserError(f"--behaviour-floor must be a number in [0, 0.25] (every action's least probability under every "
+                        f"context), got {text!r}") from None
+    try:
+        return dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=floor))
+    except ValueError as exc:
+        raise UserError(f"--behaviour-floor {text}: {exc}") from None
+
+
+def progress_bar(desc: str, total: int, *, show: bool, unit: str = "it", initial: int = 0):
+    """The jobs' progress bar: a tqdm bar on stderr (stdout stays for results), as wide as the terminal, hidden unless ``show``."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, unit=unit, disable=not show, file=sys.stderr, dynamic_ncols=True)

@@ -2,8 +2,8 @@
 
 The tabular paper scenarios use their exact observational joints (``compute_bounds``); the
 MuJoCo configs use the simulator's demonstrator dataset and the simulator's bounds
-(``sim_bounds``, finite-sample at the config's ``delta``), from a work folder that
-``causalnav run`` fills once (reused when its fingerprints match).
+(finite-sample at the config's ``delta``), from a work folder that the simulator run's
+stages 1-2 fill once (reused when their fingerprints match).
 
 Run: ``python scripts/floor_sensitivity.py`` (writes ``docs/floor-sensitivity.png`` and ``.csv``).
 """
@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from causalnav.configio import ConfigError
+from causalnav.experiments import seeds
 from causalnav.experiments.bounds_stage import bounds_from_data, observational_data
 from causalnav.experiments.config import RunConfig, load_run_config
 from causalnav.tabular.demonstrator import demonstrator_policy
@@ -72,34 +73,34 @@ def tabular_inputs(name: str) -> SweepInputs:
     cfg = load_run_config(name)
     scenario = build_model(cfg.scenario)
     policy = demonstrator_policy(scenario, cfg.demonstrator)
-    data = observational_data(cfg, scenario, policy, np.random.default_rng([cfg.seed, 1]))
+    data = observational_data(cfg, scenario, policy, np.random.default_rng([cfg.seed, seeds.TABULAR_DATA]))
     return SweepInputs(name, cfg, scenario, policy, data)
 
 
 def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) -> SweepInputs:
-    """A MuJoCo config's lifted scenario, demonstrator and simulator dataset, from ``work`` (filled by ``causalnav run``).
+    """A MuJoCo config's lifted scenario, demonstrator and simulator dataset, built in (or reused from) ``work``.
 
-    The run is a one-trial, one-episode ``causalnav run`` into ``work``: it builds (or reuses)
-    the Monte Carlo lifted model and the demonstrator's dataset exactly as a full run does.
+    Stages 1 and 2 of ``causalnav run`` (:mod:`causalnav.experiments.sim_stages`) write the
+    Monte Carlo lifted model and the demonstrator's dataset into ``work`` exactly as a full
+    run does, with the same seeds and fingerprints; no learner runs.
     """
-    from causalnav.experiments.simulate import run
-    from causalnav.sim.discretise import lifted_scenario
-    from causalnav.sim.task import ArenaTask
+    from causalnav.experiments.sim_stages import SimWorld, check_sim_config, collect, lift
     from causalnav.tabular.dataset import load_dataset
     from causalnav.tabular.observational import empirical_joints
 
     cfg = load_run_config(name)
-    run(name, out=work, trials=1, episodes=1, workers=1, show_progress=False, rerun=False, log=lambda msg: None)
-    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
-    with np.load(work / "lifted_model.npz") as z:
-        scenario = lifted_scenario(task, z["counts"])
+    check_sim_config(cfg, name)
+    quiet = lambda msg: None  # noqa: E731
+    world = SimWorld.build(cfg, name)
+    lifted = lift(cfg, world, work, show_progress=False, log=quiet)
+    demos = collect(cfg, world, lifted, work, name=name, show_progress=False, log=quiet)
+    scenario = lifted.scenario
     model = scenario.model
-    policy = demonstrator_policy(scenario, cfg.demonstrator)
-    recs = load_dataset(work / "dataset.csv", task.arena, reward_values=model.reward_values)
+    recs = load_dataset(demos.path, world.task.arena, reward_values=model.reward_values)
     data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
                             n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
     log(f"{name}: {len(recs)} demonstrator records from {work}")
-    return SweepInputs(name, cfg, scenario, policy, data)
+    return SweepInputs(name, cfg, scenario, demos.policy, data)
 
 
 def sweep(inputs: SweepInputs, floors: Sequence[float] = DEFAULT_FLOORS) -> list[FloorPoint]:
@@ -128,54 +129,3 @@ def write_csv(path: Path, points: Sequence[FloorPoint]) -> None:
         for p in points:
             rel = p.width / base[p.scenario] if p.feasible and p.scenario in base else float("nan")
             w.writerow([p.scenario, p.data, f"{p.floor:.4f}", int(p.feasible), f"{p.V_lo:.6f}", f"{p.V_hi:.6f}", f"{p.width:.6f}", f"{rel:.6f}", f"{p.V_star:.6f}"])
-
-
-def plot(path: Path, points: Sequence[FloorPoint], *, marks: dict[str, float] | None = None) -> None:
-    """Top: interval width against f, one line per scenario. Bottom: each scenario's interval with ``V*``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(dict.fromkeys(p.scenario for p in points))
-    fig = plt.figure(figsize=(3.2 * max(len(names), 2), 7.5), constrained_layout=True)
-    grid = fig.add_gridspec(2, len(names), height_ratios=[1.2, 1.0])
-    top = fig.add_subplot(grid[0, :])
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    marks = marks or {}
-    f_right = min(0.25, 1.2 * max(p.floor for p in points if p.feasible) + 0.005)
-    for i, name in enumerate(names):
-        pts = [p for p in points if p.scenario == name and p.feasible]
-        f = np.array([p.floor for p in pts])
-        width = np.array([p.width for p in pts])
-        label = f"{name} ({pts[0].data} data): {width[0]:.2f} at f = 0"
-        for x in marks.values():
-            at = np.flatnonzero(np.isclose(f, x))
-            if at.size:
-                label += f", {width[at[0]] / width[0] - 1:+.0%} at {x:g}"
-        top.plot(f, width, "-o", ms=2.5, color=colours[i % len(colours)], label=label)
-        refused = [p.floor for p in points if p.scenario == name and not p.feasible]
-        if refused:
-            top.plot([f[-1]], [width[-1]], "x", ms=8, color=colours[i % len(colours)])
-        ax = fig.add_subplot(grid[1, i])
-        ax.fill_between(f, [p.V_lo for p in pts], [p.V_hi for p in pts], color=colours[i % len(colours)], alpha=0.3, label="value interval")
-        ax.plot(f, [p.V_star for p in pts], "k--", lw=1, label="V*(s0)")
-        ax.set_title(name, fontsize=9)
-        ax.set_xlabel("behaviour floor f")
-        ax.set_xlim(0, f_right)
-        if i == 0:
-            ax.set_ylabel("V*(s0) bounds")
-            ax.legend(fontsize=7, loc="lower left")
-    for label, x in marks.items():
-        top.axvline(x, color="grey", ls=":", lw=1)
-        top.text(x, top.get_ylim()[1], label, rotation=90, va="top", ha="right", fontsize=7, color="grey")
-    top.set_xlabel("behaviour floor f (every pi(a | s, u) >= f)")
-    top.set_ylabel("width of the value interval at s0")
-    top.set_xlim(0, f_right)
-    top.set_ylim(bottom=0)
-    top.set_title("Width of the value interval at the start state against the assumed behaviour floor\n"
-                  "(x: the largest floor the data admit; a floor above the demonstrator's true one voids the guarantee)", fontsize=10)
-    top.legend(fontsize=8, loc="lower left")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)

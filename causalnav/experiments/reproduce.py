@@ -35,12 +35,14 @@ from typing import Any
 
 import numpy as np
 
-from causalnav.agents import comparisons, learner
+from causalnav.agents import learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
+from causalnav.experiments import seeds
 from causalnav.experiments.backends import Backend
-from causalnav.experiments.config import LearningConfig, load_run_config
+from causalnav.experiments.config import LearningConfig, load_run_config, scenario_key
+from causalnav.experiments.plots import plot_comparisons, plot_ratios
 from causalnav.experiments.runfolder import claim_run_folder
 from causalnav.experiments.scoring import format_hyper_blocks, hyper_blocks, scenario_comparisons, score_method, write_curves_csv
 from causalnav.experiments.trials import (
@@ -59,20 +61,9 @@ DEFAULT_CONFIGS = ("paper-reward", "paper-transition")
 #: The paper's figure numbers: (scenario key, causal learner) -> figure. Figs. 4 and 6 also
 #: draw the naive model's value and its policy's true return.
 PAPER_FIGURES = {("reward", "cbc_q"): 4, ("reward", "cb_ucb_q"): 5, ("transition", "cbc_q"): 6, ("transition", "cb_ucb_q"): 7}
-NAIVE_LINES_BESIDE = "q"
-"""Comparisons against this baseline draw the naive model's lines, as the paper's Figs. 4 and 6 do."""
-
-#: Seed tag of the demonstrator episodes drawn for the recordings (shown, never learnt from).
-RECORDING = zlib.crc32(b"recording")
 
 #: Name of the noise-floor diagnostic (Q-learning started at Q*) in diagnostics.json and trials/.
 NOISE_FLOOR = "q_from_q_star"
-
-
-def scenario_key(config_name: str) -> str:
-    """Output key of a scenario: the config name without its ``paper-`` prefix (``paper-reward`` -> ``reward``)."""
-    stem = Path(config_name).stem
-    return stem[len("paper-"):] if stem.startswith("paper-") else stem
 
 
 # ---------------------------------------------------------------------------- the job
@@ -174,7 +165,7 @@ def scenario_summary(run: ScenarioRun, curves: dict[str, dict[str, np.ndarray]],
 
 def write_tables(out: Path, runs: list[ScenarioRun]) -> None:
     """The foundation issue's tables (``causalnav tables --json``) from the bounds already computed."""
-    from causalnav.experiments.tables import build_tables
+    from causalnav.experiments.paper_tables import build_tables
 
     atomic_write_json(out / "tables.json", build_tables([r.config for r in runs], [r.bounds for r in runs]))
 
@@ -188,7 +179,7 @@ def record_rerun(out: Path, runs: list[ScenarioRun], all_curves: dict[str, dict[
     for r in runs:
         s0 = r.bounds.scenario.start_state
         demos = tabular_demonstrations(r.bounds.scenario, r.bounds.policy, episode_length=r.learning.max_steps,
-                                       rng=np.random.default_rng([r.config.seed, zlib.crc32(r.key.encode()), RECORDING]))
+                                       rng=np.random.default_rng([r.config.seed, zlib.crc32(r.key.encode()), seeds.RECORDING]))
         record_tabular_run(out / f"{r.key}.rrd", scenario=r.bounds.scenario, bounds=r.bounds, curves=all_curves[r.key],
                            v_star=float(r.bounds.optimum.V[s0]), demonstrations=demos, live=live)
 
@@ -277,51 +268,6 @@ def reproduce(config_names: list[str], *, out: Path, trials: int | None = None, 
             f"{e['q25']} / {e['median']} / {e['q75']}")
     log(f"wrote {out} in {elapsed:.1f} s")
     return summary
-
-
-def plot_comparisons(out: Path, key: str, S: dict[str, Any], curves: dict[str, dict[str, np.ndarray]], *,
-                     figure_numbers: dict[tuple[str, str], int], title: str,
-                     rerun: dict[str, dict[str, np.ndarray]] | None = None) -> None:
-    """One figure per (baseline, causal learner) pair of the registry among the curves (shared with ``causalnav run``).
-
-    Args:
-        S: the scenario's summary (``V_star``, ``band``, ``value_bounds``, naive values).
-        curves: per method, ``values``, ``policy_values`` and ``returns`` of shape (trials, E).
-        figure_numbers: (key, causal learner) -> the paper's figure number, for file names and titles.
-        rerun: causal learners rerun with their baseline's values, drawn dashed in the regret panels.
-    """
-    from causalnav.experiments.plots import METHOD_STYLE, plot_comparison
-
-    for base, causal in comparisons(list(curves)):
-        fig = figure_numbers.get((key, causal))
-        name = f"fig{fig}-{key}-{base}-vs-{causal}.png" if fig else f"{key}-{base}-vs-{causal}.png"
-        lines = {"V* (true model)": S["V_star"]}
-        if base == NAIVE_LINES_BESIDE:
-            lines = {"naive model value": S["naive_value"], "naive policy, true return": S["naive_policy_return"], **lines}
-        plot_comparison(
-            out / name,
-            {m: curves[m] for m in (base, causal) if m in curves},
-            v_star=S["V_star"],
-            dashed={causal: (f"{METHOD_STYLE.get(causal, (causal,))[0]} with {METHOD_STYLE.get(base, (base,))[0]}'s values",
-                             rerun[causal])} if rerun and causal in rerun else None,
-            lines=lines,
-            band=(S["V_star"] - S["band"], S["V_star"] + S["band"]),
-            value_bounds=tuple(S["value_bounds"]),
-            title=(f"Fig. {fig}: " if fig else "") + title,
-        )
-
-
-def plot_ratios(out: Path, key: str, S: dict[str, Any], *, title: str) -> Path | None:
-    """``regret-ratios-<key>.png``: every comparison of the scenario's summary as a forest plot (shared with
-    ``causalnav run``); None when the scenario has no comparison (no causal learner beside its baseline)."""
-    from causalnav.agents import LEARNERS
-    from causalnav.experiments.plots import plot_regret_ratios
-    from causalnav.experiments.scoring import ratio_rows
-
-    rows = ratio_rows(S)
-    if not rows:
-        return None
-    return plot_regret_ratios(out / f"regret-ratios-{key}.png", {title: rows}, labels={m: s.label for m, s in LEARNERS.items()})
 
 
 def format_summary(summary: dict[str, Any]) -> str:

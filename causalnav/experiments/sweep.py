@@ -48,9 +48,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import math
 import re
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -60,13 +58,13 @@ from typing import Any
 import numpy as np
 
 from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_text
-from causalnav.configio import ConfigError, from_dict, load_toml, to_dict
+from causalnav.configio import ConfigError, from_dict, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments.backends import Backend, run_tasks, session
-from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data
+from causalnav.experiments.config import RunConfig, config_beside, config_name, load_config_data, load_toml_file, scenario_key
 from causalnav.experiments.plots import POOLED
 from causalnav.experiments.runfolder import claim_run_folder
-from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, trial_metrics
+from causalnav.experiments.scoring import HIGHER_IS_BETTER, TRIAL_METRICS, mean_band, trial_metrics
 from causalnav.experiments.trials import FINGERPRINT_VERSION, MEASURE, SimEnvFactory, TabularEnvFactory, TrialSpec, run_trials
 from causalnav.tabular.model import ContextualMDP
 
@@ -228,8 +226,6 @@ class GridPoint:
     @property
     def key(self) -> str:
         """The trial runner's seed key: ``reproduce``'s for a tabular config, ``run``'s for a MuJoCo one."""
-        from causalnav.experiments.reproduce import scenario_key
-
         name = self.config.scenario.name
         return name if self.config.mujoco is not None else scenario_key(name)
 
@@ -238,14 +234,15 @@ class GridPoint:
 class Sweep:
     """A loaded sweep: its file, settings, axes and every grid point (validated)."""
 
-    path: Path
+    path: Any
+    """The sweep file: a :class:`pathlib.Path`, or a shipped sweep's ``importlib.resources`` file."""
     config: SweepConfig
     axes: tuple[Axis, ...]
     points: tuple[GridPoint, ...]
 
     @property
     def name(self) -> str:
-        return config_name(self.path)
+        return config_name(self.path.name)
 
     def methods(self, point: GridPoint) -> tuple[str, ...]:
         return point.config.learning.methods
@@ -282,23 +279,19 @@ def _axes(sc: SweepConfig) -> list[Axis]:
     return axes
 
 
-def resolve_sweep_path(name_or_path: str | Path) -> Path:
+def resolve_sweep_path(name_or_path: str | Path):
     """A sweep file's path as given, or a shipped sweep by name (``sweep-wind-data``).
+
+    Returns:
+        a :class:`pathlib.Path` or, for a shipped sweep, an ``importlib.resources`` file
+        (:func:`causalnav.resources.resolve_shipped`).
 
     Raises:
         ConfigError: neither exists.
     """
-    from causalnav.resources import missing_file_hint, shipped_by_name, shipped_sweep_names
+    from causalnav.resources import resolve_shipped
 
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    names = shipped_sweep_names()
-    shipped = shipped_by_name(name_or_path, names)
-    if shipped is not None:
-        return Path(str(shipped))
-    hint = missing_file_hint(name_or_path, names)
-    raise ConfigError(f"no sweep file {name_or_path!s}" + (hint or f"; shipped sweeps: {names}"))
+    return resolve_shipped(name_or_path, kind="sweep")
 
 
 def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
@@ -313,7 +306,7 @@ def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
     """
     path = resolve_sweep_path(path)
     where = path.name
-    sc = from_dict(SweepConfig, load_toml(path), where=where)
+    sc = from_dict(SweepConfig, load_toml_file(path), where=where)
     if trials is not None:
         sc = dataclasses.replace(sc, trials=trials)
     try:
@@ -324,7 +317,7 @@ def load_sweep(path: str | Path, *, trials: int | None = None) -> Sweep:
     seen_ids: set[str] = set()
     for base in sc.configs:
         try:
-            base_path, base_data = load_config_data(config_beside(base, path.parent))
+            base_path, base_data = load_config_data(config_beside(base, path.parent if isinstance(path, Path) else None))
         except ConfigError as exc:
             raise ConfigError(f"{where}: configs: {exc}") from None
         for combo in itertools.product(*(range(len(a.values)) for a in axes)):
@@ -446,16 +439,16 @@ def _mujoco_bounds(cfg: RunConfig):
     """The simulator run's stages 1-3 (lifted model, demonstrator, bounds) in a scratch folder."""
     import tempfile
 
-    from causalnav.experiments import simulate
+    from causalnav.experiments import sim_stages
 
     quiet = lambda msg: None  # noqa: E731
     name = cfg.scenario.name
-    world = simulate.SimWorld.build(cfg, name)
+    world = sim_stages.SimWorld.build(cfg, name)
     with tempfile.TemporaryDirectory(prefix="causalnav-sweep-") as tmp:
         out = Path(tmp)
-        lifted = simulate.lift(cfg, world, out, show_progress=False, log=quiet)
-        demos = simulate.collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
-        bres, _coverage, records = simulate.bound(cfg, world, lifted, demos, out)
+        lifted = sim_stages.lift(cfg, world, out, show_progress=False, log=quiet)
+        demos = sim_stages.collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
+        bres, _coverage, records = sim_stages.bound(cfg, world, lifted, demos, out)
     return bres, records
 
 
@@ -484,7 +477,7 @@ def load_point(path: Path, fingerprint: str) -> PointResult | None:
 
 def prepare_points(sweep: Sweep, out: Path, *, backend: Backend, show_progress: bool) -> list[PointResult]:
     """Stage 1 for every point, reusing the cached ones; each finished point is written at once."""
-    from tqdm import tqdm
+    from causalnav.experiments.arguments import progress_bar
 
     results: list[PointResult | None] = []
     todo: list[int] = []
@@ -502,8 +495,8 @@ def prepare_points(sweep: Sweep, out: Path, *, backend: Backend, show_progress: 
         results[i] = res
         save_point(out / "points" / sweep.points[i].id / "point.npz", prints[i], res)
 
-    bar = tqdm(total=len(sweep.points), initial=len(sweep.points) - len(todo), desc="sweep: bounds per point", unit="point",
-               disable=not show_progress, file=sys.stderr, dynamic_ncols=True)
+    bar = progress_bar("sweep: bounds per point", len(sweep.points), show=show_progress, unit="point",
+                       initial=len(sweep.points) - len(todo))
     try:
         items = [(sweep.points[i].describe(), sweep.points[i].config) for i in todo]
         run_tasks(prepare_labelled_point, items, backend=backend, on_result=finished, progress=bar.update)
@@ -637,15 +630,9 @@ class Interval:
 
 
 def mean_interval(xs: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
-    """``(mean, lo, hi)`` of the mean of ``xs`` with a two-sided Student-t interval at ``level``."""
-    from scipy.stats import t
-
-    a = np.asarray(xs, dtype=float)
-    m = float(a.mean())
-    if a.size < 2:
-        return m, m, m
-    half = float(t.ppf(0.5 + level / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
-    return m, m - half, m + half
+    """``(mean, lo, hi)`` of the mean of ``xs`` with a two-sided Student-t interval at ``level``: :func:`mean_band` of one column."""
+    m, lo, hi = mean_band(np.asarray(xs, dtype=float)[:, None], level)
+    return float(m[0]), float(lo[0]), float(hi[0])
 
 
 def metric_values(rows: Sequence[dict[str, Any]], metric: str) -> list[float]:

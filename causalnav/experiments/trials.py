@@ -44,11 +44,8 @@ from causalnav.agents import (
 )
 from causalnav.atomicio import atomic_save_npz
 from causalnav.experiments.backends import Backend, run_tasks
+from causalnav.experiments.seeds import MEASURE
 from causalnav.tabular.model import ContextualMDP, policy_value
-
-#: Purpose tags in the seed sequences: hyperparameters are screened on seeds the
-#: measurement never uses, so the choice is not fitted to the measured trials' noise.
-MEASURE, TUNE = 0, 1
 
 #: Bumped when a trial's result could differ for the same inputs; old trial files are then recomputed.
 FINGERPRINT_VERSION = 5  # 3: trial files gain ``returns`` and policy snapshots; 4: the contradicted bounds;
@@ -126,7 +123,7 @@ class TrialSpec:
     Attributes:
         key: the seed key (a scenario's key); seeds derive from it, not from file names.
         method: the learner's registry name. trial: trial index.
-        seed: root seed. purpose: :data:`MEASURE` or :data:`TUNE`.
+        seed: root seed. purpose: :data:`~causalnav.experiments.seeds.MEASURE` or :data:`~causalnav.experiments.seeds.TUNE`.
         episodes, max_steps: the budget.
         hyper: the learner's hyperparameters.
         model: the contextual MDP the learner's greedy policies are evaluated in (ground truth).
@@ -252,7 +249,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
         on_trial: called in this process with each trial's spec and result, once its file is
             written (the trials found finished first, in order); a live view's hook.
     """
-    from tqdm import tqdm
+    from causalnav.experiments.arguments import progress_bar
 
     trial_fn = trial_fn or run_trial
     backend = backend or Backend("local", workers=workers)
@@ -271,8 +268,7 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
         # Say it: a resumed run whose inputs (or causalnav's trial format) changed starts those trials over.
         print(f"{desc}: {stale} trial file(s) in the run folder were computed from other inputs, by an older causalnav "
               f"(trial format {FINGERPRINT_VERSION} now) or are unreadable; they are recomputed", file=sys.stderr)
-    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="trial", disable=not show_progress,
-               file=sys.stderr, dynamic_ncols=True)
+    bar = progress_bar(desc, len(specs), show=show_progress, unit="trial", initial=len(specs) - len(todo))
     if on_trial is not None:
         for i, res in enumerate(results):
             if res is not None:
