@@ -1,9 +1,11 @@
 """Gymnasium registration: environment ids and the factories that resolve a config name into an environment.
 
 :func:`register_envs` runs when Gymnasium is imported (:mod:`causalnav._gymnasium_hook`,
-installed by the package's ``.pth`` file), so ``gymnasium.make("causalnav/PointArena-v0")``
-needs no ``import causalnav`` first. Entry points are strings: registering imports
-neither the environments nor MuJoCo.
+installed by the package's ``.pth`` file and by ``import causalnav``), so
+``gymnasium.make("causalnav/PointArena-v0")`` needs no ``import causalnav`` first. It also
+runs when this module is imported, so Gymnasium's ``"module:id"`` form works wherever the
+hook did not: ``gymnasium.make("causalnav.registration:causalnav/PointArena-v0")``. Entry
+points are strings: registering imports neither the environments nor MuJoCo.
 
 The factories sit above the worlds: they read a run config (:mod:`causalnav.experiments.config`)
 and hand each environment only the parts it needs (a :class:`~causalnav.tabular.model.ContextualMDP`,
@@ -80,3 +82,7 @@ def make_point_arena_grid(config: str | Path = "mujoco-wind", **kwargs: Any):
     from causalnav.sim.envs import PointArenaGridEnv
 
     return PointArenaGridEnv(*_mujoco_parts(config), **kwargs)
+
+
+# Gymnasium's "module:id" form imports the module and expects it to register its ids.
+register_envs()

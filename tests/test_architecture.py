@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "causalnav"
 # Layer of each part of the package, bottom (0) to top; a module may import its own layer and below.
 # Small helpers import nothing of causalnav above them; the worlds import helpers; and so on.
 LAYERS = {
-    "causalnav": 0,  # the package's __init__: a docstring and the version
+    "causalnav": 0,  # the package's __init__: a docstring, the version and the Gymnasium hook's install()
     "causalnav.errors": 0,
     "causalnav.atomicio": 0,
     "causalnav.configio": 0,
@@ -34,6 +34,10 @@ LAYERS = {
 }
 # The worlds know each other in one direction only: the simulator lifts to the tabular MDP.
 FORBIDDEN_SIDEWAYS = {("causalnav.tabular", "causalnav.sim"), ("causalnav.bounds", "causalnav.agents"), ("causalnav.agents", "causalnav.bounds")}
+# The one import up the house: the package's __init__ installs the Gymnasium hook, so that `import causalnav`
+# registers the environments where the .pth did not run. The hook imports only sys and warnings at import time
+# (causalnav.registration only once Gymnasium itself is imported); the import-cost tests below hold it to that.
+ALLOWED_UPWARD = {("causalnav", "causalnav._gymnasium_hook")}
 
 
 def _part(module: str) -> str:
@@ -82,7 +86,7 @@ def test_imports_only_go_down_the_layers():
         mine = _part(module)
         for target, line in _imports(path, module):
             theirs = _part(target)
-            if LAYERS[theirs] > LAYERS[mine] or (mine, theirs) in FORBIDDEN_SIDEWAYS:
+            if (LAYERS[theirs] > LAYERS[mine] and (mine, theirs) not in ALLOWED_UPWARD) or (mine, theirs) in FORBIDDEN_SIDEWAYS:
                 violations.append(f"{path.relative_to(PACKAGE.parent)}:{line}: {module} imports {target} (layer {theirs} sits above {mine})")
     assert not violations, "imports that run up the house:\n" + "\n".join(violations)
 

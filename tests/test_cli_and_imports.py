@@ -48,3 +48,82 @@ def test_version_is_the_installed_distributions():
 
     out = _run("--version")
     assert out.stdout.strip() == f"causalnav {version('causalnav')}"
+
+
+# ---------------------------------------------------------------------------- Gymnasium registration
+
+
+def _python(code: str, *, without_pth: bool = False) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter; ``without_pth``: as an install whose ``.pth`` hook never ran.
+
+    ``-S`` skips site-packages and so every ``.pth`` (the hook's and the editable install's); the
+    site-packages folder and this checkout are then put on ``sys.path`` by hand, ``.pth`` files unread.
+    """
+    if not without_pth:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    import sysconfig
+    from pathlib import Path
+
+    import causalnav
+
+    paths = [str(Path(causalnav.__file__).resolve().parent.parent), sysconfig.get_paths()["purelib"]]
+    prelude = (f"import sys\nsys.path[:0] = {paths!r}\n"
+               "assert 'causalnav' not in sys.modules and not any(type(f).__name__ == '_RegisterAfterGymnasium' for f in sys.meta_path)\n")
+    return subprocess.run([sys.executable, "-S", "-c", prelude + code], capture_output=True, text=True)
+
+
+_IDS = "[k for k in gym.registry if k.startswith('causalnav/')]"
+
+
+def test_gym_make_works_after_an_optional_dependency_probe_of_gymnasium():
+    """``importlib.util.find_spec("gymnasium")`` runs the hook's finder without importing: the later import must still register."""
+    code = ("import importlib.util, sys\n"
+            "assert importlib.util.find_spec('gymnasium') is not None and 'gymnasium' not in sys.modules\n"
+            "import gymnasium as gym\n"
+            f"print(len({_IDS}))\n"
+            "env = gym.make('causalnav/TabularArena-v0')\n"
+            "print(type(env.reset(seed=0)[0]).__name__)\n")
+    out = _python(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["3", "int"]
+
+
+def test_import_causalnav_registers_where_the_pth_hook_did_not_run():
+    # Gymnasium first, then causalnav (registers at once), and causalnav first, then Gymnasium (the finder registers).
+    for order in ("import gymnasium as gym\nimport causalnav\n", "import causalnav\nimport gymnasium as gym\n"):
+        code = order + f"print(len({_IDS}))\nprint(type(gym.make('causalnav/TabularArena-v0').reset(seed=0)[0]).__name__)\n"
+        out = _python(code, without_pth=True)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split() == ["3", "int"], order
+    # The control: without the hook and without importing causalnav, nothing is registered.
+    out = _python(f"import gymnasium as gym\nprint(len({_IDS}))\n", without_pth=True)
+    assert out.returncode == 0 and out.stdout.split() == ["0"], out.stderr
+
+
+def test_gymnasiums_module_colon_id_form_registers():
+    code = ("import gymnasium as gym\n"
+            "env = gym.make('causalnav.registration:causalnav/TabularArena-v0', config='paper-transition')\n"
+            "print(type(env.reset(seed=0)[0]).__name__)\n"
+            "env = gym.make('causalnav:causalnav/TabularArena-v0')\n"
+            "print(env.spec.id)\n")
+    out = _python(code, without_pth=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["int", "causalnav/TabularArena-v0"]
+
+
+def test_a_registration_error_is_a_warning_not_silence():
+    # A registration module whose register_envs fails: importing Gymnasium must still work, and say so.
+    code = ("import types, warnings\n"
+            "fake = types.ModuleType('causalnav.registration')\n"
+            "def register_envs():\n    raise RuntimeError('broken entry point table')\n"
+            "fake.register_envs = register_envs\n"
+            "import causalnav\n"
+            "sys.modules['causalnav.registration'] = fake\n"
+            "with warnings.catch_warnings(record=True) as caught:\n"
+            "    warnings.simplefilter('always')\n"
+            "    import gymnasium\n"
+            "print([str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)])\n")
+    out = _python(code, without_pth=True)
+    assert out.returncode == 0, out.stderr
+    assert "could not register its Gymnasium environments (RuntimeError: broken entry point table)" in out.stdout
+    assert "register_envs()" in out.stdout  # says what to do
