@@ -171,11 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     state = {"s": demo_env.reset(seed=0)[0], "t": 0}
 
     def demo_step() -> int:
-        u = demo_env.context
+        u = demo_env.hidden_context()
         a = int(prng.choice(4, p=policy[u, state["s"]]))
         s2, _, term, trunc, _ = demo_env.step(a)
         state["t"] += 1
-        if term or state["t"] >= b.episode_length:
+        if term or trunc or state["t"] >= b.episode_length:
             s2, _ = demo_env.reset()
             state["t"] = 0
         state["s"] = s2

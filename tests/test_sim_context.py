@@ -91,6 +91,31 @@ def test_context_is_redrawn_at_every_step_under_per_step_timing(env_id):
 
 
 @pytest.mark.parametrize("env_id", ENVS)
+def test_the_context_read_before_a_step_is_the_one_the_step_uses(monkeypatch, env_id):
+    """A context-aware policy reads ``hidden_context()`` (or ``context``) and then acts: under per-step timing (the
+    wind config's) the step must use that context, as the tabular environment's accessor promises."""
+    used = []
+    forces = ArenaTask.forces
+    monkeypatch.setattr(ArenaTask, "forces", lambda self, rng, u, cell: (used.append(u), forces(self, rng, u, cell))[1])
+    env = gym.make(env_id, config="mujoco-wind")
+    assert env.unwrapped.task.per_step
+    rng = np.random.default_rng(3)
+    read = []
+    for ep in range(6):
+        env.reset(seed=ep)
+        for _ in range(15):
+            assert env.unwrapped.hidden_context() == env.unwrapped.context
+            read.append(env.unwrapped.hidden_context())
+            a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+    env.close()
+    assert len(used) == len(read) and used == read
+    assert 0 < np.mean(read) < 1  # both contexts occurred: the check compared something
+
+
+@pytest.mark.parametrize("env_id", ENVS)
 def test_context_is_held_for_the_episode_under_per_episode_timing(env_id):
     env = gym.make(env_id, config=_timed("mujoco-lighting", "per_episode"))
     rng = np.random.default_rng(2)

@@ -3,7 +3,8 @@
 Both draw the hidden context from the scenario's prior (per episode, or per step per
 ``scenario.context_timing``) with ``self.np_random`` and never put it in the
 observation or ``info``; the context-aware demonstrator reads it only through the
-explicit accessor :attr:`context` of the unwrapped environment. Seeded through
+explicit accessor :meth:`~_ArenaBase.hidden_context` (or the older property ``context``) of
+the unwrapped environment: the context the next step uses, as on the tabular environment. Seeded through
 ``reset(seed=...)``: two environments with one seed give the same episodes.
 
 Each environment is built from the parts it needs: the scenario (map, goals, context
@@ -47,10 +48,28 @@ class _ArenaBase(gym.Env):
         self._t = 0
 
     # The demonstrator's accessor; never part of an observation or info.
+    def hidden_context(self) -> int:
+        """The context that governs the next step. Ground truth for a context-aware demonstrator or oracle only; a learner must not call it.
+
+        Under per-step timing the next context is drawn at the end of each step (not at the
+        start of the next), so what a policy reads before acting is what the step uses.
+        """
+        return self._u
+
     @property
     def context(self) -> int:
-        """The current hidden context ``u`` (for the context-aware demonstrator only)."""
+        """:meth:`hidden_context`, as a property (the name this accessor had first)."""
         return self._u
+
+    def _redraw_after(self, ended: bool) -> None:
+        """Per-step timing: draw the next step's context now, unless the episode ended (``reset`` draws then).
+
+        The draws stay in the order ctx_0 | forces_0 payout_0 | ctx_1 forces_1 payout_1 ...,
+        the order of a redraw at the start of every step but the first, so seeded episodes
+        are the same as before the redraw moved here.
+        """
+        if self.task.per_step and not ended:
+            self._draw_context()
 
     def _draw_context(self) -> None:
         self._u = self.task.draw_context(self.np_random)
@@ -120,8 +139,6 @@ class PointArenaGridEnv(_ArenaBase):
         from causalnav.sim.macro import macro_step
 
         a = discrete_action(action, 4)  # 0-3 = the paper's actions 1-4
-        if self.task.per_step and self._t > 0:
-            self._draw_context()
         rng = self.np_random
         cell = self.arena.cell_of(self._state)
         breeze, gust = self.task.forces(rng, self._u, cell)
@@ -141,6 +158,7 @@ class PointArenaGridEnv(_ArenaBase):
         terminated = self.task.is_goal(s2)
         truncated = (not terminated) and self._t >= self.cfg.max_steps
         off = ((x - cx) ** 2 + (y - cy) ** 2) ** 0.5 * cs > self.cfg.centre_tolerance
+        self._redraw_after(terminated or truncated)
         return s2, r, terminated, truncated, self._info(off)
 
 
@@ -183,8 +201,6 @@ class PointArenaEnv(_ArenaBase):
         from causalnav.sim.discretise import cells_of
 
         a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
-        if self.task.per_step and self._t > 0:
-            self._draw_context()
         rng = self.np_random
         cell = tuple(cells_of(self.physics.position(), self.cfg.cell_size))
         breeze, gust = self.task.forces(rng, self._u, cell)
@@ -199,4 +215,5 @@ class PointArenaEnv(_ArenaBase):
             r = self.task.payout(rng, self._u, self.arena.state_index(c2))
             terminated = True
         truncated = (not terminated) and self._t >= self._limit
+        self._redraw_after(terminated or truncated)
         return self._obs(), float(r), terminated, truncated, {}
