@@ -221,3 +221,53 @@ def test_the_grid_env_refuses_an_action_it_would_otherwise_truncate():
     s, *_ = env.unwrapped.step(np.int64(1))
     assert 0 <= s < env.observation_space.n
     env.close()
+
+
+def _actions(env_id, n, seed=0):
+    rng = np.random.default_rng(seed)
+    return [int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(n)]
+
+
+def _continue(env, actions):
+    out = []
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append((np.asarray(obs).tolist(), float(r), term, trunc, {k: np.asarray(v).tolist() for k, v in info.items()}))
+        if term or trunc:
+            out.append(np.asarray(env.reset()[0]).tolist())
+    return out
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_pickle_and_deepcopy_continue_the_episode_identically(env_id):
+    import copy
+    import pickle
+
+    env = gym.make(env_id, config="mujoco-wind", render_mode="rgb_array")
+    env.reset(seed=4)
+    _continue(env, _actions(env_id, 5, seed=1))  # mid-episode, mid-stream
+    env.render()  # a live renderer must not stop the copy
+    clones = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+    later = _actions(env_id, 30, seed=2)
+    expected = _continue(env, later)
+    for clone in clones:
+        assert _continue(clone, later) == expected
+        assert clone.render().shape == env.render().shape
+        clone.close()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_a_copys_divergence_check_reads_its_own_counters(env_id):
+    import copy
+    import pickle
+
+    from causalnav.sim.physics import SimulationError
+
+    env = gym.make(env_id, config="mujoco-wind").unwrapped
+    env.reset(seed=0)
+    for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        clone.physics.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 1
+        with pytest.raises(SimulationError, match="diverged"):
+            clone.physics.check()
+        env.physics.check()  # the original's counters are its own: still clean

@@ -85,6 +85,12 @@ class _ArenaBase(gym.Env):
             self._renderer = make_renderer(self.physics, self.cfg.render_size)
         return self._renderer.render(self.physics)
 
+    def __getstate__(self) -> dict:
+        """Pickle and deepcopy without the renderer (a GL context, neither picklable nor shareable); a copy makes its own on ``render()``."""
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()

@@ -172,6 +172,17 @@ class Physics:
         # Views on the data's warning counters, read after every step (cheaper than indexing anew).
         self._warnings = [self.data.warning[w] for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)]
 
+    # Pickle and deepcopy: the cached counter views neither pickle nor copy as views (a deep copy would hold
+    # free-standing structs, and its check() would never see its own data's warnings), so they are rebuilt on the new data.
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_warnings", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.__post_init__()
+
     @classmethod
     def build(cls, arena: Arena, config: MujocoConfig, **kwargs) -> Physics:
         spec = build_spec(arena, config, **kwargs)
