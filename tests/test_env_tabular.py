@@ -141,3 +141,30 @@ def test_bad_arguments(transition_model):
     env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(4)
+
+
+def test_setting_np_random_restarts_the_stream():
+    """Gymnasium's public ``np_random`` setter: two envs given equal generators then give equal episodes,
+    whatever their earlier streams (the pre-drawn block of the old generator is dropped)."""
+    from conftest import random_contextual_mdp
+
+    model = random_contextual_mdp(np.random.default_rng(0), S=5, A=4)  # every step draws a successor and a reward
+
+    def episodes(env):
+        rng = np.random.default_rng(9)
+        trace = []
+        for _ in range(200):
+            obs, r, term, trunc, _ = env.step(int(rng.integers(4)))
+            trace += [obs, r]
+            if term or trunc:
+                env.reset()
+        return trace
+
+    a, b = TabularArenaEnv(model, max_episode_steps=20), TabularArenaEnv(model, max_episode_steps=20)
+    a.reset(seed=1)
+    b.reset(seed=2)
+    for env in (a, b):
+        env.np_random = np.random.default_rng(42)
+        env.reset()  # no seed: the episode's start and context come from the new generator
+    assert isinstance(a.np_random, np.random.Generator)
+    assert episodes(a) == episodes(b)

@@ -172,6 +172,14 @@ class TabularArenaEnv(gym.Env):
         self._t = 0
         self._ready = False
 
+    def _set_np_random(self, value: np.random.Generator) -> None:
+        """Gymnasium's public ``np_random`` setter, which also drops the pre-drawn uniforms: they came from the old
+        generator, and up to a block of them would otherwise be used before the new one is read."""
+        gym.Env.np_random.fset(self, value)
+        self._buf, self._i = [], 0
+
+    np_random = property(gym.Env.np_random.fget, _set_np_random, doc=gym.Env.np_random.__doc__)
+
     def _uniform(self) -> float:
         i = self._i
         if i >= len(self._buf):
