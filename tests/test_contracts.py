@@ -198,7 +198,7 @@ def test_lookups_and_the_environment_name_what_is_wrong():
     with pytest.raises(ValueError, match=r"demonstrator rule: cell \[2, 3\] is not a free cell"):
         chosen_actions(sc, bad)
     env = TabularArenaEnv(model=sc.model)
-    with pytest.raises(RuntimeError, match=r"^call reset\(\) before step\(\)$"):
+    with pytest.raises(RuntimeError, match=r"^step\(\) called before reset\(\): call reset\(\) to start an episode$"):
         env.step(0)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must be in 0..3, got 4"):

@@ -96,7 +96,7 @@ def test_termination_at_goals_and_truncation(transition_model):
     for t in range(3):
         _, _, term, trunc, _ = env.step(2)  # 'down' from the start: bumps the border, never a goal
         assert not term and trunc == (t == 2)
-    with pytest.raises(RuntimeError, match="reset"):
+    with pytest.raises(RuntimeError, match=r"after the episode ended \(terminated or truncated\): call reset\(\)"):
         env.step(0)
     # Walk into the green goal along x = 4: right twice from [2, 0], then up.
     env = TabularArenaEnv(model=model, max_episode_steps=100)
@@ -109,6 +109,10 @@ def test_termination_at_goals_and_truncation(transition_model):
         if term:
             break
     assert term and model.absorbing[env._state]
+    with pytest.raises(RuntimeError, match=r"after the episode ended \(terminated or truncated\): call reset\(\)"):
+        env.step(0)
+    env.reset()
+    env.step(0)  # a new episode steps again
 
 
 def test_empirical_kernel_is_the_marginal_under_per_step(transition_model):

@@ -271,3 +271,32 @@ def test_a_copys_divergence_check_reads_its_own_counters(env_id):
         with pytest.raises(SimulationError, match="diverged"):
             clone.physics.check()
         env.physics.check()  # the original's counters are its own: still clean
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_a_step_without_a_running_episode_is_refused(env_id):
+    """Before reset(), and after an episode ended (a goal, or the time limit): a clear error, not a silent
+    step (the grid env paid the goal's reward again)."""
+    env = gym.make(env_id, config="mujoco-wind").unwrapped
+    a = 0 if env_id.endswith("Grid-v0") else np.zeros(2, dtype=np.float32)
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        env.step(a)
+    env.reset(seed=0)
+    if env_id.endswith("Grid-v0"):
+        # The red goal at [0, 4]: left twice from the start [2, 0], then up the left column until it terminates.
+        for action in [3, 3] + [0] * 12:
+            _, _, term, trunc, _ = env.step(action)
+            assert not trunc
+            if term:
+                break
+        assert term
+    else:
+        trunc = False
+        while not trunc:
+            _, _, term, trunc, _ = env.step(a)  # standing still: truncated at the time limit
+            assert not term
+    with pytest.raises(RuntimeError, match=r"after the episode ended \(terminated or truncated\): call reset\(\)"):
+        env.step(a)
+    env.reset()
+    env.step(a)
+    env.close()

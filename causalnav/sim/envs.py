@@ -25,7 +25,7 @@ from gymnasium import spaces
 
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
-from causalnav.tabular.env import discrete_action
+from causalnav.tabular.env import discrete_action, not_ready_error
 from causalnav.tabular.scenario import ScenarioConfig
 
 
@@ -46,6 +46,23 @@ class _ArenaBase(gym.Env):
         self._renderer = None
         self._u = 0
         self._t = 0
+        self._ready = False  # an episode is running
+        self._started = False  # reset() was called once
+
+    def _begin(self) -> None:
+        """Mark an episode as running (end of ``reset``)."""
+        self._ready = self._started = True
+
+    def _check_ready(self) -> None:
+        """Refuse a step with no episode running (before ``reset``, or after it ended): the grid env would pay a goal again."""
+        if not self._ready:
+            raise not_ready_error(self._started)
+
+    def _finish(self, ended: bool) -> None:
+        """After a step: an ended episode needs a ``reset``; per-step timing draws the next context (see :meth:`_redraw_after`)."""
+        if ended:
+            self._ready = False
+        self._redraw_after(ended)
 
     # The demonstrator's accessor; never part of an observation or info.
     def hidden_context(self) -> int:
@@ -139,11 +156,13 @@ class PointArenaGridEnv(_ArenaBase):
         self._state = self.arena.state_index(self.arena.start)
         self._t = 0
         self._draw_context()
+        self._begin()
         return self._state, self._info()
 
     def step(self, action):
         from causalnav.sim.macro import macro_step
 
+        self._check_ready()
         a = discrete_action(action, 4)  # 0-3 = the paper's actions 1-4
         rng = self.np_random
         cell = self.arena.cell_of(self._state)
@@ -164,7 +183,7 @@ class PointArenaGridEnv(_ArenaBase):
         terminated = self.task.is_goal(s2)
         truncated = (not terminated) and self._t >= self.cfg.max_steps
         off = ((x - cx) ** 2 + (y - cy) ** 2) ** 0.5 * cs > self.cfg.centre_tolerance
-        self._redraw_after(terminated or truncated)
+        self._finish(terminated or truncated)
         return s2, r, terminated, truncated, self._info(off)
 
 
@@ -201,11 +220,13 @@ class PointArenaEnv(_ArenaBase):
         self.physics.reset_to(self.physics.cell_centre(self.arena.start))
         self._t = 0
         self._draw_context()
+        self._begin()
         return self._obs(), {}
 
     def step(self, action):
         from causalnav.sim.discretise import cells_of
 
+        self._check_ready()
         a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
         rng = self.np_random
         cell = tuple(cells_of(self.physics.position(), self.cfg.cell_size))
@@ -221,5 +242,5 @@ class PointArenaEnv(_ArenaBase):
             r = self.task.payout(rng, self._u, self.arena.state_index(c2))
             terminated = True
         truncated = (not terminated) and self._t >= self._limit
-        self._redraw_after(terminated or truncated)
+        self._finish(terminated or truncated)
         return self._obs(), float(r), terminated, truncated, {}

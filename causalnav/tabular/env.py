@@ -45,6 +45,17 @@ def discrete_action(action: Any, n_actions: int) -> int:
     return a
 
 
+def not_ready_error(started: bool) -> RuntimeError:
+    """The error of a ``step()`` with no episode running: before the first ``reset()``, or after the episode ended.
+
+    Gymnasium leaves a step after ``terminated``/``truncated`` unspecified; an error is kinder than a
+    silent step that may pay a goal's reward again.
+    """
+    if started:
+        return RuntimeError("step() called after the episode ended (terminated or truncated): call reset() to start a new episode")
+    return RuntimeError("step() called before reset(): call reset() to start an episode")
+
+
 def _cumulative(probs: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
     """Support and cumulative probabilities of a distribution, for inverse-CDF sampling."""
     support = np.flatnonzero(probs > 0)
@@ -170,7 +181,8 @@ class TabularArenaEnv(gym.Env):
         self._state = 0
         self._context = 0
         self._t = 0
-        self._ready = False
+        self._ready = False  # an episode is running
+        self._started = False  # reset() was called once
 
     def _set_np_random(self, value: np.random.Generator) -> None:
         """Gymnasium's public ``np_random`` setter, which also drops the pre-drawn uniforms: they came from the old
@@ -201,13 +213,13 @@ class TabularArenaEnv(gym.Env):
         self._state = sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
         self._context = self._draw_context()
         self._t = 0
-        self._ready = True
+        self._ready = self._started = True
         return self._state, {}
 
     def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
         """Move under the hidden context. ``terminated`` on entering (or staying in) an absorbing state."""
         if not self._ready:
-            raise RuntimeError("call reset() before step()")
+            raise not_ready_error(self._started)
         # A learner's Python int takes the short way; anything else is checked (and a float refused).
         a = action if type(action) is int and 0 <= action < self._n_actions else discrete_action(action, self._n_actions)
         # The hot path: the draws of _uniform / _sample inlined, in the same order (next state,
