@@ -19,11 +19,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-#: Environment id -> (factory entry point, default config).
+#: Environment id -> (factory entry point, default config, the default config's episode limit in steps).
+#: The limit is the spec's ``max_episode_steps``: Gymnasium's ``TimeLimit`` truncates there, and
+#: ``gymnasium.make(id, max_episode_steps=N)`` replaces it, since the factories build the
+#: environments without a limit of their own. Written out rather than read from the config, so
+#: that registering (at ``import gymnasium``) parses no TOML; tests/test_env_tabular.py checks the values.
 ENVIRONMENTS = {
-    "causalnav/TabularArena-v0": ("causalnav.registration:make_tabular_arena", "paper-reward"),
-    "causalnav/PointArena-v0": ("causalnav.registration:make_point_arena", "mujoco-wind"),
-    "causalnav/PointArenaGrid-v0": ("causalnav.registration:make_point_arena_grid", "mujoco-wind"),
+    "causalnav/TabularArena-v0": ("causalnav.registration:make_tabular_arena", "paper-reward", 100),  # learning.max_steps
+    "causalnav/PointArena-v0": ("causalnav.registration:make_point_arena", "mujoco-wind", 750),  # 50 macro-steps of 1.5 s in 0.1 s steps
+    "causalnav/PointArenaGrid-v0": ("causalnav.registration:make_point_arena_grid", "mujoco-wind", 50),  # mujoco.max_steps
 }
 
 
@@ -31,27 +35,31 @@ def register_envs() -> None:
     """Register every causalnav environment id with Gymnasium (idempotent)."""
     import gymnasium
 
-    for env_id, (entry_point, config) in ENVIRONMENTS.items():
+    for env_id, (entry_point, config, limit) in ENVIRONMENTS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=entry_point, kwargs={"config": config})
+            gymnasium.register(id=env_id, entry_point=entry_point, kwargs={"config": config}, max_episode_steps=limit)
 
 
 def make_tabular_arena(config: str | Path = "paper-reward", *, timing: str | None = None, render_mode: str | None = None):
-    """``causalnav/TabularArena-v0``: the config's scenario as a tabular environment, truncated at ``learning.max_steps``.
+    """``causalnav/TabularArena-v0``: the config's scenario as a tabular environment, with no time limit of its own.
+
+    ``gymnasium.make`` wraps it in Gymnasium's ``TimeLimit`` at the spec's ``max_episode_steps``
+    (registered: 100, ``learning.max_steps`` of the default config), or at ``N`` with
+    ``gymnasium.make(..., max_episode_steps=N)``: episodes of exactly ``N`` steps, and
+    ``env.spec.max_episode_steps`` says so. The limit does not follow ``config``: for another
+    config's own ``learning.max_steps``, pass it as ``max_episode_steps``.
 
     Args:
         config: a shipped config name, a path, or a loaded run config.
         timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
         render_mode: ``None`` or ``"ansi"``.
-
-    (``gymnasium.make(..., max_episode_steps=N)`` adds Gymnasium's own, shorter time limit.)
     """
     from causalnav.tabular.env import TabularArenaEnv
     from causalnav.tabular.scenario import build_model
 
     cfg = _load(config)
     model = build_model(cfg.scenario, timing=timing).model
-    return TabularArenaEnv(model, max_episode_steps=cfg.learning.max_steps, render_mode=render_mode)
+    return TabularArenaEnv(model, max_episode_steps=None, render_mode=render_mode)
 
 
 def _load(config: Any):
@@ -71,17 +79,25 @@ def _mujoco_parts(config: Any) -> tuple[Any, Any]:
 
 
 def make_point_arena(config: str | Path = "mujoco-wind", **kwargs: Any):
-    """``causalnav/PointArena-v0``: the continuous point robot of the config's arena."""
+    """``causalnav/PointArena-v0``: the continuous point robot of the config's arena, with no time limit of its own.
+
+    As for :func:`make_tabular_arena`, Gymnasium's ``TimeLimit`` truncates: at the registered 750
+    steps (50 macro-steps' worth of the default config) or at ``make``'s ``max_episode_steps``.
+    """
     from causalnav.sim.envs import PointArenaEnv
 
-    return PointArenaEnv(*_mujoco_parts(config), **kwargs)
+    return PointArenaEnv(*_mujoco_parts(config), max_episode_steps=None, **kwargs)
 
 
 def make_point_arena_grid(config: str | Path = "mujoco-wind", **kwargs: Any):
-    """``causalnav/PointArenaGrid-v0``: the config's arena with macro-actions between cells."""
+    """``causalnav/PointArenaGrid-v0``: the config's arena with macro-actions between cells, with no time limit of its own.
+
+    As for :func:`make_tabular_arena`, Gymnasium's ``TimeLimit`` truncates: at the registered 50
+    macro-steps (``mujoco.max_steps`` of the default config) or at ``make``'s ``max_episode_steps``.
+    """
     from causalnav.sim.envs import PointArenaGridEnv
 
-    return PointArenaGridEnv(*_mujoco_parts(config), **kwargs)
+    return PointArenaGridEnv(*_mujoco_parts(config), max_episode_steps=None, **kwargs)
 
 
 # Gymnasium's "module:id" form imports the module and expects it to register its ids.

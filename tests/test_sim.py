@@ -276,8 +276,11 @@ def test_a_copys_divergence_check_reads_its_own_counters(env_id):
 @pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
 def test_a_step_without_a_running_episode_is_refused(env_id):
     """Before reset(), and after an episode ended (a goal, or the time limit): a clear error, not a silent
-    step (the grid env paid the goal's reward again)."""
-    env = gym.make(env_id, config="mujoco-wind").unwrapped
+    step (the grid env paid the goal's reward again). Built directly, so that the time limit is the environment's own."""
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+
+    cfg = load_run_config("mujoco-wind")
+    env = (PointArenaGridEnv if env_id.endswith("Grid-v0") else PointArenaEnv)(cfg.scenario, cfg.mujoco)
     a = 0 if env_id.endswith("Grid-v0") else np.zeros(2, dtype=np.float32)
     with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
         env.step(a)
@@ -300,3 +303,40 @@ def test_a_step_without_a_running_episode_is_refused(env_id):
     env.reset()
     env.step(a)
     env.close()
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
+    from gymnasium.wrappers import TimeAwareObservation
+
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+
+    grid = env_id.endswith("Grid-v0")
+    still = 2 if grid else np.zeros(2, dtype=np.float32)  # down into the border, or no force: never a goal
+
+    def steps_to_truncation(env, cap):
+        env.reset(seed=0)
+        for t in range(1, cap + 1):
+            _, _, term, trunc, _ = env.step(still)
+            assert not term
+            if trunc:
+                return t
+        return None
+
+    cfg = load_run_config("mujoco-wind")
+    direct = (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco)
+    limit = steps_to_truncation(direct, 2000)  # the config's limit, as the project's runs build the env
+    env = gym.make(env_id)
+    assert env.spec.max_episode_steps == gym.spec(env_id).max_episode_steps == limit
+    assert steps_to_truncation(env, 2000) == limit
+    longer = limit + 10
+    env = gym.make(env_id, max_episode_steps=longer)  # not capped by a limit inside the environment
+    assert env.spec.max_episode_steps == longer == steps_to_truncation(env, 2000)
+    timed = TimeAwareObservation(gym.make(env_id), flatten=False)
+    assert timed.observation_space["time"].high[0] == limit  # read from the spec
+    timed.reset(seed=0)
+    assert timed.step(still)[0]["time"][0] == 1
+    short = (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=3)
+    assert steps_to_truncation(short, 10) == 3
+    with pytest.raises(ValueError, match="max_episode_steps must be a positive int"):
+        (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=0)

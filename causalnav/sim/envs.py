@@ -17,7 +17,8 @@ ids resolve a config name into those parts (:mod:`causalnav.registration`)::
 
 from __future__ import annotations
 
-from typing import Any
+import sys
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +28,20 @@ from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
 from causalnav.tabular.env import discrete_action, not_ready_error
 from causalnav.tabular.scenario import ScenarioConfig
+
+#: ``max_episode_steps="config"``: the limit the ``[mujoco]`` table sets (``max_steps`` macro-steps' worth).
+FROM_CONFIG = "config"
+
+
+def _episode_limit(limit: int | Literal["config"] | None, from_config: int) -> int:
+    """The step count an episode is truncated at (``sys.maxsize``: never), with a ValueError for a bad ``limit``."""
+    if limit is None:
+        return sys.maxsize
+    if limit == FROM_CONFIG:
+        return from_config
+    if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 1:
+        raise ValueError(f"max_episode_steps must be a positive int, 'config' or None (no limit of the environment's own), got {limit!r}")
+    return int(limit)
 
 
 class _ArenaBase(gym.Env):
@@ -121,7 +136,8 @@ class PointArenaGridEnv(_ArenaBase):
     the robot to the neighbouring cell's centre for ``move_time`` simulated seconds, then
     settles on the centre of the cell it is in (:mod:`causalnav.sim.macro`). The reward is
     ``step_reward``, or the goal's payout when the move ends in a goal, which terminates
-    the episode; the episode is truncated after ``mujoco.max_steps`` macro-steps.
+    the episode; the episode is truncated after ``max_episode_steps`` macro-steps
+    (by default ``mujoco.max_steps``).
 
     ``info``: ``cell`` ([x, y]), ``sim_time`` (s), ``off_centre`` (the end lies further than
     ``centre_tolerance`` from the cell's centre). Nothing about the context.
@@ -131,10 +147,15 @@ class PointArenaGridEnv(_ArenaBase):
         mujoco: the ``[mujoco]`` table (physics, wind, lighting).
         render_mode: ``None`` or ``"rgb_array"``.
         on_physics_step: optional ``callback(physics)`` after every physics step (recording).
+        max_episode_steps: the truncation limit in macro-steps; ``"config"``: ``mujoco.max_steps``;
+            ``None``: none of the environment's own (``gymnasium.make`` builds it so, and
+            Gymnasium's ``TimeLimit`` truncates at the spec's ``max_episode_steps``).
     """
 
-    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None, on_physics_step=None) -> None:
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None, on_physics_step=None,
+                 max_episode_steps: int | Literal["config"] | None = FROM_CONFIG) -> None:
         super().__init__(scenario, mujoco, render_mode, actuation="servo")
+        self._limit = _episode_limit(max_episode_steps, self.cfg.max_steps)
         S = self.arena.n_states
         self.observation_space = spaces.Discrete(S)
         self.action_space = spaces.Discrete(4)
@@ -181,7 +202,7 @@ class PointArenaGridEnv(_ArenaBase):
         self._state = s2
         self._t += 1
         terminated = self.task.is_goal(s2)
-        truncated = (not terminated) and self._t >= self.cfg.max_steps
+        truncated = (not terminated) and self._t >= self._limit
         off = ((x - cx) ** 2 + (y - cy) ** 2) ** 0.5 * cs > self.cfg.centre_tolerance
         self._finish(terminated or truncated)
         return s2, r, terminated, truncated, self._info(off)
@@ -196,10 +217,17 @@ class PointArenaEnv(_ArenaBase):
     starts in a wind cell meets one gust drawn as in the grid task. The reward is
     ``step_reward * control_time / (move_time + settle_time)`` per step (the grid's cost per
     unit of time), or the goal's payout on entering a goal, which terminates the episode;
-    truncated after ``max_steps`` macro-steps' worth of time.
+    truncated after ``max_episode_steps`` steps (by default ``max_steps`` macro-steps' worth of time).
+
+    Args:
+        scenario, mujoco, render_mode: as for :class:`PointArenaGridEnv`.
+        max_episode_steps: the truncation limit in control steps; ``"config"``:
+            ``round(max_steps * (move_time + settle_time) / control_time)``; ``None``: none of the
+            environment's own (as ``gymnasium.make`` builds it; its ``TimeLimit`` truncates).
     """
 
-    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None) -> None:
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None,
+                 max_episode_steps: int | Literal["config"] | None = FROM_CONFIG) -> None:
         super().__init__(scenario, mujoco, render_mode, actuation="motor")
         cs, W, H, v = self.cfg.cell_size, self.arena.width, self.arena.height, self.cfg.max_speed
         lo = np.array([-0.5 * cs, -0.5 * cs, -v, -v], dtype=np.float32)
@@ -208,7 +236,7 @@ class PointArenaEnv(_ArenaBase):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         macro = self.cfg.move_time + self.cfg.settle_time
         self._step_cost = float(scenario.step_reward) * self.cfg.control_time / macro
-        self._limit = max(1, round(self.cfg.max_steps * macro / self.cfg.control_time))
+        self._limit = _episode_limit(max_episode_steps, max(1, round(self.cfg.max_steps * macro / self.cfg.control_time)))
 
     def _obs(self) -> np.ndarray:
         p, v = self.physics.position(), np.clip(self.physics.velocity(), -self.cfg.max_speed, self.cfg.max_speed)

@@ -17,6 +17,7 @@ demonstrator. Every random draw comes from ``self.np_random`` (seeded by
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -117,7 +118,9 @@ class TabularArenaEnv(gym.Env):
     Args:
         model: the contextual MDP to sample.
         timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
-        max_episode_steps: an episode is truncated after this many steps.
+        max_episode_steps: an episode is truncated after this many steps; ``None``: never by the
+            environment itself (``gymnasium.make`` builds it so, and Gymnasium's ``TimeLimit``
+            truncates at the spec's ``max_episode_steps``).
         render_mode: ``None`` or ``"ansi"`` (a text line with the state, never the context).
 
     Raises:
@@ -131,7 +134,7 @@ class TabularArenaEnv(gym.Env):
         model: ContextualMDP,
         *,
         timing: str | None = None,
-        max_episode_steps: int = 100,
+        max_episode_steps: int | None = 100,
         render_mode: str | None = None,
     ) -> None:
         from causalnav.tabular.sparse import SparseContextualMDP
@@ -143,12 +146,13 @@ class TabularArenaEnv(gym.Env):
             from dataclasses import replace
 
             model = replace(model, timing=timing)
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be positive, got {max_episode_steps}")
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be positive (or None: no limit of the environment's own), got {max_episode_steps}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         self.model = model
-        self.max_episode_steps = int(max_episode_steps)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self._limit = sys.maxsize if max_episode_steps is None else self.max_episode_steps  # the hot path compares an int
         self.render_mode = render_mode
         U, S, A = model.n_contexts, model.n_states, model.n_actions
         self.observation_space = spaces.Discrete(S)
@@ -265,7 +269,7 @@ class TabularArenaEnv(gym.Env):
             self._context = self._rho[1][u]
         self._i = i
         terminated = self._absorbing[s2]
-        truncated = not terminated and t >= self.max_episode_steps
+        truncated = not terminated and t >= self._limit
         if terminated or truncated:
             self._ready = False
         return s2, r, terminated, truncated, {}
