@@ -340,3 +340,61 @@ def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
     assert steps_to_truncation(short, 10) == 3
     with pytest.raises(ValueError, match="max_episode_steps must be a positive int"):
         (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=0)
+
+
+def test_render_fps_is_the_simulated_time_per_step():
+    """A video of either env plays in real time: render_fps = 1 / the simulated seconds one step advances."""
+    grid = gym.make("causalnav/PointArenaGrid-v0")
+    point = gym.make("causalnav/PointArena-v0")
+    g0 = grid.reset(seed=0)[1]["sim_time"]
+    g1 = grid.step(1)[4]["sim_time"]
+    assert grid.metadata["render_fps"] == pytest.approx(1.0 / (g1 - g0))  # 1.5 s a macro-step under mujoco-wind
+    assert grid.metadata["render_fps"] == pytest.approx(1 / 1.5)
+    point.reset(seed=0)
+    t0 = point.unwrapped.physics.time
+    point.step(np.zeros(2, dtype=np.float32))
+    assert point.metadata["render_fps"] == pytest.approx(1.0 / (point.unwrapped.physics.time - t0))
+    assert point.metadata["render_fps"] == pytest.approx(10.0)
+    from causalnav.sim.envs import PointArenaGridEnv
+
+    assert PointArenaGridEnv.metadata["render_fps"] == 10  # the class's, untouched by the instances
+
+
+def test_the_continuous_env_refuses_a_non_finite_action():
+    env = gym.make("causalnav/PointArena-v0").unwrapped
+    env.reset(seed=0)
+    for bad in ([np.nan, 0.0], [0.0, np.inf], [-np.inf, 1.0]):
+        with pytest.raises(ValueError, match=r"action must be finite, got \["):
+            env.step(np.array(bad, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"action must be 2 numbers .* got shape \(3,\)"):
+        env.step(np.zeros(3, dtype=np.float32))
+    env.step(np.array([2.0, -3.0], dtype=np.float32))  # finite but out of the box: clipped, as before
+
+
+def test_the_grid_cell_is_an_int_array_that_a_vector_env_stacks():
+    env = gym.make("causalnav/PointArenaGrid-v0")
+    _, info = env.reset(seed=0)
+    assert info["cell"].dtype == np.int64 and info["cell"].tolist() == [2, 0]
+    _, _, _, _, info = env.step(0)
+    assert info["cell"].dtype == np.int64 and info["cell"].shape == (2,)
+    vec = gym.make_vec("causalnav/PointArenaGrid-v0", num_envs=2, vectorization_mode="sync")
+    _, infos = vec.reset(seed=0)
+    assert infos["cell"].dtype == np.int64 and infos["cell"].shape == (2, 2)
+    vec.close()
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0", "causalnav/TabularArena-v0"])
+def test_a_config_path_keeps_the_spec_json(env_id):
+    from pathlib import Path
+
+    name = "paper-transition" if env_id.endswith("TabularArena-v0") else "mujoco-lighting"
+    path = Path(__file__).resolve().parent.parent / "runs" / f"{name}.toml"  # a config given by path, not by name
+    env = gym.make(env_id, config=path)
+    spec = gym.envs.registration.EnvSpec.from_json(env.spec.to_json())
+    assert spec.kwargs["config"] == str(path)
+    again = gym.make(spec)  # the JSON spec rebuilds the same env
+    assert again.observation_space == env.observation_space
+    a = 0 if isinstance(env.action_space, gym.spaces.Discrete) else np.array([0.5, 0.5], dtype=np.float32)
+    env.reset(seed=3)
+    again.reset(seed=3)
+    assert np.asarray(env.step(a)[0]).tolist() == np.asarray(again.step(a)[0]).tolist()

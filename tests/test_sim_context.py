@@ -25,15 +25,20 @@ def _force_context(monkeypatch, u: int) -> None:
     monkeypatch.setattr(ArenaTask, "draw_context", lambda self, rng: (rng.random(), u)[1])
 
 
+def _listed(info: dict) -> dict:
+    """``info`` with its arrays (the grid's ``cell``) as lists, so that traces compare with ``==``."""
+    return {k: np.asarray(v).tolist() for k, v in info.items()}
+
+
 def _trace(env_id: str, config, steps: int, seed: int = 5):
     env = gym.make(env_id, config=config)
     rng = np.random.default_rng(0)
     obs, info = env.reset(seed=seed)
-    out = [("reset", np.asarray(obs).tolist(), info)]
+    out = [("reset", np.asarray(obs).tolist(), _listed(info))]
     for _ in range(steps):
         a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
         obs, r, term, trunc, info = env.step(a)
-        out.append(("step", np.asarray(obs).tolist(), info, term, trunc))
+        out.append(("step", np.asarray(obs).tolist(), _listed(info), term, trunc))
         if term or trunc:
             break
     context = env.unwrapped.context

@@ -26,7 +26,7 @@ from gymnasium import spaces
 
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
-from causalnav.tabular.env import discrete_action, not_ready_error
+from causalnav.tabular.env import JsonableSpec, discrete_action, not_ready_error
 from causalnav.tabular.scenario import ScenarioConfig
 
 #: ``max_episode_steps="config"``: the limit the ``[mujoco]`` table sets (``max_steps`` macro-steps' worth).
@@ -44,7 +44,8 @@ def _episode_limit(limit: int | Literal["config"] | None, from_config: int) -> i
     return int(limit)
 
 
-class _ArenaBase(gym.Env):
+class _ArenaBase(JsonableSpec, gym.Env):
+    # render_fps is set per instance from the config's simulated time per step (so a video plays in real time).
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None, actuation: str) -> None:
@@ -139,7 +140,7 @@ class PointArenaGridEnv(_ArenaBase):
     the episode; the episode is truncated after ``max_episode_steps`` macro-steps
     (by default ``mujoco.max_steps``).
 
-    ``info``: ``cell`` ([x, y]), ``sim_time`` (s), ``off_centre`` (the end lies further than
+    ``info``: ``cell`` (``[x, y]``, an int64 array: a vector env stacks it into shape (n, 2)), ``sim_time`` (s), ``off_centre`` (the end lies further than
     ``centre_tolerance`` from the cell's centre). Nothing about the context.
 
     Args:
@@ -156,6 +157,7 @@ class PointArenaGridEnv(_ArenaBase):
                  max_episode_steps: int | Literal["config"] | None = FROM_CONFIG) -> None:
         super().__init__(scenario, mujoco, render_mode, actuation="servo")
         self._limit = _episode_limit(max_episode_steps, self.cfg.max_steps)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / ((self.cfg.move_steps + self.cfg.settle_steps) * self.cfg.timestep)}
         S = self.arena.n_states
         self.observation_space = spaces.Discrete(S)
         self.action_space = spaces.Discrete(4)
@@ -169,7 +171,7 @@ class PointArenaGridEnv(_ArenaBase):
 
     def _info(self, off_centre: bool = False) -> dict[str, Any]:
         c = self.arena.cells[self._state]
-        return {"cell": [c[0], c[1]], "sim_time": float(self.physics.data.time), "off_centre": bool(off_centre)}
+        return {"cell": np.array([c[0], c[1]], dtype=np.int64), "sim_time": float(self.physics.data.time), "off_centre": bool(off_centre)}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -237,6 +239,7 @@ class PointArenaEnv(_ArenaBase):
         macro = self.cfg.move_time + self.cfg.settle_time
         self._step_cost = float(scenario.step_reward) * self.cfg.control_time / macro
         self._limit = _episode_limit(max_episode_steps, max(1, round(self.cfg.max_steps * macro / self.cfg.control_time)))
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / (self.cfg.control_steps * self.cfg.timestep)}
 
     def _obs(self) -> np.ndarray:
         p, v = self.physics.position(), np.clip(self.physics.velocity(), -self.cfg.max_speed, self.cfg.max_speed)
@@ -255,7 +258,14 @@ class PointArenaEnv(_ArenaBase):
         from causalnav.sim.discretise import cells_of
 
         self._check_ready()
-        a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
+        a = np.asarray(action, dtype=float)
+        if a.size != 2:
+            raise ValueError(f"action must be 2 numbers (the planar force as a fraction of max_force), got shape {a.shape}")
+        a = a.reshape(2)
+        if not np.isfinite(a).all():
+            # MuJoCo would zero a non-finite control and only print a warning: the step would silently be another one.
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
         rng = self.np_random
         cell = tuple(cells_of(self.physics.position(), self.cfg.cell_size))
         breeze, gust = self.task.forces(rng, self._u, cell)

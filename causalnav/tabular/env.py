@@ -17,7 +17,9 @@ demonstrator. Every random draw comes from ``self.np_random`` (seeded by
 
 from __future__ import annotations
 
+import dataclasses
 import sys
+from pathlib import PurePath
 from typing import Any
 
 import gymnasium as gym
@@ -55,6 +57,26 @@ def not_ready_error(started: bool) -> RuntimeError:
     if started:
         return RuntimeError("step() called after the episode ended (terminated or truncated): call reset() to start a new episode")
     return RuntimeError("step() called before reset(): call reset() to start an episode")
+
+
+class JsonableSpec:
+    """A ``spec`` attribute whose path arguments are stored as strings, so that ``env.spec.to_json()`` works.
+
+    ``gymnasium.make`` stores the caller's keyword arguments in the spec as given, and
+    ``EnvSpec.to_json`` cannot write a ``pathlib.Path`` (``config=Path(...)``); as a string the
+    path means the same to the factories, and ``gymnasium.make(env.spec)`` still rebuilds the env.
+    (A loaded ``RunConfig`` passed as ``config`` stays as it is: it has no JSON form.)
+    """
+
+    @property
+    def spec(self):
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value) -> None:
+        if value is not None and any(isinstance(v, PurePath) for v in value.kwargs.values()):
+            value = dataclasses.replace(value, kwargs={k: str(v) if isinstance(v, PurePath) else v for k, v in value.kwargs.items()})
+        self.__dict__["_spec"] = value
 
 
 def _cumulative(probs: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
@@ -112,7 +134,7 @@ def _successor_tables(model, rv: list[float]):
     return nxt, rew
 
 
-class TabularArenaEnv(gym.Env):
+class TabularArenaEnv(JsonableSpec, gym.Env):
     """A :class:`ContextualMDP` as a Gymnasium environment, with the context hidden.
 
     Args:
