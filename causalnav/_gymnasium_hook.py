@@ -29,7 +29,7 @@ def _register() -> None:
         from causalnav.registration import register_envs
 
         register_envs()
-    except Exception as exc:  # noqa: BLE001 (any failure must reach the user, as a warning)
+    except Exception as exc:  # any failure must reach the user, as a warning
         warnings.warn(
             f"causalnav could not register its Gymnasium environments ({type(exc).__name__}: {exc}); "
             "gymnasium.make('causalnav/...') will fail. Call causalnav.registration.register_envs() to see the full error.",
