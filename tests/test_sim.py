@@ -221,3 +221,180 @@ def test_the_grid_env_refuses_an_action_it_would_otherwise_truncate():
     s, *_ = env.unwrapped.step(np.int64(1))
     assert 0 <= s < env.observation_space.n
     env.close()
+
+
+def _actions(env_id, n, seed=0):
+    rng = np.random.default_rng(seed)
+    return [int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(n)]
+
+
+def _continue(env, actions):
+    out = []
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append((np.asarray(obs).tolist(), float(r), term, trunc, {k: np.asarray(v).tolist() for k, v in info.items()}))
+        if term or trunc:
+            out.append(np.asarray(env.reset()[0]).tolist())
+    return out
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_pickle_and_deepcopy_continue_the_episode_identically(env_id):
+    import copy
+    import pickle
+
+    env = gym.make(env_id, config="mujoco-wind", render_mode="rgb_array")
+    env.reset(seed=4)
+    _continue(env, _actions(env_id, 5, seed=1))  # mid-episode, mid-stream
+    env.render()  # a live renderer must not stop the copy
+    clones = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+    later = _actions(env_id, 30, seed=2)
+    expected = _continue(env, later)
+    for clone in clones:
+        assert _continue(clone, later) == expected
+        assert clone.render().shape == env.render().shape
+        clone.close()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_a_copys_divergence_check_reads_its_own_counters(env_id):
+    import copy
+    import pickle
+
+    from causalnav.sim.physics import SimulationError
+
+    env = gym.make(env_id, config="mujoco-wind").unwrapped
+    env.reset(seed=0)
+    for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        clone.physics.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 1
+        with pytest.raises(SimulationError, match="diverged"):
+            clone.physics.check()
+        env.physics.check()  # the original's counters are its own: still clean
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_a_step_without_a_running_episode_is_refused(env_id):
+    """Before reset(), and after an episode ended (a goal, or the time limit): a clear error, not a silent
+    step (the grid env paid the goal's reward again). Built directly, so that the time limit is the environment's own."""
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+
+    cfg = load_run_config("mujoco-wind")
+    env = (PointArenaGridEnv if env_id.endswith("Grid-v0") else PointArenaEnv)(cfg.scenario, cfg.mujoco)
+    a = 0 if env_id.endswith("Grid-v0") else np.zeros(2, dtype=np.float32)
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        env.step(a)
+    env.reset(seed=0)
+    if env_id.endswith("Grid-v0"):
+        # The red goal at [0, 4]: left twice from the start [2, 0], then up the left column until it terminates.
+        for action in [3, 3] + [0] * 12:
+            _, _, term, trunc, _ = env.step(action)
+            assert not trunc
+            if term:
+                break
+        assert term
+    else:
+        trunc = False
+        while not trunc:
+            _, _, term, trunc, _ = env.step(a)  # standing still: truncated at the time limit
+            assert not term
+    with pytest.raises(RuntimeError, match=r"after the episode ended \(terminated or truncated\): call reset\(\)"):
+        env.step(a)
+    env.reset()
+    env.step(a)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
+    from gymnasium.wrappers import TimeAwareObservation
+
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+
+    grid = env_id.endswith("Grid-v0")
+    still = 2 if grid else np.zeros(2, dtype=np.float32)  # down into the border, or no force: never a goal
+
+    def steps_to_truncation(env, cap):
+        env.reset(seed=0)
+        for t in range(1, cap + 1):
+            _, _, term, trunc, _ = env.step(still)
+            assert not term
+            if trunc:
+                return t
+        return None
+
+    cfg = load_run_config("mujoco-wind")
+    direct = (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco)
+    limit = steps_to_truncation(direct, 2000)  # the config's limit, as the project's runs build the env
+    env = gym.make(env_id)
+    assert env.spec.max_episode_steps == gym.spec(env_id).max_episode_steps == limit
+    assert steps_to_truncation(env, 2000) == limit
+    longer = limit + 10
+    env = gym.make(env_id, max_episode_steps=longer)  # not capped by a limit inside the environment
+    assert env.spec.max_episode_steps == longer == steps_to_truncation(env, 2000)
+    timed = TimeAwareObservation(gym.make(env_id), flatten=False)
+    assert timed.observation_space["time"].high[0] == limit  # read from the spec
+    timed.reset(seed=0)
+    assert timed.step(still)[0]["time"][0] == 1
+    short = (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=3)
+    assert steps_to_truncation(short, 10) == 3
+    with pytest.raises(ValueError, match="max_episode_steps must be a positive int"):
+        (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=0)
+
+
+def test_render_fps_is_the_simulated_time_per_step():
+    """A video of either env plays in real time: render_fps = 1 / the simulated seconds one step advances."""
+    grid = gym.make("causalnav/PointArenaGrid-v0")
+    point = gym.make("causalnav/PointArena-v0")
+    g0 = grid.reset(seed=0)[1]["sim_time"]
+    g1 = grid.step(1)[4]["sim_time"]
+    assert grid.metadata["render_fps"] == pytest.approx(1.0 / (g1 - g0))  # 1.5 s a macro-step under mujoco-wind
+    assert grid.metadata["render_fps"] == pytest.approx(1 / 1.5)
+    point.reset(seed=0)
+    t0 = point.unwrapped.physics.time
+    point.step(np.zeros(2, dtype=np.float32))
+    assert point.metadata["render_fps"] == pytest.approx(1.0 / (point.unwrapped.physics.time - t0))
+    assert point.metadata["render_fps"] == pytest.approx(10.0)
+    from causalnav.sim.envs import PointArenaGridEnv
+
+    assert PointArenaGridEnv.metadata["render_fps"] == 10  # the class's, untouched by the instances
+
+
+def test_the_continuous_env_refuses_a_non_finite_action():
+    env = gym.make("causalnav/PointArena-v0").unwrapped
+    env.reset(seed=0)
+    for bad in ([np.nan, 0.0], [0.0, np.inf], [-np.inf, 1.0]):
+        with pytest.raises(ValueError, match=r"action must be finite, got \["):
+            env.step(np.array(bad, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"action must be 2 numbers .* got shape \(3,\)"):
+        env.step(np.zeros(3, dtype=np.float32))
+    env.step(np.array([2.0, -3.0], dtype=np.float32))  # finite but out of the box: clipped, as before
+
+
+def test_the_grid_cell_is_an_int_array_that_a_vector_env_stacks():
+    env = gym.make("causalnav/PointArenaGrid-v0")
+    _, info = env.reset(seed=0)
+    assert info["cell"].dtype == np.int64 and info["cell"].tolist() == [2, 0]
+    _, _, _, _, info = env.step(0)
+    assert info["cell"].dtype == np.int64 and info["cell"].shape == (2,)
+    vec = gym.make_vec("causalnav/PointArenaGrid-v0", num_envs=2, vectorization_mode="sync")
+    _, infos = vec.reset(seed=0)
+    assert infos["cell"].dtype == np.int64 and infos["cell"].shape == (2, 2)
+    vec.close()
+
+
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0", "causalnav/TabularArena-v0"])
+def test_a_config_path_keeps_the_spec_json(env_id):
+    from pathlib import Path
+
+    name = "paper-transition" if env_id.endswith("TabularArena-v0") else "mujoco-lighting"
+    path = Path(__file__).resolve().parent.parent / "runs" / f"{name}.toml"  # a config given by path, not by name
+    env = gym.make(env_id, config=path)
+    spec = gym.envs.registration.EnvSpec.from_json(env.spec.to_json())
+    assert spec.kwargs["config"] == str(path)
+    again = gym.make(spec)  # the JSON spec rebuilds the same env
+    assert again.observation_space == env.observation_space
+    a = 0 if isinstance(env.action_space, gym.spaces.Discrete) else np.array([0.5, 0.5], dtype=np.float32)
+    env.reset(seed=3)
+    again.reset(seed=3)
+    assert np.asarray(env.step(a)[0]).tolist() == np.asarray(again.step(a)[0]).tolist()

@@ -25,15 +25,20 @@ def _force_context(monkeypatch, u: int) -> None:
     monkeypatch.setattr(ArenaTask, "draw_context", lambda self, rng: (rng.random(), u)[1])
 
 
+def _listed(info: dict) -> dict:
+    """``info`` with its arrays (the grid's ``cell``) as lists, so that traces compare with ``==``."""
+    return {k: np.asarray(v).tolist() for k, v in info.items()}
+
+
 def _trace(env_id: str, config, steps: int, seed: int = 5):
     env = gym.make(env_id, config=config)
     rng = np.random.default_rng(0)
     obs, info = env.reset(seed=seed)
-    out = [("reset", np.asarray(obs).tolist(), info)]
+    out = [("reset", np.asarray(obs).tolist(), _listed(info))]
     for _ in range(steps):
         a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
         obs, r, term, trunc, info = env.step(a)
-        out.append(("step", np.asarray(obs).tolist(), info, term, trunc))
+        out.append(("step", np.asarray(obs).tolist(), _listed(info), term, trunc))
         if term or trunc:
             break
     context = env.unwrapped.context
@@ -88,6 +93,31 @@ def test_context_is_redrawn_at_every_step_under_per_step_timing(env_id):
     # true spread is somewhat larger; 5 sigma leaves room).
     assert changes >= (n - 1) * p_change - 5 * np.sqrt((n - 1) * p_change * (1 - p_change))
     assert abs(us.mean() - rho1) <= 5 * np.sqrt(rho1 * (1 - rho1) / n)
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_the_context_read_before_a_step_is_the_one_the_step_uses(monkeypatch, env_id):
+    """A context-aware policy reads ``hidden_context()`` (or ``context``) and then acts: under per-step timing (the
+    wind config's) the step must use that context, as the tabular environment's accessor promises."""
+    used = []
+    forces = ArenaTask.forces
+    monkeypatch.setattr(ArenaTask, "forces", lambda self, rng, u, cell: (used.append(u), forces(self, rng, u, cell))[1])
+    env = gym.make(env_id, config="mujoco-wind")
+    assert env.unwrapped.task.per_step
+    rng = np.random.default_rng(3)
+    read = []
+    for ep in range(6):
+        env.reset(seed=ep)
+        for _ in range(15):
+            assert env.unwrapped.hidden_context() == env.unwrapped.context
+            read.append(env.unwrapped.hidden_context())
+            a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+    env.close()
+    assert len(used) == len(read) and used == read
+    assert 0 < np.mean(read) < 1  # both contexts occurred: the check compared something
 
 
 @pytest.mark.parametrize("env_id", ENVS)

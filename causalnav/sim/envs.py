@@ -3,7 +3,8 @@
 Both draw the hidden context from the scenario's prior (per episode, or per step per
 ``scenario.context_timing``) with ``self.np_random`` and never put it in the
 observation or ``info``; the context-aware demonstrator reads it only through the
-explicit accessor :attr:`context` of the unwrapped environment. Seeded through
+explicit accessor :meth:`~_ArenaBase.hidden_context` (or the older property ``context``) of
+the unwrapped environment: the context the next step uses, as on the tabular environment. Seeded through
 ``reset(seed=...)``: two environments with one seed give the same episodes.
 
 Each environment is built from the parts it needs: the scenario (map, goals, context
@@ -16,7 +17,8 @@ ids resolve a config name into those parts (:mod:`causalnav.registration`)::
 
 from __future__ import annotations
 
-from typing import Any
+import sys
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -24,11 +26,26 @@ from gymnasium import spaces
 
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
-from causalnav.tabular.env import discrete_action
+from causalnav.tabular.env import JsonableSpec, discrete_action, not_ready_error
 from causalnav.tabular.scenario import ScenarioConfig
 
+#: ``max_episode_steps="config"``: the limit the ``[mujoco]`` table sets (``max_steps`` macro-steps' worth).
+FROM_CONFIG = "config"
 
-class _ArenaBase(gym.Env):
+
+def _episode_limit(limit: int | Literal["config"] | None, from_config: int) -> int:
+    """The step count an episode is truncated at (``sys.maxsize``: never), with a ValueError for a bad ``limit``."""
+    if limit is None:
+        return sys.maxsize
+    if limit == FROM_CONFIG:
+        return from_config
+    if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 1:
+        raise ValueError(f"max_episode_steps must be a positive int, 'config' or None (no limit of the environment's own), got {limit!r}")
+    return int(limit)
+
+
+class _ArenaBase(JsonableSpec, gym.Env):
+    # render_fps is set per instance from the config's simulated time per step (so a video plays in real time).
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None, actuation: str) -> None:
@@ -45,12 +62,47 @@ class _ArenaBase(gym.Env):
         self._renderer = None
         self._u = 0
         self._t = 0
+        self._ready = False  # an episode is running
+        self._started = False  # reset() was called once
+
+    def _begin(self) -> None:
+        """Mark an episode as running (end of ``reset``)."""
+        self._ready = self._started = True
+
+    def _check_ready(self) -> None:
+        """Refuse a step with no episode running (before ``reset``, or after it ended): the grid env would pay a goal again."""
+        if not self._ready:
+            raise not_ready_error(self._started)
+
+    def _finish(self, ended: bool) -> None:
+        """After a step: an ended episode needs a ``reset``; per-step timing draws the next context (see :meth:`_redraw_after`)."""
+        if ended:
+            self._ready = False
+        self._redraw_after(ended)
 
     # The demonstrator's accessor; never part of an observation or info.
+    def hidden_context(self) -> int:
+        """The context that governs the next step. Ground truth for a context-aware demonstrator or oracle only; a learner must not call it.
+
+        Under per-step timing the next context is drawn at the end of each step (not at the
+        start of the next), so what a policy reads before acting is what the step uses.
+        """
+        return self._u
+
     @property
     def context(self) -> int:
-        """The current hidden context ``u`` (for the context-aware demonstrator only)."""
+        """:meth:`hidden_context`, as a property (the name this accessor had first)."""
         return self._u
+
+    def _redraw_after(self, ended: bool) -> None:
+        """Per-step timing: draw the next step's context now, unless the episode ended (``reset`` draws then).
+
+        The draws stay in the order ctx_0 | forces_0 payout_0 | ctx_1 forces_1 payout_1 ...,
+        the order of a redraw at the start of every step but the first, so seeded episodes
+        are the same as before the redraw moved here.
+        """
+        if self.task.per_step and not ended:
+            self._draw_context()
 
     def _draw_context(self) -> None:
         self._u = self.task.draw_context(self.np_random)
@@ -66,6 +118,12 @@ class _ArenaBase(gym.Env):
             self._renderer = make_renderer(self.physics, self.cfg.render_size)
         return self._renderer.render(self.physics)
 
+    def __getstate__(self) -> dict:
+        """Pickle and deepcopy without the renderer (a GL context, neither picklable nor shareable); a copy makes its own on ``render()``."""
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
@@ -79,9 +137,10 @@ class PointArenaGridEnv(_ArenaBase):
     the robot to the neighbouring cell's centre for ``move_time`` simulated seconds, then
     settles on the centre of the cell it is in (:mod:`causalnav.sim.macro`). The reward is
     ``step_reward``, or the goal's payout when the move ends in a goal, which terminates
-    the episode; the episode is truncated after ``mujoco.max_steps`` macro-steps.
+    the episode; the episode is truncated after ``max_episode_steps`` macro-steps
+    (by default ``mujoco.max_steps``).
 
-    ``info``: ``cell`` ([x, y]), ``sim_time`` (s), ``off_centre`` (the end lies further than
+    ``info``: ``cell`` (``[x, y]``, an int64 array: a vector env stacks it into shape (n, 2)), ``sim_time`` (s), ``off_centre`` (the end lies further than
     ``centre_tolerance`` from the cell's centre). Nothing about the context.
 
     Args:
@@ -89,10 +148,16 @@ class PointArenaGridEnv(_ArenaBase):
         mujoco: the ``[mujoco]`` table (physics, wind, lighting).
         render_mode: ``None`` or ``"rgb_array"``.
         on_physics_step: optional ``callback(physics)`` after every physics step (recording).
+        max_episode_steps: the truncation limit in macro-steps; ``"config"``: ``mujoco.max_steps``;
+            ``None``: none of the environment's own (``gymnasium.make`` builds it so, and
+            Gymnasium's ``TimeLimit`` truncates at the spec's ``max_episode_steps``).
     """
 
-    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None, on_physics_step=None) -> None:
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None, on_physics_step=None,
+                 max_episode_steps: int | Literal["config"] | None = FROM_CONFIG) -> None:
         super().__init__(scenario, mujoco, render_mode, actuation="servo")
+        self._limit = _episode_limit(max_episode_steps, self.cfg.max_steps)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / ((self.cfg.move_steps + self.cfg.settle_steps) * self.cfg.timestep)}
         S = self.arena.n_states
         self.observation_space = spaces.Discrete(S)
         self.action_space = spaces.Discrete(4)
@@ -106,7 +171,7 @@ class PointArenaGridEnv(_ArenaBase):
 
     def _info(self, off_centre: bool = False) -> dict[str, Any]:
         c = self.arena.cells[self._state]
-        return {"cell": [c[0], c[1]], "sim_time": float(self.physics.data.time), "off_centre": bool(off_centre)}
+        return {"cell": np.array([c[0], c[1]], dtype=np.int64), "sim_time": float(self.physics.data.time), "off_centre": bool(off_centre)}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -114,14 +179,14 @@ class PointArenaGridEnv(_ArenaBase):
         self._state = self.arena.state_index(self.arena.start)
         self._t = 0
         self._draw_context()
+        self._begin()
         return self._state, self._info()
 
     def step(self, action):
         from causalnav.sim.macro import macro_step
 
+        self._check_ready()
         a = discrete_action(action, 4)  # 0-3 = the paper's actions 1-4
-        if self.task.per_step and self._t > 0:
-            self._draw_context()
         rng = self.np_random
         cell = self.arena.cell_of(self._state)
         breeze, gust = self.task.forces(rng, self._u, cell)
@@ -139,8 +204,9 @@ class PointArenaGridEnv(_ArenaBase):
         self._state = s2
         self._t += 1
         terminated = self.task.is_goal(s2)
-        truncated = (not terminated) and self._t >= self.cfg.max_steps
+        truncated = (not terminated) and self._t >= self._limit
         off = ((x - cx) ** 2 + (y - cy) ** 2) ** 0.5 * cs > self.cfg.centre_tolerance
+        self._finish(terminated or truncated)
         return s2, r, terminated, truncated, self._info(off)
 
 
@@ -153,10 +219,17 @@ class PointArenaEnv(_ArenaBase):
     starts in a wind cell meets one gust drawn as in the grid task. The reward is
     ``step_reward * control_time / (move_time + settle_time)`` per step (the grid's cost per
     unit of time), or the goal's payout on entering a goal, which terminates the episode;
-    truncated after ``max_steps`` macro-steps' worth of time.
+    truncated after ``max_episode_steps`` steps (by default ``max_steps`` macro-steps' worth of time).
+
+    Args:
+        scenario, mujoco, render_mode: as for :class:`PointArenaGridEnv`.
+        max_episode_steps: the truncation limit in control steps; ``"config"``:
+            ``round(max_steps * (move_time + settle_time) / control_time)``; ``None``: none of the
+            environment's own (as ``gymnasium.make`` builds it; its ``TimeLimit`` truncates).
     """
 
-    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None) -> None:
+    def __init__(self, scenario: ScenarioConfig, mujoco: MujocoConfig, render_mode: str | None = None,
+                 max_episode_steps: int | Literal["config"] | None = FROM_CONFIG) -> None:
         super().__init__(scenario, mujoco, render_mode, actuation="motor")
         cs, W, H, v = self.cfg.cell_size, self.arena.width, self.arena.height, self.cfg.max_speed
         lo = np.array([-0.5 * cs, -0.5 * cs, -v, -v], dtype=np.float32)
@@ -165,7 +238,8 @@ class PointArenaEnv(_ArenaBase):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         macro = self.cfg.move_time + self.cfg.settle_time
         self._step_cost = float(scenario.step_reward) * self.cfg.control_time / macro
-        self._limit = max(1, round(self.cfg.max_steps * macro / self.cfg.control_time))
+        self._limit = _episode_limit(max_episode_steps, max(1, round(self.cfg.max_steps * macro / self.cfg.control_time)))
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / (self.cfg.control_steps * self.cfg.timestep)}
 
     def _obs(self) -> np.ndarray:
         p, v = self.physics.position(), np.clip(self.physics.velocity(), -self.cfg.max_speed, self.cfg.max_speed)
@@ -177,14 +251,21 @@ class PointArenaEnv(_ArenaBase):
         self.physics.reset_to(self.physics.cell_centre(self.arena.start))
         self._t = 0
         self._draw_context()
+        self._begin()
         return self._obs(), {}
 
     def step(self, action):
         from causalnav.sim.discretise import cells_of
 
-        a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
-        if self.task.per_step and self._t > 0:
-            self._draw_context()
+        self._check_ready()
+        a = np.asarray(action, dtype=float)
+        if a.size != 2:
+            raise ValueError(f"action must be 2 numbers (the planar force as a fraction of max_force), got shape {a.shape}")
+        a = a.reshape(2)
+        if not np.isfinite(a).all():
+            # MuJoCo would zero a non-finite control and only print a warning: the step would silently be another one.
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
         rng = self.np_random
         cell = tuple(cells_of(self.physics.position(), self.cfg.cell_size))
         breeze, gust = self.task.forces(rng, self._u, cell)
@@ -199,4 +280,5 @@ class PointArenaEnv(_ArenaBase):
             r = self.task.payout(rng, self._u, self.arena.state_index(c2))
             terminated = True
         truncated = (not terminated) and self._t >= self._limit
+        self._finish(terminated or truncated)
         return self._obs(), float(r), terminated, truncated, {}

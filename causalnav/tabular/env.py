@@ -17,6 +17,9 @@ demonstrator. Every random draw comes from ``self.np_random`` (seeded by
 
 from __future__ import annotations
 
+import dataclasses
+import sys
+from pathlib import PurePath
 from typing import Any
 
 import gymnasium as gym
@@ -43,6 +46,37 @@ def discrete_action(action: Any, n_actions: int) -> int:
     if not 0 <= a < n_actions:
         raise ValueError(f"action must be in 0..{n_actions - 1}, got {a}")
     return a
+
+
+def not_ready_error(started: bool) -> RuntimeError:
+    """The error of a ``step()`` with no episode running: before the first ``reset()``, or after the episode ended.
+
+    Gymnasium leaves a step after ``terminated``/``truncated`` unspecified; an error is kinder than a
+    silent step that may pay a goal's reward again.
+    """
+    if started:
+        return RuntimeError("step() called after the episode ended (terminated or truncated): call reset() to start a new episode")
+    return RuntimeError("step() called before reset(): call reset() to start an episode")
+
+
+class JsonableSpec:
+    """A ``spec`` attribute whose path arguments are stored as strings, so that ``env.spec.to_json()`` works.
+
+    ``gymnasium.make`` stores the caller's keyword arguments in the spec as given, and
+    ``EnvSpec.to_json`` cannot write a ``pathlib.Path`` (``config=Path(...)``); as a string the
+    path means the same to the factories, and ``gymnasium.make(env.spec)`` still rebuilds the env.
+    (A loaded ``RunConfig`` passed as ``config`` stays as it is: it has no JSON form.)
+    """
+
+    @property
+    def spec(self):
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value) -> None:
+        if value is not None and any(isinstance(v, PurePath) for v in value.kwargs.values()):
+            value = dataclasses.replace(value, kwargs={k: str(v) if isinstance(v, PurePath) else v for k, v in value.kwargs.items()})
+        self.__dict__["_spec"] = value
 
 
 def _cumulative(probs: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
@@ -100,13 +134,15 @@ def _successor_tables(model, rv: list[float]):
     return nxt, rew
 
 
-class TabularArenaEnv(gym.Env):
+class TabularArenaEnv(JsonableSpec, gym.Env):
     """A :class:`ContextualMDP` as a Gymnasium environment, with the context hidden.
 
     Args:
         model: the contextual MDP to sample.
         timing: override of the context timing (``"per_episode"`` or ``"per_step"``).
-        max_episode_steps: an episode is truncated after this many steps.
+        max_episode_steps: an episode is truncated after this many steps; ``None``: never by the
+            environment itself (``gymnasium.make`` builds it so, and Gymnasium's ``TimeLimit``
+            truncates at the spec's ``max_episode_steps``).
         render_mode: ``None`` or ``"ansi"`` (a text line with the state, never the context).
 
     Raises:
@@ -120,7 +156,7 @@ class TabularArenaEnv(gym.Env):
         model: ContextualMDP,
         *,
         timing: str | None = None,
-        max_episode_steps: int = 100,
+        max_episode_steps: int | None = 100,
         render_mode: str | None = None,
     ) -> None:
         from causalnav.tabular.sparse import SparseContextualMDP
@@ -132,12 +168,13 @@ class TabularArenaEnv(gym.Env):
             from dataclasses import replace
 
             model = replace(model, timing=timing)
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be positive, got {max_episode_steps}")
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be positive (or None: no limit of the environment's own), got {max_episode_steps}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         self.model = model
-        self.max_episode_steps = int(max_episode_steps)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self._limit = sys.maxsize if max_episode_steps is None else self.max_episode_steps  # the hot path compares an int
         self.render_mode = render_mode
         U, S, A = model.n_contexts, model.n_states, model.n_actions
         self.observation_space = spaces.Discrete(S)
@@ -170,7 +207,16 @@ class TabularArenaEnv(gym.Env):
         self._state = 0
         self._context = 0
         self._t = 0
-        self._ready = False
+        self._ready = False  # an episode is running
+        self._started = False  # reset() was called once
+
+    def _set_np_random(self, value: np.random.Generator) -> None:
+        """Gymnasium's public ``np_random`` setter, which also drops the pre-drawn uniforms: they came from the old
+        generator, and up to a block of them would otherwise be used before the new one is read."""
+        gym.Env.np_random.fset(self, value)
+        self._buf, self._i = [], 0
+
+    np_random = property(gym.Env.np_random.fget, _set_np_random, doc=gym.Env.np_random.__doc__)
 
     def _uniform(self) -> float:
         i = self._i
@@ -193,13 +239,13 @@ class TabularArenaEnv(gym.Env):
         self._state = sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
         self._context = self._draw_context()
         self._t = 0
-        self._ready = True
+        self._ready = self._started = True
         return self._state, {}
 
     def step(self, action: int) -> tuple[int, float, bool, bool, dict]:
         """Move under the hidden context. ``terminated`` on entering (or staying in) an absorbing state."""
         if not self._ready:
-            raise RuntimeError("call reset() before step()")
+            raise not_ready_error(self._started)
         # A learner's Python int takes the short way; anything else is checked (and a float refused).
         a = action if type(action) is int and 0 <= action < self._n_actions else discrete_action(action, self._n_actions)
         # The hot path: the draws of _uniform / _sample inlined, in the same order (next state,
@@ -245,7 +291,7 @@ class TabularArenaEnv(gym.Env):
             self._context = self._rho[1][u]
         self._i = i
         terminated = self._absorbing[s2]
-        truncated = not terminated and t >= self.max_episode_steps
+        truncated = not terminated and t >= self._limit
         if terminated or truncated:
             self._ready = False
         return s2, r, terminated, truncated, {}
