@@ -62,6 +62,21 @@ def test_non_blank_frame_through_each_backend(backend):
     assert out["diff"] > 5.0  # the lighting context visibly changes the scene
 
 
+def test_a_probe_uses_its_own_backends_platform_whatever_this_process_set():
+    """After an EGL render a process holds PYOPENGL_PLATFORM=egl; a later OSMesa probe must not inherit it (it did, and
+    then reported OSMesa missing where it works: the render test above was skipped when another test rendered first)."""
+    code = ("import os; os.environ['PYOPENGL_PLATFORM'] = 'egl'\n"
+            "from causalnav.sim.gl import probe_backend\nprint(probe_backend('osmesa')[0])")
+    fresh = _run("from causalnav.sim.gl import probe_backend\nprint(probe_backend('osmesa')[0])", _env())
+    if fresh.stdout.strip() != "True":
+        if os.environ.get("CI"):
+            pytest.fail(f"osmesa does not render under CI: {fresh.stderr}")
+        pytest.skip("osmesa is not available here")
+    proc = _run(code, _env())
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "True"
+
+
 def test_backend_is_chosen_at_the_first_render():
     proc = _run(FRAME, _env())
     if proc.returncode != 0 and "no headless OpenGL backend" in proc.stderr:

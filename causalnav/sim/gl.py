@@ -56,10 +56,10 @@ def probe_backend(backend: str, *, timeout: float = 60.0) -> tuple[bool, str]:
     if backend in _probed:
         return _probed[backend]
     env = dict(os.environ, MUJOCO_GL=backend)
-    if backend == "egl":
-        env.setdefault("PYOPENGL_PLATFORM", "egl")
-    elif backend == "osmesa":
-        env.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    if backend in ("egl", "osmesa"):
+        # The backend's own platform, whatever this process set: after an EGL render here PYOPENGL_PLATFORM is "egl",
+        # and an OSMesa probe that inherited it would fail on a machine where OSMesa works.
+        env["PYOPENGL_PLATFORM"] = backend
     try:
         proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
