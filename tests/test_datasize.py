@@ -54,3 +54,39 @@ def test_the_command_writes_a_csv_that_reads_back_and_refuses_a_bad_floor_in_one
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "--behaviour-floor must be a number" in err[0]
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_users_own_dataset_is_measured_by_subsets_whose_whole_is_the_bounds_commands_answer(tmp_path, capsys):
+    """`causalnav datasize CONFIG --dataset FILE`: random subsets of the file's records per size (reproducible under the
+    seed, none larger than the file), and the whole file's row equal to what `causalnav bounds` reports for it."""
+    import json
+
+    from causalnav.cli import main
+    from causalnav.tabular.dataset import write_dataset
+    from causalnav.tabular.demonstrator import collect, demonstrator_policy
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config("paper-reward")
+    sc = build_model(cfg.scenario)
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=60, episode_length=100, rng=np.random.default_rng(5),
+                   mode="independent")
+    path = write_dataset(tmp_path / "mine.csv", recs, sc.arena)
+    args = ["datasize", "paper-reward", "--dataset", str(path), "--sizes", "500", "2000", "--repeats", "2", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    a, b = ((tmp_path / d / "datasize.csv").read_text() for d in "ab")
+    assert a == b  # the subsets are drawn from the seed
+    with open(tmp_path / "a" / "datasize.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted({int(r["n"]) for r in rows}) == [500, 2000, len(recs)]
+    assert len(rows) == 2 * 2 * 2 + 2 and all(r["coverage"] == "" for r in rows)  # no ground truth for a user's records
+    whole = {r["kind"]: (float(r["V_lo"]), float(r["V_hi"])) for r in rows if int(r["n"]) == len(recs)}
+    capsys.readouterr()
+    for kind, delta in (("plug-in", "none"), ("finite-sample", "0.05")):
+        assert main(["bounds", "paper-reward", "--dataset", str(path), "--delta", delta, "--json"]) == 0
+        lo, hi = json.loads(capsys.readouterr().out)["value_bounds"]
+        assert whole[kind] == pytest.approx((lo, hi), abs=1e-5)
+    # The reference in every row is the whole file's plug-in interval.
+    assert {(float(r["exact_V_lo"]), float(r["exact_V_hi"])) for r in rows} == {whole["plug-in"]}
+    assert main(["datasize", "paper-reward", "--dataset", str(path), "--sizes", str(len(recs)), "--out", str(tmp_path / "c")]) == 2
+    assert "every size is at least the dataset's" in capsys.readouterr().err

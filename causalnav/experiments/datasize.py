@@ -59,6 +59,31 @@ def coverage(result, model: ContextualMDP, tol: float = 1e-9) -> float:
     return float((ok_r & ok_p)[live].mean())
 
 
+def _bounded_rows(config: RunConfig, scenario, policy, data, *, n: int, repeat: int, delta: float,
+                  reference: tuple[float, float], truth: ContextualMDP | None) -> list[dict[str, Any]]:
+    """One dataset bounded plug-in and finite-sample: two rows, with the coverage of the truth when it is known."""
+    s0 = scenario.start_state
+    rows = []
+    for kind, d in (("plug-in", None), ("finite-sample", delta)):
+        cfg = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="sampled", delta=d))
+        row = {"n": int(n), "repeat": repeat, "kind": kind, "delta": d, "exact_V_lo": reference[0], "exact_V_hi": reference[1],
+               "floor_contradicted": False}
+        try:
+            res = bounds_from_data(cfg, scenario, policy, data)
+        except ConfigError as exc:
+            if not isinstance(exc.__cause__, InfeasibleFloorError):
+                raise
+            # Sampled frequencies fall below a true floor all the time (plug-in), or with probability at most
+            # delta (finite-sample): a row without bounds, counted, not the end of the job.
+            rows.append({**row, "V_lo": float("nan"), "V_hi": float("nan"), "width": float("nan"),
+                         "coverage": float("nan"), "floor_contradicted": True})
+            continue
+        lo, hi = float(res.values.V_lo[s0]), float(res.values.V_hi[s0])
+        rows.append({**row, "V_lo": lo, "V_hi": hi, "width": hi - lo,
+                     "coverage": coverage(res, truth) if truth is not None else float("nan")})
+    return rows
+
+
 def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: float, seed: int,
             progress: Callable[[], None] | None = None) -> tuple[list[dict[str, Any]], tuple[float, float]]:
     """Rows ``{n, repeat, kind, V_lo, V_hi, width, coverage}`` and the exact interval at the start state."""
@@ -77,25 +102,49 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
             recs = collect(scenario, policy, episodes=-(-int(n) // length), episode_length=length, rng=rng, mode="independent")
             data = empirical_joints(recs.state[:n], recs.action[:n], recs.next_state[:n], recs.reward[:n], n_states=m.n_states,
                                     n_actions=m.n_actions, reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
-            for kind, d in (("plug-in", None), ("finite-sample", delta)):
-                cfg = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, data="sampled", delta=d))
-                row = {"n": int(n), "repeat": k, "kind": kind, "delta": d, "exact_V_lo": exact_iv[0], "exact_V_hi": exact_iv[1],
-                       "floor_contradicted": False}
-                try:
-                    res = bounds_from_data(cfg, scenario, policy, data)
-                except ConfigError as exc:
-                    if not isinstance(exc.__cause__, InfeasibleFloorError):
-                        raise
-                    # Sampled frequencies fall below a true floor all the time (plug-in), or with probability at most
-                    # delta (finite-sample): a row without bounds, counted, not the end of the job.
-                    rows.append({**row, "V_lo": float("nan"), "V_hi": float("nan"), "width": float("nan"),
-                                 "coverage": float("nan"), "floor_contradicted": True})
-                    continue
-                lo, hi = float(res.values.V_lo[s0]), float(res.values.V_hi[s0])
-                rows.append({**row, "V_lo": lo, "V_hi": hi, "width": hi - lo, "coverage": coverage(res, m)})
+            rows += _bounded_rows(config, scenario, policy, data, n=n, repeat=k, delta=delta, reference=exact_iv, truth=m)
             if progress is not None:
                 progress()
     return rows, exact_iv
+
+
+def measure_dataset(config: RunConfig, scenario, recs, sizes: Sequence[int], *, repeats: int, delta: float, seed: int,
+                    progress: Callable[[], None] | None = None) -> tuple[list[dict[str, Any]], tuple[float, float]]:
+    """The same rows from the user's own records: random subsets of ``n`` of them (without replacement), beside all of them.
+
+    There is no ground truth, so no coverage; the reference interval is the plug-in bounds of every record, and how
+    fast the subsets' intervals approach it says whether more data would still narrow the bounds.
+
+    Args:
+        recs: the dataset's records (:class:`causalnav.tabular.demonstrator.Transitions`, N records).
+        sizes: subset sizes, each at most N; the whole dataset is one row of its own (``repeat`` 0).
+
+    Returns:
+        The rows (``exact_V_lo`` / ``exact_V_hi`` hold the whole dataset's plug-in ends) and that interval.
+    """
+    policy = demonstrator_policy(scenario, config.demonstrator)
+    m = scenario.model
+    N = len(recs)
+
+    def joints(idx: np.ndarray):
+        return empirical_joints(recs.state[idx], recs.action[idx], recs.next_state[idx], recs.reward[idx], n_states=m.n_states,
+                                n_actions=m.n_actions, reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
+
+    whole = _bounded_rows(config, scenario, policy, joints(np.arange(N)), n=N, repeat=0, delta=delta,
+                          reference=(float("nan"), float("nan")), truth=None)
+    reference = (whole[0]["V_lo"], whole[0]["V_hi"])
+    rows = []
+    for n in sizes:
+        if n >= N:
+            continue
+        for k in range(repeats):
+            rng = np.random.default_rng([seed, seeds.DATASIZE_SUBSET, int(n), k])
+            idx = np.sort(rng.choice(N, size=int(n), replace=False))
+            rows += _bounded_rows(config, scenario, policy, joints(idx), n=n, repeat=k, delta=delta, reference=reference, truth=None)
+            if progress is not None:
+                progress()
+    rows += [{**r, "exact_V_lo": reference[0], "exact_V_hi": reference[1]} for r in whole]
+    return rows, reference
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -108,6 +157,16 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 
     lines = [",".join(cols)] + [",".join(cell(r[c]) for c in cols) for r in rows]
     atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _records_digest(recs) -> str:
+    """A SHA-256 of the records' arrays, so that a resumed run knows its dataset file changed."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (recs.state, recs.action, recs.next_state, recs.reward):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -124,6 +183,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--behaviour-floor", default=None, metavar="F",
                    help="known least probability of every action under every context (default: the config's "
                         "bounds.behaviour_floor); a dataset whose frequencies contradict it gets no bounds, and is counted")
+    p.add_argument("--dataset", default=None,
+                   help="your own records (a CSV or a Minari dataset, as for causalnav bounds) instead of the config's demonstrator: "
+                        "random subsets of each size beside the whole dataset (no ground truth, so no coverage)")
     p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/); a folder of a run with other inputs first keeps its files in superseded/<time>/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -148,18 +210,37 @@ def main(args: argparse.Namespace) -> int:
     from causalnav.experiments.runlock import run_lock
 
     seed = config.seed if args.seed is None else args.seed
+    inputs: dict[str, Any] = {"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats, "delta": args.delta,
+                              "seed": seed}
+    recs = None
+    if args.dataset is not None:
+        from causalnav.experiments import dataset_io
+
+        scenario = build_model(config.scenario)
+        recs = dataset_io.load_records(args.dataset, config, scenario).records
+        sizes = sorted(n for n in set(args.sizes) if n < len(recs))
+        if not sizes:
+            raise UserError(f"--sizes: every size is at least the dataset's {len(recs)} records; give smaller ones (subsets of it)")
+        # The records themselves are the input: a changed file is another run.
+        inputs["dataset"] = {"name": args.dataset, "records": len(recs), "sha256": _records_digest(recs)}
+    else:
+        sizes = sorted(args.sizes)
     with run_lock(out):  # one run per folder, as for the other commands
-        claim_run_folder(out, command="datasize", studies=[config_name(name)],
-                         inputs={"config": to_dict(config), "sizes": sorted(args.sizes), "repeats": args.repeats,
-                                 "delta": args.delta, "seed": seed})
-        bar = progress_bar("datasize", len(args.sizes) * args.repeats, show=not args.no_progress, unit="dataset")
-        rows, exact = measure(config, sorted(args.sizes), repeats=args.repeats, delta=args.delta, seed=seed, progress=bar.update)
+        claim_run_folder(out, command="datasize", studies=[config_name(name)], inputs=inputs)
+        bar = progress_bar("datasize", len(sizes) * args.repeats, show=not args.no_progress, unit="dataset")
+        if recs is None:
+            rows, exact = measure(config, sizes, repeats=args.repeats, delta=args.delta, seed=seed, progress=bar.update)
+            what, reference = "independent samples", "exact"
+        else:
+            rows, exact = measure_dataset(config, scenario, recs, sizes, repeats=args.repeats, delta=args.delta, seed=seed,
+                                          progress=bar.update)
+            what, reference = f"random subsets of {args.dataset}", f"all {len(recs)} records, plug-in"
         bar.close()
         write_csv(out / "datasize.csv", rows)
-        plot_datasize(out / "datasize.png", rows, exact,
-             title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, independent samples)")
+        plot_datasize(out / "datasize.png", rows, exact, reference=reference,
+                      title=f"{config_name(name)}: how much data the bounds need ({config.bounds.support} support, {what})")
     for kind in ("plug-in", "finite-sample"):
-        for n in sorted(args.sizes):
+        for n in sorted({r["n"] for r in rows}):
             everyone = [r for r in rows if r["kind"] == kind and r["n"] == n]
             rs = [r for r in everyone if not r["floor_contradicted"]]
             note = (f"; the behaviour floor {config.bounds.behaviour_floor} was contradicted by {len(everyone) - len(rs)} of "
@@ -167,7 +248,11 @@ def main(args: argparse.Namespace) -> int:
             if not rs:
                 print(f"{kind:>13} n={n:>8}: no bounds{note}")
                 continue
+            whole = recs is not None and n == len(recs)
+            of = f"median of {len(rs)} datasets" if len(rs) > 1 else ("every record" if whole else "1 dataset")
+            beside = "" if whole else f"; {reference} [{exact[0]:.3f}, {exact[1]:.3f}]"
+            cover = "" if recs is not None else f", coverage {np.mean([r['coverage'] for r in rs]):.3f}"
             print(f"{kind:>13} n={n:>8}: V*(s0) in [{np.median([r['V_lo'] for r in rs]):8.3f}, {np.median([r['V_hi'] for r in rs]):8.3f}] "
-                  f"(exact [{exact[0]:.3f}, {exact[1]:.3f}]), coverage {np.mean([r['coverage'] for r in rs]):.3f}{note}")
+                  f"({of}{beside}){cover}{note}")
     print(f"wrote {out / 'datasize.csv'} and {out / 'datasize.png'}")
     return 0

@@ -507,7 +507,8 @@ def plot_ratios(out: Path, key: str, S: dict[str, Any], *, title: str) -> Path |
     return plot_regret_ratios(out / f"regret-ratios-{key}.png", {title: rows}, labels={m: s.label for m, s in LEARNERS.items()})
 
 
-def plot_datasize(path: str | Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, title: str) -> Path:
+def plot_datasize(path: str | Path, rows: list[dict[str, Any]], exact: tuple[float, float], *, title: str,
+                  reference: str = "exact") -> Path:
     """Three panels against n (log scale): the start state's interval width (median over repeats) beside the
     exact width; the interval's ends beside the exact ones; and the per-pair coverage (mean over repeats).
 
@@ -516,7 +517,8 @@ def plot_datasize(path: str | Path, rows: list[dict[str, Any]], exact: tuple[flo
     Args:
         rows: :func:`causalnav.experiments.datasize.measure`'s rows (``kind``, ``n``, ``width``, ``V_lo``, ``V_hi``,
             ``coverage``, ``delta``, ``floor_contradicted``).
-        exact: the exact interval ``(V_lo, V_hi)`` at the start state.
+        exact: the exact interval ``(V_lo, V_hi)`` at the start state, or another reference (``reference`` names it:
+            the whole of a user's dataset, whose subsets the rows bound; those rows have no coverage, drawn as a note).
     """
     import matplotlib
 
@@ -538,20 +540,23 @@ def plot_datasize(path: str | Path, rows: list[dict[str, Any]], exact: tuple[flo
         ax1.plot(ns, med("V_hi"), "o-", color=c, label=f"{label}: V_hi")
         ax1.plot(ns, med("V_lo"), "s--", color=c, label=f"{label}: V_lo")
         ax2.plot(ns, [float(np.mean([r["coverage"] for r in rs if r["n"] == n])) for n in ns], "o-", color=c, label=label)
-    ax0.axhline(span, color="k", ls="--", lw=1, label=f"exact width {span:.2f}")
+    ax0.axhline(span, color="k", ls="--", lw=1, label=f"{reference} width {span:.2f}")
     ax0.set(xscale="log", yscale="log", xlabel="records in the dataset", ylabel="V_hi(s0) - V_lo(s0)",
             title="width of the value interval at the start state")
     ax0.legend(fontsize=7)
     for v in exact:
         ax1.axhline(v, color="k", ls="--", lw=1)
-    ax1.plot([], [], "k--", label=f"exact [{exact[0]:.2f}, {exact[1]:.2f}]")
+    ax1.plot([], [], "k--", label=f"{reference} [{exact[0]:.2f}, {exact[1]:.2f}]")
     ax1.set(xscale="log", xlabel="records in the dataset", ylabel="V*(s0) bounds", title="its ends (y-axis clipped)",
             ylim=(exact[0] - 1.5 * span, exact[1] + 1.5 * span))
     ax1.legend(fontsize=6, loc="upper right")
     ax2.set(xscale="log", ylim=(-0.02, 1.02), xlabel="records in the dataset", ylabel="fraction of (s, a) covering the truth",
             title="coverage of the per-pair intervals")
     ax2.axhline(1.0, color="0.5", lw=0.8)
-    ax2.legend(fontsize=7, loc="lower right")
+    if all(np.isnan(r["coverage"]) for r in rows):
+        ax2.text(0.5, 0.5, "no ground truth for these records:\ncoverage is not known", ha="center", va="center", transform=ax2.transAxes)
+    else:
+        ax2.legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return _save(fig, path, dpi=100)

@@ -16,7 +16,8 @@ numbers, and that is intended in one place only:
   the lifted one, so the two datasets differ even though they use the same generator: ``collect``
   does not reproduce ``run``'s ``dataset.csv``.
 
-Streams that carry more words: ``datasize`` draws ``[seed, DATASIZE, n, repeat]``.
+Streams that carry more words: ``datasize`` draws ``[seed, DATASIZE, n, repeat]`` (``[seed, DATASIZE_SUBSET, n, repeat]``
+for subsets of a user's dataset).
 ``reproduce``'s recorded demonstrator episodes draw ``[seed, crc32(key), RECORDING]``. A
 learner trial draws ``[seed, crc32(key), trial]`` (its environment) and ``[seed, crc32(key), method,
 trial]`` (its agent), with :data:`TUNE` appended for a tuning trial
@@ -40,6 +41,8 @@ SIM_RECORDING = 3
 """``causalnav run``: demonstrator episodes drawn afresh for the Rerun recording (shown, never learnt from)."""
 DATASIZE = 7
 """``causalnav datasize``: the datasets of each size and repeat."""
+DATASIZE_SUBSET = 8
+"""``causalnav datasize --dataset``: the random subsets of the user's records, per size and repeat."""
 RECORDING = zlib.crc32(b"recording")
 """``causalnav reproduce``: the demonstrator episodes drawn for the recordings (shown, never learnt from)."""
 MEASURE, TUNE = 0, 1
