@@ -90,3 +90,13 @@ def test_a_users_own_dataset_is_measured_by_subsets_whose_whole_is_the_bounds_co
     assert {(float(r["exact_V_lo"]), float(r["exact_V_hi"])) for r in rows} == {whole["plug-in"]}
     assert main(["datasize", "paper-reward", "--dataset", str(path), "--sizes", str(len(recs)), "--out", str(tmp_path / "c")]) == 2
     assert "every size is at least the dataset's" in capsys.readouterr().err
+    # Under a behaviour floor the plug-in frequencies can leave the whole file without bounds: then the reference is the
+    # whole file's finite-sample interval, never a NaN line.
+    assert main([*args, "--behaviour-floor", "0.1", "--out", str(tmp_path / "f")]) == 0
+    with open(tmp_path / "f" / "datasize.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    whole = {r["kind"]: r for r in rows if int(r["n"]) == len(recs)}
+    assert whole["plug-in"]["floor_contradicted"] == "1"  # seeded: this file's frequencies dip below 0.1 somewhere
+    ref = whole["finite-sample"]
+    assert ref["floor_contradicted"] == "0"
+    assert {(r["exact_V_lo"], r["exact_V_hi"]) for r in rows} == {(ref["V_lo"], ref["V_hi"])}

@@ -109,18 +109,22 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
 
 
 def measure_dataset(config: RunConfig, scenario, recs, sizes: Sequence[int], *, repeats: int, delta: float, seed: int,
-                    progress: Callable[[], None] | None = None) -> tuple[list[dict[str, Any]], tuple[float, float]]:
+                    progress: Callable[[], None] | None = None) -> tuple[list[dict[str, Any]], tuple[float, float], str]:
     """The same rows from the user's own records: random subsets of ``n`` of them (without replacement), beside all of them.
 
-    There is no ground truth, so no coverage; the reference interval is the plug-in bounds of every record, and how
-    fast the subsets' intervals approach it says whether more data would still narrow the bounds.
+    There is no ground truth, so no coverage; the reference interval is the plug-in bounds of every record (the
+    finite-sample ones where a behaviour floor leaves the plug-in frequencies without bounds), and how fast the
+    subsets' intervals approach it says whether more data would still narrow the bounds.
 
     Args:
         recs: the dataset's records (:class:`causalnav.tabular.demonstrator.Transitions`, N records).
         sizes: subset sizes, each at most N; the whole dataset is one row of its own (``repeat`` 0).
 
     Returns:
-        The rows (``exact_V_lo`` / ``exact_V_hi`` hold the whole dataset's plug-in ends) and that interval.
+        The rows (``exact_V_lo`` / ``exact_V_hi`` hold the reference's ends), the reference interval and its kind.
+
+    Raises:
+        UserError: the behaviour floor leaves the whole dataset without bounds of either kind.
     """
     policy = demonstrator_policy(scenario, config.demonstrator)
     m = scenario.model
@@ -132,7 +136,11 @@ def measure_dataset(config: RunConfig, scenario, recs, sizes: Sequence[int], *, 
 
     whole = _bounded_rows(config, scenario, policy, joints(np.arange(N)), n=N, repeat=0, delta=delta,
                           reference=(float("nan"), float("nan")), truth=None)
-    reference = (whole[0]["V_lo"], whole[0]["V_hi"])
+    usable = [r for r in whole if not r["floor_contradicted"]]
+    if not usable:
+        raise UserError(f"the behaviour floor {config.bounds.behaviour_floor} is contradicted by the whole dataset, plug-in and "
+                        f"finite-sample (delta {delta}): lower --behaviour-floor (causalnav bounds names the state and action)")
+    reference = (usable[0]["V_lo"], usable[0]["V_hi"])
     rows = []
     for n in sizes:
         if n >= N:
@@ -144,7 +152,7 @@ def measure_dataset(config: RunConfig, scenario, recs, sizes: Sequence[int], *, 
             if progress is not None:
                 progress()
     rows += [{**r, "exact_V_lo": reference[0], "exact_V_hi": reference[1]} for r in whole]
-    return rows, reference
+    return rows, reference, usable[0]["kind"]
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -232,9 +240,9 @@ def main(args: argparse.Namespace) -> int:
             rows, exact = measure(config, sizes, repeats=args.repeats, delta=args.delta, seed=seed, progress=bar.update)
             what, reference = "independent samples", "exact"
         else:
-            rows, exact = measure_dataset(config, scenario, recs, sizes, repeats=args.repeats, delta=args.delta, seed=seed,
-                                          progress=bar.update)
-            what, reference = f"random subsets of {args.dataset}", f"all {len(recs)} records, plug-in"
+            rows, exact, kind = measure_dataset(config, scenario, recs, sizes, repeats=args.repeats, delta=args.delta, seed=seed,
+                                                progress=bar.update)
+            what, reference = f"random subsets of {args.dataset}", f"all {len(recs)} records, {kind}"
         bar.close()
         write_csv(out / "datasize.csv", rows)
         plot_datasize(out / "datasize.png", rows, exact, reference=reference,
