@@ -33,9 +33,12 @@ def test_the_shipped_demonstrators_data_raise_no_check(name, mode):
     sc, recs = _data(name, mode)
     m = sc.model
     assert action_direction_mismatches(recs, sc.arena) == []
-    mm = model_mismatches(recs, m.P, m.reward_values, m.reward_probs)
+    mm = model_mismatches(recs, m)
     assert mm.impossible_moves == 0 and mm.unpaid_rewards == 0
     assert is_trajectory_data(recs) == (mode == "trajectories")
+    # Without an episode column (episode -1 throughout) the records' chaining still tells.
+    unlabelled = dataclasses.replace(recs, episode=np.full(len(recs), -1))
+    assert is_trajectory_data(unlabelled, sc.model.absorbing) == (mode == "trajectories")
 
 
 def test_swapped_action_labels_are_found_with_the_direction_they_took():
@@ -56,14 +59,27 @@ def test_another_reward_convention_and_another_arena_are_counted():
     m = sc.model
     step = recs.reward == -1.0
     zero_per_step = dataclasses.replace(recs, reward=np.where(step, 0.0, recs.reward))
-    mm = model_mismatches(zero_per_step, m.P, m.reward_values, m.reward_probs)
+    mm = model_mismatches(zero_per_step, m)
     assert mm.impossible_moves == 0 and mm.unpaid_rewards == int(step.sum()) > 0
     assert mm.paid_there == (-1.0,) and zero_per_step.reward[mm.first_unpaid] == 0.0
     # The transition scenario's slips never happen in the reward scenario's model.
     sc_t, recs_t = _data("paper-transition")
-    mm_t = model_mismatches(recs_t, m.P, m.reward_values, m.reward_probs)
+    mm_t = model_mismatches(recs_t, m)
     i = mm_t.first_impossible
     assert mm_t.impossible_moves > 0 and (m.P[:, recs_t.state[i], recs_t.action[i], recs_t.next_state[i]] == 0).all()
+
+
+def test_a_large_arenas_successor_list_model_is_checked_the_same_way():
+    sc, recs = _data("maze-100", episodes=20)
+    assert not hasattr(sc.model, "P")  # successor lists (over 2,000 free cells)
+    assert model_mismatches(recs, sc.model).unpaid_rewards == 0 == model_mismatches(recs, sc.model).impossible_moves
+    step = recs.reward == -1.0
+    zero = dataclasses.replace(recs, reward=np.where(step, 0.0, recs.reward))
+    mm = model_mismatches(zero, sc.model)
+    assert mm.unpaid_rewards == int(step.sum()) > 0 and mm.paid_there == (-1.0,)
+    # A jump to a cell that is no successor of the pair.
+    far = dataclasses.replace(recs, next_state=(recs.next_state + 37) % sc.model.n_states)
+    assert model_mismatches(far, sc.model).impossible_moves > 0.9 * len(recs)
 
 
 def _bounds_json(capsys, *argv):
@@ -84,6 +100,11 @@ def test_trajectories_under_one_context_per_episode_are_warned_of_and_the_bounds
     pair = next(p for p in report["pairs"] if p["state"] == [0, 2] and p["action"] == 1)
     lo, hi = next(t["bounds"] for t in pair["transitions"] if t["next_state"] == [0, 3])
     assert not lo <= truth <= hi
+    # A log without the episode column: the same warning, from the records' chaining.
+    lines = path.read_text().splitlines()
+    (tmp_path / "noep.csv").write_text("\n".join(",".join(line.split(",")[:6]) for line in lines) + "\n")
+    report, _ = _bounds_json(capsys, "paper-transition-episodic", "--dataset", str(tmp_path / "noep.csv"), "--delta", "0.05")
+    assert any("trajectories" in w and "can exclude the truth" in w for w in report["warnings"])
     # Independent samples of the same world: no such warning, and the truth inside.
     sc, recs = _data("paper-transition-episodic", "independent", episodes=400, seed=1)
     path = write_dataset(tmp_path / "ind.csv", recs, sc.arena)
@@ -141,8 +162,20 @@ def test_a_start_in_a_cell_the_data_mark_terminal_names_the_flag_to_fix():
     with pytest.raises(DatasetError) as err:
         validate_records(marked, sc.arena, terminal=sc.model.absorbing, where=lambda k: f"line {k + 2}")
     text = str(err.value)
-    assert f"marked terminated by line {i + 2}" in text and f"if line {i + 2} did not end its episode, fix its terminated flag" in text
+    assert f"marked terminated by line {i + 2}" in text and f"fix the flag at line {i + 2}" in text
     assert "remove the cell from the config's terminal cells" not in text and "coordinate convention" not in text
+
+
+def test_a_log_that_marks_every_episode_end_terminated_is_told_about_truncated():
+    """Old Gym's done: terminated = 1 at every episode's end, time limits included. Many records then start in cells
+    the data mark terminal; the message explains the flag (not the coordinate convention, which cannot cause it)."""
+    sc, recs = _data("paper-reward", "trajectories", episodes=60)
+    last = np.r_[recs.episode[1:] != recs.episode[:-1], True]
+    done = dataclasses.replace(recs, terminated=last | sc.model.absorbing[recs.next_state])
+    with pytest.raises(DatasetError) as err:
+        validate_records(done, sc.arena, terminal=sc.model.absorbing)
+    text = str(err.value)
+    assert "terminated = 0 and truncated = 1" in text and "coordinate convention" not in text
 
 
 def test_many_starts_in_terminal_cells_point_at_the_coordinate_convention():
@@ -186,3 +219,12 @@ def test_bounds_reads_a_log_with_its_own_columns_and_positions_in_its_own_cell_s
     assert main(["bounds", "paper-reward", "--dataset", str(folder), "--cell-size", "0.5", "--ignore-columns", "stamp"]) == 2
     assert "--ignore-columns applies to a CSV file" in capsys.readouterr().err
     assert main(["bounds", "paper-reward", "--dataset", str(folder), "--cell-size", "-1"]) == 2
+    # A Minari dataset of cell indices has no positions to lift: --cell-size would go unused, so it is refused.
+    from causalnav.experiments.dataset_io import collect_demonstrator, write_collection
+
+    cfg = load_run_config("paper-reward")
+    col = collect_demonstrator(cfg, sc, source="tabular", episodes=20, episode_length=20, mode="trajectories", seed=0)
+    cells_folder = write_collection(tmp_path / "cells", col, cfg, sc, fmt="minari", dataset_id="me/cells-v0")
+    capsys.readouterr()
+    assert main(["bounds", "paper-reward", "--dataset", str(cells_folder), "--cell-size", "0.5"]) == 2
+    assert "observations are cell indices" in capsys.readouterr().err

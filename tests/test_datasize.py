@@ -89,7 +89,10 @@ def test_a_users_own_dataset_is_measured_by_subsets_whose_whole_is_the_bounds_co
     # The reference in every row is the whole file's plug-in interval.
     assert {(float(r["exact_V_lo"]), float(r["exact_V_hi"])) for r in rows} == {whole["plug-in"]}
     assert main(["datasize", "paper-reward", "--dataset", str(path), "--sizes", str(len(recs)), "--out", str(tmp_path / "c")]) == 2
-    assert "every size is at least the dataset's" in capsys.readouterr().err
+    assert "every size is at least the dataset's" in capsys.readouterr().err and not (tmp_path / "c").exists()
+    (tmp_path / "bad.csv").write_text("x,y,action,next_x,next_y,reward\n0,0,9,0,1,-1\n")
+    assert main(["datasize", "paper-reward", "--dataset", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "g")]) == 2
+    assert "field 'action' is 9" in capsys.readouterr().err and not (tmp_path / "g").exists()
     # Under a behaviour floor the plug-in frequencies can leave the whole file without bounds: then the reference is the
     # whole file's finite-sample interval, never a NaN line.
     assert main([*args, "--behaviour-floor", "0.1", "--out", str(tmp_path / "f")]) == 0
@@ -100,3 +103,24 @@ def test_a_users_own_dataset_is_measured_by_subsets_whose_whole_is_the_bounds_co
     ref = whole["finite-sample"]
     assert ref["floor_contradicted"] == "0"
     assert {(r["exact_V_lo"], r["exact_V_hi"]) for r in rows} == {(ref["V_lo"], ref["V_hi"])}
+
+
+def test_a_users_dataset_gets_the_bounds_commands_reading_flags_and_warnings(tmp_path, capsys):
+    from causalnav.cli import main
+    from causalnav.tabular.dataset import write_dataset
+    from causalnav.tabular.demonstrator import collect, demonstrator_policy
+    from causalnav.tabular.scenario import build_model
+
+    cfg = load_run_config("paper-reward")
+    sc = build_model(cfg.scenario)
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=30, episode_length=100, rng=np.random.default_rng(6),
+                   mode="independent")
+    swapped = type(recs)(state=recs.state, action=np.array([2, 3, 0, 1])[recs.action], next_state=recs.next_state,
+                         reward=recs.reward, episode=recs.episode)
+    lines = write_dataset(tmp_path / "plain.csv", swapped, sc.arena).read_text().splitlines()
+    (tmp_path / "log.csv").write_text("\n".join([f"stamp,{lines[0]}", *(f"{k},{row}" for k, row in enumerate(lines[1:]))]) + "\n")
+    assert main(["datasize", "paper-reward", "--dataset", str(tmp_path / "log.csv"), "--ignore-columns", "stamp", "--sizes", "500",
+                 "--repeats", "1", "--no-progress", "--out", str(tmp_path / "d")]) == 0
+    assert "causalnav datasize: warning: the action labels do not fit the moves" in capsys.readouterr().err
+    assert main(["datasize", "paper-reward", "--ignore-columns", "stamp", "--sizes", "500", "--out", str(tmp_path / "e")]) == 2
+    assert "add --dataset FILE" in capsys.readouterr().err and not (tmp_path / "e").exists()

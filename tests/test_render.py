@@ -77,6 +77,26 @@ def test_a_probe_uses_its_own_backends_platform_whatever_this_process_set():
     assert proc.stdout.strip() == "True"
 
 
+def test_a_platform_this_process_set_against_the_backend_is_one_clear_error_or_steers_the_choice():
+    """PyOpenGL takes PYOPENGL_PLATFORM once: MUJOCO_GL=osmesa beside PYOPENGL_PLATFORM=egl cannot render in this
+    process although the machine can (the probe, a fresh subprocess, would pass); the check says so before any work.
+    With MUJOCO_GL unset the choice skips the backend the platform rules out."""
+    code = ("from causalnav.sim.gl import rendering_problem, prepare_rendering\n"
+            "found = rendering_problem()\nprint(found[0] if found else None, '|', found[1] if found else '')\n"
+            "try:\n    print('chose', prepare_rendering())\nexcept Exception as e:\n    print('error', type(e).__name__)")
+    proc = _run(code, _env(MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="egl"))
+    assert proc.returncode == 0, proc.stderr
+    first, second = proc.stdout.strip().splitlines()[-2:]
+    assert first.startswith("explicit |") and "PYOPENGL_PLATFORM=egl is set in this process" in first
+    assert second == "error RenderingUnavailable"
+    fresh = _run("from causalnav.sim.gl import probe_backend\nprint(probe_backend('osmesa')[0])", _env())
+    if fresh.stdout.strip() != "True":
+        pytest.skip("osmesa is not available here")
+    proc = _run(code, _env(PYOPENGL_PLATFORM="osmesa"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "chose osmesa"
+
+
 def test_backend_is_chosen_at_the_first_render():
     proc = _run(FRAME, _env())
     if proc.returncode != 0 and "no headless OpenGL backend" in proc.stderr:

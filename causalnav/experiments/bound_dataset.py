@@ -137,10 +137,8 @@ def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str
     The unrecorded pairs (natural intervals there), thinly observed pairs under the observed
     support, trajectories under a per-episode context (the bounds' assumption fails), action
     labels that do not fit the moves, and records the config's model never produces
-    (:mod:`causalnav.tabular.dataset_checks`; moves only for configs without a simulator).
+    (:func:`causalnav.experiments.dataset_io.plausibility_warnings`).
     """
-    from causalnav.tabular.dataset_checks import action_direction_mismatches, is_trajectory_data, model_mismatches
-
     m = scenario.model
     arena = scenario.arena
     found = []
@@ -160,38 +158,7 @@ def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str
                      f"was seen, and the finite-sample bounds hold only under it; {len(thin)} observed pair(s) have fewer than "
                      f"{THIN_RECORDS} records (fewest: {n} at [{x}, {y}], action {a + 1}), where an outcome of probability 0.1 goes "
                      f"unseen with probability {0.9 ** THIN_RECORDS:.3f} or more; --support global drops the assumption")
-    if m.timing == "per_episode" and is_trajectory_data(recs):
-        found.append("the records are trajectories (episodes of several records) and the config draws the context once per episode "
-                     "(scenario.context_timing = \"per_episode\"): the bounds assume that the context at a record is independent of "
-                     "the state it was drawn at (a context redrawn every step, or independent (state, context) samples); along "
-                     "trajectories the demonstrator's visits depend on the context, so these bounds can exclude the truth. Collect "
-                     "independent samples (causalnav collect --mode independent), or, if your context is redrawn every step, "
-                     "say so in the config (context_timing = \"per_step\")")
-    misfits = action_direction_mismatches(recs, arena)
-    if misfits:
-        each = "; ".join(f"action {d.action} ({ACTION_NAMES[d.action]}) went {ACTION_NAMES[d.likely]} in {100 * d.likely_share:.0f} % "
-                         f"of its {d.moved} records that moved ({ACTION_NAMES[d.action]}: {100 * d.own_share:.0f} %)" for d in misfits)
-        found.append(f"the action labels do not fit the moves: {each}. The file's actions may be numbered otherwise than 1 up, "
-                     "2 right, 3 down, 4 left, or its y axis flipped (y grows upwards: the map's bottom row is y = 0); every row "
-                     "of such an action bounds another action")
-    if hasattr(m, "P"):  # a dense model; successor-list models are not checked
-        mm = model_mismatches(recs, m.P, m.reward_values, m.reward_probs)
-
-        def move(i: int) -> str:
-            return (f"{list(arena.cell_of(int(recs.state[i])))} {ACTION_NAMES[int(recs.action[i]) + 1]} -> "
-                    f"{list(arena.cell_of(int(recs.next_state[i])))}")
-
-        # With a [mujoco] table the data may come from the simulator, whose moves the tabular model only approximates
-        # (a storm gust carries the robot two cells); its payouts are the model's, so the reward check stays.
-        if mm.impossible_moves and config.mujoco is None:
-            found.append(f"{mm.impossible_moves} record(s) make a move the config's model never makes (first: "
-                         f"{move(mm.first_impossible)}); the data may come from another arena or config. The bounds use the "
-                         "data, not the model's probabilities, but the printed true return is the config model's")
-        if mm.unpaid_rewards:
-            i = mm.first_unpaid
-            found.append(f"{mm.unpaid_rewards} record(s) have a reward the config's model never pays on their transition (first: "
-                         f"{move(i)} with reward {float(recs.reward[i])}, where the model pays {list(mm.paid_there)}); check "
-                         "the reward convention against the config's step_reward and goal payouts")
+    found += dataset_io.plausibility_warnings(config, scenario, recs)
     return found
 
 

@@ -101,7 +101,8 @@ def load_records(spec: str, config: RunConfig, scenario: Scenario, *, with_conte
         if p.is_dir():
             raise DatasetError(f"{spec} is a folder but not a Minari dataset (no data/metadata.json in it); give a CSV file or a Minari dataset")
         raise DatasetError(f"dataset {spec} does not exist: give a CSV file, a Minari dataset folder, or a local Minari dataset id")
-    got = read_minari(spec, scenario.arena, cell_size=d.cell_size, with_context=with_context, **d.loader_kwargs())
+    got = read_minari(spec, scenario.arena, cell_size=d.cell_size, with_context=with_context, cell_size_given=cell_size is not None,
+                      **d.loader_kwargs())
     return LoadedRecords(got.records, got.contexts, "minari", spec)
 
 
@@ -218,3 +219,52 @@ def context_check(records: Transitions, contexts: np.ndarray, scenario: Scenario
         "pairs_inside": int((live & inside).sum()),
         "outside": [[*map(int, scenario.arena.cell_of(s)), int(a) + 1] for s, a in out],
     }
+
+
+def plausibility_warnings(config: RunConfig, scenario: Scenario, recs: Transitions) -> list[str]:
+    """What loads cleanly but makes the bounds silently about something else, one sentence each.
+
+    Trajectories under a per-episode context (the bounds' assumption fails), action labels that do not fit the moves,
+    moves the config's model never makes (not for configs with a simulator, whose moves the tabular model only
+    approximates) and rewards it never pays on a transition (:mod:`causalnav.tabular.dataset_checks`). Shared by
+    ``causalnav bounds`` and ``causalnav datasize --dataset``.
+    """
+    from causalnav.tabular.arena import ACTION_NAMES
+    from causalnav.tabular.dataset_checks import action_direction_mismatches, is_trajectory_data, model_mismatches
+
+    m = scenario.model
+    arena = scenario.arena
+    found: list[str] = []
+    if m.timing == "per_episode" and is_trajectory_data(recs, m.absorbing):
+        found.append("the records are trajectories (episodes of several records, or consecutive records that chain) and the config "
+                     "draws the context once per episode "
+                     "(scenario.context_timing = \"per_episode\"): the bounds assume that the context at a record is independent of "
+                     "the state it was drawn at (a context redrawn every step, or independent (state, context) samples); along "
+                     "trajectories the demonstrator's visits depend on the context, so these bounds can exclude the truth. Collect "
+                     "independent samples (causalnav collect --mode independent), or, if your context is redrawn every step, "
+                     "say so in the config (context_timing = \"per_step\")")
+    misfits = action_direction_mismatches(recs, arena)
+    if misfits:
+        each = "; ".join(f"action {d.action} ({ACTION_NAMES[d.action]}) went {ACTION_NAMES[d.likely]} in {100 * d.likely_share:.0f} % "
+                         f"of its {d.moved} records that moved ({ACTION_NAMES[d.action]}: {100 * d.own_share:.0f} %)" for d in misfits)
+        found.append(f"the action labels do not fit the moves: {each}. The file's actions may be numbered otherwise than 1 up, "
+                     "2 right, 3 down, 4 left, or its y axis flipped (y grows upwards: the map's bottom row is y = 0); every row "
+                     "of such an action bounds another action")
+    mm = model_mismatches(recs, m)
+
+    def move(i: int) -> str:
+        return (f"{list(arena.cell_of(int(recs.state[i])))} {ACTION_NAMES[int(recs.action[i]) + 1]} -> "
+                f"{list(arena.cell_of(int(recs.next_state[i])))}")
+
+    # With a [mujoco] table the data may come from the simulator, whose moves the tabular model only approximates
+    # (a storm gust carries the robot two cells); its payouts are the model's, so the reward check stays.
+    if mm.impossible_moves and config.mujoco is None:
+        found.append(f"{mm.impossible_moves} record(s) make a move the config's model never makes (first: "
+                     f"{move(mm.first_impossible)}); the data may come from another arena or config. The bounds use the "
+                     "data, not the model's probabilities, but the printed true return is the config model's")
+    if mm.unpaid_rewards:
+        i = mm.first_unpaid
+        found.append(f"{mm.unpaid_rewards} record(s) have a reward the config's model never pays on their transition (first: "
+                     f"{move(i)} with reward {float(recs.reward[i])}, where the model pays {list(mm.paid_there)}); check "
+                     "the reward convention against the config's step_reward and goal payouts")
+    return found

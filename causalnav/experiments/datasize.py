@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -194,6 +195,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dataset", default=None,
                    help="your own records (a CSV or a Minari dataset, as for causalnav bounds) instead of the config's demonstrator: "
                         "random subsets of each size beside the whole dataset (no ground truth, so no coverage)")
+    p.add_argument("--ignore-columns", default=None, metavar="NAME,...",
+                   help="(with --dataset, a CSV) columns of your log that are no part of a record, left unread")
+    p.add_argument("--cell-size", type=float, default=None, metavar="M",
+                   help="(with --dataset, a Minari dataset of positions) metres per arena cell (default: the config's mujoco.cell_size, else 1)")
     p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/); a folder of a run with other inputs first keeps its files in superseded/<time>/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -207,12 +212,15 @@ def main(args: argparse.Namespace) -> int:
         raise UserError("--repeats and every --sizes value must be positive whole numbers")
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
+    if args.dataset is None and (args.ignore_columns is not None or args.cell_size is not None):
+        raise UserError("--ignore-columns and --cell-size read a dataset of your own: add --dataset FILE")
+    if args.cell_size is not None and not (np.isfinite(args.cell_size) and args.cell_size > 0):
+        raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
     config = load_run_config(name)
     if args.support is not None:
         config = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, support=args.support))
     if args.behaviour_floor is not None:
         config = behaviour_floor_override(config, args.behaviour_floor)
-    out = run_dir(f"datasize-{config_name(name)}", args.out)
     from causalnav.configio import to_dict
     from causalnav.experiments.runfolder import claim_run_folder
     from causalnav.experiments.runlock import run_lock
@@ -225,7 +233,10 @@ def main(args: argparse.Namespace) -> int:
         from causalnav.experiments import dataset_io
 
         scenario = build_model(config.scenario)
-        recs = dataset_io.load_records(args.dataset, config, scenario).records
+        ignore = [c for c in (args.ignore_columns or "").split(",") if c.strip()]
+        recs = dataset_io.load_records(args.dataset, config, scenario, ignore_columns=ignore, cell_size=args.cell_size).records
+        for text in dataset_io.plausibility_warnings(config, scenario, recs):
+            print(f"causalnav datasize: warning: {text}", file=sys.stderr)
         sizes = sorted(n for n in set(args.sizes) if n < len(recs))
         if not sizes:
             raise UserError(f"--sizes: every size is at least the dataset's {len(recs)} records; give smaller ones (subsets of it)")
@@ -233,6 +244,7 @@ def main(args: argparse.Namespace) -> int:
         inputs["dataset"] = {"name": args.dataset, "records": len(recs), "sha256": _records_digest(recs)}
     else:
         sizes = sorted(args.sizes)
+    out = run_dir(f"datasize-{config_name(name)}", args.out)  # after every check, so a refused run makes no folder
     with run_lock(out):  # one run per folder, as for the other commands
         claim_run_folder(out, command="datasize", studies=[config_name(name)], inputs=inputs)
         bar = progress_bar("datasize", len(sizes) * args.repeats, show=not args.no_progress, unit="dataset")

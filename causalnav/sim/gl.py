@@ -75,6 +75,19 @@ def probe_backend(backend: str, *, timeout: float = 60.0) -> tuple[bool, str]:
     return result
 
 
+def _platform_conflict(backend: str) -> str | None:
+    """Why this process cannot render with ``backend`` although the machine can, or None.
+
+    PyOpenGL takes ``PYOPENGL_PLATFORM`` once, and MuJoCo's EGL and OSMesa contexts refuse another platform; the
+    probe (a fresh subprocess with the backend's own platform) cannot see a conflicting value set in this process.
+    """
+    current = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()
+    if backend in ("egl", "osmesa") and current and current != backend:
+        return (f"PYOPENGL_PLATFORM={current} is set in this process, but rendering with {backend} needs it to be {backend} "
+                f"or unset: unset PYOPENGL_PLATFORM, or set MUJOCO_GL={current}")
+    return None
+
+
 def _check_explicit_value() -> str:
     """The explicit ``MUJOCO_GL`` (lower case, maybe empty); an unknown value is a clear error before MuJoCo sees it."""
     current = os.environ.get("MUJOCO_GL", "").strip()
@@ -127,12 +140,17 @@ def prepare_rendering() -> str:
         return explicit
     for backend in HEADLESS_BACKENDS:
         ok, _ = probe_backend(backend)
-        if ok:
+        if ok and _platform_conflict(backend) is None:
             _install_gl_context(backend)
             _selected = backend
             return backend
-    details = "; ".join(f"{b}: {_probed[b][1]}" for b in HEADLESS_BACKENDS if b in _probed)
-    raise RenderingUnavailable(f"{INSTALL_HINT} (probes: {details})")
+    raise _none_renders()
+
+
+def _none_renders() -> RenderingUnavailable:
+    """The error when ``MUJOCO_GL`` is unset and no headless backend can render in this process."""
+    details = "; ".join(f"{b}: {_probed[b][1] or _platform_conflict(b)}" for b in HEADLESS_BACKENDS if b in _probed)
+    return RenderingUnavailable(f"{INSTALL_HINT} (probes: {details})")
 
 
 #: Values of MUJOCO_GL that turn rendering off on purpose.
@@ -163,10 +181,9 @@ def rendering_problem() -> tuple[str, RenderingUnavailable] | None:
         except RenderingUnavailable as exc:
             return "explicit", exc
         return None
-    if any(probe_backend(b)[0] for b in HEADLESS_BACKENDS):
+    if any(probe_backend(b)[0] and _platform_conflict(b) is None for b in HEADLESS_BACKENDS):
         return None
-    details = "; ".join(f"{b}: {_probed[b][1]}" for b in HEADLESS_BACKENDS if b in _probed)
-    return "none", RenderingUnavailable(f"{INSTALL_HINT} (probes: {details})")
+    return "none", _none_renders()
 
 
 def check_rendering() -> None:
@@ -182,6 +199,9 @@ def check_rendering() -> None:
                                 "or set MUJOCO_GL=egl or osmesa to render")
     if backend in ("glfw", "glx", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
         raise RenderingUnavailable(f"MUJOCO_GL={backend} needs a display but DISPLAY is not set: unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or {INSTALL_HINT}")
+    conflict = _platform_conflict(backend)
+    if conflict:
+        raise RenderingUnavailable(f"MUJOCO_GL={backend}: {conflict}")
     ok, detail = probe_backend(backend)
     if not ok:
         raise RenderingUnavailable(f"MUJOCO_GL={backend} cannot render here ({detail}): {INSTALL_HINT}")

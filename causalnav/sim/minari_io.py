@@ -256,6 +256,7 @@ def read_minari(
     support: np.ndarray | None = None,
     support_radius: np.ndarray | int | None = None,
     with_context: bool = False,
+    cell_size_given: bool = False,
 ) -> MinariRecords:
     """Read a Minari dataset (a folder or a local id) as records of ``arena``, validated like a CSV file.
 
@@ -263,6 +264,8 @@ def read_minari(
         cell_size: metres per cell, to lift continuous positions (the config's ``mujoco.cell_size``).
         reward_values, terminal, support, support_radius: as in :func:`causalnav.tabular.dataset.load_dataset`.
         with_context: also return ``infos["context"]`` per record (ground truth, for evaluation).
+        cell_size_given: the user named the cell size (``--cell-size``): refused for a dataset of cell indices, where it
+            would be silently unused.
 
     Raises:
         MinariNotInstalled: without the ``minari`` package.
@@ -293,6 +296,9 @@ def read_minari(
         raise DatasetError(f"{name}: actions are {act_space}; causalnav reads the four macro-actions, Discrete(4) (0 up, 1 right, 2 down, 3 left)")
     if isinstance(obs_space, gym.spaces.Discrete):
         kind = "cells"
+        if cell_size_given:
+            raise DatasetError(f"{name}: observations are cell indices ({obs_space}), not positions; --cell-size applies to "
+                               "positions in metres: leave it out")
         if obs_space.n != arena.n_states or int(obs_space.start) != 0:
             raise DatasetError(f"{name}: observations are {obs_space} but the config's arena has {arena.n_states} free cells; "
                                "a Discrete observation must be the cell's state index (cells sorted by (y, x), bottom row first)")

@@ -224,7 +224,8 @@ def load_dataset(
     missing = [c for c in REQUIRED if c not in header]
     unknown = [c for c in header if c not in REQUIRED + OPTIONAL and c not in ignored]
     if unknown:
-        what = (f"an empty column name on line {header_line} (a trailing comma, or an index column written by pandas?)" if unknown[0] == ""
+        what = (f"an empty column name on line {header_line} (a trailing comma, or an index column written by pandas: remove it, "
+                "e.g. with pandas' to_csv(index=False), or pass ignore_columns=[''] from Python)" if unknown[0] == ""
                 else f"unknown column {unknown[0]!r} on line {header_line} (the first line must be the header)")
         if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
             what += "; the header is one field: the file's separator is not a comma (write it with commas)"
@@ -418,10 +419,13 @@ def validate_records(
         marker = first_mark[s]
         by = ("says terminated = 1 on itself (it ends in its own cell)" if marker == i
               else f"is marked terminated by {loc(marker)} (which enters it with terminated = 1)")
+        # The cells are the data's own, so no coordinate convention explains this: the flag's meaning does.
         raise DatasetError(
-            f"{loc(i)}: the record starts in {cell(s)}, which {by}; an episode ends there, so no record may start there "
-            f"({_such_records(starts.size)}): if {loc(marker)} did not end its episode, fix its terminated flag; else drop "
-            f"the records that start in {cell(s)}{hint}"
+            f"{loc(i)}: the record starts in {cell(s)}, which {by}; terminated = 1 says the next cell is terminal (a goal: "
+            f"no record starts there), so this is refused ({_such_records(starts.size)}). An episode cut by a time limit, "
+            f"or ended for another reason in a cell that is not terminal, has terminated = 0 and truncated = 1 (old Gym's "
+            f"done is not terminated): fix the flag at {loc(marker)} and the like; if {cell(s)} is terminal in your world, "
+            f"drop the records that start there"
         )
     if term is not None:
         bad = np.flatnonzero((declared[recs.next_state] | marked[recs.next_state]) & ~term)

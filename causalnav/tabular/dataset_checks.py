@@ -111,40 +111,74 @@ class ModelMismatches:
     paid_there: tuple[float, ...]
 
 
-def model_mismatches(recs: Transitions, P: np.ndarray, reward_values: np.ndarray, reward_probs: np.ndarray) -> ModelMismatches:
+def model_mismatches(recs: Transitions, model) -> ModelMismatches:
     """Count the records that the config's model never produces: a transition it never makes, a reward it never pays there.
 
     Args:
-        recs: records with 0-based indices.
-        P: the model's kernel, shape (U, S, A, S).
-        reward_values: the alphabet, shape (R,), sorted.
-        reward_probs: shape (U, S, A, S, R), ``P(r = reward_values[j] | s, a, s', u)``.
+        recs: records with 0-based indices; every reward one of ``model.reward_values`` (the loader checked that).
+        model: a :class:`causalnav.tabular.model.ContextualMDP` (kernel ``P``, shape (U, S, A, S); ``reward_probs``
+            (U, S, A, S, R)) or a :class:`causalnav.tabular.sparse.SparseContextualMDP` (successor lists ``succ``
+            (S, A, K), ``probs`` (U, S, A, K), ``reward_probs`` (U, S, A, K, R)).
 
     Returns:
         The counts, the first record of each kind, and what the model pays at the first unpaid one.
     """
     s, a, s2 = recs.state, recs.action, recs.next_state
-    reach = P[:, s, a, s2] > 0  # (U, N)
-    possible = reach.any(0)
-    j = np.searchsorted(reward_values, recs.reward)
-    j = np.clip(j, 0, len(reward_values) - 1)
-    # The loader matched every reward to the alphabet within 1e-9; take the nearer neighbour.
-    lower = np.clip(j - 1, 0, len(reward_values) - 1)
-    j = np.where(np.abs(reward_values[lower] - recs.reward) < np.abs(reward_values[j] - recs.reward), lower, j)
-    paid = (reach & (reward_probs[:, s, a, s2, j] > 0)).any(0)
-    unpaid = possible & ~paid
+    values = np.asarray(model.reward_values, dtype=float)
+    # The loader matched every reward to the alphabet within 1e-9: the nearest value is its index.
+    j = np.abs(recs.reward[:, None] - values[None, :]).argmin(1)  # (N,)
+    U = model.rho.shape[0]
+    u = np.arange(U)[:, None, None]
+    if hasattr(model, "P"):
+        slots = s2[None, :, None]  # the next state itself: one slot per record
+        kernel = model.P
+        on = np.ones((1, len(recs), 1), dtype=bool)
+    else:
+        K = model.succ.shape[2]
+        slots = np.arange(K)[None, None, :]
+        kernel = model.probs
+        on = (model.succ[s, a] == s2[:, None])[None]  # (1, N, K): the slots that hold the record's next state
+    # Gathered per record, (U, N, slots), without the reward axis (large datasets on large arenas).
+    reach = (kernel[u, s[None, :, None], a[None, :, None], slots] > 0) & on
+    paid = reach & (model.reward_probs[u, s[None, :, None], a[None, :, None], slots, j[None, :, None]] > 0)
+    possible = reach.any((0, 2))
+    unpaid = possible & ~paid.any((0, 2))
     first_impossible = int(np.flatnonzero(~possible)[0]) if (~possible).any() else -1
     first_unpaid = int(np.flatnonzero(unpaid)[0]) if unpaid.any() else -1
     paid_there: tuple[float, ...] = ()
     if first_unpaid >= 0:
         i = first_unpaid
-        on = (P[:, s[i], a[i], s2[i], None] > 0) & (reward_probs[:, s[i], a[i], s2[i], :] > 0)  # (U, R)
-        paid_there = tuple(float(v) for v in reward_values[on.any(0)])
+        at = reach[:, i, :]  # (U, slots)
+        rp = model.reward_probs[:, s[i], a[i]]  # (U, S or K, R)
+        cols = np.full(at.shape[1], s2[i]) if hasattr(model, "P") else np.arange(at.shape[1])
+        pays = (rp[:, cols, :] > 0) & at[:, :, None]  # (U, slots, R)
+        paid_there = tuple(float(v) for v in values[pays.any((0, 1))])
     return ModelMismatches(impossible_moves=int((~possible).sum()), first_impossible=first_impossible,
                            unpaid_rewards=int(unpaid.sum()), first_unpaid=first_unpaid, paid_there=paid_there)
 
 
-def is_trajectory_data(recs: Transitions) -> bool:
-    """Whether some episode holds more than one record (trajectories, rather than independent samples, episode -1)."""
+#: Consecutive records that chain (one's next cell is the next one's cell) in more than this share are trajectories.
+CHAINED_SHARE = 0.5
+
+
+def is_trajectory_data(recs: Transitions, terminal: np.ndarray | None = None) -> bool:
+    """Whether the records are trajectories rather than independent samples.
+
+    Either some episode holds more than one record, or (a log without an ``episode`` column, read as episode -1)
+    consecutive records chain: one record's next cell is the next record's cell in more than half of the
+    consecutive pairs. Independent samples of the shipped demonstrators chain in 0.6-6 % of pairs, their
+    trajectories in 98-100 %.
+
+    Args:
+        recs: records in file order.
+        terminal: shape (S,) bool, the config's terminal cells, where an episode ends (pairs after one are not counted).
+    """
     ep = recs.episode[recs.episode >= 0]
-    return bool(ep.size) and int(np.bincount(ep).max()) > 1
+    if ep.size and int(np.bincount(ep).max()) > 1:
+        return True
+    if len(recs) < 21:
+        return False
+    counted = np.ones(len(recs) - 1, dtype=bool) if terminal is None else ~np.asarray(terminal, dtype=bool)[recs.next_state[:-1]]
+    if counted.sum() < 20:
+        return False
+    return bool((recs.next_state[:-1] == recs.state[1:])[counted].mean() > CHAINED_SHARE)
