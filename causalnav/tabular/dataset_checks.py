@@ -166,7 +166,7 @@ def is_trajectory_data(recs: Transitions, terminal: np.ndarray | None = None) ->
 
     Either some episode holds more than one record, or (a log without an ``episode`` column, read as episode -1)
     consecutive records chain: one record's next cell is the next record's cell in more than half of the
-    consecutive pairs. Independent samples of the shipped demonstrators chain in 0.6-6 % of pairs, their
+    consecutive pairs. Independent samples of the shipped demonstrators chain in 0.6-5.6 % of pairs, their
     trajectories in 98-100 %.
 
     Args:
