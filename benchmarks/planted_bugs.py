@@ -46,8 +46,8 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/bounds/value.py", "return np.argmax(Q_lo, axis=1).astype(np.int64)",
         "return np.argmax(-Q_lo, axis=1).astype(np.int64)", ["tests/test_value_bounds.py", "tests/test_bound_learners.py"]),
     "SR-CBC-Q reports from its behaviour table": (
-        "causalnav/agents/bound_learners.py", "        return np.array([row.index(max(row)) for row in self.L], dtype=np.int64)",
-        "        return np.array([row.index(max(row)) for row in self.Q], dtype=np.int64)", ["tests/test_bound_learners.py"]),
+        "causalnav/agents/bound_learners.py", "        return np.array([greedy_action(row) for row in self.L], dtype=np.int64)",
+        "        return np.array([greedy_action(row) for row in self.Q], dtype=np.int64)", ["tests/test_bound_learners.py"]),
     "start axis not bounded by the value range": (
         "causalnav/experiments/tuning.py", "if a.name == \"q_init\" else a", "if a.name == \"no-such-axis\" else a",
         ["tests/test_tuning.py"]),
@@ -57,10 +57,10 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/tabular/env.py", "return s2, r, terminated, truncated, {}",
         "return s2, r, terminated, truncated, {'context': self._context}", ["tests/test_env_tabular.py"]),
     "PointArena-v0 returns the context from reset": (
-        "causalnav/sim/envs.py", "        self._draw_context()\n        return self._obs(), {}",
-        "        self._draw_context()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
+        "causalnav/sim/envs.py", "        self._draw_context()\n        self._begin()\n        return self._obs(), {}",
+        "        self._draw_context()\n        self._begin()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
     "MuJoCo envs never redraw the context under per_step": (
-        "causalnav/sim/envs.py", "if self.task.per_step and self._t > 0:", "if False:", ["tests/test_sim_context.py"]),
+        "causalnav/sim/envs.py", "        if self.task.per_step and not ended:", "        if False:", ["tests/test_sim_context.py"]),
     "environment seed depends on the method": (
         "causalnav/experiments/trials.py", "SeedSequence([self.seed, c, self.trial, *tail])",
         "SeedSequence([self.seed, c, METHODS.index(self.method), self.trial, *tail])", ["tests/test_trials.py"]),
