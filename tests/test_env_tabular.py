@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from tests_support import steps_to_truncation
 
 import causalnav  # noqa: F401  (registers the environment ids)
 from causalnav.experiments.config import load_run_config
@@ -188,29 +189,19 @@ def test_the_registered_limits_are_the_default_configs():
         assert gym.spec(env_id).max_episode_steps == limit
 
 
-def _steps_to_truncation(env, action, cap=10_000):
-    env.reset(seed=0)
-    for t in range(1, cap + 1):
-        _, _, term, trunc, _ = env.step(action)
-        assert not term
-        if trunc:
-            return t
-    return None
-
-
 def test_the_spec_states_the_step_limit_and_make_sets_it_exactly():
     from gymnasium.wrappers import TimeAwareObservation
 
     left = 3  # along the bottom row from the start [2, 0]: never a goal
     env = gym.make("causalnav/TabularArena-v0")
-    assert env.spec.max_episode_steps == 100 == _steps_to_truncation(env, left)
+    assert env.spec.max_episode_steps == 100 == steps_to_truncation(env, left)
     for n in (7, 130):  # shorter and longer than the default config's 100
         env = gym.make("causalnav/TabularArena-v0", config="paper-transition", max_episode_steps=n)
-        assert env.spec.max_episode_steps == n == _steps_to_truncation(env, left)
+        assert env.spec.max_episode_steps == n == steps_to_truncation(env, left)
     timed = TimeAwareObservation(gym.make("causalnav/TabularArena-v0"), flatten=False)
     assert timed.observation_space["time"].high[0] == 100  # read from the spec
     timed.reset(seed=0)
     assert timed.step(left)[0]["time"][0] == 1
     # Built directly (as the project's runs do), the environment keeps its own limit.
-    assert _steps_to_truncation(TabularArenaEnv(build_model(load_run_config("paper-reward").scenario).model, max_episode_steps=12), left) == 12
-    assert _steps_to_truncation(TabularArenaEnv(build_model(load_run_config("paper-reward").scenario).model, max_episode_steps=None), left, cap=500) is None
+    assert steps_to_truncation(TabularArenaEnv(build_model(load_run_config("paper-reward").scenario).model, max_episode_steps=12), left) == 12
+    assert steps_to_truncation(TabularArenaEnv(build_model(load_run_config("paper-reward").scenario).model, max_episode_steps=None), left, cap=500) is None

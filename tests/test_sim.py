@@ -8,6 +8,7 @@ import gymnasium as gym
 import mujoco  # noqa: F401  (a hard dependency: a broken install must fail the suite, not skip it)
 import numpy as np
 import pytest
+from tests_support import steps_to_truncation
 
 import causalnav  # noqa: F401  (registers the environments)
 from causalnav.configio import ConfigError, from_dict
@@ -314,30 +315,21 @@ def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
     grid = env_id.endswith("Grid-v0")
     still = 2 if grid else np.zeros(2, dtype=np.float32)  # down into the border, or no force: never a goal
 
-    def steps_to_truncation(env, cap):
-        env.reset(seed=0)
-        for t in range(1, cap + 1):
-            _, _, term, trunc, _ = env.step(still)
-            assert not term
-            if trunc:
-                return t
-        return None
-
     cfg = load_run_config("mujoco-wind")
     direct = (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco)
-    limit = steps_to_truncation(direct, 2000)  # the config's limit, as the project's runs build the env
+    limit = steps_to_truncation(direct, still, 2000)  # the config's limit, as the project's runs build the env
     env = gym.make(env_id)
     assert env.spec.max_episode_steps == gym.spec(env_id).max_episode_steps == limit
-    assert steps_to_truncation(env, 2000) == limit
+    assert steps_to_truncation(env, still, 2000) == limit
     longer = limit + 10
     env = gym.make(env_id, max_episode_steps=longer)  # not capped by a limit inside the environment
-    assert env.spec.max_episode_steps == longer == steps_to_truncation(env, 2000)
+    assert env.spec.max_episode_steps == longer == steps_to_truncation(env, still, 2000)
     timed = TimeAwareObservation(gym.make(env_id), flatten=False)
     assert timed.observation_space["time"].high[0] == limit  # read from the spec
     timed.reset(seed=0)
     assert timed.step(still)[0]["time"][0] == 1
     short = (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=3)
-    assert steps_to_truncation(short, 10) == 3
+    assert steps_to_truncation(short, still, 10) == 3
     with pytest.raises(ValueError, match="max_episode_steps must be a positive int"):
         (PointArenaGridEnv if grid else PointArenaEnv)(cfg.scenario, cfg.mujoco, max_episode_steps=0)
 

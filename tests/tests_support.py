@@ -48,3 +48,14 @@ def renames_into(monkeypatch) -> list:
 
     monkeypatch.setattr(os, "replace", spy)
     return seen
+
+
+def steps_to_truncation(env, action, cap: int = 10_000) -> int | None:
+    """Steps from ``reset(seed=0)`` until ``truncated`` with one action repeated (never reaching a goal), or None by ``cap``."""
+    env.reset(seed=0)
+    for t in range(1, cap + 1):
+        _, _, term, trunc, _ = env.step(action)
+        assert not term
+        if trunc:
+            return t
+    return None
