@@ -210,6 +210,27 @@ def test_the_row_by_row_reader_reads_the_same_records(tmp_path, scenario, monkey
     _check_full(slow, scenario.arena)
 
 
+@pytest.mark.parametrize("chunk", [1, 3, 7])
+def test_the_whole_column_reader_in_blocks_reads_the_same_records_and_a_late_bad_line_is_still_named(tmp_path, scenario,
+                                                                                                     monkeypatch, chunk):
+    path = _full_file(tmp_path)
+    whole = load_dataset(path, scenario.arena, terminal=scenario.model.absorbing)
+    monkeypatch.setattr(dataset_module, "FAST_CHUNK", chunk)
+
+    def slow(*args, **kwargs):
+        raise AssertionError("a well-formed file fell back to the row-by-row reader")
+
+    with monkeypatch.context() as m:
+        m.setattr(dataset_module, "_parse_slow", slow)
+        blocks = load_dataset(path, scenario.arena, terminal=scenario.model.absorbing)
+    for f in ("state", "action", "next_state", "reward", "episode", "terminated", "truncated"):
+        np.testing.assert_array_equal(getattr(blocks, f), getattr(whole, f))
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([*lines, "0,0,1,0,1,-1,0,0,0,9"]) + "\n")  # a bad flag in the last block
+    with pytest.raises(DatasetError, match=rf"line {len(lines) + 1}: field 'truncated' is '9'"):
+        load_dataset(path, scenario.arena, terminal=scenario.model.absorbing)
+
+
 @pytest.mark.parametrize(
     "text,message",
     [

@@ -241,7 +241,7 @@ def load_dataset(
     if len(lines) == 1:
         raise DatasetError(f"{path}: the file has a header but no records")
     line_of = np.array([ln for ln, _ in lines[1:]])
-    parsed = _parse_fast(header, [t for _, t in lines[1:]], arena)
+    parsed = _parse_fast_in_chunks(header, [t for _, t in lines[1:]], arena)
     if parsed is None:
         # Something is off: the row-by-row reader finds the first bad field and names it.
         parsed = _parse_slow(path, header, lines[1:], arena)
@@ -297,6 +297,22 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
         if truncated is not None:
             truncated[k] = _bool_field(get("truncated"), where, "truncated")
     return state, action, next_state, reward, episode, terminated, truncated
+
+
+#: Records parsed at once by the fast reader: its rows of strings cost about 700 bytes a record while they live.
+FAST_CHUNK = 100_000
+
+
+def _parse_fast_in_chunks(header: list[str], texts: list[str], arena: Arena):
+    """:func:`_parse_fast` over blocks of :data:`FAST_CHUNK` lines, so that a large file's rows of strings never all
+    live at once (10^6 records: about 780 MB at once against a tenth of it per block); ``None`` if any block is off."""
+    parts = []
+    for i in range(0, len(texts), FAST_CHUNK):
+        part = _parse_fast(header, texts[i:i + FAST_CHUNK], arena)
+        if part is None:
+            return None
+        parts.append(part)
+    return tuple(None if cols[0] is None else np.concatenate(cols) for cols in zip(*parts))
 
 
 def _parse_fast(header: list[str], texts: list[str], arena: Arena):
