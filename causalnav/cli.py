@@ -25,6 +25,7 @@ SUBCOMMANDS = {
     "run": "causalnav.experiments.simulate",
     "datasize": "causalnav.experiments.datasize",
     "sweep": "causalnav.experiments.sweep",
+    "floor-sensitivity": "causalnav.experiments.floor_sensitivity",
 }
 
 

@@ -4,6 +4,8 @@ Writes ``docs/floor-sensitivity.png`` and ``docs/floor-sensitivity.csv`` and pri
 scenario, the interval at f = 0, at f = epsilon / A = 0.075 and at the shipped
 demonstrator's floor 0.1 (epsilon = 0.3 split over the three other actions).
 
+The same study as ``causalnav floor-sensitivity`` (which also takes your own dataset), writing into ``docs/``.
+
 Run: ``python scripts/floor_sensitivity.py`` (about a minute on 2 cores the first time: the
 MuJoCo configs need the simulator's Monte Carlo lifted model and demonstrator dataset,
 which are kept in ``--work`` and reused).
@@ -14,7 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from causalnav.experiments.floor_sensitivity import mujoco_inputs, sweep, tabular_inputs, write_csv
+from causalnav.experiments.floor_sensitivity import MARKS, mujoco_inputs, report, sweep, tabular_inputs, write_csv
 from causalnav.experiments.plots import plot_floor_sensitivity
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,16 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     inputs += [mujoco_inputs(name, args.work / name) for name in args.mujoco]
     points = [pt for inp in inputs for pt in sweep(inp)]
     write_csv(args.csv, points)
-    plot_floor_sensitivity(args.png, points, marks={"epsilon / A = 0.075": 0.075, "shipped demonstrator: 0.1": 0.1})
-    print(f"{'scenario':18s} {'data':8s} {'f':>6s} {'V_lo':>9s} {'V_hi':>9s} {'width':>8s} {'vs f=0':>8s} {'V*':>9s}")
-    for name in dict.fromkeys(pt.scenario for pt in points):
-        pts = {round(pt.floor, 4): pt for pt in points if pt.scenario == name}
-        w0 = pts[0.0].width
-        for f in (0.0, 0.075, 0.1):
-            pt = pts[f]
-            print(f"{name:18s} {pt.data:8s} {f:6.3f} {pt.V_lo:9.4f} {pt.V_hi:9.4f} {pt.width:8.4f} {pt.width / w0 - 1:+8.1%} {pt.V_star:9.4f}")
-        largest = max(pt.floor for pt in pts.values() if pt.feasible)
-        print(f"{name:18s} largest floor the data admit on the grid: {largest:.3f}")
+    plot_floor_sensitivity(args.png, points, marks=MARKS)
+    for line in report(points):
+        print(line)
     print(f"wrote {args.png} and {args.csv}")
     return 0
 

@@ -104,7 +104,7 @@ def test_the_layer_check_catches_an_upward_import(tmp_path):
 # experiments' shared modules (trials, scoring, plots, sim_stages, paper_tables, ...), never through each other;
 # and a shared module, which sits below the jobs, imports none of them. Only the command line imports jobs.
 JOB_IMPORTERS = {"causalnav.cli"}
-EXTRA_JOBS = {"causalnav.experiments.floor_sensitivity"}
+EXTRA_JOBS: set[str] = set()  # studies run from scripts/ only; none now (floor_sensitivity has its subcommand)
 
 
 def _jobs() -> set[str]:

@@ -371,6 +371,49 @@ def test_the_sensitivity_sweep_writes_a_curve_that_reads_back(tmp_path):
     assert (tmp_path / "s.png").stat().st_size > 10_000
 
 
+def test_the_floor_sensitivity_command_on_a_config_and_on_a_users_dataset(tmp_path, capsys):
+    """`causalnav floor-sensitivity`: the config's curve (the demonstrator's true floor 0.1 the last admitted), and a
+    user's file, whose every point equals `causalnav bounds --behaviour-floor F` on it; bad flags refused, no folder."""
+    import csv
+    import json
+
+    from causalnav.cli import main
+    from causalnav.tabular.dataset import write_dataset
+    from causalnav.tabular.demonstrator import collect, demonstrator_policy
+    from causalnav.tabular.scenario import build_model
+
+    assert main(["floor-sensitivity", "paper-reward", "--floors", "0", "0.1", "0.15", "--out", str(tmp_path / "a")]) == 0
+    printed = capsys.readouterr().out
+    assert "largest floor the data admit on the grid: 0.100" in printed
+    rows = list(csv.DictReader(open(tmp_path / "a" / "floor-sensitivity.csv")))
+    assert [r["feasible"] for r in rows] == ["1", "1", "0"]
+    assert float(rows[1]["width"]) < float(rows[0]["width"])
+    assert (tmp_path / "a" / "floor-sensitivity.png").stat().st_size > 10_000
+
+    cfg = load_run_config("paper-reward")
+    sc = build_model(cfg.scenario)
+    recs = collect(sc, demonstrator_policy(sc, cfg.demonstrator), episodes=100, episode_length=100,
+                   rng=np.random.default_rng(2), mode="independent")
+    data = write_dataset(tmp_path / "mine.csv", recs, sc.arena)
+    assert main(["floor-sensitivity", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--floors", "0", "0.05",
+                 "--out", str(tmp_path / "b")]) == 0
+    capsys.readouterr()
+    rows = list(csv.DictReader(open(tmp_path / "b" / "floor-sensitivity.csv")))
+    assert [r["V_star"] for r in rows] == ["nan", "nan"]  # a user's records: the truth is not known
+    for r in rows:
+        assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--behaviour-floor", r["floor"], "--json"]) == 0
+        lo, hi = json.loads(capsys.readouterr().out)["value_bounds"]
+        assert (float(r["V_lo"]), float(r["V_hi"])) == pytest.approx((lo, hi), abs=1e-6)
+    for argv, message in (
+        (["paper-reward", "paper-transition", "--dataset", str(data)], "give exactly one CONFIG"),
+        (["paper-reward", "--delta", "0.05"], "add --dataset FILE"),
+        (["paper-reward", "--floors", "0.3"], "--floors must lie in [0, 0.25]"),
+    ):
+        assert main(["floor-sensitivity", *argv, "--out", str(tmp_path / "refused")]) == 2
+        assert message in capsys.readouterr().err
+        assert not (tmp_path / "refused").exists()
+
+
 # --- edges of the tolerances and the error reports --------------------------------------------
 
 

@@ -268,3 +268,13 @@ def plausibility_warnings(config: RunConfig, scenario: Scenario, recs: Transitio
                      f"{move(i)} with reward {float(recs.reward[i])}, where the model pays {list(mm.paid_there)}); check "
                      "the reward convention against the config's step_reward and goal payouts")
     return found
+
+
+def records_digest(recs: Transitions) -> str:
+    """A SHA-256 of the records' arrays, so that a resumed run knows its dataset file changed."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (recs.state, recs.action, recs.next_state, recs.reward):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()

@@ -168,16 +168,6 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def _records_digest(recs) -> str:
-    """A SHA-256 of the records' arrays, so that a resumed run knows its dataset file changed."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for a in (recs.state, recs.action, recs.next_state, recs.reward):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("datasize", help="how much data do I need: bound width and coverage against dataset size (CSV and plot)",
                        description=__doc__.split("\n\n")[0])
@@ -241,7 +231,7 @@ def main(args: argparse.Namespace) -> int:
         if not sizes:
             raise UserError(f"--sizes: every size is at least the dataset's {len(recs)} records; give smaller ones (subsets of it)")
         # The records themselves are the input: a changed file is another run.
-        inputs["dataset"] = {"name": args.dataset, "records": len(recs), "sha256": _records_digest(recs)}
+        inputs["dataset"] = {"name": args.dataset, "records": len(recs), "sha256": dataset_io.records_digest(recs)}
     else:
         sizes = sorted(args.sizes)
     out = run_dir(f"datasize-{config_name(name)}", args.out)  # after every check, so a refused run makes no folder

@@ -575,7 +575,7 @@ def plot_floor_sensitivity(path: str | Path, points: Sequence[Any], *, marks: di
     import matplotlib.pyplot as plt
 
     names = list(dict.fromkeys(p.scenario for p in points))
-    fig = plt.figure(figsize=(3.2 * max(len(names), 2), 7.5), constrained_layout=True)
+    fig = plt.figure(figsize=(3.2 * max(len(names), 3), 7.5), constrained_layout=True)  # wide enough for the title
     grid = fig.add_gridspec(2, len(names), height_ratios=[1.2, 1.0])
     top = fig.add_subplot(grid[0, :])
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -596,7 +596,9 @@ def plot_floor_sensitivity(path: str | Path, points: Sequence[Any], *, marks: di
             top.plot([f[-1]], [width[-1]], "x", ms=8, color=colours[i % len(colours)])
         ax = fig.add_subplot(grid[1, i])
         ax.fill_between(f, [p.V_lo for p in pts], [p.V_hi for p in pts], color=colours[i % len(colours)], alpha=0.3, label="value interval")
-        ax.plot(f, [p.V_star for p in pts], "k--", lw=1, label="V*(s0)")
+        v_star = [p.V_star for p in pts]
+        if np.isfinite(v_star).any():  # a user's own records have no known truth
+            ax.plot(f, v_star, "k--", lw=1, label="V*(s0)")
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("behaviour floor f")
         ax.set_xlim(0, f_right)
