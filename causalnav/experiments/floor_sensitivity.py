@@ -190,6 +190,9 @@ def report(points: Sequence[FloorPoint], marks: Sequence[float] = (0.0, 0.075, 0
     return lines
 
 
+DEFAULT_CONFIGS = ("paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting")
+"""The study's scenarios when none is named: both paper scenarios and both MuJoCo configs."""
+
 MARKS = {"epsilon / A = 0.075": 0.075, "shipped demonstrator: 0.1": 0.1}
 """The floors marked on the plot: the paper's demonstrator (epsilon-greedy, epsilon 0.3) spread over all A = 4 actions,
 or over the 3 others."""
@@ -199,8 +202,9 @@ def register(sub) -> None:
     p = sub.add_parser("floor-sensitivity", help="the start state's value interval against the behaviour floor f (CSV and "
                        "plot): what knowing that the demonstrator explored buys, per config or for your own dataset",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("configs", nargs="*", metavar="CONFIG",
-                   help="configs (default: paper-reward, paper-transition, mujoco-wind, mujoco-lighting)")
+    from causalnav.experiments.arguments import add_config_argument
+
+    add_config_argument(p, multiple=True, default=DEFAULT_CONFIGS)
     p.add_argument("--dataset", default=None, help="your own records (a CSV or a Minari dataset, as for causalnav bounds), "
                    "against one CONFIG: the truth is then unknown")
     p.add_argument("--delta", default=None, help="with --dataset: finite-sample level in (0, 1), or 'none' for plug-in "
@@ -208,7 +212,7 @@ def register(sub) -> None:
     p.add_argument("--ignore-columns", default=None, metavar="NAME,...", help="with --dataset, a CSV: columns left unread")
     p.add_argument("--cell-size", type=float, default=None, metavar="M", help="with --dataset, Minari positions: metres per cell")
     p.add_argument("--floors", type=float, nargs="+", default=None, help="floors to sweep (default 0 to 0.25 in steps of 0.005)")
-    p.add_argument("--out", default=None, help="output folder (default: runs/out/floor-sensitivity-<timestamp>/); the "
+    p.add_argument("--out", default=None, help="output folder (default: runs/out/floor-sensitivity-[<config>-]<timestamp>/); the "
                    "MuJoCo configs' simulator data are kept there and reused")
     p.set_defaults(func=main)
 
@@ -218,13 +222,13 @@ def main(args) -> int:
 
     from causalnav import argcheck
     from causalnav.errors import UserError
-    from causalnav.experiments.arguments import run_dir
+    from causalnav.experiments.arguments import configs_of, run_dir
     from causalnav.experiments.config import config_name
     from causalnav.experiments.plots import plot_floor_sensitivity
     from causalnav.experiments.runfolder import claim_run_folder
     from causalnav.experiments.runlock import run_lock
 
-    names = list(args.configs) or ["paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting"]
+    names = configs_of(args)
     floors = DEFAULT_FLOORS if args.floors is None else tuple(sorted({round(float(f), 6) for f in args.floors}))
     if not all(np.isfinite(f) and 0.0 <= f <= 0.25 for f in floors):
         raise UserError(f"--floors must lie in [0, 0.25] (four actions admit at most 1/4 each), got {list(args.floors)}")
