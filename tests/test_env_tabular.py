@@ -205,3 +205,43 @@ def test_the_spec_states_the_step_limit_and_make_sets_it_exactly():
     # Built directly (as the project's runs do), the environment keeps its own limit.
     assert steps_to_truncation(TabularArenaEnv(build_model(load_run_config("paper-reward").scenario).model, max_episode_steps=12), left) == 12
     assert steps_to_truncation(TabularArenaEnv(build_model(load_run_config("paper-reward").scenario).model, max_episode_steps=None), left, cap=500) is None
+
+
+@pytest.mark.parametrize("config", ["paper-reward", "paper-transition"])
+def test_a_context_fixed_at_reset_gives_each_contexts_own_value(config):
+    """reset(options={"context": u}) runs the episode under u at every step (per-step timing too): the Monte Carlo
+    return of a fixed policy from the start matches V^pi_u of the per-context MDP, computed exactly from the model."""
+    from causalnav.tabular.model import learner_optimum, policy_evaluation
+
+    model = build_model(load_run_config(config).scenario).model
+    policy = learner_optimum(model).policy
+    env = TabularArenaEnv(model)
+    env.reset(seed=11)
+    s0 = int(np.flatnonzero(model.start)[0])
+    values = []
+    for u in range(model.n_contexts):
+        exact = policy_evaluation(*model.context_mdp(u), model.gamma, policy)[s0]
+        returns = []
+        for _ in range(3000):
+            s, _ = env.reset(options={"context": u})
+            g, disc, done = 0.0, 1.0, False
+            while not done:
+                assert env.hidden_context() == u  # never redrawn
+                s, r, term, trunc, _ = env.step(int(policy[s]))
+                g += disc * r
+                disc *= model.gamma
+                done = term or trunc
+            returns.append(g)
+        se = np.std(returns) / np.sqrt(len(returns))
+        assert abs(np.mean(returns) - exact) <= 5 * se + 1e-9, (u, np.mean(returns), exact, se)
+        values.append(exact)
+    assert abs(values[0] - values[1]) > 0.1  # the contexts differ, so the check has the power to see a wrong one
+    # Without the option the context is drawn again (from the prior: both seen), and bad options are refused.
+    seen = set()
+    for _ in range(200):
+        env.reset()
+        seen.add(env.hidden_context())
+    assert seen == {0, 1}
+    for bad in ({"context": 2}, {"context": 1.0}, {"ctx": 0}):
+        with pytest.raises(ValueError, match="options"):
+            env.reset(options=bad)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 import gymnasium as gym
-import mujoco  # noqa: F401  (a hard dependency: a broken install must fail here, not skip)
+import mujoco  # (a hard dependency: a broken install must fail here, not skip)
 import numpy as np
 import pytest
 from test_bounds_levels import _cp_lower
@@ -419,3 +419,30 @@ def test_the_lifted_model_has_the_same_float_prior_as_the_tabular_one():
     lifted = lifted_scenario(task, counts).model
     assert lifted.rho.dtype == build_model(scen).model.rho.dtype == np.float64
     np.testing.assert_array_equal(lifted.rho, [0.0, 1.0])
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+@pytest.mark.parametrize("config", ["mujoco-wind", "mujoco-lighting"])
+def test_a_context_fixed_at_reset_holds_for_the_whole_episode(env_id, config):
+    """reset(options={"context": u}) (evaluation: a recording or a value per context): the context stays u at every
+    step, under per-step timing too (mujoco-wind), the room light is u's, and a bad option is refused before any reset."""
+    env = gym.make(env_id, config=config)
+    task = env.unwrapped.task
+    for u in range(task.n_contexts):
+        env.reset(seed=3, options={"context": u})
+        physics = env.unwrapped.physics
+        room = mujoco.mj_name2id(physics.model, mujoco.mjtObj.mjOBJ_LIGHT, "room")
+        assert tuple(physics.model.light_diffuse[room]) == pytest.approx(task.light(u))
+        for t in range(12):
+            assert env.unwrapped.hidden_context() == u
+            _, _, term, trunc, _ = env.step(env.action_space.sample())
+            if term or trunc:
+                break
+    drawn = set()
+    for k in range(40):
+        env.reset(seed=k)
+        drawn.add(env.unwrapped.hidden_context())
+    assert drawn == set(range(task.n_contexts))  # without the option, the prior again
+    with pytest.raises(ValueError, match=r"options\['context'\] must be a whole number in 0\.\.1"):
+        env.reset(options={"context": task.n_contexts})
+    env.close()

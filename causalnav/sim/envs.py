@@ -26,7 +26,7 @@ from gymnasium import spaces
 
 from causalnav.sim.config import MujocoConfig
 from causalnav.sim.task import ArenaTask
-from causalnav.tabular.env import JsonableSpec, discrete_action, not_ready_error
+from causalnav.tabular.env import JsonableSpec, context_option, discrete_action, not_ready_error
 from causalnav.tabular.scenario import ScenarioConfig
 
 #: ``max_episode_steps="config"``: the limit the ``[mujoco]`` table sets (``max_steps`` macro-steps' worth).
@@ -61,6 +61,7 @@ class _ArenaBase(JsonableSpec, gym.Env):
         self.render_mode = render_mode
         self._renderer = None
         self._u = 0
+        self._fixed = False  # reset(options={"context": u}) fixed the context for this episode
         self._t = 0
         self._ready = False  # an episode is running
         self._started = False  # reset() was called once
@@ -101,12 +102,22 @@ class _ArenaBase(JsonableSpec, gym.Env):
         the order of a redraw at the start of every step but the first, so seeded episodes
         are the same as before the redraw moved here.
         """
-        if self.task.per_step and not ended:
+        if self.task.per_step and not ended and not self._fixed:
             self._draw_context()
 
     def _draw_context(self) -> None:
         self._u = self.task.draw_context(self.np_random)
         self.physics.set_light(self.task.light(self._u))
+
+    def _start_context(self, fixed: int | None) -> None:
+        """The episode's first context: drawn from the prior, or the one ``reset(options={"context": u})`` fixes
+        for the whole episode (evaluation only: :func:`causalnav.tabular.env.context_option`)."""
+        self._fixed = fixed is not None
+        if fixed is None:
+            self._draw_context()
+        else:
+            self._u = fixed
+            self.physics.set_light(self.task.light(fixed))
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -174,11 +185,12 @@ class PointArenaGridEnv(_ArenaBase):
         return {"cell": np.array([c[0], c[1]], dtype=np.int64), "sim_time": float(self.physics.data.time), "off_centre": bool(off_centre)}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        fixed = context_option(options, self.task.n_contexts)  # checked before anything is reset
         super().reset(seed=seed)
         self.physics.reset_to(self.physics.cell_centre(self.arena.start))
         self._state = self.arena.state_index(self.arena.start)
         self._t = 0
-        self._draw_context()
+        self._start_context(fixed)
         self._begin()
         return self._state, self._info()
 
@@ -247,10 +259,11 @@ class PointArenaEnv(_ArenaBase):
         return np.clip(obs, self.observation_space.low, self.observation_space.high)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        fixed = context_option(options, self.task.n_contexts)  # checked before anything is reset
         super().reset(seed=seed)
         self.physics.reset_to(self.physics.cell_centre(self.arena.start))
         self._t = 0
-        self._draw_context()
+        self._start_context(fixed)
         self._begin()
         return self._obs(), {}
 

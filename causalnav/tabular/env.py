@@ -59,6 +59,28 @@ def not_ready_error(started: bool) -> RuntimeError:
     return RuntimeError("step() called before reset(): call reset() to start an episode")
 
 
+def context_option(options: dict[str, Any] | None, n_contexts: int) -> int | None:
+    """The context a ``reset(options={"context": u})`` fixes for the episode, or None (drawn from the prior as usual).
+
+    For evaluation only (a policy's value under each context, a recording per context): the episode then runs under
+    ``u`` at every step, under per-step timing too, which is the per-context MDP. A learner never passes it.
+
+    Raises:
+        ValueError: an option other than ``context``, or a context that is not a whole number in ``0..U-1``.
+    """
+    if not options:
+        return None
+    unknown = sorted(set(options) - {"context"})
+    if unknown:
+        raise ValueError(f"reset options are {{'context': u}} (fix the hidden context for the episode); unknown: {unknown}")
+    u = options["context"]
+    if u is None:
+        return None
+    if not (type(u) is int or isinstance(u, np.integer)) or not 0 <= int(u) < n_contexts:
+        raise ValueError(f"options['context'] must be a whole number in 0..{n_contexts - 1} (the config's contexts), got {u!r}")
+    return int(u)
+
+
 class JsonableSpec:
     """A ``spec`` attribute whose path arguments are stored as strings, so that ``env.spec.to_json()`` works.
 
@@ -199,6 +221,7 @@ class TabularArenaEnv(JsonableSpec, gym.Env):
         self._rho = _cumulative(model.rho)
         self._rho_cum = self._rho[0] if len(self._rho[1]) > 1 else None
         self._redraw = self._per_step and self._rho_cum is not None  # a context draw after every step
+        self._redraw_now = self._redraw  # this episode's: off when reset fixed the context
         self._start = _cumulative(model.start)
         self._absorbing = model.absorbing.tolist()
         self._n_actions = int(A)
@@ -231,13 +254,18 @@ class TabularArenaEnv(JsonableSpec, gym.Env):
         return sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict]:
-        """Start an episode: draw the start state and the hidden context. ``info`` is empty."""
+        """Start an episode: draw the start state and the hidden context. ``info`` is empty.
+
+        ``options={"context": u}`` fixes the hidden context for the whole episode (evaluation: :func:`context_option`).
+        """
+        fixed = context_option(options, len(self._table))
         super().reset(seed=seed)
         if seed is not None:
             self._buf, self._i = [], 0  # a new seed starts a new stream
         cum, sup = self._start
         self._state = sup[0] if len(sup) == 1 else _sample(cum, sup, self._uniform())
-        self._context = self._draw_context()
+        self._context = self._draw_context() if fixed is None else fixed
+        self._redraw_now = self._redraw and fixed is None
         self._t = 0
         self._ready = self._started = True
         return self._state, {}
@@ -278,7 +306,7 @@ class TabularArenaEnv(JsonableSpec, gym.Env):
                     break
         self._state = s2
         t = self._t = self._t + 1
-        if self._redraw:
+        if self._redraw_now:
             rho = self._rho_cum
             if i >= len(buf):
                 buf = self._buf = self.np_random.random(_BLOCK).tolist()
