@@ -138,6 +138,34 @@ def behaviour_floor_override(config, text: str):
         raise UserError(f"--behaviour-floor {text}: {exc}") from None
 
 
+def add_dataset_reading_arguments(p: argparse.ArgumentParser, *, with_dataset: bool) -> None:
+    """``--ignore-columns`` and ``--cell-size``: how a user's own log is read (``bounds``, ``datasize``, ``floor-sensitivity``).
+
+    Args:
+        with_dataset: the command reads a dataset only with ``--dataset`` (the help says so).
+    """
+    scope = "with --dataset, " if with_dataset else ""
+    p.add_argument("--ignore-columns", default=None, metavar="NAME,...",
+                   help=f"({scope}a CSV) columns of your log that are no part of a record, left unread (a timestamp, an index column)")
+    p.add_argument("--cell-size", type=float, default=None, metavar="M",
+                   help=f"({scope}a Minari dataset of positions) metres per arena cell, to lift positions to cells (default: the "
+                        "config's mujoco.cell_size, else 1)")
+
+
+def dataset_reading(args: argparse.Namespace) -> dict:
+    """The flags of :func:`add_dataset_reading_arguments`, checked, as the keywords of
+    :func:`causalnav.experiments.dataset_io.load_records` (``ignore_columns``, ``cell_size``).
+
+    Raises:
+        UserError: the flags without a ``--dataset`` to read, or a cell size that is not a positive number.
+    """
+    if args.dataset is None and (args.ignore_columns is not None or args.cell_size is not None):
+        raise UserError("--ignore-columns and --cell-size read a dataset of your own: add --dataset FILE")
+    if args.cell_size is not None and not (args.cell_size > 0 and args.cell_size != float("inf")):
+        raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
+    return {"ignore_columns": [c for c in (args.ignore_columns or "").split(",") if c.strip()], "cell_size": args.cell_size}
+
+
 def progress_bar(desc: str, total: int, *, show: bool, unit: str = "it", initial: int = 0):
     """The jobs' progress bar: a tqdm bar on stderr (stdout stays for results), as wide as the terminal, hidden unless ``show``."""
     from tqdm import tqdm

@@ -16,12 +16,17 @@ from causalnav.bounds import unobserved_pairs
 from causalnav.configio import ConfigError, to_dict
 from causalnav.errors import UserError
 from causalnav.experiments import dataset_io
-from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of
-from causalnav.experiments.bounds_stage import bounds_from_data
+from causalnav.experiments.arguments import (
+    add_config_argument,
+    add_dataset_reading_arguments,
+    behaviour_floor_override,
+    configs_of,
+    dataset_reading,
+)
+from causalnav.experiments.bounds_stage import bounds_from_data, records_data
 from causalnav.experiments.config import load_run_config
 from causalnav.tabular.arena import ACTION_NAMES
 from causalnav.tabular.demonstrator import demonstrator_policy
-from causalnav.tabular.observational import empirical_joints
 from causalnav.tabular.scenario import build_model
 
 MAX_TABLE_ROWS = 400
@@ -32,12 +37,12 @@ MAX_TABLE_ROWS = 400
 MAX_LISTED_SUCCESSORS = 64
 
 
-def bounds_report(config, result, counts: np.ndarray, pair_counts: np.ndarray | None = None) -> dict[str, Any]:
+def bounds_report(config, result, counts: np.ndarray, pair_counts: np.ndarray) -> dict[str, Any]:
     """Per-(s, a) intervals, naive estimates and value bounds, as plain data.
 
     Args:
         counts: records per state, shape (S,).
-        pair_counts: records per (state, action), shape (S, A); ``None``: not reported.
+        pair_counts: records per (state, action), shape (S, A).
     """
     sc = result.scenario
     iv = result.intervals
@@ -71,9 +76,8 @@ def bounds_report(config, result, counts: np.ndarray, pair_counts: np.ndarray | 
                 ]
                 if len(succ) <= MAX_LISTED_SUCCESSORS
                 else [],
+                "records": int(pair_counts[s, a]),
             }
-            if pair_counts is not None:
-                row["records"] = int(pair_counts[s, a])
             if len(succ) > MAX_LISTED_SUCCESSORS:
                 row["transitions_left_out"] = int(len(succ))  # allowed next states, each with its interval, too many to list
             pairs.append(row)
@@ -124,11 +128,9 @@ def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, co
 THIN_RECORDS = 30
 
 
-def thinly_observed(recs, n_states: int, n_actions: int, fewer_than: int = THIN_RECORDS) -> list[tuple[int, int, int]]:
-    """The observed (state, action) pairs with fewer than ``fewer_than`` records, as ``(s, a, n)``, fewest first."""
-    counts = np.bincount(recs.state * n_actions + recs.action, minlength=n_states * n_actions)
-    pairs = np.flatnonzero((counts > 0) & (counts < fewer_than))
-    return sorted(((int(i // n_actions), int(i % n_actions), int(counts[i])) for i in pairs), key=lambda t: (t[2], t[0], t[1]))
+def thinly_observed(pairs: list[dict[str, Any]], fewer_than: int = THIN_RECORDS) -> list[dict[str, Any]]:
+    """The report's observed pairs (:func:`bounds_report` rows) with fewer than ``fewer_than`` records, fewest first."""
+    return sorted((p for p in pairs if 0 < p["records"] < fewer_than), key=lambda p: p["records"])
 
 
 def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str]:
@@ -139,8 +141,6 @@ def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str
     labels that do not fit the moves, and records the config's model never produces
     (:func:`causalnav.experiments.dataset_io.plausibility_warnings`).
     """
-    m = scenario.model
-    arena = scenario.arena
     found = []
     unseen = report["unobserved_pairs"]
     if unseen:
@@ -150,13 +150,14 @@ def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str
         where = "1 cell" if len(cells) == 1 else f"{len(cells)} cells"
         found.append(f"{pairs} no record, at {where} ({shown}); "
                      "their bounds are the natural intervals over the support (rewards over the whole alphabet, any allowed next state)")
-    thin = thinly_observed(recs, m.n_states, m.n_actions) if config.bounds.delta is not None and config.bounds.support == "observed" else []
+    thin = thinly_observed(report["pairs"]) if config.bounds.delta is not None and config.bounds.support == "observed" else []
     if thin:
-        s, a, n = thin[0]
-        x, y = arena.cells[s]
+        fewest = thin[0]
+        x, y = fewest["state"]
         found.append(f"support 'observed' assumes that every outcome a (state, action) pair can have "
                      f"was seen, and the finite-sample bounds hold only under it; {len(thin)} observed pair(s) have fewer than "
-                     f"{THIN_RECORDS} records (fewest: {n} at [{x}, {y}], action {a + 1}), where an outcome of probability 0.1 goes "
+                     f"{THIN_RECORDS} records (fewest: {fewest['records']} at [{x}, {y}], action {fewest['action']}), where an outcome of "
+                     f"probability 0.1 goes "
                      f"unseen with probability {0.9 ** THIN_RECORDS:.3f} or more; --support global drops the assumption")
     found += dataset_io.plausibility_warnings(config, scenario, recs)
     return found
@@ -168,17 +169,12 @@ def run_bounds(args: argparse.Namespace) -> int:
     (name,) = configs_of(args)
     config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support,
                               behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes)
+    reading = dataset_reading(args)
     scenario = build_model(config.scenario)
-    if args.cell_size is not None and not (np.isfinite(args.cell_size) and args.cell_size > 0):
-        raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
-    ignore = [c for c in (args.ignore_columns or "").split(",") if c.strip()]
-    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context,
-                                     ignore_columns=ignore, cell_size=args.cell_size)
+    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context, **reading)
     recs = loaded.records
     m = scenario.model
-    # The config's alphabet, never grown by the data: the loader rejected every other reward.
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
-                            reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
+    data = records_data(recs, m, outcomes=config.bounds.couple_outcomes)
     policy = demonstrator_policy(scenario, config.demonstrator)
     try:
         result = bounds_from_data(config, scenario, policy, data)
@@ -274,11 +270,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--couple-outcomes", action="store_true",
                    help="bound the next state and the reward as one outcome (bounds.couple_outcomes): never looser, tighter where "
                         "a reward depends on the next state and both are uncertain; the report also gives the bounds without it")
-    q.add_argument("--ignore-columns", default=None, metavar="NAME,...",
-                   help="(CSV) columns of your log that are no part of a record, left unread (a timestamp, an index column)")
-    q.add_argument("--cell-size", type=float, default=None, metavar="M",
-                   help="(Minari datasets of positions) metres per arena cell, to lift positions to cells (default: the config's "
-                        "mujoco.cell_size, else 1)")
+    add_dataset_reading_arguments(q, with_dataset=False)
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
     q.add_argument("--compare-context", action="store_true", help="(Minari datasets) compare the bounds with the hidden context recorded in infos, ground truth for evaluation")

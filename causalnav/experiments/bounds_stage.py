@@ -29,7 +29,7 @@ from causalnav.configio import ConfigError
 from causalnav.experiments import seeds
 from causalnav.experiments.config import RunConfig
 from causalnav.tabular.arena import ACTION_NAMES
-from causalnav.tabular.demonstrator import collect, demonstrator_policy
+from causalnav.tabular.demonstrator import Transitions, collect, demonstrator_policy
 from causalnav.tabular.model import Solution, learner_optimum, policy_value
 from causalnav.tabular.observational import ObservationalData, empirical_joints, exact_joints
 from causalnav.tabular.scenario import Scenario, build_model
@@ -71,15 +71,26 @@ class BoundsResult:
         return policy_value(self.scenario.model, max_min_policy(self.values.Q_lo))
 
 
+def records_data(recs: Transitions, model, *, outcomes: bool, take: slice | np.ndarray = slice(None)) -> ObservationalData:
+    """The plug-in joints of records (those of ``take``) over the model's reward alphabet, never grown by the data
+    (the loaders refuse every other reward); with ``outcomes`` also the joint of next state and reward.
+
+    Args:
+        recs: the records, N of them.
+        model: the config's model (dense or successor lists): its ``n_states``, ``n_actions`` and ``reward_values``.
+        take: which records, a slice or an index array into the N.
+    """
+    return empirical_joints(recs.state[take], recs.action[take], recs.next_state[take], recs.reward[take], n_states=model.n_states,
+                            n_actions=model.n_actions, reward_values=model.reward_values, outcomes=outcomes)
+
+
 def observational_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, rng: np.random.Generator) -> ObservationalData:
     """The exact joints, or a sampled demonstrator dataset's plug-in joints, per ``config.bounds.data``."""
     b = config.bounds
     if b.data == "exact":
         return exact_joints(scenario.model, policy, outcomes=b.couple_outcomes)
     recs = collect(scenario, policy, episodes=b.episodes, episode_length=b.episode_length, rng=rng, mode=b.collection)
-    m = scenario.model
-    return empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
-                            reward_values=m.reward_values, outcomes=b.couple_outcomes)
+    return records_data(recs, scenario.model, outcomes=b.couple_outcomes)
 
 
 def prior_transition_support(config: RunConfig, scenario: Scenario, data: ObservationalData) -> ReachableSupport | None:

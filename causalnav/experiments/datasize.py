@@ -31,13 +31,20 @@ from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
 from causalnav.experiments import seeds
-from causalnav.experiments.arguments import add_config_argument, behaviour_floor_override, configs_of, progress_bar, run_dir
-from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds
+from causalnav.experiments.arguments import (
+    add_config_argument,
+    add_dataset_reading_arguments,
+    behaviour_floor_override,
+    configs_of,
+    dataset_reading,
+    progress_bar,
+    run_dir,
+)
+from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds, records_data
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
 from causalnav.experiments.plots import plot_datasize
 from causalnav.tabular.demonstrator import collect, demonstrator_policy
 from causalnav.tabular.model import ContextualMDP
-from causalnav.tabular.observational import empirical_joints
 from causalnav.tabular.scenario import build_model
 
 DEFAULT_SIZES = (100, 300, 1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -101,8 +108,7 @@ def measure(config: RunConfig, sizes: Sequence[int], *, repeats: int, delta: flo
             # Independent (state, context) draws in batches of `length`: n records in all.
             length = min(int(n), 100)
             recs = collect(scenario, policy, episodes=-(-int(n) // length), episode_length=length, rng=rng, mode="independent")
-            data = empirical_joints(recs.state[:n], recs.action[:n], recs.next_state[:n], recs.reward[:n], n_states=m.n_states,
-                                    n_actions=m.n_actions, reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
+            data = records_data(recs, m, outcomes=config.bounds.couple_outcomes, take=slice(None, int(n)))
             rows += _bounded_rows(config, scenario, policy, data, n=n, repeat=k, delta=delta, reference=exact_iv, truth=m)
             if progress is not None:
                 progress()
@@ -131,11 +137,8 @@ def measure_dataset(config: RunConfig, scenario, recs, sizes: Sequence[int], *, 
     m = scenario.model
     N = len(recs)
 
-    def joints(idx: np.ndarray):
-        return empirical_joints(recs.state[idx], recs.action[idx], recs.next_state[idx], recs.reward[idx], n_states=m.n_states,
-                                n_actions=m.n_actions, reward_values=m.reward_values, outcomes=config.bounds.couple_outcomes)
-
-    whole = _bounded_rows(config, scenario, policy, joints(np.arange(N)), n=N, repeat=0, delta=delta,
+    outcomes = config.bounds.couple_outcomes
+    whole = _bounded_rows(config, scenario, policy, records_data(recs, m, outcomes=outcomes), n=N, repeat=0, delta=delta,
                           reference=(float("nan"), float("nan")), truth=None)
     usable = [r for r in whole if not r["floor_contradicted"]]
     if not usable:
@@ -149,7 +152,7 @@ def measure_dataset(config: RunConfig, scenario, recs, sizes: Sequence[int], *, 
         for k in range(repeats):
             rng = np.random.default_rng([seed, seeds.DATASIZE_SUBSET, int(n), k])
             idx = np.sort(rng.choice(N, size=int(n), replace=False))
-            rows += _bounded_rows(config, scenario, policy, joints(idx), n=n, repeat=k, delta=delta, reference=reference, truth=None)
+            rows += _bounded_rows(config, scenario, policy, records_data(recs, m, outcomes=outcomes, take=idx), n=n, repeat=k, delta=delta, reference=reference, truth=None)
             if progress is not None:
                 progress()
     rows += [{**r, "exact_V_lo": reference[0], "exact_V_hi": reference[1]} for r in whole]
@@ -185,10 +188,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dataset", default=None,
                    help="your own records (a CSV or a Minari dataset, as for causalnav bounds) instead of the config's demonstrator: "
                         "random subsets of each size beside the whole dataset (no ground truth, so no coverage)")
-    p.add_argument("--ignore-columns", default=None, metavar="NAME,...",
-                   help="(with --dataset, a CSV) columns of your log that are no part of a record, left unread")
-    p.add_argument("--cell-size", type=float, default=None, metavar="M",
-                   help="(with --dataset, a Minari dataset of positions) metres per arena cell (default: the config's mujoco.cell_size, else 1)")
+    add_dataset_reading_arguments(p, with_dataset=True)
     p.add_argument("--out", type=Path, help="output folder (default: runs/out/datasize-<config>-<timestamp>/); a folder of a run with other inputs first keeps its files in superseded/<time>/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
@@ -202,10 +202,7 @@ def main(args: argparse.Namespace) -> int:
         raise UserError("--repeats and every --sizes value must be positive whole numbers")
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed must be a whole number >= 0, got {args.seed}")
-    if args.dataset is None and (args.ignore_columns is not None or args.cell_size is not None):
-        raise UserError("--ignore-columns and --cell-size read a dataset of your own: add --dataset FILE")
-    if args.cell_size is not None and not (np.isfinite(args.cell_size) and args.cell_size > 0):
-        raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
+    reading = dataset_reading(args)
     config = load_run_config(name)
     if args.support is not None:
         config = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, support=args.support))
@@ -223,8 +220,7 @@ def main(args: argparse.Namespace) -> int:
         from causalnav.experiments import dataset_io
 
         scenario = build_model(config.scenario)
-        ignore = [c for c in (args.ignore_columns or "").split(",") if c.strip()]
-        recs = dataset_io.load_records(args.dataset, config, scenario, ignore_columns=ignore, cell_size=args.cell_size).records
+        recs = dataset_io.load_records(args.dataset, config, scenario, **reading).records
         for text in dataset_io.plausibility_warnings(config, scenario, recs):
             print(f"causalnav datasize: warning: {text}", file=sys.stderr)
         sizes = sorted(n for n in set(args.sizes) if n < len(recs))

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from causalnav.atomicio import atomic_write_text
-from causalnav.configio import ConfigError
+from causalnav.configio import ConfigError, to_dict
 from causalnav.experiments import seeds
-from causalnav.experiments.bounds_stage import bounds_from_data, observational_data
+from causalnav.experiments.bounds_stage import bounds_from_data, observational_data, records_data
 from causalnav.experiments.config import RunConfig, load_run_config
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.observational import ObservationalData
@@ -97,7 +97,6 @@ def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) 
     """
     from causalnav.experiments.sim_stages import SimWorld, check_sim_config, collect, lift
     from causalnav.tabular.dataset import load_dataset
-    from causalnav.tabular.observational import empirical_joints
 
     cfg = load_run_config(name)
     check_sim_config(cfg, name)
@@ -108,8 +107,7 @@ def mujoco_inputs(name: str, work: Path, *, log: Callable[[str], None] = print) 
     scenario = lifted.scenario
     model = scenario.model
     recs = load_dataset(demos.path, world.task.arena, reward_values=model.reward_values)
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
-                            n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
+    data = records_data(recs, model, outcomes=cfg.bounds.couple_outcomes)
     log(f"{name}: {len(recs)} demonstrator records from {work}")
     return SweepInputs(name, cfg, scenario, demos.policy, data)
 
@@ -125,15 +123,12 @@ def dataset_inputs(name: str, dataset: str, *, delta: float | None, ignore_colum
         DatasetError: the file cannot be read as records of the config's world.
     """
     from causalnav.experiments import dataset_io
-    from causalnav.tabular.observational import empirical_joints
 
     cfg = load_run_config(name)
     cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, data="sampled", delta=delta))
     scenario = build_model(cfg.scenario)
     recs = dataset_io.load_records(dataset, cfg, scenario, ignore_columns=ignore_columns, cell_size=cell_size).records
-    m = scenario.model
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=m.n_states, n_actions=m.n_actions,
-                            reward_values=m.reward_values, outcomes=cfg.bounds.couple_outcomes)
+    data = records_data(recs, scenario.model, outcomes=cfg.bounds.couple_outcomes)
     return SweepInputs(name, cfg, scenario, demonstrator_policy(scenario, cfg.demonstrator), data, truth_known=False,
                        warnings=tuple(dataset_io.plausibility_warnings(cfg, scenario, recs)),
                        dataset={"name": dataset, "records": len(recs), "sha256": dataset_io.records_digest(recs)})
@@ -202,15 +197,14 @@ def register(sub) -> None:
     p = sub.add_parser("floor-sensitivity", help="the start state's value interval against the behaviour floor f (CSV and "
                        "plot): what knowing that the demonstrator explored buys, per config or for your own dataset",
                        description=__doc__.split("\n\n")[0])
-    from causalnav.experiments.arguments import add_config_argument
+    from causalnav.experiments.arguments import add_config_argument, add_dataset_reading_arguments
 
     add_config_argument(p, multiple=True, default=DEFAULT_CONFIGS)
     p.add_argument("--dataset", default=None, help="your own records (a CSV or a Minari dataset, as for causalnav bounds), "
                    "against one CONFIG: the truth is then unknown")
     p.add_argument("--delta", default=None, help="with --dataset: finite-sample level in (0, 1), or 'none' for plug-in "
                    "bounds (default: the config's bounds.delta)")
-    p.add_argument("--ignore-columns", default=None, metavar="NAME,...", help="with --dataset, a CSV: columns left unread")
-    p.add_argument("--cell-size", type=float, default=None, metavar="M", help="with --dataset, Minari positions: metres per cell")
+    add_dataset_reading_arguments(p, with_dataset=True)
     p.add_argument("--floors", type=float, nargs="+", default=None, help="floors to sweep (default 0 to 0.25 in steps of 0.005)")
     p.add_argument("--out", default=None, help="output folder (default: runs/out/floor-sensitivity-[<config>-]<timestamp>/); the "
                    "MuJoCo configs' simulator data are kept there and reused")
@@ -222,7 +216,7 @@ def main(args) -> int:
 
     from causalnav import argcheck
     from causalnav.errors import UserError
-    from causalnav.experiments.arguments import configs_of, run_dir
+    from causalnav.experiments.arguments import configs_of, dataset_reading, run_dir
     from causalnav.experiments.config import config_name
     from causalnav.experiments.plots import plot_floor_sensitivity
     from causalnav.experiments.runfolder import claim_run_folder
@@ -232,27 +226,22 @@ def main(args) -> int:
     floors = DEFAULT_FLOORS if args.floors is None else tuple(sorted({round(float(f), 6) for f in args.floors}))
     if not all(np.isfinite(f) and 0.0 <= f <= 0.25 for f in floors):
         raise UserError(f"--floors must lie in [0, 0.25] (four actions admit at most 1/4 each), got {list(args.floors)}")
+    reading = dataset_reading(args)
     if args.dataset is None:
-        if args.delta is not None or args.ignore_columns is not None or args.cell_size is not None:
-            raise UserError("--delta, --ignore-columns and --cell-size read a dataset of your own: add --dataset FILE")
+        if args.delta is not None:
+            raise UserError("--delta reads a dataset of your own: add --dataset FILE")
         configs = [load_run_config(n) for n in names]  # every config checked before any work
         inputs_of = None
     else:
         if len(names) != 1:
             raise UserError(f"--dataset bounds one config's world: give exactly one CONFIG, got {len(names)}")
-        if args.cell_size is not None and not (np.isfinite(args.cell_size) and args.cell_size > 0):
-            raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
         configs = [load_run_config(names[0])]
         text = argcheck.delta(args.delta)
         delta = configs[0].bounds.delta if text is None else (None if text == "none" else float(text))
-        ignore = [c for c in (args.ignore_columns or "").split(",") if c.strip()]
-        inputs_of = dataset_inputs(names[0], args.dataset, delta=delta, ignore_columns=ignore, cell_size=args.cell_size)
+        inputs_of = dataset_inputs(names[0], args.dataset, delta=delta, **reading)
         for w in inputs_of.warnings:
             print(f"causalnav floor-sensitivity: warning: {w}", file=sys.stderr)
-    label = config_name(names[0]) if len(names) == 1 else "floor-sensitivity"
-    out = run_dir(f"floor-sensitivity-{label}" if len(names) == 1 else label, args.out)
-    from causalnav.configio import to_dict
-
+    out = run_dir(f"floor-sensitivity-{config_name(names[0])}" if len(names) == 1 else "floor-sensitivity", args.out)
     inputs_record = {"configs": [to_dict(c) for c in configs], "floors": list(floors)}
     if inputs_of is not None:
         inputs_record["dataset"] = inputs_of.dataset  # the records themselves: a changed file is another run

@@ -21,12 +21,11 @@ from causalnav.atomicio import atomic_save_npz, atomic_write_json
 from causalnav.configio import ConfigError, to_dict
 from causalnav.experiments import seeds
 from causalnav.experiments.arguments import progress_bar
-from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data
+from causalnav.experiments.bounds_stage import BoundsResult, bounds_from_data, records_data
 from causalnav.experiments.config import RunConfig
 from causalnav.experiments.trials import load_finished
 from causalnav.tabular.dataset import load_dataset, write_dataset
 from causalnav.tabular.demonstrator import demonstrator_policy
-from causalnav.tabular.observational import empirical_joints
 
 
 def recording_candidates(cfg: RunConfig) -> int:
@@ -178,8 +177,7 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     except ValueError as exc:
         raise ConfigError(f"{cfg.scenario.name}: {exc}") from None
     recs = load_dataset(demos.path, world.task.arena, **declared.loader_kwargs())
-    data = empirical_joints(recs.state, recs.action, recs.next_state, recs.reward, n_states=model.n_states,
-                            n_actions=model.n_actions, reward_values=model.reward_values, outcomes=cfg.bounds.couple_outcomes)
+    data = records_data(recs, model, outcomes=cfg.bounds.couple_outcomes)
     bres = bounds_from_data(cfg, lifted.scenario, demos.policy, data)
     coverage = bounds_coverage(model, bres.intervals, world.task.arena)
     iv, vb = bres.intervals, bres.values

@@ -129,7 +129,8 @@ def model_mismatches(recs: Transitions, model) -> ModelMismatches:
     j = np.abs(recs.reward[:, None] - values[None, :]).argmin(1)  # (N,)
     U = model.rho.shape[0]
     u = np.arange(U)[:, None, None]
-    if hasattr(model, "P"):
+    dense = hasattr(model, "P")
+    if dense:
         slots = s2[None, :, None]  # the next state itself: one slot per record
         kernel = model.P
         on = np.ones((1, len(recs), 1), dtype=bool)
@@ -150,7 +151,7 @@ def model_mismatches(recs: Transitions, model) -> ModelMismatches:
         i = first_unpaid
         at = reach[:, i, :]  # (U, slots)
         rp = model.reward_probs[:, s[i], a[i]]  # (U, S or K, R)
-        cols = np.full(at.shape[1], s2[i]) if hasattr(model, "P") else np.arange(at.shape[1])
+        cols = np.full(at.shape[1], s2[i]) if dense else np.arange(at.shape[1])
         pays = (rp[:, cols, :] > 0) & at[:, :, None]  # (U, slots, R)
         paid_there = tuple(float(v) for v in values[pays.any((0, 1))])
     return ModelMismatches(impossible_moves=int((~possible).sum()), first_impossible=first_impossible,
@@ -176,8 +177,6 @@ def is_trajectory_data(recs: Transitions, terminal: np.ndarray | None = None) ->
     ep = recs.episode[recs.episode >= 0]
     if ep.size and int(np.bincount(ep).max()) > 1:
         return True
-    if len(recs) < 21:
-        return False
     counted = np.ones(len(recs) - 1, dtype=bool) if terminal is None else ~np.asarray(terminal, dtype=bool)[recs.next_state[:-1]]
     if counted.sum() < 20:
         return False
