@@ -119,7 +119,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/bounds/floor.py", "    m_lo = np.where(mask, joint_lo / c, 0.0)", "    m_lo = np.where(mask, joint_lo, 0.0)",
         ["tests/test_fast_bounds.py", "tests/test_maze.py"]),
     "the live progress streams the per-episode gap, not the cumulative regret": (
-        "causalnav/experiments/recording.py", "        regret = np.cumsum(self._v_star - pv)", "        regret = self._v_star - pv",
+        "causalnav/experiments/recording/progress.py", "        regret = np.cumsum(self._v_star - pv)", "        regret = self._v_star - pv",
         ["tests/test_rerun.py"]),
     # The coupled bounds: an observed pair's support widened to every combination, and the joint's share of delta.
     "coupled bounds pair every seen next state with every seen reward": (

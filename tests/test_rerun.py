@@ -103,7 +103,8 @@ def grpc_server(tmp_path):
     import socket
     import subprocess
 
-    from causalnav.experiments.recording import _wait_for_port, rerun_cli
+    from causalnav.experiments.recording import rerun_cli
+    from causalnav.experiments.recording.sinks import _wait_for_port
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -279,11 +280,11 @@ def test_a_viewer_address_that_is_wrong_or_silent_is_one_line_before_any_work(tm
 
 
 def test_the_recordings_viridis_table_is_matplotlibs_lookup():
-    # recording.py keeps viridis as an 8-bit table so that it need not import matplotlib; it must give
+    # recording/style.py keeps viridis as an 8-bit table so that it need not import matplotlib; it must give
     # matplotlib's colours exactly, at the bin edges, the ends, outside [0, 1] and at NaN.
     import matplotlib
 
-    from causalnav.experiments.recording import _viridis
+    from causalnav.experiments.recording.style import _viridis
 
     k = np.arange(257) / 256
     x = np.concatenate([np.linspace(0.0, 1.0, 20_001), k, np.nextafter(k, -1), np.nextafter(k, 2), [np.nan, -1.0, 2.0]])
