@@ -49,6 +49,11 @@ def _part(module: str) -> str:
     raise AssertionError(f"module {module} belongs to no layer of tests/test_architecture.py: add it to LAYERS")
 
 
+def _is_module(name: str) -> bool:
+    where = PACKAGE.parent / name.replace(".", "/")
+    return where.with_suffix(".py").is_file() or (where / "__init__.py").is_file()
+
+
 def _imports(path: Path, module: str) -> list[tuple[str, int]]:
     """Every causalnav module imported by the file, top-level and inside functions, with its line."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
@@ -64,8 +69,8 @@ def _imports(path: Path, module: str) -> list[tuple[str, int]]:
                 target = node.module or ""
             if target.startswith("causalnav"):
                 out.append((target, node.lineno))
-                # `from causalnav import cli` imports the submodule cli
-                out += [(f"{target}.{a.name}", node.lineno) for a in node.names if (PACKAGE.parent / f"{target}.{a.name}".replace(".", "/")).with_suffix(".py").is_file()]
+                # `from causalnav import cli` imports the submodule cli (a module, or a package such as experiments.recording)
+                out += [(f"{target}.{a.name}", node.lineno) for a in node.names if _is_module(f"{target}.{a.name}")]
     return out
 
 
@@ -138,6 +143,52 @@ def test_the_job_check_catches_a_job_importing_another(tmp_path):
     found = _job_imports(_jobs(), [("causalnav.experiments.sweep", bad), ("causalnav.experiments.sim_stages", bad)])
     assert len(found) == 4 and "job causalnav.experiments.sweep imports job causalnav.experiments.simulate" in found[0]
     assert "reproduce" in found[1] and all("shared module causalnav.experiments.sim_stages" in f for f in found[2:])
+
+
+# The recordings are one package of experiments/, a module per part of a recording, which reads one way down too:
+# each module imports only those before it here, and the rest of causalnav imports the package (its __init__, the
+# public names), never a module inside it, so that the parts can move without touching their users.
+RECORDING = "causalnav.experiments.recording"
+RECORDING_ORDER = ("style", "layout", "sinks", "scene", "learners", "context_panel", "progress", "runs")
+
+
+def _recording_violations(modules: list[tuple[str, Path]]) -> list[str]:
+    rank = {f"{RECORDING}.{m}": i for i, m in enumerate(RECORDING_ORDER)}
+    found = []
+    for module, path in modules:
+        where = path.relative_to(PACKAGE.parent) if path.is_relative_to(PACKAGE.parent) else path
+        for target, line in _imports(path, module):
+            if not target.startswith(f"{RECORDING}."):
+                continue
+            part = ".".join(target.split(".")[:4])
+            if module == RECORDING:
+                continue  # the __init__ gathers the public names
+            if not module.startswith(f"{RECORDING}."):
+                found.append(f"{where}:{line}: {module} imports {target}: import {RECORDING} instead")
+            elif part not in rank:
+                found.append(f"{where}:{line}: {module} imports {target}, which is not in RECORDING_ORDER")
+            elif module in rank and rank[part] >= rank[module]:
+                found.append(f"{where}:{line}: {module} imports {target}, which comes after it in RECORDING_ORDER")
+    return found
+
+
+def test_the_recording_modules_import_one_way_and_the_rest_imports_the_package():
+    modules = _modules()
+    inside = {m for m, _ in modules if m.startswith(f"{RECORDING}.")}
+    assert inside == {f"{RECORDING}.{m}" for m in RECORDING_ORDER}, "list every module of experiments/recording/ in RECORDING_ORDER"
+    violations = _recording_violations(modules)
+    assert not violations, "recording imports out of order:\n" + "\n".join(violations)
+
+
+def test_the_recording_check_catches_an_import_back_up_and_one_from_outside(tmp_path):
+    bad = tmp_path / "style.py"
+    bad.write_text("from causalnav.experiments.recording.runs import record_tabular_run\n"
+                   "from causalnav.experiments.recording import sinks\n")
+    found = _recording_violations([(f"{RECORDING}.style", bad), ("causalnav.experiments.reproduce", bad)])
+    assert len(found) == 4, found
+    assert "recording.style imports causalnav.experiments.recording.runs, which comes after it" in found[0]
+    assert "recording.style imports causalnav.experiments.recording.sinks, which comes after it" in found[1]
+    assert all(f"import {RECORDING} instead" in f for f in found[2:])
 
 
 def test_matplotlib_is_imported_in_plots_only():
