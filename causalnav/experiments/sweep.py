@@ -244,9 +244,6 @@ class Sweep:
     def name(self) -> str:
         return config_name(self.path.name)
 
-    def methods(self, point: GridPoint) -> tuple[str, ...]:
-        return point.config.learning.methods
-
     def n_trials(self) -> int:
         return sum(len(p.config.learning.methods) * p.config.learning.trials for p in self.points)
 
@@ -645,7 +642,11 @@ def metric_values(rows: Sequence[dict[str, Any]], metric: str) -> list[float]:
 
 
 def intervals_along(rows: Sequence[dict[str, Any]], axis: Axis, metric: str) -> list[Interval]:
-    """The metric's mean and 95 % interval at each value of ``axis``, over the rows there (every other axis pooled)."""
+    """The metric's mean and 95 % interval at each value of ``axis``, over the rows there (every other axis pooled).
+
+    ``metric`` is a trial metric ("never" counts as the trial's budget, :func:`metric_values`) or
+    the ``"advantage"`` column of :func:`paired_advantage`'s rows, which is never "never".
+    """
     out = []
     for v in axis.values:
         sel = [r for r in rows if r[axis.name] == _cell(v)]
@@ -713,13 +714,13 @@ def sweep(path: str | Path, *, out: Path, backend: Backend, trials: int | None =
     if axes:
         figures.append(plot_sweep_metrics(out / "sweep-metrics.png", {m: {(a.name, k): intervals_along([r for r in rows if r["method"] == m], a, k)
                                                                          for a in axes for k in metrics} for m in methods},
-                                          axes=[a.name for a in axes], metrics=metrics, title=_title(sw, rows)))
+                                          axes=[a.name for a in axes], metrics=metrics, title=_title(sw)))
         for base, causal in comparisons(methods):
             if base in methods and causal in methods:
                 adv = {k: paired_advantage(rows, base, causal, k) for k in metrics}
                 figures.append(plot_sweep_advantage(out / f"sweep-advantage-{base}-vs-{causal}.png", _advantage_panels(sw, axes, adv),
                                                     axes=[a.name for a in axes], metrics=metrics, base=base, causal=causal,
-                                                    title=_title(sw, rows)))
+                                                    title=_title(sw)))
     seconds = time.perf_counter() - t0
     log(format_head(cols, rows))
     log(f"bounds stage {t_points:.1f} s; wrote {csv_path.name}, {pq_path.name}, {', '.join(f.name for f in figures)} into {out} "
@@ -733,27 +734,17 @@ def _advantage_panels(sw: Sweep, axes: list[Axis], adv: dict[str, list[dict[str,
     for a in axes:
         others = [b for b in axes if b is not a]
         for k, rows in adv.items():
-            lines: dict[str, list[Interval]] = {POOLED: _intervals_of(rows, a, "advantage")}
+            lines: dict[str, list[Interval]] = {POOLED: intervals_along(rows, a, "advantage")}
             if len(others) == 1:
                 o = others[0]
                 for v in o.values:
                     sel = [r for r in rows if r[o.name] == _cell(v)]
-                    lines[f"{o.name} = {v}"] = _intervals_of(sel, a, "advantage")
+                    lines[f"{o.name} = {v}"] = intervals_along(sel, a, "advantage")
             panels[(a.name, k)] = lines
     return panels
 
 
-def _intervals_of(rows: Sequence[dict[str, Any]], axis: Axis, col: str) -> list[Interval]:
-    out = []
-    for v in axis.values:
-        xs = [float(r[col]) for r in rows if r[axis.name] == _cell(v)]
-        if xs:
-            m, lo, hi = mean_interval(xs)
-            out.append(Interval(v, m, lo, hi, len(xs)))
-    return out
-
-
-def _title(sw: Sweep, rows: list[dict[str, Any]]) -> str:
+def _title(sw: Sweep) -> str:
     trials = sorted({p.config.learning.trials for p in sw.points})
     episodes = sorted({p.config.learning.episodes for p in sw.points})
     return (f"{sw.name}: {', '.join(sorted({p.base for p in sw.points}))}; {len(sw.points)} points, {trials[0] if len(trials) == 1 else trials} "
