@@ -2,14 +2,14 @@
 
     python benchmarks/bench_sim.py [--config mujoco-wind] [--seconds 5]    (mujoco-maze-20: the generated 20x20 maze)
 
-1. Physics steps per second of ``causalnav/PointArenaGrid-v0`` (random macro-actions,
+1. Physics steps per second of ``causalnav/PointArenaGrid-v1`` (random macro-actions,
    resets included) against raw ``mujoco.mj_step`` on the same compiled model, as the
    ratio raw / env (the environment's overhead; target <= 1.5). Raw is measured two ways:
    ``mj_step(m, d, nstep=n)`` (C loop, what the environment calls) and one ``mj_step``
    call per step from Python.
 2. The context-aware demonstrator's data collection through ``mujoco.rollout`` (batched,
    all episodes in lock-step), in macro-steps and physics steps per second, against the
-   same demonstrator stepping one ``PointArenaGrid-v0`` environment.
+   same demonstrator stepping one ``PointArenaGrid-v1`` environment.
 3. The Monte Carlo lifted model, rollouts per second.
 """
 
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     from causalnav.sim.task import ArenaTask
     from causalnav.tabular.demonstrator import demonstrator_policy
 
-    env = gym.make("causalnav/PointArenaGrid-v0", config=args.config).unwrapped
+    env = gym.make("causalnav/PointArenaGrid-v1", config=args.config).unwrapped
     cfg = env.cfg
     per_macro = cfg.move_steps + cfg.settle_steps
     print(f"config {args.config}: timestep {cfg.timestep} s, {per_macro} physics steps per macro-step, {os.cpu_count()} cores, mujoco {mujoco.__version__}")
@@ -123,14 +123,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"raw mj_step(nstep={per_macro}):     {raw_c_rate:12,.0f} physics steps/s")
     print(f"raw mj_step, one call per step:   {raw_py_rate:12,.0f} physics steps/s")
     print(f"raw macro-steps (random moves):   {raw_macro_rate:12,.0f} physics steps/s (the env's physics, no env)")
-    print(f"PointArenaGrid-v0 (random moves): {env_rate:12,.0f} physics steps/s ({env_rate / per_macro:,.0f} macro-steps/s)")
+    print(f"PointArenaGrid-v1 (random moves): {env_rate:12,.0f} physics steps/s ({env_rate / per_macro:,.0f} macro-steps/s)")
     print(f"overhead ratio raw(nstep) / env:  {raw_c_rate / env_rate:.3f}  (target <= 1.5)")
     print(f"ratio raw(per call) / env:        {raw_py_rate / env_rate:.3f}")
     print(f"ratio raw macro-steps / env:      {raw_macro_rate / env_rate:.3f}")
 
     # Contacts per physics step over random macro-steps (one step at a time, through the recording hook).
     ncon: list[int] = []
-    probe = gym.make("causalnav/PointArenaGrid-v0", config=args.config, on_physics_step=lambda ph: ncon.append(int(ph.data.ncon))).unwrapped
+    probe = gym.make("causalnav/PointArenaGrid-v1", config=args.config, on_physics_step=lambda ph: ncon.append(int(ph.data.ncon))).unwrapped
     probe.reset(seed=1)
     for a in rng.integers(0, 4, size=300):
         _, _, term, trunc, _ = probe.step(int(a))
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{n_col / t_col:,.0f} macro-steps/s ({n_col * per_macro / t_col:,.0f} physics steps/s), {n_col} records in {t_col:.2f} s")
 
     # The same demonstrator, one environment, one macro-step at a time.
-    demo_env = gym.make("causalnav/PointArenaGrid-v0", config=args.config).unwrapped
+    demo_env = gym.make("causalnav/PointArenaGrid-v1", config=args.config).unwrapped
     prng = np.random.default_rng(3)
     state = {"s": demo_env.reset(seed=0)[0], "t": 0}
 

@@ -56,7 +56,7 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
     "tabular env puts the context in info": (
         "causalnav/tabular/env.py", "return s2, r, terminated, truncated, {}",
         "return s2, r, terminated, truncated, {'context': self._context}", ["tests/test_env_tabular.py"]),
-    "PointArena-v0 returns the context from reset": (
+    "PointArena-v1 returns the context from reset": (
         "causalnav/sim/envs.py", "        self._draw_context()\n        self._begin()\n        return self._obs(), {}",
         "        self._draw_context()\n        self._begin()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
     "MuJoCo envs never redraw the context under per_step": (

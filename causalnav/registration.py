@@ -2,16 +2,16 @@
 
 :func:`register_envs` runs when Gymnasium is imported (:mod:`causalnav._gymnasium_hook`,
 installed by the package's ``.pth`` file and by ``import causalnav``), so
-``gymnasium.make("causalnav/PointArena-v0")`` needs no ``import causalnav`` first. It also
+``gymnasium.make("causalnav/PointArena-v1")`` needs no ``import causalnav`` first. It also
 runs when this module is imported, so Gymnasium's ``"module:id"`` form works wherever the
-hook did not: ``gymnasium.make("causalnav.registration:causalnav/PointArena-v0")``. Entry
+hook did not: ``gymnasium.make("causalnav.registration:causalnav/PointArena-v1")``. Entry
 points are strings: registering imports neither the environments nor MuJoCo.
 
 The factories sit above the worlds: they read a run config (:mod:`causalnav.experiments.config`)
 and hand each environment only the parts it needs (a :class:`~causalnav.tabular.model.ContextualMDP`,
 or the scenario and MuJoCo tables), as dm_control's suite resolves a task name.
 
-    env = gymnasium.make("causalnav/PointArenaGrid-v0", config="mujoco-wind")
+    env = gymnasium.make("causalnav/PointArenaGrid-v1", config="mujoco-wind")
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from typing import Any
 #: that registering (at ``import gymnasium``) parses no TOML; tests/test_env_tabular.py checks the values.
 ENVIRONMENTS = {
     "causalnav/TabularArena-v0": ("causalnav.registration:make_tabular_arena", "paper-reward", 100),  # learning.max_steps
-    "causalnav/PointArena-v0": ("causalnav.registration:make_point_arena", "mujoco-wind", 750),  # 50 macro-steps of 1.5 s in 0.1 s steps
-    "causalnav/PointArenaGrid-v0": ("causalnav.registration:make_point_arena_grid", "mujoco-wind", 50),  # mujoco.max_steps
+    "causalnav/PointArena-v1": ("causalnav.registration:make_point_arena", "mujoco-wind", 750),  # 50 macro-steps of 1.5 s in 0.1 s steps
+    "causalnav/PointArenaGrid-v1": ("causalnav.registration:make_point_arena_grid", "mujoco-wind", 50),  # mujoco.max_steps
 }
 
 
@@ -79,7 +79,7 @@ def _mujoco_parts(config: Any) -> tuple[Any, Any]:
 
 
 def make_point_arena(config: str | Path = "mujoco-wind", **kwargs: Any):
-    """``causalnav/PointArena-v0``: the continuous point robot of the config's arena, with no time limit of its own.
+    """``causalnav/PointArena-v1``: the continuous point robot of the config's arena, with no time limit of its own.
 
     As for :func:`make_tabular_arena`, Gymnasium's ``TimeLimit`` truncates: at the registered 750
     steps (50 macro-steps' worth of the default config) or at ``make``'s ``max_episode_steps``.
@@ -90,7 +90,7 @@ def make_point_arena(config: str | Path = "mujoco-wind", **kwargs: Any):
 
 
 def make_point_arena_grid(config: str | Path = "mujoco-wind", **kwargs: Any):
-    """``causalnav/PointArenaGrid-v0``: the config's arena with macro-actions between cells, with no time limit of its own.
+    """``causalnav/PointArenaGrid-v1``: the config's arena with macro-actions between cells, with no time limit of its own.
 
     As for :func:`make_tabular_arena`, Gymnasium's ``TimeLimit`` truncates: at the registered 50
     macro-steps (``mujoco.max_steps`` of the default config) or at ``make``'s ``max_episode_steps``.

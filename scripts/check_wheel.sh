@@ -26,7 +26,7 @@ import sys
 
 import gymnasium as gym
 
-env = gym.make("causalnav/PointArenaGrid-v0")  # no `import causalnav` first
+env = gym.make("causalnav/PointArenaGrid-v1")  # no `import causalnav` first
 obs, info = env.reset(seed=0)
 steps, done = 0, False
 while not done:
@@ -37,5 +37,5 @@ env.close()
 import causalnav
 
 assert "site-packages" in causalnav.__file__, causalnav.__file__
-print(f"wheel: one episode of causalnav/PointArenaGrid-v0 ({steps} macro-steps) from {causalnav.__file__}")
+print(f"wheel: one episode of causalnav/PointArenaGrid-v1 ({steps} macro-steps) from {causalnav.__file__}")
 PY

@@ -182,9 +182,9 @@ def test_the_registered_limits_are_the_default_configs():
 
     limits = {env_id: limit for env_id, (_, _, limit) in ENVIRONMENTS.items()}
     assert limits["causalnav/TabularArena-v0"] == load_run_config(ENVIRONMENTS["causalnav/TabularArena-v0"][1]).learning.max_steps
-    wind = load_run_config(ENVIRONMENTS["causalnav/PointArenaGrid-v0"][1])
-    assert limits["causalnav/PointArenaGrid-v0"] == wind.mujoco.max_steps
-    assert limits["causalnav/PointArena-v0"] == PointArenaEnv(wind.scenario, wind.mujoco)._limit
+    wind = load_run_config(ENVIRONMENTS["causalnav/PointArenaGrid-v1"][1])
+    assert limits["causalnav/PointArenaGrid-v1"] == wind.mujoco.max_steps
+    assert limits["causalnav/PointArena-v1"] == PointArenaEnv(wind.scenario, wind.mujoco)._limit
     for env_id, limit in limits.items():
         assert gym.spec(env_id).max_episode_steps == limit
 

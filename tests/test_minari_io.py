@@ -53,7 +53,7 @@ def test_minari_from_the_simulator_and_its_csv_give_the_same_bounds(tmp_path, wi
     config = load_run_config(wind_config)
     scenario = build_model(config.scenario)
     col = collect_demonstrator(config, scenario, source="mujoco", episodes=60, episode_length=20, mode="trajectories", seed=1)
-    assert col.start_obs.shape == (len(col.records), 4)  # the PointArena-v0 observation [x, y, vx, vy]
+    assert col.start_obs.shape == (len(col.records), 4)  # the PointArena-v1 observation [x, y, vx, vy]
     write_collection(tmp_path / "demo.csv", col, config, scenario, fmt="csv", dataset_id="")
     write_collection(tmp_path / "demo-minari", col, config, scenario, fmt="minari", dataset_id="test/wind-v0")
 

@@ -11,7 +11,7 @@ import pytest
 
 FRAME = r"""
 import json, sys, numpy as np, gymnasium as gym, causalnav
-env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-lighting", render_mode="rgb_array")
+env = gym.make("causalnav/PointArenaGrid-v1", config="mujoco-lighting", render_mode="rgb_array")
 frames = []
 for u in (0, 1):
     env.reset(seed=0)
@@ -111,7 +111,7 @@ def test_missing_display_is_a_clear_error_not_a_crash():
     code = (
         "import gymnasium as gym, causalnav\n"
         "from causalnav.sim.gl import RenderingUnavailable\n"
-        "env = gym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array')\n"
+        "env = gym.make('causalnav/PointArenaGrid-v1', render_mode='rgb_array')\n"
         "env.reset(seed=0)\n"
         "try:\n    env.render()\nexcept RenderingUnavailable as e:\n    print('CLEAR:', e)\n"
     )
@@ -124,7 +124,7 @@ def test_disabled_rendering_says_how_to_turn_it_on():
     code = (
         "import gymnasium as gym, causalnav\n"
         "from causalnav.sim.gl import RenderingUnavailable\n"
-        "env = gym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array')\n"
+        "env = gym.make('causalnav/PointArenaGrid-v1', render_mode='rgb_array')\n"
         "env.reset(seed=0); env.step(0)\n"  # physics still runs
         "try:\n    env.render()\nexcept RenderingUnavailable as e:\n    print('CLEAR:', e)\n"
     )
@@ -152,7 +152,7 @@ def test_a_run_whose_recording_cannot_render_says_so_before_any_work(tmp_path):
 
 
 def test_unknown_backend_name_is_a_clear_error():
-    code = "import gymnasium as gym, causalnav\ngym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array')\n"
+    code = "import gymnasium as gym, causalnav\ngym.make('causalnav/PointArenaGrid-v1', render_mode='rgb_array')\n"
     proc = _run(code, _env(MUJOCO_GL="vulkan-please"))
     assert proc.returncode != 0
     assert "MUJOCO_GL=vulkan-please is not a MuJoCo backend" in proc.stderr and "Segmentation" not in proc.stderr

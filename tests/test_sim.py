@@ -42,7 +42,7 @@ def test_model_has_merged_walls_border_and_markers():
     assert ph.model.ncam == 1 and ph.model.nlight == 1
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"])
 @pytest.mark.parametrize("config", ["mujoco-wind", "mujoco-lighting"])
 def test_check_env_without_warnings(env_id, config):
     from gymnasium.utils.env_checker import check_env
@@ -69,14 +69,14 @@ def _rollout(env_id, config, seed, n=25):
     return out
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"])
 def test_same_seed_same_episodes(env_id):
     assert _rollout(env_id, "mujoco-wind", 3) == _rollout(env_id, "mujoco-wind", 3)
     assert _rollout(env_id, "mujoco-wind", 3) != _rollout(env_id, "mujoco-wind", 4)
 
 
 def test_context_hidden_from_observation_and_info():
-    env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-lighting")
+    env = gym.make("causalnav/PointArenaGrid-v1", config="mujoco-lighting")
     obs, info = env.reset(seed=0)
     assert set(info) == {"cell", "sim_time", "off_centre"}
     assert env.observation_space.contains(obs)
@@ -189,15 +189,23 @@ def test_mujoco_config_errors_name_the_key():
         ArenaTask.build(cfg.scenario, bad)
 
 
+@pytest.mark.parametrize("name", ["PointArenaGrid", "PointArena"])
+def test_the_v0_ids_whose_walls_held_the_robot_are_refused_naming_v1(name):
+    # v0's robot took the walls' friction (see the MJCF): its dynamics are not v1's, so the old
+    # id must not quietly give the new physics.
+    with pytest.warns(DeprecationWarning), pytest.raises(gym.error.DeprecatedEnv, match=f"causalnav/{name}-v1"):
+        gym.make(f"causalnav/{name}-v0")
+
+
 def test_env_without_mujoco_table_is_a_config_error():
     with pytest.raises(ConfigError, match=r"no \[mujoco\] table"):
-        gym.make("causalnav/PointArenaGrid-v0", config="paper-reward")
+        gym.make("causalnav/PointArenaGrid-v1", config="paper-reward")
 
 
 def test_continuous_env_paths_lift_to_records():
     from causalnav.sim.discretise import lift_path
 
-    env = gym.make("causalnav/PointArena-v0", config="mujoco-lighting").unwrapped
+    env = gym.make("causalnav/PointArena-v1", config="mujoco-lighting").unwrapped
     obs, _ = env.reset(seed=0)
     positions, rewards = [obs[:2].astype(float)], []
     for _ in range(40):  # a P-D controller to the centre of [2, 2], two cells up
@@ -213,7 +221,7 @@ def test_continuous_env_paths_lift_to_records():
 
 
 def test_the_grid_env_refuses_an_action_it_would_otherwise_truncate():
-    env = gym.make("causalnav/PointArenaGrid-v0", config="mujoco-wind")
+    env = gym.make("causalnav/PointArenaGrid-v1", config="mujoco-wind")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must be an integer in 0..3, got 2.5 \(float\)"):
         env.unwrapped.step(2.5)
@@ -239,7 +247,7 @@ def _continue(env, actions):
     return out
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"])
 def test_pickle_and_deepcopy_continue_the_episode_identically(env_id):
     import copy
     import pickle
@@ -258,7 +266,7 @@ def test_pickle_and_deepcopy_continue_the_episode_identically(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"])
 def test_a_copys_divergence_check_reads_its_own_counters(env_id):
     import copy
     import pickle
@@ -274,7 +282,7 @@ def test_a_copys_divergence_check_reads_its_own_counters(env_id):
         env.physics.check()  # the original's counters are its own: still clean
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"])
 def test_a_step_without_a_running_episode_is_refused(env_id):
     """Before reset(), and after an episode ended (a goal, or the time limit): a clear error, not a silent
     step (the grid env paid the goal's reward again). Built directly, so that the time limit is the environment's own."""
@@ -306,7 +314,7 @@ def test_a_step_without_a_running_episode_is_refused(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"])
 def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
     from gymnasium.wrappers import TimeAwareObservation
 
@@ -336,8 +344,8 @@ def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
 
 def test_render_fps_is_the_simulated_time_per_step():
     """A video of either env plays in real time: render_fps = 1 / the simulated seconds one step advances."""
-    grid = gym.make("causalnav/PointArenaGrid-v0")
-    point = gym.make("causalnav/PointArena-v0")
+    grid = gym.make("causalnav/PointArenaGrid-v1")
+    point = gym.make("causalnav/PointArena-v1")
     g0 = grid.reset(seed=0)[1]["sim_time"]
     g1 = grid.step(1)[4]["sim_time"]
     assert grid.metadata["render_fps"] == pytest.approx(1.0 / (g1 - g0))  # 1.5 s a macro-step under mujoco-wind
@@ -353,7 +361,7 @@ def test_render_fps_is_the_simulated_time_per_step():
 
 
 def test_the_continuous_env_refuses_a_non_finite_action():
-    env = gym.make("causalnav/PointArena-v0").unwrapped
+    env = gym.make("causalnav/PointArena-v1").unwrapped
     env.reset(seed=0)
     for bad in ([np.nan, 0.0], [0.0, np.inf], [-np.inf, 1.0]):
         with pytest.raises(ValueError, match=r"action must be finite, got \["):
@@ -364,18 +372,18 @@ def test_the_continuous_env_refuses_a_non_finite_action():
 
 
 def test_the_grid_cell_is_an_int_array_that_a_vector_env_stacks():
-    env = gym.make("causalnav/PointArenaGrid-v0")
+    env = gym.make("causalnav/PointArenaGrid-v1")
     _, info = env.reset(seed=0)
     assert info["cell"].dtype == np.int64 and info["cell"].tolist() == [2, 0]
     _, _, _, _, info = env.step(0)
     assert info["cell"].dtype == np.int64 and info["cell"].shape == (2,)
-    vec = gym.make_vec("causalnav/PointArenaGrid-v0", num_envs=2, vectorization_mode="sync")
+    vec = gym.make_vec("causalnav/PointArenaGrid-v1", num_envs=2, vectorization_mode="sync")
     _, infos = vec.reset(seed=0)
     assert infos["cell"].dtype == np.int64 and infos["cell"].shape == (2, 2)
     vec.close()
 
 
-@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0", "causalnav/TabularArena-v0"])
+@pytest.mark.parametrize("env_id", ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1", "causalnav/TabularArena-v0"])
 def test_a_config_path_keeps_the_spec_json(env_id):
     from pathlib import Path
 

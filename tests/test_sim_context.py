@@ -17,7 +17,7 @@ from causalnav.experiments.config import load_run_config
 from causalnav.sim.task import ArenaTask
 from causalnav.tabular.arena import parse_map
 
-ENVS = ["causalnav/PointArenaGrid-v0", "causalnav/PointArena-v0"]
+ENVS = ["causalnav/PointArenaGrid-v1", "causalnav/PointArena-v1"]
 
 
 def _force_context(monkeypatch, u: int) -> None:

@@ -167,7 +167,7 @@ def write_collection(out: Path, col: Collection, config: RunConfig, scenario: Sc
         extra: dict[str, Any] = {"causalnav_observation": "state_index"}
     else:
         M = config.mujoco
-        space, what = position_observation_space(arena, M.cell_size, M.max_speed), "the PointArena-v0 observation [x, y, vx, vy] (m, m/s) after each macro-step"
+        space, what = position_observation_space(arena, M.cell_size, M.max_speed), "the PointArena-v1 observation [x, y, vx, vy] (m, m/s) after each macro-step"
         extra = {"causalnav_observation": "position", "causalnav_cell_size": M.cell_size}
     extra.update({"causalnav_config": config.scenario.name, "causalnav_source": col.source, "causalnav_reward_alphabet": scenario.model.reward_values.tolist(),
                   "causalnav_context_timing": scenario.model.timing})

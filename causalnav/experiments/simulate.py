@@ -11,7 +11,7 @@ are shared with ``causalnav sweep`` and the floor-sensitivity study, so they liv
 3. :func:`~causalnav.experiments.sim_stages.bound`: bounds from that file through the one bounds stage
    (:func:`causalnav.experiments.bounds_stage.bounds_from_data`, with the wind cells as the
    context-dependent cells), and ``bounds_coverage`` against the MC truth;
-4. :func:`learn`: the config's learners in ``PointArenaGrid-v0`` through the shared trial
+4. :func:`learn`: the config's learners in ``PointArenaGrid-v1`` through the shared trial
    runner (:mod:`causalnav.experiments.trials`), in parallel;
 5. :func:`score` and :func:`report`: ``summary.json``, ``curves.csv``, the plots and ``<name>.rrd``.
 
@@ -66,7 +66,7 @@ from causalnav.experiments.trials import (
 def learn(cfg: RunConfig, bres: BoundsResult, out: Path, *, workers: int, show_progress: bool, backend: Backend | None = None,
           on_trial: Callable[[TrialSpec, dict[str, np.ndarray]], None] | None = None,
           ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, np.ndarray]], float]:
-    """Stage 4: the config's learners in ``PointArenaGrid-v0`` (resumable trials).
+    """Stage 4: the config's learners in ``PointArenaGrid-v1`` (resumable trials).
 
     Each learner runs with its values under ``learning.hyper``'s main setting; under
     ``hyper = "both"`` the causal learners whose values differ from their baseline's run
@@ -311,7 +311,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "run",
         help="the MuJoCo testbed: demonstrator in the simulator, causal bounds from its data, the learners in the simulator",
         description="Monte Carlo lifted model, the context-aware demonstrator's dataset (dataset.csv), finite-sample causal "
-                    "bounds from it and their coverage, the config's learners in causalnav/PointArenaGrid-v0, plots, "
+                    "bounds from it and their coverage, the config's learners in causalnav/PointArenaGrid-v1, plots, "
                     "summary.json and a Rerun recording. Rerunning with the same --out resumes.",
     )
     add_config_argument(p, multiple=False)

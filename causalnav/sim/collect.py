@@ -24,7 +24,7 @@ class Collected:
         paths: per recorded episode, a list of (record index, path (n_phys, 2)) for physics-step replay.
         off_centre_rate: fraction of macro-steps that ended off-centre.
         start_velocity, end_velocity: the robot's velocity at the start and end of each
-            macro-step, m/s, shape (N, 2) (with the positions, the ``PointArena-v0`` observation).
+            macro-step, m/s, shape (N, 2) (with the positions, the ``PointArena-v1`` observation).
     """
 
     records: Transitions

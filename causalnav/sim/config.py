@@ -72,7 +72,7 @@ class MujocoConfig:
     max_speed: float = 10.0
     """Bound of the continuous environment's velocity observation, m / s (the velocity is clipped)."""
     control_time: float = 0.1
-    """Simulated seconds per action of the continuous environment ``causalnav/PointArena-v0``."""
+    """Simulated seconds per action of the continuous environment ``causalnav/PointArena-v1``."""
     centre_tolerance: float = 0.05
     """Metres: a macro-step whose end lies further than this from its cell's centre counts as off-centre."""
     max_steps: int = 50

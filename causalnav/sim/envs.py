@@ -1,4 +1,4 @@
-"""Gymnasium environments of the MuJoCo testbed: ``causalnav/PointArena-v0`` (continuous) and ``causalnav/PointArenaGrid-v0`` (lifted).
+"""Gymnasium environments of the MuJoCo testbed: ``causalnav/PointArena-v1`` (continuous) and ``causalnav/PointArenaGrid-v1`` (lifted).
 
 Both draw the hidden context from the scenario's prior (per episode, or per step per
 ``scenario.context_timing``) with ``self.np_random`` and never put it in the
@@ -11,7 +11,7 @@ Each environment is built from the parts it needs: the scenario (map, goals, con
 prior and timing) and the ``[mujoco]`` table (physics, wind, lighting). The registered
 ids resolve a config name into those parts (:mod:`causalnav.registration`)::
 
-    env = gymnasium.make("causalnav/PointArenaGrid-v0", config="mujoco-wind")
+    env = gymnasium.make("causalnav/PointArenaGrid-v1", config="mujoco-wind")
     env = PointArenaGridEnv(run_config.scenario, run_config.mujoco)
 """
 

@@ -4,9 +4,9 @@ Layout written (Minari's own: per episode ``observations`` (T + 1), ``actions``,
 ``rewards``, ``terminations``, ``truncations`` (T each) and ``infos`` (T + 1, as Minari's
 ``DataCollector`` writes them: the reset's info, then one per step)):
 
-- observations: the cell's state index (``Discrete(S)``, as ``causalnav/PointArenaGrid-v0``
+- observations: the cell's state index (``Discrete(S)``, as ``causalnav/PointArenaGrid-v1``
   observes) for data from the tabular model; or, for data from the MuJoCo simulator, the
-  ``causalnav/PointArena-v0`` observation ``[x, y, vx, vy]`` (metres, m/s; float64, so that
+  ``causalnav/PointArena-v1`` observation ``[x, y, vx, vy]`` (metres, m/s; float64, so that
   lifting the positions reads back exactly the cells written);
 - actions: the macro-action, ``Discrete(4)``, 0-based (paper action - 1: up, right, down, left);
 - ``infos["context"]``: the hidden context ``u``; entry ``t + 1`` is the context of step
@@ -160,7 +160,7 @@ def cell_observation_space(arena: Arena):
 
 
 def position_observation_space(arena: Arena, cell_size: float, max_speed: float):
-    """``causalnav/PointArena-v0``'s observation space ``[x, y, vx, vy]``, in float64."""
+    """``causalnav/PointArena-v1``'s observation space ``[x, y, vx, vy]``, in float64."""
     import gymnasium as gym
 
     lo = np.array([-0.5 * cell_size, -0.5 * cell_size, -max_speed, -max_speed])
