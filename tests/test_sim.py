@@ -390,3 +390,53 @@ def test_a_config_path_keeps_the_spec_json(env_id):
     env.reset(seed=3)
     again.reset(seed=3)
     assert np.asarray(env.step(a)[0]).tolist() == np.asarray(again.step(a)[0]).tolist()
+
+
+def _coarse(timestep: float = 0.3):
+    """mujoco-wind with a time step so coarse that the robot passes through the border wall (soft contacts miss it)."""
+    import dataclasses
+
+    cfg = load_run_config("mujoco-wind")
+    return cfg, dataclasses.replace(cfg.mujoco, timestep=timestep, control_time=timestep)
+
+
+def test_a_robot_that_passes_through_a_wall_is_a_simulation_error_that_says_what_to_do():
+    """Every path that steps the physics: the batched Monte Carlo model and the demonstrator raised a bare ValueError
+    (a traceback out of `causalnav run`), and the continuous env let the robot leave the arena silently, clipping its
+    observation to the box (the robot was 10 m outside while the observation said it stood at the border)."""
+    from causalnav.sim.collect import collect_demonstrations
+    from causalnav.sim.discretise import estimate_lifted_model
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics, SimulationError
+    from causalnav.sim.task import ArenaTask
+
+    cfg, coarse = _coarse()
+    task = ArenaTask.build(cfg.scenario, coarse)
+    stepper = BatchStepper(Physics.build(task.arena, coarse))
+    advice = r"passed through a wall.*reduce mujoco\.timestep"
+    with pytest.raises(SimulationError, match=advice):
+        estimate_lifted_model(task, stepper, rollouts=5, rng=np.random.default_rng(0))
+    down = np.zeros((2, task.arena.n_states, 4))
+    down[..., 2] = 1.0  # always down, into the border
+    with pytest.raises(SimulationError, match=advice):
+        collect_demonstrations(task, stepper, down, episodes=3, episode_length=5, mode="trajectories", rng=np.random.default_rng(0))
+    with pytest.raises(SimulationError, match=advice):
+        collect_demonstrations(task, stepper, down, episodes=3, episode_length=5, mode="independent", rng=np.random.default_rng(0))
+    grid = PointArenaGridEnv(cfg.scenario, coarse)
+    grid.reset(seed=0)
+    with pytest.raises(SimulationError, match=advice):
+        for _ in range(5):
+            grid.step(2)
+    point = PointArenaEnv(cfg.scenario, coarse)
+    point.reset(seed=0)
+    with pytest.raises(SimulationError, match=advice):
+        for _ in range(30):
+            obs, *_ = point.step(np.array([0.0, -1.0], dtype=np.float32))
+            assert point.observation_space.contains(obs) and abs(obs[1] - point.physics.position()[1]) < 1e-6
+    # At the shipped time step the border holds: full force into it, the observation is the true position.
+    point = PointArenaEnv(cfg.scenario, cfg.mujoco)
+    point.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = point.step(np.array([0.0, -1.0], dtype=np.float32))
+    assert -0.5 < point.physics.position()[1] == pytest.approx(float(obs[1]), abs=1e-6)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from causalnav.sim.discretise import lift_macro_steps, states_of
+from causalnav.sim.discretise import lift_macro_steps, simulated_states_of
 from causalnav.sim.task import ArenaTask
 from causalnav.tabular.arena import ACTION_DELTAS
 from causalnav.tabular.demonstrator import Transitions
@@ -92,7 +92,7 @@ def collect_demonstrations(
             br, gu = task.forces_batch(rng, u, cells)
             tg = (cells + _DELTAS[a]) * cs
             end, v2, _ = stepper.step(pos, vel, tg, br, gu)
-            s2 = states_of(arena, end, cs)
+            s2 = simulated_states_of(arena, end, cs)
             r = task.payout_batch(rng, u, s2)
             starts.append(pos), ends.append(end), acts.append(a), rews.append(r), eps.append(np.full(n, -1)), ctxs.append(u)
             v0s.append(vel), v1s.append(v2), last.append(np.ones(n, dtype=bool))
@@ -119,7 +119,7 @@ def collect_demonstrations(
             tg = (cells + _DELTAS[a]) * cs
             want = record_paths > 0 and idx[0] < record_paths
             end, v2, path = stepper.step(pos[idx], vel[idx], tg, br, gu, trajectory=want)
-            s2 = states_of(arena, end, cs)
+            s2 = simulated_states_of(arena, end, cs)
             r = task.payout_batch(rng, ctx[idx], s2)
             if want:
                 for j, k in enumerate(idx):

@@ -36,12 +36,8 @@ def cells_of(position: np.ndarray, cell_size: float) -> np.ndarray:
     return np.round(np.asarray(position) / cell_size).astype(int)
 
 
-def states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarray:
-    """State index of the cell containing each position, shape (N,).
-
-    Raises:
-        ValueError: a position outside every free cell (the robot left the arena).
-    """
+def _state_indices(arena: Arena, position: np.ndarray, cell_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(positions (N, 2), cells (N, 2), state index or -1 outside every free cell (N,))``."""
     pos = np.atleast_2d(position)
     cells = cells_of(pos, cell_size)
     grid = np.full((arena.width, arena.height), -1, dtype=int)
@@ -50,9 +46,33 @@ def states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarra
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < arena.width) & (cells[:, 1] >= 0) & (cells[:, 1] < arena.height)
     out = np.full(len(cells), -1, dtype=int)
     out[inside] = grid[cells[inside, 0], cells[inside, 1]]
+    return pos, cells, out
+
+
+def states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarray:
+    """State index of the cell containing each position, shape (N,).
+
+    Raises:
+        ValueError: a position outside every free cell (the robot left the arena).
+    """
+    pos, cells, out = _state_indices(arena, position, cell_size)
     if (out < 0).any():
         i = int(np.flatnonzero(out < 0)[0])
         raise ValueError(f"position {pos[i].tolist()} lies in no free cell (cell {cells[i].tolist()}): the robot left the arena")
+    return out
+
+
+def simulated_states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarray:
+    """:func:`states_of` for positions the simulator produced, where one in no free cell is the physics' failure.
+
+    Raises:
+        SimulationError: the robot passed through a wall (:func:`causalnav.sim.physics.passed_through_wall`).
+    """
+    pos, _, out = _state_indices(arena, position, cell_size)
+    if (out < 0).any():
+        from causalnav.sim.physics import passed_through_wall
+
+        raise passed_through_wall(pos[int(np.flatnonzero(out < 0)[0])])
     return out
 
 
@@ -170,7 +190,7 @@ def estimate_lifted_model(task: ArenaTask, stepper, *, rollouts: int, rng: np.ra
         target = (cells + deltas[a_idx]) * cs
         br, gu = task.forces_batch(rng, np.full(len(s_idx), u), cells)
         end, _, _ = stepper.step(start, np.zeros_like(start), target, br, gu)
-        s2 = states_of(arena, end, cs)
+        s2 = simulated_states_of(arena, end, cs)
         np.add.at(counts, (u, s_idx, a_idx, s2), 1.0)
         off += int((centre_offset(end, cs) > task.config.centre_tolerance).sum())
         total += len(s_idx)

@@ -209,9 +209,9 @@ class PointArenaGridEnv(_ArenaBase):
         cx, cy = round(x), round(y)
         s2 = self._index.get((cx, cy))
         if s2 is None:
-            from causalnav.sim.physics import SimulationError
+            from causalnav.sim.physics import passed_through_wall
 
-            raise SimulationError(f"the robot left the arena: position {[x * cs, y * cs]} lies in no free cell")
+            raise passed_through_wall([x * cs, y * cs])
         r = self.task.payout(rng, self._u, s2)
         self._state = s2
         self._t += 1
@@ -231,7 +231,9 @@ class PointArenaEnv(_ArenaBase):
     starts in a wind cell meets one gust drawn as in the grid task. The reward is
     ``step_reward * control_time / (move_time + settle_time)`` per step (the grid's cost per
     unit of time), or the goal's payout on entering a goal, which terminates the episode;
-    truncated after ``max_episode_steps`` steps (by default ``max_steps`` macro-steps' worth of time).
+    truncated after ``max_episode_steps`` steps (by default ``max_steps`` macro-steps' worth of time). A step that
+    ends with the robot in no free cell (a time step too coarse for its speed lets it pass through a wall) raises
+    :class:`~causalnav.sim.physics.SimulationError` rather than clip the observation to the box.
 
     Args:
         scenario, mujoco, render_mode: as for :class:`PointArenaGridEnv`.
@@ -286,10 +288,15 @@ class PointArenaEnv(_ArenaBase):
         self.physics.set_force(breeze + gust)
         self.physics.step(self.cfg.control_steps)
         c2 = tuple(int(v) for v in cells_of(self.physics.position(), self.cfg.cell_size))
+        if not self.arena.is_free(c2):
+            # Outside every free cell the observation (clipped to the box) would no longer say where the robot is.
+            from causalnav.sim.physics import passed_through_wall
+
+            raise passed_through_wall(self.physics.position())
         self._t += 1
         terminated = False
         r = self._step_cost
-        if self.arena.is_free(c2) and c2 != cell and self.task.is_goal(self.arena.state_index(c2)):
+        if c2 != cell and self.task.is_goal(self.arena.state_index(c2)):
             r = self.task.payout(rng, self._u, self.arena.state_index(c2))
             terminated = True
         truncated = (not terminated) and self._t >= self._limit

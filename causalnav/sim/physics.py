@@ -37,6 +37,16 @@ class SimulationError(RuntimeError):
     """The simulation diverged (non-finite state or MuJoCo's bad-acceleration warning)."""
 
 
+def passed_through_wall(position) -> SimulationError:
+    """The error for a robot whose centre ended in no free cell: MuJoCo checks contacts once per time step, so a step too
+    coarse for the robot's speed carries it through a wall (the arena's walls are boxes, not barriers)."""
+    where = [round(float(v), 4) for v in position]
+    return SimulationError(
+        f"the robot passed through a wall: position {where} lies in no free cell, because the time step is too coarse for "
+        "the robot's speed: reduce mujoco.timestep (or mujoco.max_force, mujoco.servo_kp or the wind forces)"
+    )
+
+
 def merged_wall_boxes(arena: Arena) -> list[tuple[int, int, int, int]]:
     """Wall cells merged into rectangles ``(x0, y0, x1, y1)`` (inclusive cell ranges).
 
