@@ -392,7 +392,7 @@ def test_a_config_path_keeps_the_spec_json(env_id):
     assert np.asarray(env.step(a)[0]).tolist() == np.asarray(again.step(a)[0]).tolist()
 
 
-def _coarse(timestep: float = 0.3):
+def _coarse(timestep: float = 0.25):
     """mujoco-wind with a time step so coarse that the robot passes through the border wall (soft contacts miss it)."""
     import dataclasses
 
@@ -440,3 +440,26 @@ def test_a_robot_that_passes_through_a_wall_is_a_simulation_error_that_says_what
     for _ in range(30):
         obs, *_ = point.step(np.array([0.0, -1.0], dtype=np.float32))
     assert -0.5 < point.physics.position()[1] == pytest.approx(float(obs[1]), abs=1e-6)
+
+
+@pytest.mark.parametrize("field, value", [("control_time", 0.01), ("control_time", 0.15), ("move_time", 1.01), ("settle_time", 0.07)])
+def test_a_phase_time_that_is_not_a_whole_number_of_time_steps_is_refused(field, value):
+    """The simulator runs whole time steps: control_time = 0.01 s ran 0.02 s per step of PointArena-v0 while the
+    step cost and the episode limit (7500 steps: 150 s of simulated time, not 75 s) were computed for 0.01 s."""
+    from causalnav.sim.config import MujocoConfig
+
+    with pytest.raises(ConfigError, match=rf"mujoco\.{field} = {value} s is not a whole number of time steps \(mujoco\.timestep = 0\.02 s\)"):
+        from_dict(MujocoConfig, {field: value}, where="mujoco")
+    from_dict(MujocoConfig, {field: value, "timestep": 0.01 if field != "control_time" or value != 0.15 else 0.05}, where="mujoco")
+
+
+def test_each_step_advances_the_simulated_time_the_config_states():
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+
+    cfg = load_run_config("mujoco-wind")
+    for mj in (cfg.mujoco, from_dict(type(cfg.mujoco), {"timestep": 0.005, "move_time": 0.8, "settle_time": 0.45, "control_time": 0.05}, where="mujoco")):
+        grid, point = PointArenaGridEnv(cfg.scenario, mj), PointArenaEnv(cfg.scenario, mj)
+        grid.reset(seed=0), point.reset(seed=0)
+        grid.step(1), point.step(np.zeros(2, dtype=np.float32))
+        assert grid.physics.time == pytest.approx(mj.move_time + mj.settle_time)
+        assert point.physics.time == pytest.approx(mj.control_time)

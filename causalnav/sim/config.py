@@ -59,9 +59,9 @@ class MujocoConfig:
     max_force: float = 10.0
     """The servo's force limit per axis, newtons; a gust stronger than this pushes the robot back."""
     move_time: float = 1.0
-    """Simulated seconds of a macro-action's move phase (servo target: the neighbouring cell's centre)."""
+    """Simulated seconds of a macro-action's move phase (servo target: the neighbouring cell's centre); a whole number of time steps."""
     settle_time: float = 0.5
-    """Simulated seconds of the settle phase (servo target: the centre of the cell the robot is in)."""
+    """Simulated seconds of the settle phase (servo target: the centre of the cell the robot is in); a whole number of time steps."""
     breeze_std: float = 0.5
     """Newtons: every macro-action, in every cell, a constant random force ``N(0, breeze_std^2)`` per
     axis (calm conditions are not perfectly calm)."""
@@ -72,7 +72,7 @@ class MujocoConfig:
     max_speed: float = 10.0
     """Bound of the continuous environment's velocity observation, m / s (the velocity is clipped)."""
     control_time: float = 0.1
-    """Simulated seconds per action of the continuous environment ``causalnav/PointArena-v0``."""
+    """Simulated seconds per action of the continuous environment ``causalnav/PointArena-v0``; a whole number of time steps."""
     centre_tolerance: float = 0.05
     """Metres: a macro-step whose end lies further than this from its cell's centre counts as off-centre."""
     max_steps: int = 50
@@ -90,6 +90,15 @@ class MujocoConfig:
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
                 raise ValueError(f"mujoco.{name} must be a finite number >= 0, got {v}")
+        for name in ("move_time", "settle_time", "control_time"):
+            # The simulator runs whole time steps: another value would silently become the nearest multiple, while the
+            # step cost, the episode limit and render_fps of the environments read the stated time.
+            v = getattr(self, name)
+            n = v / self.timestep
+            if abs(n - round(n)) > 1e-6 * max(1.0, n) or (name != "settle_time" and round(n) < 1):
+                near = sorted({max(1, math.floor(n)), max(1, math.ceil(n))})
+                raise ValueError(f"mujoco.{name} = {v} s is not a whole number of time steps (mujoco.timestep = {self.timestep} s); "
+                                 f"use {' or '.join(f'{k * self.timestep:.6g}' for k in near)}, or another time step")
         if self.max_steps > 100_000 or self.render_size > 4096:
             raise ValueError("mujoco.max_steps is capped at 100000 and render_size at 4096 (memory grows with each)")
         if self.robot_radius >= self.cell_size / 2:
