@@ -115,3 +115,30 @@ def test_run_errors_are_one_line(tmp_path):
     proc = _run([coarse, "--out", tmp_path / "coarse", "--trials", 1, "--episodes", 1, "--no-progress", "--rerun", "off"])
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert "the robot passed through a wall" in proc.stderr and "reduce mujoco.timestep" in proc.stderr
+
+
+def test_a_macro_action_too_short_to_reach_the_next_cell_is_said_with_what_to_change(tmp_path):
+    """move_time = 0.1 s: a calm move covers a tenth of a cell, every move stays put and V* is the cost of never
+    arriving; the run went on and printed only 'calm landing rate 0.3056' in its table. Now the lifted-model stage
+    says what is wrong and what to change, on a fresh run and on a resumed one; the shipped config says nothing."""
+    import dataclasses
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, lift
+
+    base = load_run_config("mujoco-wind")
+    base = dataclasses.replace(base, simulate=dataclasses.replace(base.simulate, mc_rollouts=4))
+    short = dataclasses.replace(base, mujoco=dataclasses.replace(base.mujoco, move_time=0.1))
+    for cfg, warned in ((base, False), (short, True)):
+        out = tmp_path / str(warned)
+        out.mkdir()
+        for _ in ("fresh", "resumed"):
+            said: list[str] = []
+            lifted = lift(cfg, SimWorld.build(cfg, "t"), out, show_progress=False, log=said.append)
+            found = [m for m in said if "calm moves" in m]
+            assert (lifted.calm_landing_rate < 0.99) == warned
+            if warned:
+                assert len(found) == 1, said
+                assert f"only {100 * lifted.calm_landing_rate:.1f}% of calm moves" in found[0] and "mujoco.move_time" in found[0]
+            else:
+                assert found == [], said

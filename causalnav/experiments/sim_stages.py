@@ -97,6 +97,7 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
     z = load_finished(path, fp, keys=("counts", "off_centre_rate", "calm_landing_rate"))
     if z is not None:
         counts = z["counts"]
+        _say_if_calm_moves_miss(float(z["calm_landing_rate"]), log)
         return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]), fp)
     t = time.perf_counter()
     bar = progress_bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show=show_progress)
@@ -106,7 +107,21 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
     atomic_save_npz(path, fingerprint=np.array(fp), counts=lm.counts, off_centre_rate=np.array(lm.off_centre_rate),
                     calm_landing_rate=np.array(lm.calm_landing_rate))
     log(f"lifted model: {rollouts} rollouts per (u, s, a) in {time.perf_counter() - t:.1f} s")
+    _say_if_calm_moves_miss(lm.calm_landing_rate, log)
     return Lifted(lm.scenario, lm.counts, lm.off_centre_rate, lm.calm_landing_rate, fp)
+
+
+#: Below this share of calm moves landing in their intended cell, the macro-actions are not the grid's moves.
+CALM_LANDING_FLOOR = 0.99
+
+
+def _say_if_calm_moves_miss(rate: float, log: Callable[[str], None]) -> None:
+    """Warn when calm moves (from cells without wind) miss their intended cell: the lifted model is then not the arena's
+    grid, and every number downstream (V*, the bounds, the learners) describes a robot that does not arrive."""
+    if rate < CALM_LANDING_FLOOR:
+        log(f"warning: only {100 * rate:.1f}% of calm moves (from cells without wind) land in the intended cell, so a "
+            "macro-action does not reliably reach the next cell's centre: raise mujoco.move_time, mujoco.max_force or "
+            "mujoco.servo_kp, or lower mujoco.damping or mujoco.breeze_std")
 
 
 @dataclass(frozen=True)
