@@ -230,10 +230,13 @@ def test_a_diagonal_jump_is_lifted_through_the_cell_entered_first_along_x():
     # The reward gathered since the cell was entered goes with the first record of a jump; the rest carry 0.
     np.testing.assert_allclose(rec.reward, [-0.25, 0.0, -0.5, 0.0, -1.125])
     assert rec.state.dtype.kind == rec.action.dtype.kind == "i" and (rec.episode == -1).all()
-    # A jump whose x-first corner is a wall ([1, 3]) has no record: no move into or out of a wall exists.
-    corner = lift_path(arena, 1.0, np.array([[0.0, 3.0], [1.0, 4.0], [2.0, 4.0]]), np.array([-1.0, -1.0]))
+    # A jump whose x-first corner is a wall ([1, 3]) went through the other corner ([0, 4]): the robot cannot have been
+    # in the wall. (It had no record at all, so the records did not chain: [0, 3] was left and [1, 4] never entered.)
+    corner = lift_path(arena, 1.0, np.array([[0.0, 3.0], [1.0, 4.0], [2.0, 4.0]]), np.array([-1.0, -2.0]))
     got = [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(corner.state, corner.action, corner.next_state)]
-    assert got == [((1, 4), 2, (2, 4))]
+    assert got == [((0, 3), 1, (0, 4)), ((0, 4), 2, (1, 4)), ((1, 4), 2, (2, 4))]
+    np.testing.assert_allclose(corner.reward, [-1.0, 0.0, -2.0])
+    assert (corner.next_state[:-1] == corner.state[1:]).all()  # the records chain
 
 
 def test_macro_steps_lift_to_records_with_integer_fields():

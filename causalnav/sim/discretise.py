@@ -11,7 +11,8 @@ exactly where the lifted model assumes, and :func:`off_centre_rate` reports how 
 
 Continuous paths (:func:`lift_path`): a record each time the robot's cell changes,
 ``s`` the cell left, ``s'`` the cell entered, ``a`` the direction of the move (a jump over
-a corner is split through the cell entered first along x), ``r`` the sum of the rewards
+a corner is split through the cell entered first along x, or along y when that cell is a
+wall), ``r`` the sum of the rewards
 since ``s`` was entered; the time spent in a cell without leaving it is not a record.
 
 The Monte Carlo lifted model (:func:`estimate_lifted_model`) is ground truth for
@@ -123,11 +124,13 @@ def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np
         a, b = cells[t], cells[t + 1]
         if (a == b).all():
             continue
-        path = [tuple(a)]
-        if a[0] != b[0]:
-            path.append((int(b[0]), int(a[1])))
-        if a[1] != b[1]:
-            path.append((int(b[0]), int(b[1])))
+        path = [(int(a[0]), int(a[1]))]
+        if a[0] != b[0] and a[1] != b[1]:
+            # A diagonal jump: through the cell entered first along x, unless it is a wall (the robot cannot have been
+            # in it), then through the other corner.
+            x_first = (int(b[0]), int(a[1]))
+            path.append(x_first if arena.is_free(x_first) or not arena.is_free((int(a[0]), int(b[1]))) else (int(a[0]), int(b[1])))
+        path.append((int(b[0]), int(b[1])))
         for c0, c1 in zip(path[:-1], path[1:]):
             step = (int(np.sign(c1[0] - c0[0])), int(np.sign(c1[1] - c0[1])))
             s0 = arena.state_index(c0) if arena.is_free(c0) else None
