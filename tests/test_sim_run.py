@@ -111,7 +111,7 @@ def test_run_errors_are_one_line(tmp_path):
     assert proc.returncode == 2 and "unknown key 'mc_rolouts'" in proc.stderr and "Traceback" not in proc.stderr
     # A time step too coarse for the robot's speed carries it through the border wall: one line that says what to change.
     coarse = tmp_path / "coarse.toml"
-    coarse.write_text(tiny_config(tmp_path, "mujoco-wind").read_text().replace("[mujoco]\n", "[mujoco]\ntimestep = 0.25\n"))
+    coarse.write_text(tiny_config(tmp_path, "mujoco-wind").read_text().replace("[mujoco]\n", "[mujoco]\ntimestep = 0.25\ncontrol_time = 0.25\n"))
     proc = _run([coarse, "--out", tmp_path / "coarse", "--trials", 1, "--episodes", 1, "--no-progress", "--rerun", "off"])
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert "the robot passed through a wall" in proc.stderr and "reduce mujoco.timestep" in proc.stderr
