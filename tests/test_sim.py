@@ -463,3 +463,37 @@ def test_each_step_advances_the_simulated_time_the_config_states():
         grid.step(1), point.step(np.zeros(2, dtype=np.float32))
         assert grid.physics.time == pytest.approx(mj.move_time + mj.settle_time)
         assert point.physics.time == pytest.approx(mj.control_time)
+
+
+def test_the_robot_slides_along_a_wall_as_its_mjcf_declares_frictionless():
+    """The robot's geom says friction 0, but MuJoCo mixes two geoms' contact parameters by taking the larger, so the
+    walls' default friction 1 applied: pressed into the border at full force, the robot moved 0.01 m sideways where
+    it moves 0.32 m in the open, and at a wind cell a move into the wall was never blown down by a storm (300 of 300
+    stayed), unlike every other move from that cell. The robot's priority makes its own contact parameters apply."""
+    from causalnav.sim.envs import PointArenaEnv
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind")
+    env = PointArenaEnv(cfg.scenario, cfg.mujoco)
+    mj = cfg.mujoco
+    moved = []
+    for push in (0.0, -1.0):  # none, or the full motor force into the south border
+        env.reset(seed=0)
+        env.physics.reset_to(np.array([0.0, -0.3]))  # touching the border (its face at -0.5, the radius 0.2)
+        env.physics.set_force(np.zeros(2))
+        env.physics.set_control(np.array([0.5, push]))
+        env.physics.step(25)
+        moved.append(env.physics.position()[0])
+    # Along the wall as in the open: x(t) of a mass under a constant force F against viscous damping c.
+    F, c, m, t = 0.5 * mj.max_force, mj.damping, mj.robot_mass, 25 * mj.timestep
+    analytic = F / c * (t - m / c * (1 - np.exp(-c * t / m)))
+    assert moved[0] == pytest.approx(analytic, rel=0.01)
+    assert moved[1] == pytest.approx(moved[0], rel=0.01)
+    # A storm meets a move into the wall as any other move from a wind cell: it blows the robot down a row.
+    stepper = BatchStepper(Physics.build(env.arena, mj))  # the grid's position servos
+    for cell, into_wall in (((0, 2), (-1, 0)), ((4, 2), (1, 0))):
+        start = np.array([cell], dtype=float)
+        for gust, lands in ((16.0, (cell[0], 1)), (2.0, cell)):
+            end, _, _ = stepper.step(start, np.zeros((1, 2)), start + into_wall, np.zeros((1, 2)), np.array([[0.0, -gust]]))
+            assert tuple(np.round(end[0]).astype(int)) == lands, (cell, gust)

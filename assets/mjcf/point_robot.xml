@@ -25,7 +25,9 @@
     <body name="robot" pos="0 0 0.2">
       <joint name="x" type="slide" axis="1 0 0" damping="5"/>
       <joint name="y" type="slide" axis="0 1 0" damping="5"/>
-      <geom name="robot" type="sphere" size="0.2" mass="1" material="robot" contype="1" conaffinity="1" friction="0 0 0"/>
+      <!-- Frictionless: priority 1 makes the robot's own contact parameters apply (normal force only); without it
+           MuJoCo mixes two geoms' friction by the larger, the walls' default 1, and a robot pressed into a wall stuck. -->
+      <geom name="robot" type="sphere" size="0.2" mass="1" material="robot" contype="1" conaffinity="1" condim="1" priority="1" friction="0 0 0"/>
     </body>
   </worldbody>
   <actuator>
