@@ -497,3 +497,14 @@ def test_the_robot_slides_along_a_wall_as_its_mjcf_declares_frictionless():
         for gust, lands in ((16.0, (cell[0], 1)), (2.0, cell)):
             end, _, _ = stepper.step(start, np.zeros((1, 2)), start + into_wall, np.zeros((1, 2)), np.array([[0.0, -gust]]))
             assert tuple(np.round(end[0]).astype(int)) == lands, (cell, gust)
+
+
+@pytest.mark.parametrize("entry, named", [({"direction": [float("nan"), -1.0]}, "direction"), ({"direction": [float("inf"), 0.0]}, "direction"),
+                                          ({"storm_force": [15.0, float("inf")]}, "storm_force"), ({"calm_force": [float("nan"), 4.0]}, "calm_force")])
+def test_a_wind_cell_with_a_non_finite_number_is_refused_naming_the_field(entry, named):
+    """A NaN or infinite gust was accepted and surfaced later as 'the simulation diverged: reduce mujoco.timestep', which
+    sends the user to the wrong key."""
+    from causalnav.sim.config import MujocoConfig
+
+    with pytest.raises(ConfigError, match=rf"mujoco\.wind at \[0, 2\]: {named} must be finite"):
+        from_dict(MujocoConfig, {"wind": [{"cell": [0, 2], **entry}]}, where="mujoco")

@@ -29,6 +29,10 @@ class WindCell:
 
     def __post_init__(self) -> None:
         at = repr(self.cell) if isinstance(self.cell, str) else list(self.cell)
+        for name in ("direction", "calm_force", "storm_force"):
+            # A NaN or infinite gust would surface only as a diverged simulation, blamed on the time step.
+            if not all(math.isfinite(v) for v in getattr(self, name)):
+                raise ValueError(f"mujoco.wind at {at}: {name} must be finite numbers, got {list(getattr(self, name))}")
         if not all(0.0 <= p <= 1.0 for p in self.storm_probability):
             raise ValueError(f"mujoco.wind at {at}: storm_probability entries must lie in [0, 1]")
         for name, (lo, hi) in (("calm_force", self.calm_force), ("storm_force", self.storm_force)):
