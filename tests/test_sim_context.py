@@ -449,3 +449,43 @@ def test_a_context_fixed_at_reset_holds_for_the_whole_episode(env_id, config):
     with pytest.raises(ValueError, match=r"options\['context'\] must be a whole number in 0\.\.1"):
         env.reset(options={"context": task.n_contexts})
     env.close()
+
+
+def test_the_gust_law_is_the_configs_in_both_samplers_and_moves_the_robot_by_its_stated_force():
+    """Per wind cell and context: storms at storm_probability[u], magnitudes uniform in their range, along the cell's
+    unit direction; the breeze N(0, breeze_std^2) per axis everywhere; no gust elsewhere. Then the physics: a gust's
+    newtons move the free robot (motor actuation, no command) as m x'' = F - c x' says."""
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    n = 4000
+    rng = np.random.default_rng(0)
+    for w in cfg.mujoco.wind:
+        d = np.asarray(w.direction) / np.linalg.norm(w.direction)
+        for u in range(task.n_contexts):
+            single = np.array([task.forces(rng, u, w.cell)[1] for _ in range(n)])
+            breeze, batch = task.forces_batch(rng, np.full(n, u), np.tile(w.cell, (n, 1)))
+            for g in (single, batch):
+                mag = g @ d
+                np.testing.assert_allclose(g, mag[:, None] * d[None, :], atol=1e-12)  # along the direction
+                storm = mag > cfg.mujoco.max_force
+                p = w.storm_probability[u]
+                assert abs(storm.mean() - p) <= 5 * np.sqrt(p * (1 - p) / n) + 1e-12
+                for sel, (lo, hi) in ((storm, w.storm_force), (~storm, w.calm_force)):
+                    assert ((mag[sel] >= lo) & (mag[sel] <= hi)).all()
+                    if sel.sum() > 100:  # uniform: mean and spread of U(lo, hi)
+                        assert abs(mag[sel].mean() - (lo + hi) / 2) <= 5 * (hi - lo) / np.sqrt(12 * sel.sum())
+            assert abs(breeze.std() - cfg.mujoco.breeze_std) <= 0.05 * cfg.mujoco.breeze_std
+    calm_cell = (2, 0)
+    assert not task.forces(rng, 0, calm_cell)[1].any()
+    assert not task.forces_batch(rng, np.zeros(3, int), np.tile(calm_cell, (3, 1)))[1].any()
+    # A storm gust alone on the robot at rest: the displacement of a damped mass under a constant force.
+    ph = Physics.build(task.arena, cfg.mujoco, actuation="motor")
+    F = np.array([16.0, 0.0])  # along the free middle row, from [0, 2]: 1.9 m in 0.8 s, clear of the walls
+    ph.reset_to(np.array([0.0, 2.0]))
+    ph.set_control(np.zeros(2))
+    ph.set_force(F)
+    ph.step(40)  # 0.8 s: well past the integrator's first-steps lag (5 % at 0.2 s)
+    c, m, t = cfg.mujoco.damping, cfg.mujoco.robot_mass, ph.time
+    np.testing.assert_allclose(ph.position() - [0.0, 2.0], F / c * (t - m / c * (1 - np.exp(-c * t / m))), rtol=0.01, atol=1e-9)
