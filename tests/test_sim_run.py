@@ -142,3 +142,34 @@ def test_a_macro_action_too_short_to_reach_the_next_cell_is_said_with_what_to_ch
                 assert f"only {100 * lifted.calm_landing_rate:.1f}% of calm moves" in found[0] and "mujoco.move_time" in found[0]
             else:
                 assert found == [], said
+
+
+def test_a_resumed_run_records_the_same_demonstrator_episodes_as_a_fresh_one(tmp_path):
+    """A fresh run's recording shows the first episodes of its dataset; a resumed run (the dataset read back, its
+    physics paths gone) drew new episodes from another seed stream, so the same --out gave another .rrd (a 20-step
+    episode became an 8-step one). Now the resumed run replays the demonstrator stage's own stream."""
+    import dataclasses
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, collect, demonstrations_for_recording, lift
+
+    cfg = load_run_config(tiny_config(tmp_path, "mujoco-wind"))
+    cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, episodes=15))
+    world = SimWorld.build(cfg, "t")
+    out = tmp_path / "out"
+    out.mkdir()
+    lifted = lift(cfg, world, out, show_progress=False, log=lambda _: None)
+    fresh = collect(cfg, world, lifted, out, name="t", show_progress=False, log=lambda _: None)
+    resumed = collect(cfg, world, lifted, out, name="t", show_progress=False, log=lambda _: None)
+    assert fresh.collected is not None and resumed.collected is None  # read back: no physics paths
+    a, b = demonstrations_for_recording(cfg, world, fresh), demonstrations_for_recording(cfg, world, resumed)
+    assert a is fresh.collected
+    assert sorted(a.paths) == sorted(b.paths) and a.paths
+    for ep in a.paths:
+        assert [k for k, _ in a.paths[ep]] == [k for k, _ in b.paths[ep]]
+        for (_, p), (_, q) in zip(a.paths[ep], b.paths[ep]):
+            np.testing.assert_array_equal(p, q)
+    for field in ("contexts", "start", "end"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    np.testing.assert_array_equal(a.records.action, b.records.action)
+    np.testing.assert_array_equal(a.records.reward, b.records.reward)

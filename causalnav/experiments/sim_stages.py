@@ -138,7 +138,6 @@ class Demonstrations:
 def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name: str, show_progress: bool,
             log: Callable[[str], None]) -> Demonstrations:
     """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv``."""
-    from causalnav.sim.collect import collect_demonstrations
 
     try:
         policy = demonstrator_policy(lifted.scenario, cfg.demonstrator)
@@ -158,9 +157,7 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     t = time.perf_counter()
     bar = progress_bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1,
                        show=show_progress)
-    collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
-                                       mode=b.collection, rng=np.random.default_rng([cfg.seed, seeds.SIM_DEMO]),
-                                       record_paths=recording_candidates(cfg), progress=lambda d, n: bar.update())
+    collected = _run_demonstrator(cfg, world, policy, progress=lambda d, n: bar.update())
     bar.close()
     dt = time.perf_counter() - t
     write_dataset(ds_path, collected.records, world.task.arena)
@@ -169,6 +166,34 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     atomic_write_json(meta_path, meta)
     log(f"demonstrator: {len(collected.records)} macro-steps in {dt:.1f} s ({meta['macro_steps_per_second']:.0f}/s through mujoco.rollout)")
     return Demonstrations(ds_path, policy, meta, collected, fp)
+
+
+def _run_demonstrator(cfg: RunConfig, world: SimWorld, policy: np.ndarray, *, progress=None):
+    """The demonstrator stage's episodes in the simulator, on its own seed stream (so a replay gives the same ones)."""
+    from causalnav.sim.collect import collect_demonstrations
+
+    b = cfg.bounds
+    return collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
+                                  mode=b.collection, rng=np.random.default_rng([cfg.seed, seeds.SIM_DEMO]),
+                                  record_paths=recording_candidates(cfg), progress=progress)
+
+
+def demonstrations_for_recording(cfg: RunConfig, world: SimWorld, demos: Demonstrations):
+    """The demonstrator episodes a recording shows, with their physics paths: the dataset's own first episodes.
+
+    A resumed run read the dataset back without its paths; it replays the demonstrator stage (the same seed stream,
+    so the same episodes, a few seconds of simulation) rather than draw others, so the recording does not depend on
+    whether the run was resumed. Independent draws have no episodes: a few are drawn on the recording's own stream.
+    """
+    from causalnav.sim.collect import collect_demonstrations
+
+    if demos.collected is not None and demos.collected.paths:
+        return demos.collected
+    if cfg.bounds.collection == "trajectories" and recording_candidates(cfg) > 0:
+        return _run_demonstrator(cfg, world, demos.policy)
+    return collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, recording_candidates(cfg)),
+                                  episode_length=cfg.bounds.episode_length, mode="trajectories",
+                                  rng=np.random.default_rng([cfg.seed, seeds.SIM_RECORDING]), record_paths=recording_candidates(cfg))
 
 
 def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations, out: Path) -> tuple[BoundsResult, dict[str, Any], int]:

@@ -35,7 +35,6 @@ from causalnav.agents import learner
 from causalnav.atomicio import atomic_write_json
 from causalnav.configio import to_dict
 from causalnav.errors import UserError
-from causalnav.experiments import seeds
 from causalnav.experiments.backends import Backend
 from causalnav.experiments.bounds_stage import BoundsResult
 from causalnav.experiments.config import RunConfig, config_name, load_run_config
@@ -48,8 +47,8 @@ from causalnav.experiments.sim_stages import (
     bound,
     check_sim_config,
     collect,
+    demonstrations_for_recording,
     lift,
-    recording_candidates,
 )
 from causalnav.experiments.trials import (
     BASELINE_VALUES_SUFFIX,
@@ -167,15 +166,8 @@ def report(cfg: RunConfig, world: SimWorld, demos: Demonstrations, bres: BoundsR
     if not rerun:
         return
     from causalnav.experiments.recording import record_sim_run
-    from causalnav.sim.collect import collect_demonstrations
 
-    collected = demos.collected
-    if collected is None or not collected.paths:
-        # Resumed, or independent draws (no episodes): record a few demonstrator episodes afresh.
-        b = cfg.bounds
-        collected = collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, recording_candidates(cfg)),
-                                           episode_length=b.episode_length, mode="trajectories",
-                                           rng=np.random.default_rng([cfg.seed, seeds.SIM_RECORDING]), record_paths=recording_candidates(cfg))
+    collected = demonstrations_for_recording(cfg, world, demos)  # the same episodes whether or not the run was resumed
     record_sim_run(out / f"{key}.rrd", task=world.task, physics=world.physics, collected=collected, bounds=bres, curves=curves,
                    v_star=summary["V_star"], frame_every=cfg.simulate.rerun_frame_every, episodes_shown=cfg.simulate.rerun_episodes,
                    log=log, live=live)
