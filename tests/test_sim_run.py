@@ -173,3 +173,23 @@ def test_a_resumed_run_records_the_same_demonstrator_episodes_as_a_fresh_one(tmp
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
     np.testing.assert_array_equal(a.records.action, b.records.action)
     np.testing.assert_array_equal(a.records.reward, b.records.reward)
+
+
+def test_a_result_that_cannot_be_written_names_the_result_not_a_temporary_file(tmp_path):
+    """A folder where the run writes dataset.csv: the error named '.dataset.csv.on2wu355.tmp', a file the user never
+    sees and which no longer exists; it names dataset.csv, and leaves no temporary file behind."""
+    from causalnav.atomicio import atomic_write_text
+
+    target = tmp_path / "dataset.csv"
+    target.mkdir()
+    with pytest.raises(IsADirectoryError) as caught:
+        atomic_write_text(target, "x")
+    assert caught.value.filename == str(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset.csv"]
+    cfg = tiny_config(tmp_path, "mujoco-wind")
+    out = tmp_path / "out"
+    (out / "dataset.csv").mkdir(parents=True)
+    proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 1, "--no-progress", "--rerun", "off"])
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().endswith(f"cannot use {out / 'dataset.csv'}: Is a directory"), proc.stderr
+    assert (out / "lifted_model.npz").is_file()  # what was written before is kept
