@@ -193,3 +193,28 @@ def test_a_result_that_cannot_be_written_names_the_result_not_a_temporary_file(t
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().endswith(f"cannot use {out / 'dataset.csv'}: Is a directory"), proc.stderr
     assert (out / "lifted_model.npz").is_file()  # what was written before is kept
+
+
+def test_the_lifted_model_is_recomputed_when_the_robots_mjcf_changes(tmp_path, monkeypatch):
+    """The stage's fingerprint held the configs, not the robot's MJCF: a run folder made before a change of the robot's
+    physics (as the frictionless robot) resumed on the old Monte Carlo model, and with it the old dataset, bounds and
+    trials (which all follow the model's fingerprint), silently."""
+    import dataclasses
+
+    import causalnav.resources as resources
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, lift
+
+    cfg = load_run_config("mujoco-wind")
+    cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, mc_rollouts=2))
+    world = SimWorld.build(cfg, "t")
+    said: list[str] = []
+    first = lift(cfg, world, tmp_path, show_progress=False, log=said.append)
+    assert lift(cfg, world, tmp_path, show_progress=False, log=said.append).fingerprint == first.fingerprint
+    assert sum("lifted model:" in m for m in said) == 1  # read back, not recomputed
+    shipped = resources.mjcf_asset("point_robot.xml").read_text(encoding="utf-8")
+    changed = tmp_path / "point_robot.xml"
+    changed.write_text(shipped.replace('damping="5"', 'damping="6"'), encoding="utf-8")
+    monkeypatch.setattr(resources, "mjcf_asset", lambda name: changed)
+    again = lift(cfg, world, tmp_path, show_progress=False, log=said.append)
+    assert again.fingerprint != first.fingerprint and sum("lifted model:" in m for m in said) == 2

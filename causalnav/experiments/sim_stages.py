@@ -41,6 +41,14 @@ def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
     return h.hexdigest()[:20]
 
 
+def _mjcf_digest() -> str:
+    """A hash of the robot's shipped MJCF (``assets/mjcf/point_robot.xml``), the physics the configs do not state."""
+    from causalnav import resources
+    from causalnav.sim.physics import ROBOT_MJCF
+
+    return hashlib.sha256(resources.mjcf_asset(ROBOT_MJCF).read_bytes()).hexdigest()[:20]
+
+
 def check_sim_config(cfg: RunConfig, name: str) -> None:
     """A config the simulator stages can run.
 
@@ -91,7 +99,10 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
     from causalnav.sim.discretise import estimate_lifted_model, lifted_scenario
 
     rollouts = cfg.simulate.mc_rollouts
-    fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2})
+    # The robot's MJCF is an input too: a run folder made with another robot (its physics changed) must not resume on
+    # its Monte Carlo model; the dataset, the bounds and the trials follow this fingerprint and the model.
+    fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2,
+                       "mjcf": _mjcf_digest()})
     path = out / "lifted_model.npz"
     # The trial runner's guarded reader: a truncated or stale file is recomputed, not fatal.
     z = load_finished(path, fp, keys=("counts", "off_centre_rate", "calm_landing_rate"))
