@@ -156,3 +156,22 @@ def test_unknown_backend_name_is_a_clear_error():
     proc = _run(code, _env(MUJOCO_GL="vulkan-please"))
     assert proc.returncode != 0
     assert "MUJOCO_GL=vulkan-please is not a MuJoCo backend" in proc.stderr and "Segmentation" not in proc.stderr
+
+
+@pytest.mark.parametrize("backend", ["egl", "osmesa"])
+def test_a_backend_named_after_the_simulator_was_imported_renders(backend):
+    """causalnav imports MuJoCo with OpenGL off (MUJOCO_GL unset); a user who then sets MUJOCO_GL in the process (a
+    notebook's os.environ) got 'could not create an OpenGL context ... install one' from a machine where it works."""
+    from causalnav.sim.gl import probe_backend
+
+    if not probe_backend(backend)[0]:
+        if os.environ.get("CI"):
+            pytest.fail(f"{backend} does not render under CI")
+        pytest.skip(f"{backend} is not available here")
+    code = ("import os, gymnasium as gym, causalnav\n"
+            "env = gym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array'); env.reset(seed=0)\n"
+            f"os.environ['MUJOCO_GL'] = '{backend}'\n"
+            "f = env.render(); print('frame', f.shape, f.dtype, bool(f.std() > 5))\n")
+    proc = _run(code, _env())
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "frame (256, 256, 3) uint8 True"

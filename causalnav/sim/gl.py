@@ -117,6 +117,17 @@ def _install_gl_context(backend: str) -> None:
     sys.modules["mujoco"].GLContext = context_cls
 
 
+#: Values of MUJOCO_GL whose GL context is a module of MuJoCo's (``mujoco.egl``, ...).
+_CONTEXT_MODULES = ("egl", "osmesa", "glfw")
+
+
+def _gl_context_installed() -> bool:
+    """Whether MuJoCo's renderer has a GL context class (none when MuJoCo was imported with ``MUJOCO_GL=disable``)."""
+    import importlib
+
+    return hasattr(importlib.import_module("mujoco.rendering.classic.gl_context"), "GLContext")
+
+
 _selected: str | None = None
 
 
@@ -136,6 +147,10 @@ def prepare_rendering() -> str:
     explicit = _check_explicit_value()
     if explicit:
         check_rendering()
+        if explicit in _CONTEXT_MODULES and not _gl_context_installed():
+            # MUJOCO_GL was set in this process after causalnav imported MuJoCo with OpenGL off (import_mujoco):
+            # MuJoCo chose no GL context then, so install the one named now.
+            _install_gl_context(explicit)
         _selected = explicit
         return explicit
     for backend in HEADLESS_BACKENDS:
