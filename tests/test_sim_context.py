@@ -489,3 +489,29 @@ def test_the_gust_law_is_the_configs_in_both_samplers_and_moves_the_robot_by_its
     ph.step(40)  # 0.8 s: well past the integrator's first-steps lag (5 % at 0.2 s)
     c, m, t = cfg.mujoco.damping, cfg.mujoco.robot_mass, ph.time
     np.testing.assert_allclose(ph.position() - [0.0, 2.0], F / c * (t - m / c * (1 - np.exp(-c * t / m))), rtol=0.01, atol=1e-9)
+
+
+def test_the_simulators_lifted_model_at_the_wind_cells_is_the_gust_law():
+    """Real physics, not a stand-in: calm gusts never move the robot off its course and a storm always blows it down,
+    so from a wind cell every move lands a row below its designed cell (below the wind cell for a climb, which the
+    storm stops) with the storm probability, within Monte Carlo error, and in its designed cell otherwise; moves into
+    the border included (with the walls' friction they were never blown)."""
+    from causalnav.sim.discretise import estimate_lifted_model
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    arena = task.arena
+    n = 150
+    lm = estimate_lifted_model(task, BatchStepper(Physics.build(arena, cfg.mujoco)), rollouts=n, rng=np.random.default_rng(7))
+    for w in cfg.mujoco.wind:
+        s = arena.state_index(w.cell)
+        for a in range(4):
+            designed = arena.move(w.cell, a + 1)
+            blown = (designed[0], min(designed[1], w.cell[1]) - 1)  # a row below where the move goes, or below the cell
+            for u in range(task.n_contexts):
+                p = w.storm_probability[u]
+                got = lm.model.P[u, s, a]
+                assert abs(got[arena.state_index(blown)] - p) <= 5 * np.sqrt(p * (1 - p) / n) + 1e-12, (w.cell, a + 1, u)
+                assert got[arena.state_index(blown)] + got[arena.state_index(designed)] == pytest.approx(1.0), (w.cell, a + 1, u)
