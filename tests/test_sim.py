@@ -398,3 +398,121 @@ def test_a_config_path_keeps_the_spec_json(env_id):
     env.reset(seed=3)
     again.reset(seed=3)
     assert np.asarray(env.step(a)[0]).tolist() == np.asarray(again.step(a)[0]).tolist()
+
+
+def _coarse(timestep: float = 0.25):
+    """mujoco-wind with a time step so coarse that the robot passes through the border wall (soft contacts miss it)."""
+    import dataclasses
+
+    cfg = load_run_config("mujoco-wind")
+    return cfg, dataclasses.replace(cfg.mujoco, timestep=timestep, control_time=timestep)
+
+
+def test_a_robot_that_passes_through_a_wall_is_a_simulation_error_that_says_what_to_do():
+    """Every path that steps the physics: the batched Monte Carlo model and the demonstrator raised a bare ValueError
+    (a traceback out of `causalnav run`), and the continuous env let the robot leave the arena silently, clipping its
+    observation to the box (the robot was 10 m outside while the observation said it stood at the border)."""
+    from causalnav.sim.collect import collect_demonstrations
+    from causalnav.sim.discretise import estimate_lifted_model
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics, SimulationError
+    from causalnav.sim.task import ArenaTask
+
+    cfg, coarse = _coarse()
+    task = ArenaTask.build(cfg.scenario, coarse)
+    stepper = BatchStepper(Physics.build(task.arena, coarse))
+    advice = r"passed through a wall.*reduce mujoco\.timestep"
+    with pytest.raises(SimulationError, match=advice):
+        estimate_lifted_model(task, stepper, rollouts=5, rng=np.random.default_rng(0))
+    down = np.zeros((2, task.arena.n_states, 4))
+    down[..., 2] = 1.0  # always down, into the border
+    with pytest.raises(SimulationError, match=advice):
+        collect_demonstrations(task, stepper, down, episodes=3, episode_length=5, mode="trajectories", rng=np.random.default_rng(0))
+    with pytest.raises(SimulationError, match=advice):
+        collect_demonstrations(task, stepper, down, episodes=3, episode_length=5, mode="independent", rng=np.random.default_rng(0))
+    grid = PointArenaGridEnv(cfg.scenario, coarse)
+    grid.reset(seed=0)
+    with pytest.raises(SimulationError, match=advice):
+        for _ in range(5):
+            grid.step(2)
+    point = PointArenaEnv(cfg.scenario, coarse)
+    point.reset(seed=0)
+    with pytest.raises(SimulationError, match=advice):
+        for _ in range(30):
+            obs, *_ = point.step(np.array([0.0, -1.0], dtype=np.float32))
+            assert point.observation_space.contains(obs) and abs(obs[1] - point.physics.position()[1]) < 1e-6
+    # At the shipped time step the border holds: full force into it, the observation is the true position.
+    point = PointArenaEnv(cfg.scenario, cfg.mujoco)
+    point.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = point.step(np.array([0.0, -1.0], dtype=np.float32))
+    assert -0.5 < point.physics.position()[1] == pytest.approx(float(obs[1]), abs=1e-6)
+
+
+@pytest.mark.parametrize("field, value", [("control_time", 0.01), ("control_time", 0.15), ("move_time", 1.01), ("settle_time", 0.07)])
+def test_a_phase_time_that_is_not_a_whole_number_of_time_steps_is_refused(field, value):
+    """The simulator runs whole time steps: control_time = 0.01 s ran 0.02 s per step of PointArena-v0 while the
+    step cost and the episode limit (7500 steps: 150 s of simulated time, not 75 s) were computed for 0.01 s."""
+    from causalnav.sim.config import MujocoConfig
+
+    with pytest.raises(ConfigError, match=rf"mujoco\.{field} = {value} s is not a whole number of time steps \(mujoco\.timestep = 0\.02 s\)"):
+        from_dict(MujocoConfig, {field: value}, where="mujoco")
+    from_dict(MujocoConfig, {field: value, "timestep": 0.01 if field != "control_time" or value != 0.15 else 0.05}, where="mujoco")
+
+
+def test_each_step_advances_the_simulated_time_the_config_states():
+    from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
+
+    cfg = load_run_config("mujoco-wind")
+    for mj in (cfg.mujoco, from_dict(type(cfg.mujoco), {"timestep": 0.005, "move_time": 0.8, "settle_time": 0.45, "control_time": 0.05}, where="mujoco")):
+        grid, point = PointArenaGridEnv(cfg.scenario, mj), PointArenaEnv(cfg.scenario, mj)
+        grid.reset(seed=0), point.reset(seed=0)
+        grid.step(1), point.step(np.zeros(2, dtype=np.float32))
+        assert grid.physics.time == pytest.approx(mj.move_time + mj.settle_time)
+        assert point.physics.time == pytest.approx(mj.control_time)
+
+
+def test_the_robot_slides_along_a_wall_as_its_mjcf_declares_frictionless():
+    """The robot's geom says friction 0, but MuJoCo mixes two geoms' contact parameters by taking the larger, so the
+    walls' default friction 1 applied: pressed into the border at full force, the robot moved 0.01 m sideways where
+    it moves 0.32 m in the open, and at a wind cell a move into the wall was never blown down by a storm (300 of 300
+    stayed), unlike every other move from that cell. The robot's priority makes its own contact parameters apply."""
+    from causalnav.sim.envs import PointArenaEnv
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind")
+    env = PointArenaEnv(cfg.scenario, cfg.mujoco)
+    mj = cfg.mujoco
+    moved = []
+    for push in (0.0, -1.0):  # none, or the full motor force into the south border
+        env.reset(seed=0)
+        env.physics.reset_to(np.array([0.0, -0.3]))  # touching the border (its face at -0.5, the radius 0.2)
+        env.physics.set_force(np.zeros(2))
+        env.physics.set_control(np.array([0.5, push]))
+        env.physics.step(25)
+        moved.append(env.physics.position()[0])
+    # Along the wall as in the open: x(t) of a mass under a constant force F against viscous damping c.
+    F, c, m, t = 0.5 * mj.max_force, mj.damping, mj.robot_mass, 25 * mj.timestep
+    analytic = F / c * (t - m / c * (1 - np.exp(-c * t / m)))
+    assert moved[0] == pytest.approx(analytic, rel=0.01)
+    assert moved[1] == pytest.approx(moved[0], rel=0.01)
+    # A storm meets a move into the wall as any other move from a wind cell: it blows the robot down a row.
+    stepper = BatchStepper(Physics.build(env.arena, mj))  # the grid's position servos
+    for cell, into_wall in (((0, 2), (-1, 0)), ((4, 2), (1, 0))):
+        start = np.array([cell], dtype=float)
+        for gust, lands in ((16.0, (cell[0], 1)), (2.0, cell)):
+            end, _, _ = stepper.step(start, np.zeros((1, 2)), start + into_wall, np.zeros((1, 2)), np.array([[0.0, -gust]]))
+            assert tuple(np.round(end[0]).astype(int)) == lands, (cell, gust)
+
+
+@pytest.mark.parametrize("entry, named", [({"direction": [float("nan"), -1.0]}, "direction"), ({"direction": [float("inf"), 0.0]}, "direction"),
+                                          ({"storm_force": [15.0, float("inf")]}, "storm_force"), ({"calm_force": [float("nan"), 4.0]}, "calm_force")])
+def test_a_wind_cell_with_a_non_finite_number_is_refused_naming_the_field(entry, named):
+    """A NaN or infinite gust was accepted and surfaced later as 'the simulation diverged: reduce mujoco.timestep', which
+    sends the user to the wrong key."""
+    from causalnav.sim.config import MujocoConfig
+
+    with pytest.raises(ConfigError, match=rf"mujoco\.wind at \[0, 2\]: {named} must be finite"):
+        from_dict(MujocoConfig, {"wind": [{"cell": [0, 2], **entry}]}, where="mujoco")

@@ -230,10 +230,13 @@ def test_a_diagonal_jump_is_lifted_through_the_cell_entered_first_along_x():
     # The reward gathered since the cell was entered goes with the first record of a jump; the rest carry 0.
     np.testing.assert_allclose(rec.reward, [-0.25, 0.0, -0.5, 0.0, -1.125])
     assert rec.state.dtype.kind == rec.action.dtype.kind == "i" and (rec.episode == -1).all()
-    # A jump whose x-first corner is a wall ([1, 3]) has no record: no move into or out of a wall exists.
-    corner = lift_path(arena, 1.0, np.array([[0.0, 3.0], [1.0, 4.0], [2.0, 4.0]]), np.array([-1.0, -1.0]))
+    # A jump whose x-first corner is a wall ([1, 3]) went through the other corner ([0, 4]): the robot cannot have been
+    # in the wall. (It had no record at all, so the records did not chain: [0, 3] was left and [1, 4] never entered.)
+    corner = lift_path(arena, 1.0, np.array([[0.0, 3.0], [1.0, 4.0], [2.0, 4.0]]), np.array([-1.0, -2.0]))
     got = [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(corner.state, corner.action, corner.next_state)]
-    assert got == [((1, 4), 2, (2, 4))]
+    assert got == [((0, 3), 1, (0, 4)), ((0, 4), 2, (1, 4)), ((1, 4), 2, (2, 4))]
+    np.testing.assert_allclose(corner.reward, [-1.0, 0.0, -2.0])
+    assert (corner.next_state[:-1] == corner.state[1:]).all()  # the records chain
 
 
 def test_macro_steps_lift_to_records_with_integer_fields():
@@ -446,3 +449,69 @@ def test_a_context_fixed_at_reset_holds_for_the_whole_episode(env_id, config):
     with pytest.raises(ValueError, match=r"options\['context'\] must be a whole number in 0\.\.1"):
         env.reset(options={"context": task.n_contexts})
     env.close()
+
+
+def test_the_gust_law_is_the_configs_in_both_samplers_and_moves_the_robot_by_its_stated_force():
+    """Per wind cell and context: storms at storm_probability[u], magnitudes uniform in their range, along the cell's
+    unit direction; the breeze N(0, breeze_std^2) per axis everywhere; no gust elsewhere. Then the physics: a gust's
+    newtons move the free robot (motor actuation, no command) as m x'' = F - c x' says."""
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    n = 4000
+    rng = np.random.default_rng(0)
+    for w in cfg.mujoco.wind:
+        d = np.asarray(w.direction) / np.linalg.norm(w.direction)
+        for u in range(task.n_contexts):
+            single = np.array([task.forces(rng, u, w.cell)[1] for _ in range(n)])
+            breeze, batch = task.forces_batch(rng, np.full(n, u), np.tile(w.cell, (n, 1)))
+            for g in (single, batch):
+                mag = g @ d
+                np.testing.assert_allclose(g, mag[:, None] * d[None, :], atol=1e-12)  # along the direction
+                storm = mag > cfg.mujoco.max_force
+                p = w.storm_probability[u]
+                assert abs(storm.mean() - p) <= 5 * np.sqrt(p * (1 - p) / n) + 1e-12
+                for sel, (lo, hi) in ((storm, w.storm_force), (~storm, w.calm_force)):
+                    assert ((mag[sel] >= lo) & (mag[sel] <= hi)).all()
+                    if sel.sum() > 100:  # uniform: mean and spread of U(lo, hi)
+                        assert abs(mag[sel].mean() - (lo + hi) / 2) <= 5 * (hi - lo) / np.sqrt(12 * sel.sum())
+            assert abs(breeze.std() - cfg.mujoco.breeze_std) <= 0.05 * cfg.mujoco.breeze_std
+    calm_cell = (2, 0)
+    assert not task.forces(rng, 0, calm_cell)[1].any()
+    assert not task.forces_batch(rng, np.zeros(3, int), np.tile(calm_cell, (3, 1)))[1].any()
+    # A storm gust alone on the robot at rest: the displacement of a damped mass under a constant force.
+    ph = Physics.build(task.arena, cfg.mujoco, actuation="motor")
+    F = np.array([16.0, 0.0])  # along the free middle row, from [0, 2]: 1.9 m in 0.8 s, clear of the walls
+    ph.reset_to(np.array([0.0, 2.0]))
+    ph.set_control(np.zeros(2))
+    ph.set_force(F)
+    ph.step(40)  # 0.8 s: well past the integrator's first-steps lag (5 % at 0.2 s)
+    c, m, t = cfg.mujoco.damping, cfg.mujoco.robot_mass, ph.time
+    np.testing.assert_allclose(ph.position() - [0.0, 2.0], F / c * (t - m / c * (1 - np.exp(-c * t / m))), rtol=0.01, atol=1e-9)
+
+
+def test_the_simulators_lifted_model_at_the_wind_cells_is_the_gust_law():
+    """Real physics, not a stand-in: calm gusts never move the robot off its course and a storm always blows it down,
+    so from a wind cell every move lands a row below its designed cell (below the wind cell for a climb, which the
+    storm stops) with the storm probability, within Monte Carlo error, and in its designed cell otherwise; moves into
+    the border included (with the walls' friction they were never blown)."""
+    from causalnav.sim.discretise import estimate_lifted_model
+    from causalnav.sim.macro import BatchStepper
+    from causalnav.sim.physics import Physics
+
+    cfg = load_run_config("mujoco-wind")
+    task = ArenaTask.build(cfg.scenario, cfg.mujoco)
+    arena = task.arena
+    n = 150
+    lm = estimate_lifted_model(task, BatchStepper(Physics.build(arena, cfg.mujoco)), rollouts=n, rng=np.random.default_rng(7))
+    for w in cfg.mujoco.wind:
+        s = arena.state_index(w.cell)
+        for a in range(4):
+            designed = arena.move(w.cell, a + 1)
+            blown = (designed[0], min(designed[1], w.cell[1]) - 1)  # a row below where the move goes, or below the cell
+            for u in range(task.n_contexts):
+                p = w.storm_probability[u]
+                got = lm.model.P[u, s, a]
+                assert abs(got[arena.state_index(blown)] - p) <= 5 * np.sqrt(p * (1 - p) / n) + 1e-12, (w.cell, a + 1, u)
+                assert got[arena.state_index(blown)] + got[arena.state_index(designed)] == pytest.approx(1.0), (w.cell, a + 1, u)

@@ -109,3 +109,112 @@ def test_run_errors_are_one_line(tmp_path):
     bad.write_text((RUNS / "mujoco-wind.toml").read_text().replace("mc_rollouts = 300", "mc_rolouts = 300"))
     proc = _run([bad, "--out", tmp_path])
     assert proc.returncode == 2 and "unknown key 'mc_rolouts'" in proc.stderr and "Traceback" not in proc.stderr
+    # A time step too coarse for the robot's speed carries it through the border wall: one line that says what to change.
+    coarse = tmp_path / "coarse.toml"
+    coarse.write_text(tiny_config(tmp_path, "mujoco-wind").read_text().replace("[mujoco]\n", "[mujoco]\ntimestep = 0.25\ncontrol_time = 0.25\n"))
+    proc = _run([coarse, "--out", tmp_path / "coarse", "--trials", 1, "--episodes", 1, "--no-progress", "--rerun", "off"])
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "the robot passed through a wall" in proc.stderr and "reduce mujoco.timestep" in proc.stderr
+
+
+def test_a_macro_action_too_short_to_reach_the_next_cell_is_said_with_what_to_change(tmp_path):
+    """move_time = 0.1 s: a calm move covers a tenth of a cell, every move stays put and V* is the cost of never
+    arriving; the run went on and printed only 'calm landing rate 0.3056' in its table. Now the lifted-model stage
+    says what is wrong and what to change, on a fresh run and on a resumed one; the shipped config says nothing."""
+    import dataclasses
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, lift
+
+    base = load_run_config("mujoco-wind")
+    base = dataclasses.replace(base, simulate=dataclasses.replace(base.simulate, mc_rollouts=4))
+    short = dataclasses.replace(base, mujoco=dataclasses.replace(base.mujoco, move_time=0.1))
+    for cfg, warned in ((base, False), (short, True)):
+        out = tmp_path / str(warned)
+        out.mkdir()
+        for _ in ("fresh", "resumed"):
+            said: list[str] = []
+            lifted = lift(cfg, SimWorld.build(cfg, "t"), out, show_progress=False, log=said.append)
+            found = [m for m in said if "calm moves" in m]
+            assert (lifted.calm_landing_rate < 0.99) == warned
+            if warned:
+                assert len(found) == 1, said
+                assert f"only {100 * lifted.calm_landing_rate:.1f}% of calm moves" in found[0] and "mujoco.move_time" in found[0]
+            else:
+                assert found == [], said
+
+
+def test_a_resumed_run_records_the_same_demonstrator_episodes_as_a_fresh_one(tmp_path):
+    """A fresh run's recording shows the first episodes of its dataset; a resumed run (the dataset read back, its
+    physics paths gone) drew new episodes from another seed stream, so the same --out gave another .rrd (a 20-step
+    episode became an 8-step one). Now the resumed run replays the demonstrator stage's own stream."""
+    import dataclasses
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, collect, demonstrations_for_recording, lift
+
+    cfg = load_run_config(tiny_config(tmp_path, "mujoco-wind"))
+    cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, episodes=15))
+    world = SimWorld.build(cfg, "t")
+    out = tmp_path / "out"
+    out.mkdir()
+    lifted = lift(cfg, world, out, show_progress=False, log=lambda _: None)
+    fresh = collect(cfg, world, lifted, out, name="t", show_progress=False, log=lambda _: None)
+    resumed = collect(cfg, world, lifted, out, name="t", show_progress=False, log=lambda _: None)
+    assert fresh.collected is not None and resumed.collected is None  # read back: no physics paths
+    a, b = demonstrations_for_recording(cfg, world, fresh), demonstrations_for_recording(cfg, world, resumed)
+    assert a is fresh.collected
+    assert sorted(a.paths) == sorted(b.paths) and a.paths
+    for ep in a.paths:
+        assert [k for k, _ in a.paths[ep]] == [k for k, _ in b.paths[ep]]
+        for (_, p), (_, q) in zip(a.paths[ep], b.paths[ep]):
+            np.testing.assert_array_equal(p, q)
+    for field in ("contexts", "start", "end"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    np.testing.assert_array_equal(a.records.action, b.records.action)
+    np.testing.assert_array_equal(a.records.reward, b.records.reward)
+
+
+def test_a_result_that_cannot_be_written_names_the_result_not_a_temporary_file(tmp_path):
+    """A folder where the run writes dataset.csv: the error named '.dataset.csv.on2wu355.tmp', a file the user never
+    sees and which no longer exists; it names dataset.csv, and leaves no temporary file behind."""
+    from causalnav.atomicio import atomic_write_text
+
+    target = tmp_path / "dataset.csv"
+    target.mkdir()
+    with pytest.raises(IsADirectoryError) as caught:
+        atomic_write_text(target, "x")
+    assert caught.value.filename == str(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset.csv"]
+    cfg = tiny_config(tmp_path, "mujoco-wind")
+    out = tmp_path / "out"
+    (out / "dataset.csv").mkdir(parents=True)
+    proc = _run([cfg, "--out", out, "--trials", 1, "--episodes", 1, "--no-progress", "--rerun", "off"])
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().endswith(f"cannot use {out / 'dataset.csv'}: Is a directory"), proc.stderr
+    assert (out / "lifted_model.npz").is_file()  # what was written before is kept
+
+
+def test_the_lifted_model_is_recomputed_when_the_robots_mjcf_changes(tmp_path, monkeypatch):
+    """The stage's fingerprint held the configs, not the robot's MJCF: a run folder made before a change of the robot's
+    physics (as the frictionless robot) resumed on the old Monte Carlo model, and with it the old dataset, bounds and
+    trials (which all follow the model's fingerprint), silently."""
+    import dataclasses
+
+    import causalnav.resources as resources
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, lift
+
+    cfg = load_run_config("mujoco-wind")
+    cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, mc_rollouts=2))
+    world = SimWorld.build(cfg, "t")
+    said: list[str] = []
+    first = lift(cfg, world, tmp_path, show_progress=False, log=said.append)
+    assert lift(cfg, world, tmp_path, show_progress=False, log=said.append).fingerprint == first.fingerprint
+    assert sum("lifted model:" in m for m in said) == 1  # read back, not recomputed
+    shipped = resources.mjcf_asset("point_robot.xml").read_text(encoding="utf-8")
+    changed = tmp_path / "point_robot.xml"
+    changed.write_text(shipped.replace('damping="5"', 'damping="6"'), encoding="utf-8")
+    monkeypatch.setattr(resources, "mjcf_asset", lambda name: changed)
+    again = lift(cfg, world, tmp_path, show_progress=False, log=said.append)
+    assert again.fingerprint != first.fingerprint and sum("lifted model:" in m for m in said) == 2

@@ -41,6 +41,14 @@ def _fingerprint(obj: Any, *arrays: np.ndarray) -> str:
     return h.hexdigest()[:20]
 
 
+def _mjcf_digest() -> str:
+    """A hash of the robot's shipped MJCF (``assets/mjcf/point_robot.xml``), the physics the configs do not state."""
+    from causalnav import resources
+    from causalnav.sim.physics import ROBOT_MJCF
+
+    return hashlib.sha256(resources.mjcf_asset(ROBOT_MJCF).read_bytes()).hexdigest()[:20]
+
+
 def check_sim_config(cfg: RunConfig, name: str) -> None:
     """A config the simulator stages can run.
 
@@ -91,12 +99,16 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
     from causalnav.sim.discretise import estimate_lifted_model, lifted_scenario
 
     rollouts = cfg.simulate.mc_rollouts
-    fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2})
+    # The robot's MJCF is an input too: a run folder made with another robot (its physics changed) must not resume on
+    # its Monte Carlo model; the dataset, the bounds and the trials follow this fingerprint and the model.
+    fp = _fingerprint({"scenario": cfg.scenario, "mujoco": cfg.mujoco, "rollouts": rollouts, "seed": cfg.seed, "v": 2,
+                       "mjcf": _mjcf_digest()})
     path = out / "lifted_model.npz"
     # The trial runner's guarded reader: a truncated or stale file is recomputed, not fatal.
     z = load_finished(path, fp, keys=("counts", "off_centre_rate", "calm_landing_rate"))
     if z is not None:
         counts = z["counts"]
+        _say_if_calm_moves_miss(float(z["calm_landing_rate"]), log)
         return Lifted(lifted_scenario(world.task, counts), counts, float(z["off_centre_rate"]), float(z["calm_landing_rate"]), fp)
     t = time.perf_counter()
     bar = progress_bar("Monte Carlo lifted model (contexts)", world.task.n_contexts, show=show_progress)
@@ -106,7 +118,21 @@ def lift(cfg: RunConfig, world: SimWorld, out: Path, *, show_progress: bool, log
     atomic_save_npz(path, fingerprint=np.array(fp), counts=lm.counts, off_centre_rate=np.array(lm.off_centre_rate),
                     calm_landing_rate=np.array(lm.calm_landing_rate))
     log(f"lifted model: {rollouts} rollouts per (u, s, a) in {time.perf_counter() - t:.1f} s")
+    _say_if_calm_moves_miss(lm.calm_landing_rate, log)
     return Lifted(lm.scenario, lm.counts, lm.off_centre_rate, lm.calm_landing_rate, fp)
+
+
+#: Below this share of calm moves landing in their intended cell, the macro-actions are not the grid's moves.
+CALM_LANDING_FLOOR = 0.99
+
+
+def _say_if_calm_moves_miss(rate: float, log: Callable[[str], None]) -> None:
+    """Warn when calm moves (from cells without wind) miss their intended cell: the lifted model is then not the arena's
+    grid, and every number downstream (V*, the bounds, the learners) describes a robot that does not arrive."""
+    if rate < CALM_LANDING_FLOOR:
+        log(f"warning: only {100 * rate:.1f}% of calm moves (from cells without wind) land in the intended cell, so a "
+            "macro-action does not reliably reach the next cell's centre: raise mujoco.move_time, mujoco.max_force or "
+            "mujoco.servo_kp, or lower mujoco.damping or mujoco.breeze_std")
 
 
 @dataclass(frozen=True)
@@ -123,7 +149,6 @@ class Demonstrations:
 def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name: str, show_progress: bool,
             log: Callable[[str], None]) -> Demonstrations:
     """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv``."""
-    from causalnav.sim.collect import collect_demonstrations
 
     try:
         policy = demonstrator_policy(lifted.scenario, cfg.demonstrator)
@@ -143,9 +168,7 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     t = time.perf_counter()
     bar = progress_bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1,
                        show=show_progress)
-    collected = collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
-                                       mode=b.collection, rng=np.random.default_rng([cfg.seed, seeds.SIM_DEMO]),
-                                       record_paths=recording_candidates(cfg), progress=lambda d, n: bar.update())
+    collected = _run_demonstrator(cfg, world, policy, progress=lambda d, n: bar.update())
     bar.close()
     dt = time.perf_counter() - t
     write_dataset(ds_path, collected.records, world.task.arena)
@@ -154,6 +177,34 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     atomic_write_json(meta_path, meta)
     log(f"demonstrator: {len(collected.records)} macro-steps in {dt:.1f} s ({meta['macro_steps_per_second']:.0f}/s through mujoco.rollout)")
     return Demonstrations(ds_path, policy, meta, collected, fp)
+
+
+def _run_demonstrator(cfg: RunConfig, world: SimWorld, policy: np.ndarray, *, progress=None):
+    """The demonstrator stage's episodes in the simulator, on its own seed stream (so a replay gives the same ones)."""
+    from causalnav.sim.collect import collect_demonstrations
+
+    b = cfg.bounds
+    return collect_demonstrations(world.task, world.stepper, policy, episodes=b.episodes, episode_length=b.episode_length,
+                                  mode=b.collection, rng=np.random.default_rng([cfg.seed, seeds.SIM_DEMO]),
+                                  record_paths=recording_candidates(cfg), progress=progress)
+
+
+def demonstrations_for_recording(cfg: RunConfig, world: SimWorld, demos: Demonstrations):
+    """The demonstrator episodes a recording shows, with their physics paths: the dataset's own first episodes.
+
+    A resumed run read the dataset back without its paths; it replays the demonstrator stage (the same seed stream,
+    so the same episodes, a few seconds of simulation) rather than draw others, so the recording does not depend on
+    whether the run was resumed. Independent draws have no episodes: a few are drawn on the recording's own stream.
+    """
+    from causalnav.sim.collect import collect_demonstrations
+
+    if demos.collected is not None and demos.collected.paths:
+        return demos.collected
+    if cfg.bounds.collection == "trajectories" and recording_candidates(cfg) > 0:
+        return _run_demonstrator(cfg, world, demos.policy)
+    return collect_demonstrations(world.task, world.stepper, demos.policy, episodes=max(1, recording_candidates(cfg)),
+                                  episode_length=cfg.bounds.episode_length, mode="trajectories",
+                                  rng=np.random.default_rng([cfg.seed, seeds.SIM_RECORDING]), record_paths=recording_candidates(cfg))
 
 
 def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations, out: Path) -> tuple[BoundsResult, dict[str, Any], int]:
