@@ -169,7 +169,7 @@ def test_a_backend_named_after_the_simulator_was_imported_renders(backend):
             pytest.fail(f"{backend} does not render under CI")
         pytest.skip(f"{backend} is not available here")
     code = ("import os, gymnasium as gym, causalnav\n"
-            "env = gym.make('causalnav/PointArenaGrid-v0', render_mode='rgb_array'); env.reset(seed=0)\n"
+            "env = gym.make('causalnav/PointArenaGrid-v1', render_mode='rgb_array'); env.reset(seed=0)\n"
             f"os.environ['MUJOCO_GL'] = '{backend}'\n"
             "f = env.render(); print('frame', f.shape, f.dtype, bool(f.std() > 5))\n")
     proc = _run(code, _env())

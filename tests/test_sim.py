@@ -452,7 +452,7 @@ def test_a_robot_that_passes_through_a_wall_is_a_simulation_error_that_says_what
 
 @pytest.mark.parametrize("field, value", [("control_time", 0.01), ("control_time", 0.15), ("move_time", 1.01), ("settle_time", 0.07)])
 def test_a_phase_time_that_is_not_a_whole_number_of_time_steps_is_refused(field, value):
-    """The simulator runs whole time steps: control_time = 0.01 s ran 0.02 s per step of PointArena-v0 while the
+    """The simulator runs whole time steps: control_time = 0.01 s ran 0.02 s per step of PointArena-v1 while the
     step cost and the episode limit (7500 steps: 150 s of simulated time, not 75 s) were computed for 0.01 s."""
     from causalnav.sim.config import MujocoConfig
 
