@@ -234,7 +234,7 @@ def test_the_grid_env_refuses_an_action_it_would_otherwise_truncate():
 
 def _actions(env_id, n, seed=0):
     rng = np.random.default_rng(seed)
-    return [int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(n)]
+    return [int(rng.integers(4)) if env_id.endswith("Grid-v1") else rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(n)]
 
 
 def _continue(env, actions):
@@ -289,12 +289,12 @@ def test_a_step_without_a_running_episode_is_refused(env_id):
     from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
 
     cfg = load_run_config("mujoco-wind")
-    env = (PointArenaGridEnv if env_id.endswith("Grid-v0") else PointArenaEnv)(cfg.scenario, cfg.mujoco)
-    a = 0 if env_id.endswith("Grid-v0") else np.zeros(2, dtype=np.float32)
+    env = (PointArenaGridEnv if env_id.endswith("Grid-v1") else PointArenaEnv)(cfg.scenario, cfg.mujoco)
+    a = 0 if env_id.endswith("Grid-v1") else np.zeros(2, dtype=np.float32)
     with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
         env.step(a)
     env.reset(seed=0)
-    if env_id.endswith("Grid-v0"):
+    if env_id.endswith("Grid-v1"):
         # The red goal at [0, 4]: left twice from the start [2, 0], then up the left column until it terminates.
         for action in [3, 3] + [0] * 12:
             _, _, term, trunc, _ = env.step(action)
@@ -320,7 +320,7 @@ def test_the_spec_states_the_step_limit_and_make_sets_it_exactly(env_id):
 
     from causalnav.sim.envs import PointArenaEnv, PointArenaGridEnv
 
-    grid = env_id.endswith("Grid-v0")
+    grid = env_id.endswith("Grid-v1")
     still = 2 if grid else np.zeros(2, dtype=np.float32)  # down into the border, or no force: never a goal
 
     cfg = load_run_config("mujoco-wind")

@@ -36,7 +36,7 @@ def _trace(env_id: str, config, steps: int, seed: int = 5):
     obs, info = env.reset(seed=seed)
     out = [("reset", np.asarray(obs).tolist(), _listed(info))]
     for _ in range(steps):
-        a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+        a = int(rng.integers(4)) if env_id.endswith("Grid-v1") else rng.uniform(-1, 1, 2).astype(np.float32)
         obs, r, term, trunc, info = env.step(a)
         out.append(("step", np.asarray(obs).tolist(), _listed(info), term, trunc))
         if term or trunc:
@@ -50,7 +50,7 @@ def _trace(env_id: str, config, steps: int, seed: int = 5):
 def test_observation_and_info_do_not_depend_on_the_hidden_context(monkeypatch, env_id):
     """Under the lighting config the context changes only the light and the payouts, so with one seed and one
     action sequence every observation and info must be the same under u = 0 and u = 1."""
-    steps = 8 if env_id.endswith("Grid-v0") else 40
+    steps = 8 if env_id.endswith("Grid-v1") else 40
     traces = {}
     for u in (0, 1):
         _force_context(monkeypatch, u)
@@ -80,7 +80,7 @@ def test_context_is_redrawn_at_every_step_under_per_step_timing(env_id):
     rng = np.random.default_rng(1)
     us = []
     for _ in range(n):
-        a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+        a = int(rng.integers(4)) if env_id.endswith("Grid-v1") else rng.uniform(-1, 1, 2).astype(np.float32)
         _, _, term, trunc, _ = env.step(a)
         us.append(env.unwrapped.context)
         if term or trunc:
@@ -111,7 +111,7 @@ def test_the_context_read_before_a_step_is_the_one_the_step_uses(monkeypatch, en
         for _ in range(15):
             assert env.unwrapped.hidden_context() == env.unwrapped.context
             read.append(env.unwrapped.hidden_context())
-            a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+            a = int(rng.integers(4)) if env_id.endswith("Grid-v1") else rng.uniform(-1, 1, 2).astype(np.float32)
             _, _, term, trunc, _ = env.step(a)
             if term or trunc:
                 break
@@ -130,7 +130,7 @@ def test_context_is_held_for_the_episode_under_per_episode_timing(env_id):
         u0 = env.unwrapped.context
         firsts.append(u0)
         for _ in range(5):
-            a = int(rng.integers(4)) if env_id.endswith("Grid-v0") else rng.uniform(-1, 1, 2).astype(np.float32)
+            a = int(rng.integers(4)) if env_id.endswith("Grid-v1") else rng.uniform(-1, 1, 2).astype(np.float32)
             _, _, term, trunc, _ = env.step(a)
             assert env.unwrapped.context == u0
             if term or trunc:
