@@ -25,7 +25,7 @@ def naive_model(data: ObservationalData, terminal: np.ndarray | None = None) -> 
     p_a = data.action_probs()  # (S, A)
     seen = p_a > 0
     if not isinstance(data.transition_joint, np.ndarray):
-        return _naive_sparse(data, p_a, seen)
+        return _naive_sparse(data, p_a, seen, terminal)
     safe = np.where(seen, p_a, 1.0)[..., None]
     P_hat = data.transition_joint / safe
     r_hat = (data.reward_joint @ data.reward_values) / safe[..., 0]
@@ -41,11 +41,21 @@ def naive_model(data: ObservationalData, terminal: np.ndarray | None = None) -> 
     return P_hat, r_hat
 
 
-def _naive_sparse(data: ObservationalData, p_a: np.ndarray, seen: np.ndarray):
-    """:func:`naive_model` for a sparse joint: ``P_hat`` as CSR (S * A, S) (row ``s * A + a``)."""
+def _naive_sparse(data: ObservationalData, p_a: np.ndarray, seen: np.ndarray, terminal: np.ndarray | None):
+    """:func:`naive_model` for a sparse joint: ``P_hat`` as CSR (S * A, S) (row ``s * A + a``).
+
+    Args:
+        p_a, seen: shape (S, A), ``P(A = a | s)`` and where it is positive.
+        terminal: shape (S,) bool or None, as in :func:`naive_model`.
+    """
     import scipy.sparse as sp
 
     S, A = p_a.shape
+    if terminal is not None:
+        # A goal's rows are a self-loop paying 0 whatever the data say; as unseen pairs they would pay the
+        # lowest reward for ever. Treat them as unseen below (the self-loop) and zero their reward.
+        goal = np.asarray(terminal, dtype=bool)
+        seen = seen & ~goal[:, None]
     tj = sp.csr_matrix(data.transition_joint)
     safe = np.where(seen, p_a, 1.0).ravel()
     P_hat = sp.diags(1.0 / safe) @ tj
@@ -56,6 +66,8 @@ def _naive_sparse(data: ObservationalData, p_a: np.ndarray, seen: np.ndarray):
         P_hat = keep @ P_hat + loops
     r_hat = (data.reward_joint @ data.reward_values) / safe.reshape(S, A)
     r_hat[~seen] = data.reward_values.min()
+    if terminal is not None:
+        r_hat[goal] = 0.0
     return sp.csr_matrix(P_hat), r_hat
 
 
