@@ -53,7 +53,7 @@ from __future__ import annotations
 import numpy as np
 
 from causalnav.bounds.floor import check_behaviour_floor, interventional_box, interventional_ends, joint_box
-from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, extreme_expectation
+from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, extreme_expectation, outer_bounds
 
 #: The largest joint the coupled bounds take (S * A * S * R entries, or S * A * K * R on successor lists): 10^8 bytes of floats per array.
 MAX_OUTCOME_CELLS = 12_500_000
@@ -205,8 +205,9 @@ def coupled_value_iteration(
             one on the upper side, so the iterates fall from ``V_hi`` to the coupled fixed point
             (rise from ``V_lo``), and where coupling changes nothing they stop after one sweep.
             None: start at 0.
-        tol: sup-norm accuracy of the values.
-        max_iter: cap on sweeps.
+        tol: sup-norm accuracy of the values; the result lies on the outer side of the fixed
+            point (:func:`causalnav.bounds.value.outer_bounds`), at most ``tol`` from it.
+        max_iter: cap on sweeps; reaching it gives valid, wider bounds.
 
     Returns:
         :class:`ValueBounds`.
@@ -230,6 +231,7 @@ def coupled_value_iteration(
     sides = []
     for maximize in (True, False):
         V = np.zeros(S) if start is None else np.array(start[1] if maximize else start[0], dtype=float)
+        V[terminal] = 0.0  # an absorbing state is worth 0 whatever the start says (outer_bounds relies on it)
         for sweep in range(1, max_iter + 1):
             outcome_value = (reward_values[None, :] + gamma * V[:, None]).ravel()  # y = s' * R + j
             Q = extreme_expectation(outcome_value, outcomes, maximize=maximize)
@@ -240,9 +242,10 @@ def coupled_value_iteration(
             Q[terminal] = 0.0
             V_new = Q.max(axis=1)
             change = float(np.abs(V_new - V).max())
-            V = V_new
+            V_last, V = V, V_new
             if change <= stop:
                 break
-        sides.append((Q, sweep))
+        # Q is the backup of V_last: move it outward so that it bounds the fixed point, not only nears it.
+        sides.append((outer_bounds(Q, V_last, gamma, maximize=maximize, live=~terminal), sweep))
     (Q_hi, n_hi), (Q_lo, n_lo) = sides
     return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=max(n_hi, n_lo))

@@ -32,7 +32,8 @@ Methods:
 
 Each method ends with the reference's own sweep and stopping test on freshly sorted
 vertices (a polish that usually takes one sweep), so every answer carries the
-reference's guarantee: its sup distance to the fixed point is below ``tol``.
+reference's guarantee: its sup distance to the fixed point is below ``tol``, and after
+:func:`causalnav.bounds.value.outer_bounds` it lies on the outer side of it.
 """
 
 from __future__ import annotations
@@ -416,7 +417,8 @@ def polish(r: np.ndarray, k: FlatKernel, gamma: float, V: np.ndarray, *, maximiz
     """The reference's sweeps and stopping test from ``V`` (fresh vertices every sweep), then its final backup.
 
     Returns:
-        ``(Q, sweeps)``: ``Q`` shape (S, A), the backup of the last sweep's values.
+        ``(Q, sweeps, V)``: ``Q`` shape (S, A), the backup of the last sweep's values ``V``, shape (S,)
+        (:func:`causalnav.bounds.value.outer_bounds` needs both).
     """
     op = op or VertexMatrix(k, maximize=maximize)
     for it in range(1, max_iter + 1):
@@ -427,4 +429,4 @@ def polish(r: np.ndarray, k: FlatKernel, gamma: float, V: np.ndarray, *, maximiz
         if change < threshold:
             break
     op.refresh(V)
-    return op.q(V, r, gamma), it
+    return op.q(V, r, gamma), it, V

@@ -164,6 +164,43 @@ def extreme_expectation(values: np.ndarray, kernel: SuccessorIntervals, *, maxim
     return (kernel.lo * v).sum(-1) + (extra * v_sorted).sum(-1)
 
 
+def outer_bounds(Q: np.ndarray, V: np.ndarray, gamma: float, *, maximize: bool, live: np.ndarray | None = None) -> np.ndarray:
+    """One side's last backup, moved outward so that it bounds the fixed point instead of only approximating it.
+
+    ``Q = B(V)`` is the backup of the last iterate ``V`` under a monotone operator ``T = max_a B``
+    with ``T(V + c) = T V + gamma c``. Upper side: with ``rho = max_s (T V - V)(s)``, positive part,
+    ``V + rho / (1 - gamma)`` is a supersolution (``T`` of it lies below it), so the fixed point
+    lies below ``T`` of it, ``T V + gamma rho / (1 - gamma)``, and every ``Q`` of the fixed point
+    below ``Q + gamma rho / (1 - gamma)``. The lower side is the mirror image. Stopped at
+    ``tol`` the shift is at most ``tol``; stopped early (``max_iter``) it may be large, but the
+    result is still a bound. A residual within rounding of the values' scale is taken as 0,
+    so a converged solve keeps its numbers to the bit.
+
+    Args:
+        Q: shape (S, A), the backup of ``V``.
+        V: shape (S,), the iterate the backup was taken at.
+        gamma: discount in (0, 1).
+        maximize: the upper side (``Q_hi``); else the lower one.
+        live: shape (S,) bool, the states whose values move (absorbing states, held at 0 by the
+            operator, are not shifted); None: every state.
+
+    Returns:
+        shape (S, A), ``Q`` shifted outward on the live states.
+    """
+    live = np.ones(V.shape[0], dtype=bool) if live is None else np.asarray(live, dtype=bool)
+    if not live.any():
+        return Q
+    gap = (Q.max(axis=1) - V)[live] * (1.0 if maximize else -1.0)
+    scale = max(1.0, float(np.abs(V).max(initial=0.0)), float(np.abs(Q).max(initial=0.0)))
+    rho = float(gap.max())
+    if rho <= 64 * np.finfo(float).eps * scale:
+        return Q
+    shift = gamma * rho / (1.0 - gamma)
+    out = Q.copy()
+    out[live] += shift if maximize else -shift
+    return out
+
+
 IVIMethod = Literal["auto", "policy_iteration", "value_iteration", "cached_vertex", "gauss_seidel"]
 
 
@@ -182,15 +219,19 @@ def interval_value_iteration(
     """Bounds ``[V_lo, V_hi]`` on ``V*`` and ``[Q_lo, Q_hi]`` on ``Q*`` over the interval MDP.
 
     Every method computes the same fixed point to within ``tol``; they differ in speed
-    (see :mod:`causalnav.bounds.solvers` and ``benchmarks/bench_bounds.py``).
+    (see :mod:`causalnav.bounds.solvers` and ``benchmarks/bench_bounds.py``). The result is
+    on the outer side of the fixed point (:func:`outer_bounds`): ``V_hi`` at or above the
+    exact upper bound, ``V_lo`` at or below the exact lower bound, so a loose ``tol`` or a
+    ``max_iter`` cap gives wider bounds, never invalid ones.
 
     Args:
         r_lo, r_hi: shape (S, A), reward intervals.
         p_lo, p_hi: transition intervals: dense (S, A, S), scipy.sparse (S * A, S), or
             both the same :class:`SuccessorIntervals` (pass it twice).
         gamma: discount in (0, 1).
-        tol: sup-norm accuracy of the returned values.
-        max_iter: cap on sweeps (or on policy-iteration steps).
+        tol: sup-norm accuracy of the returned values (each side is at most ``tol`` outside the
+            exact bound, up to rounding).
+        max_iter: cap on sweeps (or on policy-iteration steps); reaching it gives valid, wider bounds.
         method: ``"policy_iteration"`` (cached-vertex sweeps, then sparse linear solves),
             ``"value_iteration"`` (the plain sweeps, the reference), ``"cached_vertex"``
             (sweeps that re-sort the successors only now and then), ``"gauss_seidel"``
@@ -241,8 +282,8 @@ def interval_value_iteration(
             res = solvers.cached_vertex_sweeps(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
         else:
             res = solvers.gauss_seidel(r, flat, gamma, maximize=maximize, stop=threshold, max_iter=max_iter)
-        Q, sweeps = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter, op=res.op)
-        sides.append((Q, res.solves + res.sweeps + sweeps))
+        Q, sweeps, V = solvers.polish(r, flat, gamma, res.V, maximize=maximize, threshold=threshold, max_iter=max_iter, op=res.op)
+        sides.append((outer_bounds(Q, V, gamma, maximize=maximize), res.solves + res.sweeps + sweeps))
     (Q_hi, n_hi), (Q_lo, n_lo) = sides
     return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=max(n_hi, n_lo))
 
@@ -251,7 +292,8 @@ def reference_value_iteration(
     r_lo: np.ndarray, r_hi: np.ndarray, kernel: SuccessorIntervals, gamma: float, *, tol: float = 1e-10, max_iter: int = 100_000
 ) -> ValueBounds:
     """Plain interval value iteration on checked inputs: both sides swept together until the change is below
-    ``tol (1 - gamma) / gamma`` (the reference every faster method is tested against)."""
+    ``tol (1 - gamma) / gamma`` (the reference every faster method is tested against), then moved outward by
+    :func:`outer_bounds`."""
     S = r_lo.shape[0]
     V_lo = np.zeros(S)
     V_hi = np.zeros(S)
@@ -265,6 +307,6 @@ def reference_value_iteration(
         V_hi, V_lo = new_hi, new_lo
         if change < threshold:
             break
-    Q_hi = r_hi + gamma * extreme_expectation(V_hi, kernel, maximize=True)
-    Q_lo = r_lo + gamma * extreme_expectation(V_lo, kernel, maximize=False)
+    Q_hi = outer_bounds(r_hi + gamma * extreme_expectation(V_hi, kernel, maximize=True), V_hi, gamma, maximize=True)
+    Q_lo = outer_bounds(r_lo + gamma * extreme_expectation(V_lo, kernel, maximize=False), V_lo, gamma, maximize=False)
     return ValueBounds(V_lo=Q_lo.max(1), V_hi=Q_hi.max(1), Q_lo=Q_lo, Q_hi=Q_hi, iterations=it)
