@@ -4,12 +4,17 @@ the iteration is stopped, and the naive model's goals on successor lists."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
+from scipy.optimize import linprog
 
-from causalnav.bounds import interval_value_iteration, model_intervals, naive_model
+from causalnav.bounds import interval_value_iteration, model_intervals, naive_model, reward_bounds, transition_bounds
+from causalnav.bounds.causal import resolve_support
 from causalnav.bounds.coupled import coupled_value_iteration, outcome_box, outcome_support
+from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.tabular.observational import empirical_joints, exact_joints
 
 METHODS = ("value_iteration", "policy_iteration", "cached_vertex", "gauss_seidel")
@@ -98,3 +103,176 @@ def test_the_naive_model_on_successor_lists_makes_the_goals_absorbing_as_the_den
     np.testing.assert_allclose(listed[1], dense[1], atol=1e-12)
     np.testing.assert_array_equal(dense[1][2], [0.0, 0.0])
     np.testing.assert_array_equal(dense[0][2, :, 2], [1.0, 1.0])
+
+
+# --- exactness: an LP over latent response types, written here from first principles -------------
+
+
+def _type_lp(joint: np.ndarray, mask: np.ndarray, f: float, objective) -> tuple[float, float] | None:
+    """``(min, max)`` of ``E[objective(T)]`` over every latent-type model that reproduces ``joint`` exactly.
+
+    The context is WLOG the type ``t = (y_1, ..., y_A)``, ``y_b`` in the support of ``b`` (the outcome under
+    ``do(b)``); the variables are ``q(b, t) = P(A = b, T = t)``, dense. Data: ``sum_{t: t_b = y} q(b, t) = P(b, y)``
+    and ``sum q = 1``; floor: ``q(b, t) >= f sum_c q(c, t)``. None if no model fits (the floor is contradicted).
+    """
+    A = joint.shape[0]
+    types = list(itertools.product(*[np.flatnonzero(mask[b]) for b in range(A)]))
+    T = len(types)
+    rows_eq, rhs_eq = [], []
+    for b in range(A):
+        for y in np.flatnonzero(mask[b]):
+            row = np.zeros(A * T)
+            row[b * T:(b + 1) * T] = [t[b] == y for t in types]
+            rows_eq.append(row)
+            rhs_eq.append(joint[b, y])
+    rows_eq.append(np.ones(A * T))
+    rhs_eq.append(1.0)
+    rows_ub = []
+    for b in range(A):
+        for i in range(T):
+            row = np.zeros(A * T)
+            row[i::T] = f
+            row[b * T + i] -= 1.0
+            rows_ub.append(row)
+    c = np.tile([objective(t) for t in types], A)  # E[g(T)] = sum_t g(t) sum_b q(b, t)
+    out = []
+    for sign in (1.0, -1.0):
+        res = linprog(sign * c, A_ub=np.array(rows_ub), b_ub=np.zeros(len(rows_ub)), A_eq=np.array(rows_eq), b_eq=rhs_eq,
+                      bounds=(0, None), method="highs")
+        if res.status == 2:
+            return None
+        assert res.status == 0, res.message
+        out.append(sign * res.fun)
+    return out[0], out[1]
+
+
+def _random_joint(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """An arbitrary joint (A, Y) with zero cells (some actions possibly never taken) and a reward alphabet (Y,)."""
+    A, Y = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+    while True:
+        joint = rng.dirichlet(np.full(A * Y, 0.7)).reshape(A, Y) * (rng.random((A, Y)) > 0.3)
+        if joint.sum() > 0:
+            return joint / joint.sum(), np.sort(rng.choice(np.arange(-5, 6), Y, replace=False)).astype(float)
+
+
+def _floors(joint: np.ndarray) -> list[float]:
+    """0, a floor inside the data's, the data's largest (p_min), and one just past it."""
+    p_min, A = float(joint.sum(1).min()), joint.shape[0]
+    return [f for f in (0.0, 0.5 * p_min, p_min, p_min + 0.02) if f <= 1.0 / A]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_bounds_are_the_type_lp_on_arbitrary_joints_and_refuse_exactly_the_floors_no_model_fits(seed):
+    """reward_bounds and transition_bounds (f = 0, under a floor, global and observed supports) equal the LP here
+    to 1e-7 on joints with empty cells and unplayed actions; an InfeasibleFloorError exactly when the LP is infeasible."""
+    rng = np.random.default_rng([seed, 77])
+    checked = refused = 0
+    for _ in range(15):
+        joint, values = _random_joint(rng)
+        A, Y = joint.shape
+        for f in _floors(joint):
+            for support in (None, "observed"):
+                mask = resolve_support(joint, support)
+                try:
+                    lo, hi = reward_bounds(joint, values, support=support, behaviour_floor=f)
+                    plo, phi = transition_bounds(joint, support=support, behaviour_floor=f)
+                except InfeasibleFloorError:
+                    assert _type_lp(joint, mask, f, lambda t: 0.0) is None, (joint, f)
+                    refused += 1
+                    continue
+                for a in range(A):
+                    assert _type_lp(joint, mask, f, lambda t: values[t[a]]) == pytest.approx((lo[a], hi[a]), abs=1e-7)
+                    for k in range(Y):
+                        want = _type_lp(joint, mask, f, lambda t: float(t[a] == k))
+                        assert want == pytest.approx((plo[a, k], phi[a, k]), abs=1e-7), (joint, f, support, a, k)
+                checked += 1
+    assert checked >= 60 and refused >= 5
+
+
+# --- sharpness: an explicit confounded model attains each bound -----------------------------------
+
+
+def _extreme_law(lo: np.ndarray, hi: np.ndarray, g: np.ndarray, *, maximize: bool) -> np.ndarray:
+    """The law ``mu`` with ``lo <= mu <= hi``, ``sum mu = 1`` that maximises (minimises) ``mu . g``: fill from ``lo``."""
+    mu, slack = lo.copy(), 1.0 - lo.sum()
+    for y in np.argsort(-g if maximize else g, kind="stable"):
+        add = min(hi[y] - lo[y], max(slack, 0.0))
+        mu[y] += add
+        slack -= add
+    return mu
+
+
+def _witness(joint: np.ndarray, mask: np.ndarray, f: float, laws: list[np.ndarray]):
+    """A demonstrator model with context = type that obeys the floor, reproduces ``joint`` and has ``P(Y_b = .) = laws[b]``.
+
+    The type ``t = (y_1, ..., y_A)`` has law ``w``; the demonstrator plays ``b`` with probability ``pi(b | t) >= f``.
+    Built as a mixture: with weight ``f`` per action a type drawn from the laws' product, plus, for each ``b``, a
+    product measure of mass ``p_b - f`` whose ``b``-th coordinate carries what ``b``'s records show beyond that
+    (``P(b, .) - f mu_b``) and whose other coordinates ``c`` carry the rest of ``mu_c`` (``c mu_c - P(c, .)``, c the ceiling).
+
+    Returns:
+        ``(w, pi)``: shape (Y,) * A, and shape (A,) + (Y,) * A.
+    """
+    A, Y = joint.shape
+    p = joint.sum(1)
+    ceil = 1.0 - (A - 1) * f
+    q = np.zeros((A,) + (Y,) * A)
+    for b in range(A):
+        if p[b] - f <= 1e-15:
+            continue
+        factors = []
+        for c in range(A):
+            part = joint[c] - f * laws[c] if c == b else ceil * laws[c] - joint[c]
+            factors.append(np.clip(part, 0.0, None) / max(part.sum(), 1e-300))
+        prod = factors[0]
+        for fac in factors[1:]:
+            prod = np.multiply.outer(prod, fac)
+        q[b] = (p[b] - f) * prod
+    w = q.sum(0) / (1.0 - A * f)
+    q += f * w[None]
+    pi = np.divide(q, w[None], out=np.full_like(q, 1.0 / A), where=w[None] > 0)
+    return w, pi
+
+
+def _coordinate(x: np.ndarray, b: int) -> np.ndarray:
+    """Sum of an array over the type (Y,) * A, by the b-th coordinate: shape (Y,)."""
+    return x.sum(axis=tuple(i for i in range(x.ndim) if i != b))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_every_reward_and_transition_bound_is_attained_by_a_confounded_model_that_fits_the_data(seed):
+    """Sharpness by construction: for each bound, a model (context = type) that obeys the floor, reproduces the
+    observed joint, keeps every outcome under do(b) in the support, and whose E[r | do(a)] (P(s' = k | do(a))) is the bound."""
+    rng = np.random.default_rng([seed, 78])
+    built = 0
+    for _ in range(12):
+        joint, values = _random_joint(rng)
+        A, Y = joint.shape
+        for f in _floors(joint)[:3]:
+            if A * f >= 1.0 - 1e-12:
+                continue  # f = 1 / A: the uniform demonstrator; everything is point-identified (tests/test_bounds_floor.py)
+            for support in (None, "observed"):
+                mask = resolve_support(joint, support)
+                lo, hi = reward_bounds(joint, values, support=support, behaviour_floor=f)
+                plo, phi = transition_bounds(joint, support=support, behaviour_floor=f)
+                ceil = 1.0 - (A - 1) * f
+                box_lo = np.where(mask, joint / ceil, 0.0)
+                box_hi = np.where(mask, np.minimum(joint / f, 1.0) if f > 0 else 1.0, 0.0)
+                # Any member law for the other actions: the conditional P(. | b) (or uniform on the support if b is unplayed).
+                base = [joint[b] / joint[b].sum() if joint[b].sum() > 0 else mask[b] / mask[b].sum() for b in range(A)]
+                targets = [(a, values, True, hi[a]) for a in range(A)] + [(a, values, False, lo[a]) for a in range(A)]
+                targets += [(a, np.eye(Y)[k], m, (phi if m else plo)[a, k]) for a in range(A) for k in range(Y) for m in (True, False)
+                            if mask[a, k]]
+                for a, g, maximize, bound in targets:
+                    laws = list(base)
+                    laws[a] = _extreme_law(box_lo[a], box_hi[a], np.where(mask[a], g, 0.0), maximize=maximize)
+                    w, pi = _witness(joint, mask, f, laws)
+                    assert w.min() >= -1e-12 and w.sum() == pytest.approx(1.0, abs=1e-9)
+                    assert pi[:, w > 1e-12].min() >= f - 1e-9  # the floor, under every context that occurs
+                    for b in range(A):
+                        np.testing.assert_allclose(_coordinate(w * pi[b], b), joint[b], atol=1e-9)  # the observed joint
+                        assert _coordinate(w, b)[~mask[b]].sum() <= 1e-12  # do(b) stays in the support
+                    do_a = _coordinate(w, a)
+                    assert do_a @ g == pytest.approx(bound, abs=1e-9), (joint, f, support, a, g, maximize)
+                    built += 1
+    assert built >= 300
