@@ -276,3 +276,26 @@ def test_every_reward_and_transition_bound_is_attained_by_a_confounded_model_tha
                     assert do_a @ g == pytest.approx(bound, abs=1e-9), (joint, f, support, a, g, maximize)
                     built += 1
     assert built >= 300
+
+
+# --- edges ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [-1, 2.5, np.nan, np.array([10, -3])])
+def test_a_record_count_that_is_not_a_count_is_refused_with_what_to_pass(n):
+    """A negative count used to give the vacuous bounds silently (as if no record), a fractional one bounds at a
+    count no data have; both are refused, by the one-state and the batched functions alike."""
+    from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+
+    joint = np.array([[0.5, 0.0], [0.25, 0.25]])
+    values = np.array([0.0, 1.0])
+    message = r"sample count n must be a whole number of records, at least 0, got .*pass the number of records behind the joint"
+    if np.ndim(n) == 0:
+        with pytest.raises(ValueError, match=message):
+            reward_bounds(joint, values, n=n, delta=0.1)
+        with pytest.raises(ValueError, match=message):
+            transition_bounds(joint, n=n, delta=0.1, behaviour_floor=0.1)
+    with pytest.raises(ValueError, match=message):
+        reward_bounds_all(np.stack([joint, joint]), values, n=n, delta=0.1)
+    with pytest.raises(ValueError, match=message):
+        transition_bounds_all(np.stack([joint, joint]), n=n, delta=0.1)

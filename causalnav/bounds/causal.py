@@ -104,9 +104,23 @@ def check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> Non
 
 
 def check_finite_sample(n, delta: float) -> None:
-    """The arguments of finite-sample bounds: a sample count must come with ``delta``, and ``delta`` lies in (0, 1)."""
+    """The arguments of finite-sample bounds: a sample count must come with ``delta``, and ``delta`` lies in (0, 1).
+
+    Args:
+        n: records behind the joint, a number or shape (S,) (one per state): whole and non-negative.
+        delta: the failure probability.
+
+    Raises:
+        ValueError: ``n`` missing, negative or fractional (the bounds would silently be vacuous, or
+            taken at a count no data have), or ``delta`` outside (0, 1).
+    """
     if n is None:
         raise ValueError("finite-sample bounds need the sample count n together with delta")
+    counts = np.asarray(n, dtype=float)
+    bad = ~np.isfinite(counts) | (counts < 0) | (counts != np.round(counts))
+    if bad.any():
+        raise ValueError(f"the sample count n must be a whole number of records, at least 0, got {counts[bad].ravel()[0]:g}; "
+                         "pass the number of records behind the joint (ObservationalData.counts)")
     if not 0.0 < delta < 1.0:
         raise ValueError(f"delta must lie in (0, 1), got {delta}")
 
