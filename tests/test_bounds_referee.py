@@ -299,3 +299,56 @@ def test_a_record_count_that_is_not_a_count_is_refused_with_what_to_pass(n):
         reward_bounds_all(np.stack([joint, joint]), values, n=n, delta=0.1)
     with pytest.raises(ValueError, match=message):
         transition_bounds_all(np.stack([joint, joint]), n=n, delta=0.1)
+
+
+def test_bounds_widen_as_delta_shrinks_down_to_the_supports_range_and_stay_valid_at_the_ends():
+    """Nested in delta (a smaller delta never gives a narrower bound), with and without a floor, from delta = 1 - 1e-12
+    down to 1e-40, where they nearly reach the support's range (rewards) and [0, 1] (transitions). Below about 1e-100
+    scipy's beta quantile gives up on some counts (a warning; its answer is then off by ~1e-21), so the test stops here."""
+    rng = np.random.default_rng(5)
+    n = 40
+    counts = rng.multinomial(n, np.full(6, 1 / 6)).reshape(3, 2)
+    joint = counts / n
+    values = np.array([-1.0, 4.0])
+    f = min(0.1, float(joint.sum(1).min()))
+    deltas = [1 - 1e-12, 0.5, 0.1, 1e-3, 1e-12, 1e-40]
+    for floor in (0.0, f):
+        prev = None
+        for d in deltas:
+            lo, hi = reward_bounds(joint, values, n=n, delta=d, behaviour_floor=floor)
+            plo, phi = transition_bounds(joint, n=n, delta=d, behaviour_floor=floor)
+            now = (lo, hi, plo, phi)
+            assert all(np.isfinite(x).all() for x in now)
+            assert np.all(-1.0 <= lo) and np.all(lo <= hi) and np.all(hi <= 4.0)
+            assert np.all(0.0 <= plo) and np.all(plo <= phi) and np.all(phi <= 1.0)
+            if prev is not None:
+                assert np.all(lo <= prev[0] + 1e-12) and np.all(hi >= prev[1] - 1e-12), (floor, d)
+                assert np.all(plo <= prev[2] + 1e-12) and np.all(phi >= prev[3] - 1e-12), (floor, d)
+            prev = now
+        if floor == 0.0:
+            np.testing.assert_allclose(prev[0], -1.0)
+            np.testing.assert_allclose(prev[1], 4.0)
+            assert np.all(prev[2] < 0.01) and np.all(prev[3] > 0.99)
+
+
+def test_one_reward_value_one_action_and_one_record_are_point_or_vacuous_as_they_should_be():
+    """One reward value: E[r | do(a)] is that value whatever the data, floor or delta. One action at f = 1: nothing
+    is confounded, the bounds are the conditional. One record: finite-sample bounds near the support's range."""
+    joint = np.array([[0.3], [0.7]])
+    for kw in ({}, {"behaviour_floor": 0.3}, {"n": 10, "delta": 0.1}, {"n": 10, "delta": 0.1, "behaviour_floor": 0.3}):
+        lo, hi = reward_bounds(joint, np.array([2.5]), **kw)
+        np.testing.assert_array_equal(lo, [2.5, 2.5])
+        np.testing.assert_array_equal(hi, [2.5, 2.5])
+        plo, phi = transition_bounds(joint, **kw)
+        np.testing.assert_array_equal(plo, np.ones((2, 1)))
+        np.testing.assert_array_equal(phi, np.ones((2, 1)))
+    one = np.array([[0.2, 0.8]])
+    for f in (0.0, 1.0):
+        lo, hi = reward_bounds(one, np.array([0.0, 1.0]), behaviour_floor=f)
+        assert lo[0] == pytest.approx(0.8) and hi[0] == pytest.approx(0.8)
+        plo, phi = transition_bounds(one, behaviour_floor=f)
+        np.testing.assert_allclose(plo, one)
+        np.testing.assert_allclose(phi, one)
+    lo, hi = reward_bounds(np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([0.0, 1.0]), n=1, delta=0.05)
+    np.testing.assert_allclose(lo, [0.0, 0.0])
+    np.testing.assert_allclose(hi, [1.0, 1.0])
