@@ -149,13 +149,17 @@ def model_intervals(
         :class:`~causalnav.bounds.value.SuccessorIntervals` on successor lists.
 
     Raises:
-        ValueError: an unknown method, the LP with ``delta`` or with a support mask, or
-            masks of the wrong shape.
+        ValueError: an unknown method, ``delta`` outside (0, 1), the LP with ``delta`` or with a
+            support mask, or masks of the wrong shape.
         causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the
             floor; the message names the state index and the action.
     """
     if method not in ("closed_form", "lp"):
         raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
+    if delta is not None and not 0.0 < delta < 1.0:
+        # Checked here, not only per state: each state gets delta / (2 S), which lies in (0, 1) for a delta of
+        # up to 2 S, and the guarantee "all bounds with probability 1 - delta" would then say nothing.
+        raise ValueError(f"delta must lie in (0, 1) (all bounds hold together with probability at least 1 - delta), got {delta}")
     S, A, _ = data.reward_joint.shape
     if not isinstance(data.transition_joint, np.ndarray):
         # A sparse (large-arena) joint: intervals on successor lists, one object for p_lo and p_hi
