@@ -397,3 +397,19 @@ def test_model_intervals_refuses_a_delta_outside_zero_one_for_dense_and_listed_j
         data = empirical_joints(s, a, s2, r, n_states=3, n_actions=2, reward_values=np.array([0.0, 1.0]), sparse=sparse)
         with pytest.raises(ValueError, match=rf"^delta must lie in \(0, 1\) .*got {delta}$"):
             model_intervals(data, delta=delta)
+
+
+def test_a_support_mask_the_data_contradict_or_that_allows_nothing_says_what_to_do():
+    from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+
+    joint = np.array([[0.5, 0.0], [0.0, 0.5]])
+    excludes = r"outcome 1 has observed mass 0.5 under action index 1 but the support excludes it; .*allow it in the mask \(or use support='observed'\)"
+    with pytest.raises(ValueError, match=excludes):
+        transition_bounds(joint, support=np.array([True, False]))
+    with pytest.raises(ValueError, match=excludes):
+        reward_bounds_all(joint[None], np.array([0.0, 1.0]), support=np.array([True, False]))
+    nothing = r"allows no outcome .*every action needs at least one allowed outcome"
+    with pytest.raises(ValueError, match=nothing):
+        reward_bounds(joint, np.array([0.0, 1.0]), support=np.array([[True, False], [False, False]]))
+    with pytest.raises(ValueError, match=nothing):
+        transition_bounds_all(joint[None], support=np.array([[True, False], [False, False]]))

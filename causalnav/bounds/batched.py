@@ -73,7 +73,7 @@ def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> n
     empty = ~_fold(np.logical_or, mask)
     if empty.any():
         s, a = np.argwhere(empty)[0]
-        raise ValueError(f"support mask allows no outcome at state {s} for action index {a}")
+        raise ValueError(f"support mask allows no outcome at state {s} for action index {a}: every action needs at least one allowed outcome")
     return mask
 
 
@@ -81,7 +81,8 @@ def _check_outside(joint: np.ndarray, mask: np.ndarray, name: str) -> None:
     outside = (joint > 1e-9) & ~mask
     if outside.any():
         s, a, y = np.argwhere(outside)[0]
-        raise ValueError(f"{name} at state {s}: outcome {y} has observed mass {joint[s, a, y]:.3g} under action index {a} but the support excludes it")
+        raise ValueError(f"{name} at state {s}: outcome {y} has observed mass {joint[s, a, y]:.3g} under action index {a} but the support excludes it; "
+                         "an outcome the data show is possible under do(a), so allow it in the mask (or use support='observed')")
 
 
 def _per_state(n, S: int) -> np.ndarray | None:

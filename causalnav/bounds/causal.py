@@ -74,7 +74,7 @@ def resolve_support(joint: np.ndarray, support: Support) -> np.ndarray:
     if mask.shape != (A, Y):
         raise ValueError(f"support mask must have shape ({Y},) or ({A}, {Y}), got {mask.shape}")
     if not mask.any(axis=1).all():
-        raise ValueError(f"support mask allows no outcome for action(s) {np.flatnonzero(~mask.any(axis=1)).tolist()}")
+        raise ValueError(f"support mask allows no outcome for action(s) {np.flatnonzero(~mask.any(axis=1)).tolist()}: every action needs at least one allowed outcome")
     return mask
 
 
@@ -100,7 +100,8 @@ def check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> Non
     outside = (joint > 1e-9) & ~mask
     if outside.any():
         a, y = np.argwhere(outside)[0]
-        raise ValueError(f"{name}: outcome {y} has observed mass {joint[a, y]:.3g} under action index {a} but the support excludes it")
+        raise ValueError(f"{name}: outcome {y} has observed mass {joint[a, y]:.3g} under action index {a} but the support excludes it; "
+                         "an outcome the data show is possible under do(a), so allow it in the mask (or use support='observed')")
 
 
 def check_finite_sample(n, delta: float) -> None:
