@@ -413,3 +413,39 @@ def test_a_support_mask_the_data_contradict_or_that_allows_nothing_says_what_to_
         reward_bounds(joint, np.array([0.0, 1.0]), support=np.array([[True, False], [False, False]]))
     with pytest.raises(ValueError, match=nothing):
         transition_bounds_all(joint[None], support=np.array([[True, False], [False, False]]))
+
+
+@pytest.mark.parametrize("f", [0.0, 0.05])
+def test_the_coupled_backup_is_the_type_lp_over_joint_outcomes(f):
+    """couple_outcomes: at each state, the coupled backup ``max / min E[r + gamma V(s') | do(a)]`` over the box of
+    :func:`outcome_box` equals the response-type LP here with the outcome Y = (s', r) over the pairs (s', r) seen
+    together, for random V; and it is never looser than the separate bounds' backup."""
+    from causalnav.bounds.value import as_successor_intervals, extreme_expectation
+
+    rng = np.random.default_rng(31)
+    checked = 0
+    for _ in range(6):
+        model = random_contextual_mdp(rng, S=3, A=2, U=2, R=2, max_succ=2)
+        data = exact_joints(model, random_confounding_policy(rng, 2, 3, 2, floor=0.05), outcomes=True)
+        S, A, R = data.reward_joint.shape
+        terminal = np.zeros(S, dtype=bool)
+        iv = model_intervals(data, behaviour_floor=f)
+        mask = outcome_support(data.outcome_joint, iv.p_hi > 0, support="observed")
+        m_lo, m_hi = outcome_box(data.outcome_joint, mask, behaviour_floor=f, terminal=terminal)
+        outcomes = as_successor_intervals(m_lo, m_hi)
+        kernel = as_successor_intervals(iv.p_lo, iv.p_hi)
+        V = rng.normal(size=S) * 5
+        value = (data.reward_values[None, :] + 0.9 * V[:, None]).ravel()  # y = s' * R + j
+        hi = extreme_expectation(value, outcomes, maximize=True)
+        lo = extreme_expectation(value, outcomes, maximize=False)
+        apart_hi = iv.r_hi + 0.9 * extreme_expectation(V, kernel, maximize=True)
+        apart_lo = iv.r_lo + 0.9 * extreme_expectation(V, kernel, maximize=False)
+        for s in range(S):
+            joint = data.outcome_joint[s].reshape(A, S * R)
+            for a in range(A):
+                # Exact data from a demonstrator that plays everything: the support under do(a) is what was seen at (s, a).
+                want = _type_lp(joint, joint > 1e-12, f, lambda t: value[t[a]])
+                assert want == pytest.approx((lo[s, a], hi[s, a]), abs=1e-7)
+                checked += 1
+        assert np.all(hi <= apart_hi + 1e-9) and np.all(lo >= apart_lo - 1e-9)
+    assert checked == 36
