@@ -449,3 +449,24 @@ def test_the_coupled_backup_is_the_type_lp_over_joint_outcomes(f):
                 checked += 1
         assert np.all(hi <= apart_hi + 1e-9) and np.all(lo >= apart_lo - 1e-9)
     assert checked == 36
+
+
+def test_interval_value_iteration_refuses_intervals_that_are_not_rewards_or_probabilities():
+    """A NaN or infinite reward end used to come out as NaN values, and transition ends outside [0, 1] were taken
+    as they were; each is now named with its state and action."""
+    r = np.zeros((2, 1))
+    p = np.zeros((2, 1, 2))
+    p[:, 0, 1] = 1.0
+    for bad in (np.nan, np.inf):
+        r_bad = r.copy()
+        r_bad[1, 0] = bad
+        with pytest.raises(ValueError, match=r"reward interval at state 1, action index 0 is not finite.*alphabet's range"):
+            interval_value_iteration(r, r_bad, p, p, 0.9)
+    lo = p.copy()
+    lo[0, 0, 0], lo[0, 0, 1] = -0.5, 1.0
+    hi = p.copy()
+    hi[0, 0, 0] = 0.5
+    with pytest.raises(ValueError, match=r"state 0, action index 0 must be probabilities, 0 <= lo <= hi <= 1; successor 0 has \[-0.5, 0.5\]"):
+        interval_value_iteration(r, r, lo, hi, 0.9)
+    with pytest.raises(ValueError, match=r"state 0, action index 0 must be probabilities.*successor 1 has \[1, 3\]"):
+        interval_value_iteration(r, r, p, p * 3, 0.9)

@@ -130,7 +130,14 @@ def as_successor_intervals(p_lo, p_hi, n_actions: int | None = None) -> Successo
 
 
 def check_feasible(kernel: SuccessorIntervals, tol: float = 1e-9) -> None:
-    """Raise ``ValueError`` naming the first ``(s, a)`` whose interval simplex is empty."""
+    """Raise ``ValueError`` naming the first ``(s, a)`` whose intervals are not probabilities or whose interval simplex is empty."""
+    odd = ~np.isfinite(kernel.lo) | ~np.isfinite(kernel.hi) | (kernel.lo < -tol) | (kernel.hi > 1 + tol)
+    if odd.any():
+        s, a, k = np.argwhere(odd)[0]
+        raise ValueError(
+            f"transition intervals at state {s}, action index {a} must be probabilities, 0 <= lo <= hi <= 1; successor "
+            f"{kernel.succ[s, a, k]} has [{kernel.lo[s, a, k]:.6g}, {kernel.hi[s, a, k]:.6g}]"
+        )
     lo_sum = kernel.lo.sum(-1)
     hi_sum = kernel.hi.sum(-1)
     bad = (lo_sum > 1 + tol) | (hi_sum < 1 - tol) | (kernel.lo > kernel.hi + tol).any(-1)
@@ -247,12 +254,18 @@ def interval_value_iteration(
         :class:`ValueBounds`; ``iterations`` counts sweeps plus linear solves.
 
     Raises:
-        ValueError: shapes disagree, ``r_lo > r_hi``, an empty interval simplex, or an unknown method.
+        ValueError: shapes disagree, a reward end not finite, ``r_lo > r_hi``, transition ends outside
+            [0, 1], an empty interval simplex, or an unknown method.
     """
     r_lo = np.asarray(r_lo, dtype=float)
     r_hi = np.asarray(r_hi, dtype=float)
     if r_lo.shape != r_hi.shape or r_lo.ndim != 2:
         raise ValueError(f"r_lo and r_hi must both have shape (S, A), got {r_lo.shape} and {r_hi.shape}")
+    if not (np.isfinite(r_lo).all() and np.isfinite(r_hi).all()):
+        # A NaN or infinite reward end makes every value it reaches NaN (inf * 0 in the backup), silently.
+        s, a = np.argwhere(~np.isfinite(r_lo) | ~np.isfinite(r_hi))[0]
+        raise ValueError(f"reward interval at state {s}, action index {a} is not finite: [{r_lo[s, a]}, {r_hi[s, a]}]; "
+                         "bound an unknown reward by the reward alphabet's range instead")
     if (r_lo > r_hi + 1e-12).any():
         s, a = np.argwhere(r_lo > r_hi + 1e-12)[0]
         raise ValueError(f"reward interval at state {s}, action index {a} is empty: {r_lo[s, a]} > {r_hi[s, a]}")
