@@ -1,6 +1,6 @@
-"""A referee's checks of the bounds, each against code written here from first principles: an independent
-response-type LP, explicit confounded witnesses that attain the bounds, value bounds that stay valid however
-the iteration is stopped, and the naive model's goals on successor lists."""
+"""A referee's checks of the bounds against code written here from first principles: value bounds valid however the
+iteration stops, the naive model's goals on successor lists, an independent response-type LP (also over joint outcomes),
+explicit confounded models that attain the bounds, finite-sample coverage and nesting in delta, and refused inputs."""
 
 from __future__ import annotations
 
