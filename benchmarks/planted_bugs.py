@@ -57,10 +57,10 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "causalnav/tabular/env.py", "return s2, r, terminated, truncated, {}",
         "return s2, r, terminated, truncated, {'context': self._context}", ["tests/test_env_tabular.py"]),
     "PointArena-v0 returns the context from reset": (
-        "causalnav/sim/envs.py", "        self._draw_context()\n        self._begin()\n        return self._obs(), {}",
-        "        self._draw_context()\n        self._begin()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
+        "causalnav/sim/envs.py", "        self._start_context(fixed)\n        self._begin()\n        return self._obs(), {}",
+        "        self._start_context(fixed)\n        self._begin()\n        return self._obs(), {'context': self._u}", ["tests/test_sim_context.py"]),
     "MuJoCo envs never redraw the context under per_step": (
-        "causalnav/sim/envs.py", "        if self.task.per_step and not ended:", "        if False:", ["tests/test_sim_context.py"]),
+        "causalnav/sim/envs.py", "        if self.task.per_step and not ended and not self._fixed:", "        if False:", ["tests/test_sim_context.py"]),
     "environment seed depends on the method": (
         "causalnav/experiments/trials.py", "SeedSequence([self.seed, c, self.trial, *tail])",
         "SeedSequence([self.seed, c, METHODS.index(self.method), self.trial, *tail])", ["tests/test_trials.py"]),
@@ -74,8 +74,8 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "upper = V_hi + 2 * (sum_hi_others - v_floor * others) / target_weight", ["tests/test_bounds_levels.py", "tests/test_value_bounds.py"]),
     "a diagonal jump lifted y-first": (
         "causalnav/sim/discretise.py",
-        "        if a[0] != b[0]:\n            path.append((int(b[0]), int(a[1])))",
-        "        if a[1] != b[1] and a[0] != b[0]:\n            path.append((int(a[0]), int(b[1])))\n        elif a[0] != b[0]:\n            path.append((int(b[0]), int(a[1])))",
+        "            path.append(x_first if arena.is_free(x_first) or not arena.is_free((int(a[0]), int(b[1]))) else (int(a[0]), int(b[1])))",
+        "            path.append((int(a[0]), int(b[1])))",
         ["tests/test_sim_context.py", "tests/test_sim.py::test_lifting_rules"]),
     "naive model gives unseen pairs the largest reward": (
         "causalnav/bounds/naive.py", "r_hat[unseen_s, unseen_a] = data.reward_values.min()",
