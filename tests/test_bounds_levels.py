@@ -129,10 +129,13 @@ def _cycle_model(S: int, p: float) -> ContextualMDP:
                          absorbing=np.zeros(S, dtype=bool), timing="per_step")
 
 
-def test_coverage_needs_the_union_bound_over_states():
+@pytest.mark.parametrize("floor", [0.0, 1.0])
+def test_coverage_needs_the_union_bound_over_states(floor):
     """All bounds at all states hold together with probability >= 1 - delta, on a problem sharp enough that the
     union bound over states is needed: one action (the bounds are plain confidence intervals, with no confounding
-    slack to hide in), two outcomes per state, and twelve states."""
+    slack to hide in), two outcomes per state, and twelve states. With the floor f = 1 (the one action's share) the
+    bounds take the floor's path, whose rewards come from the Clopper-Pearson box instead of Hoeffding's interval
+    (measured: 0.925 at delta, 0.635 without the split)."""
     S, n, delta, trials = 12, 100, 0.1, 200
     model = _cycle_model(S, 0.4)
     P_bar, r_bar = model.marginal()
@@ -146,14 +149,14 @@ def test_coverage_needs_the_union_bound_over_states():
             r = (rng.random(s.size) < 0.5).astype(float)
             data = empirical_joints(s, np.zeros_like(s), s2, r, n_states=S, n_actions=1, reward_values=model.reward_values)
             # 'observed' is valid here: an outcome of probability >= 0.4 goes unseen in 100 draws with probability < 1e-22.
-            iv = model_intervals(data, support="observed", delta=level)
+            iv = model_intervals(data, support="observed", delta=level, behaviour_floor=floor)
             held += bool(np.all(iv.r_lo <= r_bar + 1e-12) and np.all(r_bar <= iv.r_hi + 1e-12)
                          and np.all(iv.p_lo <= P_bar + 1e-12) and np.all(P_bar <= iv.p_hi + 1e-12))
         return held / trials
 
-    assert coverage(delta) >= 1 - delta  # 0.97 when measured
+    assert coverage(delta) >= 1 - delta  # 0.97 when measured (f = 0)
     # The test has the power to see a missing union bound: each state at level delta (no split) covers
-    # far less often (0.69 when measured), so a pipeline that forgot the split would fail the line above.
+    # far less often (0.69 when measured, f = 0), so a pipeline that forgot the split would fail the line above.
     assert coverage(min(delta * 2 * S, 0.99)) < 1 - delta
 
 

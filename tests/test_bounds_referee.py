@@ -357,35 +357,6 @@ def test_one_reward_value_one_action_and_one_record_are_point_or_vacuous_as_they
 # --- finite samples: the floor's confidence box is split over the states too -----------------------
 
 
-def test_the_floor_bounds_cover_together_and_need_the_union_bound_over_states():
-    """Simultaneous coverage of every reward and transition bound at every state, through ``model_intervals`` with a
-    floor, on a problem without confounding slack to hide a missing split in: one action (f = 1, so the floor's
-    bounds are the Clopper-Pearson box itself), two outcomes per state, twelve states, 100 records each.
-    (tests/test_bounds_levels.py does this for f = 0, where rewards use Hoeffding instead of the box.)"""
-    S, n, trials, delta = 12, 100, 200, 0.1
-    P = np.zeros((S, 1, S))
-    P[np.arange(S), 0, np.arange(S)] = 0.6
-    P[np.arange(S), 0, (np.arange(S) + 1) % S] = 0.4
-    r_bar = np.full((S, 1), 0.5)
-
-    def coverage(level: float) -> float:
-        held = 0
-        for t in range(trials):
-            rng = np.random.default_rng([11, t])
-            s = np.repeat(np.arange(S), n)
-            s2 = np.where(rng.random(s.size) < 0.4, (s + 1) % S, s)
-            r = (rng.random(s.size) < 0.5).astype(float)
-            data = empirical_joints(s, np.zeros_like(s), s2, r, n_states=S, n_actions=1, reward_values=np.array([0.0, 1.0]))
-            # 'observed' is safe: an outcome of probability >= 0.4 goes unseen in 100 draws with probability < 1e-22.
-            iv = model_intervals(data, support="observed", delta=level, behaviour_floor=1.0)
-            held += bool(np.all(iv.r_lo <= r_bar + 1e-12) and np.all(r_bar <= iv.r_hi + 1e-12)
-                         and np.all(iv.p_lo <= P + 1e-12) and np.all(P <= iv.p_hi + 1e-12))
-        return held / trials
-
-    assert coverage(delta) >= 1 - delta  # 0.925 when measured
-    assert coverage(min(delta * 2 * S, 0.99)) < 1 - delta  # nearly every state at delta (no split): 0.635 when measured
-
-
 @pytest.mark.parametrize("delta", [0.0, -0.1, 1.0, 2.4])
 def test_model_intervals_refuses_a_delta_outside_zero_one_for_dense_and_listed_joints(delta):
     """A delta of 2.4 used to pass (each state's share, 2.4 / (2 S), is below 1) and gave bounds 'with probability
