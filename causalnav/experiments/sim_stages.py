@@ -149,7 +149,6 @@ class Demonstrations:
 def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name: str, show_progress: bool,
             log: Callable[[str], None]) -> Demonstrations:
     """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv``."""
-
     try:
         policy = demonstrator_policy(lifted.scenario, cfg.demonstrator)
     except ValueError as exc:
