@@ -291,3 +291,20 @@ def test_the_recordings_viridis_table_is_matplotlibs_lookup():
     want = (np.asarray(matplotlib.colormaps["viridis"](np.clip(x, 0.0, 1.0)))[..., :3] * 255).astype(np.uint8)
     assert np.array_equal(_viridis(x), want)
     assert np.array_equal(_viridis(x.reshape(-1, 1)), want.reshape(-1, 1, 3))
+
+
+def test_the_context_panel_names_the_wind_direction_and_no_distance_a_storm_does_not_keep():
+    """The 'about' panel's wind line: a named direction, or the vector itself for another one; no 'a cell'
+    (a storm carries a move down two cells, so no single distance is true)."""
+    import dataclasses
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.recording.context_panel import _sim_effects
+    from causalnav.sim.task import ArenaTask
+
+    cfg = load_run_config("mujoco-wind")
+    lines = [e for e in _sim_effects(ArenaTask.build(cfg.scenario, cfg.mujoco)) if e.startswith("wind")]
+    assert len(lines) == 2 and all("blows the robot down" in e and "a cell" not in e for e in lines)
+    slanted = dataclasses.replace(cfg.mujoco, wind=tuple(dataclasses.replace(w, direction=(0.6, -0.8)) for w in cfg.mujoco.wind))
+    lines = [e for e in _sim_effects(ArenaTask.build(cfg.scenario, slanted)) if e.startswith("wind")]
+    assert all(e.endswith("blows the robot along (0.6, -0.8)") for e in lines), lines

@@ -74,8 +74,10 @@ def _sim_effects(task) -> list[str]:
     out = [e for e in out if e.startswith("goal")]  # the simulator ignores the tabular slips
     for w in task.config.wind:
         sp = ", ".join(f"{n}: {p:g}" for n, p in zip(names, w.storm_probability))
-        way = {(0.0, -1.0): "down", (0.0, 1.0): "up", (1.0, 0.0): "right", (-1.0, 0.0): "left"}.get(tuple(map(float, w.direction)), str(tuple(w.direction)))
-        out.append(f"wind at {list(w.cell)}: storm probability ({sp}); a storm blows the robot {way} a cell")
+        d = tuple(map(float, w.direction))
+        way = {(0.0, -1.0): "down", (0.0, 1.0): "up", (1.0, 0.0): "right", (-1.0, 0.0): "left"}.get(d, f"along ({d[0]:g}, {d[1]:g})")
+        # Not "a cell": how far a storm carries the robot depends on the move (a move down is carried two cells).
+        out.append(f"wind at {list(w.cell)}: storm probability ({sp}); a storm overpowers the servo and blows the robot {way}")
     if task.config.light_diffuse:
         out.append("room light per context: " + ", ".join(f"{n}: {tuple(c)}" for n, c in zip(names, task.config.light_diffuse)))
     return out

@@ -171,7 +171,7 @@ def record_sim_run(
                     rec.send_columns("arena/robot", indexes=[rr.TimeColumn("sim_time", duration=times)],
                                      columns=rr.Points2D.columns(positions=_map_xy(arena, traj / cfg.cell_size),
                                                                  colors=np.tile(np.array(context_colour(u), dtype=np.uint8), (len(traj), 1)),
-                                                                 radii=np.full(len(traj), 0.2)))
+                                                                 radii=np.full(len(traj), cfg.robot_radius / cfg.cell_size)))
                     rec.set_time("sim_time", duration=float(times[0]))
                     rec.log("context/u", rr.Scalars(float(u)))
                     rec.log("context/log", rr.TextLog(f"demonstrator episode {ep}, macro-step {i}: {names[u]}; action "
