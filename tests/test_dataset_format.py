@@ -110,16 +110,19 @@ def test_a_bad_field_is_named_with_its_line(tmp_path, scenario, row, message):
         load_dataset(tmp_path / "e.csv", scenario.arena)
 
 
-def test_a_bad_episode_field_is_named(tmp_path, scenario):
-    (tmp_path / "e.csv").write_text("x,y,action,next_x,next_y,reward,episode\n0,0,1,0,1,-1,first\n")
-    with pytest.raises(DatasetError, match=r"line 2: field 'episode' is 'first', not a whole number"):
-        load_dataset(tmp_path / "e.csv", scenario.arena)
-
-
-def test_an_unknown_column_lists_the_allowed_ones(tmp_path, scenario):
-    (tmp_path / "u.csv").write_text("x,y,action,next_x,next_y,reward,wind\n0,0,1,0,1,-1,1\n")
-    with pytest.raises(DatasetError, match=r"columns are x, y, action, next_x, next_y, reward and optionally episode, t"):
-        load_dataset(tmp_path / "u.csv", scenario.arena)
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("x,y,action,next_x,next_y,reward,episode\n0,0,1,0,1,-1,first\n", r"line 2: field 'episode' is 'first', not a whole number"),
+        ("x,y,action,next_x,next_y,reward,wind\n0,0,1,0,1,-1,1\n", r"columns are x, y, action, next_x, next_y, reward and optionally episode, t"),
+        ("x;y;action;next_x;next_y;reward\n0;0;1;0;1;-1\n", r"the file's separator is not a comma"),
+    ],
+    ids=["bad episode field", "unknown column lists the allowed ones", "another separator"],
+)
+def test_a_bad_file_says_what_is_wrong(tmp_path, scenario, text, message):
+    (tmp_path / "bad.csv").write_text(text)
+    with pytest.raises(DatasetError, match=message):
+        load_dataset(tmp_path / "bad.csv", scenario.arena)
 
 
 def test_a_log_column_left_unread_and_headers_in_any_case_give_the_same_records(tmp_path, scenario, records):
@@ -142,12 +145,6 @@ def test_a_log_column_left_unread_and_headers_in_any_case_give_the_same_records(
     (tmp_path / "ctx.csv").write_text("x,y,action,next_x,next_y,reward,Context\n0,0,1,0,1,-1,1\n")
     with pytest.raises(DatasetError, match=r"unknown column 'context'.*no context column"):
         load_dataset(tmp_path / "ctx.csv", scenario.arena)
-
-
-def test_a_file_with_another_separator_is_named_as_such(tmp_path, scenario):
-    (tmp_path / "semi.csv").write_text("x;y;action;next_x;next_y;reward\n0;0;1;0;1;-1\n")
-    with pytest.raises(DatasetError, match=r"the file's separator is not a comma"):
-        load_dataset(tmp_path / "semi.csv", scenario.arena)
 
 
 FULL_HEADER = "x,y,action,next_x,next_y,reward,episode,t,terminated,truncated\n"
