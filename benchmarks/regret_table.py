@@ -48,13 +48,20 @@ def _fmt(x: Any, digits: int = 0) -> str:
 
 
 def method_rows(methods: dict[str, Any]) -> list[str]:
-    rows = ["| learner | greedy regret mean | median [q25, q75] | online regret mean | optimal from (median) | final optimal |",
+    rows = ["| learner | greedy regret mean | median [q25, q75] | online regret mean | optimal from (median) | final optimal [exact 95 % interval] |",
             "| --- | ---: | ---: | ---: | ---: | ---: |"]
     for name, m in methods.items():
         g, o, t = m["regret"]["greedy"], m["regret"]["online"], m["episodes_to_optimal_policy"]
         rows.append(f"| {name} | {_fmt(g['mean'])} | {_fmt(g['median'])} [{_fmt(g['q25'])}, {_fmt(g['q75'])}] | {_fmt(o['mean'])} "
-                    f"| {_fmt(t['median'])} | {100 * m['final_policy_optimal']:.0f}% |")
+                    f"| {_fmt(t['median'])} | {_share(m)} |")
     return rows
+
+
+def _share(m: dict[str, Any]) -> str:
+    """A method's share of trials ending optimal, with its exact 95 % interval where the summary has one."""
+    text = f"{100 * m['final_policy_optimal']:.0f}%"
+    ci = m.get("final_policy_optimal_ci95")
+    return text if ci is None else f"{text} [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]"
 
 
 def comparison_rows(rows_in: list[dict[str, Any]], metric: str) -> list[str]:
@@ -101,7 +108,7 @@ def _ratio_cell(rows: list[dict[str, Any]], method: str | None, baseline: str | 
 
 def compact(folders: list[Path], ratio_of: str) -> list[str]:
     """One row per scenario and setting: the greedy-policy regret ratios of the paper's pairs and of best causal / best blind."""
-    out = ["| run folder: scenario | setting | trials | CBC-Q / Q | CB-UCB-Q / UCB-Q | best causal / best blind | lowest final-optimal share |",
+    out = ["| run folder: scenario | setting | trials | CBC-Q / Q | CB-UCB-Q / UCB-Q | best causal / best blind | lowest final-optimal share [exact 95 % interval] |",
            "| --- | --- | ---: | --- | --- | --- | ---: |"]
     for folder in folders:
         summary = json.loads((folder / "summary.json").read_text())
@@ -111,10 +118,10 @@ def compact(folders: list[Path], ratio_of: str) -> list[str]:
             if B:
                 blocks.append(("baseline's values", {**S["methods"], **B["methods"]}, B.get("comparisons", [])))
             for setting, methods, rows in blocks:
-                worst = min(m["final_policy_optimal"] for m in methods.values())
+                worst = min(methods.values(), key=lambda m: m["final_policy_optimal"])
                 out.append(f"| {folder.name}: {key} | {setting} | {S['trials']} | {_ratio_cell(rows, 'cbc_q', 'q', 'causal_vs_baseline', ratio_of)} "
                            f"| {_ratio_cell(rows, 'cb_ucb_q', 'ucb_q', 'causal_vs_baseline', ratio_of)} "
-                           f"| {_ratio_cell(rows, None, None, 'best_causal_vs_best_blind', ratio_of)} | {100 * worst:.0f}% |")
+                           f"| {_ratio_cell(rows, None, None, 'best_causal_vs_best_blind', ratio_of)} | {_share(worst)} |")
     return out + ["", f"(ratios of {ratio_of}s of greedy-policy regret, paired bootstrap 95% intervals over trials; n.r.: not resolved, the interval contains 1)"]
 
 
@@ -138,7 +145,7 @@ def wide(folders: list[Path]) -> list[str]:
                 cells.append("")
                 continue
             g = m["regret"]["greedy"]
-            share = "" if m["final_policy_optimal"] == 1.0 else f" ({100 * m['final_policy_optimal']:.0f}% optimal)"
+            share = "" if m["final_policy_optimal"] == 1.0 else f" ({_share(m)} optimal)"
             cells.append(f"{_fmt(g['mean'])} / {_fmt(g['median'])}{share}")
         out.append(f"| {name} | " + " | ".join(cells) + " |")
     return out + ["", "(greedy-policy regret, mean / median over trials; every trial's final greedy policy optimal unless a share is given)"]

@@ -84,6 +84,30 @@ def test_episodes_to_optimal_policy_is_the_start_of_the_final_optimal_run():
     assert policy_is_optimal(np.array([v + 0.3]), v).all()  # above V* (a latent-MDP effect) is not "suboptimal"
 
 
+@pytest.mark.parametrize("n", [1, 12, 50])
+def test_share_interval_covers_every_true_share_at_least_95_percent(n):
+    """The defining property of an exact interval: for every true share p, the trials' counts k whose
+    interval contains p have binomial probability >= 95 %, summed exactly (no simulation)."""
+    from scipy.stats import binom
+
+    from causalnav.experiments.scoring import share_interval
+
+    intervals = np.array([share_interval(k, n) for k in range(n + 1)])
+    assert np.all(intervals[:, 0] <= np.arange(n + 1) / n) and np.all(np.arange(n + 1) / n <= intervals[:, 1])
+    assert intervals[0, 0] == 0.0 and intervals[n, 1] == 1.0
+    for p in np.linspace(0.0, 1.0, 401):
+        inside = (intervals[:, 0] <= p) & (p <= intervals[:, 1])
+        assert binom.pmf(np.arange(n + 1), n, p)[inside].sum() >= 0.95 - 1e-12, p
+
+
+def test_share_interval_refuses_impossible_counts():
+    from causalnav.experiments.scoring import share_interval
+
+    for k, n in ((3, 2), (-1, 5), (0, 0)):
+        with pytest.raises(ValueError, match="successes"):
+            share_interval(k, n)
+
+
 def test_quartiles_with_never():
     assert quartiles([1, 2, 3, 4, 5]) == {"median": 3.0, "q25": 2.0, "q75": 4.0, "mean": 3.0}
     q = quartiles([1, 2, None])
@@ -324,6 +348,8 @@ def test_summary_has_the_regret_keys_on_a_tiny_run(tmp_path):
         # greedy policy from the first episode, as CBC-Q started at Q_lo has here, sums -1e-14-sized terms).
         assert -1e-9 <= g["q25"] <= g["median"] <= g["q75"]
         assert 0.0 <= M["final_policy_optimal"] <= 1.0
+        lo, hi = M["final_policy_optimal_ci95"]
+        assert lo <= M["final_policy_optimal"] <= hi
         # The totals are those of the trial files.
         pv = np.stack([np.load(out / "trials" / "transition" / m / f"trial-{k:03d}.npz")["policy_values"] for k in range(3)])
         G = np.stack([np.load(out / "trials" / "transition" / m / f"trial-{k:03d}.npz")["returns"] for k in range(3)])

@@ -48,7 +48,8 @@ def test_smoke_run_writes_every_file_and_resumes(tmp_path):
         assert set(S["methods"]) == set(METHODS)
         for M in S["methods"].values():
             assert set(M) == {"episodes_to_band", "final_abs_error", "final_policy_value", "mean_curve_episodes_to_band",
-                              "regret", "episodes_to_optimal_policy", "final_policy_optimal", "greedy_regret_anatomy"}
+                              "regret", "episodes_to_optimal_policy", "final_policy_optimal", "final_policy_optimal_ci95",
+                              "greedy_regret_anatomy"}
             assert set(M["episodes_to_band"]) == {"median", "q25", "q75"}
             assert M["final_policy_value"] <= S["V_star"] + 1e-9  # no context-blind policy beats V* (per-step / exact case)
     for fig in ("fig4-reward-q-vs-cbc_q", "fig5-reward-ucb_q-vs-cb_ucb_q", "fig6-transition-q-vs-cbc_q",

@@ -155,6 +155,23 @@ def regret_anatomy(policy_values: np.ndarray, v_star: float, *, early: int = 10)
             "trials_after_first_optimal": int(sum(bool((~o[f:]).any()) for o, f in zip(optimal, first)))}
 
 
+def share_interval(successes: int, trials: int, confidence: float = 0.95) -> list[float]:
+    """The exact (Clopper-Pearson) interval of a binomial share ``successes / trials``, as ``[lo, hi]``.
+
+    Exact rather than Wilson's or the normal one: its coverage is at least ``confidence`` for
+    every true share, which matters near 100 %, where the shares of optimal final policies sit.
+
+    Raises:
+        ValueError: ``trials < 1`` or ``successes`` outside ``0..trials``.
+    """
+    if trials < 1 or not 0 <= successes <= trials:
+        raise ValueError(f"a share needs 0 <= successes <= trials and trials >= 1, got {successes} of {trials}")
+    from scipy.stats import binomtest
+
+    ci = binomtest(successes, trials).proportion_ci(confidence_level=confidence, method="exact")
+    return [float(ci.low), float(ci.high)]
+
+
 def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, band: float, *,
                  returns: np.ndarray | None = None) -> dict[str, Any]:
     """One method's scores over trials.
@@ -163,13 +180,15 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
     ``mean_curve_episodes_to_band``; ``regret`` (``greedy`` and, given ``returns``,
     ``online``: :func:`quartiles` of the per-trial totals), ``episodes_to_optimal_policy``
     (:func:`quartiles`), ``final_policy_optimal`` (the fraction of trials whose last
-    greedy policy is optimal) and ``greedy_regret_anatomy`` (:func:`regret_anatomy`).
+    greedy policy is optimal) with ``final_policy_optimal_ci95`` (:func:`share_interval`) and
+    ``greedy_regret_anatomy`` (:func:`regret_anatomy`).
 
     Args:
         values, policy_values: shape (trials, E).
         returns: the discounted returns collected, shape (trials, E), or None.
     """
     etb = [episodes_to_band(v, v_star, band) for v in values]
+    final_optimal = policy_is_optimal(policy_values[:, -1], v_star)
     totals = trial_totals({"policy_values": policy_values, "returns": returns}, v_star)
     regret = {"greedy": quartiles(totals["greedy_regret"].tolist())}
     if "online_regret" in totals:
@@ -183,7 +202,9 @@ def score_method(values: np.ndarray, policy_values: np.ndarray, v_star: float, b
         "mean_curve_episodes_to_band": episodes_to_band(values.mean(axis=0), v_star, band),
         "regret": regret,
         "episodes_to_optimal_policy": quartiles(episodes_to_optimal_policy(p, v_star) for p in policy_values),
-        "final_policy_optimal": float(np.mean(policy_is_optimal(policy_values[:, -1], v_star))),
+        "final_policy_optimal": float(np.mean(final_optimal)),
+        # 50 trials cannot tell a 92 % share from a 95 % target: the interval says whether a share is resolved.
+        "final_policy_optimal_ci95": share_interval(int(final_optimal.sum()), final_optimal.size),
         # Where the greedy-policy regret accrues (first episodes, search, relapses): what limits a ratio target.
         "greedy_regret_anatomy": regret_anatomy(policy_values, v_star),
     }
@@ -534,12 +555,15 @@ def format_methods(methods: dict[str, dict[str, Any]]) -> list[str]:
         return lines
     q = lambda Q: f"{f(Q['median'])} [{f(Q['q25'])}, {f(Q['q75'])}] {f(Q['mean'])}"  # noqa: E731
     lines.append(f"  {'method':<12} {'greedy regret med [q25, q75] mean':>36} {'online regret med [q25, q75] mean':>36} "
-                 f"{'to optimal policy med [q25, q75] mean':>40} {'final optimal':>14}")
+                 f"{'to optimal policy med [q25, q75] mean':>40} {'final optimal [95 % interval]':>30}")
     for m, M in methods.items():
         R = M["regret"]
         online = q(R["online"]) if "online" in R else "-"
-        lines.append(f"  {m:<12} {q(R['greedy']):>36} {online:>36} {q(M['episodes_to_optimal_policy']):>40} "
-                     f"{M['final_policy_optimal']:>14.0%}")
+        share = f"{M['final_policy_optimal']:.0%}"
+        if M.get("final_policy_optimal_ci95") is not None:
+            lo, hi = M["final_policy_optimal_ci95"]
+            share += f" [{lo:.0%}, {hi:.0%}]"
+        lines.append(f"  {m:<12} {q(R['greedy']):>36} {online:>36} {q(M['episodes_to_optimal_policy']):>40} {share:>30}")
     return lines
 
 
