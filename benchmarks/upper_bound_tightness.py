@@ -28,18 +28,25 @@ Usage::
                                                [--lambdas 0 0.1 0.2 0.3 0.5 0.75 1] [--trials 30] [--episodes 10000]
                                                [--methods cb_ucb_q ...] [--move upper|both]
                                                [--workers 2] [--plot docs/upper-bound-tightness.png]
+                                               [--save-rows rows.json] [--load-rows earlier.json ...]
+
+A MuJoCo config runs on its tabular stand-in (the Monte Carlo lifted model, with the bounds
+from the simulator's data), as ``causalnav reproduce`` runs it. ``--save-rows`` and
+``--load-rows`` split a long study over several runs and table and plot it as one.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from causalnav.atomicio import atomic_write_json
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
 from causalnav.experiments.reproduce import make_specs, prepare
@@ -144,7 +151,8 @@ def plot(path: str, rows: list[dict], move: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--configs", nargs="+", default=["paper-reward", "paper-transition"])
+    p.add_argument("--configs", nargs="*", default=["paper-reward", "paper-transition"],
+                   help="run configs, each on its tabular model as reproduce does (a MuJoCo config: its tabular stand-in, the Monte Carlo lifted model)")
     p.add_argument("--floor-configs", nargs="*", default=None,
                    help="one per --configs entry (the same scenario with bounds.behaviour_floor), or none")
     p.add_argument("--methods", nargs="+", default=["cb_ucb_q"], help="causal UCB-family learners, each with its own tuned values")
@@ -158,15 +166,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", default=None, help="write the ratio against lambda as a PNG here")
     p.add_argument("--retune", type=Path, default=None, metavar="DIR",
                    help="tune each learner again at every lambda, its tuning trials under DIR (resumable)")
+    p.add_argument("--save-rows", type=Path, default=None, metavar="JSON",
+                   help="also write the measured rows here, so that a study split over several runs can be tabled and plotted as one")
+    p.add_argument("--load-rows", type=Path, nargs="*", default=[], metavar="JSON",
+                   help="rows written by earlier runs' --save-rows, tabled and plotted before this run's (--configs may then be empty)")
     args = p.parse_args(argv)
     if args.trials < 2 or args.episodes < 1 or args.workers < 1:
         p.error("--trials must be at least 2, --episodes and --workers at least 1")
     if any(not 0.0 <= lam <= 1.0 for lam in args.lambdas):
         p.error("every --lambdas value must lie in [0, 1] (outside it the bounds would exclude Q*)")
+    if not args.configs and not args.load_rows:
+        p.error("give --configs to measure, or --load-rows to table earlier measurements")
     floors = args.floor_configs or [None] * len(args.configs)
     if len(floors) != len(args.configs):
         p.error(f"--floor-configs needs one entry per --configs entry ({len(args.configs)}), got {len(floors)}")
     rows: list[dict] = []
+    for path in args.load_rows:
+        try:
+            rows += json.loads(path.read_text())["rows"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            p.error(f"--load-rows {path}: not a file of --save-rows ({exc})")
     try:
         for cfg, fl in zip(args.configs, floors):
             rows += measure(cfg, methods=args.methods, move=args.move, lambdas=sorted(args.lambdas), trials=args.trials,
@@ -174,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
                             retune=args.retune)
     except (UserError, ConfigError) as exc:
         p.error(str(exc))
+    if args.save_rows is not None:
+        atomic_write_json(args.save_rows, {"argv": sys.argv[1:] if argv is None else list(argv),
+                                           "rows": [r for r in rows if r["config"] in args.configs]})
     print(f"\n{args.trials} trials x {args.episodes} episodes, measured seeds; each learner's own tuned values; "
           f"moved: {'Q_hi' if args.move == 'upper' else 'Q_lo and Q_hi'}; values {'tuned again at each lambda' if args.retune else 'tuned at lambda = 1'}\n")
     print("| config | learner | bounds | max_a Q_hi(s0, a) - V*(s0) | regret (mean) | UCB-Q's (mean) | ratio [95 %] | final optimal "
@@ -184,11 +206,10 @@ def main(argv: list[str] | None = None) -> int:
         ratio = "n/a" if r["ratio"] is None else format_fixed(r["ratio"], 2)
         print(f"| {r['config']} | {r['method']} | {r['label']} | {format_fixed(r['gap_s0'], 3)} | {format_fixed(r['regret'], 1)} | "
               f"{format_fixed(r['ucb_regret'], 1)} | {ratio} {ci} | {r['optimal']:.0%} | {r['values']} |")
-    for cfg in args.configs:
-        for m in args.methods:
-            lam = crossing([r for r in rows if r["config"] == cfg and r["method"] == m])
-            print(f"{cfg}, {m}: largest lambda on the grid whose interval lies at or below 1/5: "
-                  f"{'none' if lam is None else format_fixed(lam, 2)}")
+    for cfg, m in dict.fromkeys((r["config"], r["method"]) for r in rows):
+        lam = crossing([r for r in rows if r["config"] == cfg and r["method"] == m])
+        print(f"{cfg}, {m}: largest lambda on the grid whose interval lies at or below 1/5: "
+              f"{'none' if lam is None else format_fixed(lam, 2)}")
     if args.plot:
         plot(args.plot, rows, args.move)
     return 0

@@ -194,3 +194,25 @@ def test_tune_screens_every_learner_on_its_familys_grid(tmp_path):
     assert R["q"]["axes"] == R["cbc_q"]["axes"] or R["q"]["extensions"] != R["cbc_q"]["extensions"]
     for m in ("ucb_q", "cb_ucb_q"):
         assert len(R[m]["points"]) == 1 and not R[m]["winner_on_edge"]  # a one-point grid has no edge
+
+
+def test_a_mujoco_config_reproduces_on_the_simulators_stand_in_not_on_its_comparison_slips(tmp_path):
+    # A MuJoCo config keeps the paper's slips in [scenario] for comparison only; `reproduce` (and the benchmarks built
+    # on its `prepare`) must learn in the world of `causalnav run --tune`: the Monte Carlo lifted model, bounded from
+    # the simulator's data, with run's episode limit.
+    from causalnav.experiments.sim_stages import SimWorld, bound, collect, lift
+
+    path = tmp_path / "tiny-wind.toml"
+    path.write_text('extends = "mujoco-wind"\n[simulate]\nmc_rollouts = 6\n[bounds]\nepisodes = 40\n'
+                    '[learning]\nmax_steps = 80\n[mujoco]\nmax_steps = 30\n')
+    (run,) = prepare([str(path)], trials=1, episodes=2, seed=None)
+    cfg = load_run_config(path)
+    world = SimWorld.build(cfg, "tiny-wind")
+    quiet = lambda _: None  # noqa: E731
+    lifted = lift(cfg, world, tmp_path / "run", show_progress=False, log=quiet)
+    demos = collect(cfg, world, lifted, tmp_path / "run", name="tiny-wind", show_progress=False, log=quiet)
+    bres, _, _ = bound(cfg, world, lifted, demos, tmp_path / "run")
+    np.testing.assert_array_equal(run.bounds.scenario.model.P, lifted.scenario.model.P)
+    np.testing.assert_array_equal(run.bounds.values.Q_hi, bres.values.Q_hi)
+    assert not np.array_equal(run.bounds.scenario.model.P, build_model(cfg.scenario).model.P)  # not the comparison slips
+    assert run.learning.max_steps == 30

@@ -112,7 +112,12 @@ def make_specs(run: ScenarioRun, methods: Iterable[str], *, trials: int, purpose
 
 def prepare(config_names: list[str], *, trials: int | None, episodes: int | None, seed: int | None,
             hyper: str | None = None) -> list[ScenarioRun]:
-    """Load each config, apply the command-line overrides (``hyper``: ``learning.hyper``), and compute its bounds."""
+    """Load each config, apply the command-line overrides (``hyper``: ``learning.hyper``), and compute its bounds.
+
+    A config with a ``[mujoco]`` table runs on its tabular stand-in for the simulator
+    (:func:`causalnav.experiments.sim_stages.stand_in_bounds`), with the episode limit of
+    ``causalnav run`` (the smaller of ``learning.max_steps`` and ``mujoco.max_steps``).
+    """
     from causalnav.experiments.bounds_stage import compute_bounds
 
     runs, keys = [], set()
@@ -129,7 +134,16 @@ def prepare(config_names: list[str], *, trials: int | None, episodes: int | None
         if key in keys:
             raise UserError(f"two configs map to the scenario key {key!r}; give each scenario once")
         keys.add(key)
-        runs.append(ScenarioRun(name=name, key=key, config=cfg, bounds=compute_bounds(cfg)))
+        if cfg.mujoco is None:
+            bounds = compute_bounds(cfg)
+        else:
+            # A MuJoCo config's [scenario] slips are kept only for comparison: its tabular world is the stand-in
+            # for the simulator (the Monte Carlo lifted model, the bounds from the simulator's data), as `run --tune` learns in.
+            from causalnav.experiments.sim_stages import stand_in_bounds
+
+            bounds, _records = stand_in_bounds(cfg, name)
+            cfg = dataclasses.replace(cfg, learning=dataclasses.replace(L, max_steps=min(L.max_steps, cfg.mujoco.max_steps)))
+        runs.append(ScenarioRun(name=name, key=key, config=cfg, bounds=bounds))
     return runs
 
 

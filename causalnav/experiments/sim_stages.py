@@ -234,3 +234,27 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     atomic_save_npz(out / "bounds.npz", r_lo=iv.r_lo, r_hi=iv.r_hi, p_lo=iv.p_lo, p_hi=iv.p_hi, V_lo=vb.V_lo, V_hi=vb.V_hi,
                     Q_lo=vb.Q_lo, Q_hi=vb.Q_hi, V_star=bres.optimum.V, Q_star=bres.optimum.Q)
     return bres, coverage, len(recs)
+
+
+def stand_in_bounds(cfg: RunConfig, name: str) -> tuple[BoundsResult, int]:
+    """Stages 1-3 (lifted model, demonstrator, bounds) in a scratch folder: the tabular stand-in for the simulator.
+
+    The returned bounds' scenario is the Monte Carlo lifted model (the grid-level dynamics of
+    the physics, which ``causalnav run --tune`` also learns in) and its bounds are the ones from
+    the simulator's data, so a tabular study of a MuJoCo config studies its world, not the
+    ``[scenario]`` slips that the config keeps only for comparison.
+
+    Returns:
+        the bounds stage's result and the number of records its data hold.
+    """
+    import tempfile
+
+    check_sim_config(cfg, name)
+    quiet = lambda msg: None  # noqa: E731
+    world = SimWorld.build(cfg, name)
+    with tempfile.TemporaryDirectory(prefix="causalnav-stand-in-") as tmp:
+        out = Path(tmp)
+        lifted = lift(cfg, world, out, show_progress=False, log=quiet)
+        demos = collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
+        bres, _coverage, records = bound(cfg, world, lifted, demos, out)
+    return bres, records

@@ -415,7 +415,9 @@ def prepare_point(cfg: RunConfig) -> PointResult:
         b = compute_bounds(cfg)
         records = 0 if b.data.counts is None else int(b.data.counts.sum())
     else:
-        b, records = _mujoco_bounds(cfg)
+        from causalnav.experiments.sim_stages import stand_in_bounds
+
+        b, records = stand_in_bounds(cfg, cfg.scenario.name)
     s0 = b.scenario.start_state
     scalars = {"V_star": float(b.optimum.V[s0]), "value_lo": float(b.values.V_lo[s0]), "value_hi": float(b.values.V_hi[s0]),
                "naive_value": float(b.naive.V[s0]), "naive_policy_return": float(b.naive_policy_return[s0]), "records": records}
@@ -430,23 +432,6 @@ def prepare_labelled_point(item: tuple[str, RunConfig]) -> PointResult:
     except (ConfigError, UserError) as exc:
         # The same class, so the command line reports it as one line; the point first, so a user of a large grid knows which.
         raise type(exc)(f"point {label}: {exc}") from None
-
-
-def _mujoco_bounds(cfg: RunConfig):
-    """The simulator run's stages 1-3 (lifted model, demonstrator, bounds) in a scratch folder."""
-    import tempfile
-
-    from causalnav.experiments import sim_stages
-
-    quiet = lambda msg: None  # noqa: E731
-    name = cfg.scenario.name
-    world = sim_stages.SimWorld.build(cfg, name)
-    with tempfile.TemporaryDirectory(prefix="causalnav-sweep-") as tmp:
-        out = Path(tmp)
-        lifted = sim_stages.lift(cfg, world, out, show_progress=False, log=quiet)
-        demos = sim_stages.collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
-        bres, _coverage, records = sim_stages.bound(cfg, world, lifted, demos, out)
-    return bres, records
 
 
 def save_point(path: Path, fingerprint: str, res: PointResult) -> None:
