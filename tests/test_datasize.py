@@ -54,6 +54,11 @@ def test_the_command_writes_a_csv_that_reads_back_and_refuses_a_bad_floor_in_one
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "--behaviour-floor must be a number" in err[0]
     assert not (tmp_path / "bad").exists()
+    # A MuJoCo config has no tabular model to draw from (its [scenario] slips are for comparison only): one line, no folder.
+    assert main(["datasize", "mujoco-wind", "--sizes", "100", "--out", str(tmp_path / "sim")]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "--dataset" in err[0] and "mujoco-wind" in err[0]
+    assert not (tmp_path / "sim").exists()
 
 
 def test_a_users_own_dataset_is_measured_by_subsets_whose_whole_is_the_bounds_commands_answer(tmp_path, capsys):

@@ -229,6 +229,11 @@ def main(args: argparse.Namespace) -> int:
         # The records themselves are the input: a changed file is another run.
         inputs["dataset"] = {"name": args.dataset, "records": len(recs), "sha256": dataset_io.records_digest(recs)}
     else:
+        if config.mujoco is not None:
+            # Its draws would come from the [scenario] slips, which a MuJoCo config keeps for comparison only.
+            raise UserError(f"{config_name(name)}: datasize draws its datasets from a tabular model, and a MuJoCo config's "
+                            "[scenario] slips are not the simulator's dynamics; give the simulator's own records with "
+                            "--dataset (the dataset.csv of `causalnav run`), or a tabular config")
         sizes = sorted(args.sizes)
     out = run_dir(f"datasize-{config_name(name)}", args.out)  # after every check, so a refused run makes no folder
     with run_lock(out):  # one run per folder, as for the other commands
