@@ -296,3 +296,17 @@ def test_the_seed_stream_tags_keep_their_values():
 
     assert (seeds.TABULAR_DATA, seeds.COLLECT, seeds.MC_LIFT, seeds.SIM_DEMO, seeds.SIM_RECORDING, seeds.DATASIZE) == (1, 2, 1, 2, 3, 7)
     assert (seeds.MEASURE, seeds.TUNE, seeds.BOOTSTRAP, seeds.RECORDING) == (0, 1, 0xB007, 3142789971)
+
+
+def test_bounds_of_a_mujoco_config_report_no_ground_truth_from_its_comparison_slips(tmp_path, capsys):
+    """A MuJoCo config's tabular model is its [scenario] slips, kept for comparison, not the simulator: the naive policy's
+    'true return' there would be a wrong number, so the report has none and says why; a tabular config keeps it."""
+    from causalnav.cli import main
+
+    data = str(_dataset(tmp_path))
+    assert main(["bounds", "mujoco-wind", "--dataset", data, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["naive_policy_return_in_config_model"] is None
+    assert main(["bounds", "mujoco-wind", "--dataset", data]) == 0
+    assert "no tabular model of the simulator" in capsys.readouterr().out
+    assert main(["bounds", "paper-reward", "--dataset", data, "--json"]) == 0
+    assert isinstance(json.loads(capsys.readouterr().out)["naive_policy_return_in_config_model"], float)

@@ -90,9 +90,10 @@ def bounds_report(config, result, counts: np.ndarray, pair_counts: np.ndarray) -
         "start_state": sc.cell(s0),
         "value_bounds": [float(result.values.V_lo[s0]), float(result.values.V_hi[s0])],
         "naive_value": float(result.naive.V[s0]),
-        # Ground truth: the naive plan evaluated in the config's model (meaningful when the
-        # data come from that model, as with `causalnav collect` or the simulator).
-        "naive_policy_return_in_config_model": float(result.naive_policy_return[s0]),
+        # Ground truth: the naive plan evaluated in the config's model (meaningful when the data come
+        # from that model, as with `causalnav collect`). A MuJoCo config's tabular model is its [scenario]
+        # slips, kept for comparison only, not the simulator's dynamics: no number rather than a wrong one.
+        "naive_policy_return_in_config_model": None if config.mujoco is not None else float(result.naive_policy_return[s0]),
         "unobserved_pairs": [[*sc.cell(int(s)), int(a) + 1] for s, a in np.argwhere(unseen)],
         "pairs": pairs,
     }
@@ -213,8 +214,10 @@ def run_bounds(args: argparse.Namespace) -> int:
         floor += ", reward and next state coupled" if config.bounds.couple_outcomes else ""
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, "
               f"support = {config.bounds.support}{floor}")
-        print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f} "
-              f"(its policy's true return in the config's model: {report['naive_policy_return_in_config_model']:.4f})")
+        truth = report["naive_policy_return_in_config_model"]
+        truth = ("; a MuJoCo config has no tabular model of the simulator to evaluate its policy in" if truth is None
+                 else f" (its policy's true return in the config's model: {truth:.4f})")
+        print(f"V*({report['start_state']}) in [{lo:.4f}, {hi:.4f}]; naive model value {report['naive_value']:.4f}{truth}")
         if "value_bounds_without_floor" in report:
             lo0, hi0 = report["value_bounds_without_floor"]
             print(f"without the behaviour floor the same data give [{lo0:.4f}, {hi0:.4f}]"
