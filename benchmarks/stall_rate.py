@@ -32,9 +32,9 @@ import numpy as np
 from causalnav.configio import ConfigError
 from causalnav.errors import UserError
 from causalnav.experiments.reproduce import make_specs, prepare
-from causalnav.experiments.scoring import format_fixed, policy_is_optimal, share_interval
+from causalnav.experiments.scoring import format_fixed, policy_is_optimal, share_interval, trial_totals
 from causalnav.experiments.seeds import MEASURE, TUNE
-from causalnav.experiments.trials import run_trials
+from causalnav.experiments.trials import run_trials, stack_trials
 
 
 def grid_points(grid: list[str]) -> list[dict[str, float]]:
@@ -67,9 +67,9 @@ def stall_rows(config: str, *, methods: list[str], points: list[dict[str, float]
                 raise UserError(f"--grid for {method}: {exc}") from None
             res = run_trials([dataclasses.replace(sp, hyper=hyper) for sp in base], workers=workers,
                              desc=f"{config}: {method} {point or 'config values'}")
-            pv = np.array([r["policy_values"] for r in res])
+            pv = stack_trials(res)["policy_values"]
             final = policy_is_optimal(pv[:, -1], v_star)
-            regret = np.sum(v_star - pv, axis=1)
+            regret = trial_totals({"policy_values": pv}, v_star)["greedy_regret"]
             shown = {f.name: getattr(hyper, f.name) for f in dataclasses.fields(hyper)
                      if f.name in ("epsilon", "lr_exponent", "q_init", "bonus_scale", "horizon")}
             rows.append(dict(config=config, method=method, values=shown, optimal=int(final.sum()), trials=trials,

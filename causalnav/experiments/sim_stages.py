@@ -236,25 +236,29 @@ def bound(cfg: RunConfig, world: SimWorld, lifted: Lifted, demos: Demonstrations
     return bres, coverage, len(recs)
 
 
-def stand_in_bounds(cfg: RunConfig, name: str) -> tuple[BoundsResult, int]:
-    """Stages 1-3 (lifted model, demonstrator, bounds) in a scratch folder: the tabular stand-in for the simulator.
+def stand_in_bounds(cfg: RunConfig, name: str, *, out: Path | None = None, show_progress: bool = False,
+                    log: Callable[[str], None] = lambda msg: None) -> tuple[BoundsResult, int]:
+    """Stages 1-3 (lifted model, demonstrator, bounds): the tabular stand-in for the simulator.
 
     The returned bounds' scenario is the Monte Carlo lifted model (the grid-level dynamics of
     the physics, which ``causalnav run --tune`` also learns in) and its bounds are the ones from
     the simulator's data, so a tabular study of a MuJoCo config studies its world, not the
     ``[scenario]`` slips that the config keeps only for comparison.
 
+    Args:
+        out: the folder the stages write into and resume from; None: a scratch folder, removed after.
+
     Returns:
         the bounds stage's result and the number of records its data hold.
     """
     import tempfile
+    from contextlib import nullcontext
 
     check_sim_config(cfg, name)
-    quiet = lambda msg: None  # noqa: E731
     world = SimWorld.build(cfg, name)
-    with tempfile.TemporaryDirectory(prefix="causalnav-stand-in-") as tmp:
-        out = Path(tmp)
-        lifted = lift(cfg, world, out, show_progress=False, log=quiet)
-        demos = collect(cfg, world, lifted, out, name=name, show_progress=False, log=quiet)
-        bres, _coverage, records = bound(cfg, world, lifted, demos, out)
+    with (tempfile.TemporaryDirectory(prefix="causalnav-stand-in-") if out is None else nullcontext(out)) as folder:
+        folder = Path(folder)
+        lifted = lift(cfg, world, folder, show_progress=show_progress, log=log)
+        demos = collect(cfg, world, lifted, folder, name=name, show_progress=show_progress, log=log)
+        bres, _coverage, records = bound(cfg, world, lifted, demos, folder)
     return bres, records

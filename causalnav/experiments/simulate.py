@@ -49,6 +49,7 @@ from causalnav.experiments.sim_stages import (
     collect,
     demonstrations_for_recording,
     lift,
+    stand_in_bounds,
 )
 from causalnav.experiments.trials import (
     BASELINE_VALUES_SUFFIX,
@@ -265,10 +266,7 @@ def tune(config: str | Path, *, out: Path, episodes: int | None = None, seed: in
     cfg = prepare(config, trials=None, episodes=None, seed=seed)
     claim_run_folder(out, command="run --tune", studies=[cfg.scenario.name], log=log,
                      inputs={"config": to_dict(cfg), "episodes": episodes, "trial_format": FINGERPRINT_VERSION})
-    world = SimWorld.build(cfg, name)
-    lifted = lift(cfg, world, out, show_progress=show_progress, log=log)
-    demos = collect(cfg, world, lifted, out, name=name, show_progress=show_progress, log=log)
-    bres, _, _ = bound(cfg, world, lifted, demos, out)
+    bres, _records = stand_in_bounds(cfg, name, out=out, show_progress=show_progress, log=log)
     L = cfg.learning
     model, s0 = bres.scenario.model, bres.scenario.start_state
     max_steps = min(L.max_steps, cfg.mujoco.max_steps)

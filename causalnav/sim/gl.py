@@ -118,7 +118,7 @@ def _install_gl_context(backend: str) -> None:
 
 
 #: Values of MUJOCO_GL whose GL context is a module of MuJoCo's (``mujoco.egl``, ...).
-_CONTEXT_MODULES = ("egl", "osmesa", "glfw")
+_CONTEXT_MODULES = (*HEADLESS_BACKENDS, "glfw")
 
 
 def _gl_context_installed() -> bool:
