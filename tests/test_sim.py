@@ -151,6 +151,15 @@ def test_lifting_rules():
     rec = lift_path(arena, 1.0, path, np.array([-0.1, -0.1, -0.1, -0.1]))
     assert [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [((2, 0), 1, (2, 1)), ((2, 1), 2, (3, 1))]
     np.testing.assert_allclose(rec.reward, [-0.2, -0.1])
+    # Jumps over several cells within one control step (a slow control rate): every record is a move to a
+    # neighbour, the step's reward on the first; an L-shaped jump goes along y first where x first meets a wall.
+    jumps = np.array([[2.0, 0.0], [2.0, 2.1], [0.1, 2.0], [1.0, 3.9]])
+    rec = lift_path(arena, 1.0, jumps, np.array([-0.5, -0.25, -2.0]))
+    moves = [(arena.cell_of(a), int(b) + 1, arena.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)]
+    assert moves == [((2, 0), 1, (2, 1)), ((2, 1), 1, (2, 2)),
+                     ((2, 2), 4, (1, 2)), ((1, 2), 4, (0, 2)),
+                     ((0, 2), 1, (0, 3)), ((0, 3), 1, (0, 4)), ((0, 4), 2, (1, 4))]
+    np.testing.assert_allclose(rec.reward, [-0.5, 0.0, -0.25, 0.0, -2.0, 0.0, 0.0])
 
 
 def test_diverging_simulation_raises_a_clear_error(tmp_path, monkeypatch):
@@ -180,6 +189,9 @@ def test_mujoco_config_errors_name_the_key():
         from_dict(MujocoConfig, {"wnd": []}, where="mujoco")
     with pytest.raises(ConfigError, match="max_force"):
         from_dict(MujocoConfig, {"max_force": -1.0}, where="mujoco")
+    with pytest.raises(ConfigError, match=r"centre_tolerance = 0.5 m must be less than half of mujoco.cell_size \(0.5 m\)"):
+        from_dict(MujocoConfig, {"centre_tolerance": 0.5}, where="mujoco")
+    assert from_dict(MujocoConfig, {"centre_tolerance": 0.9, "cell_size": 2.0}, where="mujoco").centre_tolerance == 0.9
     cfg = load_run_config("mujoco-wind")
     bad = from_dict(MujocoConfig, {"wind": [{"cell": [2, 3], "storm_probability": [0.5, 0.5]}]}, where="mujoco")
     with pytest.raises(ValueError, match=r"cell \[2, 3\] is not a free cell"):

@@ -107,6 +107,11 @@ class MujocoConfig:
             raise ValueError("mujoco.max_steps is capped at 100000 and render_size at 4096 (memory grows with each)")
         if self.robot_radius >= self.cell_size / 2:
             raise ValueError("mujoco.robot_radius must be less than half of mujoco.cell_size")
+        if self.centre_tolerance >= self.cell_size / 2:
+            # Half a cell from the centre is the border with the next cell: a tolerance there or beyond counts
+            # a macro-step ending on (or past) the border as centred, and the off-centre rate reads 0 whatever happened.
+            raise ValueError(f"mujoco.centre_tolerance = {self.centre_tolerance} m must be less than half of mujoco.cell_size "
+                             f"({self.cell_size / 2:g} m): a macro-step ending that far from its cell's centre is on the next cell's border")
         if self.max_steps < 1 or self.render_size < 16:
             raise ValueError("mujoco.max_steps must be >= 1 and mujoco.render_size >= 16")
         for c in self.light_diffuse:

@@ -11,8 +11,8 @@ exactly where the lifted model assumes, and :func:`off_centre_rate` reports how 
 
 Continuous paths (:func:`lift_path`): a record each time the robot's cell changes,
 ``s`` the cell left, ``s'`` the cell entered, ``a`` the direction of the move (a jump over
-a corner is split through the cell entered first along x, or along y when that cell is a
-wall), ``r`` the sum of the rewards
+several cells within one control step, a corner included, is split into moves to neighbours, along x
+first, or along y first when the route along x crosses a wall), ``r`` the sum of the rewards
 since ``s`` was entered; the time spent in a cell without leaving it is not a record.
 
 The Monte Carlo lifted model (:func:`estimate_lifted_model`) is ground truth for
@@ -109,6 +109,29 @@ def lift_macro_steps(arena: Arena, cell_size: float, start: np.ndarray, action: 
 _DIR_TO_ACTION = {d: a - 1 for a, d in ACTION_DELTAS.items()}
 
 
+def _cells_between(arena: Arena, a: tuple[int, int], b: tuple[int, int]) -> list[tuple[int, int]]:
+    """The cells a jump from ``a`` to ``b`` within one control step passed through, one neighbour at a time.
+
+    Along x first, then along y; when that route crosses a wall cell (the robot cannot have been
+    in it) and the route along y first does not, along y first. A slow control rate or a fast
+    robot can carry it over several cells in one step: every cell in between is a record of its own,
+    so that each record is a move to a neighbour, as the tabular model's actions are.
+    """
+    def route(first: int) -> list[tuple[int, int]]:
+        cells, here = [a], list(a)
+        for axis in (first, 1 - first):
+            while here[axis] != b[axis]:
+                here[axis] += 1 if b[axis] > here[axis] else -1
+                cells.append((here[0], here[1]))
+        return cells
+
+    x_first = route(0)
+    if all(arena.is_free(c) for c in x_first[1:-1]):
+        return x_first
+    y_first = route(1)
+    return y_first if all(arena.is_free(c) for c in y_first[1:-1]) else x_first
+
+
 def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np.ndarray) -> Transitions:
     """A continuous path to records, one per change of cell (the module's rule).
 
@@ -124,13 +147,7 @@ def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np
         a, b = cells[t], cells[t + 1]
         if (a == b).all():
             continue
-        path = [(int(a[0]), int(a[1]))]
-        if a[0] != b[0] and a[1] != b[1]:
-            # A diagonal jump: through the cell entered first along x, unless it is a wall (the robot cannot have been
-            # in it), then through the other corner.
-            x_first = (int(b[0]), int(a[1]))
-            path.append(x_first if arena.is_free(x_first) or not arena.is_free((int(a[0]), int(b[1]))) else (int(a[0]), int(b[1])))
-        path.append((int(b[0]), int(b[1])))
+        path = _cells_between(arena, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])))
         for c0, c1 in zip(path[:-1], path[1:]):
             step = (int(np.sign(c1[0] - c0[0])), int(np.sign(c1[1] - c0[1])))
             s0 = arena.state_index(c0) if arena.is_free(c0) else None
