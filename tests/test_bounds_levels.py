@@ -3,6 +3,7 @@ Theorem 1 against a hand-derived value, and the naive model on pairs it has neve
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -182,6 +183,30 @@ def test_theorem1_against_a_hand_derived_value():
     np.testing.assert_allclose(pb.V_hi, [2.4, 4.2], atol=1e-9)
     np.testing.assert_allclose(pb.Q_hi[:, 0], [1.0 + 0.5 * 2.4, 2.0 + 0.5 * 4.2], atol=1e-9)
     np.testing.assert_allclose(pb.Q_lo[:, 0], [0.0 + 0.5 * -0.2, 1.0 + 0.5 * 1.6], atol=1e-9)
+
+
+def test_theorem1_contains_the_exact_bounds_when_an_absorbing_state_breaks_its_reward_range():
+    """Rewards all positive (1 or 2) and a goal worth 0: the premise R_min / (1 - gamma) <= V fails at the goal.
+
+    State 0 pays 1 or 2 and moves to the absorbing state 1. Exact: V in [1, 2] at 0, 0 at 1. The
+    formula with R_min = 1 (value floor 2) would put V_up(0) = 2 + (0 - 2) / 10 = 1.8, below the exact
+    2 and below V* wherever the payout is 2; with the floor at the exact bounds' least value (0) it is
+    2 + (0 - 0) / 10 = 2. The lower end likewise: R_max / (1 - gamma) = 4 >= every value, unchanged,
+    V_low(0) = 1 - (4 - 0) / 10 = 0.6.
+    """
+    r_lo, r_hi = np.array([[1.0], [0.0]]), np.array([[2.0], [0.0]])
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 1] = P[1, 0, 1] = 1.0
+    exact = interval_value_iteration(r_lo, r_hi, P, P, 0.5)  # state 1: a self-loop paying 0, as a goal is
+    np.testing.assert_allclose([exact.V_lo, exact.V_hi], [[1.0, 0.0], [2.0, 0.0]], atol=1e-9)
+    lo, hi = theorem1_bounds(exact, reward_min=1.0, reward_max=2.0, gamma=0.5, target_weight=10.0)
+    np.testing.assert_allclose(hi, [2.0, 0.0 + (2.0 - 0.0) / 10], atol=1e-9)
+    np.testing.assert_allclose(lo, [0.6, 0.0 - (4.0 - 1.0) / 10], atol=1e-9)
+    assert np.all(lo <= exact.V_lo) and np.all(hi >= exact.V_hi)
+    # All rewards negative: the mirror image, at the upper end of the premise.
+    mirrored = dataclasses.replace(exact, V_lo=-exact.V_hi, V_hi=-exact.V_lo)
+    lo, hi = theorem1_bounds(mirrored, reward_min=-2.0, reward_max=-1.0, gamma=0.5, target_weight=10.0)
+    assert np.all(lo <= -exact.V_hi) and np.all(hi >= -exact.V_lo)
 
 
 def test_theorem1_slack_shrinks_as_one_over_the_target_weight(rng):

@@ -47,7 +47,9 @@ def theorem1_bounds(
 
     Args:
         exact: the QCQP solutions (``V_hi`` solves the upper problem, ``V_lo`` the lower one).
-        reward_min, reward_max: uniform reward bounds ``R_min``, ``R_max``.
+        reward_min, reward_max: uniform reward bounds ``R_min``, ``R_max``; where a value lies outside
+            ``[R_min, R_max] / (1 - gamma)`` (an absorbing state's 0 under rewards of one sign), the exact
+            bounds' extremes take their place, so that the result always contains ``exact``.
         target_weight: ``c(s)`` for the state being bounded (the paper: "large enough").
 
     Returns:
@@ -56,8 +58,12 @@ def theorem1_bounds(
     V_hi, V_lo = exact.V_hi, exact.V_lo
     S = V_hi.shape[0]
     others = S - 1  # weight 1 on every other state
-    v_floor = reward_min / (1.0 - gamma)
-    v_ceil = reward_max / (1.0 - gamma)
+    # The theorem's premise: every value lies in [R_min, R_max] / (1 - gamma), so each other state's slack is
+    # >= 0. An absorbing state's value 0 breaks it when all rewards are positive (or all negative), and the
+    # bound would then cut below the exact one; the exact bounds' own extremes restore the premise, and
+    # leave the formula unchanged wherever it held.
+    v_floor = min(reward_min / (1.0 - gamma), float(V_lo.min()))
+    v_ceil = max(reward_max / (1.0 - gamma), float(V_hi.max()))
     sum_hi_others = V_hi.sum() - V_hi
     sum_lo_others = V_lo.sum() - V_lo
     upper = V_hi + (sum_hi_others - v_floor * others) / target_weight
