@@ -160,6 +160,16 @@ def test_lifting_rules():
                      ((2, 2), 4, (1, 2)), ((1, 2), 4, (0, 2)),
                      ((0, 2), 1, (0, 3)), ((0, 3), 1, (0, 4)), ((0, 4), 2, (1, 4))]
     np.testing.assert_allclose(rec.reward, [-0.5, 0.0, -0.25, 0.0, -2.0, 0.0, 0.0])
+    # Both L-shaped routes meet a wall: a staircase through free cells, along x whenever the rest allows it.
+    stairs = parse_map("#..\n...\nS.#")  # walls at [0, 2] and [2, 0]
+    rec = lift_path(stairs, 1.0, np.array([[0.0, 0.0], [2.0, 2.0]]), np.array([-1.0]))
+    assert [(stairs.cell_of(a), int(b) + 1, stairs.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [
+        ((0, 0), 2, (1, 0)), ((1, 0), 1, (1, 1)), ((1, 1), 2, (2, 1)), ((2, 1), 1, (2, 2))]
+    # No route through free cells (the path crossed a wall): no record for the jump, its reward carried on.
+    walled = parse_map("S#.\n...")
+    rec = lift_path(walled, 1.0, np.array([[0.0, 1.0], [2.0, 1.0], [2.0, 0.0]]), np.array([-1.0, -0.5]))
+    assert [(walled.cell_of(a), int(b) + 1, walled.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [((2, 1), 3, (2, 0))]
+    np.testing.assert_allclose(rec.reward, [-1.5])
 
 
 def test_diverging_simulation_raises_a_clear_error(tmp_path, monkeypatch):

@@ -11,8 +11,8 @@ exactly where the lifted model assumes, and :func:`off_centre_rate` reports how 
 
 Continuous paths (:func:`lift_path`): a record each time the robot's cell changes,
 ``s`` the cell left, ``s'`` the cell entered, ``a`` the direction of the move (a jump over
-several cells within one control step, a corner included, is split into moves to neighbours, along x
-first, or along y first when the route along x crosses a wall), ``r`` the sum of the rewards
+several cells within one control step, a corner included, is split into moves to neighbours through
+free cells, along x whenever the rest of the way allows it), ``r`` the sum of the rewards
 since ``s`` was entered; the time spent in a cell without leaving it is not a record.
 
 The Monte Carlo lifted model (:func:`estimate_lifted_model`) is ground truth for
@@ -112,24 +112,37 @@ _DIR_TO_ACTION = {d: a - 1 for a, d in ACTION_DELTAS.items()}
 def _cells_between(arena: Arena, a: tuple[int, int], b: tuple[int, int]) -> list[tuple[int, int]]:
     """The cells a jump from ``a`` to ``b`` within one control step passed through, one neighbour at a time.
 
-    Along x first, then along y; when that route crosses a wall cell (the robot cannot have been
-    in it) and the route along y first does not, along y first. A slow control rate or a fast
-    robot can carry it over several cells in one step: every cell in between is a record of its own,
-    so that each record is a move to a neighbour, as the tabular model's actions are.
+    The route steps only towards ``b`` and only through free cells (the robot cannot have been in a
+    wall), along x whenever the rest of the way can still be done so, else along y: x first, then y
+    for a clear L, and a staircase where both L-shaped routes meet a wall. A slow control rate or a
+    fast robot can carry it over several cells in one step: every cell in between is a record of its
+    own, so that each record is a move to a neighbour, as the tabular model's actions are. Where no
+    such route exists (the path crossed a wall) the route is x first, and the moves into and out of
+    the wall cells give no records.
     """
-    def route(first: int) -> list[tuple[int, int]]:
-        cells, here = [a], list(a)
-        for axis in (first, 1 - first):
-            while here[axis] != b[axis]:
-                here[axis] += 1 if b[axis] > here[axis] else -1
-                cells.append((here[0], here[1]))
-        return cells
-
-    x_first = route(0)
-    if all(arena.is_free(c) for c in x_first[1:-1]):
-        return x_first
-    y_first = route(1)
-    return y_first if all(arena.is_free(c) for c in y_first[1:-1]) else x_first
+    step = (1 if b[0] >= a[0] else -1, 1 if b[1] >= a[1] else -1)
+    xs = range(a[0], b[0] + step[0], step[0])
+    ys = range(a[1], b[1] + step[1], step[1])
+    # reaches[c]: from cell c, b can be reached by steps towards it through free cells (b itself counts as free).
+    reaches: dict[tuple[int, int], bool] = {}
+    for x in reversed(xs):
+        for y in reversed(ys):
+            c = (x, y)
+            if c == b:
+                reaches[c] = True
+            elif c != a and not arena.is_free(c):
+                reaches[c] = False
+            else:
+                reaches[c] = reaches.get((x + step[0], y), False) or reaches.get((x, y + step[1]), False)
+    cells, here = [a], a
+    while here != b:
+        along_x = (here[0] + step[0], here[1])
+        if here[0] != b[0] and (reaches[along_x] or not reaches[here]):
+            here = along_x
+        else:
+            here = (here[0], here[1] + step[1])
+        cells.append(here)
+    return cells
 
 
 def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np.ndarray) -> Transitions:
