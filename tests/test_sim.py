@@ -165,11 +165,19 @@ def test_lifting_rules():
     rec = lift_path(stairs, 1.0, np.array([[0.0, 0.0], [2.0, 2.0]]), np.array([-1.0]))
     assert [(stairs.cell_of(a), int(b) + 1, stairs.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [
         ((0, 0), 2, (1, 0)), ((1, 0), 1, (1, 1)), ((1, 1), 2, (2, 1)), ((2, 1), 1, (2, 2))]
-    # No route through free cells (the path crossed a wall): no record for the jump, its reward carried on.
-    walled = parse_map("S#.\n...")
-    rec = lift_path(walled, 1.0, np.array([[0.0, 1.0], [2.0, 1.0], [2.0, 0.0]]), np.array([-1.0, -0.5]))
-    assert [(walled.cell_of(a), int(b) + 1, walled.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [((2, 1), 3, (2, 0))]
-    np.testing.assert_allclose(rec.reward, [-1.5])
+    assert rec.state.dtype.kind == rec.action.dtype.kind == rec.next_state.dtype.kind == "i"
+    # The same going right and down (the two axes step in opposite directions).
+    down = parse_map("S.#\n...\n#..")  # walls at [2, 2] and [0, 0]
+    rec = lift_path(down, 1.0, np.array([[0.0, 2.0], [2.0, 0.0]]), np.array([-1.0]))
+    assert [(down.cell_of(a), int(b) + 1, down.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [
+        ((0, 2), 2, (1, 2)), ((1, 2), 3, (1, 1)), ((1, 1), 2, (2, 1)), ((2, 1), 3, (2, 0))]
+    # No route through free cells (the path crossed a wall): the moves into and out of the wall give no record,
+    # the move after it does, with the reward carried on.
+    walled = parse_map("S#..\n....")
+    rec = lift_path(walled, 1.0, np.array([[0.0, 1.0], [3.0, 1.0], [3.0, 0.0]]), np.array([-1.0, -0.5]))
+    assert [(walled.cell_of(a), int(b) + 1, walled.cell_of(c)) for a, b, c in zip(rec.state, rec.action, rec.next_state)] == [
+        ((2, 1), 2, (3, 1)), ((3, 1), 3, (3, 0))]
+    np.testing.assert_allclose(rec.reward, [-1.0, -0.5])
 
 
 def test_diverging_simulation_raises_a_clear_error(tmp_path, monkeypatch):
