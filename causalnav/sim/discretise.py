@@ -161,13 +161,10 @@ def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np
         if (a == b).all():
             continue
         path = _cells_between(arena, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])))
-        for c0, c1 in zip(path[:-1], path[1:]):
-            step = (int(np.sign(c1[0] - c0[0])), int(np.sign(c1[1] - c0[1])))
-            s0 = arena.state_index(c0) if arena.is_free(c0) else None
-            s1 = arena.state_index(c1) if arena.is_free(c1) else None
-            if s0 is None or s1 is None or step not in _DIR_TO_ACTION:
+        for c0, c1 in zip(path[:-1], path[1:]):  # neighbours, one step apart (the route's)
+            if not (arena.is_free(c0) and arena.is_free(c1)):
                 continue
-            recs.append((s0, _DIR_TO_ACTION[step], s1, acc))
+            recs.append((arena.state_index(c0), _DIR_TO_ACTION[(c1[0] - c0[0], c1[1] - c0[1])], arena.state_index(c1), acc))
             acc = 0.0
     arr = np.array(recs, dtype=float).reshape(-1, 4)
     return Transitions(state=arr[:, 0].astype(int), action=arr[:, 1].astype(int), next_state=arr[:, 2].astype(int), reward=arr[:, 3], episode=np.full(len(arr), -1, dtype=int))
