@@ -10,7 +10,7 @@ import pytest
 from causalnav.agents import QLearningHyper, UCBQHyper, learner
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig, load_run_config
-from causalnav.experiments.tuning import FAMILY_AXES, extend_axis, grid_builders, screen
+from causalnav.experiments.tuning import FAMILY_AXES, confirm, confirm_pick, extend_axis, finalists, grid_builders, screen
 
 EPS, LR, Q_INIT = FAMILY_AXES["q"]
 BONUS, H = FAMILY_AXES["ucb"]
@@ -215,3 +215,106 @@ def test_a_grid_value_outside_its_range_is_a_one_line_config_error(tmp_path):
         tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
     assert not (tmp_path / "t" / "tune-trials").exists()
     assert main(["reproduce", str(cfg), "--tune", "--workers", "1", "--no-progress", "--out", str(tmp_path / "t2")]) == 2
+
+
+def _scored(values, score, share):
+    return {"values": values, "score": score, "final_policy_optimal": share}
+
+
+def test_confirm_pick_keeps_a_winner_that_ends_optimal_often_enough_and_else_takes_the_least_regret_that_does():
+    a, b, c = _scored({"h": 160}, 440.0, 0.945), _scored({"h": 80}, 448.0, 0.995), _scored({"h": 40}, 530.0, 1.0)
+    # The screening's winner (first) fails the share: the least regret among those that meet it.
+    assert confirm_pick([a, b, c], 0.95) == {"point": b, "feasible": True}
+    # A winner that meets it stands, even beside a finalist of smaller mean: the stage tests, it does not re-rank.
+    assert confirm_pick([b, _scored({"h": 100}, 430.0, 1.0)], 0.95)["point"] is b
+    assert confirm_pick([a, b, c], 0.0)["point"] is a
+    # None feasible: the largest share, then the least regret; and said so.
+    d = _scored({"h": 20}, 500.0, 0.9)
+    assert confirm_pick([a, d], 0.99) == {"point": a, "feasible": False}
+    assert confirm_pick([_scored({"h": 1}, 9.0, 0.9), d], 0.99)["point"]["values"] == {"h": 1}
+    with pytest.raises(ValueError, match="finalist"):
+        confirm_pick([], 0.95)
+
+
+def test_finalists_are_the_winner_and_the_points_within_the_standard_errors():
+    report = {"winner_values": {"h": 160}, "winner_score": 100.0, "winner_score_stderr": 5.0,
+              "points": [{"values": {"h": 160}, "score": 100.0}, {"values": {"h": 80}, "score": 109.9},
+                         {"values": {"h": 40}, "score": 110.1}]}
+    assert finalists(report, 2.0) == [{"h": 160}, {"h": 80}]
+    assert finalists(report, 0.0) == [{"h": 160}]
+    assert finalists({**report, "winner_score_stderr": None}, 2.0) == [{"h": 160}]
+
+
+def _stalling(trials_seen):
+    """An ``evaluate`` where H 160 scores best on few trials but stalls in 1 of 20 on many; H 80 never stalls."""
+    def evaluate(batch, trials=12, desc=""):
+        trials_seen.append(trials)
+        out = {}
+        for m, items in batch.items():
+            rows = []
+            for _, h in items:
+                stall = h.horizon == 160.0 and trials > 12
+                rows.append({"score": 440.0 if h.horizon == 160.0 else 445.0 + abs(math.log2(h.horizon / 80.0)) * 60.0,
+                             "score_stderr": 5.0, "greedy_regret": {"median": 0.0},
+                             "final_policy_optimal": 0.95 - 0.01 if stall else 1.0})
+            out[m] = rows
+        return out
+    return evaluate
+
+
+def test_the_confirmation_stage_moves_a_winner_that_stalls_on_more_trials_and_keeps_one_that_does_not():
+    G = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 160.0, 320.0), trials=12, confirm_trials=100)
+    learning = LearningConfig(methods=("ucb_q",), grid=G)
+    grids = grid_builders(learning, learning.methods)
+    seen: list[int] = []
+    evaluate = _stalling(seen)
+    report = screen(evaluate, grids, max_extensions=0, log=lambda _: None)
+    assert report["ucb_q"]["winner_values"]["horizon"] == 160.0
+    confirm(report, evaluate, grids, G, log=lambda _: None)
+    R = report["ucb_q"]
+    assert seen[-1] == 100  # the finalists ran on the confirmation trials
+    assert R["winner_values"]["horizon"] == 80.0 and R["winner"]["horizon"] == 80.0 and R["winner_score"] == 445.0
+    assert R["screening_winner_values"]["horizon"] == 160.0
+    C = R["confirmation"]
+    assert C["winner_moved"] and C["winner_meets_share"] and C["trials"] == 100
+    assert [f["values"]["horizon"] for f in C["finalists"]] == [160.0, 80.0]  # 40 and 320 are beyond 2 se
+    assert C["finalists"][0]["final_policy_optimal_ci95"][0] < 0.94 < C["finalists"][0]["final_policy_optimal_ci95"][1]
+    assert not R["winner_on_edge"]
+    # A winner that does not stall stands.
+    G2 = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 120.0), trials=12, confirm_trials=100)
+    grids2 = grid_builders(LearningConfig(methods=("ucb_q",), grid=G2), ("ucb_q",))
+    report2 = screen(evaluate, grids2, max_extensions=0, log=lambda _: None)
+    confirm(report2, evaluate, grids2, G2, log=lambda _: None)
+    assert report2["ucb_q"]["winner_values"]["horizon"] == 80.0 and not report2["ucb_q"]["confirmation"]["winner_moved"]
+
+
+@pytest.mark.parametrize("bad, match", [({"confirm_trials": 12}, "more than grid.trials"),
+                                        ({"confirm_trials": 10**6}, "at most"),
+                                        ({"confirm_min_final_optimal": 1.5}, r"\[0, 1\]"),
+                                        ({"confirm_within_se": -1.0}, ">= 0")])
+def test_a_bad_confirmation_setting_is_refused_with_its_name(bad, match):
+    with pytest.raises(ValueError, match=match):
+        GridConfig(trials=12, **bad)
+
+
+def test_reproduce_tune_with_confirmation_reuses_the_screening_trials_and_records_the_stage(tmp_path):
+    from causalnav.experiments.reproduce import tune
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text('extends = "paper-transition"\n[learning]\nmethods = ["ucb_q"]\nepisodes = 30\n'
+                   "[learning.grid]\nucb_bonus_scale = [0.0, 1e-5]\nucb_horizon = [10.0]\ntrials = 2\nmax_extensions = 0\n"
+                   "confirm_trials = 4\nconfirm_within_se = 1000.0\n")
+    report = tune([str(cfg)], out=tmp_path / "t", episodes=None, seed=None, workers=1, show_progress=False, log=lambda _: None)
+    R = report["transition"]["methods"]["ucb_q"]
+    assert report["transition"]["confirm_trials"] == 4
+    C = R["confirmation"]
+    assert C["trials"] == 4
+    assert R["winner_values"] in [f["values"] for f in C["finalists"]]
+    files = sorted((tmp_path / "t" / "tune-trials").rglob("trial-*.npz"))
+    # Every scored finalist's 4 trials, the screening's 2 among them (not run twice); a point not needed keeps its 2.
+    assert len(files) == 4 * len(C["finalists"]) + 2 * (2 - len(C["finalists"]))
+    assert C["screening_winner_meets_share"] == (C["finalists"][0]["final_policy_optimal"] >= C["min_final_optimal"])
+    assert len(C["finalists"]) == (1 if C["screening_winner_meets_share"] else 2)
+    # The winner is the feasible finalist of least regret on the 4 trials.
+    best = confirm_pick(C["finalists"], C["min_final_optimal"])["point"]
+    assert R["winner_values"] == best["values"] and R["winner_score"] == best["score"]

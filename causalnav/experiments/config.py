@@ -62,6 +62,16 @@ class GridConfig:
     """Episodes per tuning trial; absent: ``learning.episodes`` (the budget the reported regret is measured over)."""
     max_extensions: int = 3
     """How many times an axis may be extended past an edge winner."""
+    confirm_trials: int = 0
+    """Tuning trials per finalist in a confirmation stage after the screening (0, the default: none, the screening's
+    winner stands). The finalists are the screening's winner and every point within ``confirm_within_se`` standard
+    errors of its score; each is run on this many tuning trials (the screening's trials are its first ones, read
+    back), and the confirmed winner is the finalist of least mean greedy-policy regret among those whose final
+    greedy policy is optimal in at least ``confirm_min_final_optimal`` of them. It must exceed ``trials``."""
+    confirm_min_final_optimal: float = 0.95
+    """The share of a finalist's confirmation trials that must end with an optimal greedy policy (issue 9's 95 %)."""
+    confirm_within_se: float = 2.0
+    """How close to the screening's winner (in its standard errors) a point must score to be a finalist."""
 
     def __post_init__(self) -> None:
         for name in ("q_epsilon", "q_lr_exponent", "q_q_init", "ucb_bonus_scale", "ucb_horizon"):
@@ -77,6 +87,13 @@ class GridConfig:
             raise ValueError("grid.episodes must be positive (or absent: learning.episodes)")
         if self.max_extensions < 0:
             raise ValueError("grid.max_extensions must be >= 0")
+        if self.confirm_trials and not self.trials < self.confirm_trials <= MAX_TRIALS:
+            raise ValueError(f"grid.confirm_trials must be 0 (no confirmation) or more than grid.trials = {self.trials} and at most "
+                             f"{MAX_TRIALS} (the screening's trials are its first ones), got {self.confirm_trials}")
+        if not 0.0 <= self.confirm_min_final_optimal <= 1.0:
+            raise ValueError(f"grid.confirm_min_final_optimal is a share of trials, in [0, 1]; got {self.confirm_min_final_optimal}")
+        if not (math.isfinite(self.confirm_within_se) and self.confirm_within_se >= 0.0):
+            raise ValueError(f"grid.confirm_within_se must be a finite number of standard errors >= 0, got {self.confirm_within_se}")
 
 
 #: What a run gives the causal learners: each its own tuned values, its baseline's, or both (two summary blocks).

@@ -13,6 +13,12 @@ admissible bound, or ``grid.max_extensions`` is reached; ``tuning.json`` says wh
 
 All grid points of a learner share the tuning seeds (common random numbers), so the
 ranking compares points on the same environment streams.
+
+With ``grid.confirm_trials`` set, a confirmation stage follows (:func:`confirm`): every
+winner is run on that many tuning trials, and one whose final greedy policy is optimal in
+fewer than ``grid.confirm_min_final_optimal`` of them (a stall too rare for the screening's
+trials to show) is replaced by the best of the points the screening could not tell from it
+that meets the share. ``tuning.json`` keeps both stages.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from causalnav.agents import learner
 from causalnav.atomicio import atomic_save_npz, atomic_write_json, atomic_write_text
 from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig
-from causalnav.experiments.scoring import episodes_to_optimal_policy, policy_is_optimal, quartiles
+from causalnav.experiments.scoring import episodes_to_optimal_policy, policy_is_optimal, quartiles, share_interval
 from causalnav.experiments.seeds import TUNE
 from causalnav.experiments.trials import EnvFactory, TrialSpec, run_trial, run_trials
 
@@ -289,6 +295,53 @@ def screen(evaluate: Callable[[dict[str, list[tuple[dict[str, float], Any]]]], d
     return report
 
 
+def finalists(report: dict[str, Any], within_se: float) -> list[dict[str, float]]:
+    """The screening's winner and every point within ``within_se`` of its standard errors, winner first, best first.
+
+    Args:
+        report: one method's entry of :func:`screen` (``winner_values``, ``winner_score``,
+            ``winner_score_stderr``, ``points`` best first).
+        within_se: how many standard errors of the winner's score a point may lie above it.
+
+    Returns:
+        the finalists' axis values (just the winner's when its standard error is unknown: one tuning trial).
+    """
+    se = report["winner_score_stderr"]
+    out = [report["winner_values"]]
+    if se is None:
+        return out
+    for p in report["points"]:
+        if p["values"] != report["winner_values"] and p["score"] <= report["winner_score"] + within_se * se:
+            out.append(p["values"])
+    return out
+
+
+def confirm_pick(scored: list[dict[str, Any]], min_final_optimal: float) -> dict[str, Any]:
+    """The confirmed winner among finalists scored on the confirmation trials, the screening's winner first.
+
+    The screening's winner stands when its final greedy policy is optimal in at least
+    ``min_final_optimal`` of the confirmation trials: the confirmation tests the issue's
+    constraint, it does not re-rank on the metric. A winner that fails it is replaced by the
+    finalist of least mean greedy-policy regret among those that meet it; when none does, by the
+    one with the largest such share, and the least regret among those.
+
+    Args:
+        scored: ``{"values", "score", "final_policy_optimal", ...}`` per finalist (:func:`score_point`),
+            the screening's winner first (when it meets the share, the others need not be scored).
+
+    Returns:
+        ``{"point": the chosen entry, "feasible": whether it meets the share}``.
+    """
+    if not scored:
+        raise ValueError("confirm_pick needs at least one finalist")
+    if scored[0]["final_policy_optimal"] >= min_final_optimal:
+        return {"point": scored[0], "feasible": True}
+    feasible = [p for p in scored if p["final_policy_optimal"] >= min_final_optimal]
+    if feasible:
+        return {"point": min(feasible, key=lambda p: p["score"]), "feasible": True}
+    return {"point": min(scored, key=lambda p: (-p["final_policy_optimal"], p["score"])), "feasible": False}
+
+
 def _with_values(base: Any, values: dict[str, float]) -> Any:
     return dataclasses.replace(base, **values)
 
@@ -325,6 +378,70 @@ def grid_builders(learning: LearningConfig, methods: Sequence[str], *,
     return out
 
 
+def confirm(methods: dict[str, Any], evaluate: Callable[..., dict[str, list[dict[str, Any]]]],
+            grids: dict[str, tuple[tuple[Axis, ...], dict[str, list[float]], Callable]], G: GridConfig, *,
+            log: Callable[[str], None] = print) -> None:
+    """The confirmation stage: check every learner's winner on ``G.confirm_trials`` tuning trials, replace the ones that stall.
+
+    Twelve trials rarely show a stall that one trial in twenty suffers (``0.95 ** 12 = 0.54``) and
+    hardly move a mean for it. Each winner is run on the confirmation trials (the screening's are
+    its first ones); one whose final greedy policy is optimal in fewer than
+    ``G.confirm_min_final_optimal`` of them is replaced as :func:`confirm_pick` says, from the
+    points the screening could not tell from it (:func:`finalists`), each run on the same trials.
+    Every learner gets the same rule and the same trials per point.
+
+    Updates each method's entry of ``methods`` in place: ``winner``, ``winner_values``,
+    ``winner_score`` and its standard error, ``edges`` and ``winner_on_edge`` become the confirmed
+    winner's (its score over the confirmation trials), the screening's are kept as
+    ``screening_winner_values`` and ``screening_winner_score``, and ``confirmation`` holds every
+    finalist scored on the confirmation trials.
+    """
+    def run(todo: dict[str, list[dict[str, float]]]) -> dict[str, list[dict[str, Any]]]:
+        batch = {m: [(v, grids[m][2](v)) for v in vs] for m, vs in todo.items() if vs}
+        if not batch:
+            return {}
+        scores = evaluate(batch, trials=G.confirm_trials, desc="confirm winners")
+        out = {}
+        for m, items in batch.items():
+            out[m] = []
+            for (v, hyper), sc in zip(items, scores[m]):
+                n_opt = round(sc["final_policy_optimal"] * G.confirm_trials)
+                out[m].append({"values": v, "hyper": dataclasses.asdict(hyper), **sc,
+                               "final_policy_optimal_ci95": share_interval(n_opt, G.confirm_trials)})
+        return out
+
+    first = run({m: [R["winner_values"]] for m, R in methods.items()})
+    failed = {m for m, rows in first.items() if rows[0]["final_policy_optimal"] < G.confirm_min_final_optimal}
+    rest = run({m: finalists(methods[m], G.confirm_within_se)[1:] for m in sorted(failed)})
+    for m, R in methods.items():
+        scored = first[m] + rest.get(m, [])
+        pick = confirm_pick(scored, G.confirm_min_final_optimal)
+        best = pick["point"]
+        R["screening_winner_values"], R["screening_winner_score"] = R["winner_values"], R["winner_score"]
+        moved = best["values"] != R["winner_values"]
+        R.update(winner=best["hyper"], winner_values=best["values"], winner_score=best["score"],
+                 winner_score_stderr=best["score_stderr"])
+        edges = pick_winner([best], R["axes"])["edges"]
+        R["edges"], R["winner_on_edge"] = edges, bool(edges)
+        R["at_admissible_bound"] = [a for a in R["at_admissible_bound"] if a in edges]
+        R["extensions_exhausted"] = [a for a in R["extensions_exhausted"] if a in edges]
+        R["confirmation"] = {
+            "trials": G.confirm_trials,
+            "min_final_optimal": G.confirm_min_final_optimal,
+            "within_se": G.confirm_within_se,
+            "screening_winner_meets_share": m not in failed,
+            "winner_meets_share": pick["feasible"],
+            "winner_moved": moved,
+            "finalists": scored,
+        }
+        sc0 = scored[0]
+        what = (f"{sc0['final_policy_optimal']:.1%} of {G.confirm_trials} trials end optimal: stands" if not moved and pick["feasible"]
+                else f"{sc0['final_policy_optimal']:.1%} end optimal; {len(scored)} finalists; {best['values']} chosen, "
+                     f"{best['final_policy_optimal']:.1%}, mean greedy-policy regret {best['score']:.1f}"
+                     + ("" if pick["feasible"] else " (NO FINALIST MEETS THE SHARE)"))
+        log(f"  {m}: screening winner {R['screening_winner_values']}: {what}")
+
+
 def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | None = None, show_progress: bool = True,
                 log: Callable[[str], None] = print) -> dict[str, Any]:
     """Screen every learner of ``target`` (resumable: tuning trials are written under ``out/tune-trials/<key>/``).
@@ -340,17 +457,18 @@ def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | 
     except ValueError as exc:  # a grid value outside its axis's range: the config's fault, said in one line
         raise ConfigError(f"{target.key}: learning.{exc}") from None
 
-    def evaluate(batch: dict[str, list[tuple[dict[str, float], Any]]]) -> dict[str, list[dict[str, Any]]]:
+    def evaluate(batch: dict[str, list[tuple[dict[str, float], Any]]], trials: int = G.trials,
+                 desc: str = f"tune {target.key}") -> dict[str, list[dict[str, Any]]]:
         specs, index = [], []
         for m, items in batch.items():
             for j, (_, hyper) in enumerate(items):
-                for k in range(G.trials):
+                for k in range(trials):
                     path = out / "tune-trials" / target.key / m / _hyper_id(hyper) / f"trial-{k:03d}.npz"
                     specs.append(TrialSpec(key=target.key, method=m, trial=k, seed=target.seed, purpose=TUNE, episodes=E,
                                            max_steps=target.max_steps, hyper=hyper, model=target.model, env=target.env,
                                            q_lo=target.q_lo, q_hi=target.q_hi, start_state=target.start_state, path=str(path)))
                     index.append((m, j))
-        results = run_trials(specs, workers=workers, desc=f"tune {target.key}", show_progress=show_progress,
+        results = run_trials(specs, workers=workers, desc=desc, show_progress=show_progress,
                              trial_fn=partial(tuning_trial, v_star=target.v_star), keys=TUNING_KEYS)
         grouped: dict[tuple[str, int], list[dict[str, np.ndarray]]] = {}
         for ij, res in zip(index, results):
@@ -358,6 +476,8 @@ def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | 
         return {m: [score_point(grouped[(m, j)]) for j in range(len(items))] for m, items in batch.items()}
 
     methods = screen(evaluate, grids, max_extensions=G.max_extensions, log=log)
+    if G.confirm_trials:
+        confirm(methods, evaluate, grids, G, log=log)
     for m, R in methods.items():
         why = [f"{a}: the admissible bound" for a in R["at_admissible_bound"]] + \
               [f"{a}: out of extensions (grid.max_extensions)" for a in R["extensions_exhausted"]]
@@ -369,6 +489,7 @@ def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | 
         "env": target.env_note,
         "episodes": E,
         "trials": G.trials,
+        "confirm_trials": G.confirm_trials,
         "max_steps": target.max_steps,
         "V_star": target.v_star,
         "metric": "mean greedy-policy regret sum_k (V*(s0) - V^{pi_k}(s0)) over the tuning trials (smallest wins)",
