@@ -263,7 +263,7 @@ def _stalling(trials_seen):
 
 
 def test_the_confirmation_stage_moves_a_winner_that_stalls_on_more_trials_and_keeps_one_that_does_not():
-    G = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 160.0, 320.0), trials=12, confirm_trials=100)
+    G = GridConfig(ucb_bonus_scale=(0.0, 1e-5), ucb_horizon=(40.0, 80.0, 160.0, 320.0), trials=12, confirm_trials=100)
     learning = LearningConfig(methods=("ucb_q",), grid=G)
     grids = grid_builders(learning, learning.methods)
     seen: list[int] = []
@@ -277,9 +277,13 @@ def test_the_confirmation_stage_moves_a_winner_that_stalls_on_more_trials_and_ke
     assert R["screening_winner_values"]["horizon"] == 160.0
     C = R["confirmation"]
     assert C["winner_moved"] and C["winner_meets_share"] and C["trials"] == 100
-    assert [f["values"]["horizon"] for f in C["finalists"]] == [160.0, 80.0]  # 40 and 320 are beyond 2 se
+    # The scores ignore the bonus: both bonus values of H 160 and 80 are finalists, 40 and 320 are beyond 2 se.
+    assert sorted(f["values"]["horizon"] for f in C["finalists"]) == [80.0, 80.0, 160.0, 160.0]
+    assert C["finalists"][0]["values"]["horizon"] == 160.0
     assert C["finalists"][0]["final_policy_optimal_ci95"][0] < 0.94 < C["finalists"][0]["final_policy_optimal_ci95"][1]
-    assert not R["winner_on_edge"]
+    # The confirmed winner's edges are its own: bonus 0 (the first of the tie) at the axis's admissible bound.
+    assert R["winner_values"]["bonus_scale"] == 0.0
+    assert R["edges"] == {"bonus_scale": "low"} and R["at_admissible_bound"] == ["bonus_scale"] and R["extensions_exhausted"] == []
     # A winner that does not stall stands.
     G2 = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 120.0), trials=12, confirm_trials=100)
     grids2 = grid_builders(LearningConfig(methods=("ucb_q",), grid=G2), ("ucb_q",))

@@ -63,11 +63,12 @@ class GridConfig:
     max_extensions: int = 3
     """How many times an axis may be extended past an edge winner."""
     confirm_trials: int = 0
-    """Tuning trials per finalist in a confirmation stage after the screening (0, the default: none, the screening's
-    winner stands). The finalists are the screening's winner and every point within ``confirm_within_se`` standard
-    errors of its score; each is run on this many tuning trials (the screening's trials are its first ones, read
-    back), and the confirmed winner is the finalist of least mean greedy-policy regret among those whose final
-    greedy policy is optimal in at least ``confirm_min_final_optimal`` of them. It must exceed ``trials``."""
+    """Tuning trials per point in a confirmation stage after the screening (0, the default: none). The screening's
+    winner is run on this many tuning trials (the screening's are its first ones, read back) and stands when its
+    final greedy policy is optimal in at least ``confirm_min_final_optimal`` of them; otherwise the points within
+    ``confirm_within_se`` standard errors of its score are run on them too, and the one of least mean
+    greedy-policy regret among those that meet the share wins (:func:`causalnav.experiments.tuning.confirm`).
+    It must exceed ``trials``."""
     confirm_min_final_optimal: float = 0.95
     """The share of a finalist's confirmation trials that must end with an optimal greedy policy (issue 9's 95 %)."""
     confirm_within_se: float = 2.0

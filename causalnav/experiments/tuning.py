@@ -421,10 +421,11 @@ def confirm(methods: dict[str, Any], evaluate: Callable[..., dict[str, list[dict
         moved = best["values"] != R["winner_values"]
         R.update(winner=best["hyper"], winner_values=best["values"], winner_score=best["score"],
                  winner_score_stderr=best["score_stderr"])
+        # The confirmed winner's own edges (a finalist may sit on an edge the screening's winner did not).
         edges = pick_winner([best], R["axes"])["edges"]
-        R["edges"], R["winner_on_edge"] = edges, bool(edges)
-        R["at_admissible_bound"] = [a for a in R["at_admissible_bound"] if a in edges]
-        R["extensions_exhausted"] = [a for a in R["extensions_exhausted"] if a in edges]
+        stuck = [a.name for a in grids[m][0] if a.name in edges and extend_axis(a, R["axes"][a.name], edges[a.name]) is None]
+        R.update(edges=edges, winner_on_edge=bool(edges), at_admissible_bound=stuck,
+                 extensions_exhausted=[a for a in edges if a not in stuck])
         R["confirmation"] = {
             "trials": G.confirm_trials,
             "min_final_optimal": G.confirm_min_final_optimal,
@@ -492,7 +493,10 @@ def tune_target(target: TuneTarget, *, out: Path, workers: int, episodes: int | 
         "confirm_trials": G.confirm_trials,
         "max_steps": target.max_steps,
         "V_star": target.v_star,
-        "metric": "mean greedy-policy regret sum_k (V*(s0) - V^{pi_k}(s0)) over the tuning trials (smallest wins)",
+        "metric": "mean greedy-policy regret sum_k (V*(s0) - V^{pi_k}(s0)) over the tuning trials (smallest wins)"
+                  + (f"; confirmed on {G.confirm_trials} trials: a winner whose final greedy policy is optimal in fewer than "
+                     f"{G.confirm_min_final_optimal:.0%} of them is replaced by the least-regret point within "
+                     f"{G.confirm_within_se:g} standard errors that meets the share" if G.confirm_trials else ""),
         "seeds": "tuning seeds: SeedSequence([seed, crc32(key), ..., trial, TUNE]), disjoint from the measured trials'; "
                  "every grid point of a learner on the same seeds",
         "methods": methods,
