@@ -537,6 +537,17 @@ def test_the_robot_slides_along_a_wall_as_its_mjcf_declares_frictionless():
             assert tuple(np.round(end[0]).astype(int)) == lands, (cell, gust)
 
 
+def test_a_calm_gust_that_can_outblow_a_storm_is_refused_and_equal_ends_are_not():
+    from causalnav.sim.config import MujocoConfig
+
+    with pytest.raises(ConfigError, match=r"mujoco\.wind at \[0, 2\]: calm_force \[0\.0, 16\.0\] reaches above storm_force's lower end 15 N"):
+        from_dict(MujocoConfig, {"wind": [{"cell": [0, 2], "calm_force": [0.0, 16.0], "storm_force": [15.0, 17.5]}]}, where="mujoco")
+    # Touching ranges, and no wind at all (both zero), are consistent.
+    for calm, storm in (([0.0, 15.0], [15.0, 17.5]), ([0.0, 0.0], [0.0, 0.0])):
+        w = from_dict(MujocoConfig, {"wind": [{"cell": [0, 2], "calm_force": calm, "storm_force": storm}]}, where="mujoco").wind[0]
+        assert list(w.calm_force) == calm and list(w.storm_force) == storm
+
+
 @pytest.mark.parametrize("entry, named", [({"direction": [float("nan"), -1.0]}, "direction"), ({"direction": [float("inf"), 0.0]}, "direction"),
                                           ({"storm_force": [15.0, float("inf")]}, "storm_force"), ({"calm_force": [float("nan"), 4.0]}, "calm_force")])
 def test_a_wind_cell_with_a_non_finite_number_is_refused_naming_the_field(entry, named):

@@ -38,6 +38,12 @@ class WindCell:
         for name, (lo, hi) in (("calm_force", self.calm_force), ("storm_force", self.storm_force)):
             if not 0.0 <= lo <= hi:
                 raise ValueError(f"mujoco.wind at {at}: {name} must be [lo, hi] with 0 <= lo <= hi")
+        if self.calm_force[1] > self.storm_force[0]:
+            # Valid physics, but the labels would lie: a "calm" gust stronger than a "storm" one turns the
+            # context's storm_probability into noise, and the run would still read as a wind study.
+            raise ValueError(f"mujoco.wind at {at}: calm_force {list(self.calm_force)} reaches above storm_force's lower end "
+                             f"{self.storm_force[0]:g} N, so a calm gust could be stronger than a storm; make calm_force's upper "
+                             "end at most storm_force's lower end")
         if self.direction[0] == 0.0 and self.direction[1] == 0.0:
             raise ValueError(f"mujoco.wind at {at}: direction must not be zero")
 
