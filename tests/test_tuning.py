@@ -226,7 +226,11 @@ def test_confirm_pick_keeps_a_winner_that_ends_optimal_often_enough_and_else_tak
     # The screening's winner (first) fails the share: the least regret among those that meet it.
     assert confirm_pick([a, b, c], 0.95) == {"point": b, "feasible": True}
     # A winner that meets it stands, even beside a finalist of smaller mean: the stage tests, it does not re-rank.
-    assert confirm_pick([b, _scored({"h": 100}, 430.0, 1.0)], 0.95)["point"] is b
+    assert confirm_pick([b, _scored({"h": 100}, 430.0, 1.0)], 0.95) == {"point": b, "feasible": True}
+    # Exactly the share is enough, for the winner and for a replacement.
+    at = _scored({"h": 60}, 450.0, 0.95)
+    assert confirm_pick([at, c], 0.95) == {"point": at, "feasible": True}
+    assert confirm_pick([a, at, c], 0.95) == {"point": at, "feasible": True}
     assert confirm_pick([a, b, c], 0.0)["point"] is a
     # None feasible: the largest share, then the least regret; and said so.
     d = _scored({"h": 20}, 500.0, 0.9)
@@ -241,55 +245,83 @@ def test_finalists_are_the_winner_and_the_points_within_the_standard_errors():
               "points": [{"values": {"h": 160}, "score": 100.0}, {"values": {"h": 80}, "score": 109.9},
                          {"values": {"h": 40}, "score": 110.1}]}
     assert finalists(report, 2.0) == [{"h": 160}, {"h": 80}]
+    # A point exactly two standard errors above the winner is a finalist.
+    edge = {**report, "points": [*report["points"], {"values": {"h": 20}, "score": 110.0}]}
+    assert finalists(edge, 2.0) == [{"h": 160}, {"h": 80}, {"h": 20}]
     assert finalists(report, 0.0) == [{"h": 160}]
     assert finalists({**report, "winner_score_stderr": None}, 2.0) == [{"h": 160}]
 
 
-def _stalling(trials_seen):
-    """An ``evaluate`` where H 160 scores best on few trials but stalls in 1 of 20 on many; H 80 never stalls."""
+def _stalling(trials_seen, other_share=1.0):
+    """An ``evaluate`` where H 160 scores best on few trials but stalls in 6 of 100 on many; the others end optimal in
+    ``other_share`` of them. Standard errors are 5 on the screening's trials and 2 on the confirmation's."""
     def evaluate(batch, trials=12, desc=""):
         trials_seen.append(trials)
         out = {}
         for m, items in batch.items():
             rows = []
             for _, h in items:
-                stall = h.horizon == 160.0 and trials > 12
+                many = trials > 12
+                share = (0.94 if h.horizon == 160.0 else other_share) if many else 1.0
                 rows.append({"score": 440.0 if h.horizon == 160.0 else 445.0 + abs(math.log2(h.horizon / 80.0)) * 60.0,
-                             "score_stderr": 5.0, "greedy_regret": {"median": 0.0},
-                             "final_policy_optimal": 0.95 - 0.01 if stall else 1.0})
+                             "score_stderr": 2.0 if many else 5.0, "greedy_regret": {"median": 0.0},
+                             "final_policy_optimal": share})
             out[m] = rows
         return out
     return evaluate
 
 
 def test_the_confirmation_stage_moves_a_winner_that_stalls_on_more_trials_and_keeps_one_that_does_not():
-    G = GridConfig(ucb_bonus_scale=(0.0, 1e-5), ucb_horizon=(40.0, 80.0, 160.0, 320.0), trials=12, confirm_trials=100)
+    G = GridConfig(ucb_bonus_scale=(0.0, 1e-5), ucb_horizon=(40.0, 80.0, 160.0), trials=12, confirm_trials=100)
     learning = LearningConfig(methods=("ucb_q",), grid=G)
     grids = grid_builders(learning, learning.methods)
     seen: list[int] = []
     evaluate = _stalling(seen)
     report = screen(evaluate, grids, max_extensions=0, log=lambda _: None)
-    assert report["ucb_q"]["winner_values"]["horizon"] == 160.0
-    confirm(report, evaluate, grids, G, log=lambda _: None)
+    S = dict(report["ucb_q"])
+    assert S["winner_values"]["horizon"] == 160.0
+    assert S["at_admissible_bound"] == ["bonus_scale"] and S["extensions_exhausted"] == ["horizon"]
+    lines: list[str] = []
+    confirm(report, evaluate, grids, G, log=lines.append)
     R = report["ucb_q"]
     assert seen[-1] == 100  # the finalists ran on the confirmation trials
-    assert R["winner_values"]["horizon"] == 80.0 and R["winner"]["horizon"] == 80.0 and R["winner_score"] == 445.0
-    assert R["screening_winner_values"]["horizon"] == 160.0
+    assert R["winner_values"]["horizon"] == 80.0 and R["winner"]["horizon"] == 80.0
+    assert R["winner_score"] == 445.0 and R["winner_score_stderr"] == 2.0  # the confirmation's, not the screening's
+    assert R["screening_winner_values"]["horizon"] == 160.0 and R["screening_winner_score"] == 440.0
     C = R["confirmation"]
-    assert C["winner_moved"] and C["winner_meets_share"] and C["trials"] == 100
-    # The scores ignore the bonus: both bonus values of H 160 and 80 are finalists, 40 and 320 are beyond 2 se.
+    assert C["winner_moved"] and C["winner_meets_share"] and not C["screening_winner_meets_share"]
+    assert (C["trials"], C["min_final_optimal"], C["within_se"]) == (100, 0.95, 2.0)
+    # The scores ignore the bonus: both bonus values of H 160 and 80 are finalists, 40 is beyond 2 se.
     assert sorted(f["values"]["horizon"] for f in C["finalists"]) == [80.0, 80.0, 160.0, 160.0]
-    assert C["finalists"][0]["values"]["horizon"] == 160.0
+    assert C["finalists"][0]["values"] == S["winner_values"]
     assert C["finalists"][0]["final_policy_optimal_ci95"][0] < 0.94 < C["finalists"][0]["final_policy_optimal_ci95"][1]
-    # The confirmed winner's edges are its own: bonus 0 (the first of the tie) at the axis's admissible bound.
+    # The confirmed winner's edges are its own: bonus 0 (the first of the tie) at the axis's admissible bound, and
+    # H 80 interior, where the screening's winner had run out of extensions at H 160.
     assert R["winner_values"]["bonus_scale"] == 0.0
-    assert R["edges"] == {"bonus_scale": "low"} and R["at_admissible_bound"] == ["bonus_scale"] and R["extensions_exhausted"] == []
-    # A winner that does not stall stands.
+    assert R["edges"] == {"bonus_scale": "low"} and R["winner_on_edge"] is True
+    assert R["at_admissible_bound"] == ["bonus_scale"] and R["extensions_exhausted"] == []
+    assert len(lines) == 1 and "94.0% end optimal; 4 finalists" in lines[0] and "445.0" in lines[0] and "NO FINALIST" not in lines[0]
+    # A winner exactly at the share stands, and its finalists are not run.
     G2 = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 120.0), trials=12, confirm_trials=100)
     grids2 = grid_builders(LearningConfig(methods=("ucb_q",), grid=G2), ("ucb_q",))
-    report2 = screen(evaluate, grids2, max_extensions=0, log=lambda _: None)
-    confirm(report2, evaluate, grids2, G2, log=lambda _: None)
-    assert report2["ucb_q"]["winner_values"]["horizon"] == 80.0 and not report2["ucb_q"]["confirmation"]["winner_moved"]
+    report2 = screen(_stalling([], other_share=0.95), grids2, max_extensions=0, log=lambda _: None)
+    lines = []
+    confirm(report2, _stalling([], other_share=0.95), grids2, G2, log=lines.append)
+    C2 = report2["ucb_q"]["confirmation"]
+    assert report2["ucb_q"]["winner_values"]["horizon"] == 80.0 and not C2["winner_moved"]
+    assert C2["screening_winner_meets_share"] and C2["winner_meets_share"] and len(C2["finalists"]) == 1
+    assert lines == ["  ucb_q: screening winner {'bonus_scale': 0.0, 'horizon': 80.0}: 95.0% of 100 trials end optimal: stands"]
+    # No finalist meets a share of 1: the largest share wins, and the log says that none meets it.
+    G3 = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 160.0), trials=12, confirm_trials=100,
+                    confirm_min_final_optimal=1.0)
+    grids3 = grid_builders(LearningConfig(methods=("ucb_q",), grid=G3), ("ucb_q",))
+    report3 = screen(_stalling([], other_share=0.99), grids3, max_extensions=0, log=lambda _: None)
+    lines = []
+    confirm(report3, _stalling([], other_share=0.99), grids3, G3, log=lines.append)
+    R3 = report3["ucb_q"]
+    assert R3["winner_values"]["horizon"] == 80.0 and not R3["confirmation"]["winner_meets_share"]
+    assert lines == ["  ucb_q: screening winner {'bonus_scale': 0.0, 'horizon': 160.0}: 94.0% end optimal; 2 finalists; "
+                     "{'bonus_scale': 0.0, 'horizon': 80.0} chosen, 99.0%, mean greedy-policy regret 445.0 (NO FINALIST MEETS THE SHARE)"]
 
 
 @pytest.mark.parametrize("bad, match", [({"confirm_trials": 12}, "more than grid.trials"),
