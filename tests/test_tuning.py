@@ -231,6 +231,7 @@ def test_confirm_pick_keeps_a_winner_that_ends_optimal_often_enough_and_else_tak
     at = _scored({"h": 60}, 450.0, 0.95)
     assert confirm_pick([at, c], 0.95) == {"point": at, "feasible": True}
     assert confirm_pick([a, at, c], 0.95) == {"point": at, "feasible": True}
+    assert confirm_pick([at, _scored({"h": 70}, 400.0, 1.0)], 0.95)["point"] is at
     assert confirm_pick([a, b, c], 0.0)["point"] is a
     # None feasible: the largest share, then the least regret; and said so.
     d = _scored({"h": 20}, 500.0, 0.9)
@@ -252,7 +253,7 @@ def test_finalists_are_the_winner_and_the_points_within_the_standard_errors():
     assert finalists({**report, "winner_score_stderr": None}, 2.0) == [{"h": 160}]
 
 
-def _stalling(trials_seen, other_share=1.0):
+def _stalling(trials_seen, other_share=1.0, stalls=lambda h: h.horizon == 160.0):
     """An ``evaluate`` where H 160 scores best on few trials but stalls in 6 of 100 on many; the others end optimal in
     ``other_share`` of them. Standard errors are 5 on the screening's trials and 2 on the confirmation's."""
     def evaluate(batch, trials=12, desc=""):
@@ -262,7 +263,7 @@ def _stalling(trials_seen, other_share=1.0):
             rows = []
             for _, h in items:
                 many = trials > 12
-                share = (0.94 if h.horizon == 160.0 else other_share) if many else 1.0
+                share = (0.94 if stalls(h) else other_share) if many else 1.0
                 rows.append({"score": 440.0 if h.horizon == 160.0 else 445.0 + abs(math.log2(h.horizon / 80.0)) * 60.0,
                              "score_stderr": 2.0 if many else 5.0, "greedy_regret": {"median": 0.0},
                              "final_policy_optimal": share})
@@ -300,7 +301,8 @@ def test_the_confirmation_stage_moves_a_winner_that_stalls_on_more_trials_and_ke
     assert R["winner_values"]["bonus_scale"] == 0.0
     assert R["edges"] == {"bonus_scale": "low"} and R["winner_on_edge"] is True
     assert R["at_admissible_bound"] == ["bonus_scale"] and R["extensions_exhausted"] == []
-    assert len(lines) == 1 and "94.0% end optimal; 4 finalists" in lines[0] and "445.0" in lines[0] and "NO FINALIST" not in lines[0]
+    assert lines == ["  ucb_q: screening winner {'bonus_scale': 0.0, 'horizon': 160.0}: 94.0% end optimal; 4 finalists; "
+                     "{'bonus_scale': 0.0, 'horizon': 80.0} chosen, 100.0%, mean greedy-policy regret 445.0"]
     # A winner exactly at the share stands, and its finalists are not run.
     G2 = GridConfig(ucb_bonus_scale=(0.0,), ucb_horizon=(40.0, 80.0, 120.0), trials=12, confirm_trials=100)
     grids2 = grid_builders(LearningConfig(methods=("ucb_q",), grid=G2), ("ucb_q",))
@@ -320,6 +322,17 @@ def test_the_confirmation_stage_moves_a_winner_that_stalls_on_more_trials_and_ke
     confirm(report3, _stalling([], other_share=0.99), grids3, G3, log=lines.append)
     R3 = report3["ucb_q"]
     assert R3["winner_values"]["horizon"] == 80.0 and not R3["confirmation"]["winner_meets_share"]
+    assert report3["ucb_q"]["edges"] == {} and R3["winner_on_edge"] is False  # H 160 was the screening's high edge
+    # Only bonus 0 stalls at H 160: the tie at bonus 1e-5 replaces it, off the bonus axis's admissible bound.
+    G4 = GridConfig(ucb_bonus_scale=(0.0, 1e-5, 3e-5), ucb_horizon=(80.0, 160.0, 320.0), trials=12, confirm_trials=100)
+    grids4 = grid_builders(LearningConfig(methods=("ucb_q",), grid=G4), ("ucb_q",))
+    ev4 = _stalling([], stalls=lambda h: h.horizon == 160.0 and h.bonus_scale == 0.0)
+    report4 = screen(ev4, grids4, max_extensions=0, log=lambda _: None)
+    assert report4["ucb_q"]["at_admissible_bound"] == ["bonus_scale"]
+    confirm(report4, ev4, grids4, G4, log=lambda _: None)
+    R4 = report4["ucb_q"]
+    assert R4["winner_values"] == {"bonus_scale": 1e-5, "horizon": 160.0}
+    assert R4["edges"] == {} and R4["at_admissible_bound"] == [] and R4["extensions_exhausted"] == []
     assert lines == ["  ucb_q: screening winner {'bonus_scale': 0.0, 'horizon': 160.0}: 94.0% end optimal; 2 finalists; "
                      "{'bonus_scale': 0.0, 'horizon': 80.0} chosen, 99.0%, mean greedy-policy regret 445.0 (NO FINALIST MEETS THE SHARE)"]
 
