@@ -237,7 +237,7 @@ def test_confirm_pick_keeps_a_winner_that_ends_optimal_often_enough_and_else_tak
     d = _scored({"h": 20}, 500.0, 0.9)
     assert confirm_pick([a, d], 0.99) == {"point": a, "feasible": False}
     assert confirm_pick([_scored({"h": 1}, 9.0, 0.9), d], 0.99)["point"]["values"] == {"h": 1}
-    with pytest.raises(ValueError, match="finalist"):
+    with pytest.raises(ValueError, match="^confirm_pick needs at least one finalist$"):
         confirm_pick([], 0.95)
 
 
