@@ -220,6 +220,13 @@ def pick_winner(points: list[dict[str, Any]], axes: dict[str, list[float]]) -> d
     return {"point": best, "edges": edges}
 
 
+def edge_status(axes: Sequence[Axis], axis_values: dict[str, list[float]], edges: dict[str, str]) -> tuple[list[str], list[str]]:
+    """Of a winner's ``edges``, those that cannot move (the hyperparameter's admissible bound) and those that could
+    but ran out of extensions, each in axis order."""
+    stuck = [a.name for a in axes if a.name in edges and extend_axis(a, axis_values[a.name], edges[a.name]) is None]
+    return stuck, [a.name for a in axes if a.name in edges and a.name not in stuck]
+
+
 def screen(evaluate: Callable[[dict[str, list[tuple[dict[str, float], Any]]]], dict[str, list[dict[str, Any]]]],
            grids: dict[str, tuple[tuple[Axis, ...], dict[str, list[float]], Callable[[dict[str, float]], Any]]], *,
            max_extensions: int, log: Callable[[str], None] = print) -> dict[str, Any]:
@@ -268,8 +275,7 @@ def screen(evaluate: Callable[[dict[str, list[tuple[dict[str, float], Any]]]], d
     for m, st in state.items():
         axes = grids[m][0]
         win = pick_winner(st["points"], st["axes"])
-        stuck = [a.name for a in axes if a.name in win["edges"] and extend_axis(a, st["axes"][a.name], win["edges"][a.name]) is None]
-        exhausted = [a.name for a in axes if a.name in win["edges"] and a.name not in stuck]
+        stuck, exhausted = edge_status(axes, st["axes"], win["edges"])
         best = win["point"]
         se = best.get("score_stderr")
         near = [p for p in st["points"] if p is not best and se is not None and p["score"] <= best["score"] + 2 * se]
@@ -423,9 +429,8 @@ def confirm(methods: dict[str, Any], evaluate: Callable[..., dict[str, list[dict
                  winner_score_stderr=best["score_stderr"])
         # The confirmed winner's own edges (a finalist may sit on an edge the screening's winner did not).
         edges = pick_winner([best], R["axes"])["edges"]
-        stuck = [a.name for a in grids[m][0] if a.name in edges and extend_axis(a, R["axes"][a.name], edges[a.name]) is None]
-        R.update(edges=edges, winner_on_edge=bool(edges), at_admissible_bound=stuck,
-                 extensions_exhausted=[a for a in edges if a not in stuck])
+        stuck, exhausted = edge_status(grids[m][0], R["axes"], edges)
+        R.update(edges=edges, winner_on_edge=bool(edges), at_admissible_bound=stuck, extensions_exhausted=exhausted)
         R["confirmation"] = {
             "trials": G.confirm_trials,
             "min_final_optimal": G.confirm_min_final_optimal,
