@@ -32,9 +32,17 @@ if [ ${#need[@]} -gt 0 ]; then
   fi
 fi
 
+# constraints.txt: the tested versions (the README's numbers were measured with them);
+# CAUSALNAV_LATEST=1 takes the newest releases that pyproject.toml's lower bounds admit.
+constraints=(-c constraints.txt)
+if [ "${CAUSALNAV_LATEST:-}" = 1 ]; then
+  constraints=()
+  echo "bootstrap: CAUSALNAV_LATEST=1: installing without constraints.txt" >&2
+fi
+
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".${extra}"
+.venv/bin/python -m pip install -q -e ".${extra}" "${constraints[@]}"
 # An editable install does not carry the wheel's causalnav_gymnasium.pth (it registers the
 # environments when Gymnasium is imported, since Gymnasium 1.x has no plugin entry points).
 site=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')

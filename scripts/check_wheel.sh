@@ -10,7 +10,7 @@ trap 'rm -rf "$work"' EXIT
 .venv/bin/python -m pip wheel -q --no-deps -w "$work/dist" . 2>&1 | grep -v "^WARNING: Location" || true
 wheel=$(ls "$work"/dist/causalnav-*.whl)
 python3 -m venv "$work/venv"
-"$work/venv/bin/python" -m pip install -q "$wheel" 2>&1 | grep -v "^WARNING: Location" || true
+"$work/venv/bin/python" -m pip install -q "$wheel" -c constraints.txt 2>&1 | grep -v "^WARNING: Location" || true
 mkdir -p "$work/neutral"
 cd "$work/neutral"
 "$work/venv/bin/causalnav" tables --json --config paper-reward --config paper-transition > tables.json
