@@ -8,6 +8,17 @@ cd "$(dirname "$0")/.."
 extra=""
 [ "${1:-}" = "--test" ] && extra="[test]"
 
+# constraints.txt: the tested versions (the README's numbers were measured with them);
+# CAUSALNAV_LATEST=1 takes the newest releases that pyproject.toml's lower bounds admit.
+constraints=(-c constraints.txt)
+case "${CAUSALNAV_LATEST:-0}" in
+  0) ;;
+  1) constraints=()
+     echo "bootstrap: CAUSALNAV_LATEST=1: installing without constraints.txt" >&2 ;;
+  *) echo "bootstrap: CAUSALNAV_LATEST=${CAUSALNAV_LATEST} is neither 1 (newest releases) nor 0 (the tested versions, the default)" >&2
+     exit 2 ;;
+esac
+
 # Headless rendering: EGL (libegl1 + Mesa's EGL driver) and OSMesa (libosmesa6).
 # MuJoCo's wheels bundle everything else. With --test also Debian's Chromium, which the
 # browser test (tests/test_browser.py) drives through playwright: playwright's own browser
@@ -30,14 +41,6 @@ if [ ${#need[@]} -gt 0 ]; then
   else
     echo "bootstrap: missing system packages: ${need[*]}; install them with your package manager (rendering and browser tests will fail without them)" >&2
   fi
-fi
-
-# constraints.txt: the tested versions (the README's numbers were measured with them);
-# CAUSALNAV_LATEST=1 takes the newest releases that pyproject.toml's lower bounds admit.
-constraints=(-c constraints.txt)
-if [ "${CAUSALNAV_LATEST:-}" = 1 ]; then
-  constraints=()
-  echo "bootstrap: CAUSALNAV_LATEST=1: installing without constraints.txt" >&2
 fi
 
 python3 -m venv .venv
