@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The test suite at the oldest versions pyproject.toml admits: every direct requirement (the
+# dependencies and the extras that `bootstrap.sh --test` installs) at its lower bound, the
+# packages they pull in at their newest. pyproject.toml's lower bounds are a promise to users
+# who `pip install causalnav` beside other packages; this is what keeps it checked. uv resolves
+# it ("lowest-direct"), because pip has no such mode and a hand-written list of pins would drift.
+#
+# It tests the committed HEAD, from a clone in a temporary folder outside the checkout, and
+# leaves nothing behind. Arguments go to pytest (e.g. `-x`, or a test file). It is not part of
+# CI: the suite is 4-6 minutes on this 2-core machine, and CI's own run of it takes that already.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repo=$PWD
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+
+python3 -m venv "$work/tool"
+"$work/tool/bin/python" -m pip install -q uv -c constraints.txt 2>&1 | grep -v "^WARNING: Location" || true
+uv="$work/tool/bin/uv"
+
+git clone -q "$repo" "$work/src"
+cd "$work/src"
+"$uv" venv -q -p python3 .venv
+VIRTUAL_ENV=$PWD/.venv "$uv" pip install -q --resolution lowest-direct -e ".[test]"
+# As bootstrap.sh does: the editable install lacks the wheel's Gymnasium registration hook.
+cp causalnav_gymnasium.pth "$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/"
+
+echo "check_lowest: causalnav $(git rev-parse --short HEAD) with its direct requirements at their lower bounds:" >&2
+VIRTUAL_ENV=$PWD/.venv "$uv" pip freeze 2>/dev/null | .venv/bin/python -c '
+import sys, tomllib
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+project = tomllib.load(open("pyproject.toml", "rb"))["project"]
+lines = list(project["dependencies"]) + [r for e in ("sweep", "ray", "minari", "test") for r in project["optional-dependencies"][e]]
+direct = {canonicalize_name(Requirement(r).name) for r in lines} - {"causalnav"}
+for line in sys.stdin:
+    name = canonicalize_name(line.split("==")[0])
+    if name in direct:
+        print("  " + line.strip(), file=sys.stderr)
+'
+.venv/bin/python -m pytest -p no:cacheprovider "$@"
