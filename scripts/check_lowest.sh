@@ -26,16 +26,15 @@ VIRTUAL_ENV=$PWD/.venv "$uv" pip install -q --resolution lowest-direct -e ".[tes
 cp causalnav_gymnasium.pth "$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/"
 
 echo "check_lowest: causalnav $(git rev-parse --short HEAD) with its direct requirements at their lower bounds:" >&2
+# The direct requirements are the ones tests/test_constraints.py checks the pins of: one definition.
 VIRTUAL_ENV=$PWD/.venv "$uv" pip freeze 2>/dev/null | .venv/bin/python -c '
-import sys, tomllib
-from packaging.requirements import Requirement
+import sys
+sys.path.insert(0, "tests")
 from packaging.utils import canonicalize_name
-project = tomllib.load(open("pyproject.toml", "rb"))["project"]
-lines = list(project["dependencies"]) + [r for e in ("sweep", "ray", "minari", "test") for r in project["optional-dependencies"][e]]
-direct = {canonicalize_name(Requirement(r).name) for r in lines} - {"causalnav"}
+from test_constraints import requirements
+direct = {canonicalize_name(r.name) for r in requirements()}
 for line in sys.stdin:
-    name = canonicalize_name(line.split("==")[0])
-    if name in direct:
+    if canonicalize_name(line.split("==")[0]) in direct:
         print("  " + line.strip(), file=sys.stderr)
 '
 .venv/bin/python -m pytest -p no:cacheprovider "$@"
