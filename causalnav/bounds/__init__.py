@@ -16,6 +16,7 @@ from causalnav.bounds.intervals import (
 )
 from causalnav.bounds.naive import NaiveBaseline, naive_baseline, naive_model
 from causalnav.bounds.paper import PaperValueBounds, appendix_b_q_bounds, paper_value_bounds, theorem1_bounds
+from causalnav.bounds.pooling import ContradictedPoolingError, PooledRewards, certain_entries, pool_entry_rewards
 from causalnav.bounds.value import SuccessorIntervals, ValueBounds, interval_value_iteration, max_min_policy
 
 
@@ -53,4 +54,8 @@ __all__ = [
     "lp_transition_bounds",
     "InfeasiblePriorError",
     "InfeasibleFloorError",
+    "pool_entry_rewards",
+    "certain_entries",
+    "PooledRewards",
+    "ContradictedPoolingError",
 ]

@@ -40,6 +40,12 @@ class BoundsConfig:
     value bounds never looser than the separate ones, tighter where a reward depends on the next state
     and both are uncertain at a pair. Dense or successor-list arenas; with bounds.delta the level is split three ways
     (rewards, transitions, their joint), so that everything still holds together with probability 1 - delta."""
+    reward_by_entered_cell: bool = False
+    """Prior knowledge of the task: a move that leaves its cell is paid according to the cell it enters
+    and the hidden context only (a goal pays the same from whichever side the robot comes in). The
+    pairs whose arrival the bounds make certain then share one reward interval per entered cell, the
+    intersection of theirs (causalnav/bounds/pooling.py): valid whenever each pair's is, at no cost
+    in delta. Data that contradict it (two such intervals that do not overlap) are an error naming both."""
     support_radius: int | None = None
     """Prior knowledge of the motion: a move from ``s`` ends in a free cell within this Manhattan
     distance of ``s`` (no macro-step of the simulator carries the robot further). Where it applies

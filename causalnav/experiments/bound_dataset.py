@@ -107,7 +107,7 @@ def _naive_p(P_hat, s: int, a: int, k: int) -> float:
     return float(P_hat[s * n_actions + a, k])
 
 
-def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, couple_outcomes=False):
+def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, couple_outcomes=False, reward_by_entered_cell=False):
     """The config with ``bounds`` set from the command line, or a :class:`UserError` naming the flags that conflict."""
     if behaviour_floor is not None:
         config = behaviour_floor_override(config, behaviour_floor)
@@ -119,7 +119,8 @@ def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, co
         raise UserError(f"--method lp gives plug-in bounds only, but {given} asks for finite-sample ones: use --method closed_form, or --delta none")
     try:
         nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support,
-                                 couple_outcomes=b.couple_outcomes or couple_outcomes)
+                                 couple_outcomes=b.couple_outcomes or couple_outcomes,
+                                 reward_by_entered_cell=b.reward_by_entered_cell or reward_by_entered_cell)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     return dataclasses.replace(config, bounds=nb)
@@ -169,7 +170,8 @@ def run_bounds(args: argparse.Namespace) -> int:
     out = argcheck.out_file(args.out, example="bounds.json")
     (name,) = configs_of(args)
     config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support,
-                              behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes)
+                              behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes,
+                              reward_by_entered_cell=args.reward_by_entered_cell)
     reading = dataset_reading(args)
     scenario = build_model(config.scenario)
     loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context, **reading)
@@ -198,6 +200,12 @@ def run_bounds(args: argparse.Namespace) -> int:
         s0 = scenario.start_state
         va = bounds_from_data(apart, scenario, policy, data).values
         report["value_bounds_uncoupled"] = [float(va.V_lo[s0]), float(va.V_hi[s0])]
+    if config.bounds.reward_by_entered_cell:
+        # What the pooling buys: the same data's value bounds with every pair's own reward interval.
+        unpooled = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, reward_by_entered_cell=False))
+        s0 = scenario.start_state
+        vu = bounds_from_data(unpooled, scenario, policy, data).values
+        report["value_bounds_unpooled"] = [float(vu.V_lo[s0]), float(vu.V_hi[s0])]
     report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
     report["warnings"] = dataset_warnings(config, scenario, recs, report)
     for text in report["warnings"]:
@@ -212,6 +220,7 @@ def run_bounds(args: argparse.Namespace) -> int:
         lo, hi = report["value_bounds"]
         floor = f", behaviour floor = {config.bounds.behaviour_floor}" if config.bounds.behaviour_floor else ""
         floor += ", reward and next state coupled" if config.bounds.couple_outcomes else ""
+        floor += ", rewards pooled by entered cell" if config.bounds.reward_by_entered_cell else ""
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, "
               f"support = {config.bounds.support}{floor}")
         truth = report["naive_policy_return_in_config_model"]
@@ -273,6 +282,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--couple-outcomes", action="store_true",
                    help="bound the next state and the reward as one outcome (bounds.couple_outcomes): never looser, tighter where "
                         "a reward depends on the next state and both are uncertain; the report also gives the bounds without it")
+    q.add_argument("--reward-by-entered-cell", action="store_true",
+                   help="a move that leaves its cell is paid by the cell it enters and the context only (bounds.reward_by_entered_cell): "
+                        "the moves certain to enter a cell share one reward interval; the report also gives the bounds without it")
     add_dataset_reading_arguments(q, with_dataset=False)
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")

@@ -9,11 +9,13 @@ context-dependent, and the finite-sample level.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from causalnav.bounds import (
+    ContradictedPoolingError,
     ModelIntervals,
     NaiveBaseline,
     ReachableSupport,
@@ -22,6 +24,7 @@ from causalnav.bounds import (
     max_min_policy,
     model_intervals,
     naive_baseline,
+    pool_entry_rewards,
 )
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
@@ -148,6 +151,8 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
             raise
         # What a large arena's successor lists cannot take (the LP, global support): a setting to change.
         raise ConfigError(f"the arena has {m.n_states} free cells, so its bounds are computed on successor lists: {exc}") from None
+    if b.reward_by_entered_cell:
+        intervals = _pooled(intervals, scenario, terminal)
     if b.couple_outcomes:
         try:
             values = coupled_values(config, data, intervals, terminal, m.gamma)
@@ -170,6 +175,22 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
         optimum=learner_optimum(m),
         naive=naive_baseline(data, m, terminal=terminal),
     )
+
+
+def _pooled(intervals: ModelIntervals, scenario: Scenario, terminal: np.ndarray) -> ModelIntervals:
+    """``intervals`` with the rewards of certain entries into a cell pooled (``bounds.reward_by_entered_cell``)."""
+    try:
+        pooled = pool_entry_rewards(intervals.r_lo, intervals.r_hi, intervals.p_lo, terminal=terminal)
+    except ContradictedPoolingError as exc:
+        def pair(p, iv):
+            s, a = p
+            return f"{ACTION_NAMES[a + 1]} from {list(scenario.cell(s))} [{iv[0]:.4g}, {iv[1]:.4g}]"
+
+        raise ConfigError(f"bounds.reward_by_entered_cell: the data contradict it at cell {list(scenario.cell(exc.cell))}: the moves "
+                          f"into it cannot share one reward interval ({pair(exc.low_pair, exc.interval_low)} against "
+                          f"{pair(exc.high_pair, exc.interval_high)}). Its payout depends on more than the cell entered; "
+                          f"set bounds.reward_by_entered_cell = false (with bounds.delta, the bounds' 1 - delta event may also have failed)") from None
+    return dataclasses.replace(intervals, r_lo=pooled.r_lo, r_hi=pooled.r_hi)
 
 
 def _floor_contradicted(exc: InfeasibleFloorError, scenario: Scenario, floor: float) -> ConfigError:
