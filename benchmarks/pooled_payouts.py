@@ -1,0 +1,60 @@
+"""What pooling the payouts of a cell buys (bounds.reward_by_entered_cell): the start state's value interval in the four
+shipped scenarios, with and without the pooling and the demonstrator's behaviour floor ``f = 0.1``.
+
+The paper scenarios use their exact joints, the MuJoCo configs their tabular stand-in for the simulator (the Monte
+Carlo lifted model and the finite-sample bounds, ``delta = 0.05``, from the simulator's demonstrator records), as
+``causalnav reproduce`` and ``causalnav run --tune`` do. Each row also says whether ``V*(s0)`` lies inside, and, for
+the pooled bounds, how many pairs the pooling narrowed.
+
+Run: ``python benchmarks/pooled_payouts.py [--configs ...]`` (about a minute on 2 cores; each MuJoCo config collects
+its simulator records once per row).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+from causalnav.bounds import pool_entry_rewards
+from causalnav.experiments.bounds_stage import compute_bounds
+from causalnav.experiments.config import load_run_config
+from causalnav.experiments.sim_stages import stand_in_bounds
+
+SETTINGS = (("shipped", 0.0, False), ("pooled", 0.0, True), ("floor 0.1", 0.1, False), ("floor 0.1 and pooled", 0.1, True))
+
+
+def bounds_of(name: str, floor: float, pooled: bool):
+    """The bounds stage of config ``name`` with the floor and the pooling set as given."""
+    base = load_run_config(name)
+    cfg = dataclasses.replace(base, bounds=dataclasses.replace(base.bounds, behaviour_floor=floor, reward_by_entered_cell=pooled))
+    return compute_bounds(cfg) if cfg.mujoco is None else stand_in_bounds(cfg, name)[0]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--configs", nargs="+", default=["paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting"])
+    args = p.parse_args()
+    print("| config | `V*(s0)` | " + " | ".join(label for label, _, _ in SETTINGS) + " | pairs narrowed (f = 0 / 0.1) |")
+    print("| --- | ---: |" + " --- |" * len(SETTINGS) + " ---: |")
+    for name in args.configs:
+        cells, narrowed = [], []
+        for _label, floor, pooled in SETTINGS:
+            b = bounds_of(name, floor, pooled)
+            s0 = b.scenario.start_state
+            v_star = float(b.optimum.V[s0])
+            lo, hi = float(b.values.V_lo[s0]), float(b.values.V_hi[s0])
+            inside = "" if lo - 1e-9 <= v_star <= hi + 1e-9 else " (V* OUTSIDE)"
+            cells.append(f"[{lo:.4f}, {hi:.4f}]{inside}")
+            if pooled:
+                iv = b.intervals  # already pooled: pooling them again narrows nothing more, so count against the unpooled
+                plain = bounds_of(name, floor, False).intervals
+                again = pool_entry_rewards(plain.r_lo, plain.r_hi, plain.p_lo, terminal=b.scenario.model.absorbing)
+                assert np.allclose(again.r_lo, iv.r_lo) and np.allclose(again.r_hi, iv.r_hi)
+                narrowed.append(str(int(again.narrowed.sum())))
+        print(f"| {name} | {v_star:.4f} | " + " | ".join(cells) + f" | {' / '.join(narrowed)} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
