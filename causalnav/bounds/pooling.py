@@ -10,10 +10,12 @@ Why it tightens the bounds: let ``(s, a)`` be a pair whose bounds make its arriv
 
     E[r | s, do(a)] = sum_u P(u) E[r | s' = c, u] =: rho(c),
 
-the same number for every such pair entering ``c``: the causal bounds already assume the
-context at a record independent of the state it was drawn at (see
-:mod:`causalnav.bounds.causal`), so ``P(u | s) = P(u)`` in every pair's target. Each pair's
-interval contains ``rho(c)``, and so does their intersection. A pair that observed few
+the same number for every such pair entering ``c``. This uses ``P(u | s) = P(u)``: the causal
+bounds bound the learner's ``E[r | s, do(a)]`` only when the context at a record is independent
+of the state it was drawn at (a context redrawn every step, or independent (state, context)
+samples; ``causalnav bounds`` warns on trajectories under one context per episode), and then
+every pair's target has the same ``P(u)``. Each pair's interval contains ``rho(c)``, and so does
+their intersection. A pair that observed few
 demonstrator choices of ``a`` (a wide interval) borrows the narrow interval of a pair into the
 same cell that the demonstrator took often: in the paper's reward scenario the red goal's
 entry from ``[1, 4]`` goes from ``[0.012, 8.592]`` to the ``[0.54, 3.84]`` of its entry from
