@@ -185,3 +185,14 @@ def test_the_bounds_command_pools_and_reports_the_unpooled_interval(tmp_path, ca
     (lo, hi), (lo0, hi0) = report["value_bounds"], report["value_bounds_unpooled"]
     assert lo0 - 1e-9 <= lo <= hi <= hi0 + 1e-9 and hi < hi0 - 1e-3
     assert "rewards pooled by entered cell" in capsys.readouterr().out
+
+
+def test_a_large_arena_pools_on_its_successor_lists():
+    """maze-100's bounds live on successor lists: the pooled bounds stage runs there, never looser, V* inside."""
+    cfg = load_run_config("maze-100")
+    plain = compute_bounds(cfg)
+    pooled = compute_bounds(dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, reward_by_entered_cell=True)))
+    assert type(pooled.intervals.p_lo).__name__ == "SuccessorIntervals"
+    assert np.all(pooled.intervals.r_lo >= plain.intervals.r_lo - 1e-9) and np.all(pooled.intervals.r_hi <= plain.intervals.r_hi + 1e-9)
+    s0 = pooled.scenario.start_state
+    assert pooled.values.V_lo[s0] - 1e-9 <= pooled.optimum.V[s0] <= pooled.values.V_hi[s0] + 1e-9
