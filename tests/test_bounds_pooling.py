@@ -196,3 +196,17 @@ def test_a_large_arena_pools_on_its_successor_lists():
     assert np.all(pooled.intervals.r_lo >= plain.intervals.r_lo - 1e-9) and np.all(pooled.intervals.r_hi <= plain.intervals.r_hi + 1e-9)
     s0 = pooled.scenario.start_state
     assert pooled.values.V_lo[s0] - 1e-9 <= pooled.optimum.V[s0] <= pooled.values.V_hi[s0] + 1e-9
+
+
+@pytest.mark.parametrize("settings", [{"couple_outcomes": True}, {"method": "lp"}, {"couple_outcomes": True, "behaviour_floor": 0.1}])
+def test_pooling_combines_with_the_other_bound_options(settings):
+    """The pooled intervals feed the coupled iteration and the LP path alike: never looser than without pooling, Q* inside."""
+    cfg = load_run_config("paper-reward-pooled")
+    cfg = dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, **settings))
+    pooled = compute_bounds(cfg)
+    plain = compute_bounds(dataclasses.replace(cfg, bounds=dataclasses.replace(cfg.bounds, reward_by_entered_cell=False)))
+    q_star = pooled.optimum.Q
+    assert np.all(pooled.values.Q_lo <= q_star + 1e-7) and np.all(q_star <= pooled.values.Q_hi + 1e-7)
+    assert np.all(pooled.values.Q_hi <= plain.values.Q_hi + 1e-7) and np.all(pooled.values.Q_lo >= plain.values.Q_lo - 1e-7)
+    s0 = pooled.scenario.start_state
+    assert pooled.values.V_hi[s0] < plain.values.V_hi[s0] - 0.3
