@@ -6,8 +6,8 @@ Carlo lifted model and the finite-sample bounds, ``delta = 0.05``, from the simu
 ``causalnav reproduce`` and ``causalnav run --tune`` do. Each row also says whether ``V*(s0)`` lies inside, and, for
 the pooled bounds, how many pairs the pooling narrowed.
 
-Run: ``python benchmarks/pooled_payouts.py [--configs ...]`` (about a minute on 2 cores; each MuJoCo config collects
-its simulator records once per row).
+Run: ``python benchmarks/pooled_payouts.py [--configs ...] [--plot docs/pooled-payouts.png]`` (about two minutes on 2
+cores; each MuJoCo config collects its simulator records once per setting).
 """
 
 from __future__ import annotations
@@ -35,18 +35,21 @@ def bounds_of(name: str, floor: float, pooled: bool):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--configs", nargs="+", default=["paper-reward", "paper-transition", "mujoco-wind", "mujoco-lighting"])
+    p.add_argument("--plot", default=None, help="also draw the intervals as a PNG here")
     args = p.parse_args()
+    rows = []
     print("| config | `V*(s0)` | " + " | ".join(label for label, _, _ in SETTINGS) + " | pairs narrowed (f = 0 / 0.1) |")
     print("| --- | ---: |" + " --- |" * len(SETTINGS) + " ---: |")
     for name in args.configs:
-        cells, narrowed = [], []
-        for _label, floor, pooled in SETTINGS:
+        cells, narrowed, intervals = [], [], []
+        for label, floor, pooled in SETTINGS:
             b = bounds_of(name, floor, pooled)
             s0 = b.scenario.start_state
             v_star = float(b.optimum.V[s0])
             lo, hi = float(b.values.V_lo[s0]), float(b.values.V_hi[s0])
             inside = "" if lo - 1e-9 <= v_star <= hi + 1e-9 else " (V* OUTSIDE)"
             cells.append(f"[{lo:.4f}, {hi:.4f}]{inside}")
+            intervals.append((label, lo, hi))
             if pooled:
                 iv = b.intervals  # already pooled: pooling them again narrows nothing more, so count against the unpooled
                 plain = bounds_of(name, floor, False).intervals
@@ -54,6 +57,13 @@ def main() -> None:
                 assert np.allclose(again.r_lo, iv.r_lo) and np.allclose(again.r_hi, iv.r_hi)
                 narrowed.append(str(int(again.narrowed.sum())))
         print(f"| {name} | {v_star:.4f} | " + " | ".join(cells) + f" | {' / '.join(narrowed)} |", flush=True)
+        rows.append({"config": name, "v_star": v_star, "intervals": intervals})
+    if args.plot:
+        from causalnav.experiments.plots import plot_start_intervals
+
+        plot_start_intervals(args.plot, rows, title="The start state's value interval: as shipped, payouts pooled by the cell "
+                                                    "entered, the behaviour floor, both")
+        print(f"wrote {args.plot}")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
+from tests_support import assert_readable_plot, renames_into
 
 from causalnav.bounds import (
     ContradictedPoolingError,
@@ -21,6 +22,7 @@ from causalnav.bounds.value import as_successor_intervals
 from causalnav.configio import ConfigError
 from causalnav.experiments.bounds_stage import bounds_from_data, compute_bounds, observational_data
 from causalnav.experiments.config import load_run_config
+from causalnav.experiments.plots import plot_start_intervals
 from causalnav.tabular.demonstrator import demonstrator_policy
 from causalnav.tabular.model import ContextualMDP, learner_optimum
 from causalnav.tabular.observational import exact_joints
@@ -210,3 +212,12 @@ def test_pooling_combines_with_the_other_bound_options(settings):
     assert np.all(pooled.values.Q_hi <= plain.values.Q_hi + 1e-7) and np.all(pooled.values.Q_lo >= plain.values.Q_lo - 1e-7)
     s0 = pooled.scenario.start_state
     assert pooled.values.V_hi[s0] < plain.values.V_hi[s0] - 0.3
+
+
+def test_the_start_interval_plot_writes_a_png_with_a_point_interval(tmp_path, monkeypatch):
+    rows = [{"config": "a", "v_star": -2.0, "intervals": [("shipped", -3.0, 1.0), ("pooled", -2.0, -2.0)]},
+            {"config": "b", "v_star": -1.0, "intervals": [("shipped", -2.0, 0.5), ("pooled", -1.5, 0.0)]}]
+    renamed = renames_into(monkeypatch)
+    path = plot_start_intervals(tmp_path / "intervals.png", rows, title="t")
+    assert_readable_plot(path)
+    assert renamed == [path] and not list(tmp_path.glob(".*tmp*"))  # written whole, then renamed into place

@@ -616,3 +616,33 @@ def plot_floor_sensitivity(path: str | Path, points: Sequence[Any], *, marks: di
                   "(x: the largest floor the data admit; a floor above the demonstrator's true one voids the guarantee)", fontsize=10)
     top.legend(fontsize=8, loc="lower left")
     return _save(fig, path, dpi=130)
+
+
+def plot_start_intervals(path: str | Path, rows: list[dict[str, Any]], *, title: str) -> Path:
+    """One panel per config: the start state's value interval under each setting of prior knowledge, ``V*(s0)`` a line.
+
+    Args:
+        rows: one per config, ``{"config": name, "v_star": float, "intervals": [(label, lo, hi), ...]}``,
+            the intervals drawn top to bottom in the given order.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rows), 1, figsize=(7.5, 1.2 + 1.15 * len(rows)), squeeze=False, sharex=True)
+    for ax, row in zip(axes[:, 0], rows, strict=True):
+        labels = [label for label, _, _ in row["intervals"]]
+        for k, (_label, lo, hi) in enumerate(row["intervals"]):
+            y = len(labels) - 1 - k
+            ax.plot([lo, hi], [y, y], lw=5, solid_capstyle="butt", color="tab:blue", zorder=3)
+            ax.plot([lo, hi], [y, y], "D", ms=4, color="tab:blue", zorder=4)  # a point interval stays visible
+        ax.axvline(row["v_star"], color="tab:red", lw=0.8, ls="--", zorder=2)
+        ax.set_yticks(range(len(labels)), labels[::-1], fontsize=7)
+        ax.set_ylim(-0.7, len(labels) - 0.3)
+        ax.set_title(f"{row['config']}  (red dashes: V*(s0) = {row['v_star']:.4f})", fontsize=8, loc="left")
+        ax.grid(axis="x", alpha=0.3)
+    axes[-1, 0].set_xlabel("bounds on V*(s0)", fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    return _save(fig, path)
