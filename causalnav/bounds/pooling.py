@@ -95,18 +95,16 @@ def certain_entries(p_lo: np.ndarray | SuccessorIntervals, *, terminal: np.ndarr
     """
     if isinstance(p_lo, SuccessorIntervals):
         lo, succ = np.asarray(p_lo.lo, dtype=float), np.asarray(p_lo.succ)
-        S, A, _ = lo.shape
-        certain = lo >= 1.0 - CERTAIN_TOLERANCE
-        has = certain.any(axis=-1)
-        cell = np.where(has, np.take_along_axis(succ, certain.argmax(axis=-1)[..., None], axis=-1)[..., 0], -1)
     else:
-        lo = np.asarray(p_lo, dtype=float)
+        lo, succ = np.asarray(p_lo, dtype=float), None
         if lo.ndim != 3 or lo.shape[0] != lo.shape[2]:
             raise ValueError(f"p_lo must have shape (S, A, S), got {lo.shape}")
-        S, A, _ = lo.shape
-        certain = lo >= 1.0 - CERTAIN_TOLERANCE
-        cell = np.where(certain.any(axis=-1), certain.argmax(axis=-1), -1)
-    cell = cell.astype(np.int64)
+    S = lo.shape[0]
+    certain = lo >= 1.0 - CERTAIN_TOLERANCE
+    first = certain.argmax(axis=-1)  # the slot (dense: the state) of the certain arrival, where there is one
+    if succ is not None:
+        first = np.take_along_axis(succ, first[..., None], axis=-1)[..., 0]
+    cell = np.where(certain.any(axis=-1), first, -1).astype(np.int64)
     cell[cell == np.arange(S)[:, None]] = -1  # a certain stay is not an entry
     if terminal is not None:
         cell[np.asarray(terminal, dtype=bool)] = -1

@@ -165,6 +165,14 @@ def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str
     return found
 
 
+def _start_interval_without(config, scenario, policy, data, **bounds_changes) -> list[float]:
+    """``[V_lo(s0), V_hi(s0)]`` from one more pass of the bounds stage on the same data, with ``bounds_changes`` applied."""
+    changed = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, **bounds_changes))
+    v = bounds_from_data(changed, scenario, policy, data).values
+    s0 = scenario.start_state
+    return [float(v.V_lo[s0]), float(v.V_hi[s0])]
+
+
 def run_bounds(args: argparse.Namespace) -> int:
     delta = argcheck.delta(args.delta)
     out = argcheck.out_file(args.out, example="bounds.json")
@@ -188,24 +196,13 @@ def run_bounds(args: argparse.Namespace) -> int:
         raise
     pair_counts = np.bincount(recs.state * m.n_actions + recs.action, minlength=m.n_states * m.n_actions).reshape(m.n_states, m.n_actions)
     report = bounds_report(config, result, data.counts, pair_counts)
+    # What each optional piece of knowledge buys: the same data's start-state interval without it.
     if config.bounds.behaviour_floor:
-        # What the floor buys: the same data's value bounds without it (one more pass of the bounds stage).
-        plain = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, behaviour_floor=0.0))
-        s0 = scenario.start_state
-        v0 = bounds_from_data(plain, scenario, policy, data).values
-        report["value_bounds_without_floor"] = [float(v0.V_lo[s0]), float(v0.V_hi[s0])]
-    if config.bounds.couple_outcomes:
-        # What the coupling buys: the same data's value bounds with reward and next state bounded apart.
-        apart = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, couple_outcomes=False))
-        s0 = scenario.start_state
-        va = bounds_from_data(apart, scenario, policy, data).values
-        report["value_bounds_uncoupled"] = [float(va.V_lo[s0]), float(va.V_hi[s0])]
-    if config.bounds.reward_by_entered_cell:
-        # What the pooling buys: the same data's value bounds with every pair's own reward interval.
-        unpooled = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, reward_by_entered_cell=False))
-        s0 = scenario.start_state
-        vu = bounds_from_data(unpooled, scenario, policy, data).values
-        report["value_bounds_unpooled"] = [float(vu.V_lo[s0]), float(vu.V_hi[s0])]
+        report["value_bounds_without_floor"] = _start_interval_without(config, scenario, policy, data, behaviour_floor=0.0)
+    if config.bounds.couple_outcomes:  # reward and next state bounded apart
+        report["value_bounds_uncoupled"] = _start_interval_without(config, scenario, policy, data, couple_outcomes=False)
+    if config.bounds.reward_by_entered_cell:  # every pair with its own reward interval
+        report["value_bounds_unpooled"] = _start_interval_without(config, scenario, policy, data, reward_by_entered_cell=False)
     report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
     report["warnings"] = dataset_warnings(config, scenario, recs, report)
     for text in report["warnings"]:
