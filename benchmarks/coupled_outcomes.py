@@ -153,7 +153,7 @@ def large_arena() -> list[str]:
         # The coupled iteration alone, from 0 and from the separate bounds, on the coupled run's own data.
         d, m, b = coupled.data, coupled.scenario.model, _coupled(cfg).bounds
         terminal = m.absorbing
-        iv = model_intervals(d, delta=None if b.delta is None else b.delta * 2 / 3, terminal=terminal,
+        iv = model_intervals(d, delta=None if b.delta is None else b.delta * 2 / 3, terminal=terminal, concentration=b.reward_concentration,
                              transition_support=prior_transition_support(cfg, coupled.scenario, d))
         kernel = iv.p_hi
         joint, index = listed_outcomes(d.outcome_joint, kernel.succ, d.reward_values.size, kernel.hi > 0)

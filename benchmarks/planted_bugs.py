@@ -35,12 +35,16 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "_, other_lo = clopper_pearson(count_other, n, level)", BOUNDS_TESTS),
     "finite-sample split over states dropped": (
         "causalnav/bounds/causal.py", "    return delta / (2 * n_states)", "    return delta", BOUNDS_TESTS),
-    "Hoeffding level not split over actions": (
+    "reward level not split over actions": (
         "causalnav/bounds/causal.py", "delta / (2 * joint.shape[0])", "delta / 2", BOUNDS_TESTS),
     # The pipeline's reward bounds are batched over states since issue 10: the same bug there.
-    "Hoeffding level not split over actions (batched pipeline)": (
-        "causalnav/bounds/batched.py", "hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))",
-        "hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / 2)", BOUNDS_TESTS),
+    "reward level not split over actions (batched pipeline)": (
+        "causalnav/bounds/batched.py", "np.maximum(counts, 1)[:, None], delta / (2 * A),",
+        "np.maximum(counts, 1)[:, None], delta / 2,", BOUNDS_TESTS),
+    # Chernoff's KL inversion (the reward endpoints since the Hoeffding radius was replaced): half its budget.
+    "Chernoff budget halved": (
+        "causalnav/bounds/causal.py", "budget = np.log(1.0 / level) / np.asarray(n, dtype=float)",
+        "budget = 0.5 * np.log(1.0 / level) / np.asarray(n, dtype=float)", BOUNDS_TESTS),
     # This session's code: the bounds' max-min policy, the safe report, the start axis's range.
     "max-min policy read from the upper bounds": (
         "causalnav/bounds/value.py", "return np.argmax(Q_lo, axis=1).astype(np.int64)",

@@ -5,8 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from causalnav.bounds import model_intervals, reward_bounds, transition_bounds
+from causalnav.bounds.causal import chernoff_lower
 from causalnav.tabular.observational import empirical_joints, exact_joints
 
 
@@ -80,3 +83,48 @@ def test_no_samples_give_the_vacuous_bounds():
 def test_delta_without_n_is_refused_with_the_reason():
     with pytest.raises(ValueError, match=r"^finite-sample bounds need the sample count n together with delta$"):
         reward_bounds(np.array([[0.5, 0.5]]), np.array([0.0, 1.0]), delta=0.1)
+
+
+@given(mean=st.floats(0.0, 1.0), n=st.integers(1, 100_000), level=st.floats(1e-9, 0.5))
+@settings(max_examples=300, deadline=None)
+def test_chernoff_lower_bound_lies_between_hoeffdings_and_the_mean(mean, n, level):
+    """Pinsker's inequality, kl(p || q) >= 2 (p - q)^2, puts Chernoff's bound at or above Hoeffding's; it never passes the mean."""
+    lower = float(chernoff_lower(np.array(mean), n, level))
+    hoeffding = mean - np.sqrt(np.log(1 / level) / (2 * n))
+    assert hoeffding - 1e-12 <= lower <= mean + 1e-15
+    assert lower >= 0.0
+
+
+@pytest.mark.parametrize("p", [0.01, 0.1, 0.5])
+def test_chernoff_lower_bound_fails_at_most_level_of_the_time(p):
+    """Over many seeded samples of a Bernoulli variable (the worst case of a [0, 1] variable for the bound), the bound
+    exceeds the true mean in at most ``level`` of them (measured: 0.6-0.8 %, at level 5 %). A bound on a quarter of its
+    KL budget fails beyond ``level`` (measured: 10-11 %), so the test would see the budget's log or count mistaken."""
+    rng = np.random.default_rng([5, int(p * 1000)])
+    n, level, trials = 400, 0.05, 20_000
+    means = rng.binomial(n, p, size=trials) / n
+    tolerance = 3 * np.sqrt(level * (1 - level) / trials)
+    assert np.mean(chernoff_lower(means, n, level) > p) <= level + tolerance
+    assert np.mean(chernoff_lower(means, n, level ** 0.25) > p) > level + tolerance  # log(1 / level^(1/4)): a quarter
+
+
+def test_chernoff_reward_bounds_are_inside_hoeffdings_and_much_tighter_for_a_rare_action():
+    """A goal entered by a rarely taken action: the endpoints' means sit near 0, where Chernoff's bound is far
+    tighter than Hoeffding's radius; the common action's interval is no wider either."""
+    values = np.array([-1.0, 10.0])
+    joint = np.array([[0.5, 0.35], [0.1, 0.05]])  # P(A = a, r): action 1 taken 15 % of the time
+    n, delta = 2000, 0.01
+    c_lo, c_hi = reward_bounds(joint, values, n=n, delta=delta)
+    h_lo, h_hi = reward_bounds(joint, values, n=n, delta=delta, concentration="hoeffding")
+    x_lo, x_hi = reward_bounds(joint, values)
+    assert np.all(h_lo <= c_lo + 1e-12) and np.all(c_hi <= h_hi + 1e-12)
+    assert np.all(c_lo <= x_lo) and np.all(x_hi <= c_hi)  # still wider than the exact (plug-in) interval
+    # Slack beyond the exact interval at the rare action: Chernoff's is under two thirds of Hoeffding's.
+    slack_c = (x_lo[1] - c_lo[1]) + (c_hi[1] - x_hi[1])
+    slack_h = (x_lo[1] - h_lo[1]) + (h_hi[1] - x_hi[1])
+    assert slack_c < 2 / 3 * slack_h
+
+
+def test_an_unknown_concentration_is_refused_with_the_choices():
+    with pytest.raises(ValueError, match=r"concentration must be one of \('chernoff', 'hoeffding'\), got 'bernstein'"):
+        reward_bounds(np.array([[0.5, 0.5]]), np.array([0.0, 1.0]), n=10, delta=0.1, concentration="bernstein")

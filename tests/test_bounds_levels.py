@@ -43,7 +43,32 @@ def _cp_lower(k: int, n: int, level: float) -> float:
     return brentq(lambda p: stats.binom.sf(k - 1, n, p) - level, 1e-15, 1 - 1e-15, xtol=1e-14)
 
 
-def _per_state_intervals(data, support: str, delta: float):
+def _kl_lower(mean: float, n: int, level: float) -> float:
+    """Chernoff's lower confidence bound on a [0, 1] mean, by its definition: the q <= mean with n kl(mean || q) = log(1 / level)."""
+    from scipy.optimize import brentq
+    from scipy.special import rel_entr
+
+    budget = np.log(1 / level) / n
+    if mean <= 0.0:
+        return 0.0
+
+    def excess(q: float) -> float:
+        return float(rel_entr(mean, q) + rel_entr(1 - mean, 1 - q)) - budget
+
+    return 0.0 if excess(1e-300) <= 0 else brentq(excess, 1e-300, mean, xtol=1e-15)
+
+
+def _reward_endpoint(mean_scaled: float, n: int, level: float, concentration: str, binary: bool) -> float:
+    """The lower confidence bound of one reward endpoint's scaled mean, recomputed from its definition: Hoeffding's
+    radius, or Clopper-Pearson where the endpoint's variable takes only the values 0 and 1 and Chernoff's KL bound otherwise."""
+    if concentration == "hoeffding":
+        return mean_scaled - np.sqrt(np.log(1 / level) / (2 * n))
+    if binary:
+        return _cp_lower(int(round(mean_scaled * n)), n, level)
+    return _kl_lower(mean_scaled, n, level)
+
+
+def _per_state_intervals(data, support: str, delta: float, concentration: str):
     """The public one-state functions at every state, each given its state's share ``delta / (2 S)``."""
     S = data.reward_joint.shape[0]
     sup = None if support == "global" else "observed"
@@ -52,18 +77,21 @@ def _per_state_intervals(data, support: str, delta: float):
         return j if n > 0 else np.full_like(j, 1.0 / j.size)
 
     n = [int(c) for c in data.counts]
-    r = [reward_bounds(joint(data.reward_joint[s], n[s]), data.reward_values, support=sup, n=n[s], delta=delta / (2 * S)) for s in range(S)]
+    r = [reward_bounds(joint(data.reward_joint[s], n[s]), data.reward_values, support=sup, n=n[s], delta=delta / (2 * S),
+                       concentration=concentration) for s in range(S)]
     p = [transition_bounds(joint(data.transition_joint[s], n[s]), support=sup, n=n[s], delta=delta / (2 * S)) for s in range(S)]
     return SimpleNamespace(r_lo=np.stack([x[0] for x in r]), r_hi=np.stack([x[1] for x in r]),
                            p_lo=np.stack([x[0] for x in p]), p_hi=np.stack([x[1] for x in p]))
 
 
+@pytest.mark.parametrize("concentration", ["chernoff", "hoeffding"])
 @pytest.mark.parametrize("path", ["pipeline", "per_state"])
 @pytest.mark.parametrize("support", ["global", "observed"])
-def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support, path):
+def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support, path, concentration):
     """Every endpoint at every state holds at its own level: ``delta / (2 S)`` per state and bound kind, split
     over the state's endpoints (2 per action for rewards, 2 per allowed (a, s') for transitions); each endpoint
-    recomputed here from the records alone (Hoeffding's radius, Clopper-Pearson by its defining tail identity).
+    recomputed here from the records alone (Chernoff's KL inversion by its definition or Hoeffding's radius,
+    Clopper-Pearson by its defining tail identity).
     Both through the pipeline (``model_intervals``, batched over states) and through the public one-state
     functions (``reward_bounds``, ``transition_bounds``) given the state's share of ``delta``."""
     rng = np.random.default_rng(21)
@@ -75,8 +103,10 @@ def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support, path):
     values = model.reward_values
     data = empirical_joints(s, a, s2, r, n_states=S, n_actions=A, reward_values=values)
     delta = 0.1
-    iv = model_intervals(data, support=support, delta=delta) if path == "pipeline" else _per_state_intervals(data, support, delta)
+    iv = (model_intervals(data, support=support, delta=delta, concentration=concentration) if path == "pipeline"
+          else _per_state_intervals(data, support, delta, concentration))
     checked_r = checked_p = 0
+    kinds = set()
     for st in range(S):
         n = n_per_state[st]
         if n == 0:  # no data: vacuous
@@ -97,12 +127,17 @@ def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support, path):
         for b in range(A):
             lo_v, hi_v = values[r_mask[b]].min(), values[r_mask[b]].max()
             taken = rec_a == b
-            # Manski's endpoints are means over the n records of bounded variables of width hi_v - lo_v.
-            mean_lo = np.mean(np.where(taken, rec_r, lo_v))
-            mean_hi = np.mean(np.where(taken, rec_r, hi_v))
-            radius = (hi_v - lo_v) * np.sqrt(np.log(1 / r_level) / (2 * n))
-            assert iv.r_lo[st, b] == pytest.approx(np.clip(mean_lo - radius, lo_v, hi_v), abs=1e-12)
-            assert iv.r_hi[st, b] == pytest.approx(np.clip(mean_hi + radius, lo_v, hi_v), abs=1e-12)
+            # Manski's endpoints are means over the n records of bounded variables of width w = hi_v - lo_v:
+            # lo = lo_v + w E[(r - lo_v) / w 1{A = b}] and hi = hi_v - w E[(hi_v - r) / w 1{A = b}].
+            w = hi_v - lo_v
+            above = np.mean(np.where(taken, rec_r - lo_v, 0.0)) / w
+            below = np.mean(np.where(taken, hi_v - rec_r, 0.0)) / w
+            binary = r_mask[b].sum() <= 2
+            lo = lo_v + w * _reward_endpoint(above, n, r_level, concentration, binary)
+            hi = hi_v - w * _reward_endpoint(below, n, r_level, concentration, binary)
+            kinds.add(bool(binary))
+            assert iv.r_lo[st, b] == pytest.approx(np.clip(lo, lo_v, hi_v), abs=1e-9)
+            assert iv.r_hi[st, b] == pytest.approx(np.clip(hi, lo_v, hi_v), abs=1e-9)
             checked_r += 1
             single = p_mask[b].sum() == 1
             for k in range(S):
@@ -117,6 +152,8 @@ def test_each_endpoint_gets_delta_over_2S_split_over_its_state(support, path):
                 assert iv.p_hi[st, b, k] == pytest.approx(max(hi, lo), abs=1e-9), (st, b, k)
                 checked_p += 1
     assert checked_r == 3 * A and checked_p >= 3 * A
+    if support == "observed":
+        assert kinds == {True, False}  # both the two-valued (Clopper-Pearson) and the three-valued (Chernoff) case ran
 
 
 def _cycle_model(S: int, p: float) -> ContextualMDP:
@@ -134,9 +171,11 @@ def _cycle_model(S: int, p: float) -> ContextualMDP:
 def test_coverage_needs_the_union_bound_over_states(floor):
     """All bounds at all states hold together with probability >= 1 - delta, on a problem sharp enough that the
     union bound over states is needed: one action (the bounds are plain confidence intervals, with no confounding
-    slack to hide in), two outcomes per state, and twelve states. With the floor f = 1 (the one action's share) the
-    bounds take the floor's path, whose rewards come from the Clopper-Pearson box instead of Hoeffding's interval
-    (measured: 0.925 at delta, 0.635 without the split)."""
+    slack to hide in), two outcomes per state, and twelve states. Without a floor the two-valued rewards take the
+    exact Clopper-Pearson bound on each endpoint (measured: 0.915 at delta, 0.505 without the split; Hoeffding's
+    radius, ``concentration="hoeffding"``, 0.96 and 0.68). With the floor f = 1 (the one action's share) the bounds
+    take the floor's path, whose rewards come from the Clopper-Pearson box of the cells (measured: 0.925 at delta,
+    0.635 without the split)."""
     S, n, delta, trials = 12, 100, 0.1, 200
     model = _cycle_model(S, 0.4)
     P_bar, r_bar = model.marginal()
@@ -155,9 +194,9 @@ def test_coverage_needs_the_union_bound_over_states(floor):
                          and np.all(iv.p_lo <= P_bar + 1e-12) and np.all(P_bar <= iv.p_hi + 1e-12))
         return held / trials
 
-    assert coverage(delta) >= 1 - delta  # 0.97 when measured (f = 0)
+    assert coverage(delta) >= 1 - delta  # 0.915 when measured (f = 0)
     # The test has the power to see a missing union bound: each state at level delta (no split) covers
-    # far less often (0.69 when measured, f = 0), so a pipeline that forgot the split would fail the line above.
+    # far less often (0.505 when measured, f = 0), so a pipeline that forgot the split would fail the line above.
     assert coverage(min(delta * 2 * S, 0.99)) < 1 - delta
 
 

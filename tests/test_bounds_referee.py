@@ -326,8 +326,10 @@ def test_bounds_widen_as_delta_shrinks_down_to_the_supports_range_and_stay_valid
                 assert np.all(plo <= prev[2] + 1e-12) and np.all(phi >= prev[3] - 1e-12), (floor, d)
             prev = now
         if floor == 0.0:
-            np.testing.assert_allclose(prev[0], -1.0)
-            np.testing.assert_allclose(prev[1], 4.0)
+            # Chernoff's bound comes within 1e-4 of the range (measured: 1.4e-5), not onto it: at a seen outcome the
+            # KL budget is finite, whereas Hoeffding's radius passed the range and was clipped to it.
+            np.testing.assert_allclose(prev[0], -1.0, atol=1e-4)
+            np.testing.assert_allclose(prev[1], 4.0, atol=1e-4)
             assert np.all(prev[2] < 0.01) and np.all(prev[3] > 0.99)
 
 
@@ -351,7 +353,12 @@ def test_one_reward_value_one_action_and_one_record_are_point_or_vacuous_as_they
         np.testing.assert_allclose(phi, one)
     lo, hi = reward_bounds(np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([0.0, 1.0]), n=1, delta=0.05)
     np.testing.assert_allclose(lo, [0.0, 0.0])
-    np.testing.assert_allclose(hi, [1.0, 1.0])
+    # Action 0 paid 0 once. Its upper endpoint's variable (1 - r) 1{A = 0} was 1 in the one draw, which a mean below
+    # the level 0.05 / 4 makes less likely than that level: Chernoff's bound, kl(1 || q) = log(1 / q), gives exactly
+    # 1 - 0.0125. Action 1, never seen, keeps the support's range.
+    np.testing.assert_allclose(hi, [1.0 - 0.05 / 4, 1.0])
+    _, hi_h = reward_bounds(np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([0.0, 1.0]), n=1, delta=0.05, concentration="hoeffding")
+    np.testing.assert_allclose(hi_h, [1.0, 1.0])  # Hoeffding's radius passes the range: vacuous
 
 
 # --- finite samples: the floor's confidence box is split over the states too -----------------------

@@ -3,7 +3,7 @@
 Pure numpy / scipy; the LP (cvxpy + HiGHS) is imported only when used.
 """
 
-from causalnav.bounds.causal import reward_bounds, transition_bounds
+from causalnav.bounds.causal import chernoff_lower, reward_bounds, transition_bounds
 from causalnav.bounds.config import BoundsConfig
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.bounds.intervals import (
@@ -32,6 +32,7 @@ def __getattr__(name):
 __all__ = [
     "reward_bounds",
     "transition_bounds",
+    "chernoff_lower",
     "BoundsConfig",
     "interval_value_iteration",
     "max_min_policy",

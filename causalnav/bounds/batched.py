@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from causalnav.bounds.causal import MASS_TOL, check_finite_sample, clopper_pearson, hoeffding, per_state_level
+from causalnav.bounds.causal import MASS_TOL, Concentration, check_finite_sample, clopper_pearson, finite_sample_endpoints, per_state_level
 
 
 def _fold(op, x: np.ndarray) -> np.ndarray:
@@ -99,6 +99,7 @@ def reward_bounds_all(
     support=None,
     n: np.ndarray | int | None = None,
     delta: float | None = None,
+    concentration: Concentration = "chernoff",
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`causalnav.bounds.causal.reward_bounds` at every state.
 
@@ -109,6 +110,7 @@ def reward_bounds_all(
         n: records per state, shape (S,) or one number; needed with ``delta``.
         delta: per-state failure probability (each state's bounds hold together with
             probability at least ``1 - delta``, as in ``reward_bounds``).
+        concentration: as in ``reward_bounds``.
 
     Returns:
         ``(lo, hi)``, each shape (S, A).
@@ -130,9 +132,10 @@ def reward_bounds_all(
         check_finite_sample(n, delta)
         counts = _per_state(n, S)
         seen = counts > 0
-        radius = hoeffding(np.maximum(counts, 1)[:, None], v_max - v_min, delta / (2 * A))
-        lo = np.where(seen[:, None], lo - radius, v_min)
-        hi = np.where(seen[:, None], hi + radius, v_max)
+        f_lo, f_hi = finite_sample_endpoints(joint, values, mask, v_min, v_max, np.maximum(counts, 1)[:, None], delta / (2 * A),
+                                             concentration)
+        lo = np.where(seen[:, None], f_lo, v_min)
+        hi = np.where(seen[:, None], f_hi, v_max)
     lo = _clip(lo, v_min, v_max)
     hi = _clip(hi, v_min, v_max)
     return lo, np.maximum(hi, lo)
@@ -199,7 +202,7 @@ __all__ = ["floor_bounds_all", "reward_bounds_all", "transition_bounds_all"]
 
 def successor_intervals(data, *, support: str = "observed", delta: float | None = None, reachable=None,
                         widen_at: np.ndarray | None = None, terminal: np.ndarray | None = None,
-                        behaviour_floor: float = 0.0):
+                        behaviour_floor: float = 0.0, concentration: Concentration = "chernoff"):
     """All-pairs closed-form intervals of observational data whose transition joint is sparse (S * A, S).
 
     Each state's outcome alphabet is the set of next states seen at it (under any action),
@@ -223,6 +226,7 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
         behaviour_floor: known ``f <= pi(a | s, u)`` (:mod:`causalnav.bounds.floor`), applied
             at every state with records on its own alphabet, as ``model_intervals`` does on
             the dense joint (a state without records keeps the natural interval).
+        concentration: how finite-sample reward endpoints are bounded, as in ``reward_bounds``.
 
     Returns:
         ``(r_lo, r_hi, kernel)``: shape (S, A) each, and a
@@ -316,7 +320,8 @@ def successor_intervals(data, *, support: str = "observed", delta: float | None 
             data.reward_joint[w], values, _resolve_supports(data.reward_joint[w], "observed", None), joint[w], t_mask,
             behaviour_floor, n=None if n is None else n[~terminal[v]], delta=per_state_delta, states=w)
     elif v.size:
-        r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support="observed", n=n, delta=per_state_delta)
+        r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support="observed", n=n, delta=per_state_delta,
+                                             concentration=concentration)
         lo[v], hi[v] = transition_bounds_all(joint[v], valid=valid[v], support=v_mask, n=n, delta=per_state_delta)
     succ = np.ascontiguousarray(np.broadcast_to(alphabet[:, None, :], (S, A, K)))
     if terminal.any():

@@ -32,8 +32,11 @@ Supports:
 
 Finite-sample validity (``n`` and ``delta`` given): each endpoint is the mean of a
 bounded variable over the ``n`` records at the state, e.g. the lower reward endpoint is
-``E[(r - min S_a) 1{A = a}] + min S_a``. Rewards use Hoeffding's inequality, transitions
-the exact Clopper-Pearson interval of a Bernoulli mean, each endpoint at level
+``E[(r - min S_a) 1{A = a}] + min S_a``. Rewards use the exact Clopper-Pearson bound where at
+most two rewards are allowed under ``do(a)`` (the endpoint's variable is then 0 or 1) and
+Chernoff's bound for bounded variables otherwise (the KL inversion of :func:`chernoff_lower`);
+``concentration="hoeffding"`` gives Hoeffding's looser radius, what earlier versions used.
+Transitions use the exact Clopper-Pearson interval of a Bernoulli mean. Each endpoint is at level
 ``delta / (number of endpoints)``, so all bounds at the state hold together with
 probability at least ``1 - delta`` (union bound), for records that are independent given
 the state (per-step contexts or independent (state, context) samples).
@@ -50,6 +53,8 @@ from typing import Literal
 import numpy as np
 
 Support = None | Literal["observed"] | np.ndarray
+Concentration = Literal["chernoff", "hoeffding"]
+CONCENTRATIONS = ("chernoff", "hoeffding")
 
 MASS_TOL = 1e-12  # mass within this of zero is float noise: no observed outcome, and no negative entry
 
@@ -126,9 +131,57 @@ def check_finite_sample(n, delta: float) -> None:
         raise ValueError(f"delta must lie in (0, 1), got {delta}")
 
 
-def hoeffding(n: int, width: np.ndarray, level: float) -> np.ndarray:
-    """Hoeffding's one-sided radius of a mean of ``n`` draws in a range of ``width``, at confidence ``1 - level``."""
-    return width * np.sqrt(np.log(1.0 / level) / (2.0 * n))
+def lower_mean(mean: np.ndarray, n: np.ndarray | int, level: float, concentration: Concentration) -> np.ndarray:
+    """A one-sided lower confidence bound on a mean of ``n`` i.i.d. draws in ``[0, 1]``, at confidence ``1 - level``.
+
+    ``"chernoff"``: :func:`chernoff_lower`; ``"hoeffding"``: ``mean - sqrt(log(1 / level) / (2 n))``.
+    Both have the shape of ``mean``; neither is clipped.
+    """
+    if concentration == "chernoff":
+        return chernoff_lower(mean, n, level)
+    if concentration == "hoeffding":
+        return np.asarray(mean, dtype=float) - np.sqrt(np.log(1.0 / level) / (2.0 * np.asarray(n, dtype=float)))
+    raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
+
+
+def bernoulli_kl(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``kl(p || q)`` between Bernoulli means, elementwise; ``q`` is kept inside (0, 1) so the result is finite."""
+    p = np.clip(p, 0.0, 1.0)
+    q = np.clip(q, 1e-300, 1.0 - 1e-16)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        first = np.where(p > 0.0, p * np.log(p / q), 0.0)
+        second = np.where(p < 1.0, (1.0 - p) * np.log((1.0 - p) / (1.0 - q)), 0.0)
+    return first + second
+
+
+def chernoff_lower(mean: np.ndarray, n: np.ndarray | int, level: float) -> np.ndarray:
+    """One-sided lower confidence bound on the mean of ``n`` i.i.d. draws in ``[0, 1]``, at confidence ``1 - level``.
+
+    The smallest ``q <= mean`` with ``n kl(mean || q) <= log(1 / level)``: Chernoff's bound
+    for bounded variables (Hoeffding 1963, Theorem 1; a Bernoulli variable is the worst case for
+    a given mean), the inversion KL-UCB uses. By Pinsker's inequality it is never below
+    Hoeffding's ``mean - sqrt(log(1 / level) / (2 n))``, and it is much tighter for means near
+    0 or 1: the mass a rarely taken action puts on an endpoint.
+
+    Args:
+        mean: the sample means, any shape, in ``[0, 1]``.
+        n: the number of draws, broadcastable to ``mean``, positive.
+        level: the failure probability of each bound.
+
+    Returns:
+        the lower bounds, the shape of ``mean``, in ``[0, mean]``.
+    """
+    mean = np.clip(np.asarray(mean, dtype=float), 0.0, 1.0)
+    budget = np.log(1.0 / level) / np.asarray(n, dtype=float)
+    lo = np.zeros_like(mean)
+    hi = mean.copy()
+    # kl(mean || q) falls as q rises to mean: bisect for the crossing (60 halvings reach float precision).
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        inside = bernoulli_kl(mean, mid) <= budget
+        hi = np.where(inside, mid, hi)
+        lo = np.where(inside, lo, mid)
+    return np.where(bernoulli_kl(mean, np.zeros_like(mean)) <= budget, 0.0, hi)
 
 
 def per_state_level(delta: float, n_states: int) -> float:
@@ -148,6 +201,7 @@ def reward_bounds(
     n: int | None = None,
     delta: float | None = None,
     behaviour_floor: float = 0.0,
+    concentration: Concentration = "chernoff",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds on ``E[r | s, do(a)]`` for every action at one state.
 
@@ -160,6 +214,10 @@ def reward_bounds(
             ``None`` gives the plug-in (exact when ``joint`` is exact) bounds.
         behaviour_floor: ``f`` in ``[0, 1 / A]``, known ``pi(a | s, u) >= f`` for every action
             and context; ``f > 0`` gives the sharp bounds of :mod:`causalnav.bounds.floor`.
+        concentration: with ``delta`` and ``f = 0``, how each endpoint's mean is bounded:
+            ``"chernoff"`` (Clopper-Pearson for a two-valued support, :func:`chernoff_lower`
+            otherwise; never looser) or ``"hoeffding"`` (Hoeffding's radius, what earlier versions
+            used; kept so that their runs can be reproduced).
 
     Returns:
         ``(lo, hi)``, each shape (A,), with ``lo <= hi``.
@@ -187,14 +245,56 @@ def reward_bounds(
         if n <= 0:
             lo, hi = v_min.copy(), v_max.copy()
         else:
-            radius = hoeffding(n, v_max - v_min, delta / (2 * joint.shape[0]))
-            lo, hi = lo - radius, hi + radius
+            lo, hi = finite_sample_endpoints(joint, values, mask, v_min, v_max, n, delta / (2 * joint.shape[0]), concentration)
     lo = np.clip(lo, v_min, v_max)
     hi = np.clip(hi, v_min, v_max)
     return lo, np.maximum(hi, lo)
 
 
-def clopper_pearson(k: np.ndarray, n: int, level: float) -> tuple[np.ndarray, np.ndarray]:
+def finite_sample_endpoints(joint: np.ndarray, values: np.ndarray, mask: np.ndarray, v_min: np.ndarray, v_max: np.ndarray,
+                            n: np.ndarray | int, level: float, concentration: Concentration) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-sample reward endpoints from the plug-in joint, each endpoint's mean bounded at ``level``.
+
+    The lower endpoint is ``v_min + w E[Z]`` with ``Z = (r - v_min) / w 1{A = a}`` and the upper one
+    ``v_max - w E[Z']`` with ``Z' = (v_max - r) / w 1{A = a}``, ``w = v_max - v_min``; both ``Z``
+    and ``Z'`` lie in ``[0, 1]``, so a lower confidence bound on each mean bounds its endpoint.
+    ``"chernoff"``: where at most two rewards are allowed under ``do(a)`` (a payout or not), ``Z``
+    and ``Z'`` take only the values 0 and 1 and their counts are binomial, so the exact
+    Clopper-Pearson bound; otherwise :func:`chernoff_lower`. Both are never below Hoeffding's
+    ``mean - sqrt(log(1 / level) / (2 n))``, the ``"hoeffding"`` choice.
+
+    Args:
+        joint: shape (..., A, R), the plug-in ``P(A = a, r = values[j])``.
+        values: shape (R,).
+        mask: the support, broadcastable to ``joint``.
+        v_min, v_max: shape (..., A), the least and greatest reward allowed under ``do(a)``.
+        n: the records behind each joint, broadcastable to ``v_min``.
+        level: the failure probability of each endpoint.
+        concentration: ``"chernoff"`` or ``"hoeffding"``.
+
+    Returns:
+        ``(lo, hi)``, each shape (..., A), not yet clipped to ``[v_min, v_max]``.
+    """
+    width = v_max - v_min
+    safe = np.where(width > 0.0, width, 1.0)
+    above = np.where(mask, (values - v_min[..., None]) / safe[..., None], 0.0)
+    below = np.where(mask, (v_max[..., None] - values) / safe[..., None], 0.0)
+    mean_above, mean_below = (joint * above).sum(axis=-1), (joint * below).sum(axis=-1)
+    low_above = lower_mean(mean_above, n, level, concentration)
+    low_below = lower_mean(mean_below, n, level, concentration)
+    if concentration == "chernoff":
+        binary = np.broadcast_to(mask, joint.shape).sum(axis=-1) <= 2
+        if binary.any():
+            count = np.broadcast_to(np.asarray(n, dtype=float), mean_above.shape)
+            # The binomial counts of the payout (Z = 1) and of its absence (Z' = 1) among the n records.
+            exact_above, _ = clopper_pearson(np.rint(mean_above * count), count, level)
+            exact_below, _ = clopper_pearson(np.rint(mean_below * count), count, level)
+            low_above = np.where(binary, exact_above, low_above)
+            low_below = np.where(binary, exact_below, low_below)
+    return v_min + width * low_above, v_max - width * low_below
+
+
+def clopper_pearson(k: np.ndarray, n: np.ndarray | int, level: float) -> tuple[np.ndarray, np.ndarray]:
     """One-sided Clopper-Pearson bounds of a Bernoulli mean, each at confidence ``1 - level``."""
     from scipy import stats  # scipy.stats costs a third of a second at import; only finite-sample bounds need it
 

@@ -29,6 +29,12 @@ class BoundsConfig:
     """For sampled data: steps per demonstrator episode T."""
     delta: float | None = None
     """For sampled data: all bounds hold together with probability >= 1 - delta; absent = plug-in."""
+    reward_concentration: Literal["chernoff", "hoeffding"] = "chernoff"
+    """With bounds.delta and no floor: how each finite-sample reward endpoint is bounded. ``chernoff``:
+    the exact Clopper-Pearson bound where a pair allows at most two rewards (a payout or not), Chernoff's
+    bound for bounded variables (the KL inversion) otherwise; never looser than ``hoeffding``,
+    Hoeffding's radius, which earlier versions used (kept so that their runs can be reproduced).
+    Transitions always take the exact Clopper-Pearson interval, and a floor its confidence box."""
     theorem1_target_weight: float = 100.0
     """The paper's Theorem 1 weight c(s) on the bounded state (1 on every other state)."""
     behaviour_floor: float = 0.0

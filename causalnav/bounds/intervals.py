@@ -27,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 
-from causalnav.bounds.causal import per_state_level, reward_bounds, transition_bounds
+from causalnav.bounds.causal import CONCENTRATIONS, Concentration, per_state_level, reward_bounds, transition_bounds
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.tabular.observational import ObservationalData
 
@@ -123,6 +123,7 @@ def model_intervals(
     terminal: np.ndarray | None = None,
     transition_support: np.ndarray | None = None,
     behaviour_floor: float = 0.0,
+    concentration: Concentration = "chernoff",
 ) -> ModelIntervals:
     """Reward and transition bounds at every state.
 
@@ -142,6 +143,9 @@ def model_intervals(
             (the only form a sparse joint takes); needs ``method = "closed_form"``.
         behaviour_floor: known ``f <= pi(a | s, u)`` for every state, action and context
             (:mod:`causalnav.bounds.floor`); with ``method = "lp"`` the response-type LP.
+        concentration: with ``delta`` and no floor, how each reward endpoint's mean is
+            bounded: ``"chernoff"`` (never looser) or ``"hoeffding"``
+            (:func:`causalnav.bounds.causal.reward_bounds`). Transitions always take Clopper-Pearson.
 
     Returns:
         :class:`ModelIntervals` with ``r_lo, r_hi`` of shape (S, A) and ``p_lo, p_hi`` of shape
@@ -156,6 +160,8 @@ def model_intervals(
     """
     if method not in ("closed_form", "lp"):
         raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
+    if concentration not in CONCENTRATIONS:
+        raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
     if delta is not None and not 0.0 < delta < 1.0:
         # Checked here, not only per state: each state gets delta / (2 S), which lies in (0, 1) for a delta of
         # up to 2 S, and the guarantee "all bounds with probability 1 - delta" would then say nothing.
@@ -174,7 +180,7 @@ def model_intervals(
         r_lo, r_hi, kernel = successor_intervals(data, support=support, delta=delta, terminal=terminal,
                                                  reachable=None if prior is None else prior.reachable,
                                                  widen_at=None if prior is None else prior.widen_at,
-                                                 behaviour_floor=behaviour_floor)
+                                                 behaviour_floor=behaviour_floor, concentration=concentration)
         return ModelIntervals(r_lo, r_hi, kernel, kernel)
     if isinstance(transition_support, ReachableSupport):
         transition_support = transition_support.mask(data, support)
@@ -206,7 +212,8 @@ def model_intervals(
         v = np.flatnonzero(visited & ~terminal)
         n = data.counts[v].astype(int) if data.counts is not None else None
         if v.size:
-            r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support=sup, n=n, delta=level)
+            r_lo[v], r_hi[v] = reward_bounds_all(data.reward_joint[v], values, support=sup, n=n, delta=level,
+                                                 concentration=concentration)
             p_lo[v], p_hi[v] = transition_bounds_all(data.transition_joint[v], support=sup, n=n, delta=level)
         u = np.flatnonzero(~visited & ~terminal)
         r_lo[u], r_hi[u] = values.min(), values.max()
@@ -246,7 +253,8 @@ def model_intervals(
                 p_lo[s], p_hi[s] = paper_lp.lp_transition_bounds(tj, support=sup, state=s)
         else:
             try:
-                r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=level, behaviour_floor=f)
+                r_lo[s], r_hi[s] = reward_bounds(rj, values, support=sup, n=n, delta=level, behaviour_floor=f,
+                                                 concentration=concentration)
                 p_lo[s], p_hi[s] = transition_bounds(tj, support=t_sup, n=n, delta=level, behaviour_floor=f)
             except InfeasibleFloorError as exc:
                 raise exc.at_state(s) from None

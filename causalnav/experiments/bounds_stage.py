@@ -143,7 +143,7 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     try:
         intervals = model_intervals(data, method=b.method, support=b.support, delta=delta, terminal=terminal,
                                     transition_support=prior_transition_support(config, scenario, data),
-                                    behaviour_floor=b.behaviour_floor)
+                                    behaviour_floor=b.behaviour_floor, concentration=b.reward_concentration)
     except InfeasibleFloorError as exc:
         raise _floor_contradicted(exc, scenario, b.behaviour_floor) from exc
     except ValueError as exc:
