@@ -125,6 +125,13 @@ def test_chernoff_reward_bounds_are_inside_hoeffdings_and_much_tighter_for_a_rar
     assert slack_c < 2 / 3 * slack_h
 
 
-def test_an_unknown_concentration_is_refused_with_the_choices():
-    with pytest.raises(ValueError, match=r"concentration must be one of \('chernoff', 'hoeffding'\), got 'bernstein'"):
-        reward_bounds(np.array([[0.5, 0.5]]), np.array([0.0, 1.0]), n=10, delta=0.1, concentration="bernstein")
+@pytest.mark.parametrize("delta", [None, 0.1])
+def test_an_unknown_concentration_is_refused_with_the_choices(delta):
+    from causalnav.bounds.batched import reward_bounds_all
+
+    message = r"concentration must be one of \('chernoff', 'hoeffding'\), got 'bernstein'"
+    n = None if delta is None else 10
+    with pytest.raises(ValueError, match=message):
+        reward_bounds(np.array([[0.5, 0.5]]), np.array([0.0, 1.0]), n=n, delta=delta, concentration="bernstein")
+    with pytest.raises(ValueError, match=message):
+        reward_bounds_all(np.array([[[0.5, 0.5]]]), np.array([0.0, 1.0]), n=n, delta=delta, concentration="bernstein")

@@ -226,6 +226,8 @@ def reward_bounds(
         causalnav.bounds.floor.InfeasibleFloorError: the data contradict the floor.
     """
     joint = check_joint(joint, "reward joint")
+    if concentration not in CONCENTRATIONS:
+        raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
     values = np.asarray(values, dtype=float)
     if values.shape != (joint.shape[1],):
         raise ValueError(f"values must have shape ({joint.shape[1]},), got {values.shape}")
