@@ -296,6 +296,11 @@ def test_bootstrap_edge_cases_and_readings():
     assert reading((1.1, 1.8)).startswith("higher")
     assert reading((0.7, 1.3)).startswith("not resolved")
     assert reading(None).startswith("not resolved")
+    # Two learners that acted alike: their regret sums differ by rounding only (measured on mujoco-maze-20).
+    assert reading((0.9999999999999993, 0.9999999999999996)).startswith("the same")
+    assert reading((1.0, 1.0)).startswith("the same")
+    assert reading((0.9999999999999993, 1.2)).startswith("not resolved")
+    assert reading((0.99, 0.999999)).startswith("lower")
 
 
 def test_comparisons_table_pairs_and_best_rows():
@@ -465,7 +470,8 @@ def test_regret_ratio_plot_writes_a_png_with_missing_and_clipped_ratios(tmp_path
             {"kind": "causal_vs_baseline", "method": "cbc_q", "baseline": "q",
              "settings": {"each tuned": row(None, None, "not resolved (no interval)"), "baseline's values": None}},
             {"kind": "best_causal_vs_best_blind", "method": "cbc_q", "baseline": "q",
-             "settings": {"each tuned": row(3.0, None, "not resolved (no interval)")}}]
+             "settings": {"each tuned": row(3.0, None, "not resolved (no interval)"),
+                          "baseline's values": row(1.0, [1.0, 1.0], reading((1.0, 1.0)))}}]  # every reading scoring gives
     renamed = renames_into(monkeypatch)
     path = plot_regret_ratios(tmp_path / "ratios.png", {"a": rows, "b": rows[:1]}, labels={"cb_ucb_q": "CB-UCB-Q"},
                               targets={"1/5": 0.2}, title="t")

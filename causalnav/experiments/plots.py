@@ -379,8 +379,9 @@ def plot_ratio_against(path: str | Path, series: dict[str, list[tuple[float, flo
     return _save(fig, path)
 
 
-#: Colours of a ratio's reading: the causal learner lower, higher, or not resolved (its interval contains 1).
-READING_COLOURS = {"lower": "tab:green", "higher": "tab:red", "not": "tab:grey"}
+#: Colours of a ratio's reading: the causal learner lower, higher, the same (within rounding), or not resolved
+#: (its interval contains 1); keyed by the reading's first word (causalnav.experiments.scoring.reading).
+READING_COLOURS = {"lower": "tab:green", "higher": "tab:red", "the": "tab:grey", "not": "tab:grey"}
 #: Marker of each hyperparameter setting in a ratio plot (filled: each tuned; open: the baseline's values).
 SETTING_MARKERS = {"each tuned": ("o", True), "baseline's values": ("s", False)}
 
@@ -398,7 +399,7 @@ def plot_regret_ratios(path: str | Path, panels: dict[str, list[dict]], *, label
         columns: panels per row of the figure.
 
     A point is coloured by its reading (green: below 1 beyond the interval; red: above; grey:
-    not resolved, or no interval), filled for the learners' own tuned values and open for the
+    the same within rounding, not resolved, or no interval), filled for the learners' own tuned values and open for the
     causal learner with its baseline's; a row without a ratio (a baseline without regret) says so.
     """
     import matplotlib

@@ -286,14 +286,21 @@ def paired_bootstrap_ratio(numerator: np.ndarray, denominator: np.ndarray, *, rn
     return ratio, (float(lo), float(hi))
 
 
+#: Regrets are sums of floats over episodes, so two learners that acted alike get ratios a rounding away from 1
+#: (0.9999999999999993 when measured on mujoco-maze-20): an interval that close to 1 says "the same", not "lower".
+RATIO_TOLERANCE = 1e-9
+
+
 def reading(ci95: tuple[float, float] | None) -> str:
-    """What a ratio's interval says: the causal learner lower, higher, or not resolved (the interval contains 1)."""
+    """What a ratio's interval says: the causal learner lower, higher, the same, or not resolved (the interval contains 1)."""
     if ci95 is None:
         return "not resolved (no interval: fewer than 2 trials or a baseline without regret)"
     lo, hi = ci95
-    if hi < 1.0:
+    if lo >= 1.0 - RATIO_TOLERANCE and hi <= 1.0 + RATIO_TOLERANCE:
+        return "the same (ci95 within rounding of 1: every trial's regret equal to its baseline's)"
+    if hi < 1.0 - RATIO_TOLERANCE:
         return "lower (ci95 below 1)"
-    if lo > 1.0:
+    if lo > 1.0 + RATIO_TOLERANCE:
         return "higher (ci95 above 1)"
     return "not resolved (ci95 contains 1: the trial-to-trial noise exceeds the effect)"
 
