@@ -218,6 +218,8 @@ def run_bounds(args: argparse.Namespace) -> int:
         floor = f", behaviour floor = {config.bounds.behaviour_floor}" if config.bounds.behaviour_floor else ""
         floor += ", reward and next state coupled" if config.bounds.couple_outcomes else ""
         floor += ", rewards pooled by entered cell" if config.bounds.reward_by_entered_cell else ""
+        if config.bounds.delta is not None and not config.bounds.behaviour_floor and config.bounds.reward_concentration == "hoeffding":
+            floor += ", Hoeffding's radius on the rewards"  # the default (Clopper-Pearson / Chernoff) goes unsaid
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, "
               f"support = {config.bounds.support}{floor}")
         truth = report["naive_policy_return_in_config_model"]
