@@ -43,8 +43,8 @@ BUGS: dict[str, tuple[str, str, str, list[str]]] = {
         "np.maximum(counts, 1)[:, None], delta / 2,", BOUNDS_TESTS),
     # Chernoff's KL inversion (the reward endpoints since the Hoeffding radius was replaced): half its budget.
     "two-valued reward endpoint from the wrong Clopper-Pearson side": (
-        "causalnav/bounds/causal.py", "exact_above, _ = clopper_pearson(np.rint(mean_above * count), count, level)",
-        "_, exact_above = clopper_pearson(np.rint(mean_above * count), count, level)", BOUNDS_TESTS),
+        "causalnav/bounds/causal.py", "out[binary], _ = clopper_pearson(np.rint(mean[binary] * n[binary]), n[binary], level)",
+        "_, out[binary] = clopper_pearson(np.rint(mean[binary] * n[binary]), n[binary], level)", BOUNDS_TESTS),
     "Chernoff budget halved": (
         "causalnav/bounds/causal.py", "budget = np.log(1.0 / level) / np.asarray(n, dtype=float)",
         "budget = 0.5 * np.log(1.0 / level) / np.asarray(n, dtype=float)", BOUNDS_TESTS),

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from causalnav.bounds.causal import CONCENTRATIONS, MASS_TOL, Concentration, check_finite_sample, clopper_pearson, finite_sample_endpoints, per_state_level
+from causalnav.bounds.causal import MASS_TOL, Concentration, check_concentration, check_finite_sample, clopper_pearson, finite_sample_endpoints, per_state_level
 
 
 def _fold(op, x: np.ndarray) -> np.ndarray:
@@ -116,8 +116,7 @@ def reward_bounds_all(
         ``(lo, hi)``, each shape (S, A).
     """
     joint = _check_joints(joint, "reward joint", None)
-    if concentration not in CONCENTRATIONS:
-        raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
+    check_concentration(concentration)
     values = np.asarray(values, dtype=float)
     S, A, R = joint.shape
     if values.shape != (R,):

@@ -131,17 +131,36 @@ def check_finite_sample(n, delta: float) -> None:
         raise ValueError(f"delta must lie in (0, 1), got {delta}")
 
 
-def lower_mean(mean: np.ndarray, n: np.ndarray | int, level: float, concentration: Concentration) -> np.ndarray:
+def check_concentration(concentration: str) -> None:
+    """Refuse an unknown ``concentration``, naming the choices."""
+    if concentration not in CONCENTRATIONS:
+        raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
+
+
+def lower_mean(mean: np.ndarray, n: np.ndarray | int, level: float, concentration: Concentration,
+               binary: np.ndarray | bool = False) -> np.ndarray:
     """A one-sided lower confidence bound on a mean of ``n`` i.i.d. draws in ``[0, 1]``, at confidence ``1 - level``.
 
-    ``"chernoff"``: :func:`chernoff_lower`; ``"hoeffding"``: ``mean - sqrt(log(1 / level) / (2 n))``.
-    Both have the shape of ``mean``; neither is clipped.
+    ``"hoeffding"``: ``mean - sqrt(log(1 / level) / (2 n))``. ``"chernoff"``: the exact
+    Clopper-Pearson bound of the count ``mean n`` where ``binary`` (the draws are 0 or 1),
+    :func:`chernoff_lower` elsewhere; each computed only where it is used.
+
+    Args:
+        mean, n: the sample means and their draw counts, broadcastable to one shape.
+        binary: broadcastable to that shape, where the draws take only the values 0 and 1.
+
+    Returns:
+        the bounds, the broadcast shape, not clipped.
     """
-    if concentration == "chernoff":
-        return chernoff_lower(mean, n, level)
+    check_concentration(concentration)
+    mean, n = np.broadcast_arrays(np.asarray(mean, dtype=float), np.asarray(n, dtype=float))
     if concentration == "hoeffding":
-        return np.asarray(mean, dtype=float) - np.sqrt(np.log(1.0 / level) / (2.0 * np.asarray(n, dtype=float)))
-    raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
+        return mean - np.sqrt(np.log(1.0 / level) / (2.0 * n))
+    binary = np.broadcast_to(binary, mean.shape)
+    out = np.empty(mean.shape)
+    out[binary], _ = clopper_pearson(np.rint(mean[binary] * n[binary]), n[binary], level)
+    out[~binary] = chernoff_lower(mean[~binary], n[~binary], level)
+    return out
 
 
 def bernoulli_kl(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -226,8 +245,7 @@ def reward_bounds(
         causalnav.bounds.floor.InfeasibleFloorError: the data contradict the floor.
     """
     joint = check_joint(joint, "reward joint")
-    if concentration not in CONCENTRATIONS:
-        raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
+    check_concentration(concentration)
     values = np.asarray(values, dtype=float)
     if values.shape != (joint.shape[1],):
         raise ValueError(f"values must have shape ({joint.shape[1]},), got {values.shape}")
@@ -281,18 +299,10 @@ def finite_sample_endpoints(joint: np.ndarray, values: np.ndarray, mask: np.ndar
     safe = np.where(width > 0.0, width, 1.0)
     above = np.where(mask, (values - v_min[..., None]) / safe[..., None], 0.0)
     below = np.where(mask, (v_max[..., None] - values) / safe[..., None], 0.0)
-    mean_above, mean_below = (joint * above).sum(axis=-1), (joint * below).sum(axis=-1)
-    low_above = lower_mean(mean_above, n, level, concentration)
-    low_below = lower_mean(mean_below, n, level, concentration)
-    if concentration == "chernoff":
-        binary = np.broadcast_to(mask, joint.shape).sum(axis=-1) <= 2
-        if binary.any():
-            count = np.broadcast_to(np.asarray(n, dtype=float), mean_above.shape)
-            # The binomial counts of the payout (Z = 1) and of its absence (Z' = 1) among the n records.
-            exact_above, _ = clopper_pearson(np.rint(mean_above * count), count, level)
-            exact_below, _ = clopper_pearson(np.rint(mean_below * count), count, level)
-            low_above = np.where(binary, exact_above, low_above)
-            low_below = np.where(binary, exact_below, low_below)
+    # At most two allowed rewards: Z and Z' are 0 or 1, their counts among the n records binomial.
+    binary = np.broadcast_to(mask, joint.shape).sum(axis=-1) <= 2
+    low_above = lower_mean((joint * above).sum(axis=-1), n, level, concentration, binary)
+    low_below = lower_mean((joint * below).sum(axis=-1), n, level, concentration, binary)
     return v_min + width * low_above, v_max - width * low_below
 
 

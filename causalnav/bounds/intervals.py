@@ -27,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 
-from causalnav.bounds.causal import CONCENTRATIONS, Concentration, per_state_level, reward_bounds, transition_bounds
+from causalnav.bounds.causal import Concentration, check_concentration, per_state_level, reward_bounds, transition_bounds
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.tabular.observational import ObservationalData
 
@@ -160,8 +160,7 @@ def model_intervals(
     """
     if method not in ("closed_form", "lp"):
         raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
-    if concentration not in CONCENTRATIONS:
-        raise ValueError(f"concentration must be one of {CONCENTRATIONS}, got {concentration!r}")
+    check_concentration(concentration)
     if delta is not None and not 0.0 < delta < 1.0:
         # Checked here, not only per state: each state gets delta / (2 S), which lies in (0, 1) for a delta of
         # up to 2 S, and the guarantee "all bounds with probability 1 - delta" would then say nothing.
