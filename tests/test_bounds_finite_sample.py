@@ -135,3 +135,31 @@ def test_an_unknown_concentration_is_refused_with_the_choices(delta):
         reward_bounds(np.array([[0.5, 0.5]]), np.array([0.0, 1.0]), n=n, delta=delta, concentration="bernstein")
     with pytest.raises(ValueError, match=message):
         reward_bounds_all(np.array([[[0.5, 0.5]]]), np.array([0.0, 1.0]), n=n, delta=delta, concentration="bernstein")
+
+
+def test_the_bounds_command_takes_the_concentration_and_reports_hoeffdings_interval(tmp_path, capsys):
+    """`causalnav bounds --delta` on a user's records: the default (exact binomial / Chernoff) interval lies inside
+    the Hoeffding one it reports beside it, and `--reward-concentration hoeffding` gives that interval itself."""
+    import json
+
+    from causalnav.cli import main
+
+    data = tmp_path / "d.csv"
+    assert main(["collect", "paper-reward", "--out", str(data), "--episodes", "300", "--mode", "independent"]) == 0
+    tight, loose = tmp_path / "c.json", tmp_path / "h.json"
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--out", str(tight)]) == 0
+    said = capsys.readouterr().out
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--reward-concentration", "hoeffding",
+                 "--out", str(loose)]) == 0
+    first_line = capsys.readouterr().out.splitlines()[0]
+    c, h = json.loads(tight.read_text()), json.loads(loose.read_text())
+    (lo, hi), (lo_h, hi_h) = c["value_bounds"], h["value_bounds"]
+    assert c["value_bounds_hoeffding"] == pytest.approx([lo_h, hi_h], abs=1e-12)
+    assert lo_h <= lo <= hi <= hi_h and (hi - lo) < (hi_h - lo_h) - 1e-3  # strictly narrower on these records
+    assert "value_bounds_hoeffding" not in h
+    assert "with Hoeffding's radius on the rewards the same data give" in said and "narrow it by" in said
+    assert "Hoeffding's radius on the rewards" in first_line
+    # Hoeffding and Chernoff agree where nothing is finite-sample: the plug-in bounds carry no comparison.
+    plug_in = tmp_path / "p.json"
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "none", "--out", str(plug_in)]) == 0
+    assert "value_bounds_hoeffding" not in json.loads(plug_in.read_text())

@@ -107,7 +107,8 @@ def _naive_p(P_hat, s: int, a: int, k: int) -> float:
     return float(P_hat[s * n_actions + a, k])
 
 
-def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, couple_outcomes=False, reward_by_entered_cell=False):
+def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, couple_outcomes=False, reward_by_entered_cell=False,
+                     reward_concentration=None):
     """The config with ``bounds`` set from the command line, or a :class:`UserError` naming the flags that conflict."""
     if behaviour_floor is not None:
         config = behaviour_floor_override(config, behaviour_floor)
@@ -120,7 +121,8 @@ def bounds_overrides(config, *, delta, method, support, behaviour_floor=None, co
     try:
         nb = dataclasses.replace(b, data="sampled", delta=d, method=method, support=support or b.support,
                                  couple_outcomes=b.couple_outcomes or couple_outcomes,
-                                 reward_by_entered_cell=b.reward_by_entered_cell or reward_by_entered_cell)
+                                 reward_by_entered_cell=b.reward_by_entered_cell or reward_by_entered_cell,
+                                 reward_concentration=reward_concentration or b.reward_concentration)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     return dataclasses.replace(config, bounds=nb)
@@ -165,6 +167,11 @@ def dataset_warnings(config, scenario, recs, report: dict[str, Any]) -> list[str
     return found
 
 
+def uses_reward_concentration(b) -> bool:
+    """Whether ``bounds.reward_concentration`` shapes these bounds: finite-sample closed forms without a floor (whose box is Clopper-Pearson's)."""
+    return b.delta is not None and b.method == "closed_form" and not b.behaviour_floor
+
+
 def _start_interval_without(config, scenario, policy, data, **bounds_changes) -> list[float]:
     """``[V_lo(s0), V_hi(s0)]`` from one more pass of the bounds stage on the same data, with ``bounds_changes`` applied."""
     changed = dataclasses.replace(config, bounds=dataclasses.replace(config.bounds, **bounds_changes))
@@ -179,7 +186,7 @@ def run_bounds(args: argparse.Namespace) -> int:
     (name,) = configs_of(args)
     config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support,
                               behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes,
-                              reward_by_entered_cell=args.reward_by_entered_cell)
+                              reward_by_entered_cell=args.reward_by_entered_cell, reward_concentration=args.reward_concentration)
     reading = dataset_reading(args)
     scenario = build_model(config.scenario)
     loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context, **reading)
@@ -203,6 +210,8 @@ def run_bounds(args: argparse.Namespace) -> int:
         report["value_bounds_uncoupled"] = _start_interval_without(config, scenario, policy, data, couple_outcomes=False)
     if config.bounds.reward_by_entered_cell:  # every pair with its own reward interval
         report["value_bounds_unpooled"] = _start_interval_without(config, scenario, policy, data, reward_by_entered_cell=False)
+    if uses_reward_concentration(config.bounds) and config.bounds.reward_concentration != "hoeffding":
+        report["value_bounds_hoeffding"] = _start_interval_without(config, scenario, policy, data, reward_concentration="hoeffding")
     report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
     report["warnings"] = dataset_warnings(config, scenario, recs, report)
     for text in report["warnings"]:
@@ -218,7 +227,7 @@ def run_bounds(args: argparse.Namespace) -> int:
         floor = f", behaviour floor = {config.bounds.behaviour_floor}" if config.bounds.behaviour_floor else ""
         floor += ", reward and next state coupled" if config.bounds.couple_outcomes else ""
         floor += ", rewards pooled by entered cell" if config.bounds.reward_by_entered_cell else ""
-        if config.bounds.delta is not None and not config.bounds.behaviour_floor and config.bounds.reward_concentration == "hoeffding":
+        if uses_reward_concentration(config.bounds) and config.bounds.reward_concentration == "hoeffding":
             floor += ", Hoeffding's radius on the rewards"  # the default (Clopper-Pearson / Chernoff) goes unsaid
         print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, "
               f"support = {config.bounds.support}{floor}")
@@ -240,6 +249,11 @@ def run_bounds(args: argparse.Namespace) -> int:
             else:
                 effect = ": the same interval"
             print(f"with reward and next state bounded apart the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
+        if "value_bounds_hoeffding" in report:
+            lo0, hi0 = report["value_bounds_hoeffding"]
+            change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
+            effect = f": the exact binomial and Chernoff bounds narrow it by {change:.1f} %" if change >= 0.05 else ": the same interval"
+            print(f"with Hoeffding's radius on the rewards the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
         if "context_check" in report:
             c = report["context_check"]
             print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "
@@ -284,6 +298,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--reward-by-entered-cell", action="store_true",
                    help="a move that leaves its cell is paid by the cell it enters and the context only (bounds.reward_by_entered_cell): "
                         "the moves certain to enter a cell share one reward interval; the report also gives the bounds without it")
+    q.add_argument("--reward-concentration", choices=("chernoff", "hoeffding"), default=None,
+                   help="with --delta and no floor, how each reward endpoint is bounded: exact binomial / Chernoff (never looser) or "
+                        "Hoeffding's radius, as earlier versions did (default: the config's bounds.reward_concentration); "
+                        "with chernoff the report also gives the Hoeffding interval")
     add_dataset_reading_arguments(q, with_dataset=False)
     q.add_argument("--json", action="store_true", help="print the report as JSON")
     q.add_argument("--out", default=None, help="also write the JSON report to this file")
