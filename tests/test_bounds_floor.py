@@ -11,6 +11,7 @@ import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from tests_support import assert_readable_plot
 
 from causalnav.bounds import model_intervals, reward_bounds, transition_bounds
 from causalnav.bounds.causal import resolve_support
@@ -400,10 +401,20 @@ def test_the_floor_sensitivity_command_on_a_config_and_on_a_users_dataset(tmp_pa
     capsys.readouterr()
     rows = list(csv.DictReader(open(tmp_path / "b" / "floor-sensitivity.csv")))
     assert [r["V_star"] for r in rows] == ["nan", "nan"]  # a user's records: the truth is not known
+    assert {r["data"] for r in rows} == {"dataset"}
     for r in rows:
         assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "0.05", "--behaviour-floor", r["floor"], "--json"]) == 0
         lo, hi = json.loads(capsys.readouterr().out)["value_bounds"]
         assert (float(r["V_lo"]), float(r["V_hi"])) == pytest.approx((lo, hi), abs=1e-6)
+    # Floors the user asks for are the table's rows; floors all above what the data admit still give a table and a figure.
+    assert main(["floor-sensitivity", "paper-reward", "--dataset", str(data), "--floors", "0.05", "0.15", "0.2",
+                 "--out", str(tmp_path / "c")]) == 0
+    printed = capsys.readouterr().out
+    assert [ln.split()[2] for ln in printed.splitlines() if ln.startswith("paper-reward") and "dataset" in ln] == ["0.050", "0.150", "0.200"]
+    assert "0.150 the data contradict this floor" in printed and "vs f=0" in printed
+    assert main(["floor-sensitivity", "paper-reward", "--dataset", str(data), "--floors", "0.2", "--out", str(tmp_path / "d")]) == 0
+    assert "largest floor the data admit on the grid: none" in capsys.readouterr().out
+    assert_readable_plot(tmp_path / "d" / "floor-sensitivity.png")
     for argv, message in (
         (["paper-reward", "paper-transition", "--dataset", str(data)], "give exactly one CONFIG"),
         (["paper-reward", "--delta", "0.05"], "add --dataset FILE"),

@@ -46,7 +46,7 @@ class FloorPoint:
         feasible: whether the data admit the floor (else the bounds are absent, NaN).
         V_lo, V_hi: the interval on ``V*(s0)``.
         V_star: the true ``V*(s0)`` of the learner's problem.
-        data: ``"exact"`` or ``"sampled"``.
+        data: ``"exact"`` or ``"sampled"`` (the config's demonstrator), or ``"dataset"`` (a user's own records).
     """
 
     scenario: str
@@ -139,15 +139,16 @@ def sweep(inputs: SweepInputs, floors: Sequence[float] = DEFAULT_FLOORS) -> list
     out = []
     s0 = inputs.scenario.start_state
     b = inputs.config.bounds
+    data = b.data if inputs.truth_known else "dataset"  # a user's own records, not the config's demonstrator
     for f in floors:
         cfg = dataclasses.replace(inputs.config, bounds=dataclasses.replace(b, behaviour_floor=float(f)))
         try:
             res = bounds_from_data(cfg, inputs.scenario, inputs.policy, inputs.data)
         except ConfigError:
-            out.append(FloorPoint(inputs.name, float(f), False, np.nan, np.nan, np.nan, b.data))
+            out.append(FloorPoint(inputs.name, float(f), False, np.nan, np.nan, np.nan, data))
             continue
         v_star = float(res.optimum.V[s0]) if inputs.truth_known else float("nan")
-        out.append(FloorPoint(inputs.name, float(f), True, float(res.values.V_lo[s0]), float(res.values.V_hi[s0]), v_star, b.data))
+        out.append(FloorPoint(inputs.name, float(f), True, float(res.values.V_lo[s0]), float(res.values.V_hi[s0]), v_star, data))
     return out
 
 
@@ -164,8 +165,16 @@ def write_csv(path: Path, points: Sequence[FloorPoint]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def report(points: Sequence[FloorPoint], marks: Sequence[float] = (0.0, 0.075, 0.1)) -> list[str]:
-    """The printed table: per scenario the interval at a few floors (those on the grid), and the largest admitted floor."""
+#: The floors the printed table shows by default (those on the grid); a grid of at most this many is shown whole.
+REPORT_FLOORS, REPORT_WHOLE_GRID = (0.0, 0.075, 0.1), 12
+
+
+def report(points: Sequence[FloorPoint], marks: Sequence[float] | None = None) -> list[str]:
+    """The printed table: per scenario the interval at every floor of a short grid (else at ``marks``, by default
+    :data:`REPORT_FLOORS`, those on the grid), and the largest admitted floor."""
+    if marks is None:
+        grid = sorted({round(pt.floor, 4) for pt in points})
+        marks = grid if len(grid) <= REPORT_WHOLE_GRID else REPORT_FLOORS
     lines = [f"{'scenario':18s} {'data':8s} {'f':>6s} {'V_lo':>9s} {'V_hi':>9s} {'width':>8s} {'vs f=0':>8s} {'V*':>9s}"]
     for name in dict.fromkeys(pt.scenario for pt in points):
         pts = {round(pt.floor, 4): pt for pt in points if pt.scenario == name}
@@ -178,9 +187,11 @@ def report(points: Sequence[FloorPoint], marks: Sequence[float] = (0.0, 0.075, 0
                 lines.append(f"{name:18s} {pt.data:8s} {f:6.3f} the data contradict this floor")
                 continue
             v_star = "unknown" if np.isnan(pt.V_star) else f"{pt.V_star:9.4f}"
-            lines.append(f"{name:18s} {pt.data:8s} {f:6.3f} {pt.V_lo:9.4f} {pt.V_hi:9.4f} {pt.width:8.4f} {pt.width / w0 - 1:+8.1%} {v_star:>9s}")
+            change = "-" if np.isnan(w0) else f"{pt.width / w0 - 1:+.1%}"  # no f = 0 on the grid: nothing to compare with
+            lines.append(f"{name:18s} {pt.data:8s} {f:6.3f} {pt.V_lo:9.4f} {pt.V_hi:9.4f} {pt.width:8.4f} {change:>8s} {v_star:>9s}")
         feasible = [pt.floor for pt in pts.values() if pt.feasible]
-        largest = f"{max(feasible):.3f}" if feasible else "none"
+        largest = (f"{max(feasible):.3f}" if feasible else
+                   "none (every floor asked for is above what the data admit; causalnav bounds ... --behaviour-floor F names the largest)")
         lines.append(f"{name:18s} largest floor the data admit on the grid: {largest}")
     return lines
 

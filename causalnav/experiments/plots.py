@@ -581,32 +581,42 @@ def plot_floor_sensitivity(path: str | Path, points: Sequence[Any], *, marks: di
     top = fig.add_subplot(grid[0, :])
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     marks = marks or {}
-    f_right = min(0.25, 1.2 * max(p.floor for p in points if p.feasible) + 0.005)
+    admitted = [p.floor for p in points if p.feasible]
+    f_right = min(0.25, 1.2 * max(admitted or [p.floor for p in points]) + 0.005)
     for i, name in enumerate(names):
         pts = [p for p in points if p.scenario == name and p.feasible]
+        ax = fig.add_subplot(grid[1, i])
+        ax.set_title(name, fontsize=9)
+        if not pts:  # every floor asked for is above what the data admit
+            ax.text(0.5, 0.5, "the data admit none\nof these floors", ha="center", va="center", transform=ax.transAxes, fontsize=8)
+            ax.set_xlim(0, f_right)
+            continue
         f = np.array([p.floor for p in pts])
         width = np.array([p.width for p in pts])
-        label = f"{name} ({pts[0].data} data): {width[0]:.2f} at f = 0"
+        data = "your records" if pts[0].data == "dataset" else f"{pts[0].data} data"
+        label = f"{name} ({data}): {width[0]:.2f} at f = {f[0]:g}"
         for x in marks.values():
             at = np.flatnonzero(np.isclose(f, x))
-            if at.size:
+            if at.size and f[0] == 0.0 and at[0] > 0:
                 label += f", {width[at[0]] / width[0] - 1:+.0%} at {x:g}"
         top.plot(f, width, "-o", ms=2.5, color=colours[i % len(colours)], label=label)
         refused = [p.floor for p in points if p.scenario == name and not p.feasible]
         if refused:
             top.plot([f[-1]], [width[-1]], "x", ms=8, color=colours[i % len(colours)])
-        ax = fig.add_subplot(grid[1, i])
         ax.fill_between(f, [p.V_lo for p in pts], [p.V_hi for p in pts], color=colours[i % len(colours)], alpha=0.3, label="value interval")
+        if len(pts) == 1:  # a band of one floor has no area: mark its ends
+            ax.plot([f[0], f[0]], [pts[0].V_lo, pts[0].V_hi], "_-", ms=10, color=colours[i % len(colours)])
         v_star = [p.V_star for p in pts]
         if np.isfinite(v_star).any():  # a user's own records have no known truth
             ax.plot(f, v_star, "k--", lw=1, label="V*(s0)")
-        ax.set_title(name, fontsize=9)
         ax.set_xlabel("behaviour floor f")
         ax.set_xlim(0, f_right)
         if i == 0:
             ax.set_ylabel("V*(s0) bounds")
             ax.legend(fontsize=7, loc="lower left")
     for label, x in marks.items():
+        if x > f_right:  # off the axes: a label there would push the layout apart
+            continue
         top.axvline(x, color="grey", ls=":", lw=1)
         top.text(x, top.get_ylim()[1], label, rotation=90, va="top", ha="right", fontsize=7, color="grey")
     top.set_xlabel("behaviour floor f (every pi(a | s, u) >= f)")
@@ -615,7 +625,8 @@ def plot_floor_sensitivity(path: str | Path, points: Sequence[Any], *, marks: di
     top.set_ylim(bottom=0)
     top.set_title("Width of the value interval at the start state against the assumed behaviour floor\n"
                   "(x: the largest floor the data admit; a floor above the demonstrator's true one voids the guarantee)", fontsize=10)
-    top.legend(fontsize=8, loc="lower left")
+    if admitted:
+        top.legend(fontsize=8, loc="lower left")
     return _save(fig, path, dpi=130)
 
 
