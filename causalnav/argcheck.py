@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from causalnav.errors import UserError
@@ -55,6 +57,33 @@ def out_file(value: str | os.PathLike | None, flag: str = "--out", example: str 
     if str(value).endswith(("/", os.sep)):
         raise UserError(f"{flag} {value} ends with a path separator; give a file name, such as {p / example}")
     _probe_writable(_existing_ancestor(p.parent if str(p.parent) else Path("."), flag, str(value)), flag, str(value))
+    return p
+
+
+def report_file(value: str | os.PathLike | None, *, inputs: Sequence[str | os.PathLike] = (), key: str, flag: str = "--out",
+                example: str = "report.json") -> Path | None:
+    """A JSON report the command will write (:func:`out_file`), which replaces nothing but an earlier report.
+
+    Args:
+        inputs: files the command reads (a dataset): the report may not be one of them.
+        key: a top-level key every report of this command has; an existing file without it is not one.
+
+    Raises:
+        UserError: ``value`` is one of ``inputs``, or an existing file that is not such a report.
+    """
+    p = out_file(value, flag, example)
+    if p is None or not p.exists():
+        return p
+    for given in inputs:
+        if Path(given).exists() and p.resolve() == Path(given).resolve():
+            raise UserError(f"{flag} {value} is the dataset this command reads; give another file for the report, such as {example}")
+    try:
+        earlier = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        earlier = None
+    if not (isinstance(earlier, dict) and key in earlier):
+        raise UserError(f"{flag} {value} exists and is not a report of this command, so it is not replaced; give a new file name "
+                        f"(an earlier report is replaced), or move that file away")
     return p
 
 

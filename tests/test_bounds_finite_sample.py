@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from conftest import random_confounding_policy, random_contextual_mdp
@@ -163,3 +165,25 @@ def test_the_bounds_command_takes_the_concentration_and_reports_hoeffdings_inter
     plug_in = tmp_path / "p.json"
     assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "none", "--out", str(plug_in)]) == 0
     assert "value_bounds_hoeffding" not in json.loads(plug_in.read_text())
+
+
+def test_the_bounds_report_replaces_an_earlier_report_but_never_the_dataset_or_another_file(tmp_path, capsys):
+    """`causalnav bounds --out`: pointed at the dataset it reads, or at a file that is not one of its reports, it refuses
+    in one line and both files stay as they were; an earlier report is replaced."""
+    from causalnav.cli import main
+
+    data = tmp_path / "d.csv"
+    assert main(["collect", "paper-reward", "--out", str(data), "--episodes", "20", "--mode", "independent"]) == 0
+    records = data.read_bytes()
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--out", str(data)]) == 2
+    assert "is the dataset this command reads" in capsys.readouterr().err
+    assert data.read_bytes() == records
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"mine": 1}')
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--out", str(notes)]) == 2
+    assert "is not a report of this command" in capsys.readouterr().err
+    assert notes.read_text() == '{"mine": 1}'
+    report = tmp_path / "b.json"
+    report.write_text('{"value_bounds": [0, 0]}')
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--out", str(report)]) == 0
+    assert json.loads(report.read_text())["value_bounds"] != [0, 0]

@@ -182,7 +182,7 @@ def _start_interval_without(config, scenario, policy, data, **bounds_changes) ->
 
 def run_bounds(args: argparse.Namespace) -> int:
     delta = argcheck.delta(args.delta)
-    out = argcheck.out_file(args.out, example="bounds.json")
+    out = argcheck.report_file(args.out, inputs=[args.dataset], key="value_bounds", example="bounds.json")
     (name,) = configs_of(args)
     config = bounds_overrides(load_run_config(name), delta=delta, method=args.method, support=args.support,
                               behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes,
@@ -304,6 +304,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "with chernoff the report also gives the Hoeffding interval")
     add_dataset_reading_arguments(q, with_dataset=False)
     q.add_argument("--json", action="store_true", help="print the report as JSON")
-    q.add_argument("--out", default=None, help="also write the JSON report to this file")
+    q.add_argument("--out", default=None, help="also write the JSON report to this file (an earlier report there is replaced; "
+                   "the dataset or any other file is not)")
     q.add_argument("--compare-context", action="store_true", help="(Minari datasets) compare the bounds with the hidden context recorded in infos, ground truth for evaluation")
     q.set_defaults(func=run_bounds)
