@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -214,8 +215,22 @@ def test_bounds_reads_a_log_with_its_own_columns_and_positions_in_its_own_cell_s
     got, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(folder), "--cell-size", "0.5")
     assert got["value_bounds"] == expected["value_bounds"]
     assert main(["bounds", "paper-reward", "--dataset", str(folder)]) == 2  # lifted with 1 m cells: refused, not misread
+    # A CSV of positions in metres (a robot's log: off the cell centres by up to 0.2 m) with --cell-size reads as its cells.
+    rng = np.random.default_rng(0)
+    header, rows = lines[0].split(","), [row.split(",") for row in lines[1:]]
+    cols = [header.index(c) for c in ("x", "y", "next_x", "next_y")]
+    for row in rows:
+        for c in cols:
+            row[c] = f"{0.5 * int(row[c]) + rng.uniform(-0.2, 0.2):.3f}"
+    (tmp_path / "metres.csv").write_text("\n".join([lines[0], *(",".join(r) for r in rows)]) + "\n")
+    got, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(tmp_path / "metres.csv"), "--cell-size", "0.5")
+    assert got["value_bounds"] == expected["value_bounds"] and got["pairs"] == expected["pairs"]
+    assert main(["bounds", "paper-reward", "--dataset", str(tmp_path / "metres.csv")]) == 2  # without it: cells, and a hint
+    assert "if your log holds positions in metres, give the metres per cell" in capsys.readouterr().err
+    # A file of cells read as metres at 0.5 m per cell leaves the arena, and the error says where.
     assert main(["bounds", "paper-reward", "--dataset", str(plain), "--cell-size", "0.5"]) == 2
-    assert "--cell-size applies to a Minari dataset" in capsys.readouterr().err
+    assert re.search(r"m lie in cell \[\d+, \d+\] at 0.5 m per cell, which is not a free cell of the 5x5 arena",
+                     capsys.readouterr().err)
     assert main(["bounds", "paper-reward", "--dataset", str(folder), "--cell-size", "0.5", "--ignore-columns", "stamp"]) == 2
     assert "--ignore-columns applies to a CSV file" in capsys.readouterr().err
     assert main(["bounds", "paper-reward", "--dataset", str(folder), "--cell-size", "-1"]) == 2

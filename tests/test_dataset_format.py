@@ -84,11 +84,12 @@ def test_comments_and_blank_lines_are_ignored_and_errors_count_physical_lines(tm
         load_dataset(tmp_path / "d.csv", scenario.arena)
 
 
-@pytest.mark.parametrize("header", ["x,y,x,action,next_x,next_y,reward", "x,y,action,next_x,next_y,reward,episode,episode"])
-def test_a_repeated_column_is_refused(tmp_path, scenario, header):
+@pytest.mark.parametrize("header, twice", [("x,y,x,action,next_x,next_y,reward", "'x'"),
+                                           ("x,y,action,next_x,next_y,reward,Episode,episode", "'episode'")])
+def test_a_repeated_column_is_refused_by_name(tmp_path, scenario, header, twice):
     n = len(header.split(","))
     (tmp_path / "r.csv").write_text(header + "\n" + ",".join(["0"] * n) + "\n")
-    with pytest.raises(DatasetError, match="repeats a column"):
+    with pytest.raises(DatasetError, match=rf"repeats column\(s\) {twice} \(names are read without regard to case\)"):
         load_dataset(tmp_path / "r.csv", scenario.arena)
 
 
@@ -141,6 +142,12 @@ def test_a_log_column_left_unread_and_headers_in_any_case_give_the_same_records(
         load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["timestamp", "", "Reward"])
     with pytest.raises(DatasetError, match=r"has no column 'stamp' to ignore"):
         load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["stamp"])
+    with pytest.raises(DatasetError, match=r"has no columns 'battery', 'stamp' to ignore"):
+        load_dataset(tmp_path / "log.csv", scenario.arena, ignore_columns=["stamp", "battery", "timestamp"])
+    # Every unknown column is named at once, not one per try.
+    _write(tmp_path / "two.csv", ["Timestamp", "battery", *rows[0]], [["0.5", "97", *row] for row in rows[1:3]])
+    with pytest.raises(DatasetError, match=r"unknown columns 'timestamp', 'battery' on line 1"):
+        load_dataset(tmp_path / "two.csv", scenario.arena)
     # A context column stays refused in any case.
     (tmp_path / "ctx.csv").write_text("x,y,action,next_x,next_y,reward,Context\n0,0,1,0,1,-1,1\n")
     with pytest.raises(DatasetError, match=r"unknown column 'context'.*no context column"):

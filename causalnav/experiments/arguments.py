@@ -145,11 +145,13 @@ def add_dataset_reading_arguments(p: argparse.ArgumentParser, *, with_dataset: b
         with_dataset: the command reads a dataset only with ``--dataset`` (the help says so).
     """
     scope = "with --dataset, " if with_dataset else ""
-    p.add_argument("--ignore-columns", default=None, metavar="NAME,...",
-                   help=f"({scope}a CSV) columns of your log that are no part of a record, left unread (a timestamp, an index column)")
+    p.add_argument("--ignore-columns", default=None, action="append", metavar="NAME,...",
+                   help=f"({scope}a CSV) columns of your log that are no part of a record, left unread (a timestamp, an index column); "
+                        "a comma-separated list, and the flag may be repeated")
     p.add_argument("--cell-size", type=float, default=None, metavar="M",
-                   help=f"({scope}a Minari dataset of positions) metres per arena cell, to lift positions to cells (default: the "
-                        "config's mujoco.cell_size, else 1)")
+                   help=f"({scope}positions in metres) metres per arena cell, to lift positions to cells round(position / M): "
+                        "a CSV's x, y, next_x, next_y are then positions (without it, cells); a Minari dataset of positions "
+                        "defaults to the config's mujoco.cell_size, else 1")
 
 
 def dataset_reading(args: argparse.Namespace) -> dict:
@@ -163,7 +165,8 @@ def dataset_reading(args: argparse.Namespace) -> dict:
         raise UserError("--ignore-columns and --cell-size read a dataset of your own: add --dataset FILE")
     if args.cell_size is not None and not (args.cell_size > 0 and args.cell_size != float("inf")):
         raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
-    return {"ignore_columns": [c for c in (args.ignore_columns or "").split(",") if c.strip()], "cell_size": args.cell_size}
+    names = [c for given in (args.ignore_columns or []) for c in given.split(",") if c.strip()]  # every --ignore-columns adds up
+    return {"ignore_columns": names, "cell_size": args.cell_size}
 
 
 def progress_bar(desc: str, total: int, *, show: bool, unit: str = "it", initial: int = 0):

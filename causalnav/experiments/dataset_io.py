@@ -78,7 +78,8 @@ def load_records(spec: str, config: RunConfig, scenario: Scenario, *, with_conte
 
     Args:
         ignore_columns: (CSV) columns left unread, such as a log's timestamp.
-        cell_size: (Minari positions) metres per cell to lift positions with, in place of the config's ``mujoco.cell_size``.
+        cell_size: metres per cell to lift positions with: for a Minari dataset of positions in place of the config's
+            ``mujoco.cell_size``; for a CSV, given only if its x, y, next_x, next_y are positions in metres (else cells).
 
     Raises:
         DatasetError: naming the file and line (or episode and step) and what to do.
@@ -90,9 +91,9 @@ def load_records(spec: str, config: RunConfig, scenario: Scenario, *, with_conte
     if p.is_file():
         if with_context:
             raise DatasetError(f"{spec}: a CSV file has no context column (by design); --compare-context needs a Minari dataset written by `causalnav collect --format minari`")
-        if cell_size is not None:
-            raise DatasetError(f"{spec}: a CSV file holds cells, not positions; --cell-size applies to a Minari dataset of positions")
-        return LoadedRecords(load_dataset(p, scenario.arena, ignore_columns=ignore_columns, **d.loader_kwargs()), None, "csv", spec)
+        # A CSV holds cells unless the user gives the metres per cell: then its x, y, next_x, next_y are positions.
+        recs = load_dataset(p, scenario.arena, ignore_columns=ignore_columns, cell_size=cell_size, **d.loader_kwargs())
+        return LoadedRecords(recs, None, "csv", spec)
     if ignore_columns:
         raise DatasetError(f"{spec}: --ignore-columns applies to a CSV file (a Minari dataset has no columns)")
     from causalnav.sim.minari_io import minari_data_dir, read_minari

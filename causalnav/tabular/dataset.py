@@ -78,6 +78,21 @@ def _int_field(value: str, where: str, name: str) -> int:
     return int(f)
 
 
+POSITION_FIELDS = ("x", "y", "next_x", "next_y")
+
+
+def _position_field(value: str, where: str, name: str, cell_size: float | None) -> int:
+    """The cell of a position field: the whole number itself, or with ``cell_size`` the metres' cell ``round(value / cell_size)``."""
+    if cell_size is None:
+        if _NUMBER.fullmatch(value) and math.isfinite(float(value)) and float(value) != int(float(value)):
+            raise DatasetError(f"{where}: field {name!r} is {value!r}, not a whole number (cells are whole numbers; "
+                               "if your log holds positions in metres, give the metres per cell: causalnav bounds ... --cell-size M)")
+        return _int_field(value, where, name)
+    if not _NUMBER.fullmatch(value) or not math.isfinite(float(value)):
+        raise DatasetError(f"{where}: field {name!r} is {value!r}, not a position in metres")
+    return int(np.round(float(value) / cell_size))
+
+
 def _reward_field(value: str, where: str) -> float:
     if value.lower() in _NON_FINITE:
         raise DatasetError(f"{where}: field 'reward' is {value!r}; rewards must be finite")
@@ -178,6 +193,7 @@ def load_dataset(
     support: np.ndarray | None = None,
     support_radius: np.ndarray | int | None = None,
     ignore_columns: Sequence[str] = (),
+    cell_size: float | None = None,
 ) -> Transitions:
     """Read and validate a dataset file against an arena (and, when given, the config's declarations).
 
@@ -191,6 +207,9 @@ def load_dataset(
         support_radius: the radius ``support`` was built from, for the error message.
         ignore_columns: columns of the file that are not read at all (a log's timestamp, an index column),
             named as in the header; each must be in the header and none may be a record's own column.
+        cell_size: if given, ``x, y, next_x, next_y`` are positions in metres, lifted to the cell
+            ``round(position / cell_size)`` as the simulator's discretiser lifts them (cell ``[i, j]``
+            is centred on ``(i, j) * cell_size``); by default they are cells (whole numbers).
 
     Returns:
         The records; ``terminated`` is filled from the column, or else from ``terminal``
@@ -220,13 +239,19 @@ def load_dataset(
                            f"({', '.join(REQUIRED)}, optionally {', '.join(OPTIONAL)})")
     absent = sorted(ignored - set(header))
     if absent:
-        raise DatasetError(f"{path}: the header on line {header_line} has no column {absent[0]!r} to ignore; it has {', '.join(map(repr, header))}")
+        what = f"no column {absent[0]!r}" if len(absent) == 1 else f"no columns {', '.join(map(repr, absent))}"
+        raise DatasetError(f"{path}: the header on line {header_line} has {what} to ignore; it has {', '.join(map(repr, header))}")
     missing = [c for c in REQUIRED if c not in header]
     unknown = [c for c in header if c not in REQUIRED + OPTIONAL and c not in ignored]
     if unknown:
-        what = (f"an empty column name on line {header_line} (a trailing comma, or an index column written by pandas: remove it, "
-                "e.g. with pandas' to_csv(index=False), or pass ignore_columns=[''] from Python)" if unknown[0] == ""
-                else f"unknown column {unknown[0]!r} on line {header_line} (the first line must be the header)")
+        named = [c for c in unknown if c]
+        parts = [] if not named else [
+            (f"unknown column {named[0]!r}" if len(named) == 1 else f"unknown columns {', '.join(map(repr, named))}")
+            + f" on line {header_line} (the first line must be the header)"]
+        if "" in unknown:
+            parts.append(f"an empty column name on line {header_line} (a trailing comma, or an index column written by pandas: "
+                         "remove it, e.g. with pandas' to_csv(index=False), or pass ignore_columns=[''] from Python)")
+        what = "; ".join(parts)
         if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
             what += "; the header is one field: the file's separator is not a comma (write it with commas)"
         raise DatasetError(
@@ -237,14 +262,18 @@ def load_dataset(
     if missing:
         raise DatasetError(f"{path}: the header on line {header_line} lacks column(s) {', '.join(missing)}; expected {','.join(REQUIRED)}")
     if len(set(header)) != len(header):
-        raise DatasetError(f"{path}: the header on line {header_line} repeats a column")
+        twice = sorted({c for c in header if header.count(c) > 1})
+        raise DatasetError(f"{path}: the header on line {header_line} repeats column(s) {', '.join(map(repr, twice))} "
+                           "(names are read without regard to case)")
     if len(lines) == 1:
         raise DatasetError(f"{path}: the file has a header but no records")
     line_of = np.array([ln for ln, _ in lines[1:]])
-    parsed = _parse_fast_in_chunks(header, [t for _, t in lines[1:]], arena)
+    if cell_size is not None and not (math.isfinite(cell_size) and cell_size > 0):
+        raise DatasetError(f"cell_size must be a positive number of metres, got {cell_size}")
+    parsed = _parse_fast_in_chunks(header, [t for _, t in lines[1:]], arena, cell_size)
     if parsed is None:
         # Something is off: the row-by-row reader finds the first bad field and names it.
-        parsed = _parse_slow(path, header, lines[1:], arena)
+        parsed = _parse_slow(path, header, lines[1:], arena, cell_size)
     state, action, next_state, reward, episode, terminated, truncated = parsed
     if terminated is None and terminal is not None:
         terminated = np.asarray(terminal, dtype=bool)[next_state]
@@ -256,7 +285,7 @@ def load_dataset(
     return recs
 
 
-def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], arena: Arena):
+def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], arena: Arena, cell_size: float | None = None):
     """Row by row, raising :class:`DatasetError` at the first bad field (naming the line and the field)."""
     col = {c: header.index(c) for c in header}
     n = len(lines)
@@ -273,15 +302,20 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
         if len(row) != len(header):
             raise DatasetError(f"{where} has {len(row)} fields but the header has {len(header)}")
         get = lambda name: row[col[name]]  # noqa: E731
-        x, y = _int_field(get("x"), where, "x"), _int_field(get("y"), where, "y")
-        nx, ny = _int_field(get("next_x"), where, "next_x"), _int_field(get("next_y"), where, "next_y")
+        x, y, nx, ny = (_position_field(get(c), where, c, cell_size) for c in POSITION_FIELDS)
         a = _int_field(get("action"), where, "action")
         if not 1 <= a <= 4:
             raise DatasetError(f"{where}: field 'action' is {a}; actions are 1 up, 2 right, 3 down, 4 left")
         r = _reward_field(get("reward"), where)
         for fx, fy, what in ((x, y, "x, y"), (nx, ny, "next_x, next_y")):
             if not arena.is_free((fx, fy)):
-                raise DatasetError(f"{where}: fields {what} = [{fx}, {fy}] is not a free cell of the {arena.width}x{arena.height} arena")
+                extent = (f"the {arena.width}x{arena.height} arena (cells [0, 0] to [{arena.width - 1}, {arena.height - 1}], "
+                          "x to the right, y upwards)")
+                if cell_size is None:
+                    raise DatasetError(f"{where}: fields {what} = [{fx}, {fy}] is not a free cell of {extent}")
+                cx, cy = ("x", "y") if what == "x, y" else ("next_x", "next_y")
+                raise DatasetError(f"{where}: fields {what} = [{get(cx)}, {get(cy)}] m lie in cell [{fx}, {fy}] at {cell_size:g} m "
+                                   f"per cell, which is not a free cell of {extent}")
         state[k] = arena.state_index((x, y))
         next_state[k] = arena.state_index((nx, ny))
         action[k] = a - 1
@@ -303,19 +337,19 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
 FAST_CHUNK = 100_000
 
 
-def _parse_fast_in_chunks(header: list[str], texts: list[str], arena: Arena):
+def _parse_fast_in_chunks(header: list[str], texts: list[str], arena: Arena, cell_size: float | None = None):
     """:func:`_parse_fast` over blocks of :data:`FAST_CHUNK` lines, so that a large file's rows of strings never all
     live at once (10^6 records: about 780 MB at once against a tenth of it per block); ``None`` if any block is off."""
     parts = []
     for i in range(0, len(texts), FAST_CHUNK):
-        part = _parse_fast(header, texts[i:i + FAST_CHUNK], arena)
+        part = _parse_fast(header, texts[i:i + FAST_CHUNK], arena, cell_size)
         if part is None:
             return None
         parts.append(part)
     return tuple(None if cols[0] is None else np.concatenate(cols) for cols in zip(*parts))
 
 
-def _parse_fast(header: list[str], texts: list[str], arena: Arena):
+def _parse_fast(header: list[str], texts: list[str], arena: Arena, cell_size: float | None = None):
     """Whole columns at once (csv and numpy at C speed); ``None`` as soon as anything is off, for :func:`_parse_slow` to name."""
     try:
         rows = list(csv.reader(texts))
@@ -344,7 +378,14 @@ def _parse_fast(header: list[str], texts: list[str], arena: Arena):
             return None
         return np.array([f in _TRUE for f in low], dtype=bool)
 
-    x, y, nx, ny, a = (whole(c) for c in ("x", "y", "next_x", "next_y", "action"))
+    def cells(name: str) -> np.ndarray | None:
+        if cell_size is None:
+            return whole(name)
+        v = numbers(name)
+        return None if v is None else np.round(v / cell_size).astype(np.int64)
+
+    x, y, nx, ny = (cells(c) for c in POSITION_FIELDS)
+    a = whole("action")
     r = numbers("reward")
     if any(v is None for v in (x, y, nx, ny, a, r)) or (a < 1).any() or (a > 4).any():
         return None
