@@ -165,6 +165,9 @@ def test_the_bounds_command_takes_the_concentration_and_reports_hoeffdings_inter
     plug_in = tmp_path / "p.json"
     assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "none", "--out", str(plug_in)]) == 0
     assert "value_bounds_hoeffding" not in json.loads(plug_in.read_text())
+    assert "plug-in bounds (no delta)" in capsys.readouterr().out
+    assert main(["bounds", "paper-reward", "--dataset", str(data), "--delta", "none", "--reward-concentration", "hoeffding"]) == 0
+    assert "--reward-concentration changes nothing here: the bounds are plug-in (add --delta)" in capsys.readouterr().err
 
 
 def test_the_bounds_report_replaces_an_earlier_report_but_never_the_dataset_or_another_file(tmp_path, capsys):

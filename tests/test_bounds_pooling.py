@@ -186,7 +186,9 @@ def test_the_bounds_command_pools_and_reports_the_unpooled_interval(tmp_path, ca
     report = json.loads(out.read_text())
     (lo, hi), (lo0, hi0) = report["value_bounds"], report["value_bounds_unpooled"]
     assert lo0 - 1e-9 <= lo <= hi <= hi0 + 1e-9 and hi < hi0 - 1e-3
-    assert "rewards pooled by entered cell" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "rewards pooled by entered cell" in printed
+    assert f"with every move's reward bounded apart the same data give [{lo0:.4f}, {hi0:.4f}]: pooling narrows" in printed
 
 
 def test_a_large_arena_pools_on_its_successor_lists():

@@ -188,6 +188,11 @@ def run_bounds(args: argparse.Namespace) -> int:
                               behaviour_floor=args.behaviour_floor, couple_outcomes=args.couple_outcomes,
                               reward_by_entered_cell=args.reward_by_entered_cell, reward_concentration=args.reward_concentration)
     reading = dataset_reading(args)
+    if args.reward_concentration is not None and not uses_reward_concentration(config.bounds):
+        why = ("the bounds are plug-in (add --delta)" if config.bounds.delta is None else
+               "a behaviour floor bounds the rewards by its own Clopper-Pearson box" if config.bounds.behaviour_floor else
+               "the LP gives plug-in bounds")
+        print(f"causalnav bounds: warning: --reward-concentration changes nothing here: {why}", file=sys.stderr)
     scenario = build_model(config.scenario)
     loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context, **reading)
     recs = loaded.records
@@ -229,8 +234,8 @@ def run_bounds(args: argparse.Namespace) -> int:
         floor += ", rewards pooled by entered cell" if config.bounds.reward_by_entered_cell else ""
         if uses_reward_concentration(config.bounds) and config.bounds.reward_concentration == "hoeffding":
             floor += ", Hoeffding's radius on the rewards"  # the default (Clopper-Pearson / Chernoff) goes unsaid
-        print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; delta = {config.bounds.delta}, "
-              f"support = {config.bounds.support}{floor}")
+        level = "plug-in bounds (no delta)" if config.bounds.delta is None else f"delta = {config.bounds.delta}"
+        print(f"{len(recs)} records over {int((data.counts > 0).sum())} states; {level}, support = {config.bounds.support}{floor}")
         truth = report["naive_policy_return_in_config_model"]
         truth = ("; a MuJoCo config has no tabular model of the simulator to evaluate its policy in" if truth is None
                  else f" (its policy's true return in the config's model: {truth:.4f})")
@@ -249,6 +254,11 @@ def run_bounds(args: argparse.Namespace) -> int:
             else:
                 effect = ": the same interval"
             print(f"with reward and next state bounded apart the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
+        if "value_bounds_unpooled" in report:
+            lo0, hi0 = report["value_bounds_unpooled"]
+            change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
+            effect = f": pooling narrows the interval by {change:.1f} %" if change >= 0.05 else ": the same interval"
+            print(f"with every move's reward bounded apart the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
         if "value_bounds_hoeffding" in report:
             lo0, hi0 = report["value_bounds_hoeffding"]
             change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
