@@ -129,3 +129,12 @@ def test_a_users_dataset_gets_the_bounds_commands_reading_flags_and_warnings(tmp
     assert "causalnav datasize: warning: the action labels do not fit the moves" in capsys.readouterr().err
     assert main(["datasize", "paper-reward", "--ignore-columns", "stamp", "--sizes", "500", "--out", str(tmp_path / "e")]) == 2
     assert "add --dataset FILE" in capsys.readouterr().err and not (tmp_path / "e").exists()
+    # A size the file cannot give a subset of is left out with a note, not silently.
+    assert main(["datasize", "paper-reward", "--dataset", str(tmp_path / "log.csv"), "--ignore-columns", "stamp", "--sizes", "500",
+                 "50000", "--repeats", "1", "--no-progress", "--out", str(tmp_path / "f")]) == 0
+    assert "size(s) 50000 are not below the dataset's 3000 records and are left out" in capsys.readouterr().err
+    # datasize always draws the plug-in curve: --delta none is refused with the reason, in one line, and makes no folder.
+    assert main(["datasize", "paper-reward", "--delta", "none", "--out", str(tmp_path / "g")]) == 2
+    assert "datasize always draws the plug-in curve" in capsys.readouterr().err and not (tmp_path / "g").exists()
+    assert main(["datasize", "paper-reward", "--delta", "2", "--out", str(tmp_path / "g")]) == 2
+    assert "must lie strictly between 0 and 1" in capsys.readouterr().err

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from causalnav import argcheck
 from causalnav.atomicio import atomic_write_text
 from causalnav.bounds.floor import InfeasibleFloorError
 from causalnav.configio import ConfigError
@@ -177,7 +178,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_config_argument(p, multiple=False)
     p.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES), help="dataset sizes in records (default 1e2 to 1e6)")
     p.add_argument("--repeats", type=int, default=3, help="seeded datasets per size (default 3)")
-    p.add_argument("--delta", type=float, default=0.05, help="finite-sample level, in (0, 1) (default 0.05)")
+    p.add_argument("--delta", default="0.05", help="the finite-sample curve's level, in (0, 1) (default 0.05); the plug-in "
+                   "curve is always drawn beside it")
     p.add_argument("--seed", type=int, default=None, help="root seed, >= 0 (default: the config's seed)")
     p.add_argument("--support", choices=("observed", "global"), default=None,
                    help="outcomes allowed under do(a) (default: the config's bounds.support); 'observed' assumes "
@@ -196,8 +198,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     (name,) = configs_of(args)
-    if not 0.0 < args.delta < 1.0:
-        raise UserError(f"--delta must lie in (0, 1), got {args.delta}")
+    level = argcheck.delta(args.delta)
+    if level == "none":
+        raise UserError("--delta none: datasize always draws the plug-in curve, beside a finite-sample one whose level "
+                        "--delta sets; give a level in (0, 1), such as 0.05")
+    args.delta = level
     if args.repeats < 1 or any(n < 1 for n in args.sizes):
         raise UserError("--repeats and every --sizes value must be positive whole numbers")
     if args.seed is not None and args.seed < 0:
@@ -226,6 +231,10 @@ def main(args: argparse.Namespace) -> int:
         sizes = sorted(n for n in set(args.sizes) if n < len(recs))
         if not sizes:
             raise UserError(f"--sizes: every size is at least the dataset's {len(recs)} records; give smaller ones (subsets of it)")
+        left_out = sorted(n for n in set(args.sizes) if n >= len(recs))
+        if left_out:
+            print(f"causalnav datasize: note: size(s) {', '.join(map(str, left_out))} are not below the dataset's {len(recs)} records "
+                  "and are left out; the whole file is the reference curve", file=sys.stderr)
         # The records themselves are the input: a changed file is another run.
         inputs["dataset"] = {"name": args.dataset, "records": len(recs), "sha256": dataset_io.records_digest(recs)}
     else:
