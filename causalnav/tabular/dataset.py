@@ -6,7 +6,8 @@ starting with ``#`` is a comment, in any encoding)::
 
     x,y,action,next_x,next_y,reward[,episode][,t][,terminated][,truncated]
 
-- ``x, y``: the cell ``[x, y]`` the record starts in (whole numbers, a free cell of the arena);
+- ``x, y``: the cell ``[x, y]`` the record starts in (whole numbers, a free cell of the arena; with
+  ``cell_size`` given, positions in metres instead, lifted to the cell ``round(position / cell_size)``);
 - ``action``: the paper's numbering, 1 up, 2 right, 3 down, 4 left;
 - ``next_x, next_y``: the cell after the move;
 - ``reward``: a finite number of the config's reward alphabet (step reward, goal payouts, 0);
