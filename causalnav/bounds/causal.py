@@ -165,12 +165,11 @@ def lower_mean(mean: np.ndarray, n: np.ndarray | int, level: float, concentratio
 
 def bernoulli_kl(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """``kl(p || q)`` between Bernoulli means, elementwise; ``q`` is kept inside (0, 1) so the result is finite."""
+    from scipy.special import rel_entr  # x log(x / y), 0 at x = 0
+
     p = np.clip(p, 0.0, 1.0)
     q = np.clip(q, 1e-300, 1.0 - 1e-16)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        first = np.where(p > 0.0, p * np.log(p / q), 0.0)
-        second = np.where(p < 1.0, (1.0 - p) * np.log((1.0 - p) / (1.0 - q)), 0.0)
-    return first + second
+    return rel_entr(p, q) + rel_entr(1.0 - p, 1.0 - q)
 
 
 def chernoff_lower(mean: np.ndarray, n: np.ndarray | int, level: float) -> np.ndarray:

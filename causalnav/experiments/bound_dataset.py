@@ -180,6 +180,23 @@ def _start_interval_without(config, scenario, policy, data, **bounds_changes) ->
     return [float(v.V_lo[s0]), float(v.V_hi[s0])]
 
 
+def _beside(without: str, other: list[float], interval: tuple[float, float], narrows: str, widens: str | None) -> str:
+    """The report's line on the same data's start interval ``other`` without one piece of knowledge, and what it changes.
+
+    Args:
+        widens: a format string for the widening in percent, where a widening is possible (else it reads as the same).
+    """
+    (lo0, hi0), (lo, hi) = other, interval
+    change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
+    if change >= 0.05:
+        effect = f": {narrows} by {change:.1f} %"
+    elif widens is not None and change <= -0.05:
+        effect = ": " + widens.format(-change)
+    else:
+        effect = ": the same interval"
+    return f"{without} the same data give [{lo0:.4f}, {hi0:.4f}]{effect}"
+
+
 def run_bounds(args: argparse.Namespace) -> int:
     delta = argcheck.delta(args.delta)
     out = argcheck.report_file(args.out, inputs=[args.dataset], key="value_bounds", example="bounds.json")
@@ -244,26 +261,15 @@ def run_bounds(args: argparse.Namespace) -> int:
             lo0, hi0 = report["value_bounds_without_floor"]
             print(f"without the behaviour floor the same data give [{lo0:.4f}, {hi0:.4f}]"
                   + (f": the floor narrows the interval by {100 * (1 - (hi - lo) / (hi0 - lo0)):.1f} %" if hi0 > lo0 else ""))
-        if "value_bounds_uncoupled" in report:
-            lo0, hi0 = report["value_bounds_uncoupled"]
-            change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
-            if change >= 0.05:
-                effect = f": coupling narrows the interval by {change:.1f} %"
-            elif change <= -0.05:  # only with finite samples, whose level the joint then shares
-                effect = f": coupling widens it by {-change:.1f} % (the joint takes a third of delta, which cost more here than coupling gained)"
-            else:
-                effect = ": the same interval"
-            print(f"with reward and next state bounded apart the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
-        if "value_bounds_unpooled" in report:
-            lo0, hi0 = report["value_bounds_unpooled"]
-            change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
-            effect = f": pooling narrows the interval by {change:.1f} %" if change >= 0.05 else ": the same interval"
-            print(f"with every move's reward bounded apart the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
-        if "value_bounds_hoeffding" in report:
-            lo0, hi0 = report["value_bounds_hoeffding"]
-            change = 100 * (1 - (hi - lo) / (hi0 - lo0)) if hi0 > lo0 else 0.0
-            effect = f": the exact binomial and Chernoff bounds narrow it by {change:.1f} %" if change >= 0.05 else ": the same interval"
-            print(f"with Hoeffding's radius on the rewards the same data give [{lo0:.4f}, {hi0:.4f}]{effect}")
+        for key, without, narrows, widens in (
+            ("value_bounds_uncoupled", "with reward and next state bounded apart", "coupling narrows the interval",
+             # only with finite samples, whose level the joint then shares
+             "coupling widens it by {:.1f} % (the joint takes a third of delta, which cost more here than coupling gained)"),
+            ("value_bounds_unpooled", "with every move's reward bounded apart", "pooling narrows the interval", None),
+            ("value_bounds_hoeffding", "with Hoeffding's radius on the rewards", "the exact binomial and Chernoff bounds narrow it", None),
+        ):
+            if key in report:
+                print(_beside(without, report[key], (lo, hi), narrows, widens))
         if "context_check" in report:
             c = report["context_check"]
             print(f"hidden context (ground truth from the dataset's infos): frequencies {[round(f, 4) for f in c['context_frequencies']]} "

@@ -26,15 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from causalnav.sim.task import ArenaTask
-from causalnav.tabular.arena import ACTION_DELTAS, Arena
+from causalnav.tabular.arena import ACTION_DELTAS, Arena, cells_of
 from causalnav.tabular.demonstrator import Transitions
 from causalnav.tabular.model import ContextualMDP
 from causalnav.tabular.scenario import Scenario
-
-
-def cells_of(position: np.ndarray, cell_size: float) -> np.ndarray:
-    """Integer cell ``[x, y]`` containing each position, shape (..., 2)."""
-    return np.round(np.asarray(position) / cell_size).astype(int)
 
 
 def _state_indices(arena: Arena, position: np.ndarray, cell_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -32,6 +32,15 @@ N_ACTIONS = 4
 Cell = tuple[int, int]
 
 
+def cells_of(position: np.ndarray, cell_size: float) -> np.ndarray:
+    """Integer cell coordinates containing each position in metres, ``round(position / cell_size)``, the shape of ``position``.
+
+    Cell ``[i, j]`` is centred on ``(i, j) * cell_size``: the rule by which the simulator's
+    discretiser lifts the robot, and a CSV log of positions is read (:mod:`causalnav.tabular.dataset`).
+    """
+    return np.round(np.asarray(position) / cell_size).astype(int)
+
+
 class MapError(ValueError):
     """An ASCII map that cannot describe an arena."""
 

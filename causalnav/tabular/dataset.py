@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from causalnav.atomicio import atomic_write_bytes, atomic_write_text
-from causalnav.tabular.arena import N_ACTIONS, Arena
+from causalnav.tabular.arena import N_ACTIONS, Arena, cells_of
 from causalnav.tabular.demonstrator import Transitions
 from causalnav.tabular.support import SupportError, check_support, terminal_states
 
@@ -91,7 +91,7 @@ def _position_field(value: str, where: str, name: str, cell_size: float | None) 
         return _int_field(value, where, name)
     if not _NUMBER.fullmatch(value) or not math.isfinite(float(value)):
         raise DatasetError(f"{where}: field {name!r} is {value!r}, not a position in metres")
-    return int(np.round(float(value) / cell_size))
+    return int(cells_of(float(value), cell_size))
 
 
 def _reward_field(value: str, where: str) -> float:
@@ -308,14 +308,13 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
         if not 1 <= a <= 4:
             raise DatasetError(f"{where}: field 'action' is {a}; actions are 1 up, 2 right, 3 down, 4 left")
         r = _reward_field(get("reward"), where)
-        for fx, fy, what in ((x, y, "x, y"), (nx, ny, "next_x, next_y")):
+        for fx, fy, (cx, cy) in ((x, y, ("x", "y")), (nx, ny, ("next_x", "next_y"))):
             if not arena.is_free((fx, fy)):
                 extent = (f"the {arena.width}x{arena.height} arena (cells [0, 0] to [{arena.width - 1}, {arena.height - 1}], "
                           "x to the right, y upwards)")
                 if cell_size is None:
-                    raise DatasetError(f"{where}: fields {what} = [{fx}, {fy}] is not a free cell of {extent}")
-                cx, cy = ("x", "y") if what == "x, y" else ("next_x", "next_y")
-                raise DatasetError(f"{where}: fields {what} = [{get(cx)}, {get(cy)}] m lie in cell [{fx}, {fy}] at {cell_size:g} m "
+                    raise DatasetError(f"{where}: fields {cx}, {cy} = [{fx}, {fy}] is not a free cell of {extent}")
+                raise DatasetError(f"{where}: fields {cx}, {cy} = [{get(cx)}, {get(cy)}] m lie in cell [{fx}, {fy}] at {cell_size:g} m "
                                    f"per cell, which is not a free cell of {extent}")
         state[k] = arena.state_index((x, y))
         next_state[k] = arena.state_index((nx, ny))
@@ -383,7 +382,7 @@ def _parse_fast(header: list[str], texts: list[str], arena: Arena, cell_size: fl
         if cell_size is None:
             return whole(name)
         v = numbers(name)
-        return None if v is None else np.round(v / cell_size).astype(np.int64)
+        return None if v is None else cells_of(v, cell_size).astype(np.int64)
 
     x, y, nx, ny = (cells(c) for c in POSITION_FIELDS)
     a = whole("action")
