@@ -12,8 +12,9 @@ import os
 import signal
 import sys
 import threading
+import warnings
 
-from causalnav.errors import UserError  # re-exported: subcommands raise cli.UserError
+from causalnav.errors import InputWarning, UserError  # re-exported: subcommands raise cli.UserError
 
 # Subcommand name -> module exposing ``register(subparsers)``; each module keeps heavy
 # imports (MuJoCo, cvxpy, matplotlib, rerun) inside its entry function.
@@ -115,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> int:
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():  # restores the caller's showwarning, for main() called in-process
+            warnings.showwarning = _one_line_input_warnings(args.command, warnings.showwarning)
+            return int(args.func(args) or 0)
     except KeyboardInterrupt as exc:
         return _stopped(args, exc)
     except Exception as exc:
@@ -126,6 +129,19 @@ def _run(args: argparse.Namespace, errors: tuple[type[BaseException], ...]) -> i
         if interrupt is not None:
             return _stopped(args, interrupt)
         return _report(args, exc, errors)
+
+
+def _one_line_input_warnings(command: str, show):
+    """A ``warnings.showwarning`` that prints an :class:`InputWarning` as one line naming the command, and leaves the
+    rest to ``show`` (a library's own warnings keep their file and line, which its maintainers need)."""
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, InputWarning):
+            print(f"causalnav {command}: warning: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    return showwarning
 
 
 def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:

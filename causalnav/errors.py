@@ -11,3 +11,11 @@ from __future__ import annotations
 
 class UserError(Exception):
     """An error caused by the user's input, reported without a traceback."""
+
+
+class InputWarning(UserWarning):
+    """Input that is read as given but looks like a mistake (a file of cells read as metres, say).
+
+    The command line prints it as one line, ``causalnav <command>: warning: ...``; from Python it is
+    an ordinary warning, which ``warnings.simplefilter("error", InputWarning)`` turns into an error.
+    """

@@ -243,3 +243,85 @@ def test_bounds_reads_a_log_with_its_own_columns_and_positions_in_its_own_cell_s
     capsys.readouterr()
     assert main(["bounds", "paper-reward", "--dataset", str(cells_folder), "--cell-size", "0.5"]) == 2
     assert "observations are cell indices" in capsys.readouterr().err
+
+
+def test_a_pandas_index_column_can_be_left_unread_from_the_command_line(tmp_path, capsys):
+    """pandas' to_csv writes its index as a first column with an empty name: `--ignore-columns ''` leaves it unread,
+    giving the plain file's bounds, and the error without the flag says so."""
+    sc, recs = _data("paper-reward", "trajectories", episodes=100)
+    plain = write_dataset(tmp_path / "plain.csv", recs, sc.arena)
+    lines = plain.read_text().splitlines()
+    (tmp_path / "indexed.csv").write_text("\n".join([f",{lines[0]}", *(f"{k},{row}" for k, row in enumerate(lines[1:]))]) + "\n")
+    expected, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(plain))
+    assert main(["bounds", "paper-reward", "--dataset", str(tmp_path / "indexed.csv")]) == 2
+    assert "an empty column name on line 1" in (err := capsys.readouterr().err) and "--ignore-columns ''" in err
+    got, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(tmp_path / "indexed.csv"), "--ignore-columns", "")
+    assert got["value_bounds"] == expected["value_bounds"] and got["pairs"] == expected["pairs"]
+    # A trailing comma in a list still names nothing: 'stamp,' is the column stamp alone.
+    assert main(["bounds", "paper-reward", "--dataset", str(plain), "--ignore-columns", "stamp,"]) == 2
+    assert "has no column 'stamp' to ignore" in capsys.readouterr().err
+
+
+def _rewrite_positions(lines: list[str], change) -> str:
+    """The CSV ``lines`` with each record's (x, y) and (next_x, next_y) replaced by ``change(x, y)``."""
+    header = lines[0].split(",")
+    ix, iy, inx, iny = (header.index(c) for c in ("x", "y", "next_x", "next_y"))
+    out = [lines[0]]
+    for line in lines[1:]:
+        row = line.split(",")
+        for cx, cy in ((ix, iy), (inx, iny)):
+            row[cx], row[cy] = map(str, change(int(row[cx]), int(row[cy])))
+        out.append(",".join(row))
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.parametrize("fault, change, said", [
+    ("y downwards", lambda x, y: (x, 4 - y), "every record lies on free cells if y is read downwards"),
+    ("x and y swapped", lambda x, y: (y, x), "every record lies on free cells if x and y are swapped"),
+])
+def test_a_file_in_another_coordinate_convention_is_named_at_its_first_wall_cell(tmp_path, capsys, fault, change, said):
+    """A log whose y grows downwards (or whose x and y are swapped) first fails at a wall cell; the error names the
+    convention that would put every record on a free cell, and counts the records it concerns."""
+    sc, recs = _data("paper-reward", "trajectories", episodes=100)
+    lines = write_dataset(tmp_path / "plain.csv", recs, sc.arena).read_text().splitlines()
+    (tmp_path / "other.csv").write_text(_rewrite_positions(lines, change))
+    assert main(["bounds", "paper-reward", "--dataset", str(tmp_path / "other.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "is not a free cell of the 5x5 arena" in err and said in err, (fault, err)
+    n_off = sum(not (sc.arena.is_free(change(*sc.arena.cell_of(int(s)))) and sc.arena.is_free(change(*sc.arena.cell_of(int(s2)))))
+                for s, s2 in zip(recs.state, recs.next_state))
+    assert f"({n_off} such records;" in err
+    # One stray record in a right-handed file gets no convention hint: nothing suggests one.
+    stray = lines[:2] + [lines[2].replace(lines[2].split(",")[0] + "," + lines[2].split(",")[1], "2,3", 1)] + lines[3:]
+    (tmp_path / "stray.csv").write_text("\n".join(stray) + "\n")
+    assert main(["bounds", "paper-reward", "--dataset", str(tmp_path / "stray.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "fields x, y = [2, 3] is not a free cell" in err and "such record" not in err
+
+
+def test_a_file_of_cells_read_as_metres_is_warned_of_or_named(tmp_path, capsys):
+    """--cell-size on a file whose every position is a whole number within the arena's cells: a warning in the report
+    (and one line on stderr) when the file still reads, and the way out in the error when it does not."""
+    from causalnav.errors import InputWarning
+    from causalnav.tabular.dataset import load_dataset
+
+    sc, recs = _data("paper-reward", "trajectories", episodes=100)
+    plain = write_dataset(tmp_path / "plain.csv", recs, sc.arena)
+    expected, _ = _bounds_json(capsys, "paper-reward", "--dataset", str(plain))
+    # At 0.9 m per cell, round(k / 0.9) = k for k = 0..4: the same cells, so only the warning can tell.
+    got, err = _bounds_json(capsys, "paper-reward", "--dataset", str(plain), "--cell-size", "0.9")
+    assert got["value_bounds"] == expected["value_bounds"]
+    warned = [w for w in got["warnings"] if "is a whole number within the arena's cells" in w]
+    assert len(warned) == 1 and "leave out --cell-size" in warned[0] and err.count(warned[0]) == 1
+    with pytest.warns(InputWarning, match="a 1 in the file is cell 1"):
+        load_dataset(plain, sc.arena, cell_size=0.9)
+    # Positions off the cell centres (a real robot's) raise nothing, nor does reading cells as cells.
+    lines = plain.read_text().splitlines()
+    (tmp_path / "metres.csv").write_text(_rewrite_positions(lines, lambda x, y: (f"{0.5 * x + 0.01:.2f}", f"{0.5 * y:.2f}")))
+    got, err = _bounds_json(capsys, "paper-reward", "--dataset", str(tmp_path / "metres.csv"), "--cell-size", "0.5")
+    assert got["value_bounds"] == expected["value_bounds"] and "whole number within the arena" not in err
+    got, err = _bounds_json(capsys, "paper-reward", "--dataset", str(plain))
+    assert "whole number within the arena's cells" not in err
+    # At 0.5 m per cell the cells leave the arena: the error says to leave the flag out.
+    assert main(["bounds", "paper-reward", "--dataset", str(plain), "--cell-size", "0.5"]) == 2
+    assert "every record lies on free cells if its numbers are cells: leave out --cell-size" in capsys.readouterr().err

@@ -147,7 +147,8 @@ def add_dataset_reading_arguments(p: argparse.ArgumentParser, *, with_dataset: b
     scope = "with --dataset, " if with_dataset else ""
     p.add_argument("--ignore-columns", default=None, action="append", metavar="NAME,...",
                    help=f"({scope}a CSV) columns of your log that are no part of a record, left unread (a timestamp, an index column); "
-                        "a comma-separated list, and the flag may be repeated")
+                        "a comma-separated list, and the flag may be repeated; --ignore-columns '' leaves the column with an empty "
+                        "name unread (the index column pandas writes by default)")
     p.add_argument("--cell-size", type=float, default=None, metavar="M",
                    help=f"({scope}positions in metres) metres per arena cell, to lift positions to cells round(position / M): "
                         "a CSV's x, y, next_x, next_y are then positions (without it, cells); a Minari dataset of positions "
@@ -165,7 +166,11 @@ def dataset_reading(args: argparse.Namespace) -> dict:
         raise UserError("--ignore-columns and --cell-size read a dataset of your own: add --dataset FILE")
     if args.cell_size is not None and not (args.cell_size > 0 and args.cell_size != float("inf")):
         raise UserError(f"--cell-size must be a positive number of metres, got {args.cell_size}")
-    names = [c for given in (args.ignore_columns or []) for c in given.split(",") if c.strip()]  # every --ignore-columns adds up
+    # Every --ignore-columns adds up. An empty item of a list (a trailing comma) names nothing, but a whole argument
+    # that is empty ('') names the column with an empty name: the index column of pandas' to_csv.
+    names: list[str] = []
+    for given in args.ignore_columns or []:
+        names += [""] if not given.strip() else [c for c in given.split(",") if c.strip()]
     return {"ignore_columns": names, "cell_size": args.cell_size}
 
 

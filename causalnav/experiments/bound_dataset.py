@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import warnings
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,7 @@ from causalnav import argcheck
 from causalnav.atomicio import atomic_write_json
 from causalnav.bounds import unobserved_pairs
 from causalnav.configio import ConfigError, to_dict
-from causalnav.errors import UserError
+from causalnav.errors import InputWarning, UserError
 from causalnav.experiments import dataset_io
 from causalnav.experiments.arguments import (
     add_config_argument,
@@ -211,7 +212,18 @@ def run_bounds(args: argparse.Namespace) -> int:
                "the LP gives plug-in bounds")
         print(f"causalnav bounds: warning: --reward-concentration changes nothing here: {why}", file=sys.stderr)
     scenario = build_model(config.scenario)
-    loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context, **reading)
+    read_warnings: list[str] = []  # what the reader found odd: shown at once (the read may still fail), and in the report
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", InputWarning)
+        show = warnings.showwarning
+
+        def keep(message, category, *rest):
+            if issubclass(category, InputWarning):
+                read_warnings.append(str(message))
+            show(message, category, *rest)
+
+        warnings.showwarning = keep
+        loaded = dataset_io.load_records(args.dataset, config, scenario, with_context=args.compare_context, **reading)
     recs = loaded.records
     m = scenario.model
     data = records_data(recs, m, outcomes=config.bounds.couple_outcomes)
@@ -235,8 +247,9 @@ def run_bounds(args: argparse.Namespace) -> int:
     if uses_reward_concentration(config.bounds) and config.bounds.reward_concentration != "hoeffding":
         report["value_bounds_hoeffding"] = _start_interval_without(config, scenario, policy, data, reward_concentration="hoeffding")
     report["dataset"] = {"source": loaded.source, "name": loaded.name, "records": len(recs)}
-    report["warnings"] = dataset_warnings(config, scenario, recs, report)
-    for text in report["warnings"]:
+    found = dataset_warnings(config, scenario, recs, report)
+    report["warnings"] = read_warnings + found
+    for text in found:
         print(f"causalnav bounds: warning: {text}", file=sys.stderr)
     if args.compare_context:
         report["context_check"] = dataset_io.context_check(recs, loaded.contexts, scenario, result.intervals)

@@ -39,6 +39,7 @@ import gzip
 import io
 import math
 import re
+import warnings
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -46,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from causalnav.atomicio import atomic_write_bytes, atomic_write_text
+from causalnav.errors import InputWarning
 from causalnav.tabular.arena import N_ACTIONS, Arena, cells_of
 from causalnav.tabular.demonstrator import Transitions
 from causalnav.tabular.support import SupportError, check_support, terminal_states
@@ -61,6 +63,7 @@ MAX_GZIP_BYTES = 2 * 1024**3
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _NON_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
 _TRUE, _FALSE = {"1", "true"}, {"0", "false"}
+_WHOLE = re.compile(r"[ \t]*[+-]?[0-9]+[ \t]*")
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 # A line of a joined column that is not one plain number (surrounded by blanks at most).
 _NOT_A_NUMBER_LINE = re.compile(r"^(?![ \t]*[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*$)", re.M)
@@ -251,7 +254,8 @@ def load_dataset(
             + f" on line {header_line} (the first line must be the header)"]
         if "" in unknown:
             parts.append(f"an empty column name on line {header_line} (a trailing comma, or an index column written by pandas: "
-                         "remove it, e.g. with pandas' to_csv(index=False), or pass ignore_columns=[''] from Python)")
+                         "remove it, e.g. with pandas' to_csv(index=False), or leave it unread: causalnav bounds ... --ignore-columns '', "
+                         "ignore_columns=[''] from Python)")
         what = "; ".join(parts)
         if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
             what += "; the header is one field: the file's separator is not a comma (write it with commas)"
@@ -276,6 +280,8 @@ def load_dataset(
         # Something is off: the row-by-row reader finds the first bad field and names it.
         parsed = _parse_slow(path, header, lines[1:], arena, cell_size)
     state, action, next_state, reward, episode, terminated, truncated = parsed
+    if cell_size is not None and cell_size != 1.0:
+        _warn_if_cells_read_as_metres(path, header, [t for _, t in lines[1:]], arena, cell_size)
     if terminated is None and terminal is not None:
         terminated = np.asarray(terminal, dtype=bool)[next_state]
     recs = Transitions(state=state, action=action, next_state=next_state, reward=reward, episode=episode, terminated=terminated, truncated=truncated)
@@ -312,10 +318,11 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
             if not arena.is_free((fx, fy)):
                 extent = (f"the {arena.width}x{arena.height} arena (cells [0, 0] to [{arena.width - 1}, {arena.height - 1}], "
                           "x to the right, y upwards)")
+                hint = _convention_hint(header, lines, arena, cell_size)
                 if cell_size is None:
-                    raise DatasetError(f"{where}: fields {cx}, {cy} = [{fx}, {fy}] is not a free cell of {extent}")
+                    raise DatasetError(f"{where}: fields {cx}, {cy} = [{fx}, {fy}] is not a free cell of {extent}{hint}")
                 raise DatasetError(f"{where}: fields {cx}, {cy} = [{get(cx)}, {get(cy)}] m lie in cell [{fx}, {fy}] at {cell_size:g} m "
-                                   f"per cell, which is not a free cell of {extent}")
+                                   f"per cell, which is not a free cell of {extent}{hint}")
         state[k] = arena.state_index((x, y))
         next_state[k] = arena.state_index((nx, ny))
         action[k] = a - 1
@@ -331,6 +338,73 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
         if truncated is not None:
             truncated[k] = _bool_field(get("truncated"), where, "truncated")
     return state, action, next_state, reward, episode, terminated, truncated
+
+
+def _warn_if_cells_read_as_metres(path: Path, header: list[str], texts: list[str], arena: Arena, cell_size: float) -> None:
+    """An :class:`~causalnav.errors.InputWarning` when positions read as metres look like cells: every one a whole
+    number within the arena's cell range (read at ``cell_size`` m per cell, such a file gives other cells, and may
+    still fit the arena, so that nothing else would say so)."""
+    col = [header.index(c) for c in POSITION_FIELDS]
+    rows = list(csv.reader(texts))
+    fields = [row[c] for row in rows for c in col]
+    if not fields or any(not _WHOLE.fullmatch(f) for f in fields):
+        return
+    v = np.array(fields, dtype=float).reshape(-1, 4)
+    xs, ys = v[:, [0, 2]], v[:, [1, 3]]
+    if xs.min() < 0 or ys.min() < 0 or xs.max() > arena.width - 1 or ys.max() > arena.height - 1:
+        return
+    warnings.warn(
+        f"{path}: every x, y, next_x, next_y is a whole number within the arena's cells ([0, 0] to [{arena.width - 1}, "
+        f"{arena.height - 1}]): if the file holds cells, not positions in metres, leave out --cell-size (read as metres at "
+        f"{cell_size:g} m per cell, a 1 in the file is cell {int(cells_of(1.0, cell_size))})",
+        InputWarning, stacklevel=3,
+    )
+
+
+def _convention_hint(header: list[str], lines: list[tuple[int, str]], arena: Arena, cell_size: float | None) -> str:
+    """What a file whose records leave the free cells says about its coordinate convention: ``""``, or a clause to append.
+
+    Called only to word an error, so it may read the whole file again. A file whose every record lies on free cells
+    once its numbers are read as cells (a file of cells given ``cell_size``), once y is read downwards (the top row
+    y = 0, as an image or a printed map numbers it), or once x and y are swapped, gets that named; a file with many
+    records off the free cells gets the general hint.
+    """
+    col = [header.index(c) for c in POSITION_FIELDS]
+    try:
+        values = np.array([[float(row[c]) for c in col] for row in csv.reader(text for _, text in lines)])
+    except (ValueError, IndexError, csv.Error):
+        return ""  # a field that is not a number: the reader names it; no convention to diagnose
+    if values.size == 0 or not np.isfinite(values).all():
+        return ""
+    cells = cells_of(values, cell_size) if cell_size is not None else np.round(values).astype(int)
+    free = np.zeros((arena.width, arena.height), dtype=bool)
+    for cx, cy in arena.cells:
+        free[cx, cy] = True
+
+    def off_free(xy: np.ndarray) -> np.ndarray:
+        x, y = xy[:, 0], xy[:, 1]
+        inside = (x >= 0) & (x < arena.width) & (y >= 0) & (y < arena.height)
+        out = ~inside
+        out[inside] = ~free[x[inside], y[inside]]
+        return out
+
+    def records_off(cells: np.ndarray, transform=lambda xy: xy) -> int:
+        """How many records (rows of ``[x, y, next_x, next_y]`` cells) leave the free cells once ``transform`` maps them."""
+        return int((off_free(transform(cells[:, :2])) | off_free(transform(cells[:, 2:]))).sum())
+
+    n_off = records_off(cells)
+    if cell_size is not None and (values == np.round(values)).all() and records_off(np.round(values).astype(int)) == 0:
+        return f" ({_such_records(n_off)}; every record lies on free cells if its numbers are cells: leave out --cell-size)"
+    flipped = lambda xy: np.stack([xy[:, 0], arena.height - 1 - xy[:, 1]], axis=1)  # noqa: E731
+    if records_off(cells, flipped) == 0:
+        return (f" ({_such_records(n_off)}; every record lies on free cells if y is read downwards: the arena's y grows "
+                f"upwards, the map's bottom row is y = 0, so write y as {arena.height - 1} - y)")
+    if records_off(cells, lambda xy: xy[:, ::-1]) == 0:
+        return f" ({_such_records(n_off)}; every record lies on free cells if x and y are swapped: x is the column, to the right)"
+    if n_off >= max(10, len(lines) // 10):
+        return (f" ({_such_records(n_off)}: so many point at a coordinate convention other than the arena's: y grows upwards "
+                "(the map's bottom row is y = 0), and positions in metres need the metres per cell, --cell-size M)")
+    return ""
 
 
 #: Records parsed at once by the fast reader: its rows of strings cost about 700 bytes a record while they live.
