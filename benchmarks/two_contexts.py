@@ -22,8 +22,12 @@ the upper end ``max_a Q_hi(s0, a)`` is the shipped one to the last digit, with a
 floor, so it is exact, and an optimistic learner (CB-UCB-Q) gains nothing from the knowledge.
 Only the lower end moves, and only without the floor. The worst case for an upper bound is
 already a two-context one: the context that rarely takes ``a`` collects the high payouts. The
-pair intervals are bounded one at a time (each is sharp for its pair); the joint set, where one
-context serves every action and every state, may be smaller, which this does not measure.
+pair intervals are bounded one at a time (each is sharp for its pair). For the upper end at the
+start that loses nothing: ``V_hi(s0)`` takes one action's extreme per state on its path, and
+those extremes fit one model (per-step contexts make the states' models independent; in the
+reward scenario the path's one uncertain pair is the goal entry, and every other state is
+reproduced by the context-free policy ``P(a | s)`` and payout). The lower end, a max-min, could be
+tighter on the joint set; this does not measure it.
 
 Usage::
 
