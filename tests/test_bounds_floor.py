@@ -453,7 +453,7 @@ def test_bounds_stay_in_the_actions_own_range_at_the_edge_of_the_ceiling_toleran
 
 def test_a_contradicted_exact_floor_is_said_to_be_contradicted_in_the_data():
     joint = np.array([[0.05, 0.15], [0.3, 0.1], [0.2, 0.2]])
-    with pytest.raises(InfeasibleFloorError, match=r"below the behaviour floor 0.25 in the data; the data admit a floor of at most 0.2\b") as err:
+    with pytest.raises(InfeasibleFloorError, match=r"below the behaviour floor 0.25 in the data; the records at this state admit a floor of at most 0.2\b") as err:
         reward_bounds(joint, np.array([0.0, 1.0]), behaviour_floor=0.25)
     assert (err.value.p_action, err.value.floor) == (pytest.approx(0.2), 0.25)
 
@@ -605,7 +605,7 @@ def test_a_directly_refused_box_names_the_state_and_its_midpoint_frequency():
     mask = np.ones((2, 1), dtype=bool)
     lo, hi = np.array([[0.02], [0.7]]), np.array([[0.06], [0.9]])
     with pytest.raises(InfeasibleFloorError, match=r"^state 7, action index 0: .*P\(a \| s\) = 0.04 \(upper confidence bound 0.06\), "
-                                                   r"below the behaviour floor 0.1 beyond sampling error; the data admit a floor of at most 0.06\b") as err:
+                                                   r"below the behaviour floor 0.1 beyond sampling error; the records at this state admit a floor of at most 0.06\b") as err:
         interventional_box(lo, hi, mask, 0.1, finite=True, state=7)
     assert (err.value.state, err.value.action, err.value.p_action) == (7, 0, pytest.approx(0.04))
     # Two actions: the admitted floor is also capped by (1 - the largest lower frequency) / (A - 1) = 0.35 < 0.45.

@@ -54,7 +54,7 @@ def test_prior_contradicting_the_data_names_state_and_action():
     joint = np.array([[0.4, 0.1], [0.2, 0.3]])
     values = np.array([0.0, 1.0])
     # P(r = 1 | do(a = 2)) cannot be below the observed P(a = 2, r = 1) = 0.3.
-    with pytest.raises(InfeasiblePriorError, match=r"state \[1, 4\], action 2.*contradicts the data"):
+    with pytest.raises(InfeasiblePriorError, match=r"state \[1, 4\], action index 1 \(the paper's action 2\).*contradicts the data"):
         lp_reward_bounds(joint, values, priors={1: np.array([0.9, 0.1])}, state=[1, 4])
     with pytest.raises(InfeasiblePriorError, match="not a probability"):
         lp_transition_bounds(joint, priors={0: np.array([0.5, 0.6])}, state=[0, 2])

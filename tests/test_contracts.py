@@ -162,7 +162,7 @@ def test_bound_errors_name_the_joint_at_fault():
         transition_bounds(np.array([[0.3, 0.7]]), n=10, delta=1.0)
     with pytest.raises(ValueError, match=r"support mask allows no outcome for action\(s\) \[0\]"):
         transition_bounds(np.array([[0.0, 0.0], [0.3, 0.7]]), support=np.array([[False, False], [True, True]]))
-    with pytest.raises(InfeasiblePriorError, match=r"state \[3, 1\], action 1: prior on P\(r \| do\(a\)\) must have shape \(2,\), got \(3,\)"):
+    with pytest.raises(InfeasiblePriorError, match=r"state \[3, 1\], action index 0 \(the paper's action 1\): prior on P\(r \| do\(a\)\) must have shape \(2,\), got \(3,\)"):
         lp_reward_bounds(np.array([[0.3, 0.2], [0.1, 0.4]]), np.array([0.0, 1.0]), priors={0: np.ones(3) / 3}, state=[3, 1])
 
 
@@ -255,3 +255,86 @@ def test_rewards_typed_as_whole_numbers_give_a_float_alphabet():
     for sparse in (False, True):
         values = build_model(cfg, sparse=sparse).model.reward_values
         assert values.dtype == np.float64 and values.tolist() == [-1.0, 0.0, 2.0]
+
+
+def test_a_support_name_other_than_observed_or_global_is_refused_not_read_as_observed():
+    """model_intervals read every support but "global" as "observed": None (the global support to reward_bounds), or a
+    typo such as "Global", silently gave the narrower bounds of the observed support."""
+    from causalnav.bounds import model_intervals
+    from causalnav.tabular.observational import ObservationalData
+
+    rj = np.array([[[0.3, 0.2], [0.1, 0.4]]] * 2)
+    tj = np.array([[[0.5, 0.0], [0.0, 0.5]]] * 2)
+    data = ObservationalData(rj, tj, np.array([0.0, 1.0]))
+    wide = model_intervals(data, support="global")
+    narrow = model_intervals(data, support="observed")
+    assert (wide.p_hi > narrow.p_hi).any()  # the two names mean different bounds here
+    for bad in (None, "Global", "all"):
+        with pytest.raises(ValueError, match=r"support must be 'observed' \(the outcomes seen at each pair\) or 'global'"):
+            model_intervals(data, support=bad)
+
+
+def test_a_two_dimensional_support_mask_is_refused_where_states_and_actions_are_as_many():
+    """With S = A a mask of shape (A, K) is also (S, K): broadcasting read it per action, whatever was meant."""
+    from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+
+    rng = np.random.default_rng(3)
+    joint = rng.dirichlet(np.ones(9), size=3).reshape(3, 3, 3)
+    per_state = np.array([[1, 1, 1], [1, 1, 1], [1, 1, 1]], bool)
+    with pytest.raises(ValueError, match=r"support mask of shape \(3, 3\) is ambiguous with 3 states and 3 actions"):
+        transition_bounds_all(joint, support=per_state)
+    with pytest.raises(ValueError, match="ambiguous"):
+        reward_bounds_all(joint, np.array([0.0, 1.0, 2.0]), support=per_state)
+    # Given whole, a per-state mask gives each state's own bounds.
+    mask = np.array([[1, 1, 0], [1, 1, 1], [1, 1, 1]], bool)
+    joint[0, :, 2] = 0.0
+    joint[0] /= joint[0].sum()
+    lo, hi = transition_bounds_all(joint, support=np.broadcast_to(mask[:, None, :], (3, 3, 3)))
+    for s in range(3):
+        want = transition_bounds(joint[s], support=np.broadcast_to(mask[s], (3, 3)))
+        np.testing.assert_allclose(lo[s], want[0], atol=1e-12)
+        np.testing.assert_allclose(hi[s], want[1], atol=1e-12)
+
+
+def test_a_record_count_that_cannot_be_behind_the_joint_is_refused():
+    """Passing the whole dataset's size for a state's count (joint * n not whole) claimed a confidence the state's records
+    do not give: [0.128, 0.755] in place of [0.044, 0.877] for 5,003 against 50 records. Refused on every path."""
+    from causalnav.bounds.batched import reward_bounds_all, transition_bounds_all
+    from causalnav.bounds.floor import joint_box
+
+    joint = np.array([[7, 13], [19, 11]]) / 50
+    values = np.array([0.0, 1.0])
+    lo, _ = transition_bounds(joint, n=50, delta=0.05)  # the state's own count is accepted
+    message = r"n = 5003 records cannot be behind this joint: joint \* n = 700.42 at \(0, 0\) is not a whole count"
+    with pytest.raises(ValueError, match=message):
+        transition_bounds(joint, n=5003, delta=0.05)
+    with pytest.raises(ValueError, match=message):
+        reward_bounds(joint, values, n=5003, delta=0.05)
+    with pytest.raises(ValueError, match=message):
+        reward_bounds(joint, values, n=5003, delta=0.05, behaviour_floor=0.1)
+    with pytest.raises(ValueError, match="at state 1"):
+        transition_bounds_all(np.stack([joint, joint]), n=np.array([50, 5003]), delta=0.05)
+    with pytest.raises(ValueError, match="at state 0"):
+        reward_bounds_all(np.stack([joint, joint]), values, n=49, delta=0.05)
+    with pytest.raises(ValueError, match="cannot be behind this joint"):
+        joint_box(joint, np.ones((2, 2), bool), n=51, delta=0.05)
+    # Float division leaves far less than the tolerance, even at large counts; and no record fits any joint.
+    counts = np.array([[123_457, 876_543], [1, 0]])
+    transition_bounds(counts / counts.sum(), n=int(counts.sum()), delta=0.05)
+    transition_bounds(joint, n=0, delta=0.05)
+
+
+def test_reward_values_that_are_not_finite_are_refused():
+    from causalnav.bounds.batched import reward_bounds_all
+    from causalnav.bounds.lp import lp_reward_bounds
+
+    joint = np.array([[0.3, 0.2], [0.1, 0.4]])
+    for values in (np.array([0.0, np.nan]), np.array([-np.inf, 1.0])):
+        with pytest.raises(ValueError, match=r"reward values must be finite numbers, got (nan|-inf) at index"):
+            reward_bounds(joint, values)
+        with pytest.raises(ValueError, match="reward values must be finite"):
+            reward_bounds(joint, values, behaviour_floor=0.1)
+        with pytest.raises(ValueError, match="reward values must be finite"):
+            reward_bounds_all(joint[None], values)
+        with pytest.raises(ValueError, match="reward values must be finite"):
+            lp_reward_bounds(joint, values)

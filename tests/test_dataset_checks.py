@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 
 import numpy as np
@@ -325,3 +326,20 @@ def test_a_file_of_cells_read_as_metres_is_warned_of_or_named(tmp_path, capsys):
     # At 0.5 m per cell the cells leave the arena: the error says to leave the flag out.
     assert main(["bounds", "paper-reward", "--dataset", str(plain), "--cell-size", "0.5"]) == 2
     assert "every record lies on free cells if its numbers are cells: leave out --cell-size" in capsys.readouterr().err
+
+
+def test_a_contradicted_floor_names_the_largest_floor_the_whole_dataset_admits(tmp_path, capsys):
+    """The refusal quoted the largest floor of the state it stopped at; a user who took it was refused at the next
+    state, and so on. It now also names the data's own largest floor, which is admitted, and the next one up is not."""
+    sc, recs = _data("paper-transition", "independent", episodes=300, seed=4)
+    path = write_dataset(tmp_path / "pt.csv", recs, sc.arena)
+    assert main(["bounds", "paper-transition", "--dataset", str(path), "--behaviour-floor", "0.2", "--delta", "0.05"]) == 2
+    err = capsys.readouterr().err
+    here = float(re.search(r"the records at this state admit a floor of at most ([0-9.e-]+)", err).group(1))
+    overall = float(re.search(r"at every state together the data admit a floor of at most ([0-9.e-]+)", err).group(1))
+    assert 0 < overall <= here < 0.2
+    report, _ = _bounds_json(capsys, "paper-transition", "--dataset", str(path), "--behaviour-floor", str(overall), "--delta", "0.05")
+    assert report["value_bounds"][0] <= report["value_bounds"][1]
+    above = f"{overall + 10.0 ** (math.floor(math.log10(overall)) - 3):.4g}"  # the quoted floor's next 4-digit step
+    assert main(["bounds", "paper-transition", "--dataset", str(path), "--behaviour-floor", above, "--delta", "0.05"]) == 2
+    assert "contradicts the demonstrator's data" in capsys.readouterr().err

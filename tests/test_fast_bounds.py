@@ -176,6 +176,15 @@ def _random_joints(rng, S, A, Y, *, zeros=True):
     return joint
 
 
+def _counted(rng: np.random.Generator, joint: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The plug-in joints of ``n[s]`` records drawn from each ``joint[s]``: finite-sample bounds need ``joint * n`` to be
+    counts (a state without records keeps its joint, which zero records cannot contradict)."""
+    out = joint.copy()
+    for s in np.flatnonzero(n):
+        out[s] = rng.multinomial(int(n[s]), joint[s].ravel() / joint[s].sum()).reshape(joint.shape[1:]) / n[s]
+    return out
+
+
 def _masked_joints(rng: np.random.Generator, S: int, A: int, K: int, *, drop: float) -> tuple[np.ndarray, np.ndarray]:
     """Random joints (S, A, K) on a random outcome mask (S, K) that drops each slot but slot 0 with probability ``drop``."""
     mask = rng.random((S, K)) > drop
@@ -201,6 +210,11 @@ def test_batched_closed_forms_equal_the_per_state_ones(seed, S, A, Y, support, f
     else:
         sup, per_state = support, [support] * S
     n = rng.integers(0, 50, S) if finite else None
+    if finite:
+        joint = _counted(rng, joint, n)
+        if support == "mask":
+            sup = sup | (joint > 0)
+            per_state = [sup[s] for s in range(S)]
     delta = 0.1 if finite else None
     r_lo, r_hi = reward_bounds_all(joint, values, support=sup, n=n, delta=delta)
     p_lo, p_hi = transition_bounds_all(joint, support=sup, n=n, delta=delta)
@@ -223,6 +237,8 @@ def test_padded_transition_bounds_equal_the_bounds_on_each_states_own_outcomes(s
     S, A, K = 6, 3, 5
     joint, valid = _masked_joints(rng, S, A, K, drop=0.3)
     n = rng.integers(0, 40, S) if finite else None
+    if finite:
+        joint = _counted(rng, joint, n)
     delta = 0.05 if finite else None
     p_lo, p_hi = transition_bounds_all(joint, valid=valid, support=support, n=n, delta=delta)
     assert (p_lo[~np.broadcast_to(valid[:, None, :], p_lo.shape)] == 0).all()
@@ -339,6 +355,17 @@ def _floor_joints(rng: np.random.Generator, S: int, A: int, Y: int, f: float) ->
     return p_a[:, :, None] * cond
 
 
+def _counted_floor_joints(rng: np.random.Generator, n: np.ndarray, A: int, Y: int, f: float) -> np.ndarray:
+    """Plug-in joints (S, A, Y) of ``n[s]`` records each (a multiple of ``A``), every action's count at least ``f n[s]``."""
+    out = _floor_joints(rng, len(n), A, Y, f)  # what a state without records keeps
+    for s in np.flatnonzero(n):
+        base = int(np.ceil(f * n[s] - 1e-9))
+        per_action = base + rng.multinomial(int(n[s]) - A * base, rng.dirichlet(np.ones(A)))
+        cond = _random_joints(rng, A, 1, Y).reshape(A, Y)
+        out[s] = np.stack([rng.multinomial(k, cond[a]) for a, k in enumerate(per_action)]) / n[s]
+    return out
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), S=st.integers(1, 8), A=st.integers(2, 4), Y=st.integers(1, 5),
        share=st.sampled_from([0.2, 0.6, 1.0]), support=st.sampled_from(["observed", "mask"]), finite=st.booleans())
@@ -347,14 +374,17 @@ def test_the_batched_floor_bounds_equal_the_per_state_ones(seed, S, A, Y, share,
 
     rng = np.random.default_rng(seed)
     f = share / A
-    rj, tj = _floor_joints(rng, S, A, Y, f), _floor_joints(rng, S, A, Y + 1, f)
+    n = A * rng.integers(0, 200 // A + 1, S) if finite else None
+    if finite:
+        rj, tj = _counted_floor_joints(rng, n, A, Y, f), _counted_floor_joints(rng, n, A, Y + 1, f)
+    else:
+        rj, tj = _floor_joints(rng, S, A, Y, f), _floor_joints(rng, S, A, Y + 1, f)
     values = np.sort(rng.choice(np.arange(-5, 11), size=Y, replace=False)).astype(float)
     if support == "mask":
         r_sup = (rj > 0) | (rng.random((S, A, Y)) > 0.5)
         t_sup = (tj > 0) | (rng.random((S, A, Y + 1)) > 0.5)
     else:
         r_sup, t_sup = _resolve_supports(rj, "observed", None), _resolve_supports(tj, "observed", None)
-    n = rng.integers(0, 200, S) if finite else None
     delta = 0.1 if finite else None
     r_lo, r_hi, p_lo, p_hi = floor_bounds_all(rj, values, r_sup, tj, t_sup, f, n=n, delta=delta)
     for s in range(S):
@@ -444,22 +474,35 @@ def test_a_floor_contradicted_only_by_a_too_frequent_action_is_named_by_both_pat
 
 @pytest.mark.parametrize("n", [0, 1])
 def test_a_state_with_no_or_one_record_gets_the_supports_range_under_the_floor(n):
-    """With no record (or one) the floor's finite-sample bounds identify only the support: each
-    action's reward spans its support's values and each successor probability is 0 to 1 (1
-    exactly where the support has one successor), on the per-state and the batched paths alike."""
+    """With no record the floor's finite-sample bounds identify only the support: each action's reward spans its
+    support's values and each successor probability is 0 to 1 (1 exactly where the support has one successor). One
+    record (action index 0, first outcome) moves only its own action's bounds, by the least mass its cell can carry
+    under do(a): the Clopper-Pearson lower end of 1 record in 1, which is the level delta / (2 cells), over the floor's
+    ceiling 1 - (A - 1) f. The per-state and the batched paths agree."""
     from causalnav.bounds.batched import floor_bounds_all
 
     values = np.array([-1.0, 0.0, 2.0])
     r_mask = np.array([[1, 1, 0], [0, 1, 1], [1, 1, 1]], bool)
     t_mask = np.array([[1, 1, 0, 0], [0, 1, 1, 0], [0, 0, 0, 1]], bool)
-    rj, tj = r_mask / r_mask.sum(), t_mask / t_mask.sum()
+    rj, tj = r_mask / r_mask.sum(), t_mask / t_mask.sum()  # zero records: any joint
+    if n == 1:  # one record: its cell holds the whole mass
+        rj, tj = np.zeros(r_mask.shape), np.zeros(t_mask.shape)
+        rj[0, 0] = tj[0, 0] = 1.0
     r_lo, r_hi = reward_bounds(rj, values, support=r_mask, n=n, delta=0.1, behaviour_floor=0.2)
     p_lo, p_hi = transition_bounds(tj, support=t_mask, n=n, delta=0.1, behaviour_floor=0.2)
-    spans = [values[row] for row in r_mask]
-    np.testing.assert_array_equal(r_lo, [v.min() for v in spans])
-    np.testing.assert_array_equal(r_hi, [v.max() for v in spans])
-    np.testing.assert_array_equal(p_hi, t_mask.astype(float))
-    np.testing.assert_array_equal(p_lo, np.where(t_mask.sum(axis=1, keepdims=True) == 1, t_mask, 0).astype(float))
+    want_r_lo = np.array([values[row].min() for row in r_mask])
+    want_r_hi = np.array([values[row].max() for row in r_mask])
+    want_p_lo = np.where(t_mask.sum(axis=1, keepdims=True) == 1, t_mask, 0).astype(float)
+    want_p_hi = t_mask.astype(float)
+    if n == 1:
+        ceiling = 1.0 - 2 * 0.2
+        m_r, m_t = 0.1 / (2 * r_mask.sum()) / ceiling, 0.1 / (2 * t_mask.sum()) / ceiling
+        want_r_hi[0] -= m_r * (values[1] - values[0])  # at least m_r of the mass pays -1, the rest at most 0
+        want_p_lo[0, 0], want_p_hi[0, 1] = m_t, 1.0 - m_t
+    np.testing.assert_allclose(r_lo, want_r_lo, atol=1e-12)
+    np.testing.assert_allclose(r_hi, want_r_hi, atol=1e-12)
+    np.testing.assert_allclose(p_lo, want_p_lo, atol=1e-12)
+    np.testing.assert_allclose(p_hi, want_p_hi, atol=1e-12)
     batched = floor_bounds_all(rj[None], values, r_mask[None], tj[None], t_mask[None], 0.2, n=np.array([n]), delta=0.1)
     for got, want in zip(batched, (r_lo, r_hi, p_lo, p_hi)):
         np.testing.assert_array_equal(got[0], want)

@@ -145,10 +145,22 @@ def test_greedy_step_and_appendix_b_match_an_lp(seed):
 
 
 def test_empty_interval_simplex_is_named():
-    p_lo = np.zeros((1, 1, 2))
-    p_hi = np.full((1, 1, 2), 0.4)
+    p_lo = np.zeros((2, 1, 2))
+    p_hi = np.full((2, 1, 2), 0.4)
     with pytest.raises(ValueError, match="state 0, action index 0 admit no distribution"):
-        interval_value_iteration(np.zeros((1, 1)), np.zeros((1, 1)), p_lo, p_hi, 0.9)
+        interval_value_iteration(np.zeros((2, 1)), np.zeros((2, 1)), p_lo, p_hi, 0.9)
+
+
+@pytest.mark.parametrize("method", ["auto", "policy_iteration", "cached_vertex", "value_iteration", "gauss_seidel"])
+def test_a_kernel_whose_last_axis_is_not_the_states_is_refused_by_every_method(method):
+    """A dense kernel of shape (S, A, S + 1) gives a successor index S; the compiled solvers read and wrote past the
+    value array with it (the process aborted: 'double free or corruption'), the others gave garbage or an IndexError."""
+    kernel = np.full((2, 2, 3), 1 / 3)
+    with pytest.raises(ValueError, match=r"successor 2 of state 0, action index 0 is not one of the 2 states .*\(2, 2, 2\)"):
+        interval_value_iteration(np.zeros((2, 2)), np.ones((2, 2)), kernel, kernel, 0.9, method=method)
+    listed = SuccessorIntervals(succ=np.array([[[0, 5]]]), lo=np.zeros((1, 1, 2)), hi=np.ones((1, 1, 2)))
+    with pytest.raises(ValueError, match="successor 5 of state 0"):
+        interval_value_iteration(np.zeros((1, 1)), np.ones((1, 1)), listed, listed, 0.9, method=method)
 
 
 def test_extreme_expectation_respects_lower_bounds():

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from causalnav.bounds.causal import MASS_TOL, Concentration, check_concentration, check_finite_sample, clopper_pearson, finite_sample_endpoints, per_state_level
+from causalnav.bounds.causal import MASS_TOL, Concentration, check_concentration, check_finite_sample, check_reward_values, clopper_pearson, finite_sample_endpoints, per_state_level
 
 
 def _fold(op, x: np.ndarray) -> np.ndarray:
@@ -64,6 +64,11 @@ def _resolve_supports(joint: np.ndarray, support, valid: np.ndarray | None) -> n
         mask = np.where(unseen[:, :, None], alphabet, mask)
         return mask
     mask = np.asarray(support, dtype=bool)
+    if mask.ndim == 2 and S == A and mask.shape == (A, Y):
+        # Per action or per state? Broadcasting would read it per action, whatever the caller meant.
+        raise ValueError(f"a support mask of shape {mask.shape} is ambiguous with {S} states and {A} actions: per action (A, Y) or per "
+                         f"state (S, Y); pass the (S, A, Y) mask, np.broadcast_to(mask[None], ...) per action or "
+                         f"np.broadcast_to(mask[:, None], ...) per state, with shape ({S}, {A}, {Y})")
     if mask.shape in ((Y,), (A, Y), (S, A, Y)):
         mask = np.broadcast_to(mask, (S, A, Y)).copy()
     elif mask.shape == (S, Y):
@@ -106,7 +111,8 @@ def reward_bounds_all(
     Args:
         joint: shape (S, A, R), ``joint[s] = P(A = a, r = values[j] | s)``.
         values: shape (R,), the reward alphabet (shared by every state).
-        support: ``None``, ``"observed"`` or a boolean mask of shape (R,), (A, R) or (S, A, R).
+        support: ``None``, ``"observed"`` or a boolean mask of shape (R,), (A, R), (S, R) or (S, A, R)
+            (a two-dimensional mask when ``S = A`` is refused as ambiguous: give (S, A, R)).
         n: records per state, shape (S,) or one number; needed with ``delta``.
         delta: per-state failure probability (each state's bounds hold together with
             probability at least ``1 - delta``, as in ``reward_bounds``).
@@ -117,10 +123,8 @@ def reward_bounds_all(
     """
     joint = _check_joints(joint, "reward joint", None)
     check_concentration(concentration)
-    values = np.asarray(values, dtype=float)
     S, A, R = joint.shape
-    if values.shape != (R,):
-        raise ValueError(f"values must have shape ({R},), got {values.shape}")
+    values = check_reward_values(values, R)
     mask = _resolve_supports(joint, support, None)
     _check_outside(joint, mask, "reward joint")
     v_min = _fold(np.minimum, np.where(mask, values, np.inf))
@@ -130,7 +134,7 @@ def reward_bounds_all(
     lo = mean + (1.0 - p_a) * v_min
     hi = mean + (1.0 - p_a) * v_max
     if delta is not None:
-        check_finite_sample(n, delta)
+        check_finite_sample(n, delta, joint)
         counts = _per_state(n, S)
         seen = counts > 0
         f_lo, f_hi = finite_sample_endpoints(joint, values, mask, v_min, v_max, np.maximum(counts, 1)[:, None], delta / (2 * A),
@@ -157,7 +161,8 @@ def transition_bounds_all(
         valid: shape (S, K), which slots are outcomes of each state (default: all); padding
             slots get ``lo = hi = 0`` and do not count as outcomes (for the ``None``
             support, the fallback of ``"observed"``, and the finite-sample union bound).
-        support: ``None``, ``"observed"`` or a boolean mask of shape (K,), (A, K), (S, K) or (S, A, K).
+        support: ``None``, ``"observed"`` or a boolean mask of shape (K,), (A, K), (S, K) or (S, A, K)
+            (a two-dimensional mask when ``S = A`` is refused as ambiguous: give (S, A, K)).
         n, delta: as in :func:`reward_bounds_all`.
 
     Returns:
@@ -179,7 +184,7 @@ def transition_bounds_all(
         lo = joint + (1.0 - p_a) * single
         hi = joint + (1.0 - p_a) * mask
     else:
-        check_finite_sample(n, delta)
+        check_finite_sample(n, delta, joint)
         counts = _per_state(n, S)
         seen = counts > 0
         n_endpoints = 2 * _fold(np.add, _fold(np.add, mask.astype(np.int64)))
@@ -369,7 +374,7 @@ def floor_bounds_all(reward_joint: np.ndarray, values: np.ndarray, reward_mask: 
     _check_outside(tj, transition_mask, "transition joint")
     V, A, _ = rj.shape
     f = check_behaviour_floor(behaviour_floor, A)
-    values = np.asarray(values, dtype=float)
+    values = check_reward_values(values, rj.shape[2])
     counts = _per_state(n, V)
     rL, rU = joint_box(rj, reward_mask, n=counts, delta=delta)
     tL, tU = joint_box(tj, transition_mask, n=counts, delta=delta)

@@ -109,16 +109,25 @@ def check_outside_support(joint: np.ndarray, mask: np.ndarray, name: str) -> Non
                          "an outcome the data show is possible under do(a), so allow it in the mask (or use support='observed')")
 
 
-def check_finite_sample(n, delta: float) -> None:
+#: How far ``joint * n`` may lie from whole numbers (per record of ``n``) and still be read as counts: float division
+#: ``count / n`` leaves far less; the joint of another count leaves a fraction of a record almost everywhere.
+COUNT_TOLERANCE = 1e-6
+
+
+def check_finite_sample(n, delta: float, joint: np.ndarray | None = None) -> None:
     """The arguments of finite-sample bounds: a sample count must come with ``delta``, and ``delta`` lies in (0, 1).
 
     Args:
         n: records behind the joint, a number or shape (S,) (one per state): whole and non-negative.
         delta: the failure probability.
+        joint: the plug-in joint the bounds read, shape (A, Y), or (S, A, Y) with one ``n`` per
+            state: ``joint * n`` must be the records' counts.
 
     Raises:
         ValueError: ``n`` missing, negative or fractional (the bounds would silently be vacuous, or
-            taken at a count no data have), or ``delta`` outside (0, 1).
+            taken at a count no data have), ``joint * n`` not whole numbers (``n`` is not the
+            records behind this joint: the whole dataset's size, say, claims a confidence the state's
+            records do not give), or ``delta`` outside (0, 1).
     """
     if n is None:
         raise ValueError("finite-sample bounds need the sample count n together with delta")
@@ -127,8 +136,35 @@ def check_finite_sample(n, delta: float) -> None:
     if bad.any():
         raise ValueError(f"the sample count n must be a whole number of records, at least 0, got {counts[bad].ravel()[0]:g}; "
                          "pass the number of records behind the joint (ObservationalData.counts)")
+    if joint is not None:
+        joint = np.asarray(joint, dtype=float)
+        per_state = counts.reshape(counts.shape + (1,) * (joint.ndim - counts.ndim))
+        scaled = joint * per_state
+        off = np.abs(scaled - np.round(scaled)) > COUNT_TOLERANCE * np.maximum(per_state, 1.0)
+        if off.any():
+            where = tuple(int(i) for i in np.argwhere(off)[0])
+            at = f" at state {where[0]}" if joint.ndim == 3 else ""
+            n_here = counts.ravel()[where[0]] if counts.ndim else counts
+            raise ValueError(f"n = {n_here:g} records cannot be behind this joint{at}: joint * n = {scaled[where]:.6g} at {where} is not a "
+                             "whole count; n is the number of records at the state the joint is estimated from "
+                             "(ObservationalData.counts[s]), not the whole dataset's size")
     if not 0.0 < delta < 1.0:
         raise ValueError(f"delta must lie in (0, 1), got {delta}")
+
+
+def check_reward_values(values, n_values: int) -> np.ndarray:
+    """The reward alphabet as floats, shape ``(n_values,)``, every value finite.
+
+    Raises:
+        ValueError: another shape, or a NaN or infinite value (every bound it enters would be NaN, silently).
+    """
+    values = np.asarray(values, dtype=float)
+    if values.shape != (n_values,):
+        raise ValueError(f"values must have shape ({n_values},), got {values.shape}")
+    if not np.isfinite(values).all():
+        j = int(np.flatnonzero(~np.isfinite(values))[0])
+        raise ValueError(f"reward values must be finite numbers, got {values[j]} at index {j} of {values.tolist()}")
+    return values
 
 
 def check_concentration(concentration: str) -> None:
@@ -245,9 +281,7 @@ def reward_bounds(
     """
     joint = check_joint(joint, "reward joint")
     check_concentration(concentration)
-    values = np.asarray(values, dtype=float)
-    if values.shape != (joint.shape[1],):
-        raise ValueError(f"values must have shape ({joint.shape[1]},), got {values.shape}")
+    values = check_reward_values(values, joint.shape[1])
     mask = resolve_support(joint, support)
     check_outside_support(joint, mask, "reward joint")
     if behaviour_floor != 0.0:
@@ -260,7 +294,7 @@ def reward_bounds(
     lo = joint @ values + (1.0 - p_a) * v_min
     hi = joint @ values + (1.0 - p_a) * v_max
     if delta is not None:
-        check_finite_sample(n, delta)
+        check_finite_sample(n, delta, joint)
         if n <= 0:
             lo, hi = v_min.copy(), v_max.copy()
         else:
@@ -347,7 +381,7 @@ def transition_bounds(
         lo = joint + (1.0 - p_a) * (single[:, None] & mask)
         hi = joint + (1.0 - p_a) * mask
     else:
-        check_finite_sample(n, delta)
+        check_finite_sample(n, delta, joint)
         if n <= 0:
             lo = (single[:, None] & mask).astype(float)
             hi = mask.astype(float)

@@ -53,6 +53,7 @@ from __future__ import annotations
 import numpy as np
 
 from causalnav.bounds.floor import check_behaviour_floor, interventional_box, interventional_ends, joint_box
+from causalnav.bounds.intervals import check_support_name
 from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, extreme_expectation, outer_bounds
 
 #: The largest joint the coupled bounds take (S * A * S * R entries, or S * A * K * R on successor lists): 10^8 bytes of floats per array.
@@ -109,6 +110,7 @@ def outcome_support(
             records widens them to.
         support: ``"observed"`` or ``"global"`` (see the module docstring).
     """
+    check_support_name(support)
     seen = outcome_joint > 1e-12  # (S, A, S, R)
     if support == "global":
         rewards = np.ones(seen.shape[:2] + seen.shape[3:], dtype=bool)  # (S, A, R)

@@ -66,10 +66,11 @@ or ``sum_y L > c``), which happens with probability at most ``delta`` when the f
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
-from causalnav.bounds.causal import check_finite_sample, clopper_pearson
+from causalnav.bounds.causal import check_finite_sample, check_reward_values, clopper_pearson
 
 #: Cap on the number of latent types of the reference LP (per state).
 MAX_TYPES = 50_000
@@ -85,19 +86,31 @@ class InfeasibleFloorError(ValueError):
         state: the label passed by the caller (``None`` if none).
         p_action: the observed ``P(a | s)`` (plug-in).
         floor: the floor ``f`` that was asked for.
+        largest_floor: the largest floor the box that failed admits (this state's, one family's:
+            rewards or next states); a caller with every state finds the data's own by lowering the
+            floor to it until no state objects (:func:`causalnav.experiments.bounds_stage.compute_bounds`).
         reason: the message without its location (what the data say, and what to do).
     """
 
     def __init__(self, message: str, *, action: int, state=None, p_action: float = float("nan"), floor: float = float("nan"),
-                 reason: str | None = None):
+                 reason: str | None = None, largest_floor: float = float("nan")):
         super().__init__(message)
         self.action, self.state, self.p_action, self.floor = action, state, p_action, floor
+        self.largest_floor = largest_floor
         self.reason = message if reason is None else reason
 
     def at_state(self, state) -> InfeasibleFloorError:
         """The same error, located at ``state`` (a caller that ran the per-state bounds for several states)."""
         return InfeasibleFloorError(f"{_where(state, self.action)}: {self.reason}", action=self.action, state=state,
-                                    p_action=self.p_action, floor=self.floor, reason=self.reason)
+                                    p_action=self.p_action, floor=self.floor, reason=self.reason, largest_floor=self.largest_floor)
+
+
+def floor_text(f: float) -> str:
+    """A largest admitted floor in a message: 4 significant digits, rounded down, so that the floor quoted is admitted too."""
+    if f <= 0.0:
+        return "0"
+    scale = 10.0 ** (3 - math.floor(math.log10(f)))
+    return f"{math.floor(f * scale * (1 + 1e-12)) / scale:.4g}"
 
 
 def check_behaviour_floor(behaviour_floor: float, n_actions: int) -> float:
@@ -146,7 +159,7 @@ def joint_box(
     if delta is None:
         box = np.where(mask, joint, 0.0)
         return box, box.copy()
-    check_finite_sample(n, delta)
+    check_finite_sample(n, delta, joint)
     counts = np.asarray(n, dtype=np.int64)[..., None, None]
     seen = counts > 0
     trials = np.maximum(counts, 1)
@@ -191,7 +204,7 @@ def interventional_box(
     # The largest floor this box admits: every action at least f, none above 1 - (A - 1) f.
     f_max = max(0.0, min(float(p_hi.min()), float((1.0 - p_lo.max()) / (A - 1)) if A > 1 else 1.0))
     slack = "beyond sampling error" if finite else "in the data"
-    advice = f"the data admit a floor of at most {f_max:.4g}; lower bounds.behaviour_floor (0 assumes nothing)"
+    advice = f"the records at this state admit a floor of at most {floor_text(f_max)}; lower bounds.behaviour_floor (0 assumes nothing)"
     if not finite:  # plug-in frequencies from sampled records: a rare action may simply not have been seen yet
         advice += ", or, for records sampled from the demonstrator, ask for finite-sample bounds (bounds.delta)"
     # Of several actions that contradict the floor, the one furthest past it is named: it sets f_max.
@@ -208,7 +221,7 @@ def interventional_box(
             where = f"above 1 - (A - 1) f = {c:.4g}, so the other actions together fall below their floors"
         reason = f"the demonstrator took this action with frequency P(a | s) = {p_hat[a]:.4g}{bound}, {where} {slack}; {advice}"
         raise InfeasibleFloorError(f"{_where(state, a)}: {reason}", action=a, state=state, p_action=float(p_hat[a]),
-                                   floor=f, reason=reason)
+                                   floor=f, reason=reason, largest_floor=f_max)
     return m_lo, m_hi
 
 
@@ -436,7 +449,7 @@ def type_lp_reward_bounds(
     from causalnav.bounds.causal import check_joint, check_outside_support, resolve_support
 
     joint = check_joint(joint, "reward joint")
-    values = np.asarray(values, dtype=float)
+    values = check_reward_values(values, joint.shape[1])
     mask = resolve_support(joint, support)
     check_outside_support(joint, mask, "reward joint")
     f = check_behaviour_floor(behaviour_floor, joint.shape[0])

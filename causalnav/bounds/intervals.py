@@ -33,6 +33,18 @@ from causalnav.tabular.observational import ObservationalData
 
 Method = Literal["closed_form", "lp"]
 SupportName = Literal["observed", "global"]
+SUPPORT_NAMES = ("observed", "global")
+
+
+def check_support_name(support: object) -> None:
+    """Refuse a support that is not ``"observed"`` or ``"global"``, naming both.
+
+    The functions here used to read anything but ``"global"`` as ``"observed"``, so ``None`` (which
+    means the global support to :func:`~causalnav.bounds.causal.reward_bounds`) silently gave the
+    narrower bounds of the observed support.
+    """
+    if not isinstance(support, str) or support not in SUPPORT_NAMES:
+        raise ValueError(f"support must be 'observed' (the outcomes seen at each pair) or 'global' (every outcome), got {support!r}")
 
 
 @dataclass(frozen=True)
@@ -95,8 +107,9 @@ def transition_support_mask(
         shape (S, A, S) bool, ``mask[s, a, s2]``: ``s2`` is allowed under ``do(a)`` at ``s``.
 
     Raises:
-        ValueError: ``reachable`` is not (S, S).
+        ValueError: ``reachable`` is not (S, S), or an unknown support.
     """
+    check_support_name(support)
     S, A, _ = data.transition_joint.shape
     reachable = np.asarray(reachable, dtype=bool)
     if reachable.shape != (S, S):
@@ -153,13 +166,14 @@ def model_intervals(
         :class:`~causalnav.bounds.value.SuccessorIntervals` on successor lists.
 
     Raises:
-        ValueError: an unknown method, ``delta`` outside (0, 1), the LP with ``delta`` or with a
+        ValueError: an unknown method or support, ``delta`` outside (0, 1), the LP with ``delta`` or with a
             support mask, or masks of the wrong shape.
         causalnav.bounds.floor.InfeasibleFloorError: the data at some state contradict the
             floor; the message names the state index and the action.
     """
     if method not in ("closed_form", "lp"):
         raise ValueError(f"bounds method must be 'closed_form' or 'lp', got {method!r}")
+    check_support_name(support)
     check_concentration(concentration)
     if delta is not None and not 0.0 < delta < 1.0:
         # Checked here, not only per state: each state gets delta / (2 S), which lies in (0, 1) for a delta of

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from causalnav.bounds.causal import Support, check_joint, check_outside_support, resolve_support
+from causalnav.bounds.causal import Support, check_joint, check_outside_support, check_reward_values, resolve_support
 
 MAX_MAPPINGS = 200_000
 
@@ -45,7 +45,9 @@ def _mappings(mask: np.ndarray) -> np.ndarray:
 def _check_prior(joint: np.ndarray, mask: np.ndarray, priors: Mapping[int, np.ndarray], state, what: str) -> None:
     for m, prior in priors.items():
         prior = np.asarray(prior, dtype=float)
-        where = f"state {state}, action {m + 1}" if state is not None else f"action {m + 1}"
+        # Priors are keyed by the 0-based action index; a user of the configs counts the paper's actions from 1.
+        action = f"action index {m} (the paper's action {m + 1})"
+        where = f"state {state}, {action}" if state is not None else action
         if prior.shape != (joint.shape[1],):
             raise InfeasiblePriorError(f"{where}: prior on P({what} | do(a)) must have shape ({joint.shape[1]},), got {prior.shape}")
         if abs(prior.sum() - 1.0) > 1e-6 or (prior < -1e-12).any():
@@ -56,8 +58,8 @@ def _check_prior(joint: np.ndarray, mask: np.ndarray, priors: Mapping[int, np.nd
         if short.any():
             y = int(np.flatnonzero(short)[0])
             raise InfeasiblePriorError(
-                f"{where}: the prior says P({what} = outcome {y} | do(a)) = {prior[y]:.6g}, but the data already show "
-                f"P(a, {what} = outcome {y}) = {joint[m, y]:.6g}, and an interventional probability can never be "
+                f"{where}: the prior says P({what} = outcome index {y} | do(a)) = {prior[y]:.6g}, but the data already show "
+                f"P(a, {what} = outcome index {y}) = {joint[m, y]:.6g}, and an interventional probability can never be "
                 "smaller than the observational joint; the prior contradicts the data"
             )
 
@@ -127,7 +129,7 @@ def lp_reward_bounds(
         InfeasiblePriorError: a prior that contradicts the data, naming state and action.
     """
     joint = check_joint(joint, "reward joint")
-    values = np.asarray(values, dtype=float)
+    values = check_reward_values(values, joint.shape[1])
     mask = resolve_support(joint, support)
     check_outside_support(joint, mask, "reward joint")
     priors = dict(priors or {})

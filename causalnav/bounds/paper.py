@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, check_feasible, extreme_expectation
+from causalnav.bounds.value import SuccessorIntervals, ValueBounds, as_successor_intervals, check_feasible, check_successors, extreme_expectation
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,7 @@ def appendix_b_q_bounds(
         ``(Q_lo, Q_hi)``, shape (S, A).
     """
     kernel: SuccessorIntervals = as_successor_intervals(p_lo, p_hi, n_actions=np.asarray(r_lo).shape[1])
+    check_successors(kernel)
     check_feasible(kernel)
     Q_hi = r_hi + gamma * extreme_expectation(V_hi, kernel, maximize=True)
     Q_lo = r_lo + gamma * extreme_expectation(V_lo, kernel, maximize=False)

@@ -92,7 +92,9 @@ def max_min_policy(Q_lo: np.ndarray) -> np.ndarray:
 def as_successor_intervals(p_lo, p_hi, n_actions: int | None = None) -> SuccessorIntervals:
     """Convert dense (S, A, S), sparse (S * A, S) or :class:`SuccessorIntervals` kernels to successor lists.
 
-    The successor set of ``(s, a)`` is where ``p_hi > 0``.
+    The successor set of ``(s, a)`` is where ``p_hi > 0``. A dense array's last axis may be any set of
+    outcomes (:mod:`causalnav.bounds.coupled` passes (S, A, S * R)); the value iterations check that
+    every successor is a state.
     """
     if isinstance(p_lo, SuccessorIntervals):
         return p_lo
@@ -102,6 +104,9 @@ def as_successor_intervals(p_lo, p_hi, n_actions: int | None = None) -> Successo
         hi = sp.csr_matrix(p_hi)
         lo = sp.csr_matrix(p_lo)
         SA, S = hi.shape
+        if lo.shape != hi.shape or SA != S * n_actions:
+            raise ValueError(f"sparse kernels must both have shape (S * A, S) = ({S * n_actions}, {S}) for {S} next states and "
+                             f"{n_actions} actions, got {lo.shape} and {hi.shape}")
         nnz = np.diff(hi.indptr)
         K = max(int(nnz.max()), 1)
         succ = np.zeros((SA, K), dtype=np.int64)
@@ -127,6 +132,20 @@ def as_successor_intervals(p_lo, p_hi, n_actions: int | None = None) -> Successo
     lo = np.where(valid, np.take_along_axis(p_lo, order, -1), 0.0)
     hi = np.where(valid, np.take_along_axis(p_hi, order, -1), 0.0)
     return SuccessorIntervals(order, lo, hi)
+
+
+def check_successors(kernel: SuccessorIntervals) -> None:
+    """Raise ``ValueError`` naming the first successor that is not one of the kernel's ``S`` states.
+
+    The solvers index values by successor: an index past ``S`` reads (or, in compiled code, writes)
+    outside the value array. A dense kernel whose last axis is longer than ``S`` gives such indices.
+    """
+    S, A = kernel.shape
+    bad = (kernel.succ < 0) | (kernel.succ >= S)
+    if bad.any():
+        s, a, k = np.argwhere(bad)[0]
+        raise ValueError(f"successor {kernel.succ[s, a, k]} of state {s}, action index {a} is not one of the {S} states "
+                         f"(a dense kernel has shape (S, A, S) = ({S}, {A}, {S}))")
 
 
 def check_feasible(kernel: SuccessorIntervals, tol: float = 1e-9) -> None:
@@ -276,6 +295,7 @@ def interval_value_iteration(
     kernel = as_successor_intervals(p_lo, p_hi, n_actions=r_lo.shape[1])
     if kernel.shape != r_lo.shape:
         raise ValueError(f"kernel covers {kernel.shape} state-action pairs but rewards have shape {r_lo.shape}")
+    check_successors(kernel)
     check_feasible(kernel)
     if method == "value_iteration":
         return reference_value_iteration(r_lo, r_hi, kernel, gamma, tol=tol, max_iter=max_iter)

@@ -26,7 +26,7 @@ from causalnav.bounds import (
     naive_baseline,
     pool_entry_rewards,
 )
-from causalnav.bounds.floor import InfeasibleFloorError
+from causalnav.bounds.floor import InfeasibleFloorError, floor_text
 from causalnav.bounds.paper import PaperValueBounds, paper_value_bounds
 from causalnav.configio import ConfigError
 from causalnav.experiments import seeds
@@ -140,12 +140,15 @@ def bounds_from_data(config: RunConfig, scenario: Scenario, policy: np.ndarray, 
     # With the coupled bounds a third family (the joint) shares the finite-sample level: rewards and
     # transitions get 2/3 of delta (delta / (3 S) per state and family), the joint the rest.
     delta = b.delta * 2.0 / 3.0 if b.couple_outcomes and b.delta is not None else b.delta
+    def intervals_at(floor: float) -> ModelIntervals:
+        return model_intervals(data, method=b.method, support=b.support, delta=delta, terminal=terminal,
+                               transition_support=prior_transition_support(config, scenario, data),
+                               behaviour_floor=floor, concentration=b.reward_concentration)
+
     try:
-        intervals = model_intervals(data, method=b.method, support=b.support, delta=delta, terminal=terminal,
-                                    transition_support=prior_transition_support(config, scenario, data),
-                                    behaviour_floor=b.behaviour_floor, concentration=b.reward_concentration)
+        intervals = intervals_at(b.behaviour_floor)
     except InfeasibleFloorError as exc:
-        raise _floor_contradicted(exc, scenario, b.behaviour_floor) from exc
+        raise _floor_contradicted(exc, scenario, b.behaviour_floor, largest=largest_admitted_floor(intervals_at, exc)) from exc
     except ValueError as exc:
         if isinstance(data.transition_joint, np.ndarray):
             raise
@@ -193,13 +196,45 @@ def _pooled(intervals: ModelIntervals, scenario: Scenario, terminal: np.ndarray)
     return dataclasses.replace(intervals, r_lo=pooled.r_lo, r_hi=pooled.r_hi)
 
 
-def _floor_contradicted(exc: InfeasibleFloorError, scenario: Scenario, floor: float) -> ConfigError:
-    """The user's error for a floor the data contradict, naming the cell and the paper's action."""
+#: At most this many bound computations look for the data's largest floor after a refused one.
+LARGEST_FLOOR_TRIES = 50
+
+
+def largest_admitted_floor(intervals_at, exc: InfeasibleFloorError) -> float | None:
+    """The largest behaviour floor every state's records admit, found from a refusal: ``None`` if not found.
+
+    A state refuses a floor above the largest its box admits (``exc.largest_floor``) and admits
+    every floor up to it, and the boxes do not depend on the floor. So lowering the floor to each
+    refusal's largest, until no state refuses, ends at the smallest of the states' largest floors:
+    the data's own. Each step lowers it, so it takes at most one step per state that refuses.
+
+    Args:
+        intervals_at: ``callable(floor)`` computing the bounds, raising :class:`InfeasibleFloorError`.
+        exc: the refusal of the floor that was asked for.
+    """
+    f = exc.largest_floor
+    for _ in range(LARGEST_FLOOR_TRIES):
+        if not np.isfinite(f):
+            return None  # a refusal that does not say (the response-type LP's)
+        try:
+            intervals_at(f)
+            return f
+        except InfeasibleFloorError as again:
+            if not again.largest_floor < f:
+                return None
+            f = again.largest_floor
+    return None
+
+
+def _floor_contradicted(exc: InfeasibleFloorError, scenario: Scenario, floor: float, largest: float | None = None) -> ConfigError:
+    """The user's error for a floor the data contradict, naming the cell and the paper's action, and (if known) the
+    largest floor the data admit at every state together."""
     if exc.state is None:
         where = "some state"
     else:
         where = f"cell {scenario.cell(exc.state)}" + (f", action {exc.action + 1} ({ACTION_NAMES[exc.action + 1]})" if exc.action >= 0 else "")
-    return ConfigError(f"bounds.behaviour_floor = {floor} contradicts the demonstrator's data at {where}: {exc.reason}")
+    overall = "" if largest is None else f"; at every state together the data admit a floor of at most {floor_text(largest)}"
+    return ConfigError(f"bounds.behaviour_floor = {floor} contradicts the demonstrator's data at {where}: {exc.reason}{overall}")
 
 
 def coupled_values(config: RunConfig, data: ObservationalData, intervals: ModelIntervals, terminal: np.ndarray,
