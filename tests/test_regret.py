@@ -11,6 +11,7 @@ from tests_support import assert_readable_plot, renames_into
 from causalnav.agents import QLearningHyper, make_agent, train
 from causalnav.experiments.plots import _log_bins, binned_fraction, plot_ratio_against, plot_regret_anatomy, plot_regret_ratios
 from causalnav.experiments.scoring import (
+    MIN_TRIALS_FOR_READING,
     comparisons_table,
     cumulative_regret,
     episodes_to_optimal_policy,
@@ -301,6 +302,12 @@ def test_bootstrap_edge_cases_and_readings():
     assert reading((1.0, 1.0)).startswith("the same")
     assert reading((0.9999999999999993, 1.2)).startswith("not resolved")
     assert reading((0.99, 0.999999)).startswith("lower")
+    # Below MIN_TRIALS_FOR_READING an interval gives no verdict: with 2 trials it is the two ratios' range.
+    _, ci = paired_bootstrap_ratio(np.array([0.8, 0.9]), np.array([1.0, 1.0]), rng=np.random.default_rng(0))
+    assert ci[1] < 1.0 and reading(ci).startswith("lower")
+    assert reading(ci, trials=2).startswith("not resolved (2 trials: below 20")
+    assert reading((0.2, 0.8), trials=MIN_TRIALS_FOR_READING).startswith("lower")
+    assert reading((1.0, 1.0), trials=2).startswith("the same")  # equal at every trial needs no interval
 
 
 def test_comparisons_table_pairs_and_best_rows():
@@ -409,8 +416,9 @@ def _curves(rng, regrets_per_episode: dict[str, float], v_star: float, trials: i
 def test_ratio_rows_read_each_setting_and_the_best_against_best_from_the_summary():
     rng = np.random.default_rng(7)
     v = -1.0
-    own = _curves(rng, {"q": 1.0, "cbc_q": 0.2, "ucb_q": 2.0, "cb_ucb_q": 3.0}, v)
-    theirs = {**own, **_curves(rng, {"cbc_q": 0.5, "cb_ucb_q": 1.0}, v)}  # the causal learners with their baseline's values
+    own = _curves(rng, {"q": 1.0, "cbc_q": 0.2, "ucb_q": 2.0, "cb_ucb_q": 3.0}, v, trials=MIN_TRIALS_FOR_READING)
+    # the causal learners with their baseline's values
+    theirs = {**own, **_curves(rng, {"cbc_q": 0.5, "cb_ucb_q": 1.0}, v, trials=MIN_TRIALS_FOR_READING)}
     pairs = [("q", "cbc_q"), ("ucb_q", "cb_ucb_q")]
     table = lambda c: comparisons_table(c, v, pairs=pairs, causal=["cbc_q", "cb_ucb_q"], blind=["q", "ucb_q"], seed=0, key="k")
     S = {"comparisons": table(own), "with_baseline_hyper": {"methods": {"cbc_q": {}, "cb_ucb_q": {}},

@@ -291,13 +291,24 @@ def paired_bootstrap_ratio(numerator: np.ndarray, denominator: np.ndarray, *, rn
 RATIO_TOLERANCE = 1e-9
 
 
-def reading(ci95: tuple[float, float] | None) -> str:
-    """What a ratio's interval says: the causal learner lower, higher, the same, or not resolved (the interval contains 1)."""
+#: Fewer trials than this give an interval but no verdict. With few trials the percentile bootstrap's interval is
+#: about the range of the per-trial ratios, and it excludes 1 for learners that do not differ far more often than 5 %
+#: of the time. ``python benchmarks/bootstrap_coverage.py`` (ratio of means, null pairs): 0.22-0.26 at 3 trials,
+#: 0.16-0.18 at 5, 0.09-0.13 at 10, 0.07-0.10 at 20, 0.05-0.08 at 50.
+MIN_TRIALS_FOR_READING = 20
+
+
+def reading(ci95: tuple[float, float] | None, trials: int | None = None) -> str:
+    """What a ratio's interval says: the causal learner lower, higher, the same, or not resolved (the interval contains 1,
+    or ``trials`` is below :data:`MIN_TRIALS_FOR_READING`)."""
     if ci95 is None:
         return "not resolved (no interval: fewer than 2 trials or a baseline without regret)"
     lo, hi = ci95
     if lo >= 1.0 - RATIO_TOLERANCE and hi <= 1.0 + RATIO_TOLERANCE:
         return "the same (ci95 within rounding of 1: every trial's regret equal to its baseline's)"
+    if trials is not None and trials < MIN_TRIALS_FOR_READING:
+        return (f"not resolved ({trials} trials: below {MIN_TRIALS_FOR_READING}, a bootstrap interval excludes 1 for learners "
+                "that do not differ far more often than 5 % of the time; run more trials)")
     if hi < 1.0 - RATIO_TOLERANCE:
         return "lower (ci95 below 1)"
     if lo > 1.0 + RATIO_TOLERANCE:
@@ -324,7 +335,7 @@ def compare(method: str, baseline: str, metric: str, totals: dict[str, dict[str,
     ratio, ci = paired_bootstrap_ratio(totals[method][metric], totals[baseline][metric], statistic=ratio_of,
                                        rng=comparison_rng(seed, key, method, baseline, metric))
     return {"kind": kind, "method": method, "baseline": baseline, "metric": metric, "ratio": ratio, "ratio_of": ratio_of,
-            "ci95": None if ci is None else list(ci), "reading": reading(ci)}
+            "ci95": None if ci is None else list(ci), "reading": reading(ci, len(totals[method][metric]))}
 
 
 def comparisons_table(curves: dict[str, dict[str, np.ndarray]], v_star: float, *, pairs: list[tuple[str, str]],
