@@ -164,6 +164,8 @@ def test_paired_advantage_pairs_trials_and_signs_by_what_is_better():
     assert [r["advantage"] for r in pv] == [0.5, -1.0]  # higher is better: causal minus baseline
 
 
+# Its weakest point is a storm the servo holds (a calm corridor), on purpose: the config warns of it.
+@pytest.mark.filterwarnings("ignore:mujoco.wind at:causalnav.errors.InputWarning")
 def test_a_mujoco_sweep_over_the_storm_force(tmp_path):
     # Storm gusts under the servo's 10 N limit no longer blow the robot back: the corridor
     # at [0, 2] becomes calm, so V* rises; each point's bounds contain its own V*.

@@ -9,7 +9,35 @@ is in ``[bounds]``; the simulator run's budgets are in ``[simulate]``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import numbers
+import warnings
+from dataclasses import dataclass, fields
+
+from causalnav.errors import InputWarning
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _is_whole(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _check_entries(where: str, value, n: int | None, *, whole: bool = False) -> None:
+    """The TOML loader's checks of a list of numbers, for a dataclass built in Python: ``n`` entries (any number
+    for ``None``), each a number (a whole number with ``whole``); the messages are the loader's.
+
+    Raises:
+        ValueError: naming ``where``.
+    """
+    if isinstance(value, str) or not hasattr(value, "__len__") or not hasattr(value, "__iter__"):
+        raise ValueError(f"{where}: expected a list of {'whole numbers' if whole else 'numbers'}, got {value!r}")
+    if n is not None and len(value) != n:
+        raise ValueError(f"{where}: expected {n} entries, got {len(value)}")
+    for i, v in enumerate(value):
+        if not (_is_whole(v) if whole else _is_number(v)):
+            raise ValueError(f"{where}[{i}]: expected {'a whole number' if whole else 'a number'}, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -28,7 +56,13 @@ class WindCell:
     """Newtons: a storm gust's magnitude is uniform in this range (above the servo's force limit)."""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.cell, str):
+            _check_entries("mujoco.wind: cell", self.cell, 2, whole=True)
         at = repr(self.cell) if isinstance(self.cell, str) else list(self.cell)
+        # The loader's checks (entry counts, numbers), for a cell built in Python: a 3-entry direction was accepted,
+        # and a 3-entry force range failed with a bare unpacking error.
+        for name, n in (("direction", 2), ("storm_probability", None), ("calm_force", 2), ("storm_force", 2)):
+            _check_entries(f"mujoco.wind at {at}: {name}", getattr(self, name), n)
         for name in ("direction", "calm_force", "storm_force"):
             # A NaN or infinite gust would surface only as a diverged simulation, blamed on the time step.
             if not all(math.isfinite(v) for v in getattr(self, name)):
@@ -91,6 +125,19 @@ class MujocoConfig:
     """Width and height of rendered frames, pixels."""
 
     def __post_init__(self) -> None:
+        # The loader's type checks, for a config built in Python (dataclasses.replace, a test): max_steps = 2.5 was
+        # accepted, and a 2-entry light colour failed only at env construction, as a numpy broadcast error.
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type == "int" and not _is_whole(v):
+                raise ValueError(f"mujoco.{f.name}: expected a whole number, got {v!r}")
+            if f.type == "float" and not _is_number(v):
+                raise ValueError(f"mujoco.{f.name}: expected a number, got {v!r}")
+        for i, w in enumerate(self.wind):
+            if not isinstance(w, WindCell):
+                raise ValueError(f"mujoco.wind[{i}]: expected a WindCell, got {w!r}")
+        for i, c in enumerate(self.light_diffuse):
+            _check_entries(f"mujoco.light_diffuse[{i}]", c, 3)
         positive = ("cell_size", "wall_height", "timestep", "robot_radius", "robot_mass", "servo_kp", "max_force", "move_time", "control_time", "max_speed", "centre_tolerance")
         for name in positive:
             v = getattr(self, name)
@@ -123,6 +170,28 @@ class MujocoConfig:
         for c in self.light_diffuse:
             if not all(0.0 <= v <= 1.0 for v in c):
                 raise ValueError(f"mujoco.light_diffuse entries are RGB in [0, 1], got {list(c)}")
+        for w in self.wind:
+            self._check_storm_exceeds_servo(w)
+
+    def _check_storm_exceeds_servo(self, w: WindCell) -> None:
+        """Warn (:class:`~causalnav.errors.InputWarning`) when no storm gust can beat the servo on either axis.
+
+        Valid physics, and a sweep over the storm's strength may want it (``tests/test_sweep.py``
+        sweeps down to a calm corridor), but a wind study with such a cell has no wind there: the
+        servo holds against every "storm" and the context changes the moves little. The servo's
+        limit is per axis, so a slanted gust is compared by its larger axis component. A storm of
+        0 N (no wind at all, declared) is left alone.
+        """
+        at = repr(w.cell) if isinstance(w.cell, str) else list(w.cell)
+        dx, dy = (abs(float(v)) for v in w.direction)
+        share = max(dx, dy) / math.hypot(dx, dy)  # the strongest axis' share of the gust, 1 along an axis
+        hi, mf = w.storm_force[1], self.max_force
+        if 0.0 < hi * share <= mf:
+            slant = "" if share == 1.0 else f" (along direction {list(w.direction)}: {hi * share:.4g} N on its stronger axis)"
+            warnings.warn(f"mujoco.wind at {at}: storm_force's upper end {hi:g} N{slant} does not exceed mujoco.max_force = {mf:g} N, "
+                          "the servo's force limit per axis, so no storm gust can blow the robot back and the cell has little "
+                          f"wind; for a wind study make storm_force exceed {mf / share:.4g} N, or lower mujoco.max_force",
+                          InputWarning, stacklevel=4)
 
     @property
     def move_steps(self) -> int:

@@ -21,40 +21,86 @@ validation only (coverage, ``V*``, the demonstrator's planning); it is never sho
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from causalnav.sim.task import ArenaTask
-from causalnav.tabular.arena import ACTION_DELTAS, Arena, cells_of
+from causalnav.tabular.arena import ACTION_DELTAS, N_ACTIONS, Arena, cells_of  # noqa: F401  (cells_of: imported from here by the envs)
 from causalnav.tabular.demonstrator import Transitions
 from causalnav.tabular.model import ContextualMDP
 from causalnav.tabular.scenario import Scenario
 
 
-def _state_indices(arena: Arena, position: np.ndarray, cell_size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(positions (N, 2), cells (N, 2), state index or -1 outside every free cell (N,))``."""
-    pos = np.atleast_2d(position)
-    cells = cells_of(pos, cell_size)
+def _check_cell_size(cell_size: float) -> float:
+    """``cell_size`` as a float, or a ValueError: zero divided a position into cell -2**63, a negative one mirrored it."""
+    if not (isinstance(cell_size, numbers.Real) and not isinstance(cell_size, bool) and cell_size > 0 and math.isfinite(cell_size)):
+        raise ValueError(f"cell_size must be a positive finite number (metres per cell), got {cell_size!r}")
+    return float(cell_size)
+
+
+def _check_positions(position: np.ndarray, name: str) -> np.ndarray:
+    """``position`` as a float array (N, 2) (one position (2,) becomes (1, 2)), or a ValueError naming ``name``.
+
+    A non-finite position has no cell: NaN cast to the integer -2**63, which the path lifter then walked cell by cell.
+    """
+    pos = np.atleast_2d(np.asarray(position, dtype=float))
+    if pos.ndim != 2 or pos.shape[1] != 2:
+        raise ValueError(f"{name} must be positions of shape (N, 2), got shape {np.shape(position)}")
+    bad = ~np.isfinite(pos).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name}[{i}] = {pos[i].tolist()} is not finite: a position must be finite numbers (metres)")
+    return pos
+
+
+def _extent(arena: Arena, cell_size: float) -> str:
+    """The arena's extent in words, for messages."""
+    lo = -cell_size / 2
+    return (f"its cells [0, 0] to [{arena.width - 1}, {arena.height - 1}] (cell_size {cell_size:g} m) span x from {lo:g} to "
+            f"{(arena.width - 0.5) * cell_size:g} m and y from {lo:g} to {(arena.height - 0.5) * cell_size:g} m")
+
+
+def _state_indices(arena: Arena, pos: np.ndarray, cs: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(cells as floats (N, 2), state index or -1 outside every free cell (N,))`` of checked positions.
+
+    The cells stay floats until known to lie on the map: a position far outside would overflow the integer cast.
+    """
+    cells = np.round(pos / cs)  # the rule of cells_of
     grid = np.full((arena.width, arena.height), -1, dtype=int)
     for i, (x, y) in enumerate(arena.cells):
         grid[x, y] = i
-    inside = (cells[:, 0] >= 0) & (cells[:, 0] < arena.width) & (cells[:, 1] >= 0) & (cells[:, 1] < arena.height)
+    with np.errstate(invalid="ignore"):  # a NaN (simulated positions are not checked) is outside
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < arena.width) & (cells[:, 1] >= 0) & (cells[:, 1] < arena.height)
     out = np.full(len(cells), -1, dtype=int)
-    out[inside] = grid[cells[inside, 0], cells[inside, 1]]
-    return pos, cells, out
+    ic = cells[inside].astype(int)
+    out[inside] = grid[ic[:, 0], ic[:, 1]]
+    return cells, out
+
+
+def _cell_text(cell: np.ndarray) -> list:
+    return [int(v) if abs(v) < 2**53 else float(v) for v in cell]
 
 
 def states_of(arena: Arena, position: np.ndarray, cell_size: float) -> np.ndarray:
     """State index of the cell containing each position, shape (N,).
 
+    Args:
+        position: shape (N, 2) or (2,), metres.
+        cell_size: metres, positive.
+
     Raises:
-        ValueError: a position outside every free cell (the robot left the arena).
+        ValueError: a bad ``cell_size``, a position that is not finite, or a position outside every free cell
+            (the robot left the arena).
     """
-    pos, cells, out = _state_indices(arena, position, cell_size)
+    cs = _check_cell_size(cell_size)
+    pos = _check_positions(position, "position")
+    cells, out = _state_indices(arena, pos, cs)
     if (out < 0).any():
         i = int(np.flatnonzero(out < 0)[0])
-        raise ValueError(f"position {pos[i].tolist()} lies in no free cell (cell {cells[i].tolist()}): the robot left the arena")
+        raise ValueError(f"position {pos[i].tolist()} lies in no free cell (cell {_cell_text(cells[i])}): the robot left the arena")
     return out
 
 
@@ -63,8 +109,11 @@ def simulated_states_of(arena: Arena, position: np.ndarray, cell_size: float) ->
 
     Raises:
         SimulationError: the robot passed through a wall (:func:`causalnav.sim.physics.passed_through_wall`).
+        ValueError: a bad ``cell_size``.
     """
-    pos, _, out = _state_indices(arena, position, cell_size)
+    cs = _check_cell_size(cell_size)
+    pos = np.atleast_2d(np.asarray(position, dtype=float))
+    _, out = _state_indices(arena, pos, cs)
     if (out < 0).any():
         from causalnav.sim.physics import passed_through_wall
 
@@ -85,19 +134,57 @@ def off_centre_rate(end_positions: np.ndarray, cell_size: float, tolerance: floa
     return float(np.mean(centre_offset(end_positions, cell_size) > tolerance))
 
 
+def _check_length(name: str, value, n: int, what: str) -> np.ndarray:
+    a = np.asarray(value)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), one entry per {what}, got shape {a.shape}")
+    return a
+
+
+def _check_whole(name: str, a: np.ndarray) -> np.ndarray:
+    """``a`` as ints, or a ValueError: the int cast truncated 0.5 to 0 and NaN to -2**63."""
+    f = a.astype(float)
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.isfinite(f) & (f == np.round(f)) & (np.abs(f) < 2.0**53))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name}[{i}] = {a[i].item()!r} is not a whole number (within +-2**53)")
+    return f.astype(int)
+
+
 def lift_macro_steps(arena: Arena, cell_size: float, start: np.ndarray, action: np.ndarray, end: np.ndarray, reward: np.ndarray, episode: np.ndarray | None = None) -> Transitions:
     """Macro-steps to context-free records (the module's lifting rule).
 
     Args:
-        start, end: positions, shape (N, 2). action: 0-based, shape (N,). reward: shape (N,).
+        start, end: positions, shape (N, 2). action: 0-based (``0..3``, paper action minus 1), shape (N,).
+        reward: shape (N,). episode: shape (N,), whole numbers; default -1 (none).
+
+    Raises:
+        ValueError: lengths that disagree, an action outside ``0..3``, a bad ``cell_size``, or a position that
+            is not finite or lies in no free cell (naming the argument).
     """
-    n = len(action)
+    cs = _check_cell_size(cell_size)
+    act = np.asarray(action)
+    if act.ndim != 1:
+        raise ValueError(f"action must have shape (N,), one macro-action per step, got shape {act.shape}")
+    n = len(act)
+    act = _check_whole("action", act)
+    if n and ((act < 0) | (act >= N_ACTIONS)).any():
+        i = int(np.flatnonzero((act < 0) | (act >= N_ACTIONS))[0])
+        raise ValueError(f"action[{i}] = {act[i]} is not a macro-action: actions are 0-based, 0..{N_ACTIONS - 1} (paper action minus 1)")
+    st = np.asarray(start, dtype=float).reshape(-1, 2) if n == 0 and np.size(start) == 0 else _check_positions(start, "start")
+    en = np.asarray(end, dtype=float).reshape(-1, 2) if n == 0 and np.size(end) == 0 else _check_positions(end, "end")
+    for name, a in (("start", st), ("end", en)):
+        if len(a) != n:
+            raise ValueError(f"{name} has {len(a)} positions and action {n} entries: lengths must agree, one of each per macro-step")
+    rew = _check_length("reward", reward, n, "macro-step").astype(float)
+    ep = np.full(n, -1, dtype=int) if episode is None else _check_whole("episode", _check_length("episode", episode, n, "macro-step"))
     return Transitions(
-        state=states_of(arena, start, cell_size) if n else np.zeros(0, int),
-        action=np.asarray(action, dtype=int),
-        next_state=states_of(arena, end, cell_size) if n else np.zeros(0, int),
-        reward=np.asarray(reward, dtype=float),
-        episode=np.full(n, -1, dtype=int) if episode is None else np.asarray(episode, dtype=int),
+        state=states_of(arena, st, cs) if n else np.zeros(0, int),
+        action=act,
+        next_state=states_of(arena, en, cs) if n else np.zeros(0, int),
+        reward=rew,
+        episode=ep,
     )
 
 
@@ -146,12 +233,31 @@ def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np
     Args:
         positions: shape (T + 1, 2), the position before and after each control step.
         rewards: shape (T,), the reward of each control step.
+
+    Raises:
+        ValueError: a bad ``cell_size``, lengths that disagree, or a position that is not finite or lies outside
+            the arena's cells (naming its index, the position and the arena's extent), all before any record is made.
     """
-    cells = cells_of(positions, cell_size)
+    cs = _check_cell_size(cell_size)
+    pos = _check_positions(positions, "positions")
+    rew = np.asarray(rewards, dtype=float)
+    if len(pos) == 0:
+        raise ValueError("positions must hold T + 1 positions for T rewards, got none")
+    if rew.shape != (len(pos) - 1,):
+        raise ValueError(f"rewards must have shape ({len(pos) - 1},), one per control step of the {len(pos)} positions "
+                         f"(T + 1 positions, T rewards), got shape {rew.shape}")
+    # Outside the arena the route between two cells would be walked cell by cell (a far-off position took 20 s and
+    # made records of cells the robot was never in); a position there is not a path in this arena.
+    c = np.round(pos / cs)
+    outside = (c[:, 0] < 0) | (c[:, 0] >= arena.width) | (c[:, 1] < 0) | (c[:, 1] >= arena.height)
+    if outside.any():
+        i = int(np.flatnonzero(outside)[0])
+        raise ValueError(f"positions[{i}] = {pos[i].tolist()} lies outside the arena: {_extent(arena, cs)}")
+    cells = c.astype(int)
     recs: list[tuple[int, int, int, float]] = []
     acc = 0.0
-    for t in range(len(rewards)):
-        acc += float(rewards[t])
+    for t in range(len(rew)):
+        acc += float(rew[t])
         a, b = cells[t], cells[t + 1]
         if (a == b).all():
             continue

@@ -11,6 +11,7 @@ joint positions are its world ``x, y``.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -22,6 +23,9 @@ from causalnav.sim.gl import import_mujoco
 from causalnav.tabular.arena import Arena
 
 mujoco = import_mujoco()
+
+_MAXVAL = float(mujoco.mjMAXVAL)
+"""MuJoCo zeroes a control (with a printed warning) at or above this magnitude, as it does a NaN."""
 
 #: The robot's MJCF, shipped in ``assets/mjcf/`` (found in a checkout and in an installed wheel alike).
 ROBOT_MJCF = "point_robot.xml"
@@ -45,6 +49,22 @@ def passed_through_wall(position) -> SimulationError:
         f"the robot passed through a wall: position {where} lies in no free cell, because the time step is too coarse for "
         "the robot's speed: reduce mujoco.timestep (or mujoco.max_force, mujoco.servo_kp or the wind forces)"
     )
+
+
+def _finite_pair(name: str, value) -> tuple[float, float]:
+    """``value`` as 2 floats, or a ValueError naming ``name``: MuJoCo itself only warns about a non-finite input.
+
+    Python scalars, not a numpy check: this runs at every step of the continuous environment (twice), where numpy's
+    calls cost 8 us against 1.5 us.
+    """
+    try:
+        x, y = value
+        x, y = float(x), float(y)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 2 numbers (x, y), got {value!r}") from None
+    if not (abs(x) < _MAXVAL and abs(y) < _MAXVAL):  # False for NaN too
+        raise ValueError(f"{name} must be finite numbers below {_MAXVAL:g} in magnitude (MuJoCo's limit), got {[x, y]}")
+    return x, y
 
 
 def merged_wall_boxes(arena: Arena) -> list[tuple[int, int, int, int]]:
@@ -179,14 +199,23 @@ class Physics:
 
     def __post_init__(self) -> None:
         W = mujoco.mjtWarning
-        # Views on the data's warning counters, read after every step (cheaper than indexing anew).
+        # Views on the data's warning counters and state, read after every step (cheaper than indexing anew).
         self._warnings = [self.data.warning[w] for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)]
+        if self.model.nq != 2 or self.model.nv != 2:
+            raise ValueError(f"the robot must have the 2 slide joints x, y of {ROBOT_MJCF}, got nq = {self.model.nq}, nv = {self.model.nv}")
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        # The inner faces of the border walls, (x_lo, x_hi, y_lo, y_hi): a robot whose centre is beyond one has passed
+        # through it (MuJoCo would carry on, 1e9 N sent it to x = 1.6e8 m without a word). Plain floats: read every step.
+        cs = self.config.cell_size
+        self._box = (-cs / 2, (self.arena.width - 0.5) * cs, -cs / 2, (self.arena.height - 0.5) * cs)
 
-    # Pickle and deepcopy: the cached counter views neither pickle nor copy as views (a deep copy would hold
-    # free-standing structs, and its check() would never see its own data's warnings), so they are rebuilt on the new data.
+    # Pickle and deepcopy: the cached views neither pickle nor copy as views (a deep copy would hold free-standing
+    # structs and arrays, and its check() would never see its own data's warnings or position), so they are rebuilt
+    # on the new data.
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state.pop("_warnings", None)
+        for k in ("_warnings", "_qpos", "_qvel"):
+            state.pop(k, None)
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -212,6 +241,13 @@ class Physics:
         return float(self.data.time)
 
     def reset_to(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        """The robot at ``position`` with ``velocity`` (default at rest), servos holding the position, time 0.
+
+        Raises:
+            ValueError: a position or velocity that is not 2 finite numbers.
+        """
+        position = _finite_pair("position", position)
+        velocity = None if velocity is None else _finite_pair("velocity", velocity)
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:2] = position
         self.data.qvel[:2] = 0.0 if velocity is None else velocity
@@ -225,12 +261,21 @@ class Physics:
 
     # --- inputs ------------------------------------------------------------------
     def set_control(self, ctrl: np.ndarray) -> None:
-        """Servo targets (world metres) or motor commands in [-1, 1], shape (2,)."""
-        self.data.ctrl[:2] = ctrl
+        """Servo targets (world metres) or motor commands in [-1, 1], shape (2,).
+
+        Raises:
+            ValueError: not 2 finite numbers of magnitude below ``mujoco.mjMAXVAL`` (MuJoCo would zero such a
+                control, print a warning and step on: the step would silently be another one).
+        """
+        self.data.ctrl[:2] = _finite_pair("control", ctrl)
 
     def set_force(self, force: np.ndarray) -> None:
-        """External planar force on the robot (wind), newtons, shape (2,)."""
-        self.data.qfrc_applied[:2] = force
+        """External planar force on the robot (wind), newtons, shape (2,).
+
+        Raises:
+            ValueError: not 2 finite numbers of magnitude below ``mujoco.mjMAXVAL``.
+        """
+        self.data.qfrc_applied[:2] = _finite_pair("force", force)
 
     def set_light(self, diffuse: tuple[float, float, float]) -> None:
         lid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_LIGHT, "room")
@@ -238,18 +283,29 @@ class Physics:
 
     # --- stepping ----------------------------------------------------------------
     def step(self, nstep: int = 1) -> None:
-        """Advance ``nstep`` physics steps; raises :class:`SimulationError` if the state diverges."""
+        """Advance ``nstep`` physics steps, then :meth:`check` the state (once, after the last of them).
+
+        Raises:
+            SimulationError: the state diverged (non-finite, or MuJoCo's bad-state warning), or the robot's centre
+                left the box inside the border walls (:func:`passed_through_wall`).
+        """
         mujoco.mj_step(self.model, self.data, nstep=nstep)
         self.check()
 
     def check(self) -> None:
+        """Raise :class:`SimulationError` for a diverged state or a robot outside the border walls (see :meth:`step`)."""
         # MuJoCo resets a diverged state itself and only counts a warning: check the counters.
-        w = self._warnings
-        if w[0].number or w[1].number or w[2].number or not np.isfinite(self.data.qvel).all():
+        # Scalars of the cached views and math.isfinite: a numpy call per step cost more than the whole check does now.
+        w, q, v = self._warnings, self._qpos, self._qvel
+        x, y = q[0], q[1]
+        if w[0].number or w[1].number or w[2].number or not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(x) and math.isfinite(y)):
             raise SimulationError(
                 f"the simulation diverged at t = {self.data.time:.3f} s (position {self.data.qpos[:2].tolist()}): "
                 "reduce mujoco.timestep, mujoco.servo_kp or the wind forces"
             )
+        x0, x1, y0, y1 = self._box
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise passed_through_wall(q[:2])
 
 
 def default_threads() -> int:
