@@ -191,6 +191,9 @@ def entry() -> None:
     """
     code = main()
     if code in (128 + int(signal.SIGINT), 128 + int(signal.SIGTERM)):
+        from causalnav.experiments.backends import release_before_exit
+
+        release_before_exit()  # the worker pool's semaphores, which os._exit would leave to the resource tracker
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()

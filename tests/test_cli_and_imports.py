@@ -127,3 +127,36 @@ def test_a_registration_error_is_a_warning_not_silence():
     assert out.returncode == 0, out.stderr
     assert "could not register its Gymnasium environments (RuntimeError: broken entry point table)" in out.stdout
     assert "register_envs()" in out.stdout  # says what to do
+
+
+def test_run_help_asks_for_one_simulator_config(capsys):
+    """`run --help` said '--config ... repeat for several' (run takes one) and gave paper-reward, which run refuses
+    (it needs a [mujoco] table), as its example."""
+    from causalnav.cli import main
+
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "repeat for several" not in text and "paper-reward" not in text
+    assert "CONFIG one run config: a shipped name such as mujoco-wind" in text and "[CONFIG]" in text
+    assert main(["reproduce", "--help"]) == 0  # several configs: the flag repeats
+    assert "repeat for several" in " ".join(capsys.readouterr().out.split())
+    assert main(["run", "mujoco-wind", "mujoco-lighting"]) == 2  # still refused in one line
+    assert main(["run", "mujoco-wind", "--config", "mujoco-lighting"]) == 2
+    assert "takes one config, got 2" in capsys.readouterr().err
+
+
+def test_collect_says_when_a_simulator_config_is_drawn_from_its_tabular_model(tmp_path, capsys):
+    """`collect mujoco-wind` wrote '(tabular)' records without a word: --source defaults to the tabular model (the
+    README's `[--source mujoco]`), and --help did not say so. The default stays; --help names it, and a config with a
+    [mujoco] table collected from its tabular model gets a one-line note naming --source mujoco."""
+    from causalnav.cli import main
+
+    assert main(["collect", "--help"]) == 0
+    assert "the default, also for a config with a [mujoco] table" in " ".join(capsys.readouterr().out.split())
+    assert main(["collect", "mujoco-wind", "--out", str(tmp_path / "a.csv"), "--episodes", "2", "--episode-length", "5"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    (note,) = [ln for ln in err if "note:" in ln]
+    assert note.startswith("causalnav collect: note: mujoco-wind has a [mujoco] table") and "add --source mujoco" in note
+    assert "(tabular)" in err[-1]
+    assert main(["collect", "paper-reward", "--out", str(tmp_path / "b.csv"), "--episodes", "2", "--episode-length", "5"]) == 0
+    assert "note:" not in capsys.readouterr().err  # a tabular config: nothing to say

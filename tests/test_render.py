@@ -120,6 +120,22 @@ def test_missing_display_is_a_clear_error_not_a_crash():
     assert "CLEAR:" in proc.stdout and "needs a display" in proc.stdout
 
 
+@pytest.mark.parametrize("backend", ["glfw", "glx"])
+def test_a_display_backend_without_a_display_is_one_message_naming_the_headless_choices(monkeypatch, backend):
+    """MUJOCO_GL=glfw without DISPLAY gave two messages spliced: '... unset MUJOCO_GL to let causalnav pick EGL or
+    OSMesa, or no headless OpenGL backend works for MuJoCo rendering. Install one: ... (MUJOCO_GL=glfw needs a
+    display)', the second false where EGL works (nothing had probed it). Now one message: what is wrong, what to do."""
+    from causalnav.sim.gl import RenderingUnavailable, check_rendering
+
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setenv("MUJOCO_GL", backend)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RenderingUnavailable) as caught:
+        check_rendering()
+    assert str(caught.value) == (f"MUJOCO_GL={backend} needs a display but DISPLAY is not set: unset MUJOCO_GL (causalnav "
+                                 "then picks EGL or OSMesa) or set MUJOCO_GL=egl or osmesa to render without a display")
+
+
 def test_disabled_rendering_says_how_to_turn_it_on():
     code = (
         "import gymnasium as gym, causalnav\n"
@@ -142,6 +158,7 @@ def test_a_run_whose_recording_cannot_render_says_so_before_any_work(tmp_path):
     proc = subprocess.run(argv, capture_output=True, text=True, env=_env(MUJOCO_GL="glfw", DISPLAY=None), timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.startswith("causalnav run: error: MUJOCO_GL=glfw needs a display but DISPLAY is not set")
+    assert "no headless OpenGL backend works" not in proc.stderr and "MUJOCO_GL=egl or osmesa" in proc.stderr
     assert not out.exists()
     code = ("import os\nos.environ['MUJOCO_GL'] = 'disable'\n"
             "from causalnav.experiments.simulate import _check_camera_before_work\n"

@@ -279,6 +279,24 @@ def test_a_viewer_address_that_is_wrong_or_silent_is_one_line_before_any_work(tm
     assert not out.exists()  # refused before the job made its folder
 
 
+@pytest.mark.parametrize("address", ["rerun+http://127.0.0.1:99999/proxy", "rerun+http://:abc/proxy", "rerun+http://127.0.0.1:/proxy",
+                                     "rerun://127.0.0.1:0"])
+def test_a_viewer_url_whose_port_is_no_port_is_one_line_before_the_run_makes_its_folder(tmp_path, capsys, address):
+    """A URL with a port out of range or not a number got past the scheme check and ended in urllib's traceback
+    ('Port out of range 0-65535', 'Port could not be cast to integer value'), exit 1; a bare 99999 was one line."""
+    from causalnav.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "mujoco-wind", "--trials", "1", "--episodes", "2", "--rerun", "off", "--rerun-connect", address,
+                 "--out", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "Traceback" not in err[0], err
+    assert f"--rerun-connect {address!r}" in err[0]
+    assert "not a whole number from 1 to 65535" in err[0] or "its port is empty" in err[0]
+    assert "e.g. rerun+http://127.0.0.1:9876/proxy" in err[0]
+    assert not out.exists()
+
+
 def test_the_recordings_viridis_table_is_matplotlibs_lookup():
     # recording/style.py keeps viridis as an 8-bit table so that it need not import matplotlib; it must give
     # matplotlib's colours exactly, at the bin edges, the ends, outside [0, 1] and at NaN.

@@ -136,3 +136,53 @@ def test_differences_name_the_changed_paths():
     assert differences({"a": 1}, {"b": 1}) == ["a: 1 -> '(absent)'", "b: '(absent)' -> 1"]
     assert differences({"x": list(range(10))}, {"x": list(range(10))}) == []
     assert len(differences({str(k): k for k in range(10)}, {str(k): -k - 1 for k in range(10)})) == 4
+
+
+def test_a_resumed_run_names_why_its_trial_files_are_recomputed(reward_run, tmp_path, capsys):
+    """One input changed (the episodes): the folder's notice named it, but the trial runner's next line guessed
+    'computed from other inputs, by an older causalnav (trial format 5 now) or are unreadable'. Each file now
+    records its settings and trial format, so the line names the cause: here the changed setting, for every file."""
+    tmp_path = _copy_of(reward_run, tmp_path)
+    capsys.readouterr()
+    reproduce(["paper-reward"], out=tmp_path, log=lambda _: None, **{**TINY, "episodes": 25})
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if "trial file(s)" in ln]
+    n = len(list((tmp_path / SUPERSEDED).rglob("trial-*.npz")))
+    assert n > 0 and f"{n} trial file(s) in the run folder are recomputed: {n} computed from other inputs (episodes: 20 -> 25)" in line
+    assert "older causalnav" not in line and "unreadable" not in line and " or " not in line
+
+
+def test_each_cause_of_a_stale_trial_file_is_named_apart(tmp_path):
+    """Unreadable, another trial format, other settings, other bounds with the same settings, and a file from before
+    trial files recorded their settings: each is told apart from what the file records."""
+    import dataclasses
+
+    from causalnav.experiments.reproduce import make_specs, prepare
+    from causalnav.experiments.trials import FINGERPRINT_VERSION, MEASURE, run_trials, why_stale
+
+    (run,) = prepare(["paper-reward"], trials=1, episodes=10, seed=None)
+    (spec,) = make_specs(run, ["q"], trials=1, purpose=MEASURE, out=tmp_path)
+    run_trials([spec], workers=1, desc="", show_progress=False)
+    path = tmp_path / "t.npz"
+
+    def cause(change=None, **spec_changes):
+        with np.load(spec.path) as z:
+            arrays = {k: z[k] for k in z.files}
+        if change is not None:
+            change(arrays)
+        np.savez(path, **arrays)
+        other = dataclasses.replace(spec, **spec_changes)
+        return why_stale(path, other, other.fingerprint())
+
+    assert cause(episodes=12) == "computed from other inputs (episodes: 10 -> 12)"
+    assert cause(q_lo=spec.q_lo - 1.0) == "computed from other causal bounds or another model (the same learner settings)"
+
+    def older(a):
+        a["trial_format"] = np.array(FINGERPRINT_VERSION - 1)
+        a["fingerprint"] = np.array("from-an-older-format")
+
+    assert cause(older) == f"written by an older causalnav (trial format {FINGERPRINT_VERSION - 1}; {FINGERPRINT_VERSION} now)"
+    legacy = cause(lambda a: [a.pop("settings"), a.pop("trial_format")], episodes=12)
+    assert legacy.startswith("written before trial files recorded their settings")
+    path.write_bytes(b"not a zip file")
+    assert why_stale(path, spec, spec.fingerprint()).startswith("unreadable")
+    assert cause(lambda a: a.pop("values")).startswith("unreadable")  # its own fingerprint, a result array missing

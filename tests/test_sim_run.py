@@ -218,3 +218,119 @@ def test_the_lifted_model_is_recomputed_when_the_robots_mjcf_changes(tmp_path, m
     monkeypatch.setattr(resources, "mjcf_asset", lambda name: changed)
     again = lift(cfg, world, tmp_path, show_progress=False, log=said.append)
     assert again.fingerprint != first.fingerprint and sum("lifted model:" in m for m in said) == 2
+
+
+@pytest.mark.parametrize("damage", ["first-lines", "cut-mid-line", "one-value-edited", "cut-with-old-metadata"])
+def test_a_dataset_changed_since_it_was_written_is_kept_aside_and_computed_again(tmp_path, damage):
+    """Resume trusted dataset.csv beside a matching fingerprint: a file cut to its first lines was bounded from
+    those lines (and every trial recomputed on the other bounds), one cut mid-line stopped with 'line 45 has 2 fields'.
+    The stage now checks the file against dataset.json (its record count and sha256; a dataset.json from before
+    the hash, its count), says so in one line, keeps the file in superseded/ and writes the demonstrator's again."""
+    import json
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.runfolder import SUPERSEDED
+    from causalnav.experiments.sim_stages import SimWorld, bound, collect, lift
+
+    cfg = load_run_config(tiny_config(tmp_path, "mujoco-wind"))
+    world = SimWorld.build(cfg, "t")
+    out = tmp_path / "out"
+    out.mkdir()
+    quiet = lambda _: None  # noqa: E731
+    lifted = lift(cfg, world, out, show_progress=False, log=quiet)
+    collect(cfg, world, lifted, out, name="t", show_progress=False, log=quiet)
+    ds, meta_path = out / "dataset.csv", out / "dataset.json"
+    original, meta = ds.read_bytes(), json.loads(meta_path.read_text())
+    lines = original.splitlines(keepends=True)
+    assert meta["records"] == len(lines) - 1 > 100
+    if damage == "first-lines":
+        damaged = b"".join(lines[:50])
+    elif damage == "one-value-edited":
+        damaged = b"".join([*lines[:10], lines[10].replace(b"-1.0", b"-2.0"), *lines[11:]])
+        assert damaged != original and len(damaged.splitlines()) == len(lines)
+    else:
+        damaged = original[: len(b"".join(lines[:45])) + 3]  # within line 46
+    if damage == "cut-with-old-metadata":
+        meta_path.write_text(json.dumps({k: v for k, v in meta.items() if k != "sha256"}))
+    ds.write_bytes(damaged)
+    said: list[str] = []
+    demos = collect(cfg, world, lifted, out, name="t", show_progress=False, log=said.append)
+    (notice,) = [m for m in said if "changed or damaged" in m]
+    assert notice.startswith(f"{ds} was changed or damaged since it was written (") and "computed again" in notice
+    if damage != "one-value-edited":
+        assert f"records {meta['records']}" in notice
+    (kept,) = (out / SUPERSEDED).iterdir()
+    assert str(kept) in notice and (kept / "dataset.csv").read_bytes() == damaged  # nothing lost
+    assert ds.read_bytes() == original and demos.collected is not None  # the demonstrator's own records again
+    assert bound(cfg, world, lifted, demos, out)[2] == meta["records"]
+    said.clear()
+    collect(cfg, world, lifted, out, name="t", show_progress=False, log=said.append)  # now whole: read back, no word
+    assert said == [] and len(list((out / SUPERSEDED).iterdir())) == 1
+
+
+def test_the_wind_configs_support_comment_says_what_its_radius_is_for(tmp_path):
+    """The comment above support_radius = 2 said no macro-step carries the robot further than one cell; a storm
+    carries it two (a move down from a wind cell ends two rows down), which is why the radius is 2."""
+    import dataclasses
+
+    from causalnav.experiments.config import load_run_config
+    from causalnav.experiments.sim_stages import SimWorld, lift
+    from causalnav.tabular.support import within_moves
+
+    lines = (RUNS / "mujoco-wind.toml").read_text().splitlines()
+    at = lines.index("support_radius = 2")
+    above = []
+    for ln in reversed(lines[:at]):
+        if not ln.startswith("#"):
+            break
+        above.insert(0, ln)
+    comment = " ".join(above)
+    assert "further than one cell" not in comment and "further than two cells" in comment, comment
+    # What the comment says, in the physics: some move from a wind cell ends two moves away, none further.
+    cfg = load_run_config("mujoco-wind")
+    cfg = dataclasses.replace(cfg, simulate=dataclasses.replace(cfg.simulate, mc_rollouts=20))
+    world = SimWorld.build(cfg, "t")
+    counts = lift(cfg, world, tmp_path, show_progress=False, log=lambda _: None).counts  # (U, S, A, S)
+    arena = world.task.arena
+    reached = counts.sum(axis=(0, 2)) > 0  # (S, S)
+    one, two = within_moves(arena, 1).toarray(), within_moves(arena, 2).toarray()
+    assert not (reached & ~two).any()
+    farther = {arena.cell_of(s) for s, s2 in zip(*np.nonzero(reached & ~one))}
+    assert farther and farther <= {tuple(w.cell) for w in cfg.mujoco.wind}
+
+
+@pytest.mark.parametrize("command", [["run", "mujoco-wind"], ["reproduce", "paper-reward"]])
+def test_a_ray_cluster_that_cannot_be_joined_is_refused_before_any_stage_or_folder(tmp_path, monkeypatch, capsys, command):
+    """An address where something answers but no Ray cluster is (the reachability probe passes): the run made its folder,
+    computed the lifted model and the dataset, and only then said 'cannot join the Ray cluster'. It now joins first."""
+    import socket
+
+    import causalnav.experiments.backends as backends
+    import causalnav.experiments.simulate as simulate
+    from causalnav.cli import main
+
+    class NoCluster:
+        @staticmethod
+        def is_initialized():
+            return False
+
+        @staticmethod
+        def init(**kwargs):
+            raise ConnectionError(f"Failed to connect to Ray cluster at {kwargs['address']}")
+
+    def no_stage_work(*args, **kwargs):
+        raise AssertionError("a stage ran before the cluster was joined")
+
+    monkeypatch.setattr(backends, "_import_ray", lambda: NoCluster)
+    monkeypatch.setattr(simulate, "lift", no_stage_work)
+    out = tmp_path / "run"
+    with socket.socket() as listener:  # something that answers, as a wrong service at the address would
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        code = main([*command, "--backend", "ray", "--address", address, "--trials", "1", "--episodes", "2", "--rerun", "off",
+                     "--no-progress", "--out", str(out)])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(err) == 1, err
+    assert f"--address {address}: cannot join the Ray cluster" in err[0]
+    assert not out.exists()

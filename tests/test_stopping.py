@@ -144,6 +144,7 @@ def test_sigterm_stops_every_worker_and_releases_the_folder(tmp_path):
         took = time.monotonic() - t
         assert proc.returncode == 128 + signal.SIGTERM, err
         assert "terminated" in err and "Traceback" not in err
+        assert "leaked semaphore" not in err, err  # the pool's semaphores are freed, not left to the resource tracker
         deadline = time.monotonic() + 10
         while _alive(children) and time.monotonic() < deadline:
             time.sleep(0.1)
@@ -155,6 +156,28 @@ def test_sigterm_stops_every_worker_and_releases_the_folder(tmp_path):
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     finally:
         _reap(proc, children)
+
+
+def test_a_run_that_leaves_by_os_exit_frees_its_pools_semaphores():
+    """After 'causalnav run: terminated' the resource tracker said 'There appear to be 5 leaked semaphore objects':
+    an interrupted run leaves by os._exit (cli.entry), which skips the finalisers that unlink a pool's semaphores.
+    A pool stopped as the run stops it, then os._exit as entry() does: nothing left for the tracker."""
+    code = (
+        "import os, time\n"
+        "from causalnav.experiments import backends\n"
+        "from causalnav.experiments.backends import Backend, run_tasks, stop_requested\n"
+        "import threading\n"
+        "threading.Timer(3.0, stop_requested.set).start()\n"
+        "try:\n"
+        "    run_tasks(time.sleep, [30, 30, 30], backend=Backend('local', workers=2))\n"
+        "except KeyboardInterrupt:\n"
+        "    print('stopped', flush=True)\n"
+        "backends.release_before_exit()\n"
+        "os._exit(143)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 143 and proc.stdout.strip() == "stopped", proc.stderr
+    assert "leaked" not in proc.stderr, proc.stderr
 
 
 def test_ctrl_c_stops_the_run_before_its_submitted_trials_finish(tmp_path):

@@ -18,14 +18,19 @@ from causalnav.errors import UserError
 from causalnav.resources import default_output_root
 
 
-def add_config_argument(p: argparse.ArgumentParser, *, multiple: bool, default: tuple[str, ...] = ()) -> None:
-    """The config(s) of a subcommand: ``CONFIG ...`` positionally or ``--config CONFIG`` (repeatable)."""
+def add_config_argument(p: argparse.ArgumentParser, *, multiple: bool, default: tuple[str, ...] = (),
+                        example: str = "paper-reward") -> None:
+    """The config(s) of a subcommand: ``CONFIG ...`` positionally or ``--config CONFIG`` (repeatable where ``multiple``).
+
+    Args:
+        example: a shipped config the subcommand accepts, named in its help (``run`` needs one with a ``[mujoco]`` table).
+    """
     shown = " and ".join(default) if default else None
-    what = "run config(s)" if multiple else "a run config"
+    what = "run config(s)" if multiple else "one run config"
     tail = f" (default: {shown})" if shown else ""
-    p.add_argument("configs", nargs="*", metavar="CONFIG", help=f"{what}: a shipped name such as paper-reward, or a TOML path{tail}")
+    p.add_argument("configs", nargs="*" if multiple else "?", metavar="CONFIG", help=f"{what}: a shipped name such as {example}, or a TOML path{tail}")
     p.add_argument("--config", action="append", dest="config_flags", metavar="CONFIG", default=[],
-                   help="the same as a positional CONFIG; repeat for several")
+                   help="the same as a positional CONFIG" + ("; repeat for several" if multiple else ""))
     p.set_defaults(_config_multiple=multiple, _config_default=tuple(default))
 
 
@@ -35,7 +40,8 @@ def configs_of(args: argparse.Namespace) -> list[str]:
     Raises:
         UserError: none given where one is needed, or several where one is allowed.
     """
-    names = [*args.configs, *args.config_flags]
+    given = args.configs if isinstance(args.configs, list) else [] if args.configs is None else [args.configs]  # nargs "*" or "?"
+    names = [*given, *args.config_flags]
     if not names:
         names = list(args._config_default)
     if not names:

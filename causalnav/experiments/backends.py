@@ -198,6 +198,7 @@ def _stop_pool(pool: Any) -> None:
     # and cannot stop them; Python 3.14 adds terminate_workers(). Until then, terminate
     # the processes it holds (taken before shutdown, which forgets them).
     procs = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
     try:
         pool.shutdown(wait=False, cancel_futures=True)
     except (OSError, ValueError):
@@ -212,6 +213,33 @@ def _stop_pool(pool: Any) -> None:
         if _running(p):
             p.kill()
             p.join(1.0)
+    # shutdown(wait=False) left the queues to the pool's manager thread, which ends once it sees the workers gone. Wait
+    # for it (bounded): its queues are then freed in this thread, not in that one while this process leaves by
+    # os._exit, which cut a semaphore's unlinking short and left it to the resource tracker ("leaked semaphore").
+    if manager is not None and manager.is_alive():
+        manager.join(STOP_GRACE_SECONDS)
+
+
+def release_before_exit() -> None:
+    """Free the named semaphores of the pools this process made, for a process that leaves by ``os._exit``.
+
+    A spawn-context pool's queues hold five named POSIX semaphores, unlinked by finalisers that run when they
+    are collected or at the interpreter's exit. An interrupted run leaves by ``os._exit`` (:func:`causalnav.cli.entry`
+    says why), which runs neither: the semaphores stayed until the resource tracker removed them, with "There appear to
+    be 5 leaked semaphore objects" on stderr. This runs the finalisers the interpreter's exit would run first (those
+    with an exit priority of 0 or more: the semaphores' unlinking, a queue's closing), none of which waits on a
+    worker or a feeder thread; the ones that join threads (negative priority) stay unrun.
+    """
+    if "multiprocessing.util" not in sys.modules:
+        return  # no pool was made
+    from multiprocessing import util
+
+    run = getattr(util, "_run_finalizers", None)  # the stdlib's own exit step (multiprocessing.util._exit_function)
+    if run is not None:
+        try:
+            run(0)
+        except Exception:  # noqa: BLE001  (a process on its way out: a finaliser that fails leaves what the tracker cleans)
+            pass
 
 
 def _running(p: Any) -> bool:

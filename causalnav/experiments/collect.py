@@ -40,6 +40,11 @@ def run_collect(args: argparse.Namespace) -> int:
     elif args.dataset_id is not None:
         raise UserError("--dataset-id names a Minari dataset; add --format minari")
     scenario = build_model(config.scenario)
+    if args.source == "tabular" and config.mujoco is not None:
+        # The default source is documented as the tabular model; a simulator config's user may expect the simulator.
+        print(f"causalnav collect: note: {name} has a [mujoco] table, but these records come from its tabular model (the "
+              "default --source tabular: the [scenario] slips, not the simulator's dynamics); add --source mujoco for the "
+              "simulator's", file=sys.stderr)
     seed = args.seed if args.seed is not None else config.seed
     col = dataset_io.collect_demonstrator(config, scenario, source=args.source, episodes=args.episodes, episode_length=args.episode_length, mode=args.mode, seed=seed)
     try:
@@ -59,7 +64,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="the dataset CSV to write, or the Minari dataset folder (default for minari: <Minari root>/<dataset id>)")
     p.add_argument("--format", choices=("csv", "minari"), default="csv",
                    help="csv: context-free records; minari: a Minari dataset, the hidden context only in infos['context'] (ground truth, for evaluation)")
-    p.add_argument("--source", choices=("tabular", "mujoco"), default="tabular", help="the tabular model, or the MuJoCo simulator (configs with a [mujoco] table)")
+    p.add_argument("--source", choices=("tabular", "mujoco"), default="tabular",
+                   help="the tabular model (the config's [scenario]; the default, also for a config with a [mujoco] table), "
+                        "or the MuJoCo simulator (configs with a [mujoco] table)")
     p.add_argument("--dataset-id", default=None, help="Minari dataset id (default causalnav/<scenario>-<source>-v0)")
     p.add_argument("--episodes", type=int, default=None, help="demonstrator episodes (default: the config's bounds.episodes)")
     p.add_argument("--episode-length", type=int, default=None, help="steps per episode (default: the config's bounds.episode_length)")

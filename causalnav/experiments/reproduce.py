@@ -366,13 +366,17 @@ def main(args: argparse.Namespace) -> int:
     from causalnav.experiments.recording import LiveViewing
 
     live = None if args.tune else LiveViewing.from_flags(args.rerun_serve, args.rerun_connect)  # a bad or silent viewer: before any folder
-    out = run_dir("tune" if args.tune else "reproduce", args.out)
-    with run_lock(out):
-        if args.tune:
-            tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress,
-                 backend=backend_of(args))
-        else:
-            reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                      show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper, backend=backend_of(args),
-                      rerun_live=live)
+    from causalnav.experiments.backends import session
+
+    backend = backend_of(args)
+    with session(backend):  # a Ray cluster that cannot be joined: likewise before any folder, not after the bounds
+        out = run_dir("tune" if args.tune else "reproduce", args.out)
+        with run_lock(out):
+            if args.tune:
+                tune(names, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress,
+                     backend=backend)
+            else:
+                reproduce(names, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                          show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper, backend=backend,
+                          rerun_live=live)
     return 0

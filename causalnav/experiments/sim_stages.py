@@ -1,7 +1,8 @@
 """The simulator run's stages 1-3 (Monte Carlo lifted model, demonstrator dataset, bounds), shared by ``run``, ``sweep`` and the floor study.
 
 Each stage writes atomically into the folder it is given and is skipped there when its
-inputs have not changed (a fingerprint); :mod:`causalnav.experiments.simulate` is the
+inputs have not changed (a fingerprint) and its file is whole (the dataset: its record count
+and hash in ``dataset.json``); :mod:`causalnav.experiments.simulate` is the
 ``causalnav run`` job that chains them with the learners.
 """
 
@@ -148,7 +149,11 @@ class Demonstrations:
 
 def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name: str, show_progress: bool,
             log: Callable[[str], None]) -> Demonstrations:
-    """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv``."""
+    """Stage 2: the context-aware demonstrator in the simulator, written as ``dataset.csv`` (and ``dataset.json``).
+
+    Read back on a rerun when its fingerprint matches and the file is what ``dataset.json`` records; a file changed
+    or damaged since is said in one line, kept in ``superseded/<UTC time>/`` and computed again.
+    """
     try:
         policy = demonstrator_policy(lifted.scenario, cfg.demonstrator)
     except ValueError as exc:
@@ -163,7 +168,15 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     except (OSError, ValueError):
         meta = {}
     if ds_path.is_file() and meta.get("fingerprint") == fp:
-        return Demonstrations(ds_path, policy, meta, None, fp)
+        problem = _changed_since_written(ds_path, meta)
+        if problem is None:
+            return Demonstrations(ds_path, policy, meta, None, fp)
+        # The same inputs, so the run folder kept no copy: keep the file here before it is written again.
+        from causalnav.experiments.runfolder import keep_copy
+
+        kept = keep_copy(out, [Path(ds_path.name), Path(meta_path.name)])
+        log(f"{ds_path} was changed or damaged since it was written ({problem}); it is kept in {kept} and the "
+            "demonstrator's dataset is computed again")
     t = time.perf_counter()
     bar = progress_bar("demonstrator in the simulator (macro-step rounds)", b.episode_length if b.collection == "trajectories" else 1,
                        show=show_progress)
@@ -171,11 +184,33 @@ def collect(cfg: RunConfig, world: SimWorld, lifted: Lifted, out: Path, *, name:
     bar.close()
     dt = time.perf_counter() - t
     write_dataset(ds_path, collected.records, world.task.arena)
-    meta = {"fingerprint": fp, "records": len(collected.records), "off_centre_rate": collected.off_centre_rate,
-            "seconds": dt, "macro_steps_per_second": len(collected.records) / dt}
+    meta = {"fingerprint": fp, "records": len(collected.records), "sha256": _file_sha256(ds_path),
+            "off_centre_rate": collected.off_centre_rate, "seconds": dt, "macro_steps_per_second": len(collected.records) / dt}
     atomic_write_json(meta_path, meta)
     log(f"demonstrator: {len(collected.records)} macro-steps in {dt:.1f} s ({meta['macro_steps_per_second']:.0f}/s through mujoco.rollout)")
     return Demonstrations(ds_path, policy, meta, collected, fp)
+
+
+def _file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _changed_since_written(path: Path, meta: dict[str, Any]) -> str | None:
+    """How the dataset file differs from what its metadata (``dataset.json``) recorded when it was written, or None.
+
+    The stage's fingerprint says which inputs the file was made from, not that the file is still what was written:
+    a file cut short or edited would otherwise be read back as the demonstrator's data (bounds from a part of them).
+    Metadata from before the hash was recorded are checked by their record count alone.
+    """
+    data = path.read_bytes()
+    records = max(0, sum(1 for ln in data.splitlines() if ln.strip() and not ln.lstrip().startswith(b"#")) - 1)  # less the header
+    expected = meta.get("records")
+    if isinstance(expected, int) and records != expected:
+        return f"it holds {records} records, {path.with_suffix('.json').name} records {expected}"
+    digest = meta.get("sha256")
+    if isinstance(digest, str) and hashlib.sha256(data).hexdigest() != digest:
+        return f"the same {records} records, but its sha256 is not the one {path.with_suffix('.json').name} records"
+    return None
 
 
 def _run_demonstrator(cfg: RunConfig, world: SimWorld, policy: np.ndarray, *, progress=None):

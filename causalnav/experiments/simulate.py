@@ -304,7 +304,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "bounds from it and their coverage, the config's learners in causalnav/PointArenaGrid-v1, plots, "
                     "summary.json and a Rerun recording. Rerunning with the same --out resumes.",
     )
-    add_config_argument(p, multiple=False)
+    add_config_argument(p, multiple=False, example="mujoco-wind")  # run needs a [mujoco] table
     add_learning_arguments(p, out_default="runs/out/<config>-<timestamp>/")
     p.add_argument("--tune", action="store_true",
                    help="screen every learner's hyperparameter grid instead, on a tabular stand-in for the simulator (the "
@@ -329,15 +329,24 @@ def main(args: argparse.Namespace) -> int:
     from causalnav.experiments.recording import LiveViewing
 
     live = None if args.tune else LiveViewing.from_flags(args.rerun_serve, args.rerun_connect)  # likewise a bad or silent viewer
-    out = run_dir(config_name(config), args.out)
-    try:
-        with run_lock(out):
-            if args.tune:
-                tune(config, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers, show_progress=not args.no_progress)
-            else:
-                run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                    show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper, backend=backend_of(args),
-                    rerun_live=live)
-    except (SimulationError, RenderingUnavailable) as exc:
-        raise UserError(str(exc)) from None
+    from contextlib import nullcontext
+
+    from causalnav.experiments.backends import session
+
+    backend = backend_of(args)
+    # Likewise a Ray cluster that cannot be joined (an address where something else answers): joined here, not after
+    # the lifted-model and demonstrator stages, and kept for the learners (--tune's trials run on the local backend).
+    with nullcontext() if args.tune else session(backend):
+        out = run_dir(config_name(config), args.out)
+        try:
+            with run_lock(out):
+                if args.tune:
+                    tune(config, out=out, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                         show_progress=not args.no_progress)
+                else:
+                    run(config, out=out, trials=args.trials, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                        show_progress=not args.no_progress, rerun=args.rerun == "on", hyper=args.hyper, backend=backend,
+                        rerun_live=live)
+        except (SimulationError, RenderingUnavailable) as exc:
+            raise UserError(str(exc)) from None
     return 0

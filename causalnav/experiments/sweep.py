@@ -787,7 +787,8 @@ def main(args: argparse.Namespace) -> int:
     check_reachable(args.address)  # before any run folder: Ray itself retries an unreachable cluster for minutes
     load_sweep(args.sweep_file, trials=args.trials)  # a bad sweep fails before any run folder is made
     _pyarrow()
-    out = run_dir(config_name(args.sweep_file), args.out)
-    with run_lock(out):
-        sweep(args.sweep_file, out=out, backend=backend, trials=args.trials, show_progress=not args.no_progress)
+    with session(backend):  # a Ray cluster that cannot be joined: likewise before any run folder
+        out = run_dir(config_name(args.sweep_file), args.out)
+        with run_lock(out):
+            sweep(args.sweep_file, out=out, backend=backend, trials=args.trials, show_progress=not args.no_progress)
     return 0

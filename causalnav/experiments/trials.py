@@ -4,8 +4,9 @@ A trial is one learner trained in one environment for a budget of episodes. The
 environment comes from a picklable factory (:class:`TabularEnvFactory` for the
 tabular MDP, :class:`SimEnvFactory` for the MuJoCo arena), so the same spec runs in
 this process or in a spawned worker. Each finished trial is written atomically with a
-fingerprint of everything that determines it; rerunning with the same output folder
-skips finished trials and recomputes stale, missing or unreadable ones. Trials run
+fingerprint of everything that determines it (and its settings and trial format, so that
+a stale file's cause can be named); rerunning with the same output folder skips finished
+trials and recomputes stale, missing or unreadable ones, saying which and why. Trials run
 where a :class:`~causalnav.experiments.backends.Backend` says (a local process pool or
 Ray), with identical results.
 
@@ -159,15 +160,20 @@ class TrialSpec:
         agent_ss = np.random.SeedSequence([self.seed, c, METHODS.index(self.method), self.trial, *tail])
         return env_seed, np.random.default_rng(agent_ss)
 
-    def fingerprint(self) -> str:
-        """A hash of every input of the trial (everything but ``path``)."""
-        env_meta, env_arrays = self.env.identity()
+    def settings(self) -> dict[str, Any]:
+        """The trial's inputs that are not arrays, as plain data (with the trial format, ``version``); written into its file."""
+        env_meta, _ = self.env.identity()
         m = self.model
-        meta = dict(key=self.key, method=self.method, trial=self.trial, seed=self.seed, purpose=self.purpose,
+        return dict(key=self.key, method=self.method, trial=self.trial, seed=self.seed, purpose=self.purpose,
                     episodes=self.episodes, max_steps=self.max_steps, hyper=dataclasses.asdict(self.hyper),
                     hyper_type=type(self.hyper).__name__, gamma=m.gamma, timing=m.timing, start_state=self.start_state,
                     env=env_meta, q_start=self.q_start is not None, version=FINGERPRINT_VERSION)
-        h = hashlib.sha256(json.dumps(meta, sort_keys=True, default=str).encode())
+
+    def fingerprint(self) -> str:
+        """A hash of every input of the trial (everything but ``path``): :meth:`settings` and the arrays."""
+        _, env_arrays = self.env.identity()
+        m = self.model
+        h = hashlib.sha256(json.dumps(self.settings(), sort_keys=True, default=str).encode())
         extra = () if self.q_start is None else (np.asarray(self.q_start),)
         for arr in (*_kernel_arrays(m), m.reward_values, m.reward_probs, m.rho, m.start, m.absorbing, self.q_lo, self.q_hi,
                     *env_arrays, *extra):
@@ -199,8 +205,59 @@ def run_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     out = {"values": res.values, "policy_values": res.policy_values, "lengths": res.lengths, "returns": res.returns,
            "policies": res.policies, "policy_episodes": res.policy_episodes, CONTRADICTIONS: contradictions_array(res.contradictions)}
     if spec.path is not None:
-        atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
+        atomic_save_npz(spec.path, **identity_arrays(spec), **out)
     return out
+
+
+#: The arrays of a trial file that say what it was computed from: its fingerprint, and (since trial files record
+#: them) the trial format and the settings (:meth:`TrialSpec.settings`, JSON), so that a stale file's cause can be named.
+IDENTITY_KEYS = ("fingerprint", "trial_format", "settings")
+
+
+def identity_arrays(spec: TrialSpec, fingerprint: str | None = None) -> dict[str, np.ndarray]:
+    """The :data:`IDENTITY_KEYS` arrays of ``spec``'s file."""
+    return {"fingerprint": np.array(fingerprint or spec.fingerprint()), "trial_format": np.array(FINGERPRINT_VERSION),
+            "settings": np.array(json.dumps(spec.settings(), sort_keys=True, default=str))}
+
+
+def why_stale(path: str | Path, spec: TrialSpec, expected_fingerprint: str) -> str:
+    """Why the existing trial file at ``path`` is not ``spec``'s result (:func:`load_finished` returned None), in a few words.
+
+    One of: unreadable; written by another causalnav (its trial format); computed from other settings (the first
+    that differ, ``path: old -> new``); computed from other arrays (the causal bounds, the model) with the same
+    settings; or, for a file from before trial files recorded their settings, other inputs or an older trial format.
+    """
+    from causalnav.experiments.runfolder import differences
+
+    try:
+        with np.load(path) as z:
+            found = str(z["fingerprint"])
+            fmt = int(z["trial_format"]) if "trial_format" in z else None
+            old = json.loads(str(z["settings"])) if "settings" in z else None
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile):
+        return "unreadable (cut short, empty or not a trial file)"
+    if found == expected_fingerprint:
+        return "unreadable (its result arrays are missing or damaged)"
+    if fmt is None or old is None:
+        return ("written before trial files recorded their settings, so from other inputs or an older trial format (the "
+                "file does not say which)")
+    if fmt != FINGERPRINT_VERSION:
+        return f"written by {'an older' if fmt < FINGERPRINT_VERSION else 'a newer'} causalnav (trial format {fmt}; {FINGERPRINT_VERSION} now)"
+    new = json.loads(json.dumps(spec.settings(), sort_keys=True, default=str))
+    changed = differences(old, new, most=2)
+    if changed:
+        return f"computed from other inputs ({'; '.join(changed)})"
+    return "computed from other causal bounds or another model (the same learner settings)"
+
+
+def _say_stale(desc: str, causes: list[str]) -> None:
+    """One line on stderr: how many trial files are recomputed, and why, per cause."""
+    groups: dict[str, int] = {}
+    for c in causes:
+        groups[c] = groups.get(c, 0) + 1
+    shown = sorted(groups.items(), key=lambda kv: -kv[1])
+    parts = [f"{n} {c}" for c, n in shown[:4]] + ([f"{sum(n for _, n in shown[4:])} for other reasons"] if len(shown) > 4 else [])
+    print(f"{desc}: {len(causes)} trial file(s) in the run folder are recomputed: {', '.join(parts)}", file=sys.stderr)
 
 
 def load_finished(path: str | Path, expected_fingerprint: str, keys: tuple[str, ...] = RESULT_KEYS) -> dict[str, np.ndarray] | None:
@@ -226,7 +283,7 @@ def save_trial(spec: TrialSpec, result: dict[str, np.ndarray], fingerprint: str 
                keys: tuple[str, ...] = RESULT_KEYS) -> None:
     """Write a trial's result arrays ``keys`` (and its policy snapshots) atomically to ``spec.path``, with the fingerprint of its inputs."""
     arrays = {k: result[k] for k in (*keys, *SNAPSHOT_KEYS, CONTRADICTIONS) if result.get(k) is not None}
-    atomic_save_npz(spec.path, fingerprint=np.array(fingerprint or spec.fingerprint()), **arrays)
+    atomic_save_npz(spec.path, **identity_arrays(spec, fingerprint), **arrays)
 
 
 def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress: bool = True,
@@ -263,11 +320,10 @@ def run_trials(specs: list[TrialSpec], *, workers: int, desc: str, show_progress
             todo.append(i)
         else:
             results[i] = done
-    stale = sum(1 for i in todo if specs[i].path and Path(specs[i].path).exists())
+    stale = [why_stale(specs[i].path, specs[i], prints[i]) for i in todo if specs[i].path and Path(specs[i].path).exists()]
     if stale:
-        # Say it: a resumed run whose inputs (or causalnav's trial format) changed starts those trials over.
-        print(f"{desc}: {stale} trial file(s) in the run folder were computed from other inputs, by an older causalnav "
-              f"(trial format {FINGERPRINT_VERSION} now) or are unreadable; they are recomputed", file=sys.stderr)
+        # Say it, and why: a resumed run whose inputs (or causalnav's trial format) changed starts those trials over.
+        _say_stale(desc, stale)
     bar = progress_bar(desc, len(specs), show=show_progress, unit="trial", initial=len(specs) - len(todo))
     if on_trial is not None:
         for i, res in enumerate(results):

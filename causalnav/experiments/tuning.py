@@ -42,7 +42,7 @@ from causalnav.configio import ConfigError
 from causalnav.experiments.config import GridConfig, LearningConfig
 from causalnav.experiments.scoring import episodes_to_optimal_policy, policy_is_optimal, quartiles, share_interval
 from causalnav.experiments.seeds import TUNE
-from causalnav.experiments.trials import EnvFactory, TrialSpec, run_trial, run_trials
+from causalnav.experiments.trials import EnvFactory, TrialSpec, identity_arrays, run_trial, run_trials
 
 #: An edge this close to an open bound (as a fraction of the admissible range's width) counts as at the bound.
 OPEN_BOUND_RESOLUTION = 0.025
@@ -172,7 +172,7 @@ def tuning_trial(spec: TrialSpec, *, v_star: float) -> dict[str, np.ndarray]:
         "final_value_error": np.array(float(abs(res["values"][-1] - v_star))),
     }
     if spec.path is not None:
-        atomic_save_npz(spec.path, fingerprint=np.array(spec.fingerprint()), **out)
+        atomic_save_npz(spec.path, **identity_arrays(spec), **out)
     return out
 
 

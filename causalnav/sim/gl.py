@@ -213,7 +213,9 @@ def check_rendering() -> None:
         raise RenderingDisabled(f"rendering is disabled by MUJOCO_GL={backend}; unset it (causalnav then picks EGL or OSMesa) "
                                 "or set MUJOCO_GL=egl or osmesa to render")
     if backend in ("glfw", "glx", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY") and sys.platform.startswith("linux"):
-        raise RenderingUnavailable(f"MUJOCO_GL={backend} needs a display but DISPLAY is not set: unset MUJOCO_GL to let causalnav pick EGL or OSMesa, or {INSTALL_HINT}")
+        # Not INSTALL_HINT: that is for a machine where no headless backend works, which nothing here has found.
+        raise RenderingUnavailable(f"MUJOCO_GL={backend} needs a display but DISPLAY is not set: unset MUJOCO_GL (causalnav then "
+                                   "picks EGL or OSMesa) or set MUJOCO_GL=egl or osmesa to render without a display")
     conflict = _platform_conflict(backend)
     if conflict:
         raise RenderingUnavailable(f"MUJOCO_GL={backend}: {conflict}")

@@ -44,10 +44,9 @@ class LiveViewing:
             raise ValueError("serve and connect are exclusive: serve starts a viewer, connect streams to a running one")
         c = None if self.connect is None else str(self.connect)
         if c is not None and not (c.isdigit() and 0 < int(c) < 65536) and not c.startswith(_VIEWER_SCHEMES):
-            from causalnav.errors import UserError
-
-            raise UserError(f"--rerun-connect {c!r}: give a running viewer's proxy URL, e.g. rerun+http://127.0.0.1:9876/proxy "
-                            "(what `rerun` prints when it starts), or its local port, e.g. 9876")
+            raise _bad_address(c)
+        if c is not None and not c.isdigit():
+            _host_and_port(c)  # a URL whose port is no port (99999, abc): the same one line, not urllib's ValueError
 
     @classmethod
     def from_flags(cls, serve: bool = False, connect: str | None = None) -> LiveViewing | None:
@@ -82,12 +81,9 @@ class LiveViewing:
 
     def check_listening(self, timeout: float = 3.0) -> None:
         """Raise a :class:`UserError` if nothing accepts a connection at the viewer's host and port."""
-        from urllib.parse import urlsplit
-
         from causalnav.errors import UserError
 
-        where = urlsplit(self.url().removeprefix("rerun+"))  # rerun+http://HOST:PORT/proxy or rerun://HOST:PORT
-        host, port = where.hostname or "127.0.0.1", where.port or 9876
+        host, port = _host_and_port(self.url())
         try:
             socket.create_connection((host, port), timeout=timeout).close()
         except OSError as exc:
@@ -100,6 +96,33 @@ class LiveViewing:
             return f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
         c = str(self.connect)
         return f"rerun+http://127.0.0.1:{int(c)}/proxy" if c.isdigit() else c
+
+
+def _bad_address(given: str, why: str = ""):
+    """The one-line refusal of a ``--rerun-connect`` value that is no viewer address (a :class:`UserError`)."""
+    from causalnav.errors import UserError
+
+    return UserError(f"--rerun-connect {given!r}{': ' + why if why else ''}: give a running viewer's proxy URL, e.g. "
+                     "rerun+http://127.0.0.1:9876/proxy (what `rerun` prints when it starts), or its local port, e.g. 9876")
+
+
+def _host_and_port(url: str) -> tuple[str, int]:
+    """The host and port of a viewer URL (``rerun+http://HOST:PORT/proxy`` or ``rerun://HOST:PORT``; defaults 127.0.0.1, 9876).
+
+    Raises:
+        UserError: the port is not a whole number from 1 to 65535.
+    """
+    from urllib.parse import urlsplit
+
+    where = urlsplit(url.removeprefix("rerun+"))
+    try:
+        port = where.port  # urllib checks the port only when it is read
+    except ValueError:
+        port = 0
+    if port == 0 or (port is None and where.netloc.endswith(":")):
+        given = where.netloc.rpartition(":")[2]
+        raise _bad_address(url, f"its port {given!r} is not a whole number from 1 to 65535" if given else "its port is empty")
+    return where.hostname or "127.0.0.1", port or 9876
 
 
 _SERVED: dict[tuple[int, int], subprocess.Popen] = {}
