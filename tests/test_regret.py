@@ -305,7 +305,7 @@ def test_bootstrap_edge_cases_and_readings():
     # Below MIN_TRIALS_FOR_READING an interval gives no verdict: with 2 trials it is the two ratios' range.
     _, ci = paired_bootstrap_ratio(np.array([0.8, 0.9]), np.array([1.0, 1.0]), rng=np.random.default_rng(0))
     assert ci[1] < 1.0 and reading(ci).startswith("lower")
-    assert reading(ci, trials=2).startswith("not resolved (2 trials: below 20")
+    assert reading(ci, trials=2).startswith(f"not resolved (2 trials: below {MIN_TRIALS_FOR_READING}")
     assert reading((0.2, 0.8), trials=MIN_TRIALS_FOR_READING).startswith("lower")
     assert reading((1.0, 1.0), trials=2).startswith("the same")  # equal at every trial needs no interval
 
