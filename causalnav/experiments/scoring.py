@@ -294,7 +294,7 @@ RATIO_TOLERANCE = 1e-9
 #: Fewer trials than this give an interval but no verdict. With few trials the percentile bootstrap's interval is
 #: about the range of the per-trial ratios, and it excludes 1 for learners that do not differ far more often than 5 %
 #: of the time. ``python benchmarks/bootstrap_coverage.py`` (ratio of means, null pairs): 0.22-0.26 at 3 trials,
-#: 0.16-0.18 at 5, 0.09-0.13 at 10 (the default ``reproduce``: a verdict there is that much less sure than 95 %),
+#: 0.16-0.18 at 5, 0.08-0.13 at 10 (the default ``reproduce``: a verdict there is that much less sure than 95 %),
 #: 0.07-0.10 at 20, 0.05-0.08 at 50.
 MIN_TRIALS_FOR_READING = 10
 
