@@ -63,6 +63,12 @@ def _extent(arena: Arena, cell_size: float) -> str:
             f"{(arena.width - 0.5) * cell_size:g} m and y from {lo:g} to {(arena.height - 0.5) * cell_size:g} m")
 
 
+def _on_map(cells: np.ndarray, arena: Arena) -> np.ndarray:
+    """Whether each cell (rows of ``[x, y]``, floats) lies within the arena's rectangle, shape (N,); NaN is not."""
+    with np.errstate(invalid="ignore"):
+        return (cells[:, 0] >= 0) & (cells[:, 0] < arena.width) & (cells[:, 1] >= 0) & (cells[:, 1] < arena.height)
+
+
 def _state_indices(arena: Arena, pos: np.ndarray, cs: float) -> tuple[np.ndarray, np.ndarray]:
     """``(cells as floats (N, 2), state index or -1 outside every free cell (N,))`` of checked positions.
 
@@ -72,8 +78,7 @@ def _state_indices(arena: Arena, pos: np.ndarray, cs: float) -> tuple[np.ndarray
     grid = np.full((arena.width, arena.height), -1, dtype=int)
     for i, (x, y) in enumerate(arena.cells):
         grid[x, y] = i
-    with np.errstate(invalid="ignore"):  # a NaN (simulated positions are not checked) is outside
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < arena.width) & (cells[:, 1] >= 0) & (cells[:, 1] < arena.height)
+    inside = _on_map(cells, arena)  # a NaN (simulated positions are not checked) is outside
     out = np.full(len(cells), -1, dtype=int)
     ic = cells[inside].astype(int)
     out[inside] = grid[ic[:, 0], ic[:, 1]]
@@ -248,8 +253,8 @@ def lift_path(arena: Arena, cell_size: float, positions: np.ndarray, rewards: np
                          f"(T + 1 positions, T rewards), got shape {rew.shape}")
     # Outside the arena the route between two cells would be walked cell by cell (a far-off position took 20 s and
     # made records of cells the robot was never in); a position there is not a path in this arena.
-    c = np.round(pos / cs)
-    outside = (c[:, 0] < 0) | (c[:, 0] >= arena.width) | (c[:, 1] < 0) | (c[:, 1] >= arena.height)
+    c = np.round(pos / cs)  # the rule of cells_of, kept as floats until known to lie on the map
+    outside = ~_on_map(c, arena)
     if outside.any():
         i = int(np.flatnonzero(outside)[0])
         raise ValueError(f"positions[{i}] = {pos[i].tolist()} lies outside the arena: {_extent(arena, cs)}")

@@ -64,6 +64,8 @@ _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?
 _NON_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
 _TRUE, _FALSE = {"1", "true"}, {"0", "false"}
 _WHOLE = re.compile(r"[ \t]*[+-]?[0-9]+[ \t]*")
+# A line of a joined column that is not one whole number written as such ("2", not "2.0").
+_NOT_WHOLE_LINE = re.compile(r"^(?![ \t]*[+-]?[0-9]+[ \t]*$)", re.M)
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 # A line of a joined column that is not one plain number (surrounded by blanks at most).
 _NOT_A_NUMBER_LINE = re.compile(r"^(?![ \t]*[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*$)", re.M)
@@ -279,9 +281,9 @@ def load_dataset(
     if parsed is None:
         # Something is off: the row-by-row reader finds the first bad field and names it.
         parsed = _parse_slow(path, header, lines[1:], arena, cell_size)
-    state, action, next_state, reward, episode, terminated, truncated = parsed
-    if cell_size is not None and cell_size != 1.0:
-        _warn_if_cells_read_as_metres(path, header, [t for _, t in lines[1:]], arena, cell_size)
+    state, action, next_state, reward, episode, terminated, truncated, written_as_cells = parsed
+    if written_as_cells and cell_size != 1.0:
+        _warn_cells_read_as_metres(path, arena, cell_size)
     if terminated is None and terminal is not None:
         terminated = np.asarray(terminal, dtype=bool)[next_state]
     recs = Transitions(state=state, action=action, next_state=next_state, reward=reward, episode=episode, terminated=terminated, truncated=truncated)
@@ -293,7 +295,10 @@ def load_dataset(
 
 
 def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], arena: Arena, cell_size: float | None = None):
-    """Row by row, raising :class:`DatasetError` at the first bad field (naming the line and the field)."""
+    """Row by row, raising :class:`DatasetError` at the first bad field (naming the line and the field).
+
+    Returns the columns as :func:`_parse_fast` does, and whether the positions are :func:`_written_as_cells`.
+    """
     col = {c: header.index(c) for c in header}
     n = len(lines)
     state = np.empty(n, dtype=int)
@@ -303,6 +308,7 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
     episode = np.full(n, -1, dtype=int)
     terminated = np.zeros(n, dtype=bool) if "terminated" in col else None
     truncated = np.zeros(n, dtype=bool) if "truncated" in col else None
+    as_cells = cell_size is not None
     for k, (line, row_text) in enumerate(lines):
         where = f"{path}: line {line}"
         row = _fields(row_text, where)
@@ -323,6 +329,9 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
                     raise DatasetError(f"{where}: fields {cx}, {cy} = [{fx}, {fy}] is not a free cell of {extent}{hint}")
                 raise DatasetError(f"{where}: fields {cx}, {cy} = [{get(cx)}, {get(cy)}] m lie in cell [{fx}, {fy}] at {cell_size:g} m "
                                    f"per cell, which is not a free cell of {extent}{hint}")
+        if as_cells:  # still every position so far a whole number within the arena's cells
+            as_cells = all(_WHOLE.fullmatch(get(c)) and 0 <= float(get(c)) <= (arena.width if c.endswith("x") else arena.height) - 1
+                           for c in POSITION_FIELDS)
         state[k] = arena.state_index((x, y))
         next_state[k] = arena.state_index((nx, ny))
         action[k] = a - 1
@@ -337,22 +346,19 @@ def _parse_slow(path: Path, header: list[str], lines: list[tuple[int, str]], are
             terminated[k] = _bool_field(get("terminated"), where, "terminated")
         if truncated is not None:
             truncated[k] = _bool_field(get("truncated"), where, "truncated")
-    return state, action, next_state, reward, episode, terminated, truncated
+    return state, action, next_state, reward, episode, terminated, truncated, (as_cells if cell_size is not None else None)
 
 
-def _warn_if_cells_read_as_metres(path: Path, header: list[str], texts: list[str], arena: Arena, cell_size: float) -> None:
-    """An :class:`~causalnav.errors.InputWarning` when positions read as metres look like cells: every one a whole
+def _written_as_cells(xs: np.ndarray, ys: np.ndarray, arena: Arena) -> bool:
+    """Whether positions ``xs``, ``ys`` (any shape, the same for both) all lie within the arena's cell range
+    ``[0, width - 1] x [0, height - 1]``: with whole numbers, what a file of cells holds."""
+    return bool(xs.size) and xs.min() >= 0 and ys.min() >= 0 and xs.max() <= arena.width - 1 and ys.max() <= arena.height - 1
+
+
+def _warn_cells_read_as_metres(path: Path, arena: Arena, cell_size: float) -> None:
+    """An :class:`~causalnav.errors.InputWarning` for positions read as metres that look like cells: every one a whole
     number within the arena's cell range (read at ``cell_size`` m per cell, such a file gives other cells, and may
     still fit the arena, so that nothing else would say so)."""
-    col = [header.index(c) for c in POSITION_FIELDS]
-    rows = list(csv.reader(texts))
-    fields = [row[c] for row in rows for c in col]
-    if not fields or any(not _WHOLE.fullmatch(f) for f in fields):
-        return
-    v = np.array(fields, dtype=float).reshape(-1, 4)
-    xs, ys = v[:, [0, 2]], v[:, [1, 3]]
-    if xs.min() < 0 or ys.min() < 0 or xs.max() > arena.width - 1 or ys.max() > arena.height - 1:
-        return
     warnings.warn(
         f"{path}: every x, y, next_x, next_y is a whole number within the arena's cells ([0, 0] to [{arena.width - 1}, "
         f"{arena.height - 1}]): if the file holds cells, not positions in metres, leave out --cell-size (read as metres at "
@@ -420,11 +426,18 @@ def _parse_fast_in_chunks(header: list[str], texts: list[str], arena: Arena, cel
         if part is None:
             return None
         parts.append(part)
-    return tuple(None if cols[0] is None else np.concatenate(cols) for cols in zip(*parts))
+    *columns, as_cells = zip(*parts)
+    return (*(None if cols[0] is None else np.concatenate(cols) for cols in columns),
+            None if cell_size is None else all(as_cells))
 
 
 def _parse_fast(header: list[str], texts: list[str], arena: Arena, cell_size: float | None = None):
-    """Whole columns at once (csv and numpy at C speed); ``None`` as soon as anything is off, for :func:`_parse_slow` to name."""
+    """Whole columns at once (csv and numpy at C speed); ``None`` as soon as anything is off, for :func:`_parse_slow` to name.
+
+    Returns:
+        ``(state, action, next_state, reward, episode, terminated, truncated, written_as_cells)``: the last, with
+        ``cell_size`` only (else ``None``), whether every position is a whole number within the arena's cells.
+    """
     try:
         rows = list(csv.reader(texts))
     except csv.Error:
@@ -452,10 +465,12 @@ def _parse_fast(header: list[str], texts: list[str], arena: Arena, cell_size: fl
             return None
         return np.array([f in _TRUE for f in low], dtype=bool)
 
+    raw = {}  # with cell_size, the positions in metres
+
     def cells(name: str) -> np.ndarray | None:
         if cell_size is None:
             return whole(name)
-        v = numbers(name)
+        v = raw[name] = numbers(name)
         return None if v is None else cells_of(v, cell_size).astype(np.int64)
 
     x, y, nx, ny = (cells(c) for c in POSITION_FIELDS)
@@ -490,7 +505,11 @@ def _parse_fast(header: list[str], texts: list[str], arena: Arena, cell_size: fl
     truncated = flags("truncated") if "truncated" in cols else None
     if ("terminated" in cols and terminated is None) or ("truncated" in cols and truncated is None):
         return None
-    return s, a - 1, s2, r, episode, terminated, truncated
+    as_cells = None
+    if cell_size is not None:
+        as_cells = (not any(_NOT_WHOLE_LINE.search("\n".join(cols[c])) for c in POSITION_FIELDS)
+                    and _written_as_cells(np.stack([raw["x"], raw["next_x"]]), np.stack([raw["y"], raw["next_y"]]), arena))
+    return s, a - 1, s2, r, episode, terminated, truncated, as_cells
 
 
 def validate_records(
