@@ -69,6 +69,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=Path, nargs="*", default=[])
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
+    if min(args.trials) < 2 or args.repeats < 1:
+        p.error("--trials must be at least 2 (a paired interval needs two trials) and --repeats at least 1")
+    for folder in args.runs:
+        if not (folder / "summary.json").is_file():
+            p.error(f"--runs {folder}: not a run folder (no summary.json): give the --out of a finished causalnav reproduce or run")
     nulls = {"lognormal": lognormal_pair}
     for folder in args.runs:
         for name, regrets in run_regrets(folder).items():
